@@ -1,0 +1,38 @@
+"""``mpc-koopman bench TARGET``: benchmarks reported as ratios against a baseline run in the
+same process (never absolute pass/fail times)."""
+
+import importlib
+import json
+import sys
+from pathlib import Path
+
+# target name -> (module, function, one-line description). The function takes the parsed
+# arguments and returns a JSON-serialisable dict of results, printing its own table.
+TARGETS = {
+    "edmd": ("mpc_koopman.benchmarks.edmd", "run",
+             "EDMD fit on 1e6 samples vs one materialised lstsq (time, peak memory)"),
+}
+
+
+def register(sub):
+    p = sub.add_parser(
+        "bench", help="benchmarks (ratios against a baseline in the same run)",
+        description=__doc__ + "\n\nTargets:\n" + "\n".join(
+            f"  {name:8s} {desc}" for name, (_, _, desc) in TARGETS.items()),
+        formatter_class=__import__("argparse").RawDescriptionHelpFormatter,
+    )
+    p.add_argument("target", choices=sorted(TARGETS), help="what to measure")
+    p.add_argument("--out", type=Path, help="folder for bench-<target>.json")
+    p.add_argument("--quick", action="store_true", help="smaller sizes, for a smoke run")
+    p.set_defaults(func=run)
+
+
+def run(args):
+    module, func, _ = TARGETS[args.target]
+    result = getattr(importlib.import_module(module), func)(args)
+    if args.out:
+        args.out.mkdir(parents=True, exist_ok=True)
+        path = args.out / f"bench-{args.target}.json"
+        path.write_text(json.dumps(result, indent=2))
+        print(f"wrote {path}", file=sys.stderr)
+    return 0

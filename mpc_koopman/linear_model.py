@@ -1,0 +1,167 @@
+"""The affine discrete-time model x(t+1) = A x(t) + B u(t) + c, and its file format.
+
+File format (``.npz``, version 1)
+---------------------------------
+A NumPy ``.npz`` archive (no pickles) holding
+
+``A`` (nx, nx), ``B`` (nx, nu), ``c`` (nx,)
+    The model's arrays, float64.
+``meta``
+    A 0-d unicode array holding a JSON object: ``format`` (always
+    ``"mpc-koopman/linear-model"``), ``version`` (1), ``nx``, ``nu``, ``dt`` (seconds per
+    step), ``basis`` (the basis spec the model was learned with, or null), ``data_digest``
+    (SHA-256 of the training episodes, or null) and ``extra`` (free-form, JSON-serialisable).
+
+The file is written atomically. :meth:`LinearModel.load` refuses another format or version, a
+truncated archive, missing arrays and shapes that disagree with ``nx``/``nu``, with a
+:class:`~mpc_koopman.errors.ModelFileError` that names the file and the problem.
+"""
+
+import json
+import zipfile
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._validation import as_array, check_scalar
+from .errors import DimensionError, ModelFileError
+from .io import atomic_path
+
+__all__ = ["LinearModel", "FORMAT", "FORMAT_VERSION"]
+
+FORMAT = "mpc-koopman/linear-model"
+FORMAT_VERSION = 1
+
+
+@dataclass(eq=False)
+class LinearModel:
+    """x(t+1) = A x(t) + B u(t) + c with a sample time ``dt``.
+
+    Parameters
+    ----------
+    A : array_like, (nx, nx)
+    B : array_like, (nx, nu)
+    c : array_like, (nx,), optional
+        Affine term (gravity, for the lander). Zero by default.
+    dt : float
+        Sample time in seconds.
+    basis : str, optional
+        Spec of the basis the model was learned with (metadata only).
+    data_digest : str, optional
+        Digest of the training data (metadata only).
+    extra : dict
+        Free-form JSON-serialisable metadata.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    c: np.ndarray = None
+    dt: float = 1.0
+    basis: str | None = None
+    data_digest: str | None = None
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.A = as_array(self.A, "A", ndim=2)
+        nx = self.A.shape[0]
+        self.A = as_array(self.A, "A", shape=(nx, nx))
+        self.B = as_array(self.B, "B", ndim=2)
+        if self.B.shape[0] != nx:
+            raise DimensionError(f"B must have shape ({nx}, nu), got {self.B.shape}")
+        self.c = np.zeros(nx) if self.c is None else as_array(np.ravel(self.c), "c", shape=(nx,))
+        self.dt = float(check_scalar(self.dt, "dt", low=0.0, low_inclusive=False))
+
+    @property
+    def nx(self):
+        """Number of states."""
+        return self.A.shape[0]
+
+    @property
+    def nu(self):
+        """Number of inputs."""
+        return self.B.shape[1]
+
+    def step(self, x, u):
+        """One step: A x + B u + c. ``x`` (nx,) or (n, nx); ``u`` (nu,) or (n, nu)."""
+        return np.asarray(x) @ self.A.T + np.asarray(u) @ self.B.T + self.c
+
+    def steady_input(self, x_ref):
+        """The input that holds ``x_ref`` still, in the least-squares sense.
+
+        Solves B u = (I - A) x_ref - c. For the lander the velocity rows ask for the thrust
+        that cancels gravity (carried by ``c``); rows the input cannot reach are matched as
+        well as possible.
+
+        Parameters
+        ----------
+        x_ref : array_like, (nx,)
+
+        Returns
+        -------
+        u_ss : ndarray, (nu,)
+        """
+        x_ref = as_array(x_ref, "x_ref", shape=(self.nx,))
+        rhs = x_ref - self.A @ x_ref - self.c
+        return np.linalg.lstsq(self.B, rhs, rcond=None)[0]
+
+    # ---- file format -------------------------------------------------------------------
+    def save(self, path):
+        """Write the model to ``path`` (``.npz``, format version 1) atomically."""
+        meta = {
+            "format": FORMAT,
+            "version": FORMAT_VERSION,
+            "nx": self.nx,
+            "nu": self.nu,
+            "dt": self.dt,
+            "basis": self.basis,
+            "data_digest": self.data_digest,
+            "extra": self.extra,
+        }
+        with atomic_path(path) as tmp:
+            with open(tmp, "wb") as fh:
+                np.savez(fh, A=self.A, B=self.B, c=self.c, meta=np.array(json.dumps(meta)))
+        return path
+
+    @classmethod
+    def load(cls, path):
+        """Read a model written by :meth:`save`.
+
+        Raises
+        ------
+        ModelFileError
+            The file is not a model archive, is truncated, has another format version, or
+            its arrays disagree with the shapes it declares.
+        FileNotFoundError
+            No file at ``path``.
+        """
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                arrays = {k: data[k] for k in data.files}
+        except FileNotFoundError:
+            raise
+        except (zipfile.BadZipFile, EOFError, OSError, ValueError) as exc:
+            raise ModelFileError(f"{path}: not a readable model file ({exc})") from exc
+        missing = {"A", "B", "c", "meta"} - set(arrays)
+        if missing:
+            raise ModelFileError(f"{path}: missing arrays {sorted(missing)}")
+        try:
+            meta = json.loads(str(arrays["meta"]))
+        except json.JSONDecodeError as exc:
+            raise ModelFileError(f"{path}: metadata is not JSON ({exc})") from exc
+        if meta.get("format") != FORMAT:
+            raise ModelFileError(f"{path}: format {meta.get('format')!r}, expected {FORMAT!r}")
+        if meta.get("version") != FORMAT_VERSION:
+            raise ModelFileError(
+                f"{path}: format version {meta.get('version')!r}, this release reads "
+                f"version {FORMAT_VERSION}"
+            )
+        nx, nu = meta.get("nx"), meta.get("nu")
+        for name, want in (("A", (nx, nx)), ("B", (nx, nu)), ("c", (nx,))):
+            if arrays[name].shape != want:
+                raise ModelFileError(
+                    f"{path}: {name} has shape {arrays[name].shape}, metadata says {want}"
+                )
+        return cls(
+            A=arrays["A"], B=arrays["B"], c=arrays["c"], dt=meta["dt"], basis=meta.get("basis"),
+            data_digest=meta.get("data_digest"), extra=meta.get("extra") or {},
+        )

@@ -1,0 +1,146 @@
+"""Infinite-horizon discrete LQR through the Riccati equation, and a clipped LQR controller.
+
+The law is u = u_ss - K (x - x_ref), with u_ss the steady-state input of the affine model at
+the reference (see :meth:`LinearModel.steady_input`); the paper's controller without the
+affine term is the special case c = 0.
+"""
+
+import numpy as np
+import scipy.linalg
+
+from ._validation import as_array, as_vector, check_symmetric_psd
+from .errors import NotStabilizableError, RiccatiError
+from .linear_model import LinearModel
+
+__all__ = ["lqr", "check_stabilizable", "LQRController"]
+
+
+def check_stabilizable(A, B, *, tol=1e-9):
+    """Raise :class:`NotStabilizableError` unless every mode with |lambda| >= 1 is reachable.
+
+    PBH test: (A, B) is stabilisable iff rank [A - lambda I, B] = n for every eigenvalue
+    lambda of A on or outside the unit circle.
+    """
+    n = A.shape[0]
+    for lam in np.linalg.eigvals(A):
+        if abs(lam) >= 1.0 - tol:
+            M = np.hstack([A - lam * np.eye(n), B])
+            s = np.linalg.svd(M, compute_uv=False)
+            if s[-1] <= tol * max(1.0, s[0]):
+                raise NotStabilizableError(
+                    f"(A, B) is not stabilisable: the mode with eigenvalue {lam:.6g} "
+                    "cannot be reached by the input"
+                )
+
+
+def lqr(A, B, Q, R):
+    """Discrete-time LQR gain and Riccati solution.
+
+    Minimises sum x' Q x + u' R u subject to x(t+1) = A x + B u with u = -K x.
+
+    Parameters
+    ----------
+    A : array_like, (nx, nx)
+    B : array_like, (nx, nu)
+    Q : array_like, (nx, nx)
+        State weight, symmetric positive semi-definite.
+    R : array_like, (nu, nu)
+        Input weight, symmetric positive definite.
+
+    Returns
+    -------
+    K : ndarray, (nu, nx)
+        Gain of u = -K x.
+    P : ndarray, (nx, nx)
+        Solution of the discrete algebraic Riccati equation.
+
+    Raises
+    ------
+    DimensionError
+        A shape disagrees.
+    ArgumentError
+        Q is not symmetric PSD or R is not symmetric PD, or an entry is not finite.
+    NotStabilizableError
+        (A, B) has an unstable mode the input cannot reach.
+    RiccatiError
+        The Riccati solver failed (for instance an unobservable mode on the unit circle).
+
+    Examples
+    --------
+    >>> K, P = lqr([[1.0]], [[1.0]], [[1.0]], [[1.0]])
+    >>> round(float(K[0, 0]), 6)
+    0.618034
+    """
+    A = as_array(A, "A", ndim=2)
+    nx = A.shape[0]
+    A = as_array(A, "A", shape=(nx, nx))
+    B = as_array(B, "B", ndim=2)
+    nu = B.shape[1]
+    B = as_array(B, "B", shape=(nx, nu))
+    Q = check_symmetric_psd(as_array(Q, "Q", shape=(nx, nx)), "Q")
+    R = check_symmetric_psd(as_array(R, "R", shape=(nu, nu)), "R", definite=True)
+    check_stabilizable(A, B)
+    try:
+        P = scipy.linalg.solve_discrete_are(A, B, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise RiccatiError(f"the discrete Riccati equation has no stabilising solution: {exc}")
+    if not np.all(np.isfinite(P)):
+        raise RiccatiError("the discrete Riccati solution is not finite")
+    P = 0.5 * (P + P.T)
+    BtP = B.T @ P
+    K = np.linalg.solve(R + BtP @ B, BtP @ A)
+    return K, P
+
+
+class LQRController:
+    """Clipped LQR on an affine model: u = clip(u_ss(x_ref) - K (x - x_ref), u_min, u_max).
+
+    Parameters
+    ----------
+    model : LinearModel
+    Q : array_like, (nx, nx)
+    R : array_like, (nu, nu)
+    u_min, u_max : array_like, (nu,) or float
+        Input bounds; ``-inf``/``inf`` for none.
+
+    Attributes
+    ----------
+    K : ndarray, (nu, nx)
+    P : ndarray, (nx, nx)
+    status : str
+        ``"optimal"`` when the law's input lay inside the bounds, ``"clipped"`` otherwise.
+    """
+
+    def __init__(self, model, Q, R, u_min=-np.inf, u_max=np.inf):
+        if not isinstance(model, LinearModel):
+            raise TypeError(f"model must be a LinearModel, got {type(model).__name__}")
+        self.model = model
+        self.Q = as_array(Q, "Q", shape=(model.nx, model.nx))
+        self.R = as_array(R, "R", shape=(model.nu, model.nu))
+        self.u_min = as_vector(u_min, "u_min", model.nu, finite=False)
+        self.u_max = as_vector(u_max, "u_max", model.nu, finite=False)
+        if np.any(self.u_min > self.u_max):
+            raise ValueError(f"u_min must be <= u_max, got {self.u_min} and {self.u_max}")
+        self.K, self.P = lqr(model.A, model.B, self.Q, self.R)
+        self._ref = None
+        self._u_ss = None
+        self.status = "not-run"
+
+    def steady_input(self, x_ref):
+        """u_ss for ``x_ref``, cached for the last reference (the hot path keeps one goal)."""
+        if self._ref is None or not np.array_equal(self._ref, x_ref):
+            self._ref = np.array(x_ref, dtype=float)
+            self._u_ss = self.model.steady_input(self._ref)
+        return self._u_ss
+
+    def control(self, x, x_ref):
+        """The clipped LQR input for state ``x`` (nx,) and reference ``x_ref`` (nx,)."""
+        x = np.asarray(x, dtype=float)
+        u = self.steady_input(x_ref) - self.K @ (x - self._ref)
+        out = np.clip(u, self.u_min, self.u_max)
+        self.status = "optimal" if np.array_equal(out, u) else "clipped"
+        return out
+
+    def reset(self):
+        """Forget per-episode state (none for LQR; kept for the controller interface)."""
+        self.status = "not-run"

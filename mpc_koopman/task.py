@@ -1,0 +1,75 @@
+"""What the toolkit needs to know of a scenario, so nothing else in it is scenario-specific.
+
+A scenario package (``scenarios.<name>``) exposes a :class:`Task`: how to make its
+environment, the goal, default weights and input limits, the actuators' dead zones, the
+success test, the plane box for heat maps and ergodicity, and a heuristic pilot policy.
+"""
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+__all__ = ["Task"]
+
+
+@dataclass
+class Task:
+    """A control task on a scenario.
+
+    Attributes
+    ----------
+    name : str
+        Scenario name (``"lunar_lander"``).
+    make_env : callable
+        ``make_env(**kwargs) -> gymnasium.Env`` whose observation is the physical state.
+    x_goal : ndarray, (nx,)
+        Reference state of the task.
+    Q : ndarray, (nx, nx)
+        Default state weight.
+    R : ndarray, (nu, nu)
+        Default input weight.
+    u_min, u_max : ndarray, (nu,)
+        Input bounds.
+    dead_low, dead_high : ndarray, (nu,)
+        Per input, the interval [dead_low, dead_high] in which the actuator does nothing
+        (``-inf`` for a one-sided zone such as the lander's main engine: u <= 0 is off).
+    dt : float
+        Seconds per environment step.
+    plane : tuple of int
+        Indices of the two state components drawn in heat maps (x, y).
+    box : ndarray, (2, 2)
+        [[x_lo, x_hi], [y_lo, y_hi]] of the plane region for heat maps and ergodicity.
+    success : callable
+        ``success(x) -> bool`` for a state (nx,).
+    pilot : callable
+        ``pilot(x) -> u``: a heuristic policy that flies the task (the synthetic participants'
+        core).
+    state_names, input_names : tuple of str
+    """
+
+    name: str
+    make_env: Callable
+    x_goal: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    u_min: np.ndarray
+    u_max: np.ndarray
+    dead_low: np.ndarray
+    dead_high: np.ndarray
+    dt: float
+    plane: tuple
+    box: np.ndarray
+    success: Callable
+    pilot: Callable
+    state_names: tuple = ()
+    input_names: tuple = ()
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def nx(self):
+        return len(self.x_goal)
+
+    @property
+    def nu(self):
+        return len(self.u_min)
