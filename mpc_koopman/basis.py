@@ -1,0 +1,298 @@
+"""Lifting functions (dictionaries) for EDMD on the joint state z = [x, u].
+
+Every basis starts with the constant and the coordinates themselves, psi(z) = [1, z, ...],
+so the state can be read back linearly from the lifted space and a learned operator always
+contains an affine model. Bases are fitted to the dimension d of z (and, for RBFs drawn from
+data, to their centres) by :meth:`Basis.fit`; :class:`~mpc_koopman.EDMD` does that for you.
+
+=================  ==========================================  ===========================
+spec               basis                                       features
+=================  ==========================================  ===========================
+``linear``         :class:`Linear` (the paper's [1, z])         1 + d
+``poly:degree=3``  :class:`Polynomial` (all monomials <= deg)   C(d + deg, deg)
+``rbf:n_centers=20,kind=gauss``  :class:`RBF` ([1, z, phi_j])   1 + d + n_centers
+=================  ==========================================  ===========================
+"""
+
+import itertools
+import math
+
+import numpy as np
+
+from ._validation import as_array, check_scalar
+from .errors import ArgumentError, DimensionError, NotFittedError
+from .registry import Registry
+
+__all__ = ["Basis", "Linear", "Polynomial", "RBF", "get", "names", "REGISTRY"]
+
+REGISTRY = Registry("basis")
+
+
+class Basis:
+    """Base class: ``transform(Z) -> (n, m)``, ``jacobian(z) -> (m, d)``, ``n_features``."""
+
+    #: Registry name of the class; ``spec`` adds the options.
+    name = ""
+
+    def __init__(self, dim=None):
+        self.dim = None
+        if dim is not None:
+            self._set_dim(check_scalar(dim, "dim", low=1, integer=True))
+
+    # -- fitting -------------------------------------------------------------------------
+    def fit(self, Z):
+        """Fit the basis to samples ``Z`` (n, d) of the joint state; returns ``self``."""
+        Z = as_array(Z, "Z", ndim=2)
+        self._set_dim(Z.shape[1])
+        return self
+
+    def _set_dim(self, d):
+        self.dim = int(d)
+
+    def _check_fitted(self):
+        if self.dim is None:
+            raise NotFittedError(f"{type(self).__name__} is not fitted: call fit(Z) or pass dim=")
+
+    def _check_z(self, Z, name="Z"):
+        self._check_fitted()
+        Z = np.asarray(Z, dtype=float)
+        if Z.ndim != 2 or Z.shape[1] != self.dim:
+            raise DimensionError(f"{name} must have shape (n, {self.dim}), got {Z.shape}")
+        return Z
+
+    # -- interface -----------------------------------------------------------------------
+    @property
+    def n_features(self):
+        """Number m of lifted features."""
+        self._check_fitted()
+        return self._n_features()
+
+    def transform(self, Z):
+        """Lift a batch: ``Z`` (n, d) -> ``Psi`` (n, m)."""
+        return self._transform(self._check_z(Z))
+
+    def jacobian(self, z):
+        """Analytic Jacobian d psi / d z at one point ``z`` (d,) -> (m, d)."""
+        z = self._check_z(np.asarray(z, dtype=float).reshape(1, -1), "z")[0]
+        return self._jacobian(z)
+
+    def feature_names(self, input_names=None):
+        """Readable names of the m features, from the names of the d coordinates."""
+        self._check_fitted()
+        names = list(input_names) if input_names is not None else [f"z{i}" for i in range(self.dim)]
+        if len(names) != self.dim:
+            raise DimensionError(f"input_names must have {self.dim} names, got {len(names)}")
+        return self._feature_names(names)
+
+    @property
+    def spec(self):
+        """The registry spec that rebuilds this basis, e.g. ``"poly:degree=3"``."""
+        opts = self._spec_options()
+        return self.name + (":" + ",".join(f"{k}={v}" for k, v in opts.items()) if opts else "")
+
+    def _spec_options(self):
+        return {}
+
+    def __repr__(self):
+        return f"{type(self).__name__}({', '.join(f'{k}={v!r}' for k, v in self._spec_options().items())})"
+
+
+@REGISTRY.register("linear")
+class Linear(Basis):
+    """psi(z) = [1, z]: the paper's basis; EDMD with it is a least-squares affine fit."""
+
+    name = "linear"
+
+    def _n_features(self):
+        return 1 + self.dim
+
+    def _transform(self, Z):
+        out = np.empty((Z.shape[0], 1 + self.dim))
+        out[:, 0] = 1.0
+        out[:, 1:] = Z
+        return out
+
+    def _jacobian(self, z):
+        return np.vstack([np.zeros((1, self.dim)), np.eye(self.dim)])
+
+    def _feature_names(self, names):
+        return ["1", *names]
+
+
+@REGISTRY.register("poly")
+@REGISTRY.register("polynomial")
+class Polynomial(Basis):
+    """All monomials of z of total degree 0..``degree``, graded (1, z, then degree 2, ...).
+
+    With d = 8 and degree 3 there are C(11, 3) = 165 features.
+    """
+
+    name = "poly"
+
+    def __init__(self, degree=2, dim=None):
+        self.degree = check_scalar(degree, "degree", low=1, integer=True)
+        super().__init__(dim)
+
+    def _set_dim(self, d):
+        super()._set_dim(d)
+        # Exponents (m, d), graded; each monomial of degree >= 1 is its parent (one degree
+        # lower) times one coordinate, which makes the batch transform one product a feature.
+        exps = [(0,) * d]
+        for deg in range(1, self.degree + 1):
+            for combo in itertools.combinations_with_replacement(range(d), deg):
+                e = [0] * d
+                for i in combo:
+                    e[i] += 1
+                exps.append(tuple(e))
+        self.exponents = np.array(exps, dtype=int)
+        index = {e: j for j, e in enumerate(exps)}
+        self._parent = np.zeros(len(exps), dtype=int)
+        self._var = np.zeros(len(exps), dtype=int)
+        for j, e in enumerate(exps[1:], start=1):
+            i = max(k for k in range(d) if e[k] > 0)  # strip the last coordinate present
+            p = list(e)
+            p[i] -= 1
+            self._parent[j], self._var[j] = index[tuple(p)], i
+
+    def _n_features(self):
+        return len(self.exponents)
+
+    def _transform(self, Z):
+        out = np.empty((Z.shape[0], len(self.exponents)))
+        out[:, 0] = 1.0
+        for j in range(1, len(self.exponents)):
+            np.multiply(out[:, self._parent[j]], Z[:, self._var[j]], out=out[:, j])
+        return out
+
+    def _jacobian(self, z):
+        E = self.exponents
+        J = np.zeros((len(E), self.dim))
+        for i in range(self.dim):
+            Ei = E.copy()
+            Ei[:, i] = np.maximum(Ei[:, i] - 1, 0)
+            J[:, i] = E[:, i] * np.prod(z ** Ei, axis=1)
+        return J
+
+    def _feature_names(self, names):
+        out = []
+        for e in self.exponents:
+            parts = [n if p == 1 else f"{n}^{p}" for n, p in zip(names, e) if p]
+            out.append("*".join(parts) or "1")
+        return out
+
+    def _spec_options(self):
+        return {"degree": self.degree}
+
+
+@REGISTRY.register("rbf")
+class RBF(Basis):
+    """psi(z) = [1, z, phi(||z - c_1||), ..., phi(||z - c_k||)] with radial functions phi.
+
+    Parameters
+    ----------
+    centers : array_like, (k, d), optional
+        Centres c_j. If omitted, ``n_centers`` rows are drawn from the data by :meth:`fit`.
+    kind : {"thinplate", "gauss"}
+        ``thinplate``: phi(r) = r^2 log r (0 at r = 0); ``gauss``: phi(r) = exp(-(r/width)^2).
+    width : float
+        Length scale of the Gaussian kind, in the units of z.
+    n_centers : int
+        Number of centres drawn from data when ``centers`` is not given.
+    seed : int
+        Seed of the draw of centres from data.
+    """
+
+    name = "rbf"
+    KINDS = ("thinplate", "gauss")
+
+    def __init__(self, centers=None, kind="thinplate", width=1.0, n_centers=20, seed=0, dim=None):
+        if kind not in self.KINDS:
+            raise ArgumentError(f"kind must be one of {self.KINDS}, got {kind!r}")
+        self.kind = kind
+        self.width = float(check_scalar(width, "width", low=0.0, low_inclusive=False))
+        self.n_centers = check_scalar(n_centers, "n_centers", low=1, integer=True)
+        self.seed = seed
+        self.centers = None
+        if centers is not None:
+            self.centers = as_array(centers, "centers", ndim=2)
+            self.n_centers = self.centers.shape[0]
+            dim = self.centers.shape[1] if dim is None else dim
+        super().__init__(dim)
+
+    def _set_dim(self, d):
+        if self.centers is not None and self.centers.shape[1] != d:
+            raise DimensionError(f"centers must have shape (k, {d}), got {self.centers.shape}")
+        super()._set_dim(d)
+
+    def fit(self, Z):
+        """Fit to ``Z`` (n, d); draw ``n_centers`` distinct rows of Z as centres if none given."""
+        Z = as_array(Z, "Z", ndim=2)
+        if self.centers is None:
+            if Z.shape[0] < self.n_centers:
+                raise ArgumentError(
+                    f"need at least n_centers={self.n_centers} samples to draw centres, "
+                    f"got {Z.shape[0]}"
+                )
+            rng = np.random.default_rng(self.seed)
+            self.centers = Z[rng.choice(Z.shape[0], self.n_centers, replace=False)].copy()
+        self._set_dim(Z.shape[1])
+        return self
+
+    def _check_fitted(self):
+        super()._check_fitted()
+        if self.centers is None:
+            raise NotFittedError("RBF has no centres: pass centers= or call fit(Z)")
+
+    def _n_features(self):
+        return 1 + self.dim + self.n_centers
+
+    def _radial(self, r2):
+        if self.kind == "gauss":
+            return np.exp(-r2 / self.width**2)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out = 0.5 * r2 * np.log(r2)  # r^2 log r = (r^2 / 2) log r^2
+        return np.where(r2 > 0.0, out, 0.0)
+
+    def _transform(self, Z):
+        n, d = Z.shape
+        out = np.empty((n, 1 + d + self.n_centers))
+        out[:, 0] = 1.0
+        out[:, 1 : 1 + d] = Z
+        # ||z - c||^2 = ||z||^2 - 2 z.c + ||c||^2, clipped at 0 against round-off.
+        r2 = (Z**2).sum(1)[:, None] - 2.0 * Z @ self.centers.T + (self.centers**2).sum(1)[None]
+        out[:, 1 + d :] = self._radial(np.maximum(r2, 0.0))
+        return out
+
+    def _jacobian(self, z):
+        diff = z[None, :] - self.centers  # (k, d)
+        r2 = (diff**2).sum(1)
+        if self.kind == "gauss":
+            scale = -2.0 / self.width**2 * np.exp(-r2 / self.width**2)
+        else:  # d/dz (r^2 log r) = (2 log r + 1)(z - c) = (log r^2 + 1)(z - c) -> 0 as r -> 0
+            with np.errstate(divide="ignore"):
+                scale = np.where(r2 > 0.0, np.log(r2) + 1.0, 0.0)
+        return np.vstack([np.zeros((1, self.dim)), np.eye(self.dim), scale[:, None] * diff])
+
+    def _feature_names(self, names):
+        return ["1", *names, *(f"{self.kind}_{j}" for j in range(self.n_centers))]
+
+    def _spec_options(self):
+        opts = {"kind": self.kind, "n_centers": self.n_centers, "seed": self.seed}
+        if self.kind == "gauss":
+            opts["width"] = self.width
+        return opts
+
+
+def get(spec, **overrides):
+    """Build a basis from a spec string, e.g. ``get("poly:degree=3")``."""
+    return REGISTRY.get(spec, **overrides)
+
+
+def names():
+    """Registered basis names."""
+    return REGISTRY.names()
+
+
+def n_monomials(d, degree):
+    """Number of monomials of total degree <= ``degree`` in ``d`` variables: C(d+deg, deg)."""
+    return math.comb(d + degree, degree)
