@@ -1,0 +1,19 @@
+"""QP back ends behind one small interface; this layer knows nothing of Koopman or scenarios.
+
+>>> import solvers
+>>> "daqp" in solvers.available()
+True
+>>> qp = solvers.get("daqp")          # doctest: +SKIP
+>>> qp.setup(P, q, A, l, u, lb, ub)   # doctest: +SKIP
+>>> qp.update(q=q_new); res = qp.solve()  # doctest: +SKIP
+
+See :mod:`solvers.base` for the problem form and the interface, :mod:`solvers.registry`
+for the names.
+"""
+
+from .base import INF, QPBackend, QPResult, Status
+from .errors import SolverError, SolverException, SolverNotFound
+from .registry import available, get
+
+__all__ = ["available", "get", "QPBackend", "QPResult", "Status", "INF", "SolverException",
+           "SolverNotFound", "SolverError"]

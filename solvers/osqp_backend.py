@@ -1,0 +1,73 @@
+"""``"osqp"``: OSQP called directly on the sparse problem, set up once, ``update()`` per step.
+
+Simple bounds become identity rows appended to ``A`` (OSQP has none of its own), only for
+the variables that have a finite bound at setup.
+"""
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from .base import QPBackend, Status
+
+__all__ = ["OSQPBackend"]
+
+_S = osqp.SolverStatus
+
+
+class OSQPBackend(QPBackend):
+    """Direct OSQP. Default settings: ``eps_abs = eps_rel = 1e-5``, polishing on."""
+
+    name = "osqp"
+    STATUS_MAP = {
+        int(_S.OSQP_SOLVED): Status.SOLVED,
+        int(_S.OSQP_SOLVED_INACCURATE): Status.SOLVED_INACCURATE,
+        int(_S.OSQP_PRIMAL_INFEASIBLE): Status.INFEASIBLE,
+        int(_S.OSQP_PRIMAL_INFEASIBLE_INACCURATE): Status.INFEASIBLE,
+        int(_S.OSQP_DUAL_INFEASIBLE): Status.UNBOUNDED,
+        int(_S.OSQP_DUAL_INFEASIBLE_INACCURATE): Status.UNBOUNDED,
+        int(_S.OSQP_MAX_ITER_REACHED): Status.MAX_ITER,
+        int(_S.OSQP_TIME_LIMIT_REACHED): Status.TIME_LIMIT,
+    }
+
+    def _setup(self, P, q, A, l, u, lb, ub):
+        n = self.n
+        self._boxed = np.flatnonzero((lb > -1e30) | (ub < 1e30))
+        rows = [sp.csc_matrix(A)] if A is not None else []
+        rows.append(sp.identity(n, format="csc")[self._boxed])
+        self._A = sp.vstack(rows, format="csc")
+        self._l, self._u = np.concatenate([l, lb[self._boxed]]), np.concatenate([u, ub[self._boxed]])
+        settings = dict(verbose=False, eps_abs=1e-5, eps_rel=1e-5, polishing=True,
+                        warm_starting=True)
+        if self.tol is not None:
+            settings.update(eps_abs=self.tol, eps_rel=self.tol)
+        if self.max_iter is not None:
+            settings["max_iter"] = int(self.max_iter)
+        if self.time_limit is not None:
+            settings["time_limit"] = float(self.time_limit)
+        settings.update(self.native)
+        self._solver = osqp.OSQP()
+        self._solver.setup(sp.triu(sp.csc_matrix(P), format="csc"), q, self._A, self._l,
+                           self._u, **settings)
+
+    def _update(self, q, l, u, lb, ub):
+        m = self.m
+        if l is not None:
+            self._l[:m] = l
+        if u is not None:
+            self._u[:m] = u
+        if lb is not None:
+            self._l[m:] = lb[self._boxed]
+        if ub is not None:
+            self._u[m:] = ub[self._boxed]
+        bounds = {} if l is u is lb is ub is None else {"l": self._l, "u": self._u}
+        self._solver.update(**({"q": q} if q is not None else {}), **bounds)
+
+    def warm_start(self, x=None, y=None):
+        if y is not None and len(y) == self.m:  # duals of the simple bounds are unknown: zero
+            y = np.concatenate([y, np.zeros(len(self._boxed))])
+        self._solver.warm_start(x=x, y=y)
+
+    def _solve(self):
+        res = self._solver.solve(raise_error=False)
+        return res.x, int(res.info.status_val), res.info.iter

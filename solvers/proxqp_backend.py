@@ -1,0 +1,68 @@
+"""``"proxqp"``: ProxQP (proxsuite), dense, with native box constraints.
+
+Rows of ``A`` with ``l == u`` go to ProxQP's equality block, the others to its inequality
+block. Every solve after the first starts from the previous result.
+"""
+
+import numpy as np
+import proxsuite
+
+from .base import QPBackend, Status, dense
+
+__all__ = ["ProxQPBackend"]
+
+_O = proxsuite.proxqp.QPSolverOutput
+
+
+def _inf(v):
+    # ProxQP reads +-inf as an absent bound; our +-1e30 would enter its preconditioner.
+    v = np.array(v, dtype=float)
+    v[np.abs(v) >= 1e30] *= np.inf
+    return v
+
+
+class ProxQPBackend(QPBackend):
+    """ProxQP dense. Default ``eps_abs = 1e-8``; ``tol`` overrides it."""
+
+    name = "proxqp"
+    STATUS_MAP = {
+        _O.PROXQP_SOLVED: Status.SOLVED,
+        _O.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE: Status.INFEASIBLE,
+        _O.PROXQP_MAX_ITER_REACHED: Status.MAX_ITER,
+        _O.PROXQP_PRIMAL_INFEASIBLE: Status.INFEASIBLE,
+        _O.PROXQP_DUAL_INFEASIBLE: Status.UNBOUNDED,
+    }
+
+    def _setup(self, P, q, A, l, u, lb, ub):
+        A = np.zeros((0, self.n)) if A is None else dense(A)
+        self._eq = l == u
+        n_eq, n_in = int(self._eq.sum()), int((~self._eq).sum())
+        self._qp = proxsuite.proxqp.dense.QP(self.n, n_eq, n_in, True)
+        st = self._qp.settings
+        st.eps_abs, st.eps_rel = (1e-8, 0.0) if self.tol is None else (self.tol, self.tol)
+        if self.max_iter is not None:
+            st.max_iter = int(self.max_iter)
+        for key, value in self.native.items():
+            setattr(st, key, value)
+        st.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        self._qp.init(dense(P), q, A[self._eq], l[self._eq], A[~self._eq], _inf(l[~self._eq]),
+                      _inf(u[~self._eq]), _inf(lb), _inf(ub))
+
+    def _update(self, q, l, u, lb, ub):
+        eq, kw = self._eq, {}
+        if q is not None:
+            kw["g"] = q
+        if l is not None:
+            kw["b"], kw["l"] = l[eq], _inf(l[~eq])
+        if u is not None:
+            kw["u"] = _inf(u[~eq])
+        if lb is not None:
+            kw["l_box"] = _inf(lb)
+        if ub is not None:
+            kw["u_box"] = _inf(ub)
+        self._qp.update(**kw)
+
+    def _solve(self):
+        self._qp.solve()
+        res = self._qp.results
+        return res.x.copy(), res.info.status, res.info.iter
