@@ -1,0 +1,477 @@
+"""Synthetic participants: a scenario's heuristic pilot corrupted by human-like traits.
+
+A :class:`Pilot` wraps a base policy ``policy(x) -> u`` (the scenario's heuristic pilot,
+passed in; this module knows no scenario) and degrades it step by step, each trait a field of
+:class:`Traits`:
+
+1. **reaction delay** -- the pilot acts on the state seen ``delay`` steps ago, and holds the
+   stick at rest (u = 0) until it has seen that many;
+2. **gain** -- the intended input is scaled (< 1 under-corrects, as novices do; > 1 over-);
+3. **bursts of wrong-direction input** -- a burst starts with probability ``burst_rate`` per
+   step, lasts a geometric number of steps of mean ``burst_length``, and flips the sign of one
+   input (chosen at the burst's start);
+4. **remnant** -- white Gaussian noise of standard deviation ``noise`` on every input;
+5. **sticky lag** -- with probability ``sticky`` the previous output is repeated unchanged
+   (the "laggy" pilot of the shared-autonomy literature);
+6. **joystick dead zone** (|u_i| < ``dead_zone`` -> 0, no rescaling) and **saturation**
+   (clip to +-``saturation``, the range the participant actually deflects the stick).
+
+**Learning with practice.** Before trial n the pilot's noise, sticky and burst
+probabilities, and gain error (``gain - 1``) are the initial values times
+``r(n) = plateau + (1 - plateau) exp(-n / learning_trials)``: an exponential skill curve from
+the untrained traits (n = 0) toward a fraction ``plateau`` of them (``plateau = 1``: no
+learning). Delay, dead zone and saturation do not learn: they are physiology and hardware.
+
+**Pacing.** Delays are in environment steps. The population generator assumes the paper's
+pacing: 0.02 s steps shown at 0.2x real time (10 steps per wall-clock second), so a human
+reaction time of 0.2-0.4 s is 2-4 steps (:func:`delay_steps`; pass ``dt`` and ``speed`` to
+:func:`make_population` for another pacing).
+
+All randomness comes from the ``numpy.random.Generator`` given to :meth:`Pilot.start_trial`;
+the same generator state and states give the same inputs. The base policy must be a pure
+function of the state (it is called once more per trial, to learn the input size) and, for a
+picklable pilot, itself picklable (a module-level function or a picklable object).
+"""
+
+import math
+from collections import deque
+from dataclasses import asdict, dataclass, field, fields
+from typing import Callable
+
+import numpy as np
+
+from ._validation import check_scalar
+from .errors import ArgumentError
+
+__all__ = [
+    "Traits",
+    "Pilot",
+    "Participant",
+    "Population",
+    "make_population",
+    "GROUPS",
+    "DEAD_ZONE",
+    "delay_steps",
+    "PAPER_DT",
+    "PAPER_SPEED",
+]
+
+PAPER_DT = 0.02  # seconds of simulated time per environment step
+PAPER_SPEED = 0.2  # simulated seconds per wall-clock second (0.02 s steps at 10 Hz)
+
+_CHUNK = 256  # steps of random numbers drawn at once (per-call overhead dominates otherwise)
+
+
+def delay_steps(delay_s, dt=PAPER_DT, speed=PAPER_SPEED):
+    """Steps of a human delay of ``delay_s`` wall-clock seconds at the given pacing.
+
+    Parameters
+    ----------
+    delay_s : float
+        Reaction delay (seconds of wall-clock time).
+    dt : float
+        Simulated seconds per step.
+    speed : float
+        Simulated seconds per wall-clock second (1 = real time).
+
+    Returns
+    -------
+    int
+        ``round(delay_s * speed / dt)``.
+    """
+    check_scalar(delay_s, "delay_s", low=0.0)
+    check_scalar(dt, "dt", low=0.0, low_inclusive=False)
+    check_scalar(speed, "speed", low=0.0, low_inclusive=False)
+    return int(round(delay_s * speed / dt))
+
+
+@dataclass(frozen=True)
+class Traits:
+    """A participant's traits; the defaults are the ideal pilot (the base policy itself).
+
+    Attributes
+    ----------
+    delay : int
+        Reaction delay (steps), >= 0.
+    noise : float
+        Remnant: standard deviation of the noise added to each input (input units), >= 0.
+    sticky : float
+        Probability per step of repeating the last output, in [0, 1].
+    burst_rate : float
+        Probability per step of starting a wrong-direction burst, in [0, 1].
+    burst_length : float
+        Mean burst length (steps), >= 1.
+    gain : float
+        Scale on the base policy's input, > 0.
+    dead_zone : float
+        Stick dead zone (input units), in [0, 1).
+    saturation : float
+        Largest |u_i| the participant produces (input units), > 0.
+    learning_trials : float
+        Time constant of the skill curve (trials), > 0.
+    plateau : float
+        Fraction of the initial deficit left after long practice, in [0, 1].
+    """
+
+    delay: int = 0
+    noise: float = 0.0
+    sticky: float = 0.0
+    burst_rate: float = 0.0
+    burst_length: float = 1.0
+    gain: float = 1.0
+    dead_zone: float = 0.0
+    saturation: float = 1.0
+    learning_trials: float = 1.0
+    plateau: float = 1.0
+
+    def __post_init__(self):
+        check_scalar(self.delay, "delay", low=0, integer=True)
+        check_scalar(self.noise, "noise", low=0.0)
+        check_scalar(self.sticky, "sticky", low=0.0, high=1.0)
+        check_scalar(self.burst_rate, "burst_rate", low=0.0, high=1.0)
+        check_scalar(self.burst_length, "burst_length", low=1.0)
+        check_scalar(self.gain, "gain", low=0.0, low_inclusive=False)
+        check_scalar(self.dead_zone, "dead_zone", low=0.0)
+        if self.dead_zone >= 1.0:
+            raise ArgumentError(f"`dead_zone == {self.dead_zone}`, must be < 1")
+        check_scalar(self.saturation, "saturation", low=0.0, low_inclusive=False)
+        check_scalar(self.learning_trials, "learning_trials", low=0.0, low_inclusive=False)
+        check_scalar(self.plateau, "plateau", low=0.0, high=1.0)
+
+    def residual(self, trial_index):
+        """r(n): the fraction of the initial deficit left before trial ``trial_index``."""
+        check_scalar(trial_index, "trial_index", low=0, integer=True)
+        return self.plateau + (1.0 - self.plateau) * math.exp(-trial_index / self.learning_trials)
+
+    def at_trial(self, trial_index):
+        """The effective traits before trial ``trial_index`` (0-based) of practice.
+
+        Returns
+        -------
+        Traits
+            Noise, sticky, burst rate and gain error scaled by :meth:`residual`; the learning
+            parameters are kept, so ``t.at_trial(n)`` describes the same person.
+        """
+        r = self.residual(trial_index)
+        return Traits(
+            delay=self.delay,
+            noise=self.noise * r,
+            sticky=self.sticky * r,
+            burst_rate=self.burst_rate * r,
+            burst_length=self.burst_length,
+            gain=1.0 + (self.gain - 1.0) * r,
+            dead_zone=self.dead_zone,
+            saturation=self.saturation,
+            learning_trials=self.learning_trials,
+            plateau=self.plateau,
+        )
+
+    def to_dict(self):
+        """JSON-ready dict of the traits."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d):
+        """Inverse of :meth:`to_dict`; unknown keys are an error."""
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ArgumentError(f"unknown trait(s) {sorted(unknown)}; known: {sorted(known)}")
+        return cls(**{k: (int(v) if k == "delay" else float(v)) for k, v in d.items()})
+
+
+@dataclass(eq=False)
+class Pilot:
+    """A synthetic participant flying one trial at a time.
+
+    Parameters
+    ----------
+    policy : callable
+        ``policy(x) -> u``, the base (heuristic) pilot; x (nx,), u (nu,).
+    traits : Traits
+        The untrained traits (trial 0); see :meth:`Traits.at_trial`.
+    id : str
+        Participant id.
+
+    Examples
+    --------
+    >>> pilot = Pilot(lambda x: -x[:2], Traits(delay=2, noise=0.1), id="P01")
+    >>> pilot.start_trial(np.random.default_rng(0), trial_index=0)
+    >>> u = pilot.act(np.ones(4))   # (2,); zeros plus noise until the delay has passed
+    """
+
+    policy: Callable
+    traits: Traits = field(default_factory=Traits)
+    id: str = "P00"
+    _eff: Traits = field(default=None, init=False, repr=False)
+    _rng: np.random.Generator = field(default=None, init=False, repr=False)
+
+    def start_trial(self, rng, trial_index=0):
+        """Begin a trial: reset the pilot's memory and set the traits for this much practice.
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+            Source of every random draw in the trial.
+        trial_index : int
+            Trials flown before this one (training and observed trials included).
+        """
+        if not isinstance(rng, np.random.Generator):
+            raise ArgumentError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        self._eff = self.traits.at_trial(trial_index)
+        self._rng = rng
+        self._seen = deque(maxlen=self._eff.delay + 1)
+        self._last = None
+        self._burst_left = 0
+        self._burst_dim = 0
+        self._nu = None
+        self._k = _CHUNK
+
+    reset = start_trial
+
+    @property
+    def effective(self):
+        """The traits in force in the current trial (None before :meth:`start_trial`)."""
+        return self._eff
+
+    def _draw(self):
+        """Uniforms (sticky, burst start, burst length, burst input) and normals of one step."""
+        if self._k == _CHUNK:
+            self._uni = self._rng.random((_CHUNK, 4))
+            self._nrm = self._rng.standard_normal((_CHUNK, self._nu))
+            self._k = 0
+        k = self._k
+        self._k += 1
+        return self._uni[k], self._nrm[k]
+
+    def act(self, x):
+        """The pilot's input for the current state.
+
+        Parameters
+        ----------
+        x : array_like, (nx,)
+            State now (the pilot acts on the one seen ``delay`` steps ago).
+
+        Returns
+        -------
+        ndarray, (nu,)
+        """
+        if self._eff is None:
+            raise RuntimeError("call start_trial(rng, trial_index) before act(x)")
+        x = np.array(x, dtype=float)
+        if self._nu is None:
+            self._nu = int(np.size(self.policy(x)))
+        t = self._eff
+        self._seen.append(x)
+        uni, nrm = self._draw()
+        if self._burst_left == 0 and uni[1] < t.burst_rate:
+            # geometric length (>= 1) of mean burst_length, by inversion of a uniform
+            q = 1.0 / t.burst_length
+            self._burst_left = 1 if q >= 1.0 else 1 + int(math.log1p(-uni[2]) / math.log1p(-q))
+            self._burst_dim = min(int(uni[3] * self._nu), self._nu - 1)
+        in_burst = self._burst_left > 0
+        self._burst_left -= in_burst
+        if self._last is not None and uni[0] < t.sticky:
+            return self._last.copy()
+        if len(self._seen) <= t.delay:
+            u = np.zeros(self._nu)
+        else:
+            u = t.gain * np.asarray(self.policy(self._seen[0]), dtype=float).reshape(self._nu)
+        if in_burst:
+            u[self._burst_dim] = -u[self._burst_dim]
+        if t.noise:
+            u = u + t.noise * nrm
+        u[np.abs(u) < t.dead_zone] = 0.0
+        u = np.minimum(np.maximum(u, -t.saturation), t.saturation)
+        self._last = u
+        return u.copy()
+
+    __call__ = act
+
+
+GROUPS = ("individual", "general", "expert")
+
+
+@dataclass
+class Participant:
+    """One member of a population.
+
+    Attributes
+    ----------
+    id : str
+        ``"P01"``..., ``"G1"``..., ``"E1"``.
+    group : str
+        ``"individual"`` (a study participant), ``"general"`` (a novice whose data train the
+        General model) or ``"expert"``.
+    skill : float
+        The latent skill in [0, 1] the traits were drawn from (0 novice, 1 expert).
+    traits : Traits
+    """
+
+    id: str
+    group: str
+    skill: float
+    traits: Traits
+
+    def __post_init__(self):
+        if self.group not in GROUPS:
+            raise ArgumentError(f"group must be one of {GROUPS}, got {self.group!r}")
+
+    def pilot(self, policy):
+        """A :class:`Pilot` with this participant's traits flying ``policy``."""
+        return Pilot(policy, self.traits, self.id)
+
+    def to_dict(self):
+        """JSON-ready dict."""
+        return {"id": self.id, "group": self.group, "skill": float(self.skill),
+                "traits": self.traits.to_dict()}
+
+    @classmethod
+    def from_dict(cls, d):
+        """Inverse of :meth:`to_dict`."""
+        return cls(str(d["id"]), str(d["group"]), float(d["skill"]),
+                   Traits.from_dict(d["traits"]))
+
+
+@dataclass
+class Population:
+    """The participants of a study.
+
+    Attributes
+    ----------
+    participants : list of Participant
+        Individuals first, then the general novices, then the expert(s).
+    seed : int or None
+        Seed it was drawn from.
+    pacing : dict
+        ``{"dt": ..., "speed": ...}`` the delays assume (see :func:`delay_steps`).
+    """
+
+    participants: list
+    seed: int | None = None
+    pacing: dict = field(default_factory=lambda: {"dt": PAPER_DT, "speed": PAPER_SPEED})
+
+    def __post_init__(self):
+        ids = [p.id for p in self.participants]
+        if len(set(ids)) != len(ids):
+            raise ArgumentError(f"participant ids must be unique, got {ids}")
+
+    def __len__(self):
+        return len(self.participants)
+
+    def __iter__(self):
+        return iter(self.participants)
+
+    def __getitem__(self, pid):
+        for p in self.participants:
+            if p.id == pid:
+                return p
+        raise KeyError(f"no participant {pid!r}; ids: {self.ids}")
+
+    @property
+    def ids(self):
+        """All participant ids, in order."""
+        return [p.id for p in self.participants]
+
+    def group(self, name):
+        """The participants of one group (``"individual"``, ``"general"``, ``"expert"``)."""
+        if name not in GROUPS:
+            raise ArgumentError(f"group must be one of {GROUPS}, got {name!r}")
+        return [p for p in self.participants if p.group == name]
+
+    @property
+    def individuals(self):
+        return self.group("individual")
+
+    @property
+    def general(self):
+        return self.group("general")
+
+    @property
+    def expert(self):
+        """The (first) expert."""
+        return self.group("expert")[0]
+
+    def to_dict(self):
+        """JSON-ready dict."""
+        return {"seed": self.seed, "pacing": dict(self.pacing),
+                "participants": [p.to_dict() for p in self.participants]}
+
+    @classmethod
+    def from_dict(cls, d):
+        """Inverse of :meth:`to_dict`."""
+        return cls([Participant.from_dict(p) for p in d["participants"]], d.get("seed"),
+                   dict(d.get("pacing", {"dt": PAPER_DT, "speed": PAPER_SPEED})))
+
+
+# Trait ranges from a novice (skill 0) to a skilled pilot (skill 1), each jittered per person.
+# Reaction delays follow the visual reaction times of the manual-control literature
+# (0.2-0.4 s); remnant, stickiness and bursts shrink and gain rises toward 1 with skill.
+_NOVICE = dict(delay_s=0.40, noise=0.30, sticky=0.50, burst_rate=0.012, burst_length=12.0,
+               gain=0.60, saturation=0.80, learning_trials=12.0, plateau=0.70)
+_SKILLED = dict(delay_s=0.20, noise=0.05, sticky=0.05, burst_rate=0.001, burst_length=4.0,
+                gain=1.00, saturation=1.00, learning_trials=4.0, plateau=0.30)
+_EXPERT_DELAY_S = 0.18
+_EXPERT = dict(noise=0.03, sticky=0.02, burst_rate=0.0005, burst_length=3.0, gain=1.0,
+               saturation=1.0, learning_trials=1.0, plateau=1.0)
+DEAD_ZONE = 0.05  # a gamepad driver's typical stick dead zone
+
+
+def _draw_traits(skill, rng, dt, speed):
+    """Traits of a person of the given skill, with log-normal jitter on each trait."""
+    lerp = {k: _NOVICE[k] + (_SKILLED[k] - _NOVICE[k]) * skill for k in _NOVICE}
+    jit = np.exp(rng.normal(0.0, 0.2, size=7))
+    delay_s = float(np.clip(lerp["delay_s"] + rng.normal(0.0, 0.03), 0.12, 0.6))
+    return Traits(
+        delay=delay_steps(delay_s, dt, speed),
+        noise=float(lerp["noise"] * jit[0]),
+        sticky=float(min(lerp["sticky"] * jit[1], 0.9)),
+        burst_rate=float(lerp["burst_rate"] * jit[2]),
+        burst_length=float(max(lerp["burst_length"] * jit[3], 1.0)),
+        gain=float(lerp["gain"] * np.exp(rng.normal(0.0, 0.15))),
+        dead_zone=DEAD_ZONE,
+        saturation=float(np.clip(lerp["saturation"] + rng.normal(0.0, 0.03), 0.6, 1.0)),
+        learning_trials=float(lerp["learning_trials"] * jit[4]),
+        plateau=float(np.clip(lerp["plateau"] * jit[5], 0.05, 1.0)),
+    )
+
+
+def make_population(seed, n=16, n_general=3, *, dt=PAPER_DT, speed=PAPER_SPEED):
+    """Draw a study population from one seed.
+
+    ``n`` individuals ``P01``... with skills stratified over [0.15, 0.85] (one per stratum of
+    width 0.7 / n, in a random order, so every population spans weak to good pilots),
+    ``n_general`` novices ``G1``... with skills in [0, 0.15], and one expert ``E1`` (short
+    delay, little remnant, no bursts to speak of, no further learning).
+
+    Parameters
+    ----------
+    seed : int
+        Seed of everything drawn.
+    n : int
+        Individuals (the paper: 16).
+    n_general : int
+        Novices for the General model (the paper: 3).
+    dt, speed : float
+        Pacing the delays assume (see :func:`delay_steps`).
+
+    Returns
+    -------
+    Population
+    """
+    check_scalar(seed, "seed", low=0, integer=True)
+    check_scalar(n, "n", low=1, integer=True)
+    check_scalar(n_general, "n_general", low=0, integer=True)
+    ss_ind, ss_gen = np.random.SeedSequence(seed).spawn(2)
+    rng = np.random.default_rng(ss_ind)
+    skills = 0.15 + 0.7 * (rng.permutation(n) + rng.random(n)) / n
+    people = [
+        Participant(f"P{i + 1:02d}", "individual", float(s), _draw_traits(s, r, dt, speed))
+        for i, (s, r) in enumerate(zip(skills, map(np.random.default_rng, ss_ind.spawn(n))))
+    ]
+    for i, r in enumerate(map(np.random.default_rng, ss_gen.spawn(n_general))):
+        s = float(0.15 * r.random())
+        people.append(Participant(f"G{i + 1}", "general", s, _draw_traits(s, r, dt, speed)))
+    expert = Traits(delay=delay_steps(_EXPERT_DELAY_S, dt, speed), dead_zone=DEAD_ZONE, **_EXPERT)
+    people.append(Participant("E1", "expert", 1.0, expert))
+    return Population(people, int(seed), {"dt": float(dt), "speed": float(speed)})

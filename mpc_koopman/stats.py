@@ -1,0 +1,360 @@
+"""The study's statistics: a one-way ANOVA per measure and Holm-corrected pairwise t-tests.
+
+As in the paper: per measure, a one-way ANOVA over the groups (the paradigms) with
+``scipy.stats.f_oneway``; when it is significant at ``alpha`` (0.05), Student t-tests
+(``scipy.stats.ttest_ind``, equal variances) between every pair of groups, their p-values
+adjusted by Holm-Bonferroni (``statsmodels.stats.multitest.multipletests(method="holm")``;
+that function's default method is Holm-Sidak, not Holm).
+
+Data rules and degenerate inputs (a result, never an exception):
+
+* Non-finite values (NaN for a measure that is undefined on a trial, such as time on a
+  failed one) are dropped first; ``n`` reports what remains.
+* A group with fewer than 2 values is left out of the tests and listed in ``excluded`` with
+  the reason. With fewer than 2 groups left, the ANOVA is not run: F and p are NaN,
+  ``significant`` is False and ``reason`` says why.
+* All values identical (zero variance between and within): F and p are NaN, not significant.
+* Zero variance within every group but different means: F = inf, p = 0, significant (the
+  groups are perfectly separated); the reason notes it. Pairwise tests follow the same rules;
+  a pair whose t is undefined (both groups constant and equal) gets NaN and is left out of
+  the Holm family.
+
+``to_dict`` gives JSON-ready values: floats, ints, strings, lists, with non-finite floats
+written as ``None`` (the ``reason`` says why a value is missing).
+"""
+
+import math
+from dataclasses import dataclass, field, fields
+from itertools import combinations
+
+import numpy as np
+from scipy import stats as sps
+from statsmodels.stats.multitest import multipletests
+
+from ._validation import check_scalar
+from .errors import ArgumentError
+
+__all__ = [
+    "GroupSummary",
+    "AnovaResult",
+    "PairwiseResult",
+    "Comparison",
+    "summarize",
+    "anova",
+    "pairwise_ttests",
+    "compare",
+    "compare_all",
+]
+
+ALPHA = 0.05
+
+
+def _json(value):
+    """Recursively turn a result into JSON-ready Python values (non-finite floats -> None)."""
+    if isinstance(value, dict):
+        return {str(k): _json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json(v) for v in value]
+    if hasattr(value, "__dataclass_fields__"):
+        return {f.name: _json(getattr(value, f.name)) for f in fields(value)}
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    return value
+
+
+class _Result:
+    def to_dict(self):
+        """JSON-ready dict (see the module docstring)."""
+        return _json(self)
+
+
+@dataclass
+class GroupSummary(_Result):
+    """Descriptive statistics of one group's finite values.
+
+    Attributes
+    ----------
+    n : int
+    mean, sd, sem : float
+        Mean, sample standard deviation (ddof = 1) and standard error; NaN where undefined.
+    n_dropped : int
+        Non-finite values left out.
+    """
+
+    n: int
+    mean: float
+    sd: float
+    sem: float
+    n_dropped: int = 0
+
+
+@dataclass
+class AnovaResult(_Result):
+    """One-way ANOVA.
+
+    Attributes
+    ----------
+    F, p : float
+        Statistic and p-value (NaN when not computed).
+    df_between, df_within : int
+        k - 1 and N - k over the groups tested (0 when not computed).
+    eta_squared : float
+        Between-group share of the total sum of squares.
+    significant : bool
+        ``p < alpha``.
+    alpha : float
+    groups : list of str
+        The groups tested.
+    excluded : dict of str to str
+        Groups left out, with the reason.
+    reason : str
+        Empty, or why the result is degenerate.
+    """
+
+    F: float
+    p: float
+    df_between: int
+    df_within: int
+    eta_squared: float
+    significant: bool
+    alpha: float
+    groups: list
+    excluded: dict = field(default_factory=dict)
+    reason: str = ""
+
+
+@dataclass
+class PairwiseResult(_Result):
+    """A Student t-test between two groups, Holm-adjusted within its family.
+
+    Attributes
+    ----------
+    a, b : str
+        Group names; ``mean_diff = mean(a) - mean(b)``.
+    t, p : float
+        Statistic and unadjusted p-value.
+    df : int
+        n_a + n_b - 2.
+    p_holm : float
+        Holm-adjusted p-value (NaN when the pair is out of the family).
+    alpha_holm : float
+        The step-down threshold ``alpha / (m - rank)`` this pair's raw p faced (rank 0 = the
+        smallest p); reject iff every smaller-ranked pair was rejected and ``p <= alpha_holm``,
+        which is the same as ``p_holm <= alpha``.
+    significant : bool
+    reason : str
+    """
+
+    a: str
+    b: str
+    mean_diff: float
+    t: float
+    p: float
+    df: int
+    p_holm: float
+    alpha_holm: float
+    significant: bool
+    reason: str = ""
+
+
+@dataclass
+class Comparison(_Result):
+    """A measure's ANOVA, its post-hoc tests (empty unless the ANOVA is significant), and the
+    group summaries.
+
+    Attributes
+    ----------
+    measure : str
+    summary : dict of str to GroupSummary
+    anova : AnovaResult
+    posthoc : list of PairwiseResult
+    """
+
+    measure: str
+    summary: dict
+    anova: AnovaResult
+    posthoc: list
+
+
+def _clean(groups):
+    """Finite float arrays per group, in the given order, and the number dropped per group."""
+    if not hasattr(groups, "items"):
+        raise ArgumentError(
+            f"groups must be a mapping of group name to values, got {type(groups).__name__}"
+        )
+    out, dropped = {}, {}
+    for name, values in groups.items():
+        arr = np.asarray(values, dtype=float).ravel()
+        finite = arr[np.isfinite(arr)]
+        out[str(name)] = finite
+        dropped[str(name)] = int(arr.size - finite.size)
+    return out, dropped
+
+
+def summarize(groups):
+    """Per-group n, mean, sd and sem of the finite values.
+
+    Parameters
+    ----------
+    groups : mapping of str to array_like
+        Values per group.
+
+    Returns
+    -------
+    dict of str to GroupSummary
+    """
+    data, dropped = _clean(groups)
+    out = {}
+    for name, x in data.items():
+        n = x.size
+        mean = float(x.mean()) if n else float("nan")
+        sd = float(x.std(ddof=1)) if n > 1 else float("nan")
+        out[name] = GroupSummary(n, mean, sd, sd / math.sqrt(n) if n > 1 else float("nan"),
+                                 dropped[name])
+    return out
+
+
+def _check_alpha(alpha):
+    return float(check_scalar(alpha, "alpha", low=0.0, high=1.0, low_inclusive=False))
+
+
+def anova(groups, alpha=ALPHA):
+    """One-way ANOVA over the groups (``scipy.stats.f_oneway``).
+
+    Parameters
+    ----------
+    groups : mapping of str to array_like
+        Values per group (non-finite values are dropped).
+    alpha : float
+        Significance level.
+
+    Returns
+    -------
+    AnovaResult
+    """
+    alpha = _check_alpha(alpha)
+    data, _ = _clean(groups)
+    excluded = {
+        name: f"{x.size} finite value{'s' if x.size != 1 else ''}; need >= 2"
+        for name, x in data.items()
+        if x.size < 2
+    }
+    tested = {name: x for name, x in data.items() if name not in excluded}
+    k = len(tested)
+    nan = float("nan")
+    if k < 2:
+        return AnovaResult(nan, nan, 0, 0, nan, False, alpha, list(tested), excluded,
+                           f"{k} group{'s' if k != 1 else ''} with >= 2 values; need >= 2")
+    n_total = sum(x.size for x in tested.values())
+    df_b, df_w = k - 1, n_total - k
+    allx = np.concatenate(list(tested.values()))
+    ss_total = float(((allx - allx.mean()) ** 2).sum())
+    ss_within = float(sum(((x - x.mean()) ** 2).sum() for x in tested.values()))
+    # Decide the degenerate cases on relative size, so rounding in a constant group counts as 0.
+    scale = max(1.0, float(np.abs(allx).max())) ** 2 * n_total
+    if ss_total <= 1e-24 * scale:
+        return AnovaResult(nan, nan, df_b, df_w, nan, False, alpha, list(tested), excluded,
+                           "all values identical")
+    eta2 = (ss_total - ss_within) / ss_total
+    if ss_within <= 1e-24 * scale:
+        return AnovaResult(math.inf, 0.0, df_b, df_w, eta2, True, alpha, list(tested), excluded,
+                           "zero variance within every group; the groups differ")
+    res = sps.f_oneway(*tested.values())
+    F, p = float(res.statistic), float(res.pvalue)
+    return AnovaResult(F, p, df_b, df_w, eta2, bool(p < alpha), alpha, list(tested), excluded)
+
+
+def _ttest(x, y):
+    """Student t and p, with the constant-group cases decided without scipy's warnings."""
+    ss_within = ((x - x.mean()) ** 2).sum() + ((y - y.mean()) ** 2).sum()
+    diff = x.mean() - y.mean()
+    scale = max(1.0, float(np.abs(np.concatenate([x, y])).max())) ** 2 * (x.size + y.size)
+    if ss_within <= 1e-24 * scale:
+        if abs(diff) ** 2 * (x.size + y.size) <= 1e-24 * scale:
+            return float("nan"), float("nan"), "both groups constant and equal"
+        return math.copysign(math.inf, diff), 0.0, "zero variance within both groups"
+    res = sps.ttest_ind(x, y, equal_var=True)
+    return float(res.statistic), float(res.pvalue), ""
+
+
+def pairwise_ttests(groups, alpha=ALPHA):
+    """Student t-tests between every pair of groups, Holm-Bonferroni adjusted.
+
+    Parameters
+    ----------
+    groups : mapping of str to array_like
+        Values per group (non-finite values dropped; groups with < 2 values left out).
+    alpha : float
+        Family-wise significance level.
+
+    Returns
+    -------
+    list of PairwiseResult
+        In the order of ``itertools.combinations`` over the groups kept.
+    """
+    alpha = _check_alpha(alpha)
+    data, _ = _clean(groups)
+    data = {name: x for name, x in data.items() if x.size >= 2}
+    rows = []
+    for a, b in combinations(data, 2):
+        x, y = data[a], data[b]
+        t, p, reason = _ttest(x, y)
+        rows.append([a, b, float(x.mean() - y.mean()), t, p, x.size + y.size - 2, reason])
+    family = [i for i, r in enumerate(rows) if math.isfinite(r[4])]
+    p_holm = np.full(len(rows), np.nan)
+    alpha_holm = np.full(len(rows), np.nan)
+    reject = np.zeros(len(rows), dtype=bool)
+    if family:
+        praw = np.array([rows[i][4] for i in family])
+        rej, padj, _, _ = multipletests(praw, alpha=alpha, method="holm")
+        m = len(family)
+        rank = np.empty(m, dtype=int)
+        rank[np.argsort(praw, kind="stable")] = np.arange(m)
+        for j, i in enumerate(family):
+            p_holm[i], reject[i] = padj[j], rej[j]
+            alpha_holm[i] = alpha / (m - rank[j])
+    return [
+        PairwiseResult(a, b, diff, t, p, int(df), float(p_holm[i]), float(alpha_holm[i]),
+                       bool(reject[i]), reason)
+        for i, (a, b, diff, t, p, df, reason) in enumerate(rows)
+    ]
+
+
+def compare(groups, measure="", alpha=ALPHA):
+    """The paper's analysis of one measure: summary, ANOVA, and post-hoc tests if significant.
+
+    Parameters
+    ----------
+    groups : mapping of str to array_like
+        Values per group (paradigm).
+    measure : str
+        Name recorded in the result.
+    alpha : float
+
+    Returns
+    -------
+    Comparison
+    """
+    result = anova(groups, alpha)
+    posthoc = pairwise_ttests(groups, alpha) if result.significant else []
+    return Comparison(str(measure), summarize(groups), result, posthoc)
+
+
+def compare_all(table, alpha=ALPHA):
+    """:func:`compare` for several measures.
+
+    Parameters
+    ----------
+    table : mapping of str to (mapping of str to array_like)
+        ``{measure: {group: values}}``.
+    alpha : float
+
+    Returns
+    -------
+    dict of str to Comparison
+    """
+    return {str(m): compare(groups, m, alpha) for m, groups in table.items()}
