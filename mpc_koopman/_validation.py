@@ -36,7 +36,7 @@ def as_array(value, name, *, ndim=None, shape=None, finite=True):
         if arr.ndim != len(shape) or any(
             want is not None and want != got for want, got in zip(shape, arr.shape)
         ):
-            want = "(" + ", ".join("n" if s is None else str(s) for s in shape) + ")"
+            want = str(tuple("n" if s is None else s for s in shape)).replace("'", "")
             raise DimensionError(f"{name} must have shape {want}, got {arr.shape}")
     if finite and not np.all(np.isfinite(arr)):
         bad = np.argwhere(~np.isfinite(arr))[0]

@@ -1,0 +1,37 @@
+"""Shared fixtures: seeded generators and known systems."""
+
+import os
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(1234)
+
+
+def random_affine_system(rng, nx=6, nu=2, rho=0.97):
+    """A stable affine system (A, B, c) with spectral radius ``rho``."""
+    A = np.eye(nx) + 0.05 * rng.standard_normal((nx, nx))
+    A *= rho / max(abs(np.linalg.eigvals(A)))
+    B = 0.1 * rng.standard_normal((nx, nu))
+    c = 0.05 * rng.standard_normal(nx)
+    return A, B, c
+
+
+def simulate_episodes(step, rng, nx, nu, n_episodes=5, T=60):
+    """Episodes (X, U) of ``step(x, u)`` from random starts under uniform random inputs."""
+    episodes = []
+    for _ in range(n_episodes):
+        X = np.zeros((T + 1, nx))
+        U = rng.uniform(-1, 1, (T, nu))
+        X[0] = rng.standard_normal(nx)
+        for t in range(T):
+            X[t + 1] = step(X[t], U[t])
+        episodes.append((X, U))
+    return episodes
