@@ -1,0 +1,71 @@
+import numpy as np
+import pytest
+
+from mpc_koopman import LinearModel, LQRController, RiccatiError, SharedController, gating
+
+
+class Scripted:
+    """A controller whose output (or failure) is set by the test."""
+
+    u_min, u_max = np.array([-1.0, -1.0]), np.array([1.0, 1.0])
+
+    def __init__(self, out):
+        self.out, self.status = out, "optimal"
+
+    def control(self, x, x_ref):
+        if isinstance(self.out, Exception):
+            raise self.out
+        return self.out
+
+
+@pytest.fixture
+def lqr_ctrl():
+    A = np.array([[1.0, 0.1], [0.0, 1.0]])
+    B = np.array([[0.0, 0.0], [0.1, 0.05]])
+    return LQRController(LinearModel(A, B), np.eye(2), np.eye(2), u_min=-1, u_max=1)
+
+
+@pytest.mark.parametrize("spec", ["half-plane", "magnitude:delta=0.2", "replace", "blend", "user-only", "autonomy"])
+def test_step_applies_the_gate(spec, lqr_ctrl):
+    sc = SharedController(lqr_ctrl, gating.get(spec), x_ref=[0.0, 0.0])
+    x, uu = np.array([0.5, -0.2]), np.array([0.3, -0.9])
+    u, info = sc.step(x, uu)
+    u_opt = lqr_ctrl.control(x, np.zeros(2))
+    np.testing.assert_allclose(info["u_opt"], u_opt)
+    np.testing.assert_allclose(u, np.clip(gating.get(spec)(uu, u_opt), -1, 1))
+    np.testing.assert_array_equal(info["agree"], np.sign(uu) == np.sign(u_opt))
+    assert info["fallback"] is None and info["status"] in ("optimal", "clipped")
+
+
+@pytest.mark.parametrize(
+    "x, out, reason",
+    [
+        ([np.nan, 0.0], np.zeros(2), "non-finite state"),
+        ([0.0, 0.0], np.array([np.nan, 0.0]), "non-finite input"),
+        ([0.0, 0.0], RiccatiError("no solution"), "controller failed: RiccatiError"),
+        ([0.0, 0.0], np.linalg.LinAlgError("singular"), "controller failed: LinAlgError"),
+    ],
+)
+@pytest.mark.parametrize("on_failure", ["user", "zero"])
+def test_failures_never_send_nan(x, out, reason, on_failure):
+    sc = SharedController(Scripted(out), gating.HalfPlane(), [0.0, 0.0], on_failure=on_failure)
+    u, info = sc.step(x, [0.4, 2.0])
+    assert np.all(np.isfinite(u))
+    assert reason in info["fallback"] and info["agree"] is None
+    np.testing.assert_array_equal(u, [0.4, 1.0] if on_failure == "user" else [0.0, 0.0])
+
+
+def test_non_finite_user_input_reads_as_zero():
+    sc = SharedController(Scripted(np.array([0.5, 0.5])), gating.UserOnly(), [0.0, 0.0])
+    u, info = sc.step([0.0, 0.0], [np.nan, 0.3])
+    np.testing.assert_array_equal(u, [0.0, 0.3])
+    assert info["user_fault"]
+
+
+def test_argument_checks(lqr_ctrl):
+    with pytest.raises(TypeError, match="control"):
+        SharedController(object(), gating.HalfPlane(), [0, 0])
+    with pytest.raises(TypeError, match="gate must be callable"):
+        SharedController(lqr_ctrl, 3, [0, 0])
+    with pytest.raises(ValueError, match="on_failure must be"):
+        SharedController(lqr_ctrl, gating.HalfPlane(), [0, 0], on_failure="panic")
