@@ -108,7 +108,8 @@ class _Normal:
         self.n = 0
 
     def add(self, Phi, Y):
-        self.G += Phi.T @ Phi
+        self.last_gram = Phi.T @ Phi  # kept: the joint statistics reuse it
+        self.G += self.last_gram
         self.C += Phi.T @ Y
         self.n += Phi.shape[0]
 
@@ -221,7 +222,12 @@ class EDMD:
         z_sum = np.zeros(nx + nu)
         for Psi, Xn, Psin in self._lifted_pairs(episodes, basis, nx):
             state.add(Psi, Xn)
-            joint.add(Psi[: len(Psin)], Psin)
+            # The joint rows are the state rows less an episode's last one: reuse G.
+            joint.G += state.last_gram
+            if len(Psin) < len(Psi):
+                joint.G -= np.outer(Psi[-1], Psi[-1])
+            joint.C += Psi[: len(Psin)].T @ Psin
+            joint.n += len(Psin)
             z_sum += Psi[:, 1 : 1 + nx + nu].sum(0)
         W_state = self._solve(state, "state")
         W_joint = self._solve(joint, "joint") if joint.n else np.zeros((m, m))
