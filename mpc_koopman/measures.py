@@ -21,9 +21,10 @@ Choices (the paper gives none):
   separable, ``phi_k`` is a product of 1-D integrals, computed by composite Gauss-Legendre
   quadrature (32 panels of 32 nodes per axis: exact to rounding for these smooth integrands).
 * ``K = 10`` coefficients per axis (``k_i = 0..9``, 100 in all). The weights fall as
-  ``|k|^-3``, so higher terms add little; ten per axis resolve features of about
-  ``L / 10`` -- a tenth of the box -- which separates "near the goal" from "elsewhere" on a
-  lander-sized box without making the metric sensitive to the Gaussian's exact width.
+  ``|k|^-3``, so higher terms add little. On the lander's 20 m x 13.3 m box the finest
+  wavelengths are about 4.4 m and 3 m, which resolve the 1 m Gaussian (its highest
+  coefficients are still 37 % (x) and 10 % (y) of what a point mass at the goal would give)
+  while leaving out jitter on scales below the goal radius.
 * Positions outside the box are clipped onto its border (the basis is only a basis on the
   box); the same rule places them in the border bins of :func:`heatmap`.
 
@@ -369,7 +370,7 @@ class TrialMeasures:
         return asdict(self)
 
 
-def measure_trial(X, U_user, U_opt, U_applied, task, *, success=None, ergodicity=None):
+def measure_trial(X, U_user, U_opt, U_applied, task, *, success=None, metric=None):
     """All measures of one trial.
 
     Parameters
@@ -388,8 +389,8 @@ def measure_trial(X, U_user, U_opt, U_applied, task, *, success=None, ergodicity
     success : bool, optional
         The trial's outcome as the environment reported it; by default
         ``task.success(X[-1])``.
-    ergodicity : Ergodicity, optional
-        A precomputed metric; by default one on ``task.box`` at the goal with the module's
+    metric : Ergodicity, optional
+        A precomputed ergodic metric; by default one on ``task.box`` at the goal with the module's
         defaults.
 
     Returns
@@ -404,8 +405,8 @@ def measure_trial(X, U_user, U_opt, U_applied, task, *, success=None, ergodicity
     U_applied = as_array(U_applied, "U_applied", shape=(T, nu))
     plane = list(task.plane)
     P = X[:, plane]
-    if ergodicity is None:
-        ergodicity = Ergodicity(task.box, np.asarray(task.x_goal)[plane])
+    if metric is None:
+        metric = Ergodicity(task.box, np.asarray(task.x_goal)[plane])
     if U_opt is None:
         agree = agree_act = float("nan")
     else:
@@ -422,7 +423,7 @@ def measure_trial(X, U_user, U_opt, U_applied, task, *, success=None, ergodicity
         cost=running_cost(X, U_applied, task.x_goal, None, task.Q, task.R),
         agreement=agree,
         agreement_actuated=agree_act,
-        ergodicity=ergodicity.metric(P),
+        ergodicity=metric.metric(P),
     )
 
 

@@ -35,8 +35,8 @@ picklable pilot, itself picklable (a module-level function or a picklable object
 
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields
-from typing import Callable
 
 import numpy as np
 
@@ -323,14 +323,17 @@ class Participant:
 
     def to_dict(self):
         """JSON-ready dict."""
-        return {"id": self.id, "group": self.group, "skill": float(self.skill),
-                "traits": self.traits.to_dict()}
+        return {
+            "id": self.id,
+            "group": self.group,
+            "skill": float(self.skill),
+            "traits": self.traits.to_dict(),
+        }
 
     @classmethod
     def from_dict(cls, d):
         """Inverse of :meth:`to_dict`."""
-        return cls(str(d["id"]), str(d["group"]), float(d["skill"]),
-                   Traits.from_dict(d["traits"]))
+        return cls(str(d["id"]), str(d["group"]), float(d["skill"]), Traits.from_dict(d["traits"]))
 
 
 @dataclass
@@ -394,26 +397,58 @@ class Population:
 
     def to_dict(self):
         """JSON-ready dict."""
-        return {"seed": self.seed, "pacing": dict(self.pacing),
-                "participants": [p.to_dict() for p in self.participants]}
+        return {
+            "seed": self.seed,
+            "pacing": dict(self.pacing),
+            "participants": [p.to_dict() for p in self.participants],
+        }
 
     @classmethod
     def from_dict(cls, d):
         """Inverse of :meth:`to_dict`."""
-        return cls([Participant.from_dict(p) for p in d["participants"]], d.get("seed"),
-                   dict(d.get("pacing", {"dt": PAPER_DT, "speed": PAPER_SPEED})))
+        return cls(
+            [Participant.from_dict(p) for p in d["participants"]],
+            d.get("seed"),
+            dict(d.get("pacing", {"dt": PAPER_DT, "speed": PAPER_SPEED})),
+        )
 
 
 # Trait ranges from a novice (skill 0) to a skilled pilot (skill 1), each jittered per person.
 # Reaction delays follow the visual reaction times of the manual-control literature
 # (0.2-0.4 s); remnant, stickiness and bursts shrink and gain rises toward 1 with skill.
-_NOVICE = dict(delay_s=0.40, noise=0.30, sticky=0.50, burst_rate=0.012, burst_length=12.0,
-               gain=0.60, saturation=0.80, learning_trials=12.0, plateau=0.70)
-_SKILLED = dict(delay_s=0.20, noise=0.05, sticky=0.05, burst_rate=0.001, burst_length=4.0,
-                gain=1.00, saturation=1.00, learning_trials=4.0, plateau=0.30)
+_NOVICE = dict(
+    delay_s=0.40,
+    noise=0.30,
+    sticky=0.50,
+    burst_rate=0.012,
+    burst_length=12.0,
+    gain=0.60,
+    saturation=0.80,
+    learning_trials=12.0,
+    plateau=0.70,
+)
+_SKILLED = dict(
+    delay_s=0.20,
+    noise=0.05,
+    sticky=0.05,
+    burst_rate=0.001,
+    burst_length=4.0,
+    gain=1.00,
+    saturation=1.00,
+    learning_trials=4.0,
+    plateau=0.30,
+)
 _EXPERT_DELAY_S = 0.18
-_EXPERT = dict(noise=0.03, sticky=0.02, burst_rate=0.0005, burst_length=3.0, gain=1.0,
-               saturation=1.0, learning_trials=1.0, plateau=1.0)
+_EXPERT = dict(
+    noise=0.03,
+    sticky=0.02,
+    burst_rate=0.0005,
+    burst_length=3.0,
+    gain=1.0,
+    saturation=1.0,
+    learning_trials=1.0,
+    plateau=1.0,
+)
 DEAD_ZONE = 0.05  # a gamepad driver's typical stick dead zone
 
 
@@ -465,10 +500,11 @@ def make_population(seed, n=16, n_general=3, *, dt=PAPER_DT, speed=PAPER_SPEED):
     ss_ind, ss_gen = np.random.SeedSequence(seed).spawn(2)
     rng = np.random.default_rng(ss_ind)
     skills = 0.15 + 0.7 * (rng.permutation(n) + rng.random(n)) / n
-    people = [
-        Participant(f"P{i + 1:02d}", "individual", float(s), _draw_traits(s, r, dt, speed))
-        for i, (s, r) in enumerate(zip(skills, map(np.random.default_rng, ss_ind.spawn(n))))
-    ]
+    people = []
+    for i, child in enumerate(ss_ind.spawn(n)):
+        s = float(skills[i])
+        traits = _draw_traits(s, np.random.default_rng(child), dt, speed)
+        people.append(Participant(f"P{i + 1:02d}", "individual", s, traits))
     for i, r in enumerate(map(np.random.default_rng, ss_gen.spawn(n_general))):
         s = float(0.15 * r.random())
         people.append(Participant(f"G{i + 1}", "general", s, _draw_traits(s, r, dt, speed)))

@@ -213,8 +213,9 @@ def summarize(groups):
         n = x.size
         mean = float(x.mean()) if n else float("nan")
         sd = float(x.std(ddof=1)) if n > 1 else float("nan")
-        out[name] = GroupSummary(n, mean, sd, sd / math.sqrt(n) if n > 1 else float("nan"),
-                                 dropped[name])
+        out[name] = GroupSummary(
+            n, mean, sd, sd / math.sqrt(n) if n > 1 else float("nan"), dropped[name]
+        )
     return out
 
 
@@ -247,8 +248,18 @@ def anova(groups, alpha=ALPHA):
     k = len(tested)
     nan = float("nan")
     if k < 2:
-        return AnovaResult(nan, nan, 0, 0, nan, False, alpha, list(tested), excluded,
-                           f"{k} group{'s' if k != 1 else ''} with >= 2 values; need >= 2")
+        return AnovaResult(
+            nan,
+            nan,
+            0,
+            0,
+            nan,
+            False,
+            alpha,
+            list(tested),
+            excluded,
+            f"{k} group{'s' if k != 1 else ''} with >= 2 values; need >= 2",
+        )
     n_total = sum(x.size for x in tested.values())
     df_b, df_w = k - 1, n_total - k
     allx = np.concatenate(list(tested.values()))
@@ -257,12 +268,23 @@ def anova(groups, alpha=ALPHA):
     # Decide the degenerate cases on relative size, so rounding in a constant group counts as 0.
     scale = max(1.0, float(np.abs(allx).max())) ** 2 * n_total
     if ss_total <= 1e-24 * scale:
-        return AnovaResult(nan, nan, df_b, df_w, nan, False, alpha, list(tested), excluded,
-                           "all values identical")
+        return AnovaResult(
+            nan, nan, df_b, df_w, nan, False, alpha, list(tested), excluded, "all values identical"
+        )
     eta2 = (ss_total - ss_within) / ss_total
     if ss_within <= 1e-24 * scale:
-        return AnovaResult(math.inf, 0.0, df_b, df_w, eta2, True, alpha, list(tested), excluded,
-                           "zero variance within every group; the groups differ")
+        return AnovaResult(
+            math.inf,
+            0.0,
+            df_b,
+            df_w,
+            eta2,
+            True,
+            alpha,
+            list(tested),
+            excluded,
+            "zero variance within every group; the groups differ",
+        )
     res = sps.f_oneway(*tested.values())
     F, p = float(res.statistic), float(res.pvalue)
     return AnovaResult(F, p, df_b, df_w, eta2, bool(p < alpha), alpha, list(tested), excluded)
@@ -318,8 +340,18 @@ def pairwise_ttests(groups, alpha=ALPHA):
             p_holm[i], reject[i] = padj[j], rej[j]
             alpha_holm[i] = alpha / (m - rank[j])
     return [
-        PairwiseResult(a, b, diff, t, p, int(df), float(p_holm[i]), float(alpha_holm[i]),
-                       bool(reject[i]), reason)
+        PairwiseResult(
+            a,
+            b,
+            diff,
+            t,
+            p,
+            int(df),
+            float(p_holm[i]),
+            float(alpha_holm[i]),
+            bool(reject[i]),
+            reason,
+        )
         for i, (a, b, diff, t, p, df, reason) in enumerate(rows)
     ]
 

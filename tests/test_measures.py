@@ -212,10 +212,16 @@ def test_heatmap_counts_time_and_adds_across_trials():
 # ---------------------------------------------------------------- trial
 def _task():
     return SimpleNamespace(
-        x_goal=np.array([0.0, 5.0, 0.0]), Q=np.eye(3), R=np.eye(2),
-        u_min=-np.ones(2), u_max=np.ones(2),
-        dead_low=np.array([-np.inf, -0.05]), dead_high=np.array([0.0, 0.05]),
-        dt=0.02, plane=(0, 1), box=BOX,
+        x_goal=np.array([0.0, 5.0, 0.0]),
+        Q=np.eye(3),
+        R=np.eye(2),
+        u_min=-np.ones(2),
+        u_max=np.ones(2),
+        dead_low=np.array([-np.inf, -0.05]),
+        dead_high=np.array([0.0, 0.05]),
+        dt=0.02,
+        plane=(0, 1),
+        box=BOX,
         success=lambda x: bool(np.hypot(x[0], x[1] - 5.0) < 1.0),
     )
 
@@ -236,8 +242,16 @@ def test_measure_trial_combines_the_measures():
     assert m.agreement_actuated == pytest.approx(2 / 4)
     assert m.ergodicity == pytest.approx(Ergodicity(BOX, [0, 5]).metric(X[:, :2]))
     d = m.to_dict()
-    assert set(d) == {"success", "steps", "time_s", "path_length", "cost", "agreement",
-                      "agreement_actuated", "ergodicity"}
+    assert set(d) == {
+        "success",
+        "steps",
+        "time_s",
+        "path_length",
+        "cost",
+        "agreement",
+        "agreement_actuated",
+        "ergodicity",
+    }
     m2 = measure_trial(X, U_user, None, U_app, task, success=False)
     assert not m2.success and math.isnan(m2.agreement)
 
@@ -261,7 +275,8 @@ def test_model_similarity_hand_computed():
     assert sim["A"]["n_entries"] == 3
     assert sim["A"]["pct"] == pytest.approx(100 * (s / 1.05 + s / 0.95) / 3)
     assert sim["A"]["norm_pct"] == pytest.approx(
-        100 * math.sqrt(2 * 0.005) / math.sqrt(1.05**2 + 0.02**2 + 0.95**2))
+        100 * math.sqrt(2 * 0.005) / math.sqrt(1.05**2 + 0.02**2 + 0.95**2)
+    )
     # B: the zero entry is left out; (2, 2.2) -> std 0.1414, mean 2.1
     assert sim["B"]["n_entries"] == 1
     assert sim["B"]["pct"] == pytest.approx(100 * math.sqrt(0.02) / 2.1)

@@ -109,8 +109,16 @@ def test_remnant_has_the_stated_spread():
 
 
 def test_same_seed_same_inputs_other_seed_other_inputs():
-    t = Traits(delay=2, noise=0.1, sticky=0.2, burst_rate=0.01, burst_length=5, gain=0.8,
-               dead_zone=0.05, saturation=0.9)
+    t = Traits(
+        delay=2,
+        noise=0.1,
+        sticky=0.2,
+        burst_rate=0.01,
+        burst_length=5,
+        gain=0.8,
+        dead_zone=0.05,
+        saturation=0.9,
+    )
     X = states(500)
     np.testing.assert_array_equal(fly(t, X, seed=5), fly(t, X, seed=5))
     assert not np.array_equal(fly(t, X, seed=5), fly(t, X, seed=6))
@@ -123,21 +131,27 @@ def test_pickle_mid_trial_continues_identically():
     pilot.start_trial(np.random.default_rng(1), 3)
     first = [pilot.act(x) for x in X[:300]]
     clone = pickle.loads(pickle.dumps(pilot))
-    np.testing.assert_array_equal([pilot.act(x) for x in X[300:]],
-                                  [clone.act(x) for x in X[300:]])
+    np.testing.assert_array_equal([pilot.act(x) for x in X[300:]], [clone.act(x) for x in X[300:]])
     assert clone.id == "P07" and len(first) == 300
 
 
 def test_learning_reduces_noise_and_gain_error_over_trials():
-    t = Traits(noise=0.3, sticky=0.4, burst_rate=0.01, gain=0.6, learning_trials=5.0,
-               plateau=0.25, saturation=100.0)
+    t = Traits(
+        noise=0.3,
+        sticky=0.4,
+        burst_rate=0.01,
+        gain=0.6,
+        learning_trials=5.0,
+        plateau=0.25,
+        saturation=100.0,
+    )
     assert t.residual(0) == 1.0
     assert t.residual(5) == pytest.approx(0.25 + 0.75 * np.exp(-1))
     late = t.at_trial(1000)
     assert late.noise == pytest.approx(0.075) and late.gain == pytest.approx(0.9)
     assert late.delay == t.delay and late.dead_zone == t.dead_zone
     noise = [t.at_trial(n).noise for n in range(20)]
-    assert all(a > b for a, b in zip(noise, noise[1:]))
+    assert np.all(np.diff(noise) < 0)
     # observable: the pilot's error about the base policy shrinks with practice
     X = states(3000)
     err0 = np.abs(fly(t, X, trial=0) - base(X)).mean()
@@ -156,8 +170,15 @@ def test_learning_reduces_noise_and_gain_error_over_trials():
     seed=st.integers(0, 2**32 - 1),
 )
 def test_outputs_respect_dead_zone_and_saturation(dz, sat, noise, sticky, seed):
-    t = Traits(delay=1, noise=noise, sticky=sticky, burst_rate=0.1, burst_length=3,
-               dead_zone=dz, saturation=sat)
+    t = Traits(
+        delay=1,
+        noise=noise,
+        sticky=sticky,
+        burst_rate=0.1,
+        burst_length=3,
+        dead_zone=dz,
+        saturation=sat,
+    )
     U = np.abs(fly(t, states(60) * 2, seed=seed))
     assert np.all(U <= sat)
     assert np.all((U == 0) | (U >= min(dz, sat)))
@@ -226,8 +247,15 @@ def test_population_round_trip_and_pilots():
     pop = make_population(3, n=4, n_general=2)
     d = json.loads(json.dumps(pop.to_dict()))
     again = Population.from_dict(d)
-    assert again.to_dict() == pop.to_dict() and again.ids == ["P01", "P02", "P03", "P04",
-                                                              "G1", "G2", "E1"]
+    assert again.to_dict() == pop.to_dict() and again.ids == [
+        "P01",
+        "P02",
+        "P03",
+        "P04",
+        "G1",
+        "G2",
+        "E1",
+    ]
     pilot = again["P02"].pilot(policy)
     assert pilot.id == "P02" and pilot.traits == pop["P02"].traits
     with pytest.raises(ArgumentError, match="unique"):

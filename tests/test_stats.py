@@ -77,11 +77,21 @@ def test_holm_step_down_by_hand_and_statsmodels():
 
 def test_pairwise_holm_over_the_family():
     rng = np.random.default_rng(7)
-    g = {"U": rng.normal(0, 1, 10), "I": rng.normal(1.2, 1, 10), "G": rng.normal(1.0, 1, 10),
-         "E": rng.normal(0.2, 1, 10)}
+    g = {
+        "U": rng.normal(0, 1, 10),
+        "I": rng.normal(1.2, 1, 10),
+        "G": rng.normal(1.0, 1, 10),
+        "E": rng.normal(0.2, 1, 10),
+    }
     res = pairwise_ttests(g)
-    assert [(r.a, r.b) for r in res] == [("U", "I"), ("U", "G"), ("U", "E"), ("I", "G"),
-                                         ("I", "E"), ("G", "E")]
+    assert [(r.a, r.b) for r in res] == [
+        ("U", "I"),
+        ("U", "G"),
+        ("U", "E"),
+        ("I", "G"),
+        ("I", "E"),
+        ("G", "E"),
+    ]
     raw = [sps.ttest_ind(g[r.a], g[r.b]).pvalue for r in res]
     np.testing.assert_allclose([r.p for r in res], raw)
     np.testing.assert_allclose([r.p_holm for r in res], _holm_by_hand(raw))
