@@ -177,7 +177,7 @@ class Traits:
         unknown = set(d) - known
         if unknown:
             raise ArgumentError(f"unknown trait(s) {sorted(unknown)}; known: {sorted(known)}")
-        return cls(**{k: (int(v) if k == "delay" else float(v)) for k, v in d.items()})
+        return cls(**d)
 
 
 @dataclass(eq=False)
