@@ -95,10 +95,14 @@ class QPBackend(ABC):
         Native status code -> :class:`Status`.
     n, m : int
         Number of variables and of rows of ``A`` after :meth:`setup`.
+    takes_primal_warm_start : bool
     """
 
     name = "abstract"
     STATUS_MAP = {}
+    # True when the solver gains from an explicit primal guess (the MPC then passes the
+    # shifted previous plan); False when it carries its own warm start between solves.
+    takes_primal_warm_start = False
 
     def __init__(self, *, tol=None, max_iter=None, time_limit=None, **native):
         self.tol, self.max_iter, self.time_limit = tol, max_iter, time_limit

@@ -11,10 +11,10 @@ import scipy.sparse as sp
 
 from .base import QPBackend, Status
 
-__all__ = ["CvxpyBackend"]
+__all__ = ["CvxpyBackend", "DEFAULT_OPTIONS"]
 
 # Solver options used unless overridden: tight enough to serve as a reference.
-_DEFAULTS = {
+DEFAULT_OPTIONS = {
     "OSQP": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 100000, "polish": True},
     "CLARABEL": {},
 }
@@ -60,7 +60,7 @@ class CvxpyBackend(QPBackend):
             self._rows[key] = (mask, par)
         objective = 0.5 * cp.quad_form(z, cp.psd_wrap(P)) + self._q @ z
         self._z, self.problem = z, cp.Problem(cp.Minimize(objective), cons)
-        self._opts = {**_DEFAULTS.get(self.solver, {}), **self.native}
+        self._opts = {**DEFAULT_OPTIONS.get(self.solver, {}), **self.native}
         if self.max_iter is not None:
             self._opts["max_iter"] = int(self.max_iter)
         if self.time_limit is not None and self.solver == "OSQP":

@@ -19,6 +19,7 @@ class OSQPBackend(QPBackend):
     """Direct OSQP. Default settings: ``eps_abs = eps_rel = 1e-5``, polishing on."""
 
     name = "osqp"
+    takes_primal_warm_start = True
     STATUS_MAP = {
         int(_S.OSQP_SOLVED): Status.SOLVED,
         int(_S.OSQP_SOLVED_INACCURATE): Status.SOLVED_INACCURATE,

@@ -1,7 +1,7 @@
 """``"proxqp"``: ProxQP (proxsuite), dense, with native box constraints.
 
 Rows of ``A`` with ``l == u`` go to ProxQP's equality block, the others to its inequality
-block. Every solve after the first starts from the previous result.
+block. Every solve after the first starts from the previous result (the warm start).
 """
 
 import numpy as np
@@ -12,6 +12,7 @@ from .base import QPBackend, Status, dense
 __all__ = ["ProxQPBackend"]
 
 _O = proxsuite.proxqp.QPSolverOutput
+_WARM = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
 
 
 def _inf(v):
@@ -44,17 +45,18 @@ class ProxQPBackend(QPBackend):
             st.max_iter = int(self.max_iter)
         for key, value in self.native.items():
             setattr(st, key, value)
-        st.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-        self._qp.init(dense(P), q, A[self._eq], l[self._eq], A[~self._eq], _inf(l[~self._eq]),
-                      _inf(u[~self._eq]), _inf(lb), _inf(ub))
+        # ProxQP crashes on empty (0, n) blocks: pass None for an absent block.
+        eq_block = (A[self._eq], l[self._eq]) if n_eq else (None, None)
+        in_block = (A[~self._eq], _inf(l[~self._eq]), _inf(u[~self._eq])) if n_in else (None,) * 3
+        self._qp.init(dense(P), q, *eq_block, *in_block, _inf(lb), _inf(ub))
 
     def _update(self, q, l, u, lb, ub):
         eq, kw = self._eq, {}
         if q is not None:
             kw["g"] = q
-        if l is not None:
+        if l is not None and self.m:
             kw["b"], kw["l"] = l[eq], _inf(l[~eq])
-        if u is not None:
+        if u is not None and self.m:
             kw["u"] = _inf(u[~eq])
         if lb is not None:
             kw["l_box"] = _inf(lb)
@@ -64,5 +66,7 @@ class ProxQPBackend(QPBackend):
 
     def _solve(self):
         self._qp.solve()
+        # Only now is there a previous result; asking for it earlier crashes ProxQP 0.8.
+        self._qp.settings.initial_guess = _WARM
         res = self._qp.results
         return res.x.copy(), res.info.status, res.info.iter

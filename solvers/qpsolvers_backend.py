@@ -29,6 +29,7 @@ class QpsolversBackend(QPBackend):
     """qpsolvers dispatch to ``solver``. ``tol`` is not translated; use native settings."""
 
     STATUS_MAP = {True: Status.SOLVED, False: Status.ERROR}
+    takes_primal_warm_start = True
 
     def __init__(self, solver, **settings):
         super().__init__(**settings)
