@@ -1,0 +1,312 @@
+"""``LunarLander``: the classic lander as a Gymnasium environment on pymunk, with the paper's task."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.error import ResetNeeded
+
+from mpc_koopman._validation import as_array, check_scalar
+from mpc_koopman.errors import ArgumentError
+
+from .constants import (
+    DT, FPS, GOAL, GOAL_RADIUS, INITIAL_FORCE, ITERATIONS, MAX_STEPS, SCALE, START_NOISE_ANGLE,
+    START_NOISE_XY, START_X, START_Y, SUCCESS_DIST, SUCCESS_OMEGA, SUCCESS_VX, SUCCESS_VY,
+    TURBULENCE_POWER, WIND_POWER, W,
+)
+from .engines import main_power, side_power
+from .physics import LanderPhysics
+from .success import SuccessTest
+from .terrain import terrain
+
+__all__ = ["LunarLander"]
+
+CONTACTS = ("hull", "legs")
+OUTCOMES = ("success", "crash", "out_of_bounds", "timeout")
+_DISPERSION_BLOCK = 1024         # dispersion uniforms drawn at a time (two per step)
+SUCCESS_REWARD = 100.0
+FAILURE_REWARD = -100.0
+
+
+class LunarLander(gym.Env):
+    """The Box2D lunar lander rebuilt on pymunk, flying the paper's task.
+
+    ## Action space
+    ``Box(-1, 1, (2,), float64)``: ``[u_main, u_rot]``, each clipped to [-1, 1] as the original
+    does. The main engine is off for ``u_main <= 0`` and fires at ``(u_main + 1) / 2`` = 50 to
+    100 % power above; the side engines are off for ``|u_rot| <= 0.5`` and fire at ``|u_rot|``
+    power above, ``u_rot > 0`` turning the lander clockwise and pushing it to +x.
+
+    ## Observation space
+    ``Box(-inf, inf, (6,), float64)``: the physical state ``[x, y, theta, vx, vy, omega]`` in
+    world units, as the original reports it: the hull's body origin (m, not its centre of
+    mass, which sits 0.1013 m above the origin along the body axis), its angle (rad,
+    counter-clockwise), its centre-of-mass velocity (m/s) and rotation rate (rad/s).
+
+    ## Episode
+    A reset draws the terrain, a start ``(10, 13.333)`` offset by up to ``(0.2, 0.2)`` m and
+    0.05 rad (times ``start_noise``), and the original's push: a force of up to 1000 N per axis
+    for one step (times ``initial_push``), i.e. a start velocity of up to about 4 m/s shared by
+    hull and legs. ``reset(options={"state": [x, y, theta, vx, vy, omega]})`` starts from that
+    state exactly, with no push. The returned observation is the start state itself (the
+    original took a first step inside ``reset``).
+
+    An episode ends (``terminated``) at the first step where a contact named in ``crash_on``
+    touches the ground (``"crash"``), the hull origin leaves ``0 < x < 20`` (``"out_of_bounds"``),
+    or the success test holds (``"success"``; as in the authors' code it ends the episode at
+    once, so a policy meant to hold the goal is judged by the same test step after step). It is
+    cut (``truncated``, ``"timeout"``) after ``max_steps`` steps. Sleeping bodies do not end
+    an episode (the original's "at rest" rule is not part of the task).
+
+    ## Reward
+    ``-d * dt`` per step, ``d`` the distance (m) of the hull origin from the goal, so a return
+    is minus the time-integrated distance (m s); plus 100 on success and -100 on a crash or
+    out of bounds. The study uses only the states and the outcome.
+
+    ## Info
+    ``"legs"``: (bool, bool), ground contact of the legs in the original's order (``legs[0]``
+    hangs on the +x side); ``"outcome"``: None while running, else one of ``"success"``,
+    ``"crash"``, ``"out_of_bounds"``, ``"timeout"``; ``"engine"``: (main, side), the powers
+    applied this step (main 0 or 0.5..1, side signed, 0 or 0.5..1 in magnitude).
+
+    Parameters
+    ----------
+    render_mode : {None, "human", "rgb_array"}
+    dispersion : float
+        Scale of the engines' random nozzle offsets (1 = the original, 0 = none).
+    initial_push : float
+        Scale of the random push at the start (1 = the original, 0 = none).
+    start_noise : float
+        Scale of the random start offset (1 = the paper's fork, 0 = none).
+    wind, turbulence : float
+        Scales of the original's optional wind force (1 = 15 N) and turbulence torque
+        (1 = 1.5 N m); 0 = off, the original's default. Both act only while no leg touches
+        the ground.
+    goal : tuple of float, (2,)
+        Goal position, m.
+    goal_radius : float
+        Radius of the goal circle drawn, m.
+    max_steps : int
+        Steps before a timeout.
+    success_dist, success_vx, success_vy, success_omega : float
+        Thresholds of the success test (see :class:`~scenarios.lunar_lander.SuccessTest`).
+    crash_on : tuple of {"hull", "legs"}
+        Ground contacts that end a trial as a crash: the paper's task, the default, any; the
+        original, ``("hull",)``; ``()`` lets the lander land and rest.
+    iterations : int
+        pymunk solver iterations per step.
+
+    Raises
+    ------
+    ArgumentError
+        A parameter out of its domain.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": FPS}
+
+    def __init__(self, render_mode=None, *, dispersion=1.0, initial_push=1.0, start_noise=1.0,
+                 wind=0.0, turbulence=0.0, goal=GOAL, goal_radius=GOAL_RADIUS,
+                 max_steps=MAX_STEPS, success_dist=SUCCESS_DIST, success_vx=SUCCESS_VX,
+                 success_vy=SUCCESS_VY, success_omega=SUCCESS_OMEGA, crash_on=CONTACTS,
+                 iterations=ITERATIONS):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ArgumentError(
+                f"render_mode must be None, 'human' or 'rgb_array', got {render_mode!r}")
+        for name, value in (("dispersion", dispersion), ("initial_push", initial_push),
+                            ("start_noise", start_noise), ("wind", wind),
+                            ("turbulence", turbulence)):
+            check_scalar(value, name, low=0.0)
+        for name, value in (("goal_radius", goal_radius), ("success_dist", success_dist),
+                            ("success_vx", success_vx), ("success_vy", success_vy),
+                            ("success_omega", success_omega)):
+            check_scalar(value, name, low=0.0, low_inclusive=False)
+        check_scalar(max_steps, "max_steps", low=1, integer=True)
+        check_scalar(iterations, "iterations", low=1, integer=True)
+        crash_on = tuple(crash_on)
+        if any(c not in CONTACTS for c in crash_on):
+            raise ArgumentError(f"crash_on must hold names from {CONTACTS}, got {crash_on!r}")
+        goal = tuple(float(g) for g in as_array(goal, "goal", shape=(2,)))
+
+        self.render_mode = render_mode
+        self.dispersion = float(dispersion)
+        self.initial_push = float(initial_push)
+        self.start_noise = float(start_noise)
+        self.wind = float(wind)
+        self.turbulence = float(turbulence)
+        self.goal = goal
+        self.goal_radius = float(goal_radius)
+        self.max_steps = int(max_steps)
+        self.crash_on = crash_on
+        self.success_test = SuccessTest(goal, float(success_dist), float(success_vx),
+                                        float(success_vy), float(success_omega))
+
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float64)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (6,), np.float64)
+        self.physics = LanderPhysics(iterations)
+        self.terrain = None
+        self.steps = 0
+        self.outcome = None
+        self._renderer = None
+        self._dispersion = []
+        self._wind_idx = self._torque_idx = 0
+
+    # -- episode ---------------------------------------------------------------------------
+    def reset(self, *, seed=None, options=None):
+        """Start an episode; see the class docstring.
+
+        Parameters
+        ----------
+        seed : int, optional
+            Seeds the environment's generator; the episode is then fully determined by the
+            actions.
+        options : dict, optional
+            ``{"state": array_like (6,)}``: start exactly there, with no push.
+
+        Returns
+        -------
+        obs : ndarray, (6,)
+        info : dict
+        """
+        super().reset(seed=seed)
+        rng = self.np_random
+        # The same draws in the same order whatever the scales, so that switching one source
+        # of randomness off leaves the others as they were.
+        xs, ys = terrain(rng)
+        noise = rng.uniform(-1.0, 1.0, 3) * self.start_noise
+        push = rng.uniform(-INITIAL_FORCE, INITIAL_FORCE, 2) * self.initial_push
+        self._wind_idx, self._torque_idx = (int(k) for k in rng.integers(-9999, 9999, 2))
+        self._dispersion = []
+
+        options = options or {}
+        unknown = set(options) - {"state"}
+        if unknown:
+            raise ArgumentError(f"options may hold 'state' only, got {sorted(unknown)}")
+        if options.get("state") is not None:
+            state = as_array(options["state"], "options['state']", shape=(6,))
+        else:
+            total_mass = self.physics.mass + sum(leg.mass for leg in self.physics.legs)
+            vx, vy = push * DT / total_mass
+            state = (START_X + START_NOISE_XY * noise[0], START_Y + START_NOISE_XY * noise[1],
+                     START_NOISE_ANGLE * noise[2], vx, vy, 0.0)
+        self.terrain = (xs, ys)
+        self.physics.reset(xs, ys, state)
+        self.steps = 0
+        self.outcome = None
+        if self._renderer is not None:
+            self._renderer.clear()
+        if self.render_mode == "human":
+            self.render()
+        return np.array(self.physics.state), {"legs": (False, False), "outcome": None,
+                                              "engine": (0.0, 0.0)}
+
+    def step(self, action):
+        """Advance one physics step of 0.02 s.
+
+        Parameters
+        ----------
+        action : array_like, (2,)
+            ``[u_main, u_rot]``, clipped to [-1, 1].
+
+        Returns
+        -------
+        obs : ndarray, (6,)
+        reward : float
+        terminated, truncated : bool
+        info : dict
+
+        Raises
+        ------
+        DimensionError
+            ``action`` is not of shape (2,).
+        ArgumentError
+            ``action`` holds NaN or inf.
+        ResetNeeded
+            No episode was started.
+        """
+        if self.terrain is None:
+            raise ResetNeeded("call reset() before step()")
+        if type(action) is np.ndarray and action.shape == (2,):
+            u_main, u_rot = action.tolist()
+            if not (math.isfinite(u_main) and math.isfinite(u_rot)):
+                as_array(action, "action", shape=(2,))   # raises, naming the bad entry
+        else:
+            u_main, u_rot = as_array(action, "action", shape=(2,)).tolist()
+        main = main_power(u_main)
+        side = side_power(u_rot)
+
+        buf = self._dispersion
+        if not buf:
+            buf.extend(self.np_random.uniform(-1.0, 1.0, _DISPERSION_BLOCK).tolist())
+            buf.reverse()                      # pop() then yields the draws in order
+        scale = self.dispersion / SCALE
+        d0 = buf.pop() * scale
+        d1 = buf.pop() * scale
+
+        phys = self.physics
+        force = torque = 0.0
+        if (self.wind or self.turbulence) and not (phys.leg_contacts[0] or phys.leg_contacts[1]):
+            # tanh(sin(2 c k) + sin(pi c k)), c = 0.01: never periodic in k
+            k, j = self._wind_idx, self._torque_idx
+            force = self.wind * WIND_POWER * math.tanh(math.sin(0.02 * k) + math.sin(0.01 * math.pi * k))
+            torque = self.turbulence * TURBULENCE_POWER * math.tanh(
+                math.sin(0.02 * j) + math.sin(0.01 * math.pi * j))
+            self._wind_idx, self._torque_idx = k + 1, j + 1
+
+        state = phys.step(main, side, d0, d1, force, torque)
+        x, y, _, vx, vy, w = state
+        self.steps += 1
+
+        legs = (phys.leg_contacts[0] > 0, phys.leg_contacts[1] > 0)
+        crash_on = self.crash_on
+        test = self.success_test
+        dist = math.hypot(x - test.goal[0], y - test.goal[1])
+        reward = -dist * DT
+        outcome = None
+        if (phys.hull_contact and "hull" in crash_on) or ((legs[0] or legs[1]) and "legs" in crash_on):
+            outcome, reward = "crash", reward + FAILURE_REWARD
+        elif x <= 0.0 or x >= W:
+            outcome, reward = "out_of_bounds", reward + FAILURE_REWARD
+        elif dist < test.dist and abs(vx) < test.vx and abs(vy) < test.vy and abs(w) < test.omega:
+            outcome, reward = "success", reward + SUCCESS_REWARD
+        terminated = outcome is not None
+        truncated = not terminated and self.steps >= self.max_steps
+        if truncated:
+            outcome = "timeout"
+        self.outcome = outcome
+
+        if self.render_mode is not None:
+            self._get_renderer().emit(phys.flames, phys.state)
+            if self.render_mode == "human":
+                self.render()
+        return (np.array(state), reward, terminated, truncated,
+                {"legs": legs, "outcome": outcome, "engine": (main, side)})
+
+    # -- rendering -------------------------------------------------------------------------
+    def _get_renderer(self):
+        if self._renderer is None:
+            from .render import Renderer
+            self._renderer = Renderer(self.render_mode, FPS)
+        return self._renderer
+
+    def render(self):
+        """Draw the scene: an ``(400, 600, 3)`` uint8 array in ``"rgb_array"`` mode, a window
+        frame in ``"human"`` mode, nothing (with a warning) without a render mode."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        if self.terrain is None:
+            raise ResetNeeded("call reset() before render()")
+        return self._get_renderer().render(self)
+
+    def close(self):
+        """Close the window, if any."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # -- pickling: the pygame surfaces stay behind; a renderer is made again on demand ----
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state

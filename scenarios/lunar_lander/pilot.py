@@ -1,0 +1,64 @@
+"""A heuristic PD pilot that flies the lander to a goal and holds it there."""
+
+import math
+
+import numpy as np
+
+from .constants import GOAL, GRAVITY, MAIN_ENGINE_POWER, MAIN_ENGINE_Y
+
+__all__ = ["Pilot", "pilot"]
+
+# Full main thrust on the whole lander (hull 4.817 kg + legs 0.142 kg): 13 * 4/30 N s per step.
+_FULL_THRUST = MAIN_ENGINE_POWER * MAIN_ENGINE_Y / 4.9589 * 50.0   # m/s^2, about 17.5
+
+
+class Pilot:
+    """PD pilot: tilt towards the goal with the side engines, hold height with the main one.
+
+    The horizontal error sets a wanted acceleration and hence a tilt (thrust leans the
+    lander); the side engines steer the angle to that tilt with a PD law. The vertical error
+    sets a wanted vertical acceleration, which the main engine delivers at the power it needs
+    (powers under 50 % are rounded to off or 50 %, the engine cannot do less). While far from
+    the goal horizontally the pilot keeps extra height, clear of the hills.
+
+    Parameters
+    ----------
+    goal : tuple of float, (2,)
+        Goal position, m.
+    kx, kvx : float
+        Horizontal position (1/s^2) and velocity (1/s) gains.
+    ky, kvy : float
+        Vertical gains.
+    k_theta, k_omega : float
+        Side engine input per rad of angle error and per rad/s of rotation rate.
+    max_tilt : float
+        Largest tilt asked for, rad.
+
+    Examples
+    --------
+    >>> u = Pilot()(np.array([10.0, 13.3, 0.0, 0.0, 0.0, 0.0]))   # ndarray, (2,)
+    """
+
+    def __init__(self, goal=GOAL, kx=0.6, kvx=1.2, ky=1.5, kvy=2.0, k_theta=8.0, k_omega=3.0,
+                 max_tilt=0.3):
+        self.goal = (float(goal[0]), float(goal[1]))
+        self.kx, self.kvx, self.ky, self.kvy = kx, kvx, ky, kvy
+        self.k_theta, self.k_omega, self.max_tilt = k_theta, k_omega, max_tilt
+
+    def __call__(self, x):
+        """Input ``[u_main, u_rot]`` (ndarray, (2,)) for state ``x`` (array_like, (6,))."""
+        px, py, th, vx, vy, w = (float(v) for v in x)
+        gx, gy = self.goal
+        ax = self.kx * (gx - px) - self.kvx * vx                   # wanted, m/s^2
+        tilt = min(max(-ax / -GRAVITY, -self.max_tilt), self.max_tilt)  # +theta pushes to -x
+        u_rot = self.k_theta * (th - tilt) + self.k_omega * w
+
+        y_target = gy + 0.5 * max(0.0, abs(gx - px) - 1.0)
+        ay = min(max(self.ky * (y_target - py) - self.kvy * vy, -8.0), 6.0)
+        power = (ay - GRAVITY) / (_FULL_THRUST * max(math.cos(th), 0.5))
+        u_main = -1.0 if power < 0.25 else min(max(2.0 * power - 1.0, 1e-3), 1.0)
+        return np.array([u_main, min(max(u_rot, -1.0), 1.0)])
+
+
+pilot = Pilot()
+"""The default pilot to the paper's goal (10, 6)."""
