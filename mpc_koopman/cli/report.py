@@ -1,0 +1,25 @@
+"""``mpc-koopman report DIR``: re-analyse a folder of trial files (synthetic or real)."""
+
+from pathlib import Path
+
+from . import load_scenario
+
+
+def register(sub):
+    p = sub.add_parser("report", help="re-analyse a folder of trial files",
+                       description="Recompute trials.csv, results.json, the figures and report.md "
+                       "from the trial files under DIR (a study's --out or a session folder).")
+    p.add_argument("folder", type=Path, metavar="DIR")
+    p.add_argument("--scenario", default="lunar_lander", help="scenario whose task defines the measures")
+    p.set_defaults(func=run)
+
+
+def run(args):
+    from ..study import report, summary_table
+
+    results = report(args.folder, load_scenario(args.scenario))
+    print(summary_table(results))
+    if results.get("unreadable_files"):
+        print(f"skipped {len(results['unreadable_files'])} unreadable files")
+    print(f"report: {args.folder / 'report.md'}")
+    return 0

@@ -1,0 +1,58 @@
+"""The paper's four-paradigm study: protocol, trial files, analysis, figures and report.
+
+>>> from mpc_koopman.study import StudyConfig, run, report   # doctest: +SKIP
+>>> run(StudyConfig(participants=4, trials=3), task, "out/")  # trials, models, report set
+
+Outputs under the study's folder: ``trials/<participant>/*.npz`` (one file per trial,
+:mod:`~mpc_koopman.study.records`), ``models/*.npz``, ``study.json`` (config and
+population), ``trials.csv``, ``results.json``, figures (PNG) and ``report.md``.
+"""
+
+import json
+from pathlib import Path
+
+from .analysis import analyse, heatmaps, load_trials, trial_rows, write_csv, write_results
+from .protocol import StudyConfig, latin_square, paradigm_order, trial_seed
+from .records import PARADIGMS, PHASES, TrialRecord, trial_path
+from .report import summary_table, write_report
+from .runner import run_study
+
+__all__ = ["StudyConfig", "TrialRecord", "run", "report", "run_study", "latin_square",
+           "paradigm_order", "trial_seed", "trial_path", "PARADIGMS", "PHASES",
+           "summary_table"]
+
+
+def report(folder, task):
+    """(Re-)analyse the trial files under ``folder``: write ``trials.csv``, ``results.json``,
+    the figures and ``report.md`` there; returns the results dict.
+
+    Works on any folder of trial files (a synthetic study or sessions with people); uses
+    ``study.json`` for the participant order and config when present.
+    """
+    folder = Path(folder)
+    records, bad = load_trials(folder)
+    if not records:
+        raise FileNotFoundError(f"no trial files under {folder}")
+    meta_path = folder / "study.json"
+    meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+    people = [p["id"] for p in meta.get("population", {}).get("participants", [])]
+    rows = trial_rows(records, task, people)
+    write_csv(rows, folder / "trials.csv")
+    individuals = [p["id"] for p in meta.get("population", {}).get("participants", [])
+                   if p.get("group") == "individual"] or sorted(
+                       {r.participant for r in records if r.phase == "paradigm"})
+    results = analyse(rows, folder / "models", individuals)
+    results["unreadable_files"] = bad
+    write_results(results, folder / "results.json")
+    from .figures import plot_all
+
+    maps, extent = heatmaps(records, task)
+    figures = plot_all(results, maps, extent, folder)
+    write_report(results, meta.get("config"), figures, folder / "report.md")
+    return results
+
+
+def run(config, task, out, executor=None, progress=True):
+    """Run or resume a study, then :func:`report` on it; returns the results dict."""
+    run_study(config, task, out, executor=executor, progress=progress)
+    return report(out, task)

@@ -1,0 +1,242 @@
+"""From trial files to the study's tables and statistics (for synthetic pilots and people).
+
+Units of analysis, as in the paper:
+
+* success rate -- per participant and paradigm, the fraction of successful trials;
+* time, path length, cost -- per participant and paradigm, the mean over successful trials;
+* agreement -- per participant and paradigm, the mean over trials, for the three model
+  paradigms only (User Control has no u*);
+* ergodicity -- per trial.
+
+Each measure gets a one-way ANOVA over the paradigms and, when significant, Holm-corrected
+pairwise t-tests (:mod:`mpc_koopman.stats`).
+"""
+
+import csv
+import io
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ModelFileError
+from ..io import write_text_atomic
+from ..linear_model import LinearModel
+from ..measures import Ergodicity, heatmap, measure_trial, model_similarity
+from .records import PARADIGMS, PHASES, TrialRecord
+
+__all__ = ["COLUMNS", "load_trials", "trial_rows", "write_csv", "analyse", "heatmaps",
+           "FINDINGS"]
+
+COLUMNS = ["participant", "group", "phase", "paradigm", "position", "trial", "seed",
+           "practice", "outcome", "success", "steps", "time_s", "path_length", "cost",
+           "agreement", "agreement_raw", "ergodicity"]
+MEASURES = ["success", "time_s", "path_length", "cost", "agreement", "ergodicity"]
+SHARED = ("individual", "general", "expert")
+
+#: The paper's findings, what it reported, and how this study is judged to reproduce them.
+FINDINGS = {
+    "success": ("Shared control raises the success rate, but not significantly",
+                "positive trend, F(3,59) = 1.32, p = 0.28"),
+    "time_s": ("Shared control is faster than User Control; the models do not differ",
+               "F(3,44) = 15.39, p < 0.001"),
+    "path_length": ("Shared control flies shorter paths than User Control; the models do not "
+                    "differ", "F(3,44) = 12.26, p < 0.001"),
+    "cost": ("Shared control has a lower running cost than User Control; the models do not "
+             "differ", "F(3,44) = 15.40, p < 0.001"),
+    "agreement": ("Agreement with u* does not differ between the three models",
+                  "F(2,44) = 0.87, p = 0.43"),
+    "ergodicity": ("Shared control is significantly more ergodic with respect to the goal",
+                   "F(3,635) = 12.46, p < 0.001"),
+}
+
+
+def load_trials(folder):
+    """Every trial file under ``folder/trials`` (or ``folder`` itself), sorted by path.
+
+    Unreadable files are reported in the second return value, not fatal.
+    """
+    folder = Path(folder)
+    root = folder / "trials" if (folder / "trials").is_dir() else folder
+    records, bad = [], []
+    for path in sorted(root.rglob("*.npz")):
+        try:
+            records.append(TrialRecord.load(path))
+        except ModelFileError as exc:
+            bad.append(str(exc))
+    return records, bad
+
+
+def _order_key(rec, participant_order):
+    return (participant_order.get(rec.participant, len(participant_order)), rec.participant,
+            PHASES.index(rec.phase) if rec.phase in PHASES else len(PHASES),
+            rec.extra.get("position", -1), rec.trial)
+
+
+def trial_rows(records, task, participant_order=None):
+    """One dict of :data:`COLUMNS` per trial, in a canonical order."""
+    order = {p: i for i, p in enumerate(participant_order or [])}
+    metric = Ergodicity(task.box, np.asarray(task.x_goal)[list(task.plane)])
+    rows = []
+    for rec in sorted(records, key=lambda r: _order_key(r, order)):
+        has_opt = np.isfinite(rec.U_opt).all() and rec.steps > 0
+        m = measure_trial(rec.X, rec.U_user, rec.U_opt if has_opt else None, rec.U_applied,
+                          task, success=rec.success, metric=metric)
+        aware = rec.extra.get("actuator_aware", True)
+        rows.append({
+            "participant": rec.participant, "group": rec.extra.get("group", ""),
+            "phase": rec.phase, "paradigm": rec.paradigm,
+            "position": rec.extra.get("position", ""), "trial": rec.trial, "seed": rec.seed,
+            "practice": rec.extra.get("practice", ""), "outcome": rec.outcome,
+            "success": int(m.success), "steps": m.steps, "time_s": m.time_s,
+            "path_length": m.path_length, "cost": m.cost,
+            "agreement": m.agreement_actuated if aware else m.agreement,
+            "agreement_raw": m.agreement, "ergodicity": m.ergodicity,
+        })
+    return rows
+
+
+def _fmt(v):
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else repr(v)
+    return str(v)
+
+
+def write_csv(rows, path):
+    """Write ``rows`` to ``path`` (atomically), floats in round-trip precision."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(COLUMNS)
+    for r in rows:
+        w.writerow([_fmt(r[c]) for c in COLUMNS])
+    write_text_atomic(path, buf.getvalue())
+
+
+def _groups(rows, measure):
+    """Values per paradigm at the paper's unit of analysis for ``measure``."""
+    trials = [r for r in rows if r["phase"] == "paradigm"]
+    paradigms = SHARED if measure == "agreement" else PARADIGMS
+    if measure == "ergodicity":
+        return {p: [r["ergodicity"] for r in trials if r["paradigm"] == p] for p in paradigms}
+    out = {}
+    for p in paradigms:
+        per_person = {}
+        for r in trials:
+            if r["paradigm"] != p:
+                continue
+            if measure in ("time_s", "path_length", "cost") and not r["success"]:
+                per_person.setdefault(r["participant"], [])
+                continue
+            per_person.setdefault(r["participant"], []).append(float(r[measure]))
+        out[p] = [float(np.nanmean(v)) if v and not np.all(np.isnan(v)) else float("nan")
+                  for v in per_person.values()]
+    return out
+
+
+def _judge(measure, comp):
+    """Whether ``comp`` (a Comparison as dict) reproduces the paper's finding on ``measure``."""
+    a = comp["anova"]
+    means = {g: s["mean"] for g, s in comp["summary"].items()}
+    sig = {frozenset((p["a"], p["b"])): p["significant"] for p in comp["posthoc"]}
+    if a["p"] is None:
+        return False, "not testable (too few values)"
+    if measure == "success":
+        trend = all((means[s] or 0) >= (means["user"] or 0) for s in SHARED)
+        ok = trend and not a["significant"]
+        return ok, ("trend " + ("up" if trend else "not up") + ", "
+                    + ("significant" if a["significant"] else "not significant"))
+    if measure == "agreement":
+        return not a["significant"], "differs" if a["significant"] else "no difference"
+    better = [s for s in SHARED if sig.get(frozenset((s, "user")))
+              and means[s] is not None and means["user"] is not None and means[s] < means["user"]]
+    if measure == "ergodicity":
+        ok = a["significant"] and len(better) == 3
+        return ok, f"ANOVA {'significant' if a['significant'] else 'not significant'}; " \
+                   f"{len(better)}/3 shared paradigms significantly more ergodic"
+    among = [k for k, v in sig.items() if v and "user" not in k]
+    ok = a["significant"] and len(better) == 3 and not among
+    return ok, (f"ANOVA {'significant' if a['significant'] else 'not significant'}; "
+                f"{len(better)}/3 shared paradigms significantly better than User; "
+                f"{len(among)} model pairs differ")
+
+
+def analyse(rows, models_dir=None, individuals=None):
+    """The study's results (JSON-ready): per-paradigm summaries, ANOVA + Holm post-hoc per
+    measure, model similarity, and the paper's findings judged.
+
+    Parameters
+    ----------
+    rows : list of dict
+        :func:`trial_rows`.
+    models_dir : path, optional
+        Folder of ``<participant>.npz`` Individual models, for their similarity.
+    individuals : list of str, optional
+        The participants whose models count as Individual models.
+    """
+    from ..stats import compare
+
+    comparisons = {m: compare(_groups(rows, m), measure=m).to_dict() for m in MEASURES}
+    findings = []
+    for m in MEASURES:
+        ok, detail = _judge(m, comparisons[m])
+        a = comparisons[m]["anova"]
+        claim, paper = FINDINGS[m]
+        findings.append({
+            "measure": m, "claim": claim, "paper": paper, "reproduced": bool(ok),
+            "ours": (f"F({a['df_between']},{a['df_within']}) = {a['F']:.2f}, p = {a['p']:.3g}"
+                     if a["F"] is not None and a["p"] is not None else "not testable"),
+            "detail": detail,
+        })
+    similarity = None
+    if models_dir is not None and individuals:
+        paths = [Path(models_dir) / f"{p}.npz" for p in individuals]
+        models = [LinearModel.load(p) for p in paths if p.exists()]
+        if len(models) >= 2:
+            similarity = model_similarity(models)
+    paradigm_trials = [r for r in rows if r["phase"] == "paradigm"]
+    training = {}
+    for r in rows:
+        if r["phase"] == "training":
+            training[r["participant"]] = training.get(r["participant"], 0) + 1
+    return {
+        "n_trials": len(rows), "n_paradigm_trials": len(paradigm_trials),
+        "participants": sorted({r["participant"] for r in paradigm_trials}),
+        "outcomes": {p: _count([r["outcome"] for r in paradigm_trials if r["paradigm"] == p])
+                     for p in PARADIGMS},
+        "training_trials": training,
+        "comparisons": comparisons, "model_similarity": similarity, "findings": findings,
+        "ergodicity_metric": {"sigma_m": 1.0, "coefficients_per_axis": 10},
+    }
+
+
+def _count(values):
+    out = {}
+    for v in values:
+        out[v] = out.get(v, 0) + 1
+    return out
+
+
+def heatmaps(records, task, bins=(40, 27)):
+    """Seconds spent per cell of the task's plane box, summed by (paradigm, outcome class).
+
+    Returns
+    -------
+    dict of (str, str) to ndarray
+        Keys (paradigm, "success" | "failure"); values (bins_x, bins_y).
+    extent : list
+        [x_lo, x_hi, y_lo, y_hi] of the box.
+    """
+    out = {(p, o): np.zeros(bins) for p in PARADIGMS for o in ("success", "failure")}
+    plane = list(task.plane)
+    for rec in records:
+        if rec.phase != "paradigm" or rec.paradigm not in PARADIGMS:
+            continue
+        H, _, _ = heatmap(rec.X[:, plane], task.box, bins=bins, dt=rec.dt)
+        out[(rec.paradigm, "success" if rec.success else "failure")] += H
+    box = np.asarray(task.box, dtype=float)
+    return out, [box[0, 0], box[0, 1], box[1, 0], box[1, 1]]
+
+
+def write_results(results, path):
+    write_text_atomic(path, json.dumps(results, indent=1, allow_nan=False))

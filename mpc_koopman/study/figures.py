@@ -1,0 +1,83 @@
+"""The study's figures (PNG, matplotlib's Agg back end): measures by paradigm with error bars,
+agreement, ergodicity, and the heat-map grid of paradigm by outcome."""
+
+from pathlib import Path
+
+import numpy as np
+
+from .records import PARADIGMS
+
+__all__ = ["plot_all"]
+
+COLORS = {"user": "#7f7f7f", "individual": "#1f77b4", "general": "#2ca02c", "expert": "#d62728"}
+LABELS = {"success": "success rate", "time_s": "time to success (s)",
+          "path_length": "path length (m)", "cost": "running cost", "agreement": "agreement",
+          "ergodicity": "ergodic metric (lower = closer to goal)"}
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _bars(ax, comp, measure):
+    names = list(comp["summary"])
+    mean = [comp["summary"][n]["mean"] for n in names]
+    sem = [comp["summary"][n]["sem"] for n in names]
+    mean = [np.nan if m is None else m for m in mean]
+    sem = [0.0 if s is None else s for s in sem]
+    ax.bar(names, mean, yerr=sem, capsize=4, color=[COLORS[n] for n in names])
+    a = comp["anova"]
+    if a["F"] is not None and a["p"] is not None:
+        ax.set_title(f"{LABELS[measure]}\nF({a['df_between']},{a['df_within']}) = {a['F']:.2f}, "
+                     f"p = {a['p']:.3g}", fontsize=9)
+    else:
+        ax.set_title(LABELS[measure], fontsize=9)
+    ax.tick_params(axis="x", labelsize=8)
+
+
+def plot_all(results, maps, extent, out):
+    """Write ``measures.png``, ``agreement.png``, ``ergodicity.png``, ``heatmaps.png`` to
+    ``out``; returns their paths. Error bars are standard errors of the mean."""
+    plt = _pyplot()
+    out = Path(out)
+    comps = results["comparisons"]
+    paths = []
+
+    fig, axes = plt.subplots(2, 2, figsize=(9, 7))
+    for ax, m in zip(axes.flat, ["success", "time_s", "path_length", "cost"]):
+        _bars(ax, comps[m], m)
+    fig.suptitle("Measures by paradigm (mean +- s.e.m.; time, path, cost on successful trials)")
+    fig.tight_layout()
+    paths.append(out / "measures.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    for m in ("agreement", "ergodicity"):
+        fig, ax = plt.subplots(figsize=(5, 4))
+        _bars(ax, comps[m], m)
+        fig.tight_layout()
+        paths.append(out / f"{m}.png")
+        fig.savefig(paths[-1], dpi=110)
+        plt.close(fig)
+
+    fig, axes = plt.subplots(2, len(PARADIGMS), figsize=(3.2 * len(PARADIGMS), 5.2),
+                             sharex=True, sharey=True)
+    vmax = max(float(H.max()) for H in maps.values()) or 1.0
+    for j, p in enumerate(PARADIGMS):
+        for i, o in enumerate(("success", "failure")):
+            ax = axes[i, j]
+            H = maps[(p, o)]
+            ax.imshow(np.log1p(H.T), origin="lower", extent=extent, aspect="auto",
+                      cmap="magma", vmin=0, vmax=np.log1p(vmax))
+            ax.set_title(f"{p} / {o} ({H.sum():.0f} s)", fontsize=9)
+    fig.suptitle("Time spent in the (x, y) plane, log(1 + seconds)")
+    fig.tight_layout()
+    paths.append(out / "heatmaps.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    return paths

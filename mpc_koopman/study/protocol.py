@@ -1,0 +1,108 @@
+"""The paper's protocol as data: counterbalanced orders, seeds, and the study's options.
+
+Protocol per participant: training trials until ``streak`` successes in a row (or
+``max_training`` trials), then ``observed`` trials whose data train the participant's own
+(Individual) model, then the four paradigms of ``trials`` trials each, in the order of the
+participant's row of a balanced Latin square. The General model is learned from the
+observed trials of the ``general`` novices, the Expert model from the expert's.
+"""
+
+import zlib
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .._validation import check_scalar
+from ..errors import ArgumentError
+from .records import PARADIGMS
+
+__all__ = ["StudyConfig", "latin_square", "paradigm_order", "trial_seed"]
+
+
+def latin_square(n):
+    """A balanced (Williams) Latin square for even ``n``: (n, n) array of condition indices.
+
+    Every condition appears once in each row and each column, and every ordered pair of
+    conditions is adjacent exactly once, so first-order carry-over effects balance out.
+    """
+    n = check_scalar(n, "n", low=2, integer=True)
+    if n % 2:
+        raise ArgumentError(f"a balanced Latin square needs an even n, got {n}")
+    first = [0]
+    for k in range(1, n):  # 0, 1, n-1, 2, n-2, ...
+        first.append((k + 1) // 2 if k % 2 else n - k // 2)
+    return np.array([[(c + r) % n for c in first] for r in range(n)])
+
+
+def paradigm_order(index):
+    """The paradigm order of the ``index``-th participant (0-based): a Latin-square row."""
+    return [PARADIGMS[i] for i in latin_square(len(PARADIGMS))[index % len(PARADIGMS)]]
+
+
+def trial_seed(study_seed, participant, phase, paradigm, trial):
+    """A 32-bit seed determined by the study seed and the trial's identity (not by the order
+    in which workers happen to run trials)."""
+    words = [int(study_seed)] + [zlib.crc32(s.encode()) for s in (participant, phase, paradigm)]
+    seq = np.random.SeedSequence(words + [int(trial)])
+    return int(seq.generate_state(1)[0])
+
+
+@dataclass
+class StudyConfig:
+    """Options of a study (all JSON-serialisable; saved beside the results).
+
+    Attributes
+    ----------
+    participants : int
+        Individuals taking part in the paradigms (the paper: 16).
+    trials : int
+        Trials per paradigm block (the paper: 10).
+    observed : int
+        Observed trials that train the Individual model (the paper: 10).
+    general : int
+        Novices whose data make the General model (the paper: 3).
+    streak, max_training : int
+        Training ends after ``streak`` successes in a row or ``max_training`` trials.
+    seed : int
+    gate : str
+        Gate spec (``"half-plane"``, ``"magnitude:delta=0.3"``, ...).
+    actuator_aware : bool
+        Compare inputs through the actuators' dead zones in the gate.
+    controller : {"lqr", "mpc"}
+    solver : str
+        QP back end of the MPC.
+    horizon : int
+        MPC horizon in steps.
+    basis : str
+        EDMD basis spec.
+    ridge : float
+        EDMD ridge.
+    scenario : str
+        Scenario package under ``scenarios``.
+    """
+
+    participants: int = 16
+    trials: int = 10
+    observed: int = 10
+    general: int = 3
+    streak: int = 3
+    max_training: int = 15
+    seed: int = 0
+    gate: str = "half-plane"
+    actuator_aware: bool = True
+    controller: str = "lqr"
+    solver: str = "daqp"
+    horizon: int = 30
+    basis: str = "linear"
+    ridge: float = 0.0
+    scenario: str = "lunar_lander"
+
+    def __post_init__(self):
+        for name in ("participants", "trials", "observed", "streak", "max_training", "horizon"):
+            check_scalar(getattr(self, name), name, low=1, integer=True)
+        check_scalar(self.general, "general", low=1, integer=True)
+        if self.controller not in ("lqr", "mpc"):
+            raise ArgumentError(f"controller must be 'lqr' or 'mpc', got {self.controller!r}")
+
+    def to_dict(self):
+        return asdict(self)

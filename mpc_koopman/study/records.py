@@ -1,0 +1,123 @@
+"""One trial's record and its file: what a study (synthetic or with a person) writes.
+
+File format (``.npz``, version 1)
+---------------------------------
+Arrays ``X`` (T+1, nx) states, ``U_user`` (T, nu) the user's inputs, ``U_opt`` (T, nu) the
+optimal inputs (NaN where none was computed, e.g. User Control), ``U_applied`` (T, nu) the
+inputs sent to the system; ``meta``, a 0-d string holding JSON: ``format``
+(``"mpc-koopman/trial"``), ``version`` (1), ``participant``, ``paradigm`` (``"user"``,
+``"individual"``, ``"general"``, ``"expert"``, or ``"none"`` in training and observation),
+``phase`` (``"training"``, ``"observation"``, ``"paradigm"``), ``trial`` (index within its
+block), ``seed``, ``outcome``, ``dt`` and ``extra`` (gate, controller, model digest, practice
+index, ...). Files are written atomically (whole or not at all).
+"""
+
+import json
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ModelFileError
+from ..io import atomic_path
+
+__all__ = ["TrialRecord", "trial_path", "PHASES", "PARADIGMS", "FORMAT", "FORMAT_VERSION"]
+
+FORMAT = "mpc-koopman/trial"
+FORMAT_VERSION = 1
+PHASES = ("training", "observation", "paradigm")
+PARADIGMS = ("user", "individual", "general", "expert")
+
+
+def trial_path(out, participant, phase, paradigm, trial):
+    """Where a trial's file lives: ``out/trials/<participant>/<phase>-<paradigm>-<trial>.npz``."""
+    return Path(out) / "trials" / participant / f"{phase}-{paradigm}-{trial:03d}.npz"
+
+
+@dataclass(eq=False)
+class TrialRecord:
+    """The data of one trial.
+
+    Attributes
+    ----------
+    participant, paradigm, phase : str
+    trial : int
+        Index within its block (phase and paradigm).
+    seed : int
+        The seed the environment was reset with.
+    X : ndarray, (T+1, nx)
+    U_user, U_opt, U_applied : ndarray, (T, nu)
+    outcome : str
+        ``"success"``, ``"crash"``, ``"out_of_bounds"``, ``"timeout"`` or ``"aborted"``.
+    dt : float
+        Seconds per step.
+    extra : dict
+    """
+
+    participant: str
+    paradigm: str
+    phase: str
+    trial: int
+    seed: int
+    X: np.ndarray
+    U_user: np.ndarray
+    U_opt: np.ndarray
+    U_applied: np.ndarray
+    outcome: str
+    dt: float
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def steps(self):
+        return len(self.U_applied)
+
+    @property
+    def success(self):
+        return self.outcome == "success"
+
+    def meta(self):
+        return {
+            "format": FORMAT, "version": FORMAT_VERSION, "participant": self.participant,
+            "paradigm": self.paradigm, "phase": self.phase, "trial": int(self.trial),
+            "seed": int(self.seed), "outcome": self.outcome, "dt": float(self.dt),
+            "extra": self.extra,
+        }
+
+    def save(self, path):
+        """Write the record atomically to ``path``; returns the path."""
+        with atomic_path(path) as tmp:
+            with open(tmp, "wb") as fh:
+                np.savez_compressed(
+                    fh, X=self.X, U_user=self.U_user, U_opt=self.U_opt,
+                    U_applied=self.U_applied, meta=np.array(json.dumps(self.meta())),
+                )
+        return Path(path)
+
+    @classmethod
+    def load(cls, path):
+        """Read a trial file; a damaged or foreign file raises :class:`ModelFileError`."""
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                arrays = {k: data[k] for k in data.files}
+            meta = json.loads(str(arrays.pop("meta")))
+        except FileNotFoundError:
+            raise
+        except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as exc:
+            raise ModelFileError(f"{path}: not a readable trial file ({exc})") from exc
+        if meta.get("format") != FORMAT or meta.get("version") != FORMAT_VERSION:
+            raise ModelFileError(
+                f"{path}: format {meta.get('format')!r} version {meta.get('version')!r}, "
+                f"expected {FORMAT!r} version {FORMAT_VERSION}"
+            )
+        missing = {"X", "U_user", "U_opt", "U_applied"} - set(arrays)
+        if missing:
+            raise ModelFileError(f"{path}: missing arrays {sorted(missing)}")
+        T = len(arrays["U_applied"])
+        if len(arrays["X"]) != T + 1 or any(len(arrays[k]) != T for k in ("U_user", "U_opt")):
+            raise ModelFileError(f"{path}: array lengths disagree (X must have T+1 rows, U T)")
+        return cls(
+            participant=meta["participant"], paradigm=meta["paradigm"], phase=meta["phase"],
+            trial=meta["trial"], seed=meta["seed"], outcome=meta["outcome"], dt=meta["dt"],
+            extra=meta.get("extra") or {}, **arrays,
+        )

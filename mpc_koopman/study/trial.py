@@ -1,0 +1,85 @@
+"""Fly one trial: a pilot, optionally under shared control, in a task's environment."""
+
+import numpy as np
+
+from .records import TrialRecord
+
+__all__ = ["fly", "make_controller"]
+
+
+def make_controller(model, task, config):
+    """The optimal controller of a study on ``model``: clipped LQR (the paper) or MPC.
+
+    Parameters
+    ----------
+    model : LinearModel
+    task : Task
+        Supplies Q, R and the input bounds.
+    config : StudyConfig
+        ``controller``, ``solver`` and ``horizon``.
+    """
+    if config.controller == "lqr":
+        from ..lqr import LQRController
+
+        return LQRController(model, task.Q, task.R, task.u_min, task.u_max)
+    from ..mpc import MPC
+
+    return MPC(model, task.Q, task.R, config.horizon, task.u_min, task.u_max,
+               solver=config.solver)
+
+
+def fly(env, pilot, shared, *, seed, practice, max_steps):
+    """Run one trial to its end and return the arrays of a :class:`TrialRecord`.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        Observation = physical state; ``info["outcome"]`` set when the episode ends.
+    pilot : Pilot
+        The synthetic participant (``start_trial(rng, practice)``, ``act(x)``).
+    shared : SharedController or None
+        None flies the user's input unchanged (User Control, training, observation).
+    seed : int
+        Seeds the environment's reset and, through a derived stream, the pilot.
+    practice : int
+        Trials the pilot has flown before (its learning curve).
+    max_steps : int
+        Room to allocate; the environment's own limit ends the episode.
+
+    Returns
+    -------
+    dict
+        ``X`` (T+1, nx), ``U_user``, ``U_opt`` (NaN without shared control), ``U_applied``
+        (T, nu), ``outcome``.
+    """
+    obs, _ = env.reset(seed=seed)
+    pilot.start_trial(np.random.default_rng([seed, 1]), practice)
+    nx, nu = len(obs), env.action_space.shape[0]
+    X = np.empty((max_steps + 1, nx))
+    U = np.full((3, max_steps, nu), np.nan)  # user, optimal, applied
+    X[0] = obs
+    outcome, t = "timeout", 0
+    for t in range(max_steps):
+        u_user = pilot.act(obs)
+        U[0, t] = u_user
+        if shared is None:
+            u = u_user
+        else:
+            u, info = shared.step(obs, u_user)
+            if info["u_opt"] is not None:
+                U[1, t] = info["u_opt"]
+        U[2, t] = u
+        obs, _, terminated, truncated, info = env.step(u)
+        X[t + 1] = obs
+        if terminated or truncated:
+            outcome = info.get("outcome") or ("timeout" if truncated else "crash")
+            break
+    T = t + 1
+    return {"X": X[: T + 1].copy(), "U_user": U[0, :T].copy(), "U_opt": U[1, :T].copy(),
+            "U_applied": U[2, :T].copy(), "outcome": outcome}
+
+
+def record(arrays, *, participant, paradigm, phase, trial, seed, dt, extra):
+    """Wrap :func:`fly`'s arrays in a :class:`TrialRecord`."""
+    return TrialRecord(participant=participant, paradigm=paradigm, phase=phase, trial=trial,
+                       seed=seed, dt=dt, extra=extra, **arrays)
