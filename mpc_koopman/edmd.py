@@ -330,7 +330,7 @@ def _sample_rows(episodes, n_max):
     """Up to ``n_max`` rows of z = [x, u] spread evenly over the episodes (for Basis.fit)."""
     total = sum(U.shape[0] for _, U in episodes)
     step = max(1, total // n_max)
-    return np.vstack([np.hstack([X[:-1], U])[::step] for X, U in episodes])
+    return np.vstack([np.hstack([X[:-1:step], U[::step]]) for X, U in episodes])
 
 
 @dataclass(eq=False)
