@@ -120,7 +120,7 @@ class MPC:
 
     def __init__(self, model, Q, R, horizon, u_min, u_max, x_min=None, x_max=None,
                  du_max=None, terminal="dare", solver="cvxpy-osqp", soft_state=True,
-                 slack_weight=1e4, time_budget=None, fallback=None, shortcut=True,
+                 slack_weight=1e3, time_budget=None, fallback=None, shortcut=True,
                  solver_options=None):
         if not isinstance(model, LinearModel):
             raise TypeError(f"model must be a LinearModel, got {type(model).__name__}")
@@ -266,15 +266,16 @@ class MPC:
 
     def _solve_qp(self, e0):
         qp = self._qp
-        v_prev = None if self._u_prev is None else self._u_prev - self._u_ss
-        vectors = qp.step_vectors(e0, v_prev)
+        vectors = qp.step_vectors(e0, *self._first_rate(self._u_ss))
         if self.shortcut:
             v, ok = qp.unconstrained(e0)
             if ok:
                 self._z, self._e0 = v, e0
                 return Status.SOLVED, 0, self._u_ss + v[: qp.nu]
         self._backend.update(**vectors)
-        if self._z is not None and self._backend.takes_primal_warm_start:
+        # (a shortcut solution holds the inputs only; the sparse form then starts cold)
+        if (self._z is not None and len(self._z) == qp.n
+                and self._backend.takes_primal_warm_start):
             self._backend.warm_start(x=qp.shifted(self._z))
         try:
             res = self._backend.solve()
@@ -287,8 +288,23 @@ class MPC:
         off = qp.N * qp.nx if qp.form == "sparse" else 0
         return res.status, res.iterations, self._u_ss + res.x[off:off + qp.nu]
 
+    def _first_rate(self, offset):
+        """(previous input - offset, its rate bound) for the first step of a rate limit.
+
+        Without a previous input the bound is the width of the input box (1e6 where open)
+        around the steady input clipped to the box: v_0 is then free inside the box, and the
+        numbers stay in the solvers' comfortable range.
+        """
+        if self.du_max is None:
+            return None, None
+        if self._u_prev is not None:
+            return self._u_prev - offset, self.du_max
+        span = np.where(np.isfinite(self.u_max - self.u_min), self.u_max - self.u_min, 1e6)
+        return np.clip(self._u_ss, self.u_min, self.u_max) - offset, span
+
     def _solve_cvxpy(self, x):
-        status, iterations = self._cvx.solve(x, self._x_ref, self._u_ss, self._u_prev)
+        status, iterations = self._cvx.solve(x, self._x_ref, self._u_ss,
+                                             *self._first_rate(0.0))
         if not status.ok:
             return status, iterations, None
         self._plan = self._cvx.plan()

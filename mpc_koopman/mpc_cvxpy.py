@@ -14,7 +14,6 @@ from solvers.cvxpy_backend import DEFAULT_OPTIONS, CvxpyBackend
 
 __all__ = ["CvxpyMPC"]
 
-_RELAXED = 1e10  # first rate-limit bound while no previous input is known
 
 
 def _factor(M):
@@ -47,7 +46,7 @@ class CvxpyMPC:
     """
 
     def __init__(self, model, Q, R, P, N, u_min, u_max, x_min=None, x_max=None, du_max=None,
-                 soft=True, slack_weight=1e4, solver="OSQP", options=None):
+                 soft=True, slack_weight=1e3, solver="OSQP", options=None):
         nx, nu = model.nx, model.nu
         self.solver = solver
         self.options = {**DEFAULT_OPTIONS.get(solver, {}), **(options or {})}
@@ -86,10 +85,11 @@ class CvxpyMPC:
         self.du_max = du_max
         self.X, self.U = X, U
         self.problem = cp.Problem(cp.Minimize(cost), cons)
-        self.u_prev.value, self.rate0.value = np.zeros(nu), np.full(nu, _RELAXED)
 
-    def solve(self, x0, x_ref, u_ss, u_prev=None):
+    def solve(self, x0, x_ref, u_ss, u_prev=None, rate0=None):
         """Solve at state ``x0`` (nx,) for ``x_ref`` (nx,) with steady input ``u_ss`` (nu,).
+
+        With a rate limit, |u_0 - u_prev| <= rate0 ((nu,) each).
 
         Returns
         -------
@@ -98,9 +98,7 @@ class CvxpyMPC:
         """
         self.x0.value, self.x_ref.value, self.u_ss.value = x0, x_ref, u_ss
         if self.du_max is not None:
-            known = u_prev is not None
-            self.u_prev.value = u_prev if known else np.zeros_like(u_ss)
-            self.rate0.value = self.du_max if known else np.full_like(u_ss, _RELAXED)
+            self.u_prev.value, self.rate0.value = u_prev, rate0
         try:
             self.problem.solve(solver=self.solver, warm_start=True, **self.options)
         except cp.error.SolverError:

@@ -26,8 +26,6 @@ import scipy.sparse as sp
 
 __all__ = ["MPCQP", "prediction_matrices"]
 
-# Bound used for the first rate-limit row while no previous input is known.
-_RELAXED = 1e10
 _INF = np.inf
 
 
@@ -89,7 +87,7 @@ class MPCQP:
     """
 
     def __init__(self, A, B, Q, R, P, N, u_min, u_max, x_min=None, x_max=None, du_max=None,
-                 soft=True, slack_weight=1e4):
+                 soft=True, slack_weight=1e3):
         nx, nu = B.shape
         self.nx, self.nu, self.N = nx, nu, N
         self.A, self.B = A, B
@@ -166,7 +164,7 @@ class MPCQP:
         if self.form == "condensed":
             self.gd = self.G @ d
             self.lb, self.ub = box_lo, box_hi
-            self.l, self.u = (None, None) if self._D is None else self._rate_bounds(None)
+            self.l, self.u = (None, None) if self._D is None else self._rate_bounds()
             return
         nxN = N * self.nx
         self.lb = np.concatenate([np.full(nxN, -_INF), box_lo, np.zeros(self.n_slack)])
@@ -182,31 +180,28 @@ class MPCQP:
         self.l = np.concatenate([dyn, state_l])
         self.u = np.concatenate([dyn, state_u])
         if self._D is not None:
-            rl, ru = self._rate_bounds(None)
+            rl, ru = self._rate_bounds()
             self.l, self.u = np.concatenate([self.l, rl]), np.concatenate([self.u, ru])
         self.q = self.q_const
 
-    def _rate_bounds(self, v_prev):
-        """Bounds of all rate rows; the first block against ``v_prev`` (relaxed if None)."""
+    def _rate_bounds(self):
+        """Bounds of all rate rows. The first block is set by every step; until then a finite
+        placeholder, since back ends fix which bounds are finite at setup."""
         du = np.tile(self.du_max, self.N)
         lo, hi = -du, du.copy()
-        lo[: self.nu], hi[: self.nu] = self._first_rate(v_prev)
+        lo[: self.nu], hi[: self.nu] = -1e6, 1e6
         return lo, hi
 
-    def _first_rate(self, v_prev):
-        if v_prev is None:
-            return np.full(self.nu, -_RELAXED), np.full(self.nu, _RELAXED)
-        return v_prev - self.du_max, v_prev + self.du_max
-
-    def step_vectors(self, e0, v_prev):
+    def step_vectors(self, e0, v_prev=None, rate0=None):
         """The vectors that change with the state; returns a dict for ``backend.update``.
 
         Parameters
         ----------
         e0 : ndarray, (nx,)
             x - x_ref.
-        v_prev : ndarray, (nu,) or None
-            Previous input minus u_ss (only used with a rate limit).
+        v_prev, rate0 : ndarray, (nu,), optional
+            With a rate limit: |v_0 - v_prev| <= rate0 (previous input minus u_ss, and
+            ``du_max`` or a bound that leaves v_0 free inside the input box).
         """
         out = {}
         if self.form == "condensed":
@@ -215,9 +210,9 @@ class MPCQP:
             self.l[: self.nx] = self.A @ e0 + self.d
             self.u[: self.nx] = self.l[: self.nx]
             out["l"], out["u"] = self.l, self.u
-        if self._D is not None:
+        if self._D is not None and v_prev is not None:
             k = self.m - self.N * self.nu
-            self.l[k:k + self.nu], self.u[k:k + self.nu] = self._first_rate(v_prev)
+            self.l[k:k + self.nu], self.u[k:k + self.nu] = v_prev - rate0, v_prev + rate0
             out["l"], out["u"] = self.l, self.u
         return out
 
@@ -225,7 +220,7 @@ class MPCQP:
         """Everything ``backend.setup`` needs besides the matrices, at state ``e0``."""
         q = self.F @ e0 + self.gd if self.form == "condensed" else self.q
         if self.form == "sparse":
-            self.step_vectors(e0, None)
+            self.step_vectors(e0)
         return dict(q=q, l=self.l, u=self.u, lb=self.lb, ub=self.ub)
 
     # ---- solutions ---------------------------------------------------------------------

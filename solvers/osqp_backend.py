@@ -16,7 +16,8 @@ _S = osqp.SolverStatus
 
 
 class OSQPBackend(QPBackend):
-    """Direct OSQP. Default settings: ``eps_abs = eps_rel = 1e-5``, polishing on."""
+    """Direct OSQP. Defaults: ``eps_abs = eps_rel = 1e-5``, polishing on, 20000 iterations
+    (exact slack penalties make ADMM slow)."""
 
     name = "osqp"
     takes_primal_warm_start = True
@@ -39,7 +40,7 @@ class OSQPBackend(QPBackend):
         self._A = sp.vstack(rows, format="csc")
         self._l, self._u = np.concatenate([l, lb[self._boxed]]), np.concatenate([u, ub[self._boxed]])
         settings = dict(verbose=False, eps_abs=1e-5, eps_rel=1e-5, polishing=True,
-                        warm_starting=True)
+                        warm_starting=True, max_iter=20000)
         if self.tol is not None:
             settings.update(eps_abs=self.tol, eps_rel=self.tol)
         if self.max_iter is not None:

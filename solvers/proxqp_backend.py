@@ -23,7 +23,7 @@ def _inf(v):
 
 
 class ProxQPBackend(QPBackend):
-    """ProxQP dense. Default ``eps_abs = 1e-8``; ``tol`` overrides it."""
+    """ProxQP dense. Default ``eps_abs = 1e-9`` on residuals and duality gap; ``tol`` overrides."""
 
     name = "proxqp"
     STATUS_MAP = {
@@ -40,7 +40,11 @@ class ProxQPBackend(QPBackend):
         n_eq, n_in = int(self._eq.sum()), int((~self._eq).sum())
         self._qp = proxsuite.proxqp.dense.QP(self.n, n_eq, n_in, True)
         st = self._qp.settings
-        st.eps_abs, st.eps_rel = (1e-8, 0.0) if self.tol is None else (self.tol, self.tol)
+        st.eps_abs, st.eps_rel = (1e-9, 0.0) if self.tol is None else (self.tol, self.tol)
+        # a warm-started ProxQP stops early on the residuals alone: check the gap too
+        st.check_duality_gap, st.eps_duality_gap_abs = True, st.eps_abs
+        # its default infeasibility test fires on feasible warm-started MPC problems
+        st.eps_primal_inf = 1e-12
         if self.max_iter is not None:
             st.max_iter = int(self.max_iter)
         for key, value in self.native.items():

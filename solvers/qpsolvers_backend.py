@@ -16,7 +16,7 @@ __all__ = ["QpsolversBackend"]
 
 # Tighter than the solvers' defaults so that every back end agrees with the reference.
 _DEFAULTS = {
-    "osqp": {"eps_abs": 1e-6, "eps_rel": 1e-6, "polishing": True},
+    "osqp": {"eps_abs": 1e-5, "eps_rel": 1e-5, "polishing": True, "max_iter": 20000},
     "scs": {"eps_abs": 1e-7, "eps_rel": 1e-7},
     "proxqp": {"eps_abs": 1e-9, "eps_rel": 0.0},
     "highs": {"output_flag": False},
