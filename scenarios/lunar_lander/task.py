@@ -1,5 +1,7 @@
 """The paper's task on the lander, as the toolkit's :class:`mpc_koopman.task.Task`."""
 
+import functools
+
 import numpy as np
 
 from mpc_koopman.task import Task
@@ -30,14 +32,10 @@ def make_task(goal=GOAL):
         makes a :class:`~scenarios.lunar_lander.LunarLander` with that goal.
     """
     goal = (float(goal[0]), float(goal[1]))
-
-    def make_env(**kwargs):
-        kwargs.setdefault("goal", goal)
-        return LunarLander(**kwargs)
-
     return Task(
         name="lunar_lander",
-        make_env=make_env,
+        # a partial, not a closure: the task is pickled to worker processes and Dask workers
+        make_env=functools.partial(LunarLander, goal=goal),
         x_goal=np.array([goal[0], goal[1], 0.0, 0.0, 0.0, 0.0]),
         Q=np.eye(6),
         R=np.eye(2),
