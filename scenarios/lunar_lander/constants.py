@@ -76,11 +76,11 @@ HELIPAD_Y = H / 4                 # pad height before smoothing (smoothed: 0.99 
 WIND_POWER = 15.0                 # N, at wind=1
 TURBULENCE_POWER = 1.5            # N m, at turbulence=1
 
-# pymunk solver iterations. Box2D ran 180 velocity / 60 position iterations; the only
-# constraints here are the two leg hinges, limits and motors (plus contacts, which end a trial
-# by default), and 10 iterations already match Box2D's free flight within millimetres
-# (tests/test_lander_physics.py::test_iterations_enough).
-ITERATIONS = 10
+# pymunk solver iterations. Box2D ran 180 velocity / 60 position iterations. Chipmunk's
+# solver needs about 30 for the light legs (0.07 kg on a 4.8 kg hull) to stay within 1 cm of
+# their hinges under full thrust (10: 3 cm); the hull's free flight then agrees with 60
+# iterations within 1 cm (tests/test_lander_physics.py::test_iterations_enough).
+ITERATIONS = 30
 
 # The paper's task.
 GOAL = (10.0, 6.0)

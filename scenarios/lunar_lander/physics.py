@@ -196,25 +196,23 @@ class LanderPhysics:
         The bodies are placed one position update behind the state, as :meth:`step` keeps them.
         """
         x, y, th, vx, vy, w = (float(v) for v in state)
-        hull = self.hull
-        hull.position = (x - vx * DT, y - vy * DT)
-        hull.angle = th - w * DT
-        hull.velocity = (vx, vy)
-        hull.angular_velocity = w
-        cgx, cgy = x - math.sin(th) * self.cog, y + math.cos(th) * self.cog
+        cog = self.cog
+        cgx, cgy = x - math.sin(th) * cog, y + math.cos(th) * cog   # centre of mass
+        bodies = [(self.hull, th, cgx, cgy, vx, vy, cog)]
         for leg, i, rest in zip(self.legs, LEG_SIGNS, LEG_REST_ANGLE):
             a = th + rest
             ax, ay = i * LEG_AWAY, LEG_DOWN      # hinge in the leg's frame, at the hull origin
             px = x - (math.cos(a) * ax - math.sin(a) * ay)
             py = y - (math.sin(a) * ax + math.cos(a) * ay)
-            lvx, lvy = vx - w * (py - cgy), vy + w * (px - cgx)
-            leg.position = (px - lvx * DT, py - lvy * DT)
-            leg.angle = a - w * DT
-            leg.velocity = (lvx, lvy)
-            leg.angular_velocity = w
-        self.space.reindex_shapes_for_body(hull)
-        for leg in self.legs:
-            self.space.reindex_shapes_for_body(leg)
+            bodies.append((leg, a, px, py, vx - w * (py - cgy), vy + w * (px - cgx), 0.0))
+        for body, angle, bx, by, bvx, bvy, c in bodies:
+            # Chipmunk turns a body about its centre of mass: set the angle, then the origin.
+            angle -= w * DT
+            body.angle = angle
+            body.position = (bx - bvx * DT + math.sin(angle) * c, by - bvy * DT - math.cos(angle) * c)
+            body.velocity = (bvx, bvy)
+            body.angular_velocity = w
+            self.space.reindex_shapes_for_body(body)
         self.state = (x, y, th, vx, vy, w)
 
     def step(self, main, side, d0=0.0, d1=0.0, force_x=0.0, torque=0.0):
@@ -275,8 +273,13 @@ class LanderPhysics:
         self.space.step(DT)
 
         # One position update ahead of Chipmunk's bodies: Box2D's state (see the docstring).
+        # Chipmunk moves the centre of mass and turns the body about it.
         px, py = hull.position
         vx, vy = hull.velocity
         w = hull.angular_velocity
-        self.state = state = (px + vx * DT, py + vy * DT, hull.angle + w * DT, vx, vy, w)
+        a = hull.angle
+        th = a + w * DT
+        c = self.cog
+        self.state = state = (px + vx * DT + (math.sin(th) - math.sin(a)) * c,
+                              py + vy * DT - (math.cos(th) - math.cos(a)) * c, th, vx, vy, w)
         return state
