@@ -11,6 +11,7 @@ from pathlib import Path
 TARGETS = {
     "edmd": ("mpc_koopman.benchmarks.edmd", "run",
              "EDMD fit on 1e6 samples vs one materialised lstsq (time, peak memory)"),
+    "mpc": ("mpc_koopman.benchmarks.mpc", "run", "MPC time per control() vs qpsolvers+DAQP and CVXPY-DPP"),
     "sim": ("scenarios.lunar_lander.bench", "run", "steps/s of the pymunk lander vs Gymnasium's Box2D original"),
 }
 

@@ -1,0 +1,111 @@
+"""``mpc-koopman solvers compare``: every available QP back end on the same MPC problems.
+
+Writes ``solvers.md`` (a table), ``solvers.json`` (rows and the speed ratios) and
+``solvers.png`` (median time per step against horizon) under ``--out``.
+"""
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def register(sub):
+    p = sub.add_parser("solvers", help="QP back ends: list them, compare them",
+                       description=__doc__)
+    action = p.add_subparsers(dest="action", metavar="ACTION")
+    action.add_parser("list", help="the installed back ends").set_defaults(func=_list)
+    c = action.add_parser("compare", help="closed-loop comparison of every back end")
+    c.add_argument("--horizons", default="10,30,50", help="comma-separated (default 10,30,50)")
+    c.add_argument("--steps", type=int, default=300, help="closed-loop steps per problem")
+    c.add_argument("--out", type=Path, default=Path("solvers-out"), help="output folder")
+    c.add_argument("--quick", action="store_true", help="horizons 10,30 and 40 steps")
+    c.add_argument("--solvers", help="comma-separated subset of the back ends")
+    c.add_argument("--seed", type=int, default=0)
+    c.set_defaults(func=compare)
+    p.set_defaults(func=lambda args: p.print_help() or 2)
+
+
+def _list(args):
+    import solvers
+
+    print("\n".join(solvers.available()))
+    return 0
+
+
+def compare(args):
+    import solvers
+    from tqdm import tqdm
+
+    from ..solver_compare import baseline_times, problems, run_comparison
+
+    try:
+        horizons = [int(h) for h in args.horizons.split(",")]
+    except ValueError:
+        print(f"--horizons must be integers separated by commas, got {args.horizons!r}",
+              file=sys.stderr)
+        return 2
+    steps = args.steps
+    if args.quick:
+        horizons, steps = [h for h in horizons if h <= 30] or horizons[:1], min(steps, 40)
+    names = solvers.available()
+    if args.solvers:
+        wanted = args.solvers.split(",")
+        unknown = sorted(set(wanted) - set(names))
+        if unknown:
+            print(f"unknown back ends {unknown}; installed: {', '.join(names)}", file=sys.stderr)
+            return 2
+        names = wanted
+    n_problems = len(problems(np.random.default_rng(args.seed)))
+    with tqdm(total=n_problems * len(horizons) * len(names), desc="solvers", unit="run",
+              file=sys.stderr) as bar:
+        rows = run_comparison(names, horizons, steps, np.random.default_rng(args.seed), bar)
+    ratios = baseline_times(names, n_states=60 if args.quick else 150)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "solvers.json").write_text(json.dumps(
+        dict(horizons=horizons, steps=steps, rows=rows, speed=ratios), indent=2))
+    table = _markdown(rows, ratios)
+    (args.out / "solvers.md").write_text(table)
+    _plot(rows, args.out / "solvers.png")
+    print(table)
+    print(f"wrote {args.out}/solvers.md, solvers.json, solvers.png", file=sys.stderr)
+    return 0
+
+
+def _markdown(rows, ratios):
+    head = ("| problem | N | back end | form | median us | p95 us | iters | max dev u0 | "
+            "failures |\n|---|---|---|---|---|---|---|---|---|\n")
+    body = "".join(
+        f"| {r['problem']} | {r['horizon']} | {r['solver']} | {r['form']} | "
+        f"{r['median_us']:.0f} | {r['p95_us']:.0f} | {r['median_iter']:.0f} | "
+        f"{r['max_du']:.1e} | {r['failures']} |\n" for r in rows)
+    speed = (
+        f"\nSpeed (6 states, 2 inputs, N = 30, input box only, same process): fastest "
+        f"{ratios['fastest']} {ratios['fastest_us']:.0f} us per control(); plain "
+        f"qpsolvers+DAQP {ratios['qpsolvers_daqp_us']:.0f} us (ratio "
+        f"{ratios['ratio_vs_qpsolvers']:.2f}, want <= 1); CVXPY-DPP "
+        f"{ratios['cvxpy_dpp_us']:.0f} us ({ratios['speedup_vs_dpp']:.0f}x slower, want >= 20).\n")
+    return "# QP back ends in closed loop\n\n" + head + body + speed
+
+
+def _plot(rows, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    problems = sorted({r["problem"] for r in rows})
+    fig, axes = plt.subplots(1, len(problems), figsize=(4 * len(problems), 3.6), sharey=True,
+                             squeeze=False)
+    for ax, prob in zip(axes[0], problems):
+        sub = [r for r in rows if r["problem"] == prob]
+        for name in dict.fromkeys(r["solver"] for r in sub):
+            pts = sorted((r["horizon"], r["median_us"]) for r in sub if r["solver"] == name)
+            ax.plot(*zip(*pts), marker="o", label=name)
+        ax.set(title=prob, xlabel="horizon N", yscale="log")
+    axes[0][0].set_ylabel("median time per step (us)")
+    axes[0][-1].legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

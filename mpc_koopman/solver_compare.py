@@ -1,0 +1,168 @@
+"""Every available QP back end in closed loop on the same MPC problems, and the baselines.
+
+Problems (all 2 inputs in [-1, 1]):
+
+``lander``
+    A fixed lander-like 6-state model (position, angle, velocities; gravity in ``c``),
+    input box only: the condensed form.
+``lander-bounds``
+    The same with soft state bounds: the sparse form.
+``random``
+    Random stabilisable 6-state systems, input box only.
+
+For each problem and horizon the reference (``cvxpy-clarabel``) drives the closed loop;
+every back end is then called on the same sequence of states, so its first input can be
+compared with the reference's and its warm start sees a realistic sequence.
+"""
+
+import time
+
+import numpy as np
+import scipy.linalg
+
+from .linear_model import LinearModel
+from .lqr import check_stabilizable, lqr
+from .mpc import MPC
+from .qp_build import prediction_matrices
+
+__all__ = ["lander_like", "problems", "run_comparison", "baseline_times"]
+
+REFERENCE = "cvxpy-clarabel"
+Q = np.diag([10.0, 10, 5, 1, 1, 1])
+R = 0.1 * np.eye(2)
+
+
+def lander_like(dt=0.02):
+    """A fixed linear lander-like model: x = [x, y, theta, vx, vy, omega], u = [main, rot]."""
+    A = np.eye(6)
+    A[0, 3] = A[1, 4] = A[2, 5] = dt
+    A[3, 2] = -0.06
+    B = np.zeros((6, 2))
+    B[4, 0], B[5, 1], B[3, 1] = 0.35, 0.3, 0.05
+    c = np.zeros(6)
+    c[4] = -0.2 * dt  # gravity on vy: hover needs u_main = 0.2 * dt / 0.35
+    return LinearModel(A=A, B=B, c=c, dt=dt)
+
+
+def _random_model(rng):
+    while True:
+        A = np.eye(6) + 0.05 * rng.standard_normal((6, 6))
+        B = 0.2 * rng.standard_normal((6, 2))
+        try:
+            check_stabilizable(A, B)
+            return LinearModel(A=A, B=B, dt=0.05)
+        except ValueError:
+            continue
+
+
+def problems(rng, n_random=2):
+    """List of (name, model, MPC keyword arguments, initial state)."""
+    lander = lander_like()
+    x0 = np.array([1.5, 2.0, 0.3, 0.0, 0.0, 0.0])
+    bounds = dict(x_min=np.array([-2, -0.5, -0.4, -1, -1, -1.0]),
+                  x_max=np.array([2, 2.5, 0.4, 1, 1, 1.0]))
+    out = [("lander", lander, {}, x0), ("lander-bounds", lander, bounds, x0)]
+    for k in range(n_random):
+        out.append((f"random{k}", _random_model(rng), {}, rng.standard_normal(6)))
+    return out
+
+
+def _trajectory(model, kwargs, x0, horizon, steps):
+    ref = MPC(model, Q, R, horizon, -1.0, 1.0, solver=REFERENCE, **kwargs)
+    xs, us, x = [], [], x0
+    for _ in range(steps):
+        u = ref.control(x, np.zeros(model.nx))
+        xs.append(x)
+        us.append(u)
+        x = model.step(x, u)
+    return np.array(xs), np.array(us)
+
+
+def run_comparison(names, horizons, steps, rng, progress=None):
+    """Time every back end of ``names`` on every problem and horizon.
+
+    Returns
+    -------
+    list of dict
+        One row per (problem, horizon, back end): ``median_us``, ``p95_us``,
+        ``median_iter``, ``max_du`` (largest |u0 - u0_ref|), ``failures`` (fallback calls).
+    """
+    rows = []
+    for pname, model, kwargs, x0 in problems(rng):
+        for N in horizons:
+            xs, us = _trajectory(model, kwargs, x0, N, steps)
+            for name in names:
+                mpc = MPC(model, Q, R, N, -1.0, 1.0, solver=name, **kwargs)
+                times, iters, dev = [], [], 0.0
+                for x, u_ref in zip(xs, us):
+                    u = mpc.control(x, np.zeros(model.nx))
+                    times.append(mpc.solve_time)
+                    iters.append(mpc.iterations)
+                    dev = max(dev, float(np.abs(u - u_ref).max()))
+                t = np.array(times) * 1e6
+                rows.append(dict(problem=pname, horizon=N, solver=name, form=mpc.form,
+                                 median_us=float(np.median(t)), p95_us=float(np.percentile(t, 95)),
+                                 median_iter=float(np.median(iters)), max_du=dev,
+                                 failures=int(sum(mpc.fallback_counts.values()))))
+                if progress is not None:
+                    progress.update(1)
+    return rows
+
+
+def baseline_times(names, n_states=150, horizon=30, seed=5):
+    """The issue's speed ratios, measured in this process on the 6-state, 2-input model.
+
+    Medians over the same states (near [1.5, 2, 0.3, 0, 0, 0], inputs saturating) of: a plain
+    ``qpsolvers.solve_qp(H, F x, lb, ub, solver="daqp")`` on a precomputed condensed QP, a
+    CVXPY-DPP re-solve (OSQP), and ``MPC.control`` for every back end in ``names``.
+
+    Returns
+    -------
+    dict
+        ``qpsolvers_daqp_us``, ``cvxpy_dpp_us``, ``per_solver_us`` (name -> us), ``fastest``,
+        ``ratio_vs_qpsolvers`` (fastest / qpsolvers+DAQP, want <= 1) and
+        ``speedup_vs_dpp`` (CVXPY-DPP / fastest, want >= 20).
+    """
+    import cvxpy as cp
+    import qpsolvers
+
+    rng = np.random.default_rng(seed)
+    model = LinearModel(A=lander_like().A, B=lander_like().B, dt=0.02)
+    A, B, N, nx, nu = model.A, model.B, horizon, 6, 2
+    P = lqr(A, B, Q, R)[1]
+    xs = [np.array([1.5, 2.0, 0.3, 0, 0, 0]) + 0.2 * rng.standard_normal(nx)
+          for _ in range(n_states)]
+
+    def median(f):
+        ts = []
+        for x in xs:
+            t0 = time.perf_counter()
+            f(x)
+            ts.append(time.perf_counter() - t0)
+        return float(np.median(ts[20:])) * 1e6
+
+    Sx, Su, _ = prediction_matrices(A, B, N)
+    Qb = scipy.linalg.block_diag(*([Q] * (N - 1) + [P]))
+    H = Su.T @ Qb @ Su + np.kron(np.eye(N), R)
+    F = Su.T @ Qb @ Sx
+    lb, ub = -np.ones(N * nu), np.ones(N * nu)
+    t_qps = median(lambda x: qpsolvers.solve_qp(H, F @ x, lb=lb, ub=ub, solver="daqp"))
+
+    X, U, x0 = cp.Variable((nx, N + 1)), cp.Variable((nu, N)), cp.Parameter(nx)
+    cost = sum(cp.quad_form(X[:, t], Q) + cp.quad_form(U[:, t], R) for t in range(N))
+    cons = [X[:, 0] == x0, X[:, 1:] == A @ X[:, :N] + B @ U, cp.abs(U) <= 1]
+    prob = cp.Problem(cp.Minimize(cost + cp.quad_form(X[:, N], P)), cons)
+
+    def dpp(x):
+        x0.value = x
+        prob.solve(solver=cp.OSQP, warm_start=True)
+
+    t_dpp = median(dpp)
+    per = {}
+    for name in names:
+        mpc = MPC(model, Q, R, N, -1.0, 1.0, solver=name)
+        per[name] = median(lambda x, m=mpc: m.control(x, np.zeros(nx)))
+    fastest = min(per, key=per.get)
+    return dict(qpsolvers_daqp_us=t_qps, cvxpy_dpp_us=t_dpp, per_solver_us=per,
+                fastest=fastest, fastest_us=per[fastest],
+                ratio_vs_qpsolvers=per[fastest] / t_qps, speedup_vs_dpp=t_dpp / per[fastest])
