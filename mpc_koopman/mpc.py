@@ -20,6 +20,7 @@ is feasible it is the solution and the back end is not called.
 import time
 
 import numpy as np
+
 import solvers
 from solvers import Status
 

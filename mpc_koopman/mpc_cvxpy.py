@@ -9,6 +9,7 @@ QPs the other back ends solve.
 
 import cvxpy as cp
 import numpy as np
+
 from solvers.base import Status
 from solvers.cvxpy_backend import DEFAULT_OPTIONS, CvxpyBackend
 

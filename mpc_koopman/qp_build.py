@@ -156,7 +156,7 @@ class MPCQP:
     # ---- vectors -----------------------------------------------------------------------
     def set_reference(self, x_ref, u_ss, d):
         """Vectors fixed by the reference: input box, state bound offsets, the offset term."""
-        N, nu = self.N, self.nu
+        N = self.N
         self.x_ref, self.u_ss, self.d = x_ref, u_ss, d
         self.kd = self.Kd @ d
         self.Sd_d = self.Sd @ d

@@ -94,7 +94,7 @@ def run_comparison(names, horizons, steps, rng, progress=None):
             for name in names:
                 mpc = MPC(model, Q, R, N, -1.0, 1.0, solver=name, **kwargs)
                 times, iters, dev = [], [], 0.0
-                for x, u_ref in zip(xs, us):
+                for x, u_ref in zip(xs, us, strict=True):
                     u = mpc.control(x, np.zeros(model.nx))
                     times.append(mpc.solve_time)
                     iters.append(mpc.iterations)

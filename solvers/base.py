@@ -28,7 +28,7 @@ __all__ = ["Status", "QPResult", "QPBackend", "INF"]
 INF = 1e30
 
 
-class Status(str, enum.Enum):
+class Status(enum.StrEnum):
     """Outcome of a solve, shared by all back ends (each maps its codes via ``STATUS_MAP``)."""
 
     SOLVED = "solved"
@@ -130,7 +130,7 @@ class QPBackend(ABC):
             raise SolverError(f"{self.name}: update() before setup()")
         self._update(q, l, u, lb, ub)
 
-    def warm_start(self, x=None, y=None):
+    def warm_start(self, x=None, y=None):  # noqa: B027 - a no-op unless a back end uses it
         """Start the next solve from primal ``x`` (n,) and, if given, dual ``y`` (m,)."""
 
     def solve(self):
@@ -168,22 +168,8 @@ def _bounds(v, n, default, name):
     return v
 
 
-def clip_inf(v):
-    """Bounds with +-inf replaced by +-INF (a fresh array; None stays None)."""
-    return None if v is None else np.clip(np.asarray(v, dtype=float), -INF, INF)
-
-
 def dense(M):
     """``M`` as a C-contiguous float ndarray (sparse matrices are densified)."""
     if hasattr(M, "toarray"):
         M = M.toarray()
     return np.ascontiguousarray(M, dtype=float)
-
-
-def split_rows(A, l, u):
-    """Split the rows of ``A`` into equalities (l == u) and inequalities.
-
-    Returns ``(eq, ineq)`` boolean masks of shape (m,).
-    """
-    eq = l == u
-    return eq, ~eq

@@ -38,7 +38,8 @@ class OSQPBackend(QPBackend):
         rows = [sp.csc_matrix(A)] if A is not None else []
         rows.append(sp.identity(n, format="csc")[self._boxed])
         self._A = sp.vstack(rows, format="csc")
-        self._l, self._u = np.concatenate([l, lb[self._boxed]]), np.concatenate([u, ub[self._boxed]])
+        self._l = np.concatenate([l, lb[self._boxed]])
+        self._u = np.concatenate([u, ub[self._boxed]])
         settings = dict(verbose=False, eps_abs=1e-5, eps_rel=1e-5, polishing=True,
                         warm_starting=True, max_iter=20000)
         if self.tol is not None:

@@ -6,8 +6,8 @@ import functools
 import control
 import numpy as np
 import pytest
-import solvers
 
+import solvers
 from mpc_koopman import LinearModel, lqr
 from mpc_koopman.errors import ArgumentError, DimensionError
 from mpc_koopman.mpc import MPC

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import scipy.sparse as sp
+
 import solvers
 from solvers import Status
 from solvers.base import map_status

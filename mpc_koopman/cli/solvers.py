@@ -35,8 +35,9 @@ def _list(args):
 
 
 def compare(args):
-    import solvers
     from tqdm import tqdm
+
+    import solvers
 
     from ..solver_compare import baseline_times, problems, run_comparison
 
@@ -98,11 +99,11 @@ def _plot(rows, path):
     problems = sorted({r["problem"] for r in rows})
     fig, axes = plt.subplots(1, len(problems), figsize=(4 * len(problems), 3.6), sharey=True,
                              squeeze=False)
-    for ax, prob in zip(axes[0], problems):
+    for ax, prob in zip(axes[0], problems, strict=True):
         sub = [r for r in rows if r["problem"] == prob]
         for name in dict.fromkeys(r["solver"] for r in sub):
             pts = sorted((r["horizon"], r["median_us"]) for r in sub if r["solver"] == name)
-            ax.plot(*zip(*pts), marker="o", label=name)
+            ax.plot(*zip(*pts, strict=True), marker="o", label=name)
         ax.set(title=prob, xlabel="horizon N", yscale="log")
     axes[0][0].set_ylabel("median time per step (us)")
     axes[0][-1].legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.0, 1.0))
