@@ -20,6 +20,8 @@ def add_study_options(p, *, participants, trials, seed):
     p.add_argument("--trials", type=int, default=trials, help="trials per paradigm (default %(default)s)")
     p.add_argument("--observed", type=int, help="observed trials for the Individual model (default: --trials)")
     p.add_argument("--seed", type=int, default=seed, help="study seed (default %(default)s)")
+    p.add_argument("--general", type=int, default=3, help="novices whose data make the General model (default %(default)s)")
+    p.add_argument("--max-training", type=int, default=15, help="cap on training trials (default %(default)s)")
     p.add_argument("--gate", default="half-plane", help="gate spec, e.g. half-plane, magnitude:delta=0.3, replace, blend:alpha=0.5")
     p.add_argument("--raw-gate", action="store_true", help="compare raw input signs, ignoring the actuators' dead zones (as the paper did)")
     p.add_argument("--controller", choices=["lqr", "mpc"], default="lqr", help="optimal controller (default %(default)s, as in the paper)")
@@ -45,7 +47,9 @@ def config_from(args):
 
     return StudyConfig(
         participants=args.participants, trials=args.trials,
-        observed=args.observed or args.trials, seed=args.seed, gate=args.gate,
+        observed=args.observed or args.trials, max_training=args.max_training,
+        general=args.general, seed=args.seed,
+        gate=args.gate,
         actuator_aware=not args.raw_gate, controller=args.controller, solver=args.solver,
         horizon=args.horizon, basis=args.basis, scenario=args.scenario,
     )

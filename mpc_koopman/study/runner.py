@@ -179,6 +179,8 @@ def run_study(config, task, out, executor=None, progress=True):
         raise TypeError(f"config must be a StudyConfig, got {type(config).__name__}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    for stale in out.rglob(".*.part"):  # temporaries of writes a killed run did not finish
+        stale.unlink()
     executor = executor or _Inline()
     population = make_population(config.seed, n=config.participants, n_general=config.general,
                                  dt=task.dt)
