@@ -7,8 +7,19 @@ import pytest
 
 from scenarios.lunar_lander import LunarLander
 from scenarios.lunar_lander.constants import (
-    DT, H, HELIPAD_X1, HELIPAD_X2, HELIPAD_Y, HULL_POLY, ITERATIONS, LEG_AWAY, LEG_DOWN,
-    LEG_HALF_H, LEG_HALF_W, LEG_LIMITS, LEG_SIGNS, SCALE,
+    DT,
+    HELIPAD_X1,
+    HELIPAD_X2,
+    HELIPAD_Y,
+    HULL_POLY,
+    ITERATIONS,
+    LEG_AWAY,
+    LEG_DOWN,
+    LEG_HALF_H,
+    LEG_HALF_W,
+    LEG_LIMITS,
+    LEG_SIGNS,
+    H,
 )
 from scenarios.lunar_lander.engines import main_power, side_power
 from scenarios.lunar_lander.physics import LanderPhysics
@@ -119,7 +130,7 @@ def test_thrust_is_shared_with_the_legs_in_the_same_step():
     worst = 0.0
     for _ in range(30):
         env.step(np.array([1.0, 1.0]))
-        for leg, i in zip(phys.legs, LEG_SIGNS):
+        for leg, i in zip(phys.legs, LEG_SIGNS, strict=False):
             hinge = leg.local_to_world((i * LEG_AWAY, LEG_DOWN))
             worst = max(worst, abs(hinge - phys.hull.position))
     assert worst < 0.01
@@ -170,7 +181,7 @@ def test_legs_start_hinged_and_rest_at_the_limit():
     env = quiet_env()
     env.reset(seed=0, options={"state": HIGH})
     phys = env.physics
-    for leg, i in zip(phys.legs, LEG_SIGNS):     # hinged at the start (Box2D: apart)
+    for leg, i in zip(phys.legs, LEG_SIGNS, strict=False):     # hinged at the start (Box2D: apart)
         hinge = leg.local_to_world((i * LEG_AWAY, LEG_DOWN))
         assert abs(hinge - phys.hull.position) < 1e-12
     for _ in range(50):
@@ -184,7 +195,7 @@ def test_legs_start_hinged_and_rest_at_the_limit():
 def set_leg_angles(phys, rel):
     """Swing the legs, hinged, to angles ``rel`` relative to the hull."""
     hull = phys.hull
-    for leg, i, r in zip(phys.legs, LEG_SIGNS, rel):
+    for leg, i, r in zip(phys.legs, LEG_SIGNS, rel, strict=False):
         leg.angle = hull.angle + r
         leg.position = (0, 0)
         leg.position = hull.position - leg.local_to_world((i * LEG_AWAY, LEG_DOWN))
@@ -212,7 +223,7 @@ def test_limits_hold_the_legs():
     set_leg_angles(phys, [1.2, -1.2])           # beyond the upper limits
     for _ in range(100):
         phys.step(0.0, 0.0)
-    for leg, (lo, hi) in zip(phys.legs, LEG_LIMITS):
+    for leg, (lo, hi) in zip(phys.legs, LEG_LIMITS, strict=False):
         assert lo - 0.01 <= leg.angle - phys.hull.angle <= hi + 0.01
 
 

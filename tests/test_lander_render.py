@@ -9,7 +9,11 @@ import pytest  # noqa: E402
 
 from scenarios.lunar_lander import LunarLander  # noqa: E402
 from scenarios.lunar_lander.render import (  # noqa: E402
-    GOAL_COLOUR, GROUND, HULL_FILL, SKY, to_pixels,
+    GOAL_COLOUR,
+    GROUND,
+    HULL_FILL,
+    SKY,
+    to_pixels,
 )
 
 STATE = [5.0, 9.0, 0.0, 0.0, 0.0, 0.0]

@@ -1,4 +1,5 @@
-"""``LunarLander``: the classic lander as a Gymnasium environment on pymunk, with the paper's task."""
+"""``LunarLander``: the classic lander as a Gymnasium environment on pymunk, flying the paper's
+task."""
 
 import math
 
@@ -11,9 +12,25 @@ from mpc_koopman._validation import as_array, check_scalar
 from mpc_koopman.errors import ArgumentError
 
 from .constants import (
-    DT, FPS, GOAL, GOAL_RADIUS, INITIAL_FORCE, ITERATIONS, MAX_STEPS, SCALE, START_NOISE_ANGLE,
-    START_NOISE_XY, START_X, START_Y, SUCCESS_DIST, SUCCESS_OMEGA, SUCCESS_VX, SUCCESS_VY,
-    TURBULENCE_POWER, WIND_POWER, W,
+    DT,
+    FPS,
+    GOAL,
+    GOAL_RADIUS,
+    INITIAL_FORCE,
+    ITERATIONS,
+    MAX_STEPS,
+    SCALE,
+    START_NOISE_ANGLE,
+    START_NOISE_XY,
+    START_X,
+    START_Y,
+    SUCCESS_DIST,
+    SUCCESS_OMEGA,
+    SUCCESS_VX,
+    SUCCESS_VY,
+    TURBULENCE_POWER,
+    WIND_POWER,
+    W,
 )
 from .engines import main_power, side_power
 from .physics import LanderPhysics
@@ -248,7 +265,8 @@ class LunarLander(gym.Env):
         if (self.wind or self.turbulence) and not (phys.leg_contacts[0] or phys.leg_contacts[1]):
             # tanh(sin(2 c k) + sin(pi c k)), c = 0.01: never periodic in k
             k, j = self._wind_idx, self._torque_idx
-            force = self.wind * WIND_POWER * math.tanh(math.sin(0.02 * k) + math.sin(0.01 * math.pi * k))
+            force = self.wind * WIND_POWER * math.tanh(
+                math.sin(0.02 * k) + math.sin(0.01 * math.pi * k))
             torque = self.turbulence * TURBULENCE_POWER * math.tanh(
                 math.sin(0.02 * j) + math.sin(0.01 * math.pi * j))
             self._wind_idx, self._torque_idx = k + 1, j + 1
@@ -263,7 +281,8 @@ class LunarLander(gym.Env):
         dist = math.hypot(x - test.goal[0], y - test.goal[1])
         reward = -dist * DT
         outcome = None
-        if (phys.hull_contact and "hull" in crash_on) or ((legs[0] or legs[1]) and "legs" in crash_on):
+        if ((phys.hull_contact and "hull" in crash_on)
+                or ((legs[0] or legs[1]) and "legs" in crash_on)):
             outcome, reward = "crash", reward + FAILURE_REWARD
         elif x <= 0.0 or x >= W:
             outcome, reward = "out_of_bounds", reward + FAILURE_REWARD

@@ -39,10 +39,31 @@ import math
 import pymunk
 
 from .constants import (
-    DT, FPS, GRAVITY, HULL_DENSITY, HULL_FRICTION, HULL_POLY, ITERATIONS, LEG_AWAY, LEG_DENSITY,
-    LEG_DOWN, LEG_HALF_H, LEG_HALF_W, LEG_LIMITS, LEG_MOTOR_SPEED, LEG_MOTOR_TORQUE,
-    LEG_REST_ANGLE, LEG_SIGNS, MAIN_ENGINE_POWER, MAIN_ENGINE_Y, SIDE_ENGINE_AWAY,
-    SIDE_ENGINE_HEIGHT, SIDE_ENGINE_POWER, SIDE_ENGINE_TIP, TERRAIN_FRICTION, W,
+    DT,
+    FPS,
+    GRAVITY,
+    HULL_DENSITY,
+    HULL_FRICTION,
+    HULL_POLY,
+    ITERATIONS,
+    LEG_AWAY,
+    LEG_DENSITY,
+    LEG_DOWN,
+    LEG_HALF_H,
+    LEG_HALF_W,
+    LEG_LIMITS,
+    LEG_MOTOR_SPEED,
+    LEG_MOTOR_TORQUE,
+    LEG_REST_ANGLE,
+    LEG_SIGNS,
+    MAIN_ENGINE_POWER,
+    MAIN_ENGINE_Y,
+    SIDE_ENGINE_AWAY,
+    SIDE_ENGINE_HEIGHT,
+    SIDE_ENGINE_POWER,
+    SIDE_ENGINE_TIP,
+    TERRAIN_FRICTION,
+    W,
 )
 
 __all__ = ["LanderPhysics"]
@@ -143,7 +164,7 @@ class LanderPhysics:
         """
         self.space.remove(*self.joints)
         self.joints = []
-        for leg, i, (lo, hi) in zip(self.legs, LEG_SIGNS, LEG_LIMITS):
+        for leg, i, (lo, hi) in zip(self.legs, LEG_SIGNS, LEG_LIMITS, strict=False):
             hinge = pymunk.PivotJoint(self.hull, leg, (0.0, 0.0), (i * LEG_AWAY, LEG_DOWN))
             hinge.collide_bodies = False
             motor = pymunk.SimpleMotor(self.hull, leg, -LEG_MOTOR_SPEED * i)  # sign: see above
@@ -183,9 +204,10 @@ class LanderPhysics:
         self.leg_contacts = [0, 0]
         self.flames = []
 
-        points = [(float(x), float(y)) for x, y in zip(xs, ys)]
-        segments = list(zip(points[:-1], points[1:])) + [((0.0, 0.0), (W, 0.0))]
-        for seg, (a, b) in zip(self.ground, segments + [segments[-1]] * len(self.ground)):
+        points = [(float(x), float(y)) for x, y in zip(xs, ys, strict=False)]
+        segments = list(zip(points[:-1], points[1:], strict=False)) + [((0.0, 0.0), (W, 0.0))]
+        padded = segments + [segments[-1]] * (len(self.ground) - len(segments))
+        for seg, (a, b) in zip(self.ground, padded, strict=True):
             seg.unsafe_set_endpoints(a, b)
         self.space.reindex_static()
         self.set_state(state)
@@ -199,7 +221,7 @@ class LanderPhysics:
         cog = self.cog
         cgx, cgy = x - math.sin(th) * cog, y + math.cos(th) * cog   # centre of mass
         bodies = [(self.hull, th, cgx, cgy, vx, vy, cog)]
-        for leg, i, rest in zip(self.legs, LEG_SIGNS, LEG_REST_ANGLE):
+        for leg, i, rest in zip(self.legs, LEG_SIGNS, LEG_REST_ANGLE, strict=False):
             a = th + rest
             ax, ay = i * LEG_AWAY, LEG_DOWN      # hinge in the leg's frame, at the hull origin
             px = x - (math.cos(a) * ax - math.sin(a) * ay)
@@ -209,7 +231,8 @@ class LanderPhysics:
             # Chipmunk turns a body about its centre of mass: set the angle, then the origin.
             angle -= w * DT
             body.angle = angle
-            body.position = (bx - bvx * DT + math.sin(angle) * c, by - bvy * DT - math.cos(angle) * c)
+            body.position = (bx - bvx * DT + math.sin(angle) * c,
+                             by - bvy * DT - math.cos(angle) * c)
             body.velocity = (bvx, bvy)
             body.angular_velocity = w
             self.space.reindex_shapes_for_body(body)

@@ -17,8 +17,16 @@ except ImportError as exc:  # pragma: no cover - pygame is a dependency
     raise DependencyNotInstalled("rendering needs pygame: pip install pygame") from exc
 
 from .constants import (
-    DT, GRAVITY, HELIPAD_X1, HELIPAD_X2, HULL_POLY, LEG_HALF_H, LEG_HALF_W, SCALE,
-    VIEWPORT_H_PX, VIEWPORT_W_PX,
+    DT,
+    GRAVITY,
+    HELIPAD_X1,
+    HELIPAD_X2,
+    HULL_POLY,
+    LEG_HALF_H,
+    LEG_HALF_W,
+    SCALE,
+    VIEWPORT_H_PX,
+    VIEWPORT_W_PX,
 )
 
 __all__ = ["Renderer", "to_pixels", "SKY", "GROUND", "GOAL_COLOUR", "HULL_FILL", "LEG_FILL"]
@@ -98,8 +106,9 @@ class Renderer:
         surf = self.surface
         surf.fill(SKY)
         xs, ys = env.terrain
-        ground = [to_pixels(x, y) for x, y in zip(xs, ys)]
-        pygame.draw.polygon(surf, GROUND, [(0, VIEWPORT_H_PX)] + ground + [(VIEWPORT_W_PX, VIEWPORT_H_PX)])
+        ground = [to_pixels(x, y) for x, y in zip(xs, ys, strict=False)]
+        pygame.draw.polygon(
+            surf, GROUND, [(0, VIEWPORT_H_PX), *ground, (VIEWPORT_W_PX, VIEWPORT_H_PX)])
         pad_y = float(np.interp(0.5 * (HELIPAD_X1 + HELIPAD_X2), xs, ys))
         pygame.draw.line(surf, PAD, to_pixels(HELIPAD_X1, pad_y), to_pixels(HELIPAD_X2, pad_y), 3)
         for fx in (HELIPAD_X1, HELIPAD_X2):

@@ -6,7 +6,7 @@ import numpy as np
 
 from mpc_koopman.task import Task
 
-from .constants import DT, GOAL, H, MAIN_DEAD_HIGH, SIDE_DEAD, W
+from .constants import DT, GOAL, MAIN_DEAD_HIGH, SIDE_DEAD, H, W
 from .env import LunarLander
 from .pilot import Pilot
 from .success import SuccessTest

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from .constants import CHUNKS, H, HELIPAD_Y, W
+from .constants import CHUNKS, HELIPAD_Y, H, W
 
 __all__ = ["terrain"]
 
