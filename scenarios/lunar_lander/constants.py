@@ -46,8 +46,9 @@ LEG_MOTOR_SPEED = 0.3             # rad/s, Box2D motor speed of leg i is +0.3 i
 # angle relative to the hull at [0.35, 0.85] and [-0.85, -0.35]; pymunk's limit takes those.
 LEG_START_ANGLE = 0.05
 LEG_LIMITS = tuple((lo + LEG_START_ANGLE * i, hi + LEG_START_ANGLE * i)
-                   for i, (lo, hi) in zip(LEG_SIGNS, ((0.4, 0.9), (-0.9, -0.4)), strict=False))
-LEG_REST_ANGLE = tuple(lo if i < 0 else hi for i, (lo, hi) in zip(LEG_SIGNS, LEG_LIMITS, strict=False))
+                   for i, (lo, hi) in zip(LEG_SIGNS, ((0.4, 0.9), (-0.9, -0.4)), strict=True))
+LEG_REST_ANGLE = tuple(lo if i < 0 else hi
+                       for i, (lo, hi) in zip(LEG_SIGNS, LEG_LIMITS, strict=True))
 
 # Engines: impulse per step = power * ENGINE_POWER * (offset of the nozzle from the origin).
 MAIN_ENGINE_POWER = 13.0
