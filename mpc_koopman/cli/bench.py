@@ -6,6 +6,8 @@ import json
 import sys
 from pathlib import Path
 
+from . import load_scenario
+
 # target name -> (module, function, one-line description). The function takes the parsed
 # arguments and returns a JSON-serialisable dict of results, printing its own table.
 TARGETS = {
@@ -13,6 +15,7 @@ TARGETS = {
              "EDMD fit on 1e6 samples vs one materialised lstsq (time, peak memory)"),
     "mpc": ("mpc_koopman.benchmarks.mpc", "run", "MPC time per control() vs qpsolvers+DAQP and CVXPY-DPP"),
     "sim": ("scenarios.lunar_lander.bench", "run", "steps/s of the pymunk lander vs Gymnasium's Box2D original"),
+    "study": ("mpc_koopman.benchmarks.study", "run", "study loop cost per step vs the raw physics step"),
 }
 
 
@@ -26,11 +29,13 @@ def register(sub):
     p.add_argument("target", choices=sorted(TARGETS), help="what to measure")
     p.add_argument("--out", type=Path, help="folder for bench-<target>.json")
     p.add_argument("--quick", action="store_true", help="smaller sizes, for a smoke run")
+    p.add_argument("--scenario", default="lunar_lander", help="scenario of the study and sim targets")
     p.set_defaults(func=run)
 
 
 def run(args):
     module, func, _ = TARGETS[args.target]
+    args.task = load_scenario(args.scenario)
     result = getattr(importlib.import_module(module), func)(args)
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,79 @@
+"""``mpc-koopman bench study``: the study loop's cost per simulated step against the raw
+physics step, measured in the same process, and the wall time of a paper-sized study.
+
+Loops timed (steps per second, reported as the ratio raw / loop = the loop's cost in raw
+physics steps):
+
+* ``raw``: ``env.step`` with a fixed hover input (the baseline);
+* ``user``: a synthetic pilot flying alone (User Control, training, observation);
+* ``lqr``: the pilot under shared control with the clipped LQR and the half-plane gate;
+* ``mpc``: the same with the MPC (DAQP back end, horizon 30).
+"""
+
+import tempfile
+import time
+
+import numpy as np
+
+from ..edmd import EDMD
+from ..gating import get as get_gate
+from ..pilots import make_population
+from ..shared import SharedController
+from ..study import StudyConfig, run_study
+from ..study.trial import fly, make_controller
+
+
+def _raw_rate(env, n):
+    env.reset(seed=1)
+    a = np.array([0.57, 0.0])
+    t0 = time.perf_counter()
+    for _ in range(n):
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+    return n / (time.perf_counter() - t0)
+
+
+def _loop_rate(env, pilot, shared, n_steps):
+    steps, seed = 0, 0
+    t0 = time.perf_counter()
+    while steps < n_steps:
+        steps += len(fly(env, pilot, shared, seed=seed, practice=20, max_steps=1000)["U_applied"])
+        seed += 1
+    return steps / (time.perf_counter() - t0)
+
+
+def run(args):
+    task = args.task
+    n = 5_000 if args.quick else 30_000
+    env = task.make_env()
+    pilot = make_population(0, n=1).individuals[0].pilot(task.pilot)
+    demos = [fly(env, pilot, None, seed=s, practice=20, max_steps=1000) for s in range(10)]
+    model = EDMD("linear", dt=task.dt).fit([(d["X"], d["U_applied"]) for d in demos]).linearize(
+        task.x_goal, np.zeros(task.nu))
+    gate = get_gate("half-plane", dead_low=task.dead_low, dead_high=task.dead_high)
+    rates = {"raw": np.median([_raw_rate(env, n) for _ in range(3)])}
+    rates["user"] = _loop_rate(env, pilot, None, n)
+    for name in ("lqr", "mpc"):
+        ctrl = make_controller(model, task, StudyConfig(controller=name, solver="daqp"))
+        rates[name] = _loop_rate(env, pilot, SharedController(ctrl, gate, task.x_goal), n)
+    print(f"study loop, steps per second ({n:,} steps each, same process)")
+    print(f"{'loop':6s} {'steps/s':>10s} {'x raw step':>11s}")
+    for k, v in rates.items():
+        print(f"{k:6s} {v:10.0f} {rates['raw'] / v:11.2f}")
+    result = {"steps_per_s": rates, "cost_in_raw_steps": {k: rates["raw"] / v for k, v in rates.items()}}
+    sizes = [(4, 3)] if args.quick else [(16, 10)]
+    for participants, trials in sizes:
+        for controller in ("lqr", "mpc"):
+            with tempfile.TemporaryDirectory() as out:
+                cfg = StudyConfig(participants=participants, trials=trials, observed=trials,
+                                  controller=controller)
+                t0 = time.perf_counter()
+                run_study(cfg, task, out, progress=False)
+                wall = time.perf_counter() - t0
+            key = f"study_{participants}x{trials}_{controller}_s"
+            result[key] = wall
+            print(f"study of {participants} participants x {trials} trials, {controller}, "
+                  f"1 process: {wall:.1f} s (trials only, no report)")
+    print("target: lqr <= 2x the raw step")
+    return result
