@@ -12,7 +12,7 @@ import sys
 from ..errors import MPCKoopmanError
 
 # Sub-command modules, in the order ``--help`` lists them.
-COMMANDS = ["demo", "study", "report", "solvers", "bench"]
+COMMANDS = ["demo", "study", "report", "solvers", "bench", "play", "session", "fit"]
 
 
 def build_parser():

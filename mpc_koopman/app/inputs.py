@@ -1,0 +1,226 @@
+"""The user's input from the keyboard and from joysticks or gamepads, read from pygame events.
+
+Both devices are driven by events only (``KEYDOWN``/``KEYUP``, ``JOYAXISMOTION``,
+``JOYDEVICEADDED``/``JOYDEVICEREMOVED``), never by polling, so inputs replayed through the event
+queue (:mod:`mpc_koopman.app.script`) act exactly as a person's.
+
+Bindings
+--------
+One binding per input dimension of the task, in order. The default for a two-input task is
+the paper's gamepad mapping: the right stick's vertical axis (the dominant hand) drives input
+0 (the lander's main engine, pushed up = positive), the left stick's horizontal axis input 1
+(the side engines, right = positive); on the keyboard Up/W and Down/S drive input 0, Right/D
+and Left/A input 1. A JSON or TOML file remaps them::
+
+    {"dead_zone": 0.05, "ramp_s": 0.4,
+     "inputs": [{"axis": 4, "invert": true, "keys_pos": ["up", "w"], "keys_neg": ["down", "s"]},
+                {"axis": 0, "invert": false, "keys_pos": ["right", "d"], "keys_neg": ["left", "a"]}]}
+
+Axis numbers are pygame's (SDL's) for the device; ``python -m pygame.examples.joystick`` shows
+them as the sticks move.
+"""
+
+import json
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pygame
+
+from ..errors import ArgumentError
+
+__all__ = ["Binding", "InputConfig", "Keyboard", "Joysticks", "UserInput", "default_bindings"]
+
+#: Stick dead zone of a typical gamepad driver (method.md).
+DEAD_ZONE = 0.05
+#: Seconds a held key takes to ramp its input from 0 to full.
+RAMP_S = 0.4
+
+
+@dataclass
+class Binding:
+    """How one input dimension is read.
+
+    Attributes
+    ----------
+    axis : int or None
+        Joystick axis (pygame numbering); None: no stick.
+    invert : bool
+        Negate the axis (SDL reports a stick pushed up as -1).
+    keys_pos, keys_neg : list of str
+        pygame key names (``pygame.key.name``) that drive the input towards +1 / -1.
+    """
+
+    axis: int | None = None
+    invert: bool = False
+    keys_pos: list = field(default_factory=list)
+    keys_neg: list = field(default_factory=list)
+
+
+def default_bindings(nu):
+    """The paper's mapping for a two-input task; for other ``nu`` only the keyboard pairs."""
+    pairs = [(["up", "w"], ["down", "s"]), (["right", "d"], ["left", "a"]),
+             (["i"], ["k"]), (["l"], ["j"])]
+    if nu > len(pairs):
+        raise ArgumentError(f"no default bindings for {nu} inputs; give an input config file")
+    axes = [(4, True), (0, False)] if nu == 2 else [(None, False)] * nu
+    return [Binding(axis=a, invert=inv, keys_pos=list(p), keys_neg=list(n))
+            for (a, inv), (p, n) in zip(axes, pairs[:nu])]
+
+
+@dataclass
+class InputConfig:
+    """Bindings, stick dead zone and key ramp.
+
+    Attributes
+    ----------
+    bindings : list of Binding
+        One per input dimension.
+    dead_zone : float
+        Stick deflections below this magnitude read as 0; the rest is rescaled to [0, 1].
+    ramp_s : float
+        Seconds a held key takes to reach full input (0: at once).
+    """
+
+    bindings: list
+    dead_zone: float = DEAD_ZONE
+    ramp_s: float = RAMP_S
+
+    @classmethod
+    def load(cls, path, nu):
+        """Read a ``.json`` or ``.toml`` config (see the module docstring) for ``nu`` inputs;
+        ``path`` None gives the defaults."""
+        if path is None:
+            return cls(default_bindings(nu))
+        path = Path(path)
+        text = path.read_text(encoding="utf-8")
+        try:
+            data = tomllib.loads(text) if path.suffix == ".toml" else json.loads(text)
+        except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
+            raise ArgumentError(f"{path}: not a valid input config ({exc})") from exc
+        entries = data.get("inputs", [])
+        if len(entries) != nu:
+            raise ArgumentError(f"{path}: 'inputs' must list {nu} bindings, got {len(entries)}")
+        try:
+            bindings = [Binding(**e) for e in entries]
+        except TypeError as exc:
+            raise ArgumentError(f"{path}: bad binding ({exc})") from exc
+        for b in bindings:
+            for name in b.keys_pos + b.keys_neg:
+                pygame.key.key_code(name)  # raises ValueError on an unknown key name
+        dz = float(data.get("dead_zone", DEAD_ZONE))
+        if not 0.0 <= dz < 1.0:
+            raise ArgumentError(f"{path}: `dead_zone == {dz}`, must be in [0, 1)")
+        ramp = float(data.get("ramp_s", RAMP_S))
+        if ramp < 0.0:
+            raise ArgumentError(f"{path}: `ramp_s == {ramp}`, must be >= 0")
+        return cls(bindings, dz, ramp)
+
+
+class Keyboard:
+    """Held keys ramp their input towards +-1; releasing them drops it to 0 at once.
+
+    Parameters
+    ----------
+    config : InputConfig
+    pace : float
+        Frames per second: the ramp climbs ``1 / (ramp_s * pace)`` per frame.
+    """
+
+    def __init__(self, config, pace):
+        nu = len(config.bindings)
+        self._pos = [{pygame.key.key_code(k) for k in b.keys_pos} for b in config.bindings]
+        self._neg = [{pygame.key.key_code(k) for k in b.keys_neg} for b in config.bindings]
+        self.step = 1.0 if config.ramp_s == 0 else min(1.0, 1.0 / (config.ramp_s * pace))
+        self.held = set()
+        self.value = np.zeros(nu)
+
+    def handle(self, event):
+        if event.type == pygame.KEYDOWN:
+            self.held.add(event.key)
+        elif event.type == pygame.KEYUP:
+            self.held.discard(event.key)
+
+    def update(self):
+        """Advance the ramps by one frame; returns the keyboard's input (nu,)."""
+        for i, (pos, neg) in enumerate(zip(self._pos, self._neg)):
+            want = float(bool(self.held & pos)) - float(bool(self.held & neg))
+            if want == 0.0:
+                self.value[i] = 0.0
+            elif np.sign(self.value[i]) != want:  # pressed, or reversed: start the ramp again
+                self.value[i] = want * self.step
+            else:
+                self.value[i] = want * min(1.0, abs(self.value[i]) + self.step)
+        return self.value
+
+    def reset(self):
+        """Forget held keys and ramps (a new trial: keys must be pressed anew)."""
+        self.held.clear()
+        self.value[:] = 0.0
+
+
+class Joysticks:
+    """Joysticks and gamepads, hot-plugged; the input is the sum over the devices.
+
+    Axis positions are kept per device ``instance_id`` from ``JOYAXISMOTION`` events, so an
+    event posted without a device (a replayed script, a test) counts like a real one.
+    """
+
+    def __init__(self, config):
+        self.config = config
+        self.devices = {}      # instance_id -> pygame.joystick.Joystick
+        self.axes = {}         # instance_id -> {axis: value}
+
+    def handle(self, event):
+        if event.type == pygame.JOYDEVICEADDED:
+            js = pygame.joystick.Joystick(event.device_index)
+            self.devices[js.get_instance_id()] = js
+        elif event.type == pygame.JOYDEVICEREMOVED:
+            self.devices.pop(event.instance_id, None)
+            self.axes.pop(event.instance_id, None)  # an unplugged stick gives no input
+        elif event.type == pygame.JOYAXISMOTION:
+            self.axes.setdefault(event.instance_id, {})[event.axis] = float(event.value)
+
+    def value(self):
+        """The sticks' input (nu,), dead zone applied, each entry in [-1, 1]."""
+        dz = self.config.dead_zone
+        out = np.zeros(len(self.config.bindings))
+        for axes in self.axes.values():
+            for i, b in enumerate(self.config.bindings):
+                v = axes.get(b.axis, 0.0) if b.axis is not None else 0.0
+                v = -v if b.invert else v
+                if abs(v) <= dz:
+                    continue
+                out[i] += np.sign(v) * (abs(v) - dz) / (1.0 - dz)
+        return np.clip(out, -1.0, 1.0)
+
+    def names(self):
+        return [js.get_name() for js in self.devices.values()]
+
+
+class UserInput:
+    """Keyboard plus joysticks: the user's input of one frame.
+
+    Parameters
+    ----------
+    config : InputConfig
+    pace : float
+        Frames per second (the keyboard ramp).
+    """
+
+    def __init__(self, config, pace):
+        self.keyboard = Keyboard(config, pace)
+        self.joysticks = Joysticks(config)
+
+    def handle(self, event):
+        """Take one pygame event."""
+        self.keyboard.handle(event)
+        self.joysticks.handle(event)
+
+    def read(self):
+        """The user's input (nu,) in [-1, 1] for this frame (advances the key ramps)."""
+        return np.clip(self.keyboard.update() + self.joysticks.value(), -1.0, 1.0)
+
+    def reset(self):
+        self.keyboard.reset()

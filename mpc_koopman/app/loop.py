@@ -1,0 +1,307 @@
+"""The real-time loop: one physics step per frame, the frame's work timed.
+
+Per frame: read the events (a replayed script's first), the user's input, the shared-control
+step, one environment step, and the drawing (scene from ``env.render()`` in ``"rgb_array"``
+mode, then the inputs panel); then wait for the frame's slot at the pace asked for (50 Hz:
+real time for the lander's 0.02 s step; the paper's 10 Hz: 0.2x). The work is timed with
+``time.perf_counter`` and summarised (median, 99th percentile, frames over budget) in the log.
+"""
+
+import time
+from datetime import datetime
+
+import numpy as np
+import pygame
+
+from .overlay import PANEL_H, Overlay
+
+__all__ = ["App", "Stop", "FrameTimer", "fly"]
+
+STAGES = ("input", "control", "physics", "draw")
+
+
+class Stop(Exception):
+    """The program is to stop: the window was closed, Esc pressed or the frame limit reached.
+
+    Attributes
+    ----------
+    reason : str
+        ``"quit"`` or ``"frames"``.
+    """
+
+    def __init__(self, reason):
+        super().__init__(reason)
+        self.reason = reason
+
+
+class FrameTimer:
+    """Durations (s) of each stage of each frame's work."""
+
+    def __init__(self):
+        self.rows = []
+        self._row = None
+        self._t = None
+
+    def start(self):
+        self._row, self._t = [0.0] * len(STAGES), time.perf_counter()
+
+    def mark(self, stage):
+        """End ``stage`` (one of :data:`STAGES`) now."""
+        t = time.perf_counter()
+        self._row[STAGES.index(stage)] += t - self._t
+        self._t = t
+
+    def stop(self):
+        if self._row is not None:
+            self.rows.append(self._row)
+        self._row = None
+
+    def summary(self, budget):
+        """Median, p99 and max of the frame's work and per stage, in ms, and frames over
+        ``budget`` (s); None before any frame."""
+        if not self.rows:
+            return None
+        a = np.array(self.rows) * 1e3
+        total = a.sum(axis=1)
+        out = {"frames": len(a), "budget_ms": budget * 1e3,
+               "median_ms": float(np.median(total)), "p99_ms": float(np.percentile(total, 99)),
+               "max_ms": float(total.max()), "over_budget": int((total > budget * 1e3).sum())}
+        for i, s in enumerate(STAGES):
+            out[f"{s}_median_ms"] = float(np.median(a[:, i]))
+            out[f"{s}_p99_ms"] = float(np.percentile(a[:, i], 99))
+        return out
+
+
+class App:
+    """The window, the inputs, the overlay, the script and the frame clock of a run.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        Made with ``render_mode="rgb_array"``; its frames are the scene.
+    user_input : UserInput
+    input_names : sequence of str
+        Labels of the input dimensions.
+    pace : float or None
+        Frames per second to keep; None runs as fast as it can (headless runs).
+    frames : int, optional
+        Stop (:class:`Stop` ``"frames"``) after this many frames.
+    script : Script, optional
+        Events to replay through the queue.
+    recorder : Recorder, optional
+        Keeps the input events (to replay them later).
+    log : path, optional
+        Text log, appended.
+    caption : str
+    """
+
+    def __init__(self, env, user_input, input_names, *, pace=50.0, frames=None, script=None,
+                 recorder=None, log=None, caption="mpc-koopman"):
+        self.env, self.inputs, self.pace = env, user_input, pace
+        self.frame_limit, self.script, self.recorder, self.log_path = frames, script, recorder, log
+        env.reset(seed=0)
+        h, w = env.render().shape[:2]
+        pygame.display.init()
+        pygame.joystick.init()  # connected devices arrive as JOYDEVICEADDED events
+        self.window = pygame.display.set_mode((w, h + PANEL_H))
+        pygame.display.set_caption(caption)
+        self.scene = pygame.Surface((w, h))
+        self.overlay = Overlay((w, h), input_names)
+        self.timer = FrameTimer()
+        self.frame = 0
+        self.budget = 1.0 / (pace or 50.0)
+        self._next = None
+
+    # -- frames ----------------------------------------------------------------------------
+    def events(self, trial_frame=None):
+        """This frame's events: replayed ones posted first; the inputs see every event.
+
+        Returns
+        -------
+        set of str
+            Commands pressed: ``"restart"`` (R), ``"continue"`` (Space, Enter).
+
+        Raises
+        ------
+        Stop
+            Window closed, Esc, or the frame limit.
+        """
+        if self.frame_limit is not None and self.frame >= self.frame_limit:
+            raise Stop("frames")
+        if self.script is not None:
+            self.script.post(self.frame, trial_frame)
+        commands = set()
+        for ev in pygame.event.get():
+            if ev.type == pygame.QUIT:
+                raise Stop("quit")
+            if ev.type == pygame.KEYDOWN:
+                if ev.key == pygame.K_ESCAPE:
+                    raise Stop("quit")
+                if ev.key == pygame.K_r:
+                    commands.add("restart")
+                elif ev.key in (pygame.K_SPACE, pygame.K_RETURN, pygame.K_KP_ENTER):
+                    commands.add("continue")
+            if self.recorder is not None:
+                self.recorder.add(self.frame, ev)
+            self.inputs.handle(ev)
+        return commands
+
+    def draw_scene(self):
+        """Blit the environment's frame (H, W, 3) onto the window's top."""
+        pygame.surfarray.blit_array(self.scene, self.env.render().swapaxes(0, 1))
+        self.window.blit(self.scene, (0, 0))
+
+    def flip(self):
+        """Show the frame, then wait for the next frame's slot at ``pace``."""
+        self.show()
+        self.wait()
+
+    def show(self):
+        """Put the frame drawn on the window on the screen."""
+        pygame.display.flip()
+        self.frame += 1
+
+    def wait(self):
+        """Wait for the next frame's slot at ``pace`` (at once without a pace)."""
+        if self.pace is None:
+            return
+        now = time.perf_counter()
+        if self._next is None or now - self._next > self.budget:
+            self._next = now  # late by a whole frame (or first frame): do not catch up
+        self._next += self.budget
+        delay = self._next - time.perf_counter()
+        if delay > 0.002:
+            time.sleep(delay - 0.001)
+        while time.perf_counter() < self._next:  # the last millisecond, precisely
+            pass
+
+    def hold(self, draw, frames=None, until=("continue",)):
+        """Repeat ``draw()`` frame after frame until a command in ``until`` (returned) or,
+        with ``frames``, after that many frames (returns None)."""
+        k = 0
+        while frames is None or k < frames:
+            commands = self.events()
+            hit = commands.intersection(until)
+            if hit:
+                return hit.pop()
+            draw()
+            self.flip()
+            k += 1
+        return None
+
+    def pause(self, title, lines, frames=None):
+        """A text screen until Space/Enter (or ``frames`` frames)."""
+        self.hold(lambda: self.overlay.screen(self.window, title, lines), frames)
+
+    # -- log -------------------------------------------------------------------------------
+    def log(self, message):
+        """Append a time-stamped line to the log (if any)."""
+        if self.log_path is None:
+            return
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.log_path, "a", encoding="utf-8") as fh:
+            fh.write(f"{datetime.now().isoformat(timespec='seconds')} {message}\n")
+
+    def timing_line(self):
+        """One line on the frame work (median, p99) against the budget, or None."""
+        s = self.timer.summary(self.budget)
+        if s is None:
+            return None
+        stages = ", ".join(f"{k} {s[k + '_median_ms']:.2f}/{s[k + '_p99_ms']:.2f}" for k in STAGES)
+        return (f"frame work over {s['frames']} frames: median {s['median_ms']:.2f} ms, "
+                f"p99 {s['p99_ms']:.2f} ms, max {s['max_ms']:.2f} ms, budget "
+                f"{s['budget_ms']:.0f} ms ({s['over_budget']} over); median/p99 ms by stage: "
+                f"{stages}")
+
+    def screenshot(self, path):
+        """Save the last frame shown as PNG."""
+        path.parent.mkdir(parents=True, exist_ok=True)
+        pygame.image.save(self.window, str(path))
+
+    def close(self):
+        pygame.display.quit()
+
+
+def fly(app, shared, *, seed, dt, header, max_steps, restart=False):
+    """Fly one trial in real time with the person at the controls.
+
+    Parameters
+    ----------
+    app : App
+    shared : SharedController or None
+        None: the user's input goes to the system unchanged.
+    seed : int
+        Environment reset seed.
+    dt : float
+        Seconds per step (the trial timer).
+    header : str
+        Paradigm and trial label for the panel.
+    max_steps : int
+        Room to allocate (the environment ends its own episodes).
+    restart : bool
+        R ends the trial early with outcome ``"restart"``.
+
+    Returns
+    -------
+    dict
+        ``X`` (T+1, nx), ``U_user``, ``U_opt`` (NaN without shared control), ``U_applied``
+        (T, nu), ``outcome``; the arrays cover the steps flown.
+
+    Raises
+    ------
+    Stop
+        The run is to stop; ``.partial`` holds the arrays of the steps flown
+        (outcome ``"aborted"``).
+    """
+    env, timer = app.env, app.timer
+    obs, _ = env.reset(seed=seed)
+    app.inputs.reset()
+    if shared is not None and hasattr(shared.controller, "reset"):
+        shared.controller.reset()
+    nx, nu = len(obs), env.action_space.shape[0]
+    X = np.empty((max_steps + 1, nx))
+    U = np.full((3, max_steps, nu), np.nan)   # user, optimal, applied
+    X[0] = obs
+    t, outcome = 0, None
+
+    def arrays(outcome):
+        return {"X": X[: t + 1].copy(), "U_user": U[0, :t].copy(), "U_opt": U[1, :t].copy(),
+                "U_applied": U[2, :t].copy(), "outcome": outcome}
+
+    while t < max_steps:
+        timer.start()
+        try:
+            commands = app.events(trial_frame=t)
+        except Stop as stop:
+            stop.partial = arrays("aborted")
+            raise
+        if restart and "restart" in commands:
+            return arrays("restart")
+        u_user = app.inputs.read()
+        timer.mark("input")
+        passed, u_opt = None, None
+        if shared is None:
+            u = u_user
+        else:
+            u, info = shared.step(obs, u_user)
+            u_opt = info["u_opt"]
+            if u_opt is not None:
+                U[1, t] = u_opt
+                passed = np.isclose(u, np.clip(u_user, shared.u_min, shared.u_max))
+        U[0, t], U[2, t] = u_user, u
+        timer.mark("control")
+        obs, _, terminated, truncated, info = env.step(u)
+        t += 1
+        X[t] = obs
+        timer.mark("physics")
+        app.draw_scene()
+        app.overlay.panel(app.window, u_user=u_user, u_opt=u_opt, u_applied=u, passed=passed,
+                          header=header, timer=t * dt)
+        app.show()
+        timer.mark("draw")
+        timer.stop()
+        app.wait()
+        if terminated or truncated:
+            outcome = info.get("outcome") or ("timeout" if truncated else "crash")
+            break
+    return arrays(outcome or "timeout")
