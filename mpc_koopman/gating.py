@@ -57,29 +57,51 @@ class Gate:
             if np.any(dead_low > dead_high):
                 raise ValueError(f"dead_low must be <= dead_high, got {dead_low} and {dead_high}")
         self.dead_low, self.dead_high = dead_low, dead_high
+        if dead_low is not None:
+            self._lo, self._hi = dead_low.tolist(), dead_high.tolist()
+
+    def _signs(self, values):
+        """Effective signs (-1, 0, 1) of a list of floats, one per input."""
+        if self.dead_low is None:
+            return [(v > 0) - (v < 0) for v in values]
+        return [0 if lo <= v <= hi else (v > 0) - (v < 0)
+                for v, lo, hi in zip(values, self._lo, self._hi)]
 
     def effective_sign(self, u):
         """Sign of what each actuator does: -1, 0 or +1 per dimension of ``u`` (nu,)."""
-        s = np.sign(u)
-        if self.dead_low is not None:
-            s[(u >= self.dead_low) & (u <= self.dead_high)] = 0.0
-        return s
+        return np.array(self._signs(np.asarray(u, dtype=float).tolist()), dtype=float)
 
     def agreement(self, u_user, u_opt):
         """Per dimension, whether the user's input lies in u*'s half-plane: bool (nu,)."""
-        return self.effective_sign(np.asarray(u_user, float)) == self.effective_sign(
-            np.asarray(u_opt, float)
-        )
+        return self.effective_sign(u_user) == self.effective_sign(u_opt)
 
     def __call__(self, u_user, u_opt):
         """The applied input (nu,) from the user's ``u_user`` (nu,) and the optimal ``u_opt``."""
         u_user = np.asarray(u_user, dtype=float)
         u_opt = np.asarray(u_opt, dtype=float)
-        if u_user.shape != u_opt.shape:
+        if u_user.shape != u_opt.shape or u_user.ndim != 1:
             raise ValueError(
-                f"u_user and u_opt must have the same shape, got {u_user.shape} and {u_opt.shape}"
+                "u_user and u_opt must be vectors of the same shape (nu,), got "
+                f"{u_user.shape} and {u_opt.shape}"
             )
-        return self._apply(u_user, u_opt)
+        return self.apply(u_user, u_opt)[0]
+
+    def apply(self, u_user, u_opt):
+        """The applied input and the per-dimension agreement, computed once for both.
+
+        The shared-control step's hot path: ``u_user`` and ``u_opt`` must already be float
+        vectors of one shape (nu,); no checks are made. The rule runs on Python floats, which
+        for the handful of inputs a machine has is several times faster than numpy calls.
+
+        Returns
+        -------
+        u_applied : ndarray, (nu,)
+        agree : ndarray of bool, (nu,)
+        """
+        uu, uo = u_user.tolist(), u_opt.tolist()
+        agree = [a == b for a, b in zip(self._signs(uu), self._signs(uo))]
+        rule = self._rule
+        return np.array([rule(a, b, g) for a, b, g in zip(uu, uo, agree)]), np.array(agree)
 
     def _options(self):
         return {}
@@ -100,8 +122,9 @@ class HalfPlane(Gate):
 
     name = "half-plane"
 
-    def _apply(self, u_user, u_opt):
-        return np.where(self.agreement(u_user, u_opt), u_user, 0.0)
+    @staticmethod
+    def _rule(user, opt, agree):
+        return user if agree else 0.0
 
 
 @REGISTRY.register("magnitude")
@@ -120,8 +143,8 @@ class Magnitude(Gate):
         super().__init__(**dead_zones)
         self.delta = float(check_scalar(delta, "delta", low=0.0))
 
-    def _apply(self, u_user, u_opt):
-        return np.clip(u_user, u_opt - self.delta, u_opt + self.delta)
+    def _rule(self, user, opt, agree):
+        return min(max(user, opt - self.delta), opt + self.delta)
 
     def _options(self):
         return {"delta": self.delta}
@@ -133,8 +156,9 @@ class Replace(Gate):
 
     name = "replace"
 
-    def _apply(self, u_user, u_opt):
-        return np.where(self.agreement(u_user, u_opt), u_user, u_opt)
+    @staticmethod
+    def _rule(user, opt, agree):
+        return user if agree else opt
 
 
 @REGISTRY.register("blend")
@@ -147,8 +171,8 @@ class Blend(Gate):
         super().__init__(**dead_zones)
         self.alpha = float(check_scalar(alpha, "alpha", low=0.0, high=1.0))
 
-    def _apply(self, u_user, u_opt):
-        return self.alpha * u_opt + (1.0 - self.alpha) * u_user
+    def _rule(self, user, opt, agree):
+        return self.alpha * opt + (1.0 - self.alpha) * user
 
     def _options(self):
         return {"alpha": self.alpha}
@@ -160,8 +184,9 @@ class UserOnly(Gate):
 
     name = "user-only"
 
-    def _apply(self, u_user, u_opt):
-        return u_user.copy()
+    @staticmethod
+    def _rule(user, opt, agree):
+        return user
 
 
 @REGISTRY.register("autonomy")
@@ -170,8 +195,9 @@ class Autonomy(Gate):
 
     name = "autonomy"
 
-    def _apply(self, u_user, u_opt):
-        return u_opt.copy()
+    @staticmethod
+    def _rule(user, opt, agree):
+        return opt
 
 
 def get(spec, **overrides):

@@ -7,11 +7,13 @@ from pathlib import Path
 
 
 @contextmanager
-def atomic_path(path):
+def atomic_path(path, durable=True):
     """Yield a temporary path beside ``path``; on success it replaces ``path`` atomically.
 
     The temporary file lives in the same folder, so ``os.replace`` is a rename on one file
-    system. On an exception the temporary file is removed and ``path`` is left untouched.
+    system: a killed process leaves the old file or the new one, never a part. On an exception
+    the temporary file is removed and ``path`` is left untouched. ``durable`` also flushes the
+    data to disk before the rename (survives a power cut; costs about a millisecond).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -19,8 +21,9 @@ def atomic_path(path):
     os.close(fd)
     try:
         yield Path(tmp)
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
+        if durable:
+            with open(tmp, "rb") as fh:
+                os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

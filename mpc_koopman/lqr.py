@@ -123,24 +123,37 @@ class LQRController:
             raise ValueError(f"u_min must be <= u_max, got {self.u_min} and {self.u_max}")
         self.K, self.P = lqr(model.A, model.B, self.Q, self.R)
         self._ref = None
-        self._u_ss = None
-        self.status = "not-run"
+        self._clipped = None
 
     def steady_input(self, x_ref):
-        """u_ss for ``x_ref``, cached for the last reference (the hot path keeps one goal)."""
-        if self._ref is None or not np.array_equal(self._ref, x_ref):
-            self._ref = np.array(x_ref, dtype=float)
-            self._u_ss = self.model.steady_input(self._ref)
-        return self._u_ss
+        """u_ss for ``x_ref`` (nx,): the input that holds the affine model at the reference."""
+        return self.model.steady_input(x_ref)
 
     def control(self, x, x_ref):
         """The clipped LQR input for state ``x`` (nx,) and reference ``x_ref`` (nx,)."""
-        x = np.asarray(x, dtype=float)
-        u = self.steady_input(x_ref) - self.K @ (x - self._ref)
-        out = np.clip(u, self.u_min, self.u_max)
-        self.status = "optimal" if np.array_equal(out, u) else "clipped"
+        # u = u_ss - K (x - x_ref) = u0 - K x, with u0 cached for the (usually one) goal. The
+        # cache is keyed on a read-only array: when the caller passes that very array (as
+        # SharedController does), it cannot have changed and the comparison is skipped.
+        if x_ref is not self._ref:
+            x_ref = np.asarray(x_ref, dtype=float)
+            if self._ref is None or not np.array_equal(x_ref, self._ref):
+                self._u0 = self.steady_input(x_ref) + self.K @ x_ref
+            if x_ref.flags.writeable:
+                x_ref = x_ref.copy()
+                x_ref.flags.writeable = False
+            self._ref = x_ref
+        u = self._u0 - self.K @ np.asarray(x, dtype=float)
+        out = np.minimum(np.maximum(u, self.u_min), self.u_max)
+        self._clipped = u.tolist() != out.tolist()
         return out
 
+    @property
+    def status(self):
+        """``"optimal"`` when the last input lay inside the bounds, ``"clipped"`` otherwise."""
+        if self._clipped is None:
+            return "not-run"
+        return "clipped" if self._clipped else "optimal"
+
     def reset(self):
-        """Forget per-episode state (none for LQR; kept for the controller interface)."""
-        self.status = "not-run"
+        """Forget the last input (LQR has no other per-episode state)."""
+        self._clipped = None

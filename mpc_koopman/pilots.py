@@ -237,8 +237,9 @@ class Pilot:
     def _draw(self):
         """Uniforms (sticky, burst start, burst length, burst input) and normals of one step."""
         if self._k == _CHUNK:
-            self._uni = self._rng.random((_CHUNK, 4))
-            self._nrm = self._rng.standard_normal((_CHUNK, self._nu))
+            # Python lists: indexing them per step is much cheaper than numpy row views.
+            self._uni = self._rng.random((_CHUNK, 4)).tolist()
+            self._nrm = self._rng.standard_normal((_CHUNK, self._nu)).tolist()
             self._k = 0
         k = self._k
         self._k += 1
@@ -272,19 +273,21 @@ class Pilot:
         in_burst = self._burst_left > 0
         self._burst_left -= in_burst
         if self._last is not None and uni[0] < t.sticky:
-            return self._last.copy()
+            return np.array(self._last)
+        # Per-input arithmetic on Python floats: a step is a handful of numbers, and numpy's
+        # per-call overhead would dominate.
         if len(self._seen) <= t.delay:
-            u = np.zeros(self._nu)
+            u = [0.0] * self._nu
         else:
-            u = t.gain * np.asarray(self.policy(self._seen[0]), dtype=float).reshape(self._nu)
+            u = [t.gain * v for v in np.ravel(self.policy(self._seen[0])).tolist()]
         if in_burst:
             u[self._burst_dim] = -u[self._burst_dim]
         if t.noise:
-            u = u + t.noise * nrm
-        u[np.abs(u) < t.dead_zone] = 0.0
-        u = np.minimum(np.maximum(u, -t.saturation), t.saturation)
+            u = [v + t.noise * n for v, n in zip(u, nrm)]
+        dz, sat = t.dead_zone, t.saturation
+        u = [0.0 if abs(v) < dz else min(max(v, -sat), sat) for v in u]
         self._last = u
-        return u.copy()
+        return np.array(u)
 
     __call__ = act
 

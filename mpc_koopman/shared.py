@@ -13,6 +13,8 @@ Failure policy (never a NaN to an actuator)
   ``info["user_fault"]`` is True.
 """
 
+import math
+
 import numpy as np
 
 from ._validation import as_vector
@@ -51,13 +53,14 @@ class SharedController:
             raise ValueError(f"on_failure must be 'user' or 'zero', got {on_failure!r}")
         self.controller, self.gate, self.on_failure = controller, gate, on_failure
         self.x_ref = as_vector(x_ref, "x_ref")
+        self.x_ref.flags.writeable = False  # lets controllers cache what depends on it
         self.u_min = np.asarray(
             getattr(controller, "u_min", -np.inf) if u_min is None else u_min, dtype=float
         )
         self.u_max = np.asarray(
             getattr(controller, "u_max", np.inf) if u_max is None else u_max, dtype=float
         )
-        self._agree = gate.agreement if isinstance(gate, Gate) else _raw_agreement
+        self._apply = gate.apply if isinstance(gate, Gate) else _generic_apply(gate)
 
     def step(self, x, u_user):
         """One shared-control step.
@@ -79,11 +82,11 @@ class SharedController:
         """
         x = np.asarray(x, dtype=float)
         u_user = np.asarray(u_user, dtype=float)
-        user_fault = not np.all(np.isfinite(u_user))
+        user_fault = not _finite(u_user)
         if user_fault:
             u_user = np.where(np.isfinite(u_user), u_user, 0.0)
         u_opt, reason = None, None
-        if not np.all(np.isfinite(x)):
+        if not _finite(x):
             reason = "non-finite state"
         else:
             try:
@@ -91,20 +94,27 @@ class SharedController:
             except _NUMERICAL_ERRORS as exc:
                 reason = f"controller failed: {type(exc).__name__}: {exc}"
             else:
-                if not np.all(np.isfinite(u_opt)):
+                if not _finite(u_opt):
                     reason, u_opt = "controller returned a non-finite input", None
-        status = getattr(self.controller, "status", None)
         if reason is None:
-            u = self.gate(u_user, u_opt)
-            agree = self._agree(u_user, u_opt)
+            u, agree = self._apply(u_user, u_opt)
         else:
             u = u_user if self.on_failure == "user" else np.zeros_like(u_user)
             agree = None
-        u = np.clip(u, self.u_min, self.u_max)
-        info = {"u_opt": u_opt, "agree": agree, "status": status, "fallback": reason,
-                "user_fault": user_fault}
+        u = np.minimum(np.maximum(u, self.u_min), self.u_max)
+        info = {"u_opt": u_opt, "agree": agree, "status": getattr(self.controller, "status", None),
+                "fallback": reason, "user_fault": user_fault}
         return u, info
 
 
-def _raw_agreement(u_user, u_opt):
-    return np.sign(u_user) == np.sign(u_opt)
+def _finite(a):
+    """All entries finite; for the few entries of a state or input, Python's test on a list
+    is faster than numpy's isfinite + all."""
+    return all(map(math.isfinite, a.tolist()))
+
+
+def _generic_apply(gate):
+    """``apply`` for a plain callable gate: its output, and the raw sign agreement."""
+    def apply(u_user, u_opt):
+        return np.asarray(gate(u_user, u_opt), dtype=float), np.sign(u_user) == np.sign(u_opt)
+    return apply

@@ -85,10 +85,14 @@ class TrialRecord:
         }
 
     def save(self, path):
-        """Write the record atomically to ``path``; returns the path."""
-        with atomic_path(path) as tmp:
+        """Write the record atomically to ``path``; returns the path.
+
+        Not fsynced: a file lost to a power cut is flown again on resume (a damaged one is
+        detected on load), and a study writes hundreds of them.
+        """
+        with atomic_path(path, durable=False) as tmp:
             with open(tmp, "wb") as fh:
-                np.savez_compressed(
+                np.savez(
                     fh, X=self.X, U_user=self.U_user, U_opt=self.U_opt,
                     U_applied=self.U_applied, meta=np.array(json.dumps(self.meta())),
                 )

@@ -44,7 +44,7 @@ def fly(env, pilot, shared, *, seed, practice, max_steps):
     practice : int
         Trials the pilot has flown before (its learning curve).
     max_steps : int
-        Room to allocate; the environment's own limit ends the episode.
+        A bound on the steps flown; the environment's own limit normally ends the episode.
 
     Returns
     -------
@@ -54,29 +54,29 @@ def fly(env, pilot, shared, *, seed, practice, max_steps):
     """
     obs, _ = env.reset(seed=seed)
     pilot.start_trial(np.random.default_rng([seed, 1]), practice)
-    nx, nu = len(obs), env.action_space.shape[0]
-    X = np.empty((max_steps + 1, nx))
-    U = np.full((3, max_steps, nu), np.nan)  # user, optimal, applied
-    X[0] = obs
-    outcome, t = "timeout", 0
-    for t in range(max_steps):
+    # Python lists while flying (an append is cheaper than a numpy row assignment), stacked
+    # once at the end.
+    X, U_user, U_opt, U_applied = [obs], [], [], []
+    nan = np.full(env.action_space.shape[0], np.nan)
+    outcome = "timeout"
+    for _ in range(max_steps):
         u_user = pilot.act(obs)
-        U[0, t] = u_user
         if shared is None:
-            u = u_user
+            u, u_opt = u_user, nan
         else:
             u, info = shared.step(obs, u_user)
-            if info["u_opt"] is not None:
-                U[1, t] = info["u_opt"]
-        U[2, t] = u
+            u_opt = nan if info["u_opt"] is None else info["u_opt"]
+        U_user.append(u_user)
+        U_opt.append(u_opt)
+        U_applied.append(u)
         obs, _, terminated, truncated, info = env.step(u)
-        X[t + 1] = obs
+        X.append(obs)
         if terminated or truncated:
             outcome = info.get("outcome") or ("timeout" if truncated else "crash")
             break
-    T = t + 1
-    return {"X": X[: T + 1].copy(), "U_user": U[0, :T].copy(), "U_opt": U[1, :T].copy(),
-            "U_applied": U[2, :T].copy(), "outcome": outcome}
+    return {"X": np.array(X, dtype=float), "U_user": np.array(U_user, dtype=float),
+            "U_opt": np.array(U_opt, dtype=float), "U_applied": np.array(U_applied, dtype=float),
+            "outcome": outcome}
 
 
 def record(arrays, *, participant, paradigm, phase, trial, seed, dt, extra):

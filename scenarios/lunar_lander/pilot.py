@@ -47,7 +47,7 @@ class Pilot:
 
     def __call__(self, x):
         """Input ``[u_main, u_rot]`` (ndarray, (2,)) for state ``x`` (array_like, (6,))."""
-        px, py, th, vx, vy, w = (float(v) for v in x)
+        px, py, th, vx, vy, w = np.asarray(x, dtype=float).tolist()
         gx, gy = self.goal
         ax = self.kx * (gx - px) - self.kvx * vx                   # wanted, m/s^2
         tilt = min(max(-ax / -GRAVITY, -self.max_tilt), self.max_tilt)  # +theta pushes to -x
