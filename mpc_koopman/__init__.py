@@ -13,8 +13,8 @@ from .edmd import EDMD, KoopmanModel
 from .errors import (
     ArgumentError,
     DimensionError,
-    MPCKoopmanError,
     ModelFileError,
+    MPCKoopmanError,
     NotFittedError,
     NotStabilizableError,
     RankDeficiencyWarning,
@@ -29,10 +29,25 @@ from .task import Task
 __version__ = "0.1.0"
 
 __all__ = [
-    "basis", "gating", "EDMD", "KoopmanModel", "LinearModel", "lqr", "LQRController", "MPC",
-    "SharedController", "Task", "MPCKoopmanError", "DimensionError", "ArgumentError",
-    "NotFittedError", "RankDeficiencyWarning", "NotStabilizableError", "RiccatiError",
-    "ModelFileError", "UnknownNameError",
+    "basis",
+    "gating",
+    "EDMD",
+    "KoopmanModel",
+    "LinearModel",
+    "lqr",
+    "LQRController",
+    "MPC",
+    "SharedController",
+    "Task",
+    "MPCKoopmanError",
+    "DimensionError",
+    "ArgumentError",
+    "NotFittedError",
+    "RankDeficiencyWarning",
+    "NotStabilizableError",
+    "RiccatiError",
+    "ModelFileError",
+    "UnknownNameError",
 ]
 
 

@@ -94,7 +94,8 @@ class Basis:
         return {}
 
     def __repr__(self):
-        return f"{type(self).__name__}({', '.join(f'{k}={v!r}' for k, v in self._spec_options().items())})"
+        opts = ", ".join(f"{k}={v!r}" for k, v in self._spec_options().items())
+        return f"{type(self).__name__}({opts})"
 
 
 @REGISTRY.register("linear")
@@ -170,7 +171,7 @@ class Polynomial(Basis):
         for i in range(self.dim):
             Ei = E.copy()
             Ei[:, i] = np.maximum(Ei[:, i] - 1, 0)
-            J[:, i] = E[:, i] * np.prod(z ** Ei, axis=1)
+            J[:, i] = E[:, i] * np.prod(z**Ei, axis=1)
         return J
 
     def _feature_names(self, names):

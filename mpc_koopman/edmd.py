@@ -236,8 +236,14 @@ class EDMD:
         self._stats = (state, joint)
         self._rls = None
         self._model = KoopmanModel(
-            basis=basis, K=K, nx=nx, nu=nu, dt=float(self.dt), z_mean=z_sum / n_pairs,
-            n_samples=n_pairs, data_digest=episodes_digest(episodes),
+            basis=basis,
+            K=K,
+            nx=nx,
+            nu=nu,
+            dt=float(self.dt),
+            z_mean=z_sum / n_pairs,
+            n_samples=n_pairs,
+            data_digest=episodes_digest(episodes),
         )
         return self._model
 
@@ -270,7 +276,9 @@ class EDMD:
         model = self._model
         episodes, nx, nu, _ = self._prepare(episodes)
         if (nx, nu) != (model.nx, model.nu):
-            raise DimensionError(f"episodes have (nx, nu) = {(nx, nu)}, the model {(model.nx, model.nu)}")
+            raise DimensionError(
+                f"episodes have (nx, nu) = {(nx, nu)}, the model {(model.nx, model.nu)}"
+            )
         if self._rls is None:
             self._init_rls_from_stats()
         return self._rls_step(episodes)
@@ -282,8 +290,14 @@ class EDMD:
         P = np.eye(m) / self.ridge
         self._rls = (_RLS(P.copy(), np.zeros((m, nx))), _RLS(P.copy(), np.zeros((m, m))))
         self._model = KoopmanModel(
-            basis=basis, K=np.zeros((m, m)), nx=nx, nu=nu, dt=float(self.dt),
-            z_mean=np.zeros(nx + nu), n_samples=0, data_digest=None,
+            basis=basis,
+            K=np.zeros((m, m)),
+            nx=nx,
+            nu=nu,
+            dt=float(self.dt),
+            z_mean=np.zeros(nx + nu),
+            n_samples=0,
+            data_digest=None,
         )
         self._digest = hashlib.sha256()
         return self._rls_step(episodes)
@@ -320,8 +334,14 @@ class EDMD:
         K = joint_rls.W.copy()
         K[:, 1 : 1 + model.nx] = state_rls.W
         self._model = KoopmanModel(
-            basis=model.basis, K=K, nx=model.nx, nu=model.nu, dt=model.dt, z_mean=z_sum / n,
-            n_samples=n, data_digest=self._digest.hexdigest(),
+            basis=model.basis,
+            K=K,
+            nx=model.nx,
+            nu=model.nu,
+            dt=model.dt,
+            z_mean=z_sum / n,
+            n_samples=n,
+            data_digest=self._digest.hexdigest(),
         )
         return self._model
 
@@ -412,5 +432,10 @@ class KoopmanModel:
         A, B = J[:, : self.nx], J[:, self.nx :]
         c = self.predict(x0, u0) - A @ x0 - B @ u0
         return LinearModel(
-            A=A, B=B, c=c, dt=self.dt, basis=self.basis.spec, data_digest=self.data_digest,
+            A=A,
+            B=B,
+            c=c,
+            dt=self.dt,
+            basis=self.basis.spec,
+            data_digest=self.data_digest,
         )

@@ -30,8 +30,16 @@ from ._validation import as_vector, check_scalar
 from .registry import Registry
 
 __all__ = [
-    "Gate", "HalfPlane", "Magnitude", "Replace", "Blend", "UserOnly", "Autonomy",
-    "get", "names", "REGISTRY",
+    "Gate",
+    "HalfPlane",
+    "Magnitude",
+    "Replace",
+    "Blend",
+    "UserOnly",
+    "Autonomy",
+    "get",
+    "names",
+    "REGISTRY",
 ]
 
 REGISTRY = Registry("gate")
@@ -64,8 +72,10 @@ class Gate:
         """Effective signs (-1, 0, 1) of a list of floats, one per input."""
         if self.dead_low is None:
             return [(v > 0) - (v < 0) for v in values]
-        return [0 if lo <= v <= hi else (v > 0) - (v < 0)
-                for v, lo, hi in zip(values, self._lo, self._hi)]
+        return [
+            0 if lo <= v <= hi else (v > 0) - (v < 0)
+            for v, lo, hi in zip(values, self._lo, self._hi)
+        ]
 
     def effective_sign(self, u):
         """Sign of what each actuator does: -1, 0 or +1 per dimension of ``u`` (nu,)."""

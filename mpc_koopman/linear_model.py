@@ -162,6 +162,11 @@ class LinearModel:
                     f"{path}: {name} has shape {arrays[name].shape}, metadata says {want}"
                 )
         return cls(
-            A=arrays["A"], B=arrays["B"], c=arrays["c"], dt=meta["dt"], basis=meta.get("basis"),
-            data_digest=meta.get("data_digest"), extra=meta.get("extra") or {},
+            A=arrays["A"],
+            B=arrays["B"],
+            c=arrays["c"],
+            dt=meta["dt"],
+            basis=meta.get("basis"),
+            data_digest=meta.get("data_digest"),
+            extra=meta.get("extra") or {},
         )

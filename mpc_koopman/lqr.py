@@ -83,7 +83,8 @@ def lqr(A, B, Q, R):
     try:
         P = scipy.linalg.solve_discrete_are(A, B, Q, R)
     except (np.linalg.LinAlgError, ValueError) as exc:
-        raise RiccatiError(f"the discrete Riccati equation has no stabilising solution: {exc}")
+        msg = f"the discrete Riccati equation has no stabilising solution: {exc}"
+        raise RiccatiError(msg) from exc
     if not np.all(np.isfinite(P)):
         raise RiccatiError("the discrete Riccati solution is not finite")
     P = 0.5 * (P + P.T)

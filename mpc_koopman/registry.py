@@ -70,9 +70,11 @@ class Registry:
 
     def register(self, name, factory=None):
         """Register ``factory`` under ``name``; usable as a decorator."""
+
         def add(f):
             self._factories[name] = f
             return f
+
         return add if factory is None else add(factory)
 
     def names(self):

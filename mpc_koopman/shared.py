@@ -102,8 +102,13 @@ class SharedController:
             u = u_user if self.on_failure == "user" else np.zeros_like(u_user)
             agree = None
         u = np.minimum(np.maximum(u, self.u_min), self.u_max)
-        info = {"u_opt": u_opt, "agree": agree, "status": getattr(self.controller, "status", None),
-                "fallback": reason, "user_fault": user_fault}
+        info = {
+            "u_opt": u_opt,
+            "agree": agree,
+            "status": getattr(self.controller, "status", None),
+            "fallback": reason,
+            "user_fault": user_fault,
+        }
         return u, info
 
 
@@ -115,6 +120,8 @@ def _finite(a):
 
 def _generic_apply(gate):
     """``apply`` for a plain callable gate: its output, and the raw sign agreement."""
+
     def apply(u_user, u_opt):
         return np.asarray(gate(u_user, u_opt), dtype=float), np.sign(u_user) == np.sign(u_opt)
+
     return apply

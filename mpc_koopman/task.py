@@ -5,8 +5,8 @@ environment, the goal, default weights and input limits, the actuators' dead zon
 success test, the plane box for heat maps and ergodicity, and a heuristic pilot policy.
 """
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 

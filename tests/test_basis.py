@@ -31,10 +31,12 @@ def test_jacobian_matches_finite_differences(name, rng):
         J = b.jacobian(z)
         assert J.shape == (b.n_features, D)
         h = 1e-6
-        num = np.column_stack([
-            (b.transform((z + h * e)[None]) - b.transform((z - h * e)[None]))[0] / (2 * h)
-            for e in np.eye(D)
-        ])
+        num = np.column_stack(
+            [
+                (b.transform((z + h * e)[None]) - b.transform((z - h * e)[None]))[0] / (2 * h)
+                for e in np.eye(D)
+            ]
+        )
         np.testing.assert_allclose(J, num, atol=1e-6, rtol=1e-5)
 
 
@@ -94,7 +96,7 @@ def test_rbf_draws_centres_from_data(rng):
 
 def test_unfitted_basis_raises():
     with pytest.raises(NotFittedError, match="not fitted"):
-        basis.Polynomial(2).n_features
+        _ = basis.Polynomial(2).n_features
     with pytest.raises(NotFittedError, match="no centres"):
         basis.RBF(dim=2).transform(np.zeros((1, 2)))
 

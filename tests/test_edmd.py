@@ -45,8 +45,13 @@ def test_never_pairs_across_episode_boundaries(affine):
 def test_polynomial_recovers_polynomial_system(rng):
     # x+ = 0.9 x + 0.1 x0^2 x1 - 0.2 u^2 + 0.05 (in the span of Polynomial(3) on z = [x, u])
     def step(x, u):
-        return np.array([0.9 * x[0] + 0.1 * x[0] ** 2 * x[1] - 0.2 * u[0] ** 2 + 0.05,
-                         0.8 * x[1] + 0.3 * x[0] * u[0]])
+        return np.array(
+            [
+                0.9 * x[0] + 0.1 * x[0] ** 2 * x[1] - 0.2 * u[0] ** 2 + 0.05,
+                0.8 * x[1] + 0.3 * x[0] * u[0],
+            ]
+        )
+
     # short episodes from bounded random starts (a long orbit of a polynomial map blows up)
     eps = []
     for _ in range(40):
@@ -129,12 +134,22 @@ def test_model_pickles(affine):
 @pytest.mark.parametrize(
     "episodes, match",
     [
-        ([(np.full((5, 2), np.nan), np.zeros((4, 1)))], r"episodes\[0\]: X has a non-finite value nan at row 0"),
-        ([(np.zeros((5, 2)), np.zeros((4, 1))), (np.zeros((5, 2)), np.array([[0], [1], [np.inf], [0]]))],
-         r"episodes\[1\]: U has a non-finite value inf at row 2"),
+        (
+            [(np.full((5, 2), np.nan), np.zeros((4, 1)))],
+            r"episodes\[0\]: X has a non-finite value nan at row 0",
+        ),
+        (
+            [
+                (np.zeros((5, 2)), np.zeros((4, 1))),
+                (np.zeros((5, 2)), np.array([[0], [1], [np.inf], [0]])),
+            ],
+            r"episodes\[1\]: U has a non-finite value inf at row 2",
+        ),
         ([(np.zeros((5, 2)), np.zeros((5, 1)))], r"episodes\[0\]: X must have one row more than U"),
-        ([(np.zeros((5, 2)), np.zeros((4, 1))), (np.zeros((5, 3)), np.zeros((4, 1)))],
-         r"episodes\[1\]: widths \(nx, nu\) = \(3, 1\) differ"),
+        (
+            [(np.zeros((5, 2)), np.zeros((4, 1))), (np.zeros((5, 3)), np.zeros((4, 1)))],
+            r"episodes\[1\]: widths \(nx, nu\) = \(3, 1\) differ",
+        ),
         ([(np.zeros(5), np.zeros((4, 1)))], r"episodes\[0\]: X must be \(T\+1, nx\)"),
         ([(np.zeros((3, 2)), np.zeros((2, 1)))], "fewer than the basis' 4 features"),
         ([], "episodes is empty"),

@@ -87,7 +87,14 @@ def test_agreement_and_spec_round_trip():
     assert isinstance(g, gating.Magnitude) and g.delta == 0.25
     assert gating.get(g.spec).delta == 0.25
     np.testing.assert_array_equal(g.agreement([0.5, -0.5], [0.1, 0.2]), [True, False])
-    assert set(gating.names()) == {"half-plane", "magnitude", "replace", "blend", "user-only", "autonomy"}
+    assert set(gating.names()) == {
+        "half-plane",
+        "magnitude",
+        "replace",
+        "blend",
+        "user-only",
+        "autonomy",
+    }
 
 
 @pytest.mark.parametrize(
@@ -97,7 +104,11 @@ def test_agreement_and_spec_round_trip():
         (lambda: gating.Magnitude(-0.1), ValueError, "`delta == -0.1`, must be >= 0"),
         (lambda: gating.Blend(1.5), ValueError, "`alpha == 1.5`, must be <= 1"),
         (lambda: gating.HalfPlane(dead_low=[0, 0]), ValueError, "give both dead_low and dead_high"),
-        (lambda: gating.HalfPlane(dead_low=[1], dead_high=[0]), ValueError, "dead_low must be <= dead_high"),
+        (
+            lambda: gating.HalfPlane(dead_low=[1], dead_high=[0]),
+            ValueError,
+            "dead_low must be <= dead_high",
+        ),
         (lambda: gating.HalfPlane()([1, 2], [1]), ValueError, "same shape"),
         (lambda: gating.get("magnitude:delta"), ValueError, "expected key=value"),
     ],

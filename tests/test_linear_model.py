@@ -10,9 +10,15 @@ from mpc_koopman.errors import DimensionError
 
 @pytest.fixture
 def model(rng):
-    return LinearModel(A=rng.standard_normal((4, 4)), B=rng.standard_normal((4, 2)),
-                       c=rng.standard_normal(4), dt=0.02, basis="linear", data_digest="ab12",
-                       extra={"note": "test"})
+    return LinearModel(
+        A=rng.standard_normal((4, 4)),
+        B=rng.standard_normal((4, 2)),
+        c=rng.standard_normal(4),
+        dt=0.02,
+        basis="linear",
+        data_digest="ab12",
+        extra={"note": "test"},
+    )
 
 
 def test_save_load_round_trip(model, tmp_path):
@@ -20,7 +26,12 @@ def test_save_load_round_trip(model, tmp_path):
     back = LinearModel.load(path)
     for k in "ABc":
         np.testing.assert_array_equal(getattr(back, k), getattr(model, k))
-    assert (back.dt, back.basis, back.data_digest, back.extra) == (0.02, "linear", "ab12", {"note": "test"})
+    assert (back.dt, back.basis, back.data_digest, back.extra) == (
+        0.02,
+        "linear",
+        "ab12",
+        {"note": "test"},
+    )
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".part")]
 
 
@@ -89,11 +100,23 @@ def test_archive_is_plain_npz(model, tmp_path):
 @pytest.mark.parametrize(
     "kwargs, err, match",
     [
-        ({"A": np.zeros((3, 2)), "B": np.zeros((3, 1))}, DimensionError, r"A must have shape \(3, 3\)"),
+        (
+            {"A": np.zeros((3, 2)), "B": np.zeros((3, 1))},
+            DimensionError,
+            r"A must have shape \(3, 3\)",
+        ),
         ({"A": np.eye(3), "B": np.zeros((2, 1))}, DimensionError, r"B must have shape \(3, nu\)"),
-        ({"A": np.eye(3), "B": np.zeros((3, 1)), "c": np.zeros(2)}, DimensionError, r"c must have shape \(3,\)"),
+        (
+            {"A": np.eye(3), "B": np.zeros((3, 1)), "c": np.zeros(2)},
+            DimensionError,
+            r"c must have shape \(3,\)",
+        ),
         ({"A": np.eye(2) * np.nan, "B": np.zeros((2, 1))}, ValueError, "A must be finite"),
-        ({"A": np.eye(2), "B": np.zeros((2, 1)), "dt": 0.0}, ValueError, "`dt == 0.0`, must be > 0"),
+        (
+            {"A": np.eye(2), "B": np.zeros((2, 1)), "dt": 0.0},
+            ValueError,
+            "`dt == 0.0`, must be > 0",
+        ),
     ],
 )
 def test_constructor_checks(kwargs, err, match):

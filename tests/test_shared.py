@@ -25,7 +25,9 @@ def lqr_ctrl():
     return LQRController(LinearModel(A, B), np.eye(2), np.eye(2), u_min=-1, u_max=1)
 
 
-@pytest.mark.parametrize("spec", ["half-plane", "magnitude:delta=0.2", "replace", "blend", "user-only", "autonomy"])
+@pytest.mark.parametrize(
+    "spec", ["half-plane", "magnitude:delta=0.2", "replace", "blend", "user-only", "autonomy"]
+)
 def test_step_applies_the_gate(spec, lqr_ctrl):
     sc = SharedController(lqr_ctrl, gating.get(spec), x_ref=[0.0, 0.0])
     x, uu = np.array([0.5, -0.2]), np.array([0.3, -0.9])

@@ -6,14 +6,19 @@ import subprocess
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from mpc_koopman.errors import ModelFileError
 from mpc_koopman.study import (
-    StudyConfig, TrialRecord, latin_square, paradigm_order, run, trial_path, trial_seed,
+    StudyConfig,
+    TrialRecord,
+    latin_square,
+    paradigm_order,
+    run,
+    trial_path,
+    trial_seed,
 )
 from mpc_koopman.study.analysis import _groups, analyse
 from scenarios.lunar_lander import make_task
@@ -54,21 +59,41 @@ def test_paradigm_orders_cycle_and_counterbalance():
 def test_trial_seeds_are_stable_and_distinct():
     a = trial_seed(1, "P01", "paradigm", "user", 0)
     assert a == trial_seed(1, "P01", "paradigm", "user", 0)
-    others = {trial_seed(1, "P01", "paradigm", "user", 1), trial_seed(1, "P02", "paradigm", "user", 0),
-              trial_seed(2, "P01", "paradigm", "user", 0), trial_seed(1, "P01", "paradigm", "expert", 0)}
+    others = {
+        trial_seed(1, "P01", "paradigm", "user", 1),
+        trial_seed(1, "P02", "paradigm", "user", 0),
+        trial_seed(2, "P01", "paradigm", "user", 0),
+        trial_seed(1, "P01", "paradigm", "expert", 0),
+    }
     assert a not in others and len(others) == 4
 
 
 def test_record_round_trip_and_damage(tmp_path):
     rng = np.random.default_rng(0)
-    rec = TrialRecord("P01", "user", "paradigm", 3, 42, rng.standard_normal((6, 6)),
-                      rng.standard_normal((5, 2)), np.full((5, 2), np.nan),
-                      rng.standard_normal((5, 2)), "crash", 0.02, {"position": 1})
+    rec = TrialRecord(
+        "P01",
+        "user",
+        "paradigm",
+        3,
+        42,
+        rng.standard_normal((6, 6)),
+        rng.standard_normal((5, 2)),
+        np.full((5, 2), np.nan),
+        rng.standard_normal((5, 2)),
+        "crash",
+        0.02,
+        {"position": 1},
+    )
     path = rec.save(trial_path(tmp_path, "P01", "paradigm", "user", 3))
     assert path.name == "paradigm-user-003.npz"
     back = TrialRecord.load(path)
     np.testing.assert_array_equal(back.X, rec.X)
-    assert (back.outcome, back.steps, back.extra, back.success) == ("crash", 5, {"position": 1}, False)
+    assert (back.outcome, back.steps, back.extra, back.success) == (
+        "crash",
+        5,
+        {"position": 1},
+        False,
+    )
     path.write_bytes(path.read_bytes()[:100])
     with pytest.raises(ModelFileError, match="not a readable trial file"):
         TrialRecord.load(path)
@@ -76,8 +101,16 @@ def test_record_round_trip_and_damage(tmp_path):
 
 def test_study_writes_the_report_set(small_study):
     out, results = small_study
-    for name in ["trials.csv", "results.json", "report.md", "study.json", "measures.png",
-                 "agreement.png", "ergodicity.png", "heatmaps.png"]:
+    for name in [
+        "trials.csv",
+        "results.json",
+        "report.md",
+        "study.json",
+        "measures.png",
+        "agreement.png",
+        "ergodicity.png",
+        "heatmaps.png",
+    ]:
         assert (out / name).stat().st_size > 0, name
     rows = list(csv.DictReader(open(out / "trials.csv")))
     phases = {r["phase"] for r in rows}
@@ -86,7 +119,13 @@ def test_study_writes_the_report_set(small_study):
     assert len(paradigm_rows) == 2 * 4 * 2
     assert len(list((out / "trials").rglob("*.npz"))) == len(rows)
     assert {f["measure"] for f in results["findings"]} == {
-        "success", "time_s", "path_length", "cost", "agreement", "ergodicity"}
+        "success",
+        "time_s",
+        "path_length",
+        "cost",
+        "agreement",
+        "ergodicity",
+    }
     for m in ("P01", "P02", "general", "expert"):
         assert (out / "models" / f"{m}.npz").exists()
     # user trials carry no u*, shared ones do
@@ -116,25 +155,55 @@ def test_same_seed_same_csv_any_workers(task, tmp_path):
     run(cfg, task, tmp_path / "a", progress=False)
     with ProcessPoolExecutor(2) as pool:
         run(cfg, task, tmp_path / "b", executor=pool, progress=False)
-    assert (tmp_path / "a" / "trials.csv").read_text() == (tmp_path / "b" / "trials.csv").read_text()
+    assert (tmp_path / "a" / "trials.csv").read_text() == (
+        tmp_path / "b" / "trials.csv"
+    ).read_text()
     run(StudyConfig(seed=6, **SMALL), task, tmp_path / "c", progress=False)
-    assert (tmp_path / "a" / "trials.csv").read_text() != (tmp_path / "c" / "trials.csv").read_text()
+    assert (tmp_path / "a" / "trials.csv").read_text() != (
+        tmp_path / "c" / "trials.csv"
+    ).read_text()
 
 
 def test_dask_local_cluster_gives_the_same_csv(task, tmp_path, small_study):
     distributed = pytest.importorskip("dask.distributed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
         with distributed.Client(cluster) as client:
-            run(StudyConfig(seed=3, **SMALL), task, tmp_path / "d",
-                executor=client.get_executor(), progress=False)
-    assert (tmp_path / "d" / "trials.csv").read_text() == (small_study[0] / "trials.csv").read_text()
+            run(
+                StudyConfig(seed=3, **SMALL),
+                task,
+                tmp_path / "d",
+                executor=client.get_executor(),
+                progress=False,
+            )
+    assert (tmp_path / "d" / "trials.csv").read_text() == (
+        small_study[0] / "trials.csv"
+    ).read_text()
 
 
 def test_killed_study_resumes_to_the_same_csv(tmp_path, small_study):
-    args = [sys.executable, "-m", "mpc_koopman.cli", "study", "--participants", "2",
-            "--trials", "2", "--observed", "2", "--max-training", "3", "--general", "1", "--seed", "3",
-            "--no-progress", "--out", str(tmp_path / "k")]
+    args = [
+        sys.executable,
+        "-m",
+        "mpc_koopman.cli",
+        "study",
+        "--participants",
+        "2",
+        "--trials",
+        "2",
+        "--observed",
+        "2",
+        "--max-training",
+        "3",
+        "--general",
+        "1",
+        "--seed",
+        "3",
+        "--no-progress",
+        "--out",
+        str(tmp_path / "k"),
+    ]
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 120
     while len(list((tmp_path / "k").rglob("*.npz"))) < 6 and proc.poll() is None:
@@ -148,16 +217,34 @@ def test_killed_study_resumes_to_the_same_csv(tmp_path, small_study):
     subprocess.run(args, check=True, stdout=subprocess.DEVNULL, env=dict(os.environ))
     assert len(files) < len(list((tmp_path / "k" / "trials").rglob("*.npz")))
     assert not list((tmp_path / "k").rglob("*.part"))  # the rerun swept the leftovers
-    assert (tmp_path / "k" / "trials.csv").read_text() == (small_study[0] / "trials.csv").read_text()
+    assert (tmp_path / "k" / "trials.csv").read_text() == (
+        small_study[0] / "trials.csv"
+    ).read_text()
 
 
 def test_units_of_analysis():
     rows = []
-    for p, para, succ, t in [("A", "user", 1, 2.0), ("A", "user", 0, 9.0), ("A", "expert", 1, 1.0),
-                             ("B", "user", 1, 4.0), ("B", "expert", 0, 7.0)]:
-        rows.append({"phase": "paradigm", "participant": p, "paradigm": para, "success": succ,
-                     "outcome": "success" if succ else "crash",
-                     "time_s": t, "path_length": t, "cost": t, "agreement": 0.5, "ergodicity": t})
+    for p, para, succ, t in [
+        ("A", "user", 1, 2.0),
+        ("A", "user", 0, 9.0),
+        ("A", "expert", 1, 1.0),
+        ("B", "user", 1, 4.0),
+        ("B", "expert", 0, 7.0),
+    ]:
+        rows.append(
+            {
+                "phase": "paradigm",
+                "participant": p,
+                "paradigm": para,
+                "success": succ,
+                "outcome": "success" if succ else "crash",
+                "time_s": t,
+                "path_length": t,
+                "cost": t,
+                "agreement": 0.5,
+                "ergodicity": t,
+            }
+        )
     g = _groups(rows, "time_s")
     assert g["user"] == [2.0, 4.0]  # means over successful trials per participant
     assert g["expert"][0] == 1.0 and np.isnan(g["expert"][1])  # B never succeeded: NaN
@@ -169,13 +256,24 @@ def test_units_of_analysis():
 def test_findings_are_judged_from_the_numbers():
     rng = np.random.default_rng(0)
     rows = []
-    for k, p in enumerate(f"P{i}" for i in range(12)):
+    for p in (f"P{i}" for i in range(12)):
         for para, mu in [("user", 10.0), ("individual", 5.0), ("general", 5.1), ("expert", 4.9)]:
-            for t in range(3):
+            for _ in range(3):
                 v = mu + rng.normal(0, 0.5)
-                rows.append({"phase": "paradigm", "participant": p, "paradigm": para, "outcome": "success",
-                             "success": 1, "time_s": v, "path_length": v, "cost": v,
-                             "agreement": 0.7 + rng.normal(0, 0.01), "ergodicity": v})
+                rows.append(
+                    {
+                        "phase": "paradigm",
+                        "participant": p,
+                        "paradigm": para,
+                        "outcome": "success",
+                        "success": 1,
+                        "time_s": v,
+                        "path_length": v,
+                        "cost": v,
+                        "agreement": 0.7 + rng.normal(0, 0.01),
+                        "ergodicity": v,
+                    }
+                )
     found = {f["measure"]: f["reproduced"] for f in analyse(rows)["findings"]}
     assert found["time_s"] and found["path_length"] and found["cost"] and found["ergodicity"]
     assert found["agreement"]

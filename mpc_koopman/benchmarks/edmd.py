@@ -7,6 +7,7 @@ measured in the same run: lift every pair once and call one ``numpy.linalg.lstsq
 whole operator. Reported as ratios (time: fit / floor, memory: fit / floor).
 """
 
+import functools
 import gc
 import time
 import tracemalloc
@@ -62,20 +63,32 @@ def run(args):
     repeats = 1 if args.quick else 3
     rows = []
     for spec in ("linear", "poly:degree=3"):
-        t_fit, m_fit = _measure(lambda: EDMD(spec).fit(episodes), repeats)
-        t_floor, m_floor = _measure(lambda: floor_fit(episodes, get_basis(spec)), repeats)
-        rows.append({
-            "basis": spec, "features": get_basis(spec).fit(np.zeros((1, 8))).n_features,
-            "samples": n, "fit_s": t_fit, "floor_s": t_floor, "time_ratio": t_fit / t_floor,
-            "fit_peak_mb": m_fit / 2**20, "floor_peak_mb": m_floor / 2**20,
-            "memory_ratio": m_fit / m_floor,
-        })
+        t_fit, m_fit = _measure(functools.partial(EDMD(spec).fit, episodes), repeats)
+        floor = functools.partial(floor_fit, episodes, get_basis(spec))
+        t_floor, m_floor = _measure(floor, repeats)
+        rows.append(
+            {
+                "basis": spec,
+                "features": get_basis(spec).fit(np.zeros((1, 8))).n_features,
+                "samples": n,
+                "fit_s": t_fit,
+                "floor_s": t_floor,
+                "time_ratio": t_fit / t_floor,
+                "fit_peak_mb": m_fit / 2**20,
+                "floor_peak_mb": m_floor / 2**20,
+                "memory_ratio": m_fit / m_floor,
+            }
+        )
     print(f"EDMD fit on {n:,} samples of z in R^8 (median of {repeats}; floor = one lstsq)")
-    print(f"{'basis':16s} {'m':>4s} {'fit s':>8s} {'floor s':>8s} {'time x':>7s} "
-          f"{'fit MB':>8s} {'floor MB':>9s} {'mem x':>6s}")
+    print(
+        f"{'basis':16s} {'m':>4s} {'fit s':>8s} {'floor s':>8s} {'time x':>7s} "
+        f"{'fit MB':>8s} {'floor MB':>9s} {'mem x':>6s}"
+    )
     for r in rows:
-        print(f"{r['basis']:16s} {r['features']:4d} {r['fit_s']:8.2f} {r['floor_s']:8.2f} "
-              f"{r['time_ratio']:7.2f} {r['fit_peak_mb']:8.1f} {r['floor_peak_mb']:9.1f} "
-              f"{r['memory_ratio']:6.3f}")
+        print(
+            f"{r['basis']:16s} {r['features']:4d} {r['fit_s']:8.2f} {r['floor_s']:8.2f} "
+            f"{r['time_ratio']:7.2f} {r['fit_peak_mb']:8.1f} {r['floor_peak_mb']:9.1f} "
+            f"{r['memory_ratio']:6.3f}"
+        )
     print("targets: time x <= 1.5, mem x < 0.5")
     return {"rows": rows}

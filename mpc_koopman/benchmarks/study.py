@@ -49,8 +49,11 @@ def run(args):
     env = task.make_env()
     pilot = make_population(0, n=1).individuals[0].pilot(task.pilot)
     demos = [fly(env, pilot, None, seed=s, practice=20, max_steps=1000) for s in range(10)]
-    model = EDMD("linear", dt=task.dt).fit([(d["X"], d["U_applied"]) for d in demos]).linearize(
-        task.x_goal, np.zeros(task.nu))
+    model = (
+        EDMD("linear", dt=task.dt)
+        .fit([(d["X"], d["U_applied"]) for d in demos])
+        .linearize(task.x_goal, np.zeros(task.nu))
+    )
     gate = get_gate("half-plane", dead_low=task.dead_low, dead_high=task.dead_high)
     rates = {"raw": np.median([_raw_rate(env, n) for _ in range(3)])}
     rates["user"] = _loop_rate(env, pilot, None, n)
@@ -61,19 +64,25 @@ def run(args):
     print(f"{'loop':6s} {'steps/s':>10s} {'x raw step':>11s}")
     for k, v in rates.items():
         print(f"{k:6s} {v:10.0f} {rates['raw'] / v:11.2f}")
-    result = {"steps_per_s": rates, "cost_in_raw_steps": {k: rates["raw"] / v for k, v in rates.items()}}
+    result = {
+        "steps_per_s": rates,
+        "cost_in_raw_steps": {k: rates["raw"] / v for k, v in rates.items()},
+    }
     sizes = [(4, 3)] if args.quick else [(16, 10)]
     for participants, trials in sizes:
         for controller in ("lqr", "mpc"):
             with tempfile.TemporaryDirectory() as out:
-                cfg = StudyConfig(participants=participants, trials=trials, observed=trials,
-                                  controller=controller)
+                cfg = StudyConfig(
+                    participants=participants, trials=trials, observed=trials, controller=controller
+                )
                 t0 = time.perf_counter()
                 run_study(cfg, task, out, progress=False)
                 wall = time.perf_counter() - t0
             key = f"study_{participants}x{trials}_{controller}_s"
             result[key] = wall
-            print(f"study of {participants} participants x {trials} trials, {controller}, "
-                  f"1 process: {wall:.1f} s (trials only, no report)")
+            print(
+                f"study of {participants} participants x {trials} trials, {controller}, "
+                f"1 process: {wall:.1f} s (trials only, no report)"
+            )
     print("target: lqr <= 2x the raw step")
     return result

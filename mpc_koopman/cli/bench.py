@@ -11,25 +11,44 @@ from . import load_scenario
 # target name -> (module, function, one-line description). The function takes the parsed
 # arguments and returns a JSON-serialisable dict of results, printing its own table.
 TARGETS = {
-    "edmd": ("mpc_koopman.benchmarks.edmd", "run",
-             "EDMD fit on 1e6 samples vs one materialised lstsq (time, peak memory)"),
-    "mpc": ("mpc_koopman.benchmarks.mpc", "run", "MPC time per control() vs qpsolvers+DAQP and CVXPY-DPP"),
-    "sim": ("scenarios.lunar_lander.bench", "run", "steps/s of the pymunk lander vs Gymnasium's Box2D original"),
-    "study": ("mpc_koopman.benchmarks.study", "run", "study loop cost per step vs the raw physics step"),
+    "edmd": (
+        "mpc_koopman.benchmarks.edmd",
+        "run",
+        "EDMD fit on 1e6 samples vs one materialised lstsq (time, peak memory)",
+    ),
+    "mpc": (
+        "mpc_koopman.benchmarks.mpc",
+        "run",
+        "MPC time per control() vs qpsolvers+DAQP and CVXPY-DPP",
+    ),
+    "sim": (
+        "scenarios.lunar_lander.bench",
+        "run",
+        "steps/s of the pymunk lander vs Gymnasium's Box2D original",
+    ),
+    "study": (
+        "mpc_koopman.benchmarks.study",
+        "run",
+        "study loop cost per step vs the raw physics step",
+    ),
 }
 
 
 def register(sub):
     p = sub.add_parser(
-        "bench", help="benchmarks (ratios against a baseline in the same run)",
-        description=__doc__ + "\n\nTargets:\n" + "\n".join(
-            f"  {name:8s} {desc}" for name, (_, _, desc) in TARGETS.items()),
+        "bench",
+        help="benchmarks (ratios against a baseline in the same run)",
+        description=__doc__
+        + "\n\nTargets:\n"
+        + "\n".join(f"  {name:8s} {desc}" for name, (_, _, desc) in TARGETS.items()),
         formatter_class=__import__("argparse").RawDescriptionHelpFormatter,
     )
     p.add_argument("target", choices=sorted(TARGETS), help="what to measure")
     p.add_argument("--out", type=Path, help="folder for bench-<target>.json")
     p.add_argument("--quick", action="store_true", help="smaller sizes, for a smoke run")
-    p.add_argument("--scenario", default="lunar_lander", help="scenario of the study and sim targets")
+    p.add_argument(
+        "--scenario", default="lunar_lander", help="scenario of the study and sim targets"
+    )
     p.set_defaults(func=run)
 
 

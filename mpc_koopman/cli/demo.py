@@ -13,9 +13,17 @@ Expert shared control under the half-plane gate. Prints the summary and where th
 
 
 def register(sub):
-    p = sub.add_parser("demo", help="a small study on the defaults (start here)", description=HELP,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser(
+        "demo",
+        help="a small study on the defaults (start here)",
+        description=HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     add_study_options(p, participants=8, trials=5, seed=1)
-    p.add_argument("--out", type=Path, default=Path("mpc-koopman-demo"),
-                   help="output folder (default %(default)s)")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("mpc-koopman-demo"),
+        help="output folder (default %(default)s)",
+    )
     p.set_defaults(func=run)

@@ -6,11 +6,16 @@ from . import load_scenario
 
 
 def register(sub):
-    p = sub.add_parser("report", help="re-analyse a folder of trial files",
-                       description="Recompute trials.csv, results.json, the figures and report.md "
-                       "from the trial files under DIR (a study's --out or a session folder).")
+    p = sub.add_parser(
+        "report",
+        help="re-analyse a folder of trial files",
+        description="Recompute trials.csv, results.json, the figures and report.md "
+        "from the trial files under DIR (a study's --out or a session folder).",
+    )
     p.add_argument("folder", type=Path, metavar="DIR")
-    p.add_argument("--scenario", default="lunar_lander", help="scenario whose task defines the measures")
+    p.add_argument(
+        "--scenario", default="lunar_lander", help="scenario whose task defines the measures"
+    )
     p.set_defaults(func=run)
 
 

@@ -16,29 +16,69 @@ same command resumes: trials already on disk are not flown again."""
 
 def add_study_options(p, *, participants, trials, seed):
     """The options shared by ``study`` and ``demo``."""
-    p.add_argument("--participants", type=int, default=participants, help="individuals (default %(default)s)")
-    p.add_argument("--trials", type=int, default=trials, help="trials per paradigm (default %(default)s)")
-    p.add_argument("--observed", type=int, help="observed trials for the Individual model (default: --trials)")
+    p.add_argument(
+        "--participants", type=int, default=participants, help="individuals (default %(default)s)"
+    )
+    p.add_argument(
+        "--trials", type=int, default=trials, help="trials per paradigm (default %(default)s)"
+    )
+    p.add_argument(
+        "--observed", type=int, help="observed trials for the Individual model (default: --trials)"
+    )
     p.add_argument("--seed", type=int, default=seed, help="study seed (default %(default)s)")
-    p.add_argument("--general", type=int, default=3, help="novices whose data make the General model (default %(default)s)")
-    p.add_argument("--max-training", type=int, default=15, help="cap on training trials (default %(default)s)")
-    p.add_argument("--gate", default="half-plane", help="gate spec, e.g. half-plane, magnitude:delta=0.3, replace, blend:alpha=0.5")
-    p.add_argument("--raw-gate", action="store_true", help="compare raw input signs, ignoring the actuators' dead zones (as the paper did)")
-    p.add_argument("--controller", choices=["lqr", "mpc"], default="lqr", help="optimal controller (default %(default)s, as in the paper)")
-    p.add_argument("--solver", default="daqp", help="QP back end of the MPC (see `mpc-koopman solvers list`)")
+    p.add_argument(
+        "--general",
+        type=int,
+        default=3,
+        help="novices whose data make the General model (default %(default)s)",
+    )
+    p.add_argument(
+        "--max-training", type=int, default=15, help="cap on training trials (default %(default)s)"
+    )
+    p.add_argument(
+        "--gate",
+        default="half-plane",
+        help="gate spec, e.g. half-plane, magnitude:delta=0.3, replace, blend:alpha=0.5",
+    )
+    p.add_argument(
+        "--raw-gate",
+        action="store_true",
+        help="compare raw input signs, ignoring the actuators' dead zones (as the paper did)",
+    )
+    p.add_argument(
+        "--controller",
+        choices=["lqr", "mpc"],
+        default="lqr",
+        help="optimal controller (default %(default)s, as in the paper)",
+    )
+    p.add_argument(
+        "--solver", default="daqp", help="QP back end of the MPC (see `mpc-koopman solvers list`)"
+    )
     p.add_argument("--horizon", type=int, default=30, help="MPC horizon in steps")
-    p.add_argument("--basis", default="linear", help="EDMD basis spec (linear, poly:degree=2, rbf:n_centers=20)")
+    p.add_argument(
+        "--basis",
+        default="linear",
+        help="EDMD basis spec (linear, poly:degree=2, rbf:n_centers=20)",
+    )
     p.add_argument("--scenario", default="lunar_lander", help="scenario package under scenarios/")
-    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1: in this process)")
+    p.add_argument(
+        "--workers", type=int, default=1, help="worker processes (default 1: in this process)"
+    )
     p.add_argument("--scheduler", help="address of a Dask scheduler to run the trials on")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def register(sub):
-    p = sub.add_parser("study", help="the four-paradigm study with synthetic pilots", description=HELP,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser(
+        "study",
+        help="the four-paradigm study with synthetic pilots",
+        description=HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     add_study_options(p, participants=16, trials=10, seed=0)
-    p.add_argument("--out", type=Path, required=True, help="output folder (resumes if it holds a study)")
+    p.add_argument(
+        "--out", type=Path, required=True, help="output folder (resumes if it holds a study)"
+    )
     p.set_defaults(func=run)
 
 
@@ -46,12 +86,19 @@ def config_from(args):
     from ..study import StudyConfig
 
     return StudyConfig(
-        participants=args.participants, trials=args.trials,
-        observed=args.observed or args.trials, max_training=args.max_training,
-        general=args.general, seed=args.seed,
+        participants=args.participants,
+        trials=args.trials,
+        observed=args.observed or args.trials,
+        max_training=args.max_training,
+        general=args.general,
+        seed=args.seed,
         gate=args.gate,
-        actuator_aware=not args.raw_gate, controller=args.controller, solver=args.solver,
-        horizon=args.horizon, basis=args.basis, scenario=args.scenario,
+        actuator_aware=not args.raw_gate,
+        controller=args.controller,
+        solver=args.solver,
+        horizon=args.horizon,
+        basis=args.basis,
+        scenario=args.scenario,
     )
 
 
@@ -61,7 +108,9 @@ def make_executor(args):
         try:
             from dask.distributed import Client
         except ImportError as exc:  # pragma: no cover - dask is a dependency
-            raise SystemExit("--scheduler needs dask.distributed: pip install 'dask[distributed]'") from exc
+            raise SystemExit(
+                "--scheduler needs dask.distributed: pip install 'dask[distributed]'"
+            ) from exc
         return Client(args.scheduler).get_executor()
     if args.workers > 1:
         from concurrent.futures import ProcessPoolExecutor
@@ -78,13 +127,16 @@ def run(args):
     task = load_scenario(config.scenario)
     executor = make_executor(args)
     try:
-        results = run_study(config, task, args.out, executor=executor, progress=not args.no_progress)
+        results = run_study(
+            config, task, args.out, executor=executor, progress=not args.no_progress
+        )
     finally:
         if executor is not None:
             executor.shutdown(cancel_futures=True)
     print(summary_table(results))
     print()
     for f in results["findings"]:
-        print(f"{'reproduced' if f['reproduced'] else 'not reproduced':15s} {f['measure']}: {f['detail']}")
+        verdict = "reproduced" if f["reproduced"] else "not reproduced"
+        print(f"{verdict:15s} {f['measure']}: {f['detail']}")
     print(f"\nreport: {args.out / 'report.md'}", file=sys.stdout)
     return 0

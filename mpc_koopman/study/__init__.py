@@ -17,9 +17,20 @@ from .records import PARADIGMS, PHASES, TrialRecord, trial_path
 from .report import summary_table, write_report
 from .runner import run_study
 
-__all__ = ["StudyConfig", "TrialRecord", "run", "report", "run_study", "latin_square",
-           "paradigm_order", "trial_seed", "trial_path", "PARADIGMS", "PHASES",
-           "summary_table"]
+__all__ = [
+    "StudyConfig",
+    "TrialRecord",
+    "run",
+    "report",
+    "run_study",
+    "latin_square",
+    "paradigm_order",
+    "trial_seed",
+    "trial_path",
+    "PARADIGMS",
+    "PHASES",
+    "summary_table",
+]
 
 
 def report(folder, task):
@@ -38,9 +49,11 @@ def report(folder, task):
     people = [p["id"] for p in meta.get("population", {}).get("participants", [])]
     rows = trial_rows(records, task, people)
     write_csv(rows, folder / "trials.csv")
-    individuals = [p["id"] for p in meta.get("population", {}).get("participants", [])
-                   if p.get("group") == "individual"] or sorted(
-                       {r.participant for r in records if r.phase == "paradigm"})
+    individuals = [
+        p["id"]
+        for p in meta.get("population", {}).get("participants", [])
+        if p.get("group") == "individual"
+    ] or sorted({r.participant for r in records if r.phase == "paradigm"})
     results = analyse(rows, folder / "models", individuals)
     results["unreadable_files"] = bad
     write_results(results, folder / "results.json")

@@ -26,29 +26,56 @@ from ..linear_model import LinearModel
 from ..measures import Ergodicity, heatmap, measure_trial, model_similarity
 from .records import PARADIGMS, PHASES, TrialRecord
 
-__all__ = ["COLUMNS", "load_trials", "trial_rows", "write_csv", "analyse", "heatmaps",
-           "FINDINGS"]
+__all__ = ["COLUMNS", "load_trials", "trial_rows", "write_csv", "analyse", "heatmaps", "FINDINGS"]
 
-COLUMNS = ["participant", "group", "phase", "paradigm", "position", "trial", "seed",
-           "practice", "outcome", "success", "steps", "time_s", "path_length", "cost",
-           "agreement", "agreement_raw", "ergodicity"]
+COLUMNS = [
+    "participant",
+    "group",
+    "phase",
+    "paradigm",
+    "position",
+    "trial",
+    "seed",
+    "practice",
+    "outcome",
+    "success",
+    "steps",
+    "time_s",
+    "path_length",
+    "cost",
+    "agreement",
+    "agreement_raw",
+    "ergodicity",
+]
 MEASURES = ["success", "time_s", "path_length", "cost", "agreement", "ergodicity"]
 SHARED = ("individual", "general", "expert")
 
 #: The paper's findings, what it reported, and how this study is judged to reproduce them.
 FINDINGS = {
-    "success": ("Shared control raises the success rate, but not significantly",
-                "positive trend, F(3,59) = 1.32, p = 0.28"),
-    "time_s": ("Shared control is faster than User Control; the models do not differ",
-               "F(3,44) = 15.39, p < 0.001"),
-    "path_length": ("Shared control flies shorter paths than User Control; the models do not "
-                    "differ", "F(3,44) = 12.26, p < 0.001"),
-    "cost": ("Shared control has a lower running cost than User Control; the models do not "
-             "differ", "F(3,44) = 15.40, p < 0.001"),
-    "agreement": ("Agreement with u* does not differ between the three models",
-                  "F(2,44) = 0.87, p = 0.43"),
-    "ergodicity": ("Shared control is significantly more ergodic with respect to the goal",
-                   "F(3,635) = 12.46, p < 0.001"),
+    "success": (
+        "Shared control raises the success rate, but not significantly",
+        "positive trend, F(3,59) = 1.32, p = 0.28",
+    ),
+    "time_s": (
+        "Shared control is faster than User Control; the models do not differ",
+        "F(3,44) = 15.39, p < 0.001",
+    ),
+    "path_length": (
+        "Shared control flies shorter paths than User Control; the models do not differ",
+        "F(3,44) = 12.26, p < 0.001",
+    ),
+    "cost": (
+        "Shared control has a lower running cost than User Control; the models do not differ",
+        "F(3,44) = 15.40, p < 0.001",
+    ),
+    "agreement": (
+        "Agreement with u* does not differ between the three models",
+        "F(2,44) = 0.87, p = 0.43",
+    ),
+    "ergodicity": (
+        "Shared control is significantly more ergodic with respect to the goal",
+        "F(3,635) = 12.46, p < 0.001",
+    ),
 }
 
 
@@ -69,9 +96,13 @@ def load_trials(folder):
 
 
 def _order_key(rec, participant_order):
-    return (participant_order.get(rec.participant, len(participant_order)), rec.participant,
-            PHASES.index(rec.phase) if rec.phase in PHASES else len(PHASES),
-            rec.extra.get("position", -1), rec.trial)
+    return (
+        participant_order.get(rec.participant, len(participant_order)),
+        rec.participant,
+        PHASES.index(rec.phase) if rec.phase in PHASES else len(PHASES),
+        rec.extra.get("position", -1),
+        rec.trial,
+    )
 
 
 def trial_rows(records, task, participant_order=None):
@@ -81,19 +112,37 @@ def trial_rows(records, task, participant_order=None):
     rows = []
     for rec in sorted(records, key=lambda r: _order_key(r, order)):
         has_opt = np.isfinite(rec.U_opt).all() and rec.steps > 0
-        m = measure_trial(rec.X, rec.U_user, rec.U_opt if has_opt else None, rec.U_applied,
-                          task, success=rec.success, metric=metric)
+        m = measure_trial(
+            rec.X,
+            rec.U_user,
+            rec.U_opt if has_opt else None,
+            rec.U_applied,
+            task,
+            success=rec.success,
+            metric=metric,
+        )
         aware = rec.extra.get("actuator_aware", True)
-        rows.append({
-            "participant": rec.participant, "group": rec.extra.get("group", ""),
-            "phase": rec.phase, "paradigm": rec.paradigm,
-            "position": rec.extra.get("position", ""), "trial": rec.trial, "seed": rec.seed,
-            "practice": rec.extra.get("practice", ""), "outcome": rec.outcome,
-            "success": int(m.success), "steps": m.steps, "time_s": m.time_s,
-            "path_length": m.path_length, "cost": m.cost,
-            "agreement": m.agreement_actuated if aware else m.agreement,
-            "agreement_raw": m.agreement, "ergodicity": m.ergodicity,
-        })
+        rows.append(
+            {
+                "participant": rec.participant,
+                "group": rec.extra.get("group", ""),
+                "phase": rec.phase,
+                "paradigm": rec.paradigm,
+                "position": rec.extra.get("position", ""),
+                "trial": rec.trial,
+                "seed": rec.seed,
+                "practice": rec.extra.get("practice", ""),
+                "outcome": rec.outcome,
+                "success": int(m.success),
+                "steps": m.steps,
+                "time_s": m.time_s,
+                "path_length": m.path_length,
+                "cost": m.cost,
+                "agreement": m.agreement_actuated if aware else m.agreement,
+                "agreement_raw": m.agreement,
+                "ergodicity": m.ergodicity,
+            }
+        )
     return rows
 
 
@@ -129,8 +178,10 @@ def _groups(rows, measure):
                 per_person.setdefault(r["participant"], [])
                 continue
             per_person.setdefault(r["participant"], []).append(float(r[measure]))
-        out[p] = [float(np.nanmean(v)) if v and not np.all(np.isnan(v)) else float("nan")
-                  for v in per_person.values()]
+        out[p] = [
+            float(np.nanmean(v)) if v and not np.all(np.isnan(v)) else float("nan")
+            for v in per_person.values()
+        ]
     return out
 
 
@@ -144,21 +195,36 @@ def _judge(measure, comp):
     if measure == "success":
         trend = all((means[s] or 0) >= (means["user"] or 0) for s in SHARED)
         ok = trend and not a["significant"]
-        return ok, ("trend " + ("up" if trend else "not up") + ", "
-                    + ("significant" if a["significant"] else "not significant"))
+        return ok, (
+            "trend "
+            + ("up" if trend else "not up")
+            + ", "
+            + ("significant" if a["significant"] else "not significant")
+        )
     if measure == "agreement":
         return not a["significant"], "differs" if a["significant"] else "no difference"
-    better = [s for s in SHARED if sig.get(frozenset((s, "user")))
-              and means[s] is not None and means["user"] is not None and means[s] < means["user"]]
+    better = [
+        s
+        for s in SHARED
+        if sig.get(frozenset((s, "user")))
+        and means[s] is not None
+        and means["user"] is not None
+        and means[s] < means["user"]
+    ]
     if measure == "ergodicity":
         ok = a["significant"] and len(better) == 3
-        return ok, f"ANOVA {'significant' if a['significant'] else 'not significant'}; " \
-                   f"{len(better)}/3 shared paradigms significantly more ergodic"
+        return (
+            ok,
+            f"ANOVA {'significant' if a['significant'] else 'not significant'}; "
+            f"{len(better)}/3 shared paradigms significantly more ergodic",
+        )
     among = [k for k, v in sig.items() if v and "user" not in k]
     ok = a["significant"] and len(better) == 3 and not among
-    return ok, (f"ANOVA {'significant' if a['significant'] else 'not significant'}; "
-                f"{len(better)}/3 shared paradigms significantly better than User; "
-                f"{len(among)} model pairs differ")
+    return ok, (
+        f"ANOVA {'significant' if a['significant'] else 'not significant'}; "
+        f"{len(better)}/3 shared paradigms significantly better than User; "
+        f"{len(among)} model pairs differ"
+    )
 
 
 def analyse(rows, models_dir=None, individuals=None):
@@ -182,12 +248,20 @@ def analyse(rows, models_dir=None, individuals=None):
         ok, detail = _judge(m, comparisons[m])
         a = comparisons[m]["anova"]
         claim, paper = FINDINGS[m]
-        findings.append({
-            "measure": m, "claim": claim, "paper": paper, "reproduced": bool(ok),
-            "ours": (f"F({a['df_between']},{a['df_within']}) = {a['F']:.2f}, p = {a['p']:.3g}"
-                     if a["F"] is not None and a["p"] is not None else "not testable"),
-            "detail": detail,
-        })
+        findings.append(
+            {
+                "measure": m,
+                "claim": claim,
+                "paper": paper,
+                "reproduced": bool(ok),
+                "ours": (
+                    f"F({a['df_between']},{a['df_within']}) = {a['F']:.2f}, p = {a['p']:.3g}"
+                    if a["F"] is not None and a["p"] is not None
+                    else "not testable"
+                ),
+                "detail": detail,
+            }
+        )
     similarity = None
     if models_dir is not None and individuals:
         paths = [Path(models_dir) / f"{p}.npz" for p in individuals]
@@ -200,12 +274,17 @@ def analyse(rows, models_dir=None, individuals=None):
         if r["phase"] == "training":
             training[r["participant"]] = training.get(r["participant"], 0) + 1
     return {
-        "n_trials": len(rows), "n_paradigm_trials": len(paradigm_trials),
+        "n_trials": len(rows),
+        "n_paradigm_trials": len(paradigm_trials),
         "participants": sorted({r["participant"] for r in paradigm_trials}),
-        "outcomes": {p: _count([r["outcome"] for r in paradigm_trials if r["paradigm"] == p])
-                     for p in PARADIGMS},
+        "outcomes": {
+            p: _count([r["outcome"] for r in paradigm_trials if r["paradigm"] == p])
+            for p in PARADIGMS
+        },
         "training_trials": training,
-        "comparisons": comparisons, "model_similarity": similarity, "findings": findings,
+        "comparisons": comparisons,
+        "model_similarity": similarity,
+        "findings": findings,
         "ergodicity_metric": {"sigma_m": 1.0, "coefficients_per_axis": 10},
     }
 

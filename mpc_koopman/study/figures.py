@@ -10,9 +10,14 @@ from .records import PARADIGMS
 __all__ = ["plot_all"]
 
 COLORS = {"user": "#7f7f7f", "individual": "#1f77b4", "general": "#2ca02c", "expert": "#d62728"}
-LABELS = {"success": "success rate", "time_s": "time to success (s)",
-          "path_length": "path length (m)", "cost": "running cost", "agreement": "agreement",
-          "ergodicity": "ergodic metric (lower = closer to goal)"}
+LABELS = {
+    "success": "success rate",
+    "time_s": "time to success (s)",
+    "path_length": "path length (m)",
+    "cost": "running cost",
+    "agreement": "agreement",
+    "ergodicity": "ergodic metric (lower = closer to goal)",
+}
 
 
 def _pyplot():
@@ -33,8 +38,11 @@ def _bars(ax, comp, measure):
     ax.bar(names, mean, yerr=sem, capsize=4, color=[COLORS[n] for n in names])
     a = comp["anova"]
     if a["F"] is not None and a["p"] is not None:
-        ax.set_title(f"{LABELS[measure]}\nF({a['df_between']},{a['df_within']}) = {a['F']:.2f}, "
-                     f"p = {a['p']:.3g}", fontsize=9)
+        ax.set_title(
+            f"{LABELS[measure]}\nF({a['df_between']},{a['df_within']}) = {a['F']:.2f}, "
+            f"p = {a['p']:.3g}",
+            fontsize=9,
+        )
     else:
         ax.set_title(LABELS[measure], fontsize=9)
     ax.tick_params(axis="x", labelsize=8)
@@ -65,15 +73,23 @@ def plot_all(results, maps, extent, out):
         fig.savefig(paths[-1], dpi=110)
         plt.close(fig)
 
-    fig, axes = plt.subplots(2, len(PARADIGMS), figsize=(3.2 * len(PARADIGMS), 5.2),
-                             sharex=True, sharey=True)
+    fig, axes = plt.subplots(
+        2, len(PARADIGMS), figsize=(3.2 * len(PARADIGMS), 5.2), sharex=True, sharey=True
+    )
     vmax = max(float(H.max()) for H in maps.values()) or 1.0
     for j, p in enumerate(PARADIGMS):
         for i, o in enumerate(("success", "failure")):
             ax = axes[i, j]
             H = maps[(p, o)]
-            ax.imshow(np.log1p(H.T), origin="lower", extent=extent, aspect="auto",
-                      cmap="magma", vmin=0, vmax=np.log1p(vmax))
+            ax.imshow(
+                np.log1p(H.T),
+                origin="lower",
+                extent=extent,
+                aspect="auto",
+                cmap="magma",
+                vmin=0,
+                vmax=np.log1p(vmax),
+            )
             ax.set_title(f"{p} / {o} ({H.sum():.0f} s)", fontsize=9)
     fig.suptitle("Time spent in the (x, y) plane, log(1 + seconds)")
     fig.tight_layout()

@@ -78,9 +78,15 @@ class TrialRecord:
 
     def meta(self):
         return {
-            "format": FORMAT, "version": FORMAT_VERSION, "participant": self.participant,
-            "paradigm": self.paradigm, "phase": self.phase, "trial": int(self.trial),
-            "seed": int(self.seed), "outcome": self.outcome, "dt": float(self.dt),
+            "format": FORMAT,
+            "version": FORMAT_VERSION,
+            "participant": self.participant,
+            "paradigm": self.paradigm,
+            "phase": self.phase,
+            "trial": int(self.trial),
+            "seed": int(self.seed),
+            "outcome": self.outcome,
+            "dt": float(self.dt),
             "extra": self.extra,
         }
 
@@ -93,8 +99,12 @@ class TrialRecord:
         with atomic_path(path, durable=False) as tmp:
             with open(tmp, "wb") as fh:
                 np.savez(
-                    fh, X=self.X, U_user=self.U_user, U_opt=self.U_opt,
-                    U_applied=self.U_applied, meta=np.array(json.dumps(self.meta())),
+                    fh,
+                    X=self.X,
+                    U_user=self.U_user,
+                    U_opt=self.U_opt,
+                    U_applied=self.U_applied,
+                    meta=np.array(json.dumps(self.meta())),
                 )
         return Path(path)
 
@@ -121,7 +131,13 @@ class TrialRecord:
         if len(arrays["X"]) != T + 1 or any(len(arrays[k]) != T for k in ("U_user", "U_opt")):
             raise ModelFileError(f"{path}: array lengths disagree (X must have T+1 rows, U T)")
         return cls(
-            participant=meta["participant"], paradigm=meta["paradigm"], phase=meta["phase"],
-            trial=meta["trial"], seed=meta["seed"], outcome=meta["outcome"], dt=meta["dt"],
-            extra=meta.get("extra") or {}, **arrays,
+            participant=meta["participant"],
+            paradigm=meta["paradigm"],
+            phase=meta["phase"],
+            trial=meta["trial"],
+            seed=meta["seed"],
+            outcome=meta["outcome"],
+            dt=meta["dt"],
+            extra=meta.get("extra") or {},
+            **arrays,
         )

@@ -33,54 +33,88 @@ def write_report(results, config, figures, path):
     comps = results["comparisons"]
     out = ["# Shared-control study report", ""]
     if config:
-        out += [f"Scenario `{config.get('scenario')}`, {config.get('participants')} participants, "
-                f"{config.get('trials')} trials per paradigm, {config.get('observed')} observed "
-                f"trials, gate `{config.get('gate')}` (actuator-aware: "
-                f"{config.get('actuator_aware')}), controller `{config.get('controller')}`, "
-                f"basis `{config.get('basis')}`, seed {config.get('seed')}.", ""]
-    out += [f"{results['n_trials']} trials in all, {results['n_paradigm_trials']} in the "
-            "paradigm blocks.", "", "## The paper's findings", "",
-            "| measure | paper's finding | paper | this study | reproduced |", "|---|---|---|---|---|"]
+        out += [
+            f"Scenario `{config.get('scenario')}`, {config.get('participants')} participants, "
+            f"{config.get('trials')} trials per paradigm, {config.get('observed')} observed "
+            f"trials, gate `{config.get('gate')}` (actuator-aware: "
+            f"{config.get('actuator_aware')}), controller `{config.get('controller')}`, "
+            f"basis `{config.get('basis')}`, seed {config.get('seed')}.",
+            "",
+        ]
+    out += [
+        f"{results['n_trials']} trials in all, {results['n_paradigm_trials']} in the "
+        "paradigm blocks.",
+        "",
+        "## The paper's findings",
+        "",
+        "| measure | paper's finding | paper | this study | reproduced |",
+        "|---|---|---|---|---|",
+    ]
     for f in results["findings"]:
-        out.append(f"| {f['measure']} | {f['claim']} | {f['paper']} | {f['ours']}; "
-                   f"{f['detail']} | {'yes' if f['reproduced'] else 'no'} |")
-    out += ["", "## Measures by paradigm (mean, sd, n)", "",
-            "| measure | user | individual | general | expert | ANOVA |", "|---|---|---|---|---|---|"]
+        out.append(
+            f"| {f['measure']} | {f['claim']} | {f['paper']} | {f['ours']}; "
+            f"{f['detail']} | {'yes' if f['reproduced'] else 'no'} |"
+        )
+    out += [
+        "",
+        "## Measures by paradigm (mean, sd, n)",
+        "",
+        "| measure | user | individual | general | expert | ANOVA |",
+        "|---|---|---|---|---|---|",
+    ]
     for m in MEASURES:
         s, a = comps[m]["summary"], comps[m]["anova"]
         cells = []
         for n in ("user", "individual", "general", "expert"):
             g = s.get(n)
-            cells.append("-" if g is None or g["mean"] is None else
-                         f"{g['mean']:.3g} ({_num(g['sd'], '.2g')}, {g['n']})")
-        test = (f"F({a['df_between']},{a['df_within']}) = {_num(a['F'], '.2f')}, "
-                f"p = {_num(a['p'])}" if a["F"] is not None else a.get("reason", "-"))
+            cells.append(
+                "-"
+                if g is None or g["mean"] is None
+                else f"{g['mean']:.3g} ({_num(g['sd'], '.2g')}, {g['n']})"
+            )
+        test = (
+            f"F({a['df_between']},{a['df_within']}) = {_num(a['F'], '.2f')}, p = {_num(a['p'])}"
+            if a["F"] is not None
+            else a.get("reason", "-")
+        )
         out.append(f"| {LABELS[m]} | " + " | ".join(cells) + f" | {test} |")
-    out += ["", "## Post-hoc tests (Student t, Holm-Bonferroni), where the ANOVA is significant", ""]
+    out += [
+        "",
+        "## Post-hoc tests (Student t, Holm-Bonferroni), where the ANOVA is significant",
+        "",
+    ]
     any_posthoc = False
     for m in MEASURES:
         for p in comps[m]["posthoc"]:
             if not any_posthoc:
-                out += ["| measure | pair | mean diff | t | p | p (Holm) | significant |",
-                        "|---|---|---|---|---|---|---|"]
+                out += [
+                    "| measure | pair | mean diff | t | p | p (Holm) | significant |",
+                    "|---|---|---|---|---|---|---|",
+                ]
                 any_posthoc = True
-            out.append(f"| {m} | {p['a']} - {p['b']} | {_num(p['mean_diff'])} | {_num(p['t'])} | "
-                       f"{_num(p['p'])} | {_num(p['p_holm'])} | {'yes' if p['significant'] else 'no'} |")
+            out.append(
+                f"| {m} | {p['a']} - {p['b']} | {_num(p['mean_diff'])} | {_num(p['t'])} | "
+                f"{_num(p['p'])} | {_num(p['p_holm'])} | {'yes' if p['significant'] else 'no'} |"
+            )
     if not any_posthoc:
         out.append("No ANOVA was significant, so no post-hoc test ran.")
     sim = results.get("model_similarity")
     out += ["", "## Similarity of the Individual models", ""]
     if sim:
-        out.append(f"Across {sim['n_models']} models, the standard deviation is "
-                   f"{sim['A']['pct']:.1f} % of the mean for A and {sim['B']['pct']:.1f} % for B "
-                   f"(element-wise, entries with a non-negligible mean; norm ratio "
-                   f"{sim['A']['norm_pct']:.1f} % and {sim['B']['norm_pct']:.1f} %). "
-                   "The paper: 2.5 % for A, 1.6 % for B.")
+        out.append(
+            f"Across {sim['n_models']} models, the standard deviation is "
+            f"{sim['A']['pct']:.1f} % of the mean for A and {sim['B']['pct']:.1f} % for B "
+            f"(element-wise, entries with a non-negligible mean; norm ratio "
+            f"{sim['A']['norm_pct']:.1f} % and {sim['B']['norm_pct']:.1f} %). "
+            "The paper: 2.5 % for A, 1.6 % for B."
+        )
     else:
         out.append("Fewer than two Individual models: no similarity computed.")
     out += ["", "## Outcomes of the paradigm trials", ""]
     for p, counts in results["outcomes"].items():
-        out.append(f"- {p}: " + (", ".join(f"{k} {v}" for k, v in sorted(counts.items())) or "none"))
+        out.append(
+            f"- {p}: " + (", ".join(f"{k} {v}" for k, v in sorted(counts.items())) or "none")
+        )
     out += ["", "## Figures", ""]
     for f in figures:
         out.append(f"![{f.stem}]({f.name})")

@@ -8,6 +8,7 @@ derive from the trial's identity (:func:`~mpc_koopman.study.protocol.trial_seed`
 results do not depend on the executor or the number of workers.
 """
 
+import functools
 import json
 from concurrent.futures import Executor, as_completed
 from pathlib import Path
@@ -32,6 +33,12 @@ MODEL_GROUPS = {"individual": None, "general": "general", "expert": "expert"}
 
 def _max_steps(env):
     return int(getattr(env.unwrapped, "max_steps", 1000))
+
+
+def _fly_record(env, pilot, shared, *, seed, practice, max_steps, **meta):
+    """Fly one trial (:func:`~mpc_koopman.study.trial.fly`) and wrap it as a TrialRecord."""
+    arrays = fly(env, pilot, shared, seed=seed, practice=practice, max_steps=max_steps)
+    return record(arrays, seed=seed, **meta)
 
 
 def _load_or_fly(path, fly_trial):
@@ -61,11 +68,22 @@ def intro_job(task, config, participant, out):
     def trial(phase, k, practice):
         seed = trial_seed(config.seed, participant.id, phase, "none", k)
         path = trial_path(out, participant.id, phase, "none", k)
-        return _load_or_fly(path, lambda: record(
-            fly(env, pilot, None, seed=seed, practice=practice, max_steps=max_steps),
-            participant=participant.id, paradigm="none", phase=phase, trial=k, seed=seed,
-            dt=task.dt, extra={"practice": practice, "group": participant.group},
-        ))
+        fly_trial = functools.partial(
+            _fly_record,
+            env,
+            pilot,
+            None,
+            seed=seed,
+            practice=practice,
+            max_steps=max_steps,
+            participant=participant.id,
+            paradigm="none",
+            phase=phase,
+            trial=k,
+            dt=task.dt,
+            extra={"practice": practice, "group": participant.group},
+        )
+        return _load_or_fly(path, fly_trial)
 
     streak = n_training = 0
     while streak < config.streak and n_training < config.max_training:
@@ -89,24 +107,48 @@ def block_job(task, config, participant, paradigm, position, model, practice0, o
     pilot = participant.pilot(task.pilot)
     max_steps = _max_steps(env)
     shared = None
-    extra = {"position": position, "group": participant.group, "gate": "user-only",
-             "controller": None, "model": None}
+    extra = {
+        "position": position,
+        "group": participant.group,
+        "gate": "user-only",
+        "controller": None,
+        "model": None,
+    }
     if model is not None:
-        dead = {"dead_low": task.dead_low, "dead_high": task.dead_high} if config.actuator_aware else {}
+        dead = (
+            {"dead_low": task.dead_low, "dead_high": task.dead_high}
+            if config.actuator_aware
+            else {}
+        )
         gate = get_gate(config.gate, **dead)
         shared = SharedController(make_controller(model, task, config), gate, task.x_goal)
-        extra.update(gate=gate.spec, controller=config.controller, model=model.data_digest,
-                     actuator_aware=config.actuator_aware)
+        extra.update(
+            gate=gate.spec,
+            controller=config.controller,
+            model=model.data_digest,
+            actuator_aware=config.actuator_aware,
+        )
     for k in range(config.trials):
         seed = trial_seed(config.seed, participant.id, "paradigm", paradigm, k)
         path = trial_path(out, participant.id, "paradigm", paradigm, k)
         if shared is not None and hasattr(shared.controller, "reset"):
             shared.controller.reset()
-        _load_or_fly(path, lambda: record(
-            fly(env, pilot, shared, seed=seed, practice=practice0 + k, max_steps=max_steps),
-            participant=participant.id, paradigm=paradigm, phase="paradigm", trial=k,
-            seed=seed, dt=task.dt, extra=dict(extra, practice=practice0 + k),
-        ))
+        fly_trial = functools.partial(
+            _fly_record,
+            env,
+            pilot,
+            shared,
+            seed=seed,
+            practice=practice0 + k,
+            max_steps=max_steps,
+            participant=participant.id,
+            paradigm=paradigm,
+            phase="paradigm",
+            trial=k,
+            dt=task.dt,
+            extra=dict(extra, practice=practice0 + k),
+        )
+        _load_or_fly(path, fly_trial)
     env.close()
     return {"participant": participant.id, "paradigm": paradigm, "trials": config.trials}
 
@@ -119,7 +161,7 @@ def fit_group_model(paths, task, config):
         rec = TrialRecord.load(p)
         episodes.append((rec.X, rec.U_applied))
     model = EDMD(config.basis, ridge=config.ridge, dt=task.dt).fit(episodes)
-    u0 = model.z_mean[model.nx:]
+    u0 = model.z_mean[model.nx :]
     return model.linearize(np.asarray(task.x_goal, dtype=float), u0)
 
 
@@ -182,10 +224,13 @@ def run_study(config, task, out, executor=None, progress=True):
     for stale in out.rglob(".*.part"):  # temporaries of writes a killed run did not finish
         stale.unlink()
     executor = executor or _Inline()
-    population = make_population(config.seed, n=config.participants, n_general=config.general,
-                                 dt=task.dt)
-    write_text_atomic(out / "study.json", json.dumps(
-        {"config": config.to_dict(), "population": population.to_dict()}, indent=1))
+    population = make_population(
+        config.seed, n=config.participants, n_general=config.general, dt=task.dt
+    )
+    write_text_atomic(
+        out / "study.json",
+        json.dumps({"config": config.to_dict(), "population": population.to_dict()}, indent=1),
+    )
     bar = None
     if progress:
         from tqdm import tqdm
@@ -194,7 +239,9 @@ def run_study(config, task, out, executor=None, progress=True):
         bar = tqdm(total=total, unit="trial", desc="study", leave=False)
     try:
         intros = _run_jobs(
-            executor, [(intro_job, (task, config, p, out)) for p in population], bar,
+            executor,
+            [(intro_job, (task, config, p, out)) for p in population],
+            bar,
             lambda r: len(r["observed"]),
         )
         by_id = {r["participant"]: r for r in intros}
@@ -213,14 +260,28 @@ def run_study(config, task, out, executor=None, progress=True):
             practice0 = by_id[p.id]["training"] + config.observed
             for pos, paradigm in enumerate(orders[p.id]):
                 model = None if paradigm == "user" else models[MODEL_GROUPS[paradigm] or p.id]
-                jobs.append((block_job, (task, config, p, paradigm, pos, model,
-                                         practice0 + pos * config.trials, out)))
+                jobs.append(
+                    (
+                        block_job,
+                        (
+                            task,
+                            config,
+                            p,
+                            paradigm,
+                            pos,
+                            model,
+                            practice0 + pos * config.trials,
+                            out,
+                        ),
+                    )
+                )
         _run_jobs(executor, jobs, bar, lambda r: r["trials"])
     finally:
         if bar is not None:
             bar.close()
     return {
-        "population": population.ids, "orders": orders,
+        "population": population.ids,
+        "orders": orders,
         "training": {k: v["training"] for k, v in by_id.items()},
         "models": {k: str(model_dir / f"{k}.npz") for k in models},
     }

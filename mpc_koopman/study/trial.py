@@ -24,8 +24,7 @@ def make_controller(model, task, config):
         return LQRController(model, task.Q, task.R, task.u_min, task.u_max)
     from ..mpc import MPC
 
-    return MPC(model, task.Q, task.R, config.horizon, task.u_min, task.u_max,
-               solver=config.solver)
+    return MPC(model, task.Q, task.R, config.horizon, task.u_min, task.u_max, solver=config.solver)
 
 
 def fly(env, pilot, shared, *, seed, practice, max_steps):
@@ -74,12 +73,24 @@ def fly(env, pilot, shared, *, seed, practice, max_steps):
         if terminated or truncated:
             outcome = info.get("outcome") or ("timeout" if truncated else "crash")
             break
-    return {"X": np.array(X, dtype=float), "U_user": np.array(U_user, dtype=float),
-            "U_opt": np.array(U_opt, dtype=float), "U_applied": np.array(U_applied, dtype=float),
-            "outcome": outcome}
+    return {
+        "X": np.array(X, dtype=float),
+        "U_user": np.array(U_user, dtype=float),
+        "U_opt": np.array(U_opt, dtype=float),
+        "U_applied": np.array(U_applied, dtype=float),
+        "outcome": outcome,
+    }
 
 
 def record(arrays, *, participant, paradigm, phase, trial, seed, dt, extra):
     """Wrap :func:`fly`'s arrays in a :class:`TrialRecord`."""
-    return TrialRecord(participant=participant, paradigm=paradigm, phase=phase, trial=trial,
-                       seed=seed, dt=dt, extra=extra, **arrays)
+    return TrialRecord(
+        participant=participant,
+        paradigm=paradigm,
+        phase=phase,
+        trial=trial,
+        seed=seed,
+        dt=dt,
+        extra=extra,
+        **arrays,
+    )
