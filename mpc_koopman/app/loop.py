@@ -111,6 +111,7 @@ class App:
         self.frame = 0
         self.budget = 1.0 / (pace or 50.0)
         self._next = None
+        self._posted = None
 
     # -- frames ----------------------------------------------------------------------------
     def events(self, trial_frame=None):
@@ -129,7 +130,10 @@ class App:
         if self.frame_limit is not None and self.frame >= self.frame_limit:
             raise Stop("frames")
         if self.script is not None:
-            self.script.post(self.frame, trial_frame)
+            # A frame that ends without being shown (R) is read again: post its events once.
+            frame = self.frame if self.frame != self._posted else None
+            self.script.post(frame, trial_frame)
+            self._posted = self.frame
         commands = set()
         for ev in pygame.event.get():
             if ev.type == pygame.QUIT:

@@ -83,6 +83,8 @@ class Overlay:
         top = self.h
         pygame.draw.rect(surf, BG, (0, top, self.w, PANEL_H))
         surf.blit(self._text(self.small, header, TEXT), (8, top + 5))
+        legend = self._text(self.small, "white: you   gray: u*   green/red: sent (passed/blocked)", DIM)
+        surf.blit(legend, (_LABEL_W + 10, top + 5))
         clock = self._text(self.small, f"t = {timer:5.1f} s", TEXT)
         surf.blit(clock, (self.w - clock.get_width() - 8, top + 5))
         x0 = _LABEL_W + (self.w - _LABEL_W) // 2

@@ -83,9 +83,10 @@ class Script:
             raise ArgumentError(f"{path}: not a JSON input script ({exc})") from exc
         return cls(data)
 
-    def post(self, frame, trial_frame=None):
-        """Post the events due at program frame ``frame`` and trial frame ``trial_frame``."""
-        due = list(self.events.get(frame, ()))
+    def post(self, frame=None, trial_frame=None):
+        """Post the events due at program frame ``frame`` and trial frame ``trial_frame``
+        (None: none of that kind)."""
+        due = list(self.events.get(frame, ())) if frame is not None else []
         if trial_frame is not None:
             due += self.per_trial.get(trial_frame, ())
         for ev in due:
