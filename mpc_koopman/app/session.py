@@ -13,6 +13,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..errors import ArgumentError
 from ..gating import get as get_gate
 from ..linear_model import LinearModel
 from ..shared import SharedController
@@ -33,7 +34,7 @@ def participant_row(participant):
     people numbered like the synthetic population fly the same orders."""
     digits = re.findall(r"\d+", participant)
     if not digits:
-        raise ValueError(f"participant ID must hold a number (P01, 7, ...), got {participant!r}")
+        raise ArgumentError(f"participant ID must hold a number (P01, 7, ...), got {participant!r}")
     return max(int(digits[-1]) - 1, 0)
 
 
