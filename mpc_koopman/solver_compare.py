@@ -3,8 +3,10 @@
 Problems (all 2 inputs in [-1, 1]):
 
 ``lander``
-    A fixed lander-like 6-state model (position, angle, velocities; gravity in ``c``),
-    input box only: the condensed form.
+    The lander's linear model learned by EDMD from the heuristic pilot's demonstrations
+    (``mpc-koopman solvers compare`` passes it in; a fixed lander-like model with gravity in
+    ``c`` otherwise), regulated to the goal from an offset start, input box only: the
+    condensed form.
 ``lander-bounds``
     The same with soft state bounds: the sparse form.
 ``random``
@@ -55,30 +57,37 @@ def _random_model(rng):
             continue
 
 
-def problems(rng, n_random=2):
-    """List of (name, model, MPC keyword arguments, initial state)."""
-    lander = lander_like()
-    x0 = np.array([1.5, 2.0, 0.3, 0.0, 0.0, 0.0])
-    bounds = dict(x_min=np.array([-2, -0.5, -0.4, -1, -1, -1.0]),
-                  x_max=np.array([2, 2.5, 0.4, 1, 1, 1.0]))
-    out = [("lander", lander, {}, x0), ("lander-bounds", lander, bounds, x0)]
+def problems(rng, n_random=2, lander=None, x_goal=None):
+    """List of (name, model, MPC keyword arguments, initial state, reference).
+
+    ``lander`` (a LinearModel learned from the scenario, with its goal ``x_goal``) replaces
+    the fixed lander-like model when given; the start and the state box are offsets from
+    the goal either way.
+    """
+    if lander is None:
+        lander, x_goal = lander_like(), np.zeros(6)
+    x_goal = np.asarray(x_goal, dtype=float)
+    x0 = x_goal + np.array([1.5, 2.0, 0.3, 0.0, 0.0, 0.0])
+    bounds = dict(x_min=x_goal + np.array([-2, -0.5, -0.4, -1, -1, -1.0]),
+                  x_max=x_goal + np.array([2, 2.5, 0.4, 1, 1, 1.0]))
+    out = [("lander", lander, {}, x0, x_goal), ("lander-bounds", lander, bounds, x0, x_goal)]
     for k in range(n_random):
-        out.append((f"random{k}", _random_model(rng), {}, rng.standard_normal(6)))
+        out.append((f"random{k}", _random_model(rng), {}, rng.standard_normal(6), np.zeros(6)))
     return out
 
 
-def _trajectory(model, kwargs, x0, horizon, steps):
+def _trajectory(model, kwargs, x0, x_ref, horizon, steps):
     ref = MPC(model, Q, R, horizon, -1.0, 1.0, solver=REFERENCE, **kwargs)
     xs, us, x = [], [], x0
     for _ in range(steps):
-        u = ref.control(x, np.zeros(model.nx))
+        u = ref.control(x, x_ref)
         xs.append(x)
         us.append(u)
         x = model.step(x, u)
     return np.array(xs), np.array(us)
 
 
-def run_comparison(names, horizons, steps, rng, progress=None):
+def run_comparison(names, horizons, steps, rng, progress=None, lander=None, x_goal=None):
     """Time every back end of ``names`` on every problem and horizon.
 
     Returns
@@ -88,14 +97,14 @@ def run_comparison(names, horizons, steps, rng, progress=None):
         ``median_iter``, ``max_du`` (largest |u0 - u0_ref|), ``failures`` (fallback calls).
     """
     rows = []
-    for pname, model, kwargs, x0 in problems(rng):
+    for pname, model, kwargs, x0, x_ref in problems(rng, lander=lander, x_goal=x_goal):
         for N in horizons:
-            xs, us = _trajectory(model, kwargs, x0, N, steps)
+            xs, us = _trajectory(model, kwargs, x0, x_ref, N, steps)
             for name in names:
                 mpc = MPC(model, Q, R, N, -1.0, 1.0, solver=name, **kwargs)
                 times, iters, dev = [], [], 0.0
                 for x, u_ref in zip(xs, us, strict=True):
-                    u = mpc.control(x, np.zeros(model.nx))
+                    u = mpc.control(x, x_ref)
                     times.append(mpc.solve_time)
                     iters.append(mpc.iterations)
                     dev = max(dev, float(np.abs(u - u_ref).max()))

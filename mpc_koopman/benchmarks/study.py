@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from ..edmd import EDMD
+from ..demonstrations import pilot_model
 from ..gating import get as get_gate
 from ..pilots import make_population
 from ..shared import SharedController
@@ -48,12 +48,7 @@ def run(args):
     n = 5_000 if args.quick else 30_000
     env = task.make_env()
     pilot = make_population(0, n=1).individuals[0].pilot(task.pilot)
-    demos = [fly(env, pilot, None, seed=s, practice=20, max_steps=1000) for s in range(10)]
-    model = (
-        EDMD("linear", dt=task.dt)
-        .fit([(d["X"], d["U_applied"]) for d in demos])
-        .linearize(task.x_goal, np.zeros(task.nu))
-    )
+    model = pilot_model(task)
     gate = get_gate("half-plane", dead_low=task.dead_low, dead_high=task.dead_high)
     rates = {"raw": np.median([_raw_rate(env, n) for _ in range(3)])}
     rates["user"] = _loop_rate(env, pilot, None, n)

@@ -23,6 +23,8 @@ def register(sub):
     c.add_argument("--quick", action="store_true", help="horizons 10,30 and 40 steps")
     c.add_argument("--solvers", help="comma-separated subset of the back ends")
     c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--scenario", default="lunar_lander",
+                   help="scenario whose learned model is the 'lander' problem")
     c.set_defaults(func=compare)
     p.set_defaults(func=lambda args: p.print_help() or 2)
 
@@ -58,10 +60,16 @@ def compare(args):
             print(f"unknown back ends {unknown}; installed: {', '.join(names)}", file=sys.stderr)
             return 2
         names = wanted
+    from ..demonstrations import pilot_model
+    from . import load_scenario
+
+    task = load_scenario(args.scenario)
+    lander = pilot_model(task, seed=args.seed)  # the scenario's model, learned from data
     n_problems = len(problems(np.random.default_rng(args.seed)))
     with tqdm(total=n_problems * len(horizons) * len(names), desc="solvers", unit="run",
               file=sys.stderr) as bar:
-        rows = run_comparison(names, horizons, steps, np.random.default_rng(args.seed), bar)
+        rows = run_comparison(names, horizons, steps, np.random.default_rng(args.seed), bar,
+                              lander=lander, x_goal=task.x_goal)
     ratios = baseline_times(names, n_states=60 if args.quick else 150)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "solvers.json").write_text(json.dumps(

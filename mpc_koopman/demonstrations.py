@@ -1,0 +1,37 @@
+"""Demonstrations by a task's heuristic pilot, and the model EDMD learns from them.
+
+Used wherever a learned model of a scenario is needed without a study: the participant
+program's default model, the solver comparison's lander problem, the study benchmark.
+"""
+
+import numpy as np
+
+from .edmd import EDMD
+from .pilots import Pilot, Traits
+from .study.trial import fly
+
+__all__ = ["pilot_demonstrations", "pilot_model"]
+
+
+def pilot_demonstrations(task, n_episodes=10, seed=0, noise=0.1):
+    """Episodes ``[(X, U), ...]`` of the task's heuristic pilot with a little input noise.
+
+    The noise (standard deviation ``noise`` per input) keeps the inputs varied enough for the
+    least-squares fit to identify every input's effect.
+    """
+    env = task.make_env()
+    pilot = Pilot(task.pilot, Traits(noise=noise), id="demo")
+    episodes = []
+    for k in range(n_episodes):
+        out = fly(env, pilot, None, seed=seed + k, practice=0, max_steps=10_000)
+        episodes.append((out["X"], out["U_applied"]))
+    env.close()
+    return episodes
+
+
+def pilot_model(task, basis="linear", n_episodes=10, seed=0):
+    """A LinearModel learned by EDMD from :func:`pilot_demonstrations`, linearised at the
+    task's goal with the demonstrations' mean input."""
+    model = EDMD(basis, dt=task.dt).fit(pilot_demonstrations(task, n_episodes, seed))
+    x_goal = np.asarray(task.x_goal, dtype=float)
+    return model.linearize(x_goal, model.z_mean[model.nx :])
