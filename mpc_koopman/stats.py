@@ -29,7 +29,6 @@ from itertools import combinations
 
 import numpy as np
 from scipy import stats as sps
-from statsmodels.stats.multitest import multipletests
 
 from ._validation import check_scalar
 from .errors import ArgumentError
@@ -332,6 +331,10 @@ def pairwise_ttests(groups, alpha=ALPHA):
     reject = np.zeros(len(rows), dtype=bool)
     if family:
         praw = np.array([rows[i][4] for i in family])
+        # imported here: statsmodels takes about half a second to import, and the post-hoc
+        # tests run only after a significant ANOVA
+        from statsmodels.stats.multitest import multipletests
+
         rej, padj, _, _ = multipletests(praw, alpha=alpha, method="holm")
         m = len(family)
         rank = np.empty(m, dtype=int)
