@@ -36,33 +36,43 @@ def key(frame, kind, name):
 
 
 def test_keys_ramp_and_release(tmp_path):
-    script = {"per_trial": [key(0, "keydown", "up"), key(10, "keyup", "up"),
-                            key(5, "keydown", "d"), key(8, "keydown", "left")]}
-    rec, = play(tmp_path, script, "--paradigm", "user", "--frames", "20")
+    script = {
+        "per_trial": [
+            key(0, "keydown", "up"),
+            key(10, "keyup", "up"),
+            key(5, "keydown", "d"),
+            key(8, "keydown", "left"),
+        ]
+    }
+    (rec,) = play(tmp_path, script, "--paradigm", "user", "--frames", "20")
     main_in, side = rec.U_user[:, 0], rec.U_user[:, 1]
     np.testing.assert_allclose(main_in[:10], STEP * np.arange(1, 11))
-    assert np.all(main_in[10:] == 0.0)              # released: off at once
+    assert np.all(main_in[10:] == 0.0)  # released: off at once
     np.testing.assert_allclose(side[5:8], STEP * np.arange(1, 4))
-    assert np.all(side[8:] == 0.0)                  # right and left held: they cancel
+    assert np.all(side[8:] == 0.0)  # right and left held: they cancel
     np.testing.assert_array_equal(rec.U_applied, rec.U_user)  # User Control passes all
     assert np.isnan(rec.U_opt).all() and rec.paradigm == "user"
-    assert rec.outcome == "aborted"                 # cut by --frames
+    assert rec.outcome == "aborted"  # cut by --frames
 
 
 def test_joystick_axes_gating_and_outcome(tmp_path):
     # Right stick pushed up (axis 4 reads -1), left stick 80 % to the left.
-    script = {"per_trial": [{"frame": 0, "type": "joyaxis", "axis": 4, "value": -1.0},
-                            {"frame": 0, "type": "joyaxis", "axis": 0, "value": -0.8},
-                            {"frame": 40, "type": "joyaxis", "axis": 4, "value": 0.02}]}
-    rec, = play(tmp_path, script, "--paradigm", "shared", "--frames", "400")
-    u_side = -(0.8 - 0.05) / 0.95                   # dead zone 0.05, rescaled
+    script = {
+        "per_trial": [
+            {"frame": 0, "type": "joyaxis", "axis": 4, "value": -1.0},
+            {"frame": 0, "type": "joyaxis", "axis": 0, "value": -0.8},
+            {"frame": 40, "type": "joyaxis", "axis": 4, "value": 0.02},
+        ]
+    }
+    (rec,) = play(tmp_path, script, "--paradigm", "shared", "--frames", "400")
+    u_side = -(0.8 - 0.05) / 0.95  # dead zone 0.05, rescaled
     np.testing.assert_allclose(rec.U_user[:40], np.tile([1.0, u_side], (40, 1)))
-    assert np.all(rec.U_user[40:, 0] == 0.0)         # inside the stick's dead zone
+    assert np.all(rec.U_user[40:, 0] == 0.0)  # inside the stick's dead zone
     gate = get_gate("half-plane", dead_low=TASK.dead_low, dead_high=TASK.dead_high)
     assert np.isfinite(rec.U_opt).all()
     want = np.array([gate(u, o) for u, o in zip(rec.U_user, rec.U_opt)])
     np.testing.assert_array_equal(rec.U_applied, want)
-    assert (rec.U_applied != rec.U_user).any()       # the gate blocked some of it
+    assert (rec.U_applied != rec.U_user).any()  # the gate blocked some of it
     # The outcome and states are those of the environment under the applied inputs.
     env = TASK.make_env()
     x, _ = env.reset(seed=rec.seed)
@@ -77,12 +87,15 @@ def test_posted_events_in_process(tmp_path):
     """Events posted straight to pygame's queue reach a trial flown by the loop."""
     pygame.init()
     env = TASK.make_env(render_mode="rgb_array")
-    app = App(env, UserInput(InputConfig.load(None, 2), 50.0), ["main", "side"], pace=None,
-              frames=6)
-    pygame.event.post(pygame.event.Event(pygame.KEYDOWN, key=pygame.K_w, mod=0, scancode=0,
-                                         unicode="w"))
-    pygame.event.post(pygame.event.Event(pygame.JOYAXISMOTION, instance_id=3, joy=3, axis=0,
-                                         value=1.0))
+    app = App(
+        env, UserInput(InputConfig.load(None, 2), 50.0), ["main", "side"], pace=None, frames=6
+    )
+    pygame.event.post(
+        pygame.event.Event(pygame.KEYDOWN, key=pygame.K_w, mod=0, scancode=0, unicode="w")
+    )
+    pygame.event.post(
+        pygame.event.Event(pygame.JOYAXISMOTION, instance_id=3, joy=3, axis=0, value=1.0)
+    )
     with pytest.raises(Stop) as stop:
         fly(app, None, seed=1, dt=TASK.dt, header="test", max_steps=100)
     app.close()
@@ -96,10 +109,12 @@ def test_hot_unplug_drops_the_stick():
     sticks = Joysticks(InputConfig.load(None, 2))
     pygame.display.init()
     pygame.event.clear()
-    pygame.event.post(pygame.event.Event(pygame.JOYAXISMOTION, instance_id=7, joy=7, axis=4,
-                                         value=-0.5))
-    pygame.event.post(pygame.event.Event(pygame.JOYAXISMOTION, instance_id=8, joy=8, axis=0,
-                                         value=0.5))
+    pygame.event.post(
+        pygame.event.Event(pygame.JOYAXISMOTION, instance_id=7, joy=7, axis=4, value=-0.5)
+    )
+    pygame.event.post(
+        pygame.event.Event(pygame.JOYAXISMOTION, instance_id=8, joy=8, axis=0, value=0.5)
+    )
     for ev in pygame.event.get():
         sticks.handle(ev)
     np.testing.assert_allclose(sticks.value(), [0.45 / 0.95, 0.45 / 0.95])
@@ -111,17 +126,30 @@ def test_hot_unplug_drops_the_stick():
 def test_config_remaps(tmp_path, suffix):
     path = tmp_path / f"pad{suffix}"
     if suffix == ".json":
-        path.write_text(json.dumps({"dead_zone": 0.1, "ramp_s": 0, "inputs": [
-            {"axis": 1, "invert": True, "keys_pos": ["space"]},
-            {"axis": 2, "keys_pos": ["e"], "keys_neg": ["q"]}]}))
+        path.write_text(
+            json.dumps(
+                {
+                    "dead_zone": 0.1,
+                    "ramp_s": 0,
+                    "inputs": [
+                        {"axis": 1, "invert": True, "keys_pos": ["space"]},
+                        {"axis": 2, "keys_pos": ["e"], "keys_neg": ["q"]},
+                    ],
+                }
+            )
+        )
     else:
-        path.write_text('dead_zone = 0.1\nramp_s = 0\n[[inputs]]\naxis = 1\ninvert = true\n'
-                        'keys_pos = ["space"]\n[[inputs]]\naxis = 2\nkeys_pos = ["e"]\n'
-                        'keys_neg = ["q"]\n')
+        path.write_text(
+            "dead_zone = 0.1\nramp_s = 0\n[[inputs]]\naxis = 1\ninvert = true\n"
+            'keys_pos = ["space"]\n[[inputs]]\naxis = 2\nkeys_pos = ["e"]\n'
+            'keys_neg = ["q"]\n'
+        )
     config = InputConfig.load(path, 2)
     user = UserInput(config, 50.0)
-    for ev in (pygame.event.Event(pygame.JOYAXISMOTION, instance_id=0, axis=1, value=-0.55),
-               pygame.event.Event(pygame.KEYDOWN, key=pygame.K_q)):
+    for ev in (
+        pygame.event.Event(pygame.JOYAXISMOTION, instance_id=0, axis=1, value=-0.55),
+        pygame.event.Event(pygame.KEYDOWN, key=pygame.K_q),
+    ):
         user.handle(ev)
     np.testing.assert_allclose(user.read(), [0.5, -1.0])  # ramp_s 0: full at once
 
@@ -148,7 +176,7 @@ def test_keyboard_reset_forgets_held_keys():
 
 
 def test_escape_quits_and_keeps_the_trial(tmp_path):
-    rec, = play(tmp_path, {"events": [key(12, "keydown", "escape")]}, "--paradigm", "user")
+    (rec,) = play(tmp_path, {"events": [key(12, "keydown", "escape")]}, "--paradigm", "user")
     assert rec.outcome == "aborted" and rec.steps == 12
 
 

@@ -37,13 +37,15 @@ def test_frame_png_shows_goal_and_lander(app, tmp_path):
     assert img.get_size() == (600, 400 + PANEL_H)
     gx, gy = to_pixels(*TASK.x_goal[:2])
     r = app.env.goal_radius * SCALE
-    ring = [pixel(img, gx + dx, gy + dy) for dx, dy in
-            ((r - 1, 0), (-(r - 1), 0), (0, r - 1), (0, -(r - 1)))]
-    assert ring == [GOAL_COLOUR] * 4                   # the circle, where the goal is
-    assert pixel(img, gx, gy) == SKY                    # ... and hollow
-    hx, hy = to_pixels(state[0], state[1] + 0.1)        # inside the hull, above its origin
+    ring = [
+        pixel(img, gx + dx, gy + dy)
+        for dx, dy in ((r - 1, 0), (-(r - 1), 0), (0, r - 1), (0, -(r - 1)))
+    ]
+    assert ring == [GOAL_COLOUR] * 4  # the circle, where the goal is
+    assert pixel(img, gx, gy) == SKY  # ... and hollow
+    hx, hy = to_pixels(state[0], state[1] + 0.1)  # inside the hull, above its origin
     assert pixel(img, hx, hy) == HULL_FILL
-    assert pixel(img, hx + 3 * SCALE, hy) == SKY        # nothing 3 m to its right
+    assert pixel(img, hx + 3 * SCALE, hy) == SKY  # nothing 3 m to its right
 
 
 def test_lander_moves_with_the_state(app):
@@ -57,9 +59,15 @@ def test_lander_moves_with_the_state(app):
 def test_panel_colours_passed_and_blocked(app):
     app.env.reset(seed=2)
     app.draw_scene()
-    app.overlay.panel(app.window, u_user=np.array([0.8, -0.9]), u_opt=np.array([0.6, 0.7]),
-                      u_applied=np.array([0.8, 0.0]), passed=np.array([True, False]),
-                      header="shared", timer=1.0)
+    app.overlay.panel(
+        app.window,
+        u_user=np.array([0.8, -0.9]),
+        u_opt=np.array([0.6, 0.7]),
+        u_applied=np.array([0.8, 0.0]),
+        passed=np.array([True, False]),
+        header="shared",
+        timer=1.0,
+    )
     panel = pygame.surfarray.array3d(app.window)[:, 400:].reshape(-1, 3)
     colours = {tuple(c) for c in panel}
     assert {PASSED, OPTIMAL} <= colours

@@ -12,15 +12,35 @@ from mpc_koopman.study.analysis import load_trials, trial_rows
 from scenarios.lunar_lander import make_task
 
 # The participant: main engine on, a push right, a push left, the main engine again.
-PARTICIPANT = {"per_trial": [
-    {"frame": 0, "type": "keydown", "key": "up"}, {"frame": 18, "type": "keyup", "key": "up"},
-    {"frame": 5, "type": "keydown", "key": "right"}, {"frame": 25, "type": "keyup", "key": "right"},
-    {"frame": 28, "type": "keydown", "key": "left"}, {"frame": 45, "type": "keyup", "key": "left"},
-    {"frame": 30, "type": "keydown", "key": "up"}, {"frame": 50, "type": "keyup", "key": "up"},
-]}
+PARTICIPANT = {
+    "per_trial": [
+        {"frame": 0, "type": "keydown", "key": "up"},
+        {"frame": 18, "type": "keyup", "key": "up"},
+        {"frame": 5, "type": "keydown", "key": "right"},
+        {"frame": 25, "type": "keyup", "key": "right"},
+        {"frame": 28, "type": "keydown", "key": "left"},
+        {"frame": 45, "type": "keyup", "key": "left"},
+        {"frame": 30, "type": "keydown", "key": "up"},
+        {"frame": 50, "type": "keyup", "key": "up"},
+    ]
+}
 # Small protocol: training stops after 3 s of flying (three 60-step trials).
-SMALL = ["--trials", "2", "--observed", "2", "--streak", "2", "--training-minutes", "0.05",
-         "--max-steps", "60", "--pause-frames", "2", "--result-frames", "3"]
+SMALL = [
+    "--trials",
+    "2",
+    "--observed",
+    "2",
+    "--streak",
+    "2",
+    "--training-minutes",
+    "0.05",
+    "--max-steps",
+    "60",
+    "--pause-frames",
+    "2",
+    "--result-frames",
+    "3",
+]
 
 
 @pytest.fixture(autouse=True)
@@ -29,9 +49,24 @@ def _cache(tmp_path, monkeypatch):
 
 
 def session(out, script, *extra):
-    return main(["session", "--participant", "P02", "--out", str(out), "--general", "pilot",
-                 "--expert", "pilot", "--headless", "--input-script", str(script), *SMALL,
-                 *extra])
+    return main(
+        [
+            "session",
+            "--participant",
+            "P02",
+            "--out",
+            str(out),
+            "--general",
+            "pilot",
+            "--expert",
+            "pilot",
+            "--headless",
+            "--input-script",
+            str(script),
+            *SMALL,
+            *extra,
+        ]
+    )
 
 
 def files(out):
@@ -52,17 +87,18 @@ def test_interrupted_session_resumes_to_the_same_files(tmp_path):
     assert session(whole, script) == 0
 
     names = [str(p) for p in files(whole)]
-    order = paradigm_order(1)                      # P02: the Latin square's row 1
+    order = paradigm_order(1)  # P02: the Latin square's row 1
     assert names == sorted(
         [f"trials/P02/training-none-{k:03d}.npz" for k in range(3)]
         + [f"trials/P02/observation-none-{k:03d}.npz" for k in range(2)]
-        + [f"trials/P02/paradigm-{p}-{k:03d}.npz" for p in order for k in range(2)])
+        + [f"trials/P02/paradigm-{p}-{k:03d}.npz" for p in order for k in range(2)]
+    )
     recs = {str(p): TrialRecord.load(whole / p) for p in files(whole)}
     blocks = {r.paradigm: r.extra["position"] for r in recs.values() if r.phase == "paradigm"}
     assert [p for p, _ in sorted(blocks.items(), key=lambda kv: kv[1])] == order
     for r in recs.values():
         assert r.participant == "P02" and r.outcome != "aborted"
-        assert r.U_user[0, 0] == pytest.approx(0.05)   # the script's key, ramping
+        assert r.U_user[0, 0] == pytest.approx(0.05)  # the script's key, ramping
         if r.paradigm in ("individual", "general", "expert"):
             assert np.isfinite(r.U_opt).all() and r.extra["gate"] == "half-plane"
         else:
@@ -70,7 +106,7 @@ def test_interrupted_session_resumes_to_the_same_files(tmp_path):
             np.testing.assert_array_equal(r.U_applied, r.U_user)
     assert LinearModel.load(whole / "models" / "P02.npz").A.shape == (6, 6)
     rows = trial_rows(load_trials(whole)[0], make_task())
-    assert len(rows) == len(names)                 # the report's analysis reads them
+    assert len(rows) == len(names)  # the report's analysis reads them
 
     # The same participant, the window closed mid-trial: every run of the same command
     # resumes and gets further, none writes a partial trial.
@@ -87,8 +123,10 @@ def test_interrupted_session_resumes_to_the_same_files(tmp_path):
     assert files(cut) == files(whole)
     for p in files(whole):
         same_trial(whole / p, cut / p)
-    np.testing.assert_array_equal(LinearModel.load(cut / "models" / "P02.npz").A,
-                                  LinearModel.load(whole / "models" / "P02.npz").A)
+    np.testing.assert_array_equal(
+        LinearModel.load(cut / "models" / "P02.npz").A,
+        LinearModel.load(whole / "models" / "P02.npz").A,
+    )
     log = (cut / "logs" / "P02.log").read_text()
     assert "stopped (quit)" in log and "session complete" in log
     assert "median" in log and "p99" in log
@@ -100,18 +138,48 @@ def test_frame_limit_stops_and_resumes(tmp_path):
     out = tmp_path / "s"
     assert session(out, script, "--frames", "100") == 3
     done = files(out)
-    assert len(done) == 1                          # trial 0 done, trial 1 lost in flight
+    assert len(done) == 1  # trial 0 done, trial 1 lost in flight
     assert session(out, script) == 0
     assert len(files(out)) == 13
 
 
 def test_session_needs_a_numbered_id(tmp_path, capsys):
-    assert main(["session", "--participant", "alice", "--out", str(tmp_path), "--general",
-                 "pilot", "--expert", "pilot", "--headless"]) == 1
+    assert (
+        main(
+            [
+                "session",
+                "--participant",
+                "alice",
+                "--out",
+                str(tmp_path),
+                "--general",
+                "pilot",
+                "--expert",
+                "pilot",
+                "--headless",
+            ]
+        )
+        == 1
+    )
     assert "must hold a number" in capsys.readouterr().err
 
 
 def test_missing_model_file(tmp_path, capsys):
-    assert main(["session", "--participant", "P1", "--out", str(tmp_path), "--general",
-                 str(tmp_path / "none.npz"), "--expert", "pilot", "--headless"]) == 1
+    assert (
+        main(
+            [
+                "session",
+                "--participant",
+                "P1",
+                "--out",
+                str(tmp_path),
+                "--general",
+                str(tmp_path / "none.npz"),
+                "--expert",
+                "pilot",
+                "--headless",
+            ]
+        )
+        == 1
+    )
     assert "mpc-koopman fit" in capsys.readouterr().err

@@ -13,8 +13,10 @@ the paper's gamepad mapping: the right stick's vertical axis (the dominant hand)
 and Left/A input 1. A JSON or TOML file remaps them::
 
     {"dead_zone": 0.05, "ramp_s": 0.4,
-     "inputs": [{"axis": 4, "invert": true, "keys_pos": ["up", "w"], "keys_neg": ["down", "s"]},
-                {"axis": 0, "invert": false, "keys_pos": ["right", "d"], "keys_neg": ["left", "a"]}]}
+     "inputs": [{"axis": 4, "invert": true,
+                 "keys_pos": ["up", "w"], "keys_neg": ["down", "s"]},
+                {"axis": 0, "invert": false,
+                 "keys_pos": ["right", "d"], "keys_neg": ["left", "a"]}]}
 
 Axis numbers are pygame's (SDL's) for the device; ``python -m pygame.examples.joystick`` shows
 them as the sticks move.
@@ -60,13 +62,19 @@ class Binding:
 
 def default_bindings(nu):
     """The paper's mapping for a two-input task; for other ``nu`` only the keyboard pairs."""
-    pairs = [(["up", "w"], ["down", "s"]), (["right", "d"], ["left", "a"]),
-             (["i"], ["k"]), (["l"], ["j"])]
+    pairs = [
+        (["up", "w"], ["down", "s"]),
+        (["right", "d"], ["left", "a"]),
+        (["i"], ["k"]),
+        (["l"], ["j"]),
+    ]
     if nu > len(pairs):
         raise ArgumentError(f"no default bindings for {nu} inputs; give an input config file")
     axes = [(4, True), (0, False)] if nu == 2 else [(None, False)] * nu
-    return [Binding(axis=a, invert=inv, keys_pos=list(p), keys_neg=list(n))
-            for (a, inv), (p, n) in zip(axes, pairs[:nu])]
+    return [
+        Binding(axis=a, invert=inv, keys_pos=list(p), keys_neg=list(n))
+        for (a, inv), (p, n) in zip(axes, pairs[:nu])
+    ]
 
 
 @dataclass
@@ -169,8 +177,8 @@ class Joysticks:
 
     def __init__(self, config):
         self.config = config
-        self.devices = {}      # instance_id -> pygame.joystick.Joystick
-        self.axes = {}         # instance_id -> {axis: value}
+        self.devices = {}  # instance_id -> pygame.joystick.Joystick
+        self.axes = {}  # instance_id -> {axis: value}
 
     def handle(self, event):
         if event.type == pygame.JOYDEVICEADDED:

@@ -63,9 +63,14 @@ class FrameTimer:
             return None
         a = np.array(self.rows) * 1e3
         total = a.sum(axis=1)
-        out = {"frames": len(a), "budget_ms": budget * 1e3,
-               "median_ms": float(np.median(total)), "p99_ms": float(np.percentile(total, 99)),
-               "max_ms": float(total.max()), "over_budget": int((total > budget * 1e3).sum())}
+        out = {
+            "frames": len(a),
+            "budget_ms": budget * 1e3,
+            "median_ms": float(np.median(total)),
+            "p99_ms": float(np.percentile(total, 99)),
+            "max_ms": float(total.max()),
+            "over_budget": int((total > budget * 1e3).sum()),
+        }
         for i, s in enumerate(STAGES):
             out[f"{s}_median_ms"] = float(np.median(a[:, i]))
             out[f"{s}_p99_ms"] = float(np.percentile(a[:, i], 99))
@@ -95,8 +100,19 @@ class App:
     caption : str
     """
 
-    def __init__(self, env, user_input, input_names, *, pace=50.0, frames=None, script=None,
-                 recorder=None, log=None, caption="mpc-koopman"):
+    def __init__(
+        self,
+        env,
+        user_input,
+        input_names,
+        *,
+        pace=50.0,
+        frames=None,
+        script=None,
+        recorder=None,
+        log=None,
+        caption="mpc-koopman",
+    ):
         self.env, self.inputs, self.pace = env, user_input, pace
         self.frame_limit, self.script, self.recorder, self.log_path = frames, script, recorder, log
         env.reset(seed=0)
@@ -212,10 +228,12 @@ class App:
         if s is None:
             return None
         stages = ", ".join(f"{k} {s[k + '_median_ms']:.2f}/{s[k + '_p99_ms']:.2f}" for k in STAGES)
-        return (f"frame work over {s['frames']} frames: median {s['median_ms']:.2f} ms, "
-                f"p99 {s['p99_ms']:.2f} ms, max {s['max_ms']:.2f} ms, budget "
-                f"{s['budget_ms']:.0f} ms ({s['over_budget']} over); median/p99 ms by stage: "
-                f"{stages}")
+        return (
+            f"frame work over {s['frames']} frames: median {s['median_ms']:.2f} ms, "
+            f"p99 {s['p99_ms']:.2f} ms, max {s['max_ms']:.2f} ms, budget "
+            f"{s['budget_ms']:.0f} ms ({s['over_budget']} over); median/p99 ms by stage: "
+            f"{stages}"
+        )
 
     def screenshot(self, path):
         """Save the last frame shown as PNG."""
@@ -264,13 +282,18 @@ def fly(app, shared, *, seed, dt, header, max_steps, restart=False):
         shared.controller.reset()
     nx, nu = len(obs), env.action_space.shape[0]
     X = np.empty((max_steps + 1, nx))
-    U = np.full((3, max_steps, nu), np.nan)   # user, optimal, applied
+    U = np.full((3, max_steps, nu), np.nan)  # user, optimal, applied
     X[0] = obs
     t, outcome = 0, None
 
     def arrays(outcome):
-        return {"X": X[: t + 1].copy(), "U_user": U[0, :t].copy(), "U_opt": U[1, :t].copy(),
-                "U_applied": U[2, :t].copy(), "outcome": outcome}
+        return {
+            "X": X[: t + 1].copy(),
+            "U_user": U[0, :t].copy(),
+            "U_opt": U[1, :t].copy(),
+            "U_applied": U[2, :t].copy(),
+            "outcome": outcome,
+        }
 
     while t < max_steps:
         timer.start()
@@ -299,8 +322,15 @@ def fly(app, shared, *, seed, dt, header, max_steps, restart=False):
         X[t] = obs
         timer.mark("physics")
         app.draw_scene()
-        app.overlay.panel(app.window, u_user=u_user, u_opt=u_opt, u_applied=u, passed=passed,
-                          header=header, timer=t * dt)
+        app.overlay.panel(
+            app.window,
+            u_user=u_user,
+            u_opt=u_opt,
+            u_applied=u,
+            passed=passed,
+            header=header,
+            timer=t * dt,
+        )
         app.show()
         timer.mark("draw")
         timer.stop()

@@ -11,7 +11,7 @@ import pygame
 
 __all__ = ["Overlay", "PANEL_H", "USER", "OPTIMAL", "PASSED", "BLOCKED"]
 
-PANEL_H = 112          # px below the scene
+PANEL_H = 112  # px below the scene
 BG = (24, 24, 28)
 TEXT = (235, 235, 235)
 DIM = (150, 150, 160)
@@ -21,9 +21,13 @@ PASSED = (40, 200, 60)
 BLOCKED = (220, 45, 45)
 TRACK = (60, 60, 70)
 _BAR_H, _ROW, _LABEL_W = 7, 9, 130
-_MESSAGES = {"success": ("SUCCESS", PASSED), "crash": ("CRASH", BLOCKED),
-             "out_of_bounds": ("OUT OF BOUNDS", BLOCKED), "timeout": ("TIME OUT", BLOCKED),
-             "aborted": ("STOPPED", DIM)}
+_MESSAGES = {
+    "success": ("SUCCESS", PASSED),
+    "crash": ("CRASH", BLOCKED),
+    "out_of_bounds": ("OUT OF BOUNDS", BLOCKED),
+    "timeout": ("TIME OUT", BLOCKED),
+    "aborted": ("STOPPED", DIM),
+}
 
 
 class Overlay:
@@ -83,7 +87,9 @@ class Overlay:
         top = self.h
         pygame.draw.rect(surf, BG, (0, top, self.w, PANEL_H))
         surf.blit(self._text(self.small, header, TEXT), (8, top + 5))
-        legend = self._text(self.small, "white: you   gray: u*   green/red: sent (passed/blocked)", DIM)
+        legend = self._text(
+            self.small, "white: you   gray: u*   green/red: sent (passed/blocked)", DIM
+        )
         surf.blit(legend, (_LABEL_W + 10, top + 5))
         clock = self._text(self.small, f"t = {timer:5.1f} s", TEXT)
         surf.blit(clock, (self.w - clock.get_width() - 8, top + 5))

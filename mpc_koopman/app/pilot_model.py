@@ -43,8 +43,9 @@ def pilot_episodes(task, episodes, seed, noise):
         X, U = [obs], []
         done = False
         while not done:
-            u = np.clip(task.pilot(obs) + noise * rng.standard_normal(task.nu), task.u_min,
-                        task.u_max)
+            u = np.clip(
+                task.pilot(obs) + noise * rng.standard_normal(task.nu), task.u_min, task.u_max
+            )
             obs, _, terminated, truncated, _ = env.step(u)
             X.append(obs)
             U.append(u)
@@ -69,8 +70,14 @@ def pilot_model(task, episodes=10, seed=0, noise=0.1, cache=True):
     cache : bool
         Read and write the cache.
     """
-    recipe = {"recipe": RECIPE, "task": task.name, "goal": [float(g) for g in task.x_goal],
-              "episodes": episodes, "seed": seed, "noise": noise}
+    recipe = {
+        "recipe": RECIPE,
+        "task": task.name,
+        "goal": [float(g) for g in task.x_goal],
+        "episodes": episodes,
+        "seed": seed,
+        "noise": noise,
+    }
     digest = hashlib.sha256(json.dumps(recipe, sort_keys=True).encode()).hexdigest()[:16]
     path = cache_dir() / f"pilot-{task.name}-{digest}.npz"
     if cache and path.exists():
@@ -80,7 +87,7 @@ def pilot_model(task, episodes=10, seed=0, noise=0.1, cache=True):
             pass  # damaged: fit it again
     data = pilot_episodes(task, episodes, seed, noise)
     km = EDMD("linear", dt=task.dt).fit(data)
-    model = km.linearize(np.asarray(task.x_goal, dtype=float), km.z_mean[km.nx:])
+    model = km.linearize(np.asarray(task.x_goal, dtype=float), km.z_mean[km.nx :])
     model.extra = {"source": "heuristic pilot", **recipe}
     if cache:
         model.save(path)

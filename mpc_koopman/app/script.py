@@ -34,7 +34,7 @@ def _check(entry, where):
     if not isinstance(entry.get("frame"), int) or entry["frame"] < 0:
         raise ArgumentError(f"{where}: event {entry!r} needs an integer 'frame' >= 0")
     if entry["type"] in ("keydown", "keyup"):
-        pygame.key.key_code(entry.get("key", ""))   # ValueError on an unknown name
+        pygame.key.key_code(entry.get("key", ""))  # ValueError on an unknown name
     if entry["type"] == "joyaxis" and not {"axis", "value"} <= set(entry):
         raise ArgumentError(f"{where}: joyaxis event {entry!r} needs 'axis' and 'value'")
     return entry
@@ -45,9 +45,13 @@ def _event(entry):
     if kind == "quit":
         return pygame.event.Event(pygame.QUIT)
     if kind == "joyaxis":
-        return pygame.event.Event(pygame.JOYAXISMOTION, instance_id=entry.get("instance_id", 0),
-                                  joy=entry.get("instance_id", 0), axis=int(entry["axis"]),
-                                  value=float(entry["value"]))
+        return pygame.event.Event(
+            pygame.JOYAXISMOTION,
+            instance_id=entry.get("instance_id", 0),
+            joy=entry.get("instance_id", 0),
+            axis=int(entry["axis"]),
+            value=float(entry["value"]),
+        )
     key = pygame.key.key_code(entry["key"])
     etype = pygame.KEYDOWN if kind == "keydown" else pygame.KEYUP
     return pygame.event.Event(etype, key=key, mod=0, scancode=0, unicode="")
@@ -104,9 +108,15 @@ class Recorder:
             kind = "keydown" if event.type == pygame.KEYDOWN else "keyup"
             self.entries.append({"frame": frame, "type": kind, "key": pygame.key.name(event.key)})
         elif event.type == pygame.JOYAXISMOTION:
-            self.entries.append({"frame": frame, "type": "joyaxis", "axis": event.axis,
-                                 "value": round(float(event.value), 4),
-                                 "instance_id": event.instance_id})
+            self.entries.append(
+                {
+                    "frame": frame,
+                    "type": "joyaxis",
+                    "axis": event.axis,
+                    "value": round(float(event.value), 4),
+                    "instance_id": event.instance_id,
+                }
+            )
 
     def save(self, path):
         write_text_atomic(path, json.dumps({"events": self.entries}, indent=0))

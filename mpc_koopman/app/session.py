@@ -25,8 +25,12 @@ from .loop import fly
 
 __all__ = ["Session", "participant_row", "shared_control"]
 
-_WHAT = {"user": "on your own (no assistance)", "individual": "with assistance",
-         "general": "with assistance", "expert": "with assistance"}
+_WHAT = {
+    "user": "on your own (no assistance)",
+    "individual": "with assistance",
+    "general": "with assistance",
+    "expert": "with assistance",
+}
 
 
 def participant_row(participant):
@@ -44,8 +48,12 @@ def shared_control(model, task, config):
     dead = {"dead_low": task.dead_low, "dead_high": task.dead_high} if config.actuator_aware else {}
     gate = get_gate(config.gate, **dead)
     shared = SharedController(make_controller(model, task, config), gate, task.x_goal)
-    return shared, {"gate": gate.spec, "controller": config.controller,
-                    "model": model.data_digest, "actuator_aware": config.actuator_aware}
+    return shared, {
+        "gate": gate.spec,
+        "controller": config.controller,
+        "model": model.data_digest,
+        "actuator_aware": config.actuator_aware,
+    }
 
 
 @dataclass
@@ -95,23 +103,37 @@ class Session:
         fresh = not path.exists()
 
         def run():
-            arrays = fly(self.app, shared, seed=seed, dt=task.dt, header=header,
-                         max_steps=self.max_steps)
-            return record(arrays, participant=pid, paradigm=paradigm, phase=phase, trial=k,
-                          seed=seed, dt=task.dt, extra=extra)
+            arrays = fly(
+                self.app, shared, seed=seed, dt=task.dt, header=header, max_steps=self.max_steps
+            )
+            return record(
+                arrays,
+                participant=pid,
+                paradigm=paradigm,
+                phase=phase,
+                trial=k,
+                seed=seed,
+                dt=task.dt,
+                extra=extra,
+            )
 
         rec = _load_or_fly(path, run)
         if fresh:
             self.log(f"{path.name}: {rec.outcome} after {rec.steps} steps")
-            self.app.hold(lambda: self.app.overlay.outcome(
-                self.app.window, rec.outcome, "Space: continue"), self.result_frames)
+            self.app.hold(
+                lambda: self.app.overlay.outcome(self.app.window, rec.outcome, "Space: continue"),
+                self.result_frames,
+            )
         return rec
 
     def _pause(self, title, lines, paths):
         """A pause screen, unless every trial of the stage it announces is on disk."""
         if not all(p.exists() for p in paths):
-            self.app.pause(title, lines + ["", "Press Space to start.  Esc: stop (resumable)"],
-                           self.pause_frames)
+            self.app.pause(
+                title,
+                lines + ["", "Press Space to start.  Esc: stop (resumable)"],
+                self.pause_frames,
+            )
 
     def run(self):
         """Run (or resume) the session; returns a summary dict."""
@@ -119,28 +141,48 @@ class Session:
         order = paradigm_order(participant_row(pid))
         self.log(f"session: order {order}, pace {self.pace} Hz")
         budget_s = self.training_minutes * 60.0
-        self._pause(f"Welcome, {pid}", [
-            "First, training: fly the lander into the green circle and hold it there.",
-            f"Training ends after {cfg.streak} successes in a row or "
-            f"{self.training_minutes:g} minutes of flying."],
-            [trial_path(out, pid, "observation", "none", cfg.observed - 1)])
+        self._pause(
+            f"Welcome, {pid}",
+            [
+                "First, training: fly the lander into the green circle and hold it there.",
+                f"Training ends after {cfg.streak} successes in a row or "
+                f"{self.training_minutes:g} minutes of flying.",
+            ],
+            [trial_path(out, pid, "observation", "none", cfg.observed - 1)],
+        )
         streak = n = 0
         flown = 0.0
         while streak < cfg.streak and flown < budget_s:
-            rec = self._trial("training", "none", n, None, f"Training, trial {n + 1}",
-                              {"practice": n, "group": "individual", "pace_hz": self.pace})
+            rec = self._trial(
+                "training",
+                "none",
+                n,
+                None,
+                f"Training, trial {n + 1}",
+                {"practice": n, "group": "individual", "pace_hz": self.pace},
+            )
             streak = streak + 1 if rec.success else 0
             flown += rec.steps / self.pace
             n += 1
         self.log(f"training: {n} trials, {flown / 60:.1f} min flown, streak {streak}")
         observed = [trial_path(out, pid, "observation", "none", k) for k in range(cfg.observed)]
-        self._pause("Training complete", [
-            f"Next: {cfg.observed} trials on your own.",
-            "They are recorded to learn a model of how you fly."], observed)
+        self._pause(
+            "Training complete",
+            [
+                f"Next: {cfg.observed} trials on your own.",
+                "They are recorded to learn a model of how you fly.",
+            ],
+            observed,
+        )
         for k in range(cfg.observed):
-            self._trial("observation", "none", k, None,
-                        f"Recorded, trial {k + 1}/{cfg.observed}",
-                        {"practice": n + k, "group": "individual", "pace_hz": self.pace})
+            self._trial(
+                "observation",
+                "none",
+                k,
+                None,
+                f"Recorded, trial {k + 1}/{cfg.observed}",
+                {"practice": n + k, "group": "individual", "pace_hz": self.pace},
+            )
         model_path = out / "models" / f"{pid}.npz"
         if model_path.exists():
             individual = LinearModel.load(model_path)
@@ -151,17 +193,25 @@ class Session:
         practice0 = n + cfg.observed
         for pos, paradigm in enumerate(order):
             paths = [trial_path(out, pid, "paradigm", paradigm, k) for k in range(cfg.trials)]
-            self._pause(f"Block {pos + 1} of {len(order)}", [
-                f"Next: {cfg.trials} trials {_WHAT[paradigm]}."], paths)
+            self._pause(
+                f"Block {pos + 1} of {len(order)}",
+                [f"Next: {cfg.trials} trials {_WHAT[paradigm]}."],
+                paths,
+            )
             shared, extra = None, {"gate": "user-only", "controller": None, "model": None}
             if paradigm != "user":
                 shared, extra = shared_control(models[paradigm], self.task, cfg)
             extra.update(position=pos, group="individual", pace_hz=self.pace)
             self.log(f"block {pos + 1}: {paradigm}")
             for k in range(cfg.trials):
-                self._trial("paradigm", paradigm, k, shared,
-                            f"Block {pos + 1}/{len(order)}, trial {k + 1}/{cfg.trials}",
-                            dict(extra, practice=practice0 + pos * cfg.trials + k))
+                self._trial(
+                    "paradigm",
+                    paradigm,
+                    k,
+                    shared,
+                    f"Block {pos + 1}/{len(order)}, trial {k + 1}/{cfg.trials}",
+                    dict(extra, practice=practice0 + pos * cfg.trials + k),
+                )
         self.log("session complete")
         self.app.pause("Session complete", ["Thank you!"], self.pause_frames)
         return {"participant": pid, "order": order, "training": n}

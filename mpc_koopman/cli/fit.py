@@ -16,13 +16,27 @@ Prints the number of samples and features and the one-step prediction error."""
 
 
 def register(sub):
-    p = sub.add_parser("fit", help="learn a linear model from trial files", description=HELP,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("data", nargs="+", type=Path, metavar="DATA", help="trial files or folders of them")
-    p.add_argument("--basis", default="linear", help="EDMD basis spec (default %(default)s: the paper's [1, x, u])")
+    p = sub.add_parser(
+        "fit",
+        help="learn a linear model from trial files",
+        description=HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "data", nargs="+", type=Path, metavar="DATA", help="trial files or folders of them"
+    )
+    p.add_argument(
+        "--basis",
+        default="linear",
+        help="EDMD basis spec (default %(default)s: the paper's [1, x, u])",
+    )
     p.add_argument("--ridge", type=float, default=0.0, help="EDMD ridge (default %(default)s)")
-    p.add_argument("--phase", choices=["training", "observation", "paradigm"], action="append",
-                   help="use only trials of this phase (repeatable; default all)")
+    p.add_argument(
+        "--phase",
+        choices=["training", "observation", "paradigm"],
+        action="append",
+        help="use only trials of this phase (repeatable; default all)",
+    )
     p.add_argument("--out", type=Path, required=True, help="model file to write (.npz)")
     p.add_argument("--scenario", default="lunar_lander", help="scenario whose task gives the goal")
     p.set_defaults(func=run)
@@ -57,17 +71,22 @@ def run(args):
         raise ArgumentError("no trials with data to fit in " + ", ".join(map(str, args.data)))
     episodes = [(r.X, r.U_applied) for r in records]
     km = EDMD(args.basis, ridge=args.ridge, dt=task.dt).fit(episodes)
-    model = km.linearize(np.asarray(task.x_goal, dtype=float), km.z_mean[km.nx:])
+    model = km.linearize(np.asarray(task.x_goal, dtype=float), km.z_mean[km.nx :])
     X1 = np.vstack([X[1:] for X, _ in episodes])
     pred = km.predict(np.vstack([X[:-1] for X, _ in episodes]), np.vstack([U for _, U in episodes]))
     rmse = np.sqrt(np.mean((pred - X1) ** 2, axis=0))
     participants = sorted({r.participant for r in records})
-    model.extra = {"trials": len(records), "participants": participants,
-                   "phases": sorted({r.phase for r in records})}
+    model.extra = {
+        "trials": len(records),
+        "participants": participants,
+        "phases": sorted({r.phase for r in records}),
+    }
     model.save(args.out)
     names = task.state_names or [f"x{i}" for i in range(km.nx)]
-    print(f"fitted {len(records)} trials of {len(participants)} participant(s): "
-          f"{km.n_samples} samples, {km.basis.n_features} features ({args.basis})")
+    print(
+        f"fitted {len(records)} trials of {len(participants)} participant(s): "
+        f"{km.n_samples} samples, {km.basis.n_features} features ({args.basis})"
+    )
     print("one-step RMSE: " + ", ".join(f"{n} {e:.3g}" for n, e in zip(names, rmse)))
     print(f"model: {args.out}")
     return 0

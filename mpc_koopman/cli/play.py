@@ -20,15 +20,31 @@ heuristic pilot and cached ($MPC_KOOPMAN_CACHE, default ~/.cache/mpc-koopman).""
 def add_app_options(p):
     """Options of the window, the inputs and the loop, shared by ``play`` and ``session``."""
     g = p.add_argument_group("window, input and loop")
-    g.add_argument("--pace", type=float, metavar="HZ",
-                   help="frames (= physics steps) per second; default 50 (real time) with a "
-                   "window, unpaced with --headless; the paper flew at 10")
-    g.add_argument("--input-config", type=Path, metavar="FILE",
-                   help="JSON/TOML file remapping keys and joystick axes (see mpc_koopman.app.inputs)")
-    g.add_argument("--input-script", type=Path, metavar="FILE",
-                   help="replay input events from FILE through the event queue (see mpc_koopman.app.script)")
-    g.add_argument("--record-script", type=Path, metavar="FILE",
-                   help="write this run's input events to FILE, for --input-script")
+    g.add_argument(
+        "--pace",
+        type=float,
+        metavar="HZ",
+        help="frames (= physics steps) per second; default 50 (real time) with a "
+        "window, unpaced with --headless; the paper flew at 10",
+    )
+    g.add_argument(
+        "--input-config",
+        type=Path,
+        metavar="FILE",
+        help="JSON/TOML file remapping keys and joystick axes (see mpc_koopman.app.inputs)",
+    )
+    g.add_argument(
+        "--input-script",
+        type=Path,
+        metavar="FILE",
+        help="replay input events from FILE through the event queue (see mpc_koopman.app.script)",
+    )
+    g.add_argument(
+        "--record-script",
+        type=Path,
+        metavar="FILE",
+        help="write this run's input events to FILE, for --input-script",
+    )
     g.add_argument("--headless", action="store_true", help="no window (SDL dummy video driver)")
     g.add_argument("--frames", type=int, metavar="N", help="stop after N frames")
     g.add_argument("--screenshot", type=Path, metavar="FILE", help="save the last frame as PNG")
@@ -36,27 +52,66 @@ def add_app_options(p):
 
 def add_control_options(p):
     g = p.add_argument_group("shared control")
-    g.add_argument("--gate", default="half-plane", help="gate spec (default %(default)s: the paper's)")
-    g.add_argument("--raw-gate", action="store_true",
-                   help="compare raw input signs, ignoring the actuators' dead zones (as the paper did)")
-    g.add_argument("--controller", choices=["lqr", "mpc"], default="lqr", help="optimal controller (default %(default)s)")
+    g.add_argument(
+        "--gate", default="half-plane", help="gate spec (default %(default)s: the paper's)"
+    )
+    g.add_argument(
+        "--raw-gate",
+        action="store_true",
+        help="compare raw input signs, ignoring the actuators' dead zones (as the paper did)",
+    )
+    g.add_argument(
+        "--controller",
+        choices=["lqr", "mpc"],
+        default="lqr",
+        help="optimal controller (default %(default)s)",
+    )
     g.add_argument("--solver", default="daqp", help="QP back end of the MPC (default %(default)s)")
-    g.add_argument("--horizon", type=int, default=30, help="MPC horizon in steps (default %(default)s)")
+    g.add_argument(
+        "--horizon", type=int, default=30, help="MPC horizon in steps (default %(default)s)"
+    )
     g.add_argument("--scenario", default="lunar_lander", help="scenario package under scenarios/")
 
 
 def register(sub):
-    p = sub.add_parser("play", help="fly by keyboard or joystick, alone or under shared control",
-                       description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--paradigm", choices=["user", "shared"], default="shared",
-                   help="user: your input unchanged; shared: gated against u* (default)")
-    p.add_argument("--model", type=Path, metavar="FILE", help="LinearModel file (mpc-koopman fit); default: the pilot's")
-    p.add_argument("--out", type=Path, default=Path("mpc-koopman-play"), help="output folder (default %(default)s)")
-    p.add_argument("--participant", default="play", help="participant ID in the trial files (default %(default)s)")
-    p.add_argument("--record-as", choices=["user", "individual", "general", "expert"],
-                   help="paradigm the trials are filed under (default: user, or expert for shared "
-                   "control with the pilot's model, general with --model)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the trials' starts (default %(default)s)")
+    p = sub.add_parser(
+        "play",
+        help="fly by keyboard or joystick, alone or under shared control",
+        description=HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--paradigm",
+        choices=["user", "shared"],
+        default="shared",
+        help="user: your input unchanged; shared: gated against u* (default)",
+    )
+    p.add_argument(
+        "--model",
+        type=Path,
+        metavar="FILE",
+        help="LinearModel file (mpc-koopman fit); default: the pilot's",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("mpc-koopman-play"),
+        help="output folder (default %(default)s)",
+    )
+    p.add_argument(
+        "--participant",
+        default="play",
+        help="participant ID in the trial files (default %(default)s)",
+    )
+    p.add_argument(
+        "--record-as",
+        choices=["user", "individual", "general", "expert"],
+        help="paradigm the trials are filed under (default: user, or expert for shared "
+        "control with the pilot's model, general with --model)",
+    )
+    p.add_argument(
+        "--seed", type=int, default=0, help="seed of the trials' starts (default %(default)s)"
+    )
     add_control_options(p)
     add_app_options(p)
     p.set_defaults(func=run)
@@ -84,8 +139,17 @@ def make_app(args, task, env, log, caption):
     user = UserInput(config, pace or 1.0 / task.dt)
     script = Script.load(args.input_script) if args.input_script else None
     recorder = Recorder() if args.record_script else None
-    return App(env, user, task.input_names or [f"u{i}" for i in range(task.nu)], pace=pace,
-               frames=args.frames, script=script, recorder=recorder, log=log, caption=caption)
+    return App(
+        env,
+        user,
+        task.input_names or [f"u{i}" for i in range(task.nu)],
+        pace=pace,
+        frames=args.frames,
+        script=script,
+        recorder=recorder,
+        log=log,
+        caption=caption,
+    )
 
 
 def finish(app, args):
@@ -104,9 +168,16 @@ def finish(app, args):
 def study_config(args, **kw):
     from ..study import StudyConfig
 
-    return StudyConfig(gate=args.gate, actuator_aware=not args.raw_gate,
-                       controller=args.controller, solver=args.solver, horizon=args.horizon,
-                       scenario=args.scenario, seed=args.seed, **kw)
+    return StudyConfig(
+        gate=args.gate,
+        actuator_aware=not args.raw_gate,
+        controller=args.controller,
+        solver=args.solver,
+        horizon=args.horizon,
+        scenario=args.scenario,
+        seed=args.seed,
+        **kw,
+    )
 
 
 def run(args):
@@ -124,7 +195,9 @@ def run(args):
     if args.paradigm == "shared":
         model = LinearModel.load(args.model) if args.model else pilot_model(task)
         shared, extra = shared_control(model, task, config)
-    paradigm = args.record_as or ("user" if shared is None else "general" if args.model else "expert")
+    paradigm = args.record_as or (
+        "user" if shared is None else "general" if args.model else "expert"
+    )
     env = task.make_env(render_mode="rgb_array")
     max_steps = int(getattr(env.unwrapped, "max_steps", 1000))
     app = make_app(args, task, env, args.out / "logs" / "play.log", "mpc-koopman play")
@@ -138,8 +211,16 @@ def run(args):
         while trial_path(args.out, args.participant, "paradigm", paradigm, k).exists():
             k += 1
         seed = trial_seed(args.seed, args.participant, "paradigm", paradigm, k)
-        rec = record(arrays, participant=args.participant, paradigm=paradigm, phase="paradigm",
-                     trial=k, seed=seed, dt=task.dt, extra=extra)
+        rec = record(
+            arrays,
+            participant=args.participant,
+            paradigm=paradigm,
+            phase="paradigm",
+            trial=k,
+            seed=seed,
+            dt=task.dt,
+            extra=extra,
+        )
         written.append(rec.save(trial_path(args.out, args.participant, "paradigm", paradigm, k)))
         app.log(f"{written[-1].name}: {rec.outcome} after {rec.steps} steps")
         return rec
@@ -150,8 +231,15 @@ def run(args):
                 k += 1
             seed = trial_seed(args.seed, args.participant, "paradigm", paradigm, k)
             try:
-                arrays = fly(app, shared, seed=seed, dt=task.dt, max_steps=max_steps,
-                             header=f"{args.paradigm} control, trial {k + 1}", restart=True)
+                arrays = fly(
+                    app,
+                    shared,
+                    seed=seed,
+                    dt=task.dt,
+                    max_steps=max_steps,
+                    header=f"{args.paradigm} control, trial {k + 1}",
+                    restart=True,
+                )
             except Stop as stop:
                 if len(stop.partial["U_applied"]):
                     save(stop.partial)
@@ -161,9 +249,13 @@ def run(args):
                 if len(arrays["U_applied"]):
                     save(arrays)
                 continue
-            rec = save(arrays)
-            app.hold(lambda: (app.draw_scene(), app.overlay.outcome(
-                app.window, rec.outcome, "R: fly again   Esc: quit")), until=("restart",))
+            outcome = save(arrays).outcome
+
+            def result(outcome=outcome):
+                app.draw_scene()
+                app.overlay.outcome(app.window, outcome, "R: fly again   Esc: quit")
+
+            app.hold(result, until=("restart",))
     except Stop:
         pass
     finally:

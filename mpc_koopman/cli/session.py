@@ -32,24 +32,65 @@ resumes the session where it stopped. The log, with the frame-time figures, is
 
 
 def register(sub):
-    p = sub.add_parser("session", help="run the study's protocol with one participant",
-                       description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--participant", required=True, metavar="ID", help="participant ID with a number, e.g. P03")
-    p.add_argument("--out", type=Path, required=True, help="study folder (resumes the participant's session)")
-    p.add_argument("--general", required=True, metavar="FILE", help='General model file, or "pilot"')
+    p = sub.add_parser(
+        "session",
+        help="run the study's protocol with one participant",
+        description=HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--participant", required=True, metavar="ID", help="participant ID with a number, e.g. P03"
+    )
+    p.add_argument(
+        "--out", type=Path, required=True, help="study folder (resumes the participant's session)"
+    )
+    p.add_argument(
+        "--general", required=True, metavar="FILE", help='General model file, or "pilot"'
+    )
     p.add_argument("--expert", required=True, metavar="FILE", help='Expert model file, or "pilot"')
-    p.add_argument("--seed", type=int, default=0, help="study seed of the trials' starts (default %(default)s)")
+    p.add_argument(
+        "--seed", type=int, default=0, help="study seed of the trials' starts (default %(default)s)"
+    )
     add_control_options(p)
     add_app_options(p)
-    g = p.add_argument_group("protocol (defaults: the paper's; smaller values pilot the protocol or test it)")
-    g.add_argument("--trials", type=int, default=10, help="trials per paradigm (default %(default)s)")
-    g.add_argument("--observed", type=int, default=10, help="recorded trials for the Individual model (default %(default)s)")
-    g.add_argument("--streak", type=int, default=3, help="successes in a row that end training (default %(default)s)")
-    g.add_argument("--training-minutes", type=float, default=15.0, help="flying time that ends training (default %(default)s)")
+    g = p.add_argument_group(
+        "protocol (defaults: the paper's; smaller values pilot the protocol or test it)"
+    )
+    g.add_argument(
+        "--trials", type=int, default=10, help="trials per paradigm (default %(default)s)"
+    )
+    g.add_argument(
+        "--observed",
+        type=int,
+        default=10,
+        help="recorded trials for the Individual model (default %(default)s)",
+    )
+    g.add_argument(
+        "--streak",
+        type=int,
+        default=3,
+        help="successes in a row that end training (default %(default)s)",
+    )
+    g.add_argument(
+        "--training-minutes",
+        type=float,
+        default=15.0,
+        help="flying time that ends training (default %(default)s)",
+    )
     g.add_argument("--max-steps", type=int, help="longest trial in steps (default: the scenario's)")
-    g.add_argument("--pause-frames", type=int, metavar="N", help="pause screens continue after N frames instead of on Space")
-    g.add_argument("--result-frames", type=int, default=75, metavar="N",
-                   help="frames a trial's result stays up unless Space is pressed (default %(default)s)")
+    g.add_argument(
+        "--pause-frames",
+        type=int,
+        metavar="N",
+        help="pause screens continue after N frames instead of on Space",
+    )
+    g.add_argument(
+        "--result-frames",
+        type=int,
+        default=75,
+        metavar="N",
+        help="frames a trial's result stays up unless Space is pressed (default %(default)s)",
+    )
     p.set_defaults(func=run)
 
 
@@ -61,7 +102,10 @@ def _model(spec, task, what):
         return pilot_model(task)
     path = Path(spec)
     if not path.exists():
-        raise FileNotFoundError(f"--{what} {spec}: no such model file (make one with `mpc-koopman fit`, or pass 'pilot')")
+        raise FileNotFoundError(
+            f"--{what} {spec}: no such model file "
+            "(make one with `mpc-koopman fit`, or pass 'pilot')"
+        )
     return LinearModel.load(path)
 
 
@@ -73,17 +117,32 @@ def run(args):
     participant_row(args.participant)  # fail before any window if the ID has no number
     task = load_scenario(args.scenario)
     config = study_config(args, trials=args.trials, observed=args.observed, streak=args.streak)
-    models = {"general": _model(args.general, task, "general"),
-              "expert": _model(args.expert, task, "expert")}
+    models = {
+        "general": _model(args.general, task, "general"),
+        "expert": _model(args.expert, task, "expert"),
+    }
     kw = {} if args.max_steps is None else {"max_steps": args.max_steps}
     env = task.make_env(render_mode="rgb_array", **kw)
-    app = make_app(args, task, env, args.out / "logs" / f"{args.participant}.log",
-                   f"mpc-koopman session {args.participant}")
-    session = Session(app, task, config, args.participant, args.out, models,
-                      training_minutes=args.training_minutes, pause_frames=args.pause_frames,
-                      result_frames=args.result_frames,
-                      max_steps=int(getattr(env.unwrapped, "max_steps", 1000)),
-                      pace=app.pace or 1.0 / task.dt)
+    app = make_app(
+        args,
+        task,
+        env,
+        args.out / "logs" / f"{args.participant}.log",
+        f"mpc-koopman session {args.participant}",
+    )
+    session = Session(
+        app,
+        task,
+        config,
+        args.participant,
+        args.out,
+        models,
+        training_minutes=args.training_minutes,
+        pause_frames=args.pause_frames,
+        result_frames=args.result_frames,
+        max_steps=int(getattr(env.unwrapped, "max_steps", 1000)),
+        pace=app.pace or 1.0 / task.dt,
+    )
     summary, status = None, 0
     try:
         summary = session.run()
@@ -93,11 +152,16 @@ def run(args):
     finally:
         line = finish(app, args)
     if summary is None:
-        print(f"session stopped; completed trials are in {args.out / 'trials' / args.participant}; "
-              "run the same command to resume", file=sys.stderr)
+        print(
+            f"session stopped; completed trials are in {args.out / 'trials' / args.participant}; "
+            "run the same command to resume",
+            file=sys.stderr,
+        )
     else:
-        print(f"session {args.participant} complete: order {', '.join(summary['order'])}, "
-              f"{summary['training']} training trials; analyse with `mpc-koopman report {args.out}`")
+        print(
+            f"session {args.participant} complete: order {', '.join(summary['order'])}, "
+            f"{summary['training']} training trials; analyse with `mpc-koopman report {args.out}`"
+        )
     if line:
         print(line)
     return status
