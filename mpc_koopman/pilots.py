@@ -27,6 +27,48 @@ pacing: 0.02 s steps shown at 0.2x real time (10 steps per wall-clock second), s
 reaction time of 0.2-0.4 s is 2-4 steps (:func:`delay_steps`; pass ``dt`` and ``speed`` to
 :func:`make_population` for another pacing).
 
+**Calibration of the population** (:func:`make_population`). The trait ranges were set to
+the paper's *user-alone* evidence only, never to the shared-control effect: the lander is
+"extremely challenging for a novice"; training runs until 3 successes in a row or 15 minutes;
+successful trials were rare in the observation data; F(3,44) for time on successful trials
+means about 16 of the 64 participant x paradigm cells had no success at all, and the
+ergodicity tests (F(3,368) on failed, F(3,262) on successful trials) put about 42 % of all
+639 paradigm trials as successes, shared control included. Targets: observation success of
+the 16 individuals about 0.2-0.3 pooled, User Control about 0.3, a fifth to a quarter of them
+with no User Control success in 10 trials, most never making 3 in a row in training (the
+15-trial cap stands for the 15 minutes), the General novices almost never succeeding, the
+expert nearly always. Delay (0.2-0.4 s, literature), dead zone (0.05) and saturation were
+not tuned. The deficits that carry the difficulty are the wrong-direction bursts (the
+"non-intuitive dynamics" and "momentum overwhelms" failures; the paper's novices, not a
+per-step white remnant, which the plant filters out) and a novice gain of 0.65: a novice
+(skill 0) spends about 45 % of steps with one input reversed (rate 0.07 per step, mean 12
+steps, i.e. 1.2 s of wall-clock time at the paper's pacing), a skill-1 participant about
+17 % (0.02, 10 steps); practice removes only 10 % (novice) to 40 % (skill 1) of the deficit.
+
+What the population achieves alone (lunar lander, seeds 3-7 held out from the tuning on
+seeds 0-2; training until 3 in a row or 15 trials, 10 observed, 10 User Control at each
+person's Latin-square block position; success rate, mean over people):
+
+===========================  ========  ===========  ============  ====================
+group (skill)                training  observation  User Control  no User Control
+                             capped                               success (10 trials)
+===========================  ========  ===========  ============  ====================
+general novices (0-0.15)     100 %     0.03         -             -
+individuals, skill < 0.38    100 %     0.09         0.09          52 %
+individuals, 0.38-0.62       92 %      0.22         0.30          12 %
+individuals, >= 0.62         63 %      0.46         0.50          4 %
+all 16 individuals           85 %      0.26         0.30          22 %
+expert                       0 %       1.00         -             -
+===========================  ========  ===========  ============  ====================
+
+(The population before this calibration succeeded about 0.9 in observation and 0.95 in User
+Control at seed 0.) To see it for one seed, run a study and tabulate its user-alone trials::
+
+    mpc-koopman study --seed 0 --out /tmp/s0 --no-progress
+    python -c "import pandas as pd; t = pd.read_csv('/tmp/s0/trials.csv'); \\
+        print(t[t.paradigm.isin(['none', 'user'])].groupby(['group', 'phase', 'paradigm'])\\
+        .success.mean())"
+
 All randomness comes from the ``numpy.random.Generator`` given to :meth:`Pilot.start_trial`;
 the same generator state and states give the same inputs. The base policy must be a pure
 function of the state (it is called once more per trial, to learn the input size) and, for a
@@ -418,28 +460,31 @@ class Population:
 
 # Trait ranges from a novice (skill 0) to a skilled pilot (skill 1), each jittered per person.
 # Reaction delays follow the visual reaction times of the manual-control literature
-# (0.2-0.4 s); remnant, stickiness and bursts shrink and gain rises toward 1 with skill.
+# (0.2-0.4 s); remnant, stickiness and bursts shrink and gain rises toward 1 with skill. The
+# burst, gain, sticky, noise and learning values are calibrated to the paper's user-alone
+# evidence (see "Calibration of the population" in the module docstring); skill 1 is the
+# best of the study's novices, not an expert.
 _NOVICE = dict(
     delay_s=0.40,
     noise=0.30,
     sticky=0.50,
-    burst_rate=0.012,
+    burst_rate=0.07,
     burst_length=12.0,
-    gain=0.60,
+    gain=0.65,
     saturation=0.80,
     learning_trials=12.0,
-    plateau=0.70,
+    plateau=0.90,
 )
 _SKILLED = dict(
     delay_s=0.20,
-    noise=0.05,
-    sticky=0.05,
-    burst_rate=0.001,
-    burst_length=4.0,
+    noise=0.10,
+    sticky=0.20,
+    burst_rate=0.02,
+    burst_length=10.0,
     gain=1.00,
     saturation=1.00,
     learning_trials=4.0,
-    plateau=0.30,
+    plateau=0.60,
 )
 _EXPERT_DELAY_S = 0.18
 _EXPERT = dict(

@@ -260,3 +260,16 @@ def test_population_round_trip_and_pilots():
     assert pilot.id == "P02" and pilot.traits == pop["P02"].traits
     with pytest.raises(ArgumentError, match="unique"):
         Population([pop["P01"], pop["P01"]])
+
+
+def test_documented_burst_coverage_of_the_calibrated_ranges():
+    # module docstring: one input reversed about 45 % of steps at skill 0, about 17 % at skill 1
+    from mpc_koopman.pilots import _NOVICE, _SKILLED
+
+    X = states(20000)
+    for ends, want in ((_NOVICE, 0.45), (_SKILLED, 0.17)):
+        t = Traits(burst_rate=ends["burst_rate"], burst_length=ends["burst_length"])
+        flipped = (fly(t, X) != base(X)).any(axis=1).mean()
+        assert flipped == pytest.approx(want, abs=0.04)
+    assert _NOVICE["gain"] < _SKILLED["gain"] == 1.0
+    assert _NOVICE["plateau"] > _SKILLED["plateau"]  # novices keep more of their deficit
