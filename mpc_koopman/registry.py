@@ -86,9 +86,9 @@ class Registry:
         name, kwargs = parse_spec(spec)
         if name not in self._factories:
             close = difflib.get_close_matches(name, self._factories, n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise UnknownNameError(
-                f"unknown {self.kind} {name!r}{hint} Known: {', '.join(self.names())}"
+                f"unknown {self.kind} {name!r}{hint}; known: {', '.join(self.names())}"
             )
         kwargs.update(overrides)
         try:

@@ -285,5 +285,9 @@ def test_config_checks():
         StudyConfig(controller="pid")
     with pytest.raises(ValueError, match="`trials == 0`, must be >= 1"):
         StudyConfig(trials=0)
+    with pytest.raises(KeyError, match="unknown gate 'halfplane'"):
+        StudyConfig(gate="halfplane")
+    with pytest.raises(ValueError, match="solver 'nosuch' is not installed"):
+        StudyConfig(controller="mpc", solver="nosuch")
     with pytest.raises(TypeError, match="config must be a StudyConfig"):
         run({"trials": 1}, None, "x")

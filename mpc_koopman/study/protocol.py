@@ -103,6 +103,20 @@ class StudyConfig:
         check_scalar(self.general, "general", low=1, integer=True)
         if self.controller not in ("lqr", "mpc"):
             raise ArgumentError(f"controller must be 'lqr' or 'mpc', got {self.controller!r}")
+        # Fail before any trial is flown, not when the first shared-control block starts.
+        from ..basis import get as get_basis
+        from ..gating import get as get_gate
+
+        get_gate(self.gate)
+        get_basis(self.basis)
+        if self.controller == "mpc":
+            import solvers
+
+            if self.solver not in solvers.available():
+                raise ArgumentError(
+                    f"solver {self.solver!r} is not installed; available: "
+                    + ", ".join(solvers.available())
+                )
 
     def to_dict(self):
         return asdict(self)
