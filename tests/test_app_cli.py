@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from mpc_koopman.app.pilot_model import pilot_episodes
 from mpc_koopman.cli import build_parser, main
+from mpc_koopman.demonstrations import pilot_demonstrations
 from mpc_koopman.linear_model import LinearModel
 from mpc_koopman.study import StudyConfig, TrialRecord, trial_path
 from mpc_koopman.study.runner import fit_group_model
@@ -15,7 +15,7 @@ TASK = make_task()
 
 def write_trials(out, n=3):
     paths = []
-    for k, (X, U) in enumerate(pilot_episodes(TASK, n, seed=5, noise=0.2)):
+    for k, (X, U) in enumerate(pilot_demonstrations(TASK, n, seed=5, noise=0.2)):
         rec = TrialRecord(
             participant="P01",
             paradigm="none",

@@ -1,10 +1,8 @@
-"""A model that works on a fresh machine: learned from the task's heuristic pilot, cached.
+"""A model that works on a fresh machine: the task's heuristic pilot's, cached on disk.
 
-The pilot flies a few seeded episodes with a little input noise (so the data excite every
-input), EDMD (linear basis) learns the joint model, and it is linearised at the goal with the
-data's mean input, as the study linearises a participant's model. The result is cached under
-``$MPC_KOOPMAN_CACHE`` (default ``$XDG_CACHE_HOME/mpc-koopman`` or ``~/.cache/mpc-koopman``),
-named by a digest of the recipe, so a second run loads it.
+:func:`mpc_koopman.demonstrations.pilot_model` learns it (EDMD, linearised at the goal); this
+module keeps it under ``$MPC_KOOPMAN_CACHE`` (default ``$XDG_CACHE_HOME/mpc-koopman`` or
+``~/.cache/mpc-koopman``), named by a digest of the recipe, so a second run loads it.
 """
 
 import hashlib
@@ -12,16 +10,14 @@ import json
 import os
 from pathlib import Path
 
-import numpy as np
-
-from ..edmd import EDMD
+from ..demonstrations import pilot_model as learn_pilot_model
 from ..errors import ModelFileError
 from ..linear_model import LinearModel
 
-__all__ = ["cache_dir", "pilot_episodes", "pilot_model"]
+__all__ = ["cache_dir", "pilot_model"]
 
 #: Bump when the recipe changes, so old cache files are not reused.
-RECIPE = 1
+RECIPE = 2
 
 
 def cache_dir():
@@ -32,41 +28,16 @@ def cache_dir():
     return Path(base) / "mpc-koopman"
 
 
-def pilot_episodes(task, episodes, seed, noise):
-    """Episodes (X (T+1, nx), U (T, nu)) of ``task.pilot`` with Gaussian input noise ``noise``
-    (clipped to the input bounds), the environment reset with seeds ``seed, seed + 1, ...``."""
-    env = task.make_env()
-    rng = np.random.default_rng(seed)
-    out = []
-    for k in range(episodes):
-        obs, _ = env.reset(seed=seed + k)
-        X, U = [obs], []
-        done = False
-        while not done:
-            u = np.clip(
-                task.pilot(obs) + noise * rng.standard_normal(task.nu), task.u_min, task.u_max
-            )
-            obs, _, terminated, truncated, _ = env.step(u)
-            X.append(obs)
-            U.append(u)
-            done = terminated or truncated
-        out.append((np.array(X), np.array(U)))
-    env.close()
-    return out
-
-
-def pilot_model(task, episodes=10, seed=0, noise=0.1, cache=True):
-    """The pilot's linear model of ``task`` (a :class:`LinearModel`), fitted or from the cache.
+def pilot_model(task, n_episodes=10, seed=0, cache=True):
+    """The pilot's :class:`LinearModel` of ``task``, from the cache or learned (and cached).
 
     Parameters
     ----------
     task : Task
-    episodes : int
+    n_episodes : int
         Demonstrations flown.
     seed : int
-        Seed of the first episode and of the noise.
-    noise : float
-        Standard deviation of the input noise.
+        Seed of the first demonstration.
     cache : bool
         Read and write the cache.
     """
@@ -74,9 +45,8 @@ def pilot_model(task, episodes=10, seed=0, noise=0.1, cache=True):
         "recipe": RECIPE,
         "task": task.name,
         "goal": [float(g) for g in task.x_goal],
-        "episodes": episodes,
+        "episodes": n_episodes,
         "seed": seed,
-        "noise": noise,
     }
     digest = hashlib.sha256(json.dumps(recipe, sort_keys=True).encode()).hexdigest()[:16]
     path = cache_dir() / f"pilot-{task.name}-{digest}.npz"
@@ -84,10 +54,8 @@ def pilot_model(task, episodes=10, seed=0, noise=0.1, cache=True):
         try:
             return LinearModel.load(path)
         except ModelFileError:
-            pass  # damaged: fit it again
-    data = pilot_episodes(task, episodes, seed, noise)
-    km = EDMD("linear", dt=task.dt).fit(data)
-    model = km.linearize(np.asarray(task.x_goal, dtype=float), km.z_mean[km.nx :])
+            pass  # damaged: learn it again
+    model = learn_pilot_model(task, n_episodes=n_episodes, seed=seed)
     model.extra = {"source": "heuristic pilot", **recipe}
     if cache:
         model.save(path)
