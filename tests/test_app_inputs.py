@@ -68,7 +68,7 @@ def test_joystick_axes_gating_and_outcome(tmp_path):
     u_side = -(0.8 - 0.05) / 0.95  # dead zone 0.05, rescaled
     np.testing.assert_allclose(rec.U_user[:40], np.tile([1.0, u_side], (40, 1)))
     assert np.all(rec.U_user[40:, 0] == 0.0)  # inside the stick's dead zone
-    gate = get_gate("half-plane", dead_low=TASK.dead_low, dead_high=TASK.dead_high)
+    gate = get_gate("half-plane")  # the default: raw signs, as the paper compared them
     assert np.isfinite(rec.U_opt).all()
     want = np.array([gate(u, o) for u, o in zip(rec.U_user, rec.U_opt)])
     np.testing.assert_array_equal(rec.U_applied, want)

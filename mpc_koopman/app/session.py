@@ -14,16 +14,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import ArgumentError
-from ..gating import get as get_gate
 from ..linear_model import LinearModel
-from ..shared import SharedController
 from ..study.protocol import paradigm_order, trial_seed
 from ..study.records import trial_path
-from ..study.runner import _load_or_fly, fit_group_model
-from ..study.trial import make_controller, record
+from ..study.runner import fit_group_model, load_or_fly
+from ..study.trial import record, shared_control
 from .loop import fly
 
-__all__ = ["Session", "participant_row", "shared_control"]
+__all__ = ["Session", "participant_row"]
 
 _WHAT = {
     "user": "on your own (no assistance)",
@@ -40,20 +38,6 @@ def participant_row(participant):
     if not digits:
         raise ArgumentError(f"participant ID must hold a number (P01, 7, ...), got {participant!r}")
     return max(int(digits[-1]) - 1, 0)
-
-
-def shared_control(model, task, config):
-    """SharedController of ``model`` with the config's controller and gate (as the study's
-    blocks build it); returns it and the ``extra`` fields that describe it."""
-    dead = {"dead_low": task.dead_low, "dead_high": task.dead_high} if config.actuator_aware else {}
-    gate = get_gate(config.gate, **dead)
-    shared = SharedController(make_controller(model, task, config), gate, task.x_goal)
-    return shared, {
-        "gate": gate.spec,
-        "controller": config.controller,
-        "model": model.data_digest,
-        "actuator_aware": config.actuator_aware,
-    }
 
 
 @dataclass
@@ -117,7 +101,7 @@ class Session:
                 extra=extra,
             )
 
-        rec = _load_or_fly(path, run)
+        rec = load_or_fly(path, run)
         if fresh:
             self.log(f"{path.name}: {rec.outcome} after {rec.steps} steps")
             self.app.hold(

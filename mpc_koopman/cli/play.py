@@ -56,9 +56,10 @@ def add_control_options(p):
         "--gate", default="half-plane", help="gate spec (default %(default)s: the paper's)"
     )
     g.add_argument(
-        "--raw-gate",
+        "--actuator-aware",
         action="store_true",
-        help="compare raw input signs, ignoring the actuators' dead zones (as the paper did)",
+        help="gate on what the actuators do (a value in an engine's dead zone counts as 0) "
+        "instead of the raw input signs the paper compared",
     )
     g.add_argument(
         "--controller",
@@ -170,7 +171,7 @@ def study_config(args, **kw):
 
     return StudyConfig(
         gate=args.gate,
-        actuator_aware=not args.raw_gate,
+        actuator_aware=args.actuator_aware,
         controller=args.controller,
         solver=args.solver,
         horizon=args.horizon,
@@ -184,7 +185,7 @@ def run(args):
     start_pygame(args)
     from ..app.loop import Stop, fly
     from ..app.pilot_model import pilot_model
-    from ..app.session import shared_control
+    from ..study.trial import shared_control
     from ..linear_model import LinearModel
     from ..study import trial_path, trial_seed
     from ..study.trial import record

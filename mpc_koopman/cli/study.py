@@ -41,9 +41,10 @@ def add_study_options(p, *, participants, trials, seed):
         help="gate spec, e.g. half-plane, magnitude:delta=0.3, replace, blend:alpha=0.5",
     )
     p.add_argument(
-        "--raw-gate",
+        "--actuator-aware",
         action="store_true",
-        help="compare raw input signs, ignoring the actuators' dead zones (as the paper did)",
+        help="gate on what the actuators do (a value in an engine's dead zone counts as 0) "
+        "instead of the raw input signs the paper compared",
     )
     p.add_argument(
         "--controller",
@@ -93,7 +94,7 @@ def config_from(args):
         general=args.general,
         seed=args.seed,
         gate=args.gate,
-        actuator_aware=not args.raw_gate,
+        actuator_aware=args.actuator_aware,
         controller=args.controller,
         solver=args.solver,
         horizon=args.horizon,

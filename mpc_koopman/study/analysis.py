@@ -121,7 +121,7 @@ def trial_rows(records, task, participant_order=None):
             success=rec.success,
             metric=metric,
         )
-        aware = rec.extra.get("actuator_aware", True)
+        aware = rec.extra.get("actuator_aware", False)
         rows.append(
             {
                 "participant": rec.participant,

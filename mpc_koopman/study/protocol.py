@@ -67,7 +67,10 @@ class StudyConfig:
     gate : str
         Gate spec (``"half-plane"``, ``"magnitude:delta=0.3"``, ...).
     actuator_aware : bool
-        Compare inputs through the actuators' dead zones in the gate.
+        Compare inputs through the actuators' dead zones in the gate. Off by default: the
+        paper compared raw signs, and with its LQR the stricter actuator-aware gate blocks
+        more of the users' side-engine firings (success 0.29/0.35/0.37 against 0.29/0.37/0.38
+        raw in a 16-participant study, seed 0); both agreements are in ``trials.csv``.
     controller : {"lqr", "mpc"}
     solver : str
         QP back end of the MPC.
@@ -89,7 +92,7 @@ class StudyConfig:
     max_training: int = 15
     seed: int = 0
     gate: str = "half-plane"
-    actuator_aware: bool = True
+    actuator_aware: bool = False
     controller: str = "lqr"
     solver: str = "daqp"
     horizon: int = 30

@@ -17,13 +17,11 @@ import numpy as np
 
 from ..edmd import EDMD
 from ..errors import ModelFileError
-from ..gating import get as get_gate
 from ..io import write_text_atomic
 from ..pilots import make_population
-from ..shared import SharedController
 from .protocol import StudyConfig, paradigm_order, trial_seed
 from .records import TrialRecord, trial_path
-from .trial import fly, make_controller, record
+from .trial import fly, record, shared_control
 
 __all__ = ["run_study", "fit_group_model", "MODEL_GROUPS"]
 
@@ -41,7 +39,7 @@ def _fly_record(env, pilot, shared, *, seed, practice, max_steps, **meta):
     return record(arrays, seed=seed, **meta)
 
 
-def _load_or_fly(path, fly_trial):
+def load_or_fly(path, fly_trial):
     """The trial at ``path`` if a valid file is there, else fly it and write it."""
     if path.exists():
         try:
@@ -83,7 +81,7 @@ def intro_job(task, config, participant, out):
             dt=task.dt,
             extra={"practice": practice, "group": participant.group},
         )
-        return _load_or_fly(path, fly_trial)
+        return load_or_fly(path, fly_trial)
 
     streak = n_training = 0
     while streak < config.streak and n_training < config.max_training:
@@ -115,19 +113,8 @@ def block_job(task, config, participant, paradigm, position, model, practice0, o
         "model": None,
     }
     if model is not None:
-        dead = (
-            {"dead_low": task.dead_low, "dead_high": task.dead_high}
-            if config.actuator_aware
-            else {}
-        )
-        gate = get_gate(config.gate, **dead)
-        shared = SharedController(make_controller(model, task, config), gate, task.x_goal)
-        extra.update(
-            gate=gate.spec,
-            controller=config.controller,
-            model=model.data_digest,
-            actuator_aware=config.actuator_aware,
-        )
+        shared, described = shared_control(model, task, config)
+        extra.update(described)
     for k in range(config.trials):
         seed = trial_seed(config.seed, participant.id, "paradigm", paradigm, k)
         path = trial_path(out, participant.id, "paradigm", paradigm, k)
@@ -148,7 +135,7 @@ def block_job(task, config, participant, paradigm, position, model, practice0, o
             dt=task.dt,
             extra=dict(extra, practice=practice0 + k),
         )
-        _load_or_fly(path, fly_trial)
+        load_or_fly(path, fly_trial)
     env.close()
     return {"participant": participant.id, "paradigm": paradigm, "trials": config.trials}
 

@@ -4,7 +4,7 @@ import numpy as np
 
 from .records import TrialRecord
 
-__all__ = ["fly", "make_controller"]
+__all__ = ["fly", "make_controller", "shared_control", "record"]
 
 
 def make_controller(model, task, config):
@@ -25,6 +25,24 @@ def make_controller(model, task, config):
     from ..mpc import MPC
 
     return MPC(model, task.Q, task.R, config.horizon, task.u_min, task.u_max, solver=config.solver)
+
+
+def shared_control(model, task, config):
+    """The SharedController of a shared-control block on ``model`` (the config's controller
+    and gate, through the dead zones when ``config.actuator_aware``), and the ``extra``
+    fields of a trial record that describe it."""
+    from ..gating import get as get_gate
+    from ..shared import SharedController
+
+    dead = {"dead_low": task.dead_low, "dead_high": task.dead_high} if config.actuator_aware else {}
+    gate = get_gate(config.gate, **dead)
+    shared = SharedController(make_controller(model, task, config), gate, task.x_goal)
+    return shared, {
+        "gate": gate.spec,
+        "controller": config.controller,
+        "model": model.data_digest,
+        "actuator_aware": config.actuator_aware,
+    }
 
 
 def fly(env, pilot, shared, *, seed, practice, max_steps):

@@ -56,7 +56,9 @@ class Pilot:
         y_target = gy + 0.5 * max(0.0, abs(gx - px) - 1.0)
         ay = min(max(self.ky * (y_target - py) - self.kvy * vy, -8.0), 6.0)
         power = (ay - GRAVITY) / (_FULL_THRUST * max(math.cos(th), 0.5))
-        u_main = -1.0 if power < 0.25 else min(max(2.0 * power - 1.0, 1e-3), 1.0)
+        # "on" starts at 0.1 (55 % power), clear of a joystick dead zone that would read a
+        # barely positive stick as off
+        u_main = -1.0 if power < 0.25 else min(max(2.0 * power - 1.0, 0.1), 1.0)
         return np.array([u_main, min(max(u_rot, -1.0), 1.0)])
 
 
