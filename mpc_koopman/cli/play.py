@@ -185,10 +185,9 @@ def run(args):
     start_pygame(args)
     from ..app.loop import Stop, fly
     from ..app.pilot_model import pilot_model
-    from ..study.trial import shared_control
     from ..linear_model import LinearModel
     from ..study import trial_path, trial_seed
-    from ..study.trial import record
+    from ..study.trial import record, shared_control
 
     task = load_scenario(args.scenario)
     config = study_config(args)
