@@ -168,6 +168,15 @@ def _bounds(v, n, default, name):
     return v
 
 
+def with_inf(v):
+    """A float copy of ``v`` with the +-1e30 "no bound" sentinel turned into +-inf, for the
+    solvers (ProxQP, PIQP) that read infinities as absent bounds and would otherwise let the
+    huge finite values into their preconditioning."""
+    v = np.array(v, dtype=float)
+    v[np.abs(v) >= 1e30] *= np.inf
+    return v
+
+
 def dense(M):
     """``M`` as a C-contiguous float ndarray (sparse matrices are densified)."""
     if hasattr(M, "toarray"):

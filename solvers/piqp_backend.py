@@ -4,17 +4,11 @@ import numpy as np
 import piqp
 import scipy.sparse as sp
 
-from .base import QPBackend, Status
+from .base import QPBackend, Status, with_inf
 
 __all__ = ["PIQPBackend"]
 
 _S = piqp.Status
-
-
-def _inf(v):
-    v = np.array(v, dtype=float)
-    v[np.abs(v) >= 1e30] *= np.inf
-    return v
 
 
 class PIQPBackend(QPBackend):
@@ -49,21 +43,21 @@ class PIQPBackend(QPBackend):
         for key, value in self.native.items():
             setattr(st, key, value)
         P = sp.triu(P, format="csc") if is_sparse else P
-        self._solver.setup(conv(P), q, conv(A_eq), l[self._eq], conv(A_in), _inf(l[~self._eq]),
-                           _inf(u[~self._eq]), _inf(lb), _inf(ub))
+        self._solver.setup(conv(P), q, conv(A_eq), l[self._eq], conv(A_in), with_inf(l[~self._eq]),
+                           with_inf(u[~self._eq]), with_inf(lb), with_inf(ub))
 
     def _update(self, q, l, u, lb, ub):
         eq, kw = self._eq, {}
         if q is not None:
             kw["c"] = np.asarray(q, dtype=float)
         if l is not None:
-            kw["b"], kw["h_l"] = l[eq], _inf(l[~eq])
+            kw["b"], kw["h_l"] = l[eq], with_inf(l[~eq])
         if u is not None:
-            kw["h_u"] = _inf(u[~eq])
+            kw["h_u"] = with_inf(u[~eq])
         if lb is not None:
-            kw["x_l"] = _inf(lb)
+            kw["x_l"] = with_inf(lb)
         if ub is not None:
-            kw["x_u"] = _inf(ub)
+            kw["x_u"] = with_inf(ub)
         self._solver.update(**kw)
 
     def _solve(self):

@@ -7,19 +7,12 @@ block. Every solve after the first starts from the previous result (the warm sta
 import numpy as np
 import proxsuite
 
-from .base import QPBackend, Status, dense
+from .base import QPBackend, Status, dense, with_inf
 
 __all__ = ["ProxQPBackend"]
 
 _O = proxsuite.proxqp.QPSolverOutput
 _WARM = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-
-
-def _inf(v):
-    # ProxQP reads +-inf as an absent bound; our +-1e30 would enter its preconditioner.
-    v = np.array(v, dtype=float)
-    v[np.abs(v) >= 1e30] *= np.inf
-    return v
 
 
 class ProxQPBackend(QPBackend):
@@ -51,21 +44,22 @@ class ProxQPBackend(QPBackend):
             setattr(st, key, value)
         # ProxQP crashes on empty (0, n) blocks: pass None for an absent block.
         eq_block = (A[self._eq], l[self._eq]) if n_eq else (None, None)
-        in_block = (A[~self._eq], _inf(l[~self._eq]), _inf(u[~self._eq])) if n_in else (None,) * 3
-        self._qp.init(dense(P), q, *eq_block, *in_block, _inf(lb), _inf(ub))
+        ineq = ~self._eq
+        in_block = (A[ineq], with_inf(l[ineq]), with_inf(u[ineq])) if n_in else (None,) * 3
+        self._qp.init(dense(P), q, *eq_block, *in_block, with_inf(lb), with_inf(ub))
 
     def _update(self, q, l, u, lb, ub):
         eq, kw = self._eq, {}
         if q is not None:
             kw["g"] = q
         if l is not None and self.m:
-            kw["b"], kw["l"] = l[eq], _inf(l[~eq])
+            kw["b"], kw["l"] = l[eq], with_inf(l[~eq])
         if u is not None and self.m:
-            kw["u"] = _inf(u[~eq])
+            kw["u"] = with_inf(u[~eq])
         if lb is not None:
-            kw["l_box"] = _inf(lb)
+            kw["l_box"] = with_inf(lb)
         if ub is not None:
-            kw["u_box"] = _inf(ub)
+            kw["u_box"] = with_inf(ub)
         self._qp.update(**kw)
 
     def _solve(self):

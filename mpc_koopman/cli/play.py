@@ -5,6 +5,7 @@ import os
 from pathlib import Path
 
 from . import load_scenario
+from .options import add_control_options, control_kwargs
 
 HELP = """\
 Fly the task's system in a window: keyboard (Up/W main engine, Left/Right or A/D side engines;
@@ -48,30 +49,6 @@ def add_app_options(p):
     g.add_argument("--headless", action="store_true", help="no window (SDL dummy video driver)")
     g.add_argument("--frames", type=int, metavar="N", help="stop after N frames")
     g.add_argument("--screenshot", type=Path, metavar="FILE", help="save the last frame as PNG")
-
-
-def add_control_options(p):
-    g = p.add_argument_group("shared control")
-    g.add_argument(
-        "--gate", default="half-plane", help="gate spec (default %(default)s: the paper's)"
-    )
-    g.add_argument(
-        "--actuator-aware",
-        action="store_true",
-        help="gate on what the actuators do (a value in an engine's dead zone counts as 0) "
-        "instead of the raw input signs the paper compared",
-    )
-    g.add_argument(
-        "--controller",
-        choices=["lqr", "mpc"],
-        default="lqr",
-        help="optimal controller (default %(default)s)",
-    )
-    g.add_argument("--solver", default="daqp", help="QP back end of the MPC (default %(default)s)")
-    g.add_argument(
-        "--horizon", type=int, default=30, help="MPC horizon in steps (default %(default)s)"
-    )
-    g.add_argument("--scenario", default="lunar_lander", help="scenario package under scenarios/")
 
 
 def register(sub):
@@ -169,16 +146,7 @@ def finish(app, args):
 def study_config(args, **kw):
     from ..study import StudyConfig
 
-    return StudyConfig(
-        gate=args.gate,
-        actuator_aware=args.actuator_aware,
-        controller=args.controller,
-        solver=args.solver,
-        horizon=args.horizon,
-        scenario=args.scenario,
-        seed=args.seed,
-        **kw,
-    )
+    return StudyConfig(**control_kwargs(args), seed=args.seed, **kw)
 
 
 def run(args):

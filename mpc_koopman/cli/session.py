@@ -5,7 +5,8 @@ import sys
 from pathlib import Path
 
 from . import load_scenario
-from .play import add_app_options, add_control_options, finish, make_app, start_pygame, study_config
+from .options import add_control_options
+from .play import add_app_options, finish, make_app, start_pygame, study_config
 
 HELP = """\
 Run the seed paper's protocol with one participant (a person at the keyboard or gamepad):

@@ -5,6 +5,7 @@ import sys
 from pathlib import Path
 
 from . import load_scenario
+from .options import add_control_options, control_kwargs
 
 HELP = """\
 Run the seed paper's study with synthetic pilots: every participant trains until 3 successes
@@ -35,33 +36,12 @@ def add_study_options(p, *, participants, trials, seed):
     p.add_argument(
         "--max-training", type=int, default=15, help="cap on training trials (default %(default)s)"
     )
-    p.add_argument(
-        "--gate",
-        default="half-plane",
-        help="gate spec, e.g. half-plane, magnitude:delta=0.3, replace, blend:alpha=0.5",
-    )
-    p.add_argument(
-        "--actuator-aware",
-        action="store_true",
-        help="gate on what the actuators do (a value in an engine's dead zone counts as 0) "
-        "instead of the raw input signs the paper compared",
-    )
-    p.add_argument(
-        "--controller",
-        choices=["lqr", "mpc"],
-        default="lqr",
-        help="optimal controller (default %(default)s, as in the paper)",
-    )
-    p.add_argument(
-        "--solver", default="daqp", help="QP back end of the MPC (see `mpc-koopman solvers list`)"
-    )
-    p.add_argument("--horizon", type=int, default=30, help="MPC horizon in steps")
+    add_control_options(p)
     p.add_argument(
         "--basis",
         default="linear",
         help="EDMD basis spec (linear, poly:degree=2, rbf:n_centers=20)",
     )
-    p.add_argument("--scenario", default="lunar_lander", help="scenario package under scenarios/")
     p.add_argument(
         "--workers", type=int, default=1, help="worker processes (default 1: in this process)"
     )
@@ -93,13 +73,8 @@ def config_from(args):
         max_training=args.max_training,
         general=args.general,
         seed=args.seed,
-        gate=args.gate,
-        actuator_aware=args.actuator_aware,
-        controller=args.controller,
-        solver=args.solver,
-        horizon=args.horizon,
         basis=args.basis,
-        scenario=args.scenario,
+        **control_kwargs(args),
     )
 
 
