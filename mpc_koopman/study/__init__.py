@@ -11,6 +11,8 @@ population), ``trials.csv``, ``results.json``, figures (PNG) and ``report.md``.
 import json
 from pathlib import Path
 
+import numpy as np
+
 from .analysis import analyse, heatmaps, load_trials, trial_rows, write_csv, write_results
 from .protocol import StudyConfig, latin_square, paradigm_order, trial_seed
 from .records import PARADIGMS, PHASES, TrialRecord, trial_path
@@ -60,7 +62,10 @@ def report(folder, task):
     from .figures import plot_all
 
     maps, extent = heatmaps(records, task)
-    figures = plot_all(results, maps, extent, folder)
+    goal = np.asarray(task.x_goal, dtype=float)[list(task.plane)]
+    figures = plot_all(
+        results, maps, extent, folder, goal=goal, goal_radius=task.extra.get("goal_radius", 1.0)
+    )
     write_report(results, meta.get("config"), figures, folder / "report.md")
     return results
 

@@ -48,9 +48,10 @@ def _bars(ax, comp, measure):
     ax.tick_params(axis="x", labelsize=8)
 
 
-def plot_all(results, maps, extent, out):
+def plot_all(results, maps, extent, out, goal=None, goal_radius=1.0):
     """Write ``measures.png``, ``agreement.png``, ``ergodicity.png``, ``heatmaps.png`` to
-    ``out``; returns their paths. Error bars are standard errors of the mean."""
+    ``out``; returns their paths. Error bars are standard errors of the mean; ``goal`` (x, y)
+    is drawn on the heat maps as a circle of ``goal_radius``."""
     plt = _pyplot()
     out = Path(out)
     comps = results["comparisons"]
@@ -90,6 +91,8 @@ def plot_all(results, maps, extent, out):
                 vmin=0,
                 vmax=np.log1p(vmax),
             )
+            if goal is not None:
+                ax.add_patch(plt.Circle(goal, goal_radius, fill=False, color="#3c3", lw=1))
             ax.set_title(f"{p} / {o} ({H.sum():.0f} s)", fontsize=9)
     fig.suptitle("Time spent in the (x, y) plane, log(1 + seconds)")
     fig.tight_layout()

@@ -12,19 +12,21 @@ def _num(v, fmt=".3g"):
 
 
 def summary_table(results):
-    """A plain-text table of per-paradigm means (+- sd) for the terminal."""
+    """A plain-text table of per-paradigm means (sd) for the terminal."""
     comps = results["comparisons"]
     names = ["user", "individual", "general", "expert"]
-    lines = [f"{'measure':14s}" + "".join(f"{n:>18s}" for n in names) + f"{'ANOVA p':>10s}"]
+    width = 20
+    lines = [f"{'measure':12s}" + "".join(f"{n:>{width}s}" for n in names) + f"{'ANOVA p':>10s}"]
     for m in MEASURES:
         s = comps[m]["summary"]
         cells = []
         for n in names:
             if n in s and s[n]["mean"] is not None:
-                cells.append(f"{s[n]['mean']:.3g} +- {_num(s[n]['sd'], '.2g')}".rjust(18))
+                cell = f"{s[n]['mean']:.3g} ({_num(s[n]['sd'], '.2g')})"
             else:
-                cells.append("-".rjust(18))
-        lines.append(f"{m:14s}" + "".join(cells) + f"{_num(comps[m]['anova']['p']):>10s}")
+                cell = "-"
+            cells.append(f"{cell:>{width}s}")
+        lines.append(f"{m:12s}" + "".join(cells) + f"{_num(comps[m]['anova']['p']):>10s}")
     return "\n".join(lines)
 
 
