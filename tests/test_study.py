@@ -24,6 +24,26 @@ from mpc_koopman.study.analysis import _groups, analyse
 from scenarios.lunar_lander import make_task
 
 SMALL = dict(participants=2, trials=2, observed=2, general=1, max_training=3)
+# the same study through the command line (seed 3, as the small_study fixture)
+CLI_SMALL = [
+    sys.executable,
+    "-m",
+    "mpc_koopman.cli",
+    "study",
+    "--participants",
+    "2",
+    "--trials",
+    "2",
+    "--observed",
+    "2",
+    "--max-training",
+    "3",
+    "--general",
+    "1",
+    "--seed",
+    "3",
+    "--no-progress",
+]
 
 
 @pytest.fixture(scope="module")
@@ -165,7 +185,9 @@ def test_same_seed_same_csv_any_workers(task, tmp_path):
 
 
 def test_dask_local_cluster_gives_the_same_csv(task, tmp_path, small_study):
+    """Through the library (Client.get_executor()) and through ``study --scheduler``."""
     distributed = pytest.importorskip("dask.distributed")
+    want = (small_study[0] / "trials.csv").read_text()
     with distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
     ) as cluster:
@@ -177,33 +199,18 @@ def test_dask_local_cluster_gives_the_same_csv(task, tmp_path, small_study):
                 executor=client.get_executor(),
                 progress=False,
             )
-    assert (tmp_path / "d" / "trials.csv").read_text() == (
-        small_study[0] / "trials.csv"
-    ).read_text()
+        subprocess.run(
+            CLI_SMALL + ["--scheduler", cluster.scheduler_address, "--out", str(tmp_path / "cli")],
+            check=True,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    assert (tmp_path / "d" / "trials.csv").read_text() == want
+    assert (tmp_path / "cli" / "trials.csv").read_text() == want
 
 
 def test_killed_study_resumes_to_the_same_csv(tmp_path, small_study):
-    args = [
-        sys.executable,
-        "-m",
-        "mpc_koopman.cli",
-        "study",
-        "--participants",
-        "2",
-        "--trials",
-        "2",
-        "--observed",
-        "2",
-        "--max-training",
-        "3",
-        "--general",
-        "1",
-        "--seed",
-        "3",
-        "--no-progress",
-        "--out",
-        str(tmp_path / "k"),
-    ]
+    args = CLI_SMALL + ["--out", str(tmp_path / "k")]
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 120
     while len(list((tmp_path / "k").rglob("*.npz"))) < 6 and proc.poll() is None:

@@ -1,6 +1,7 @@
 """``mpc-koopman study``: the paper's four-paradigm study with synthetic participants."""
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
 
@@ -78,21 +79,25 @@ def config_from(args):
     )
 
 
-def make_executor(args):
-    """None (in process), a process pool, or a Dask cluster's executor."""
+@contextlib.contextmanager
+def executor_for(args):
+    """None (in this process), a process pool, or a Dask cluster's executor; closed (pending
+    work cancelled) on the way out, so Ctrl-C stops the workers too."""
     if args.scheduler:
-        try:
-            from dask.distributed import Client
-        except ImportError as exc:  # pragma: no cover - dask is a dependency
-            raise SystemExit(
-                "--scheduler needs dask.distributed: pip install 'dask[distributed]'"
-            ) from exc
-        return Client(args.scheduler).get_executor()
-    if args.workers > 1:
+        from dask.distributed import Client
+
+        with Client(args.scheduler) as client:
+            yield client.get_executor()  # closing the client cancels its pending futures
+    elif args.workers > 1:
         from concurrent.futures import ProcessPoolExecutor
 
-        return ProcessPoolExecutor(args.workers)
-    return None
+        pool = ProcessPoolExecutor(args.workers)
+        try:
+            yield pool
+        finally:
+            pool.shutdown(cancel_futures=True)
+    else:
+        yield None
 
 
 def run(args):
@@ -101,14 +106,10 @@ def run(args):
 
     config = config_from(args)
     task = load_scenario(config.scenario)
-    executor = make_executor(args)
-    try:
+    with executor_for(args) as executor:
         results = run_study(
             config, task, args.out, executor=executor, progress=not args.no_progress
         )
-    finally:
-        if executor is not None:
-            executor.shutdown(cancel_futures=True)
     print(summary_table(results))
     print()
     for f in results["findings"]:
