@@ -192,3 +192,27 @@ def test_script_errors(tmp_path):
     path = tmp_path / "s.json"
     path.write_text(json.dumps({"events": [{"frame": 1, "type": "jump"}]}))
     assert main(["play", "--headless", "--out", str(tmp_path), "--input-script", str(path)]) == 1
+
+
+def test_recorded_script_replays_the_same_trial(tmp_path):
+    first = tmp_path / "first"
+    first.mkdir()
+    script = {
+        "per_trial": [
+            key(0, "keydown", "up"),
+            key(15, "keyup", "up"),
+            key(3, "keydown", "a"),
+            key(30, "keyup", "a"),
+        ]
+    }
+    recorded = tmp_path / "recorded.json"
+    (rec,) = play(
+        first, script, "--paradigm", "shared", "--frames", "60", "--record-script", str(recorded)
+    )
+    assert np.abs(rec.U_user).max() > 0.5  # the keys moved the inputs
+    assert json.loads(recorded.read_text())  # and the events went to the file
+    again = tmp_path / "again"
+    again.mkdir()
+    (rep,) = play(again, json.loads(recorded.read_text()), "--paradigm", "shared", "--frames", "60")
+    np.testing.assert_array_equal(rep.U_user, rec.U_user)
+    np.testing.assert_array_equal(rep.X, rec.X)
