@@ -86,7 +86,9 @@ class Basis:
 
     @property
     def spec(self):
-        """The registry spec that rebuilds this basis, e.g. ``"poly:degree=3"``."""
+        """The registry spec of this basis, e.g. ``"poly:degree=3"``. For an RBF basis it
+        holds the options, not the centres: centres drawn from data come back by fitting the
+        spec to the same data (the draw is seeded); explicit centres are not in it."""
         opts = self._spec_options()
         return self.name + (":" + ",".join(f"{k}={v}" for k, v in opts.items()) if opts else "")
 

@@ -118,7 +118,8 @@ class Gate:
 
     @property
     def spec(self):
-        """The registry spec of this gate, e.g. ``"magnitude:delta=0.3"``."""
+        """The registry spec of this gate, e.g. ``"magnitude:delta=0.3"`` (the dead zones are
+        not part of it: pass them to :func:`get` again)."""
         opts = self._options()
         return self.name + (":" + ",".join(f"{k}={v}" for k, v in opts.items()) if opts else "")
 

@@ -18,14 +18,13 @@ truncated archive, missing arrays and shapes that disagree with ``nx``/``nu``, w
 """
 
 import json
-import zipfile
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ._validation import as_array, check_scalar
 from .errors import DimensionError, ModelFileError
-from .io import atomic_path
+from .io import atomic_path, read_archive
 
 __all__ = ["LinearModel", "FORMAT", "FORMAT_VERSION"]
 
@@ -134,27 +133,8 @@ class LinearModel:
         FileNotFoundError
             No file at ``path``.
         """
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {k: data[k] for k in data.files}
-        except FileNotFoundError:
-            raise
-        except (zipfile.BadZipFile, EOFError, OSError, ValueError) as exc:
-            raise ModelFileError(f"{path}: not a readable model file ({exc})") from exc
-        missing = {"A", "B", "c", "meta"} - set(arrays)
-        if missing:
-            raise ModelFileError(f"{path}: missing arrays {sorted(missing)}")
-        try:
-            meta = json.loads(str(arrays["meta"]))
-        except json.JSONDecodeError as exc:
-            raise ModelFileError(f"{path}: metadata is not JSON ({exc})") from exc
-        if meta.get("format") != FORMAT:
-            raise ModelFileError(f"{path}: format {meta.get('format')!r}, expected {FORMAT!r}")
-        if meta.get("version") != FORMAT_VERSION:
-            raise ModelFileError(
-                f"{path}: format version {meta.get('version')!r}, this release reads "
-                f"version {FORMAT_VERSION}"
-            )
+        arrays, meta = read_archive(path, FORMAT, FORMAT_VERSION, ("A", "B", "c"),
+                                    ("nx", "nu", "dt"), "model file")
         nx, nu = meta.get("nx"), meta.get("nu")
         for name, want in (("A", (nx, nx)), ("B", (nx, nu)), ("c", (nx,))):
             if arrays[name].shape != want:

@@ -380,7 +380,8 @@ def measure_trial(X, U_user, U_opt, U_applied, task, *, success=None, metric=Non
     U_user : array_like, (T, nu)
         The user's inputs.
     U_opt : array_like, (T, nu) or None
-        The optimal inputs u* (None when no controller ran: agreement is NaN).
+        The optimal inputs u* (None when no controller ran: agreement is NaN). Rows of NaN
+        (steps where u* was unavailable) are left out of the agreement.
     U_applied : array_like, (T, nu)
         The inputs sent to the system.
     task : Task or object with the same attributes
@@ -410,9 +411,11 @@ def measure_trial(X, U_user, U_opt, U_applied, task, *, success=None, metric=Non
     if U_opt is None:
         agree = agree_act = float("nan")
     else:
-        U_opt = as_array(U_opt, "U_opt", shape=(T, nu))
-        agree = agreement(U_user, U_opt)
-        agree_act = agreement(U_user, U_opt, task.dead_low, task.dead_high)
+        # steps without u* (NaN rows: a fallback step) are left out, not the whole trial
+        U_opt = as_array(U_opt, "U_opt", shape=(T, nu), finite=False)
+        ok = np.isfinite(U_opt).all(axis=1)
+        agree = agreement(U_user[ok], U_opt[ok])
+        agree_act = agreement(U_user[ok], U_opt[ok], task.dead_low, task.dead_high)
     if success is None:
         success = task.success(X[-1])
     return TrialMeasures(

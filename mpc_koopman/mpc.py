@@ -177,7 +177,7 @@ class MPC:
         if self._qp is not None:
             vec = self._qp.initial_vectors(np.zeros(nx))
             self._backend.setup(self._qp.H, A=self._qp.A_con, **vec)
-        self.reset()
+        self._reset_state()
 
     def _terminal(self, terminal):
         nx = self.model.nx
@@ -192,7 +192,20 @@ class MPC:
 
     # ---- the controller interface ------------------------------------------------------
     def reset(self):
-        """Forget the previous input, the plan, and the counts (a new episode)."""
+        """A new episode: forget the previous input, the plan, the counts and the solver's
+        warm start, so the episode's inputs do not depend on what the controller did before
+        (a resumed study flies the same trials as an uninterrupted one)."""
+        self._reset_state()
+        if self._backend is not None:
+            # back to the state of construction: reference 0 in the QP, the back end rebuilt
+            # from the vectors it was set up with (bit-identical answers to a fresh MPC)
+            self._x_ref = None
+            self._set_reference(np.zeros(self.model.nx))
+            self._backend.reset()
+        if self._cvx is not None:
+            self._cvx.reset()
+
+    def _reset_state(self):
         self._u_prev = None
         self._z = None
         self._plan = None

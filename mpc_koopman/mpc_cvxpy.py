@@ -86,6 +86,11 @@ class CvxpyMPC:
         self.du_max = du_max
         self.X, self.U = X, U
         self.problem = cp.Problem(cp.Minimize(cost), cons)
+        self._cold = False
+
+    def reset(self):
+        """Start the next solve cold (no warm start from the previous solution)."""
+        self._cold = True
 
     def solve(self, x0, x_ref, u_ss, u_prev=None, rate0=None):
         """Solve at state ``x0`` (nx,) for ``x_ref`` (nx,) with steady input ``u_ss`` (nu,).
@@ -100,8 +105,9 @@ class CvxpyMPC:
         self.x0.value, self.x_ref.value, self.u_ss.value = x0, x_ref, u_ss
         if self.du_max is not None:
             self.u_prev.value, self.rate0.value = u_prev, rate0
+        warm, self._cold = not self._cold, False
         try:
-            self.problem.solve(solver=self.solver, warm_start=True, **self.options)
+            self.problem.solve(solver=self.solver, warm_start=warm, **self.options)
         except cp.error.SolverError:
             return Status.ERROR, 0
         status = CvxpyBackend.STATUS_MAP.get(self.problem.status, Status.ERROR)

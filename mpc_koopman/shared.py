@@ -4,9 +4,10 @@
 
 Failure policy (never a NaN to an actuator)
 -------------------------------------------
-* A non-finite state, a controller that raises a numerical error (``ArithmeticError``,
-  :class:`~mpc_koopman.errors.RiccatiError` among them, or ``LinAlgError``), or a
-  non-finite u*: u* cannot be trusted, so the step applies the ``on_failure`` input:
+* A non-finite state, a controller that raises a numerical or solver error
+  (``ArithmeticError``, :class:`~mpc_koopman.errors.RiccatiError` among them,
+  ``LinAlgError``, ``RuntimeError`` such as ``solvers.SolverError``), a non-finite u*, or a
+  gate whose output is not finite: the step applies the ``on_failure`` input:
   ``"user"`` (default: the user keeps the controls, clipped to the bounds) or ``"zero"``
   (all actuators off). ``info["fallback"]`` names the reason.
 * A non-finite user input (a glitching device) is read as 0 in that dimension;
@@ -22,7 +23,9 @@ from .gating import Gate
 
 __all__ = ["SharedController"]
 
-_NUMERICAL_ERRORS = (ArithmeticError, np.linalg.LinAlgError)
+# What a controller may raise at run time and the step survives: numerical failures and
+# solver errors (solvers.SolverError is a RuntimeError). Argument errors still propagate.
+_NUMERICAL_ERRORS = (ArithmeticError, np.linalg.LinAlgError, RuntimeError)
 
 
 class SharedController:
@@ -98,7 +101,9 @@ class SharedController:
                     reason, u_opt = "controller returned a non-finite input", None
         if reason is None:
             u, agree = self._apply(u_user, u_opt)
-        else:
+            if not _finite(u):  # a custom gate's fault: no NaN goes to an actuator
+                reason, agree = "gate returned a non-finite input", None
+        if reason is not None:
             u = u_user if self.on_failure == "user" else np.zeros_like(u_user)
             agree = None
         u = np.minimum(np.maximum(u, self.u_min), self.u_max)

@@ -42,7 +42,7 @@ def lander_like(dt=0.02):
     B = np.zeros((6, 2))
     B[4, 0], B[5, 1], B[3, 1] = 0.35, 0.3, 0.05
     c = np.zeros(6)
-    c[4] = -0.2 * dt  # gravity on vy: hover needs u_main = 0.2 * dt / 0.35
+    c[4] = -10.0 * dt  # gravity: -0.2 m/s per step on vy; hover needs u_main = 0.2 / 0.35
     return LinearModel(A=A, B=B, c=c, dt=dt)
 
 

@@ -122,7 +122,17 @@ class QPBackend(ABC):
         l, u = _bounds(l, m, -INF, "l"), _bounds(u, m, INF, "u")
         lb, ub = _bounds(lb, n, -INF, "lb"), _bounds(ub, n, INF, "ub")
         self.n, self.m = n, m
+        self._problem = (P, q.copy(), A, l, u, lb, ub)  # (callers may reuse their q buffer)
         self._setup(P, q, A, l, u, lb, ub)
+
+    def reset(self):
+        """Forget every warm start: the solver is rebuilt as :meth:`setup` left it, with the
+        vectors given there (``update`` those that changed before the next solve). After a
+        reset the same sequence of problems gives the same answers, bit for bit, as on a
+        fresh back end."""
+        if self.n is None:
+            raise SolverError(f"{self.name}: reset() before setup()")
+        self._setup(*self._problem)
 
     def update(self, q=None, l=None, u=None, lb=None, ub=None):
         """Change the vectors of the problem; the matrices stay as set up."""

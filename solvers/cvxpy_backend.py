@@ -78,9 +78,14 @@ class CvxpyBackend(QPBackend):
         if x is not None:
             self._z.value = np.asarray(x, dtype=float)
 
+    def reset(self):
+        """The next solve starts cold (rebuilding the cvxpy problem would re-canonicalise)."""
+        self._cold = True
+
     def _solve(self):
+        warm, self._cold = not getattr(self, "_cold", False), False
         try:
-            self.problem.solve(solver=self.solver, warm_start=True, **self._opts)
+            self.problem.solve(solver=self.solver, warm_start=warm, **self._opts)
         except cp.error.SolverError:
             return None, cp.SOLVER_ERROR, 0
         stats = self.problem.solver_stats

@@ -4,7 +4,7 @@ import numpy as np
 import piqp
 import scipy.sparse as sp
 
-from .base import QPBackend, Status, with_inf
+from .base import QPBackend, Status, dense, with_inf
 
 __all__ = ["PIQPBackend"]
 
@@ -31,7 +31,8 @@ class PIQPBackend(QPBackend):
             conv = lambda M: sp.csc_matrix(M)  # noqa: E731
             self._solver = piqp.SparseSolver()
         else:
-            conv = lambda M: np.asfortranarray(M, dtype=float)  # noqa: E731
+            # (the condensed form's constraint matrix may be sparse beside a dense P)
+            conv = lambda M: np.asfortranarray(dense(M))  # noqa: E731
             self._solver = piqp.DenseSolver()
         A = np.zeros((0, self.n)) if A is None else A
         self._eq = l == u

@@ -133,3 +133,21 @@ def test_steady_input_holds_reference(rng):
     m = LinearModel(A, B, c)
     np.testing.assert_allclose(m.steady_input(x_ref), u_ss, atol=1e-10)
     np.testing.assert_allclose(m.step(x_ref, m.steady_input(x_ref)), x_ref, atol=1e-10)
+
+
+@pytest.mark.parametrize(
+    "meta, match",
+    [
+        ([1, 2], "metadata must be a JSON object, got list"),
+        ({"format": "mpc-koopman/linear-model", "version": 1, "nx": 4, "nu": 2},
+         r"metadata lacks \['dt'\]"),
+    ],
+)
+def test_load_refuses_bad_metadata(model, tmp_path, meta, match):
+    path = model.save(tmp_path / "m.npz")
+    with np.load(path) as d:
+        arrays = {k: d[k] for k in d.files}
+    arrays["meta"] = np.array(json.dumps(meta))
+    np.savez(path, **arrays)
+    with pytest.raises(ModelFileError, match=match):
+        LinearModel.load(path)

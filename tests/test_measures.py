@@ -256,6 +256,15 @@ def test_measure_trial_combines_the_measures():
     assert not m2.success and math.isnan(m2.agreement)
 
 
+def test_steps_without_u_opt_are_left_out_of_agreement():
+    task = _task()
+    X = np.array([[3.0, 9.0, 0.1], [0.0, 9.0, 0.0], [0.0, 5.0, 0.0]])
+    U_user = np.array([[0.5, -0.5], [-0.2, 0.01]])
+    U_opt = np.array([[0.4, 0.3], [np.nan, np.nan]])  # the controller fell back at step 1
+    m = measure_trial(X, U_user, U_opt, U_user, task)
+    assert m.agreement == pytest.approx(1 / 2)  # step 0 only: (0.5, 0.4) agree, (-.5, .3) not
+
+
 def test_measure_trial_shape_errors():
     task = _task()
     with pytest.raises(DimensionError, match=r"U_user must have shape \(2, 2\)"):

@@ -79,6 +79,37 @@ def test_agrees_with_the_reference_input_box(name, model_name, horizon):
 
 
 @pytest.mark.parametrize("name", BACKENDS)
+def test_agrees_with_the_reference_rate_limit_condensed(name):
+    """A rate limit without state bounds: the condensed form with constraint rows."""
+    ref = reference("lander", 15, False, True)
+    mpc = MPC(lander_like(), Q, R, 15, U_MIN, U_MAX, solver=name, du_max=0.3)
+    assert mpc.form == ("cvxpy" if name.startswith("cvxpy-") else "condensed")
+    ref.reset()
+    x_ref = np.zeros(nx)
+    for x in states(2.0):  # large states: the first input wants to jump, the limit binds
+        u, u_ref = mpc.control(x, x_ref), ref.control(x, x_ref)
+        assert mpc.status in ("solved", "solved_inaccurate")
+        np.testing.assert_allclose(u, u_ref, atol=10 * tol(name))
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+@pytest.mark.parametrize("bounds", [False, True], ids=["box", "state-bounds"])
+def test_reset_forgets_the_warm_start(name, bounds):
+    """After reset() a used controller answers exactly as a fresh one (resumed studies fly
+    the same trials as uninterrupted ones)."""
+    kw = dict(x_min=-0.5 * np.ones(nx), x_max=0.5 * np.ones(nx)) if bounds else {}
+    fresh = MPC(lander_like(), Q, R, 15, U_MIN, U_MAX, solver=name, shortcut=False, **kw)
+    used = MPC(lander_like(), Q, R, 15, U_MIN, U_MAX, solver=name, shortcut=False, **kw)
+    scale = 0.3 if bounds else 1.0  # inside the state box (ADMM/proximal solvers are slow
+    # to certify a violated soft box; that case has its own tests)
+    for x in states(scale, n=4, seed=11):
+        used.control(x, np.full(nx, 0.1))
+    used.reset()
+    for x in states(scale, n=4, seed=3):
+        np.testing.assert_array_equal(used.control(x, np.zeros(nx)), fresh.control(x, np.zeros(nx)))
+
+
+@pytest.mark.parametrize("name", BACKENDS)
 @pytest.mark.parametrize("du", [False, True], ids=["no-rate", "rate"])
 def test_agrees_with_the_reference_state_bounds_and_rate(name, du):
     ref = reference("lander", 15, True, du)

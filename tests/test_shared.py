@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+import solvers
 from mpc_koopman import LinearModel, LQRController, RiccatiError, SharedController, gating
 
 
@@ -46,6 +47,7 @@ def test_step_applies_the_gate(spec, lqr_ctrl):
         ([0.0, 0.0], np.array([np.nan, 0.0]), "non-finite input"),
         ([0.0, 0.0], RiccatiError("no solution"), "controller failed: RiccatiError"),
         ([0.0, 0.0], np.linalg.LinAlgError("singular"), "controller failed: LinAlgError"),
+        ([0.0, 0.0], solvers.SolverError("boom"), "controller failed: SolverError"),
     ],
 )
 @pytest.mark.parametrize("on_failure", ["user", "zero"])
@@ -71,3 +73,10 @@ def test_argument_checks(lqr_ctrl):
         SharedController(lqr_ctrl, 3, [0, 0])
     with pytest.raises(ValueError, match="on_failure must be"):
         SharedController(lqr_ctrl, gating.HalfPlane(), [0, 0], on_failure="panic")
+
+
+def test_non_finite_gate_output_falls_back():
+    sc = SharedController(Scripted(np.array([0.5, 0.5])), lambda uu, uo: uu * np.nan, [0.0, 0.0])
+    u, info = sc.step([0.0, 0.0], [0.3, 0.2])
+    np.testing.assert_array_equal(u, [0.3, 0.2])
+    assert info["fallback"] == "gate returned a non-finite input" and info["agree"] is None

@@ -1,5 +1,6 @@
 import csv
 import itertools
+import json
 import os
 import signal
 import subprocess
@@ -20,7 +21,7 @@ from mpc_koopman.study import (
     trial_path,
     trial_seed,
 )
-from mpc_koopman.study.analysis import _groups, analyse
+from mpc_koopman.study.analysis import _groups, analyse, load_trials
 from scenarios.lunar_lander import make_task
 
 SMALL = dict(participants=2, trials=2, observed=2, general=1, max_training=3)
@@ -116,6 +117,23 @@ def test_record_round_trip_and_damage(tmp_path):
     )
     path.write_bytes(path.read_bytes()[:100])
     with pytest.raises(ModelFileError, match="not a readable trial file"):
+        TrialRecord.load(path)
+    # metadata without a participant: named, and listed as unreadable by the analysis
+    rec.save(path)
+    with np.load(path) as d:
+        arrays = {k: d[k] for k in d.files}
+    meta = json.loads(str(arrays["meta"]))
+    del meta["participant"]
+    arrays["meta"] = np.array(json.dumps(meta))
+    np.savez(path, **arrays)
+    with pytest.raises(ModelFileError, match=r"metadata lacks \['participant'\]"):
+        TrialRecord.load(path)
+    records, bad = load_trials(tmp_path)
+    assert records == [] and "lacks ['participant']" in bad[0]
+    arrays["U_opt"] = np.zeros((5, 3))
+    arrays["meta"] = np.array(json.dumps(rec.meta()))
+    np.savez(path, **arrays)
+    with pytest.raises(ModelFileError, match="array shapes disagree"):
         TrialRecord.load(path)
 
 
@@ -298,3 +316,9 @@ def test_config_checks():
         StudyConfig(controller="mpc", solver="nosuch")
     with pytest.raises(TypeError, match="config must be a StudyConfig"):
         run({"trials": 1}, None, "x")
+
+
+def test_resume_refuses_other_options(small_study, task):
+    out, _ = small_study
+    with pytest.raises(ValueError, match=r"holds a study with other options \(gate: 'half-plane'"):
+        run(StudyConfig(seed=3, gate="autonomy", **SMALL), task, out, progress=False)

@@ -35,9 +35,11 @@ def participant_row(participant):
     """The Latin-square row of a participant ID: its number minus one (``"P01"`` -> 0), so
     people numbered like the synthetic population fly the same orders."""
     digits = re.findall(r"\d+", participant)
-    if not digits:
-        raise ArgumentError(f"participant ID must hold a number (P01, 7, ...), got {participant!r}")
-    return max(int(digits[-1]) - 1, 0)
+    if not digits or int(digits[-1]) < 1:
+        raise ArgumentError(
+            f"participant ID must hold a number from 1 (P01, 7, ...), got {participant!r}"
+        )
+    return int(digits[-1]) - 1
 
 
 @dataclass
@@ -146,7 +148,7 @@ class Session:
                 {"practice": n, "group": "individual", "pace_hz": self.pace},
             )
             streak = streak + 1 if rec.success else 0
-            flown += rec.steps / self.pace
+            flown += rec.steps / rec.extra.get("pace_hz", self.pace)  # as it was flown
             n += 1
         self.log(f"training: {n} trials, {flown / 60:.1f} min flown, streak {streak}")
         observed = [trial_path(out, pid, "observation", "none", k) for k in range(cfg.observed)]

@@ -111,7 +111,7 @@ def trial_rows(records, task, participant_order=None):
     metric = Ergodicity(task.box, np.asarray(task.x_goal)[list(task.plane)])
     rows = []
     for rec in sorted(records, key=lambda r: _order_key(r, order)):
-        has_opt = np.isfinite(rec.U_opt).all() and rec.steps > 0
+        has_opt = np.isfinite(rec.U_opt).all(axis=1).any()  # u* at some step at least
         m = measure_trial(
             rec.X,
             rec.U_user,
@@ -193,7 +193,10 @@ def _judge(measure, comp):
     if a["p"] is None:
         return False, "not testable (too few values)"
     if measure == "success":
-        trend = all((means[s] or 0) >= (means["user"] or 0) for s in SHARED)
+        user = means["user"]
+        trend = user is not None and all(
+            means[s] is not None and means[s] > user for s in SHARED
+        )
         ok = trend and not a["significant"]
         return ok, (
             "trend "
@@ -255,8 +258,10 @@ def analyse(rows, models_dir=None, individuals=None):
                 "paper": paper,
                 "reproduced": bool(ok),
                 "ours": (
-                    f"F({a['df_between']},{a['df_within']}) = {a['F']:.2f}, p = {a['p']:.3g}"
-                    if a["F"] is not None and a["p"] is not None
+                    f"F({a['df_between']},{a['df_within']}) = "
+                    + ("inf" if a["F"] is None else f"{a['F']:.2f}")  # JSON holds inf as null
+                    + f", p = {a['p']:.3g}"
+                    if a["p"] is not None
                     else "not testable"
                 ),
                 "detail": detail,

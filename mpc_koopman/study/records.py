@@ -13,14 +13,13 @@ index, ...). Files are written atomically (whole or not at all).
 """
 
 import json
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import ModelFileError
-from ..io import atomic_path
+from ..io import atomic_path, read_archive
 
 __all__ = ["TrialRecord", "trial_path", "PHASES", "PARADIGMS", "FORMAT", "FORMAT_VERSION"]
 
@@ -111,25 +110,18 @@ class TrialRecord:
     @classmethod
     def load(cls, path):
         """Read a trial file; a damaged or foreign file raises :class:`ModelFileError`."""
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {k: data[k] for k in data.files}
-            meta = json.loads(str(arrays.pop("meta")))
-        except FileNotFoundError:
-            raise
-        except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as exc:
-            raise ModelFileError(f"{path}: not a readable trial file ({exc})") from exc
-        if meta.get("format") != FORMAT or meta.get("version") != FORMAT_VERSION:
-            raise ModelFileError(
-                f"{path}: format {meta.get('format')!r} version {meta.get('version')!r}, "
-                f"expected {FORMAT!r} version {FORMAT_VERSION}"
-            )
-        missing = {"X", "U_user", "U_opt", "U_applied"} - set(arrays)
-        if missing:
-            raise ModelFileError(f"{path}: missing arrays {sorted(missing)}")
+        arrays, meta = read_archive(
+            path, FORMAT, FORMAT_VERSION, ("X", "U_user", "U_opt", "U_applied"),
+            ("participant", "paradigm", "phase", "trial", "seed", "outcome", "dt"), "trial file",
+        )
         T = len(arrays["U_applied"])
-        if len(arrays["X"]) != T + 1 or any(len(arrays[k]) != T for k in ("U_user", "U_opt")):
-            raise ModelFileError(f"{path}: array lengths disagree (X must have T+1 rows, U T)")
+        X, nu = arrays["X"], arrays["U_applied"].shape[-1]
+        if (X.ndim != 2 or len(X) != T + 1
+                or any(arrays[k].shape != (T, nu) for k in ("U_user", "U_opt", "U_applied"))):
+            raise ModelFileError(
+                f"{path}: array shapes disagree (X must be (T+1, nx), the inputs (T, nu)), got "
+                + ", ".join(f"{k} {v.shape}" for k, v in arrays.items())
+            )
         return cls(
             participant=meta["participant"],
             paradigm=meta["paradigm"],

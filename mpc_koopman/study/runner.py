@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..edmd import EDMD
-from ..errors import ModelFileError
+from ..errors import ArgumentError, ModelFileError
 from ..io import write_text_atomic
 from ..pilots import make_population
 from .protocol import StudyConfig, paradigm_order, trial_seed
@@ -184,6 +184,24 @@ def _run_jobs(executor, jobs, progress, weight):
     return results
 
 
+def _check_same_study(path, config):
+    """Refuse to resume into a folder that holds a study with other options: its trials on
+    disk would be mixed silently with trials flown under the new ones."""
+    if not path.exists():
+        return
+    try:
+        before = json.loads(path.read_text())["config"]
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ArgumentError(f"{path} is not a study description ({exc})") from exc
+    changed = sorted(k for k, v in config.to_dict().items() if before.get(k) != v)
+    if changed:
+        diff = ", ".join(f"{k}: {before.get(k)!r} -> {getattr(config, k)!r}" for k in changed)
+        raise ArgumentError(
+            f"{path.parent} holds a study with other options ({diff}); resume it with the "
+            "same options or choose another output folder"
+        )
+
+
 def run_study(config, task, out, executor=None, progress=True):
     """Run (or resume) a whole study and return a summary of what ran.
 
@@ -211,6 +229,7 @@ def run_study(config, task, out, executor=None, progress=True):
     for stale in out.rglob(".*.part"):  # temporaries of writes a killed run did not finish
         stale.unlink()
     executor = executor or _Inline()
+    _check_same_study(out / "study.json", config)
     population = make_population(
         config.seed, n=config.participants, n_general=config.general, dt=task.dt
     )
