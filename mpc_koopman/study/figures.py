@@ -20,6 +20,9 @@ LABELS = {
 }
 
 
+# Fixed margins rather than tight_layout: the layout solver took a third of the report's time.
+
+
 def _pyplot():
     import matplotlib
 
@@ -61,7 +64,7 @@ def plot_all(results, maps, extent, out, goal=None, goal_radius=1.0):
     for ax, m in zip(axes.flat, ["success", "time_s", "path_length", "cost"]):
         _bars(ax, comps[m], m)
     fig.suptitle("Measures by paradigm (mean +- s.e.m.; time, path, cost on successful trials)")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.08, right=0.98, top=0.87, bottom=0.06, hspace=0.42, wspace=0.22)
     paths.append(out / "measures.png")
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
@@ -69,7 +72,7 @@ def plot_all(results, maps, extent, out, goal=None, goal_radius=1.0):
     for m in ("agreement", "ergodicity"):
         fig, ax = plt.subplots(figsize=(5, 4))
         _bars(ax, comps[m], m)
-        fig.tight_layout()
+        fig.subplots_adjust(left=0.16, right=0.97, top=0.86, bottom=0.09)
         paths.append(out / f"{m}.png")
         fig.savefig(paths[-1], dpi=110)
         plt.close(fig)
@@ -95,7 +98,7 @@ def plot_all(results, maps, extent, out, goal=None, goal_radius=1.0):
                 ax.add_patch(plt.Circle(goal, goal_radius, fill=False, color="#3c3", lw=1))
             ax.set_title(f"{p} / {o} ({H.sum():.0f} s)", fontsize=9)
     fig.suptitle("Time spent in the (x, y) plane, log(1 + seconds)")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.04, right=0.99, top=0.87, bottom=0.06, wspace=0.06, hspace=0.3)
     paths.append(out / "heatmaps.png")
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
