@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 from ._validation import as_vector
+from .errors import DimensionError
 from .gating import Gate
 
 __all__ = ["SharedController"]
@@ -100,6 +101,11 @@ class SharedController:
                 if not _finite(u_opt):
                     reason, u_opt = "controller returned a non-finite input", None
         if reason is None:
+            if u_user.shape != u_opt.shape:
+                raise DimensionError(
+                    f"u_user must have the controller's input shape {u_opt.shape}, got "
+                    f"{u_user.shape}"
+                )
             u, agree = self._apply(u_user, u_opt)
             if not _finite(u):  # a custom gate's fault: no NaN goes to an actuator
                 reason, agree = "gate returned a non-finite input", None
@@ -120,7 +126,7 @@ class SharedController:
 def _finite(a):
     """All entries finite; for the few entries of a state or input, Python's test on a list
     is faster than numpy's isfinite + all."""
-    return all(map(math.isfinite, a.tolist()))
+    return all(map(math.isfinite, a.ravel().tolist()))
 
 
 def _generic_apply(gate):

@@ -80,3 +80,9 @@ def test_non_finite_gate_output_falls_back():
     u, info = sc.step([0.0, 0.0], [0.3, 0.2])
     np.testing.assert_array_equal(u, [0.3, 0.2])
     assert info["fallback"] == "gate returned a non-finite input" and info["agree"] is None
+
+
+def test_user_input_of_the_wrong_shape_is_refused(lqr_ctrl):
+    sc = SharedController(lqr_ctrl, gating.HalfPlane(), [0.0, 0.0])
+    with pytest.raises(ValueError, match=r"u_user must have the controller's input shape \(2,\)"):
+        sc.step([0.1, 0.0], [0.3, 0.2, 0.1])
