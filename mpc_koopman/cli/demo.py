@@ -1,4 +1,4 @@
-"""``mpc-koopman demo``: a small study on the defaults, end to end, in a few minutes."""
+"""``mpc-koopman demo``: the paper's study on the defaults, end to end (about 10 s here)."""
 
 import argparse
 from pathlib import Path
@@ -7,19 +7,20 @@ from .study import add_study_options, run
 
 HELP = """\
 The main job on the embedded defaults: synthetic pilots fly the pymunk lunar lander, their
-demonstrations train Koopman (EDMD) models, and a smaller version of the paper's study
-(8 participants, 5 trials per paradigm) compares User control with Individual, General and
-Expert shared control under the half-plane gate. Prints the summary and where the report is."""
+demonstrations train Koopman (EDMD) models, and the paper's study (16 participants, 10
+trials per paradigm, seed 0) compares User control with Individual, General and Expert
+shared control under the half-plane gate and the LQR. Prints the summary and where the
+report is; the options of `mpc-koopman study` change any of it."""
 
 
 def register(sub):
     p = sub.add_parser(
         "demo",
-        help="a small study on the defaults (start here)",
+        help="the paper's study on the defaults (start here)",
         description=HELP,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    add_study_options(p, participants=8, trials=5, seed=1)
+    add_study_options(p, participants=16, trials=10, seed=0)
     p.add_argument(
         "--out",
         type=Path,
