@@ -322,3 +322,37 @@ def test_resume_refuses_other_options(small_study, task):
     out, _ = small_study
     with pytest.raises(ValueError, match=r"holds a study with other options \(gate: 'half-plane'"):
         run(StudyConfig(seed=3, gate="autonomy", **SMALL), task, out, progress=False)
+
+
+def test_demo_command_writes_the_report_set(tmp_path, capsys):
+    from mpc_koopman.cli import main
+
+    out = tmp_path / "demo"
+    assert (
+        main(
+            [
+                "demo",
+                "--participants",
+                "1",
+                "--trials",
+                "1",
+                "--observed",
+                "2",
+                "--max-training",
+                "1",
+                "--general",
+                "1",
+                "--no-progress",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    printed = capsys.readouterr().out
+    assert "report:" in printed and "success" in printed
+    for name in ("trials.csv", "results.json", "report.md", "measures.png", "heatmaps.png"):
+        assert (out / name).exists(), name
+    with pytest.raises(SystemExit):
+        main(["demo", "--help"])
+    assert "16 participants" in capsys.readouterr().out
