@@ -183,3 +183,51 @@ def test_missing_model_file(tmp_path, capsys):
         == 1
     )
     assert "mpc-koopman fit" in capsys.readouterr().err
+
+
+def test_ctrl_c_keeps_completed_trials_and_resumes(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = tmp_path / "participant.json"
+    script.write_text(json.dumps(PARTICIPANT))
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    assert session(whole, script, "--pace", "600") == 0  # paced, so Ctrl-C lands mid-session
+    args = [
+        sys.executable,
+        "-m",
+        "mpc_koopman.cli",
+        "session",
+        "--participant",
+        "P02",
+        "--general",
+        "pilot",
+        "--expert",
+        "pilot",
+        "--headless",
+        "--input-script",
+        str(script),
+        *SMALL,
+        "--pace",
+        "600",
+        "--out",
+        str(cut),
+    ]
+    env = dict(os.environ, SDL_VIDEODRIVER="dummy", SDL_AUDIODRIVER="dummy")
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    while not (cut / "trials").exists() or len(files(cut)) < 4:
+        assert proc.poll() is None and time.monotonic() < deadline, "session ended early"
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(60) == 130
+    assert "interrupted" in proc.stderr.read().decode()
+    kept = files(cut)
+    assert 4 <= len(kept) < len(files(whole))
+    for p in kept:  # every completed trial is on disk, whole
+        same_trial(whole / p, cut / p)
+    assert session(cut, script, "--pace", "600") == 0  # the same command finishes it
+    assert files(cut) == files(whole)
