@@ -195,7 +195,9 @@ def test_ctrl_c_keeps_completed_trials_and_resumes(tmp_path):
     script = tmp_path / "participant.json"
     script.write_text(json.dumps(PARTICIPANT))
     whole, cut = tmp_path / "whole", tmp_path / "cut"
-    assert session(whole, script, "--pace", "600") == 0  # paced, so Ctrl-C lands mid-session
+    # paced, so Ctrl-C lands mid-session; training counts flying time at that pace
+    paced = ["--pace", "600", "--training-minutes", "0.005"]
+    assert session(whole, script, *paced) == 0
     args = [
         sys.executable,
         "-m",
@@ -211,8 +213,7 @@ def test_ctrl_c_keeps_completed_trials_and_resumes(tmp_path):
         "--input-script",
         str(script),
         *SMALL,
-        "--pace",
-        "600",
+        *paced,
         "--out",
         str(cut),
     ]
@@ -229,5 +230,5 @@ def test_ctrl_c_keeps_completed_trials_and_resumes(tmp_path):
     assert 4 <= len(kept) < len(files(whole))
     for p in kept:  # every completed trial is on disk, whole
         same_trial(whole / p, cut / p)
-    assert session(cut, script, "--pace", "600") == 0  # the same command finishes it
+    assert session(cut, script, *paced) == 0  # the same command finishes it
     assert files(cut) == files(whole)
