@@ -8,6 +8,7 @@ the one place of ``mpc_koopman`` that may look a scenario up by name.
 import argparse
 import importlib
 import sys
+import warnings
 
 from ..errors import MPCKoopmanError
 
@@ -27,8 +28,14 @@ def build_parser():
     return parser
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    """Warnings as one plain line for a person at a terminal (no source line)."""
+    print(f"mpc-koopman: warning: {message}", file=file or sys.stderr)
+
+
 def main(argv=None):
     """Entry point of the console script; returns the process exit code."""
+    warnings.showwarning = _show_warning
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
