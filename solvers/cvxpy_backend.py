@@ -15,7 +15,7 @@ __all__ = ["CvxpyBackend", "DEFAULT_OPTIONS"]
 
 # Solver options used unless overridden: tight enough to serve as a reference.
 DEFAULT_OPTIONS = {
-    "OSQP": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 100000, "polish": True},
+    "OSQP": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 100000, "polishing": True},
     "CLARABEL": {},
 }
 
