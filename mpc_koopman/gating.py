@@ -99,19 +99,41 @@ class Gate:
     def apply(self, u_user, u_opt):
         """The applied input and the per-dimension agreement, computed once for both.
 
-        The shared-control step's hot path: ``u_user`` and ``u_opt`` must already be float
-        vectors of one shape (nu,); no checks are made. The rule runs on Python floats, which
-        for the handful of inputs a machine has is several times faster than numpy calls.
+        ``u_user`` and ``u_opt`` must already be float vectors of one shape (nu,); no checks
+        are made (:meth:`__call__` makes them).
 
         Returns
         -------
         u_applied : ndarray, (nu,)
         agree : ndarray of bool, (nu,)
         """
-        uu, uo = u_user.tolist(), u_opt.tolist()
-        agree = [a == b for a, b in zip(self._signs(uu), self._signs(uo))]
+        u, agree = self.apply_list(u_user.tolist(), u_opt.tolist())
+        return np.array(u), np.array(agree)
+
+    def apply_list(self, u_user, u_opt):
+        """:meth:`apply` on lists of floats, returning lists: the shared-control step's hot
+        path. The rule runs on Python floats, which for the handful of inputs a machine has is
+        several times faster than numpy calls."""
+        agree = [a == b for a, b in zip(self._signs(u_user), self._signs(u_opt))]
         rule = self._rule
-        return np.array([rule(a, b, g) for a, b, g in zip(uu, uo, agree)]), np.array(agree)
+        return [rule(a, b, g) for a, b, g in zip(u_user, u_opt, agree)], agree
+
+    def apply_array(self, u_user, u_opt):
+        """:meth:`apply` on a batch: ``u_user``, ``u_opt`` float arrays (k, nu), one row per
+        system (the study flies many trials at once); returns ``u_applied`` (k, nu) and
+        ``agree`` bool (k, nu), row ``i`` equal to :meth:`apply` on row ``i``."""
+        agree = self._signs_array(u_user) == self._signs_array(u_opt)
+        return self._rule_array(u_user, u_opt, agree), agree
+
+    def _rule_array(self, user, opt, agree):
+        # the rule on arrays; the built-in gates override this with numpy expressions
+        rule = np.frompyfunc(self._rule, 3, 1)
+        return rule(user, opt, agree).astype(float)
+
+    def _signs_array(self, u):
+        if self.dead_low is None:
+            return np.sign(u)
+        return np.where((u >= self.dead_low) & (u <= self.dead_high), 0.0, np.sign(u))
 
     def _options(self):
         return {}
@@ -137,6 +159,10 @@ class HalfPlane(Gate):
     def _rule(user, opt, agree):
         return user if agree else 0.0
 
+    @staticmethod
+    def _rule_array(user, opt, agree):
+        return np.where(agree, user, 0.0)
+
 
 @REGISTRY.register("magnitude")
 class Magnitude(Gate):
@@ -157,6 +183,9 @@ class Magnitude(Gate):
     def _rule(self, user, opt, agree):
         return min(max(user, opt - self.delta), opt + self.delta)
 
+    def _rule_array(self, user, opt, agree):
+        return np.minimum(np.maximum(user, opt - self.delta), opt + self.delta)
+
     def _options(self):
         return {"delta": self.delta}
 
@@ -171,6 +200,10 @@ class Replace(Gate):
     def _rule(user, opt, agree):
         return user if agree else opt
 
+    @staticmethod
+    def _rule_array(user, opt, agree):
+        return np.where(agree, user, opt)
+
 
 @REGISTRY.register("blend")
 class Blend(Gate):
@@ -183,6 +216,9 @@ class Blend(Gate):
         self.alpha = float(check_scalar(alpha, "alpha", low=0.0, high=1.0))
 
     def _rule(self, user, opt, agree):
+        return self.alpha * opt + (1.0 - self.alpha) * user
+
+    def _rule_array(self, user, opt, agree):
         return self.alpha * opt + (1.0 - self.alpha) * user
 
     def _options(self):
@@ -199,6 +235,10 @@ class UserOnly(Gate):
     def _rule(user, opt, agree):
         return user
 
+    @staticmethod
+    def _rule_array(user, opt, agree):
+        return user.copy()
+
 
 @REGISTRY.register("autonomy")
 class Autonomy(Gate):
@@ -209,6 +249,10 @@ class Autonomy(Gate):
     @staticmethod
     def _rule(user, opt, agree):
         return opt
+
+    @staticmethod
+    def _rule_array(user, opt, agree):
+        return opt.copy()
 
 
 def get(spec, **overrides):

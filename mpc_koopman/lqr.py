@@ -5,11 +5,13 @@ the reference (see :meth:`LinearModel.steady_input`); the paper's controller wit
 affine term is the special case c = 0.
 """
 
+from operator import mul
+
 import numpy as np
 import scipy.linalg
 
 from ._validation import as_array, as_vector, check_symmetric_psd
-from .errors import NotStabilizableError, RiccatiError
+from .errors import DimensionError, NotStabilizableError, RiccatiError
 from .linear_model import LinearModel
 
 __all__ = ["lqr", "check_stabilizable", "LQRController"]
@@ -123,6 +125,8 @@ class LQRController:
         if np.any(self.u_min > self.u_max):
             raise ValueError(f"u_min must be <= u_max, got {self.u_min} and {self.u_max}")
         self.K, self.P = lqr(model.A, model.B, self.Q, self.R)
+        self._K = self.K.tolist()
+        self._lo, self._hi = self.u_min.tolist(), self.u_max.tolist()
         self._ref = None
         self._clipped = None
 
@@ -130,22 +134,35 @@ class LQRController:
         """u_ss for ``x_ref`` (nx,): the input that holds the affine model at the reference."""
         return self.model.steady_input(x_ref)
 
+    def law(self, x_ref):
+        """The law at ``x_ref`` (nx,) as u = clip(u0 - K x, u_min, u_max): ``(u0, K)``,
+        ndarrays (nu,) and (nu, nx), with u0 = u_ss(x_ref) + K x_ref."""
+        x_ref = np.asarray(x_ref, dtype=float)
+        return self.steady_input(x_ref) + self.K @ x_ref, self.K
+
     def control(self, x, x_ref):
         """The clipped LQR input for state ``x`` (nx,) and reference ``x_ref`` (nx,)."""
+        return np.array(self.control_list(np.asarray(x, dtype=float).tolist(), x_ref))
+
+    def control_list(self, x, x_ref):
+        """:meth:`control` for ``x`` a list of floats, returning a list: the flying loop's hot
+        path (a (nu, nx) product on Python floats beats numpy's per-call overhead)."""
         # u = u_ss - K (x - x_ref) = u0 - K x, with u0 cached for the (usually one) goal. The
         # cache is keyed on a read-only array: when the caller passes that very array (as
         # SharedController does), it cannot have changed and the comparison is skipped.
         if x_ref is not self._ref:
             x_ref = np.asarray(x_ref, dtype=float)
             if self._ref is None or not np.array_equal(x_ref, self._ref):
-                self._u0 = self.steady_input(x_ref) + self.K @ x_ref
+                self._u0 = self.law(x_ref)[0].tolist()
             if x_ref.flags.writeable:
                 x_ref = x_ref.copy()
                 x_ref.flags.writeable = False
             self._ref = x_ref
-        u = self._u0 - self.K @ np.asarray(x, dtype=float)
-        out = np.minimum(np.maximum(u, self.u_min), self.u_max)
-        self._clipped = u.tolist() != out.tolist()
+        if len(x) != self.model.nx:
+            raise DimensionError(f"x must have {self.model.nx} entries, got {len(x)}")
+        u = [c - sum(map(mul, row, x)) for c, row in zip(self._u0, self._K)]
+        out = [min(max(v, lo), hi) for v, lo, hi in zip(u, self._lo, self._hi)]
+        self._clipped = u != out
         return out
 
     @property

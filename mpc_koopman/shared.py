@@ -14,7 +14,7 @@ Failure policy (never a NaN to an actuator)
   ``info["user_fault"]`` is True.
 """
 
-import math
+from math import isfinite
 
 import numpy as np
 
@@ -64,7 +64,9 @@ class SharedController:
         self.u_max = np.asarray(
             getattr(controller, "u_max", np.inf) if u_max is None else u_max, dtype=float
         )
-        self._apply = gate.apply if isinstance(gate, Gate) else _generic_apply(gate)
+        self._apply = gate.apply_list if isinstance(gate, Gate) else _generic_apply(gate)
+        self._fast_control = callable(getattr(controller, "control_list", None))
+        self._bounds = None  # u_min, u_max as lists of floats, broadcast on the first step
 
     def step(self, x, u_user):
         """One shared-control step.
@@ -86,53 +88,82 @@ class SharedController:
         """
         x = np.asarray(x, dtype=float)
         u_user = np.asarray(u_user, dtype=float)
-        user_fault = not _finite(u_user)
-        if user_fault:
-            u_user = np.where(np.isfinite(u_user), u_user, 0.0)
-        u_opt, reason = None, None
-        if not _finite(x):
-            reason = "non-finite state"
-        else:
-            try:
-                u_opt = np.asarray(self.controller.control(x, self.x_ref), dtype=float)
-            except _NUMERICAL_ERRORS as exc:
-                reason = f"controller failed: {type(exc).__name__}: {exc}"
-            else:
-                if not _finite(u_opt):
-                    reason, u_opt = "controller returned a non-finite input", None
-        if reason is None:
-            if u_user.shape != u_opt.shape:
-                raise DimensionError(
-                    f"u_user must have the controller's input shape {u_opt.shape}, got "
-                    f"{u_user.shape}"
-                )
-            u, agree = self._apply(u_user, u_opt)
-            if not _finite(u):  # a custom gate's fault: no NaN goes to an actuator
-                reason, agree = "gate returned a non-finite input", None
-        if reason is not None:
-            u = u_user if self.on_failure == "user" else np.zeros_like(u_user)
-            agree = None
-        u = np.minimum(np.maximum(u, self.u_min), self.u_max)
+        for name, a in (("x", x), ("u_user", u_user)):
+            if a.ndim != 1:
+                raise DimensionError(f"{name} must be a vector, got shape {a.shape}")
+        u, u_opt, agree, reason, user_fault = self._step(x.tolist(), u_user.tolist())
         info = {
-            "u_opt": u_opt,
-            "agree": agree,
+            "u_opt": None if u_opt is None else np.array(u_opt),
+            "agree": None if agree is None else np.array(agree),
             "status": getattr(self.controller, "status", None),
             "fallback": reason,
             "user_fault": user_fault,
         }
-        return u, info
+        return np.array(u), info
 
+    def step_list(self, x, u_user):
+        """:meth:`step` on lists of floats, the flying loop's hot path.
 
-def _finite(a):
-    """All entries finite; for the few entries of a state or input, Python's test on a list
-    is faster than numpy's isfinite + all."""
-    return all(map(math.isfinite, a.ravel().tolist()))
+        Returns
+        -------
+        u_applied : list of float, (nu,)
+        u_opt : list of float, (nu,), or None when u* is unavailable
+        """
+        return self._step(x, u_user)[:2]
+
+    def _control(self, x):
+        """u* (list) for x (list): the controller's ``control_list`` if it has one (the
+        clipped LQR), else its ``control`` on arrays."""
+        if self._fast_control:
+            return self.controller.control_list(x, self.x_ref)
+        u = self.controller.control(np.array(x), self.x_ref)
+        return np.asarray(u, dtype=float).ravel().tolist()
+
+    def _step(self, x, uu):
+        """The step on lists: (u_applied, u_opt, agree, fallback reason, user_fault)."""
+        user_fault = not all(map(isfinite, uu))
+        if user_fault:
+            uu = [v if isfinite(v) else 0.0 for v in uu]
+        u_opt = agree = reason = None
+        if not all(map(isfinite, x)):
+            reason = "non-finite state"
+        else:
+            try:
+                u_opt = self._control(x)
+            except _NUMERICAL_ERRORS as exc:
+                reason = f"controller failed: {type(exc).__name__}: {exc}"
+            else:
+                if not all(map(isfinite, u_opt)):
+                    reason, u_opt = "controller returned a non-finite input", None
+        if reason is None:
+            if len(uu) != len(u_opt):
+                raise DimensionError(
+                    f"u_user must have the controller's input shape ({len(u_opt)},), got "
+                    f"({len(uu)},)"
+                )
+            u, agree = self._apply(uu, u_opt)
+            if not all(map(isfinite, u)):  # a custom gate's fault: no NaN goes to an actuator
+                reason, agree = "gate returned a non-finite input", None
+        if reason is not None:
+            u = uu if self.on_failure == "user" else [0.0] * len(uu)
+        if self._bounds is None or len(self._bounds[0]) != len(u):
+            self._bounds = [
+                np.broadcast_to(b, (len(u),)).tolist() for b in (self.u_min, self.u_max)
+            ]
+        return (
+            [min(max(v, lo), hi) for v, lo, hi in zip(u, *self._bounds)],
+            u_opt,
+            agree,
+            reason,
+            user_fault,
+        )
 
 
 def _generic_apply(gate):
-    """``apply`` for a plain callable gate: its output, and the raw sign agreement."""
+    """``apply_list`` for a plain callable gate: its output, and the raw sign agreement."""
 
     def apply(u_user, u_opt):
-        return np.asarray(gate(u_user, u_opt), dtype=float), np.sign(u_user) == np.sign(u_opt)
+        u = np.asarray(gate(np.array(u_user), np.array(u_opt)), dtype=float).ravel().tolist()
+        return u, [(a > 0) - (a < 0) == (b > 0) - (b < 0) for a, b in zip(u_user, u_opt)]
 
     return apply

@@ -53,6 +53,19 @@ def test_same_seed_same_trajectory_bit_for_bit():
     assert not np.array_equal(a[0], rollout(LunarLander(), 12)[0])
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_an_episode_does_not_depend_on_the_one_before(seed):
+    """A reused environment flies an episode exactly as a fresh one (the study reuses them).
+    A crash's last contact correction once leaked into the next episode's first step."""
+    used = LunarLander()
+    used.reset(seed=seed)
+    terminated = False
+    while not terminated:  # engines off: fall and crash
+        _, _, terminated, _, info = used.step(np.array([-1.0, 0.0]))
+    assert info["outcome"] == "crash"
+    assert np.array_equal(rollout(used, 11), rollout(LunarLander(), 11))
+
+
 def test_start_noise_and_push_within_their_ranges():
     env = LunarLander()
     total_mass = env.physics.mass + sum(leg.mass for leg in env.physics.legs)

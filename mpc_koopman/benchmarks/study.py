@@ -5,9 +5,12 @@ Loops timed (steps per second, reported as the ratio raw / loop = the loop's cos
 physics steps):
 
 * ``raw``: ``env.step`` with a fixed hover input (the baseline);
-* ``user``: a synthetic pilot flying alone (User Control, training, observation);
-* ``lqr``: the pilot under shared control with the clipped LQR and the half-plane gate;
+* ``user``: synthetic pilots flying alone (User Control, training, observation);
+* ``lqr``: the pilots under shared control with the clipped LQR and the half-plane gate;
 * ``mpc``: the same with the MPC (DAQP back end, horizon 30).
+
+The pilots loops fly a paradigm block of each of 16 participants (10 trials each, as in the
+paper) the way a study flies them: in lockstep (:class:`~mpc_koopman.study.fleet.Fleet`).
 """
 
 import tempfile
@@ -16,11 +19,10 @@ import time
 import numpy as np
 
 from ..demonstrations import pilot_model
-from ..gating import get as get_gate
 from ..pilots import make_population
-from ..shared import SharedController
 from ..study import StudyConfig, run_study
-from ..study.trial import fly, make_controller
+from ..study.fleet import Fleet, Flight
+from ..study.trial import shared_control
 
 
 def _raw_rate(env, n):
@@ -34,12 +36,25 @@ def _raw_rate(env, n):
     return n / (time.perf_counter() - t0)
 
 
-def _loop_rate(env, pilot, shared, n_steps):
-    steps, seed = 0, 0
+def _loop_rate(task, people, shared, n_steps):
+    """Steps per second of blocks of 10 trials of each of ``people`` (a Population's
+    participants) under ``shared`` (a SharedController factory, or None), until n_steps."""
+
+    def block(p, b):
+        ctrl = None if shared is None else shared()
+        flights = [
+            Flight(p.traits.at_trial(20 + k), seed=1000 * b + 10 * int(p.id[1:]) + k, shared=ctrl)
+            for k in range(10)
+        ]
+        results = yield flights
+        return sum(len(r["U_applied"]) for r in results)
+
+    fleet = Fleet(task.pilot, task.make_env, 1000)
+    steps, b = 0, 0
     t0 = time.perf_counter()
     while steps < n_steps:
-        steps += len(fly(env, pilot, shared, seed=seed, practice=20, max_steps=1000)["U_applied"])
-        seed += 1
+        steps += sum(fleet.run([block(p, b) for p in people]))
+        b += 1
     return steps / (time.perf_counter() - t0)
 
 
@@ -47,14 +62,15 @@ def run(args):
     task = args.task
     n = 5_000 if args.quick else 30_000
     env = task.make_env()
-    pilot = make_population(0, n=1).individuals[0].pilot(task.pilot)
+    people = make_population(0).individuals
     model = pilot_model(task)
-    gate = get_gate("half-plane", dead_low=task.dead_low, dead_high=task.dead_high)
     rates = {"raw": np.median([_raw_rate(env, n) for _ in range(3)])}
-    rates["user"] = _loop_rate(env, pilot, None, n)
+    rates["user"] = _loop_rate(task, people, None, n)
     for name in ("lqr", "mpc"):
-        ctrl = make_controller(model, task, StudyConfig(controller=name, solver="daqp"))
-        rates[name] = _loop_rate(env, pilot, SharedController(ctrl, gate, task.x_goal), n)
+        config = StudyConfig(controller=name, solver="daqp")
+        rates[name] = _loop_rate(
+            task, people, lambda c=config: shared_control(model, task, c)[0], n
+        )
     print(f"study loop, steps per second ({n:,} steps each, same process)")
     print(f"{'loop':6s} {'steps/s':>10s} {'x raw step':>11s}")
     for k, v in rates.items():

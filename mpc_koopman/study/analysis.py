@@ -194,9 +194,7 @@ def _judge(measure, comp):
         return False, "not testable (too few values)"
     if measure == "success":
         user = means["user"]
-        trend = user is not None and all(
-            means[s] is not None and means[s] > user for s in SHARED
-        )
+        trend = user is not None and all(means[s] is not None and means[s] > user for s in SHARED)
         ok = trend and not a["significant"]
         return ok, (
             "trend "

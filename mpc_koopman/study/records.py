@@ -111,13 +111,20 @@ class TrialRecord:
     def load(cls, path):
         """Read a trial file; a damaged or foreign file raises :class:`ModelFileError`."""
         arrays, meta = read_archive(
-            path, FORMAT, FORMAT_VERSION, ("X", "U_user", "U_opt", "U_applied"),
-            ("participant", "paradigm", "phase", "trial", "seed", "outcome", "dt"), "trial file",
+            path,
+            FORMAT,
+            FORMAT_VERSION,
+            ("X", "U_user", "U_opt", "U_applied"),
+            ("participant", "paradigm", "phase", "trial", "seed", "outcome", "dt"),
+            "trial file",
         )
         T = len(arrays["U_applied"])
         X, nu = arrays["X"], arrays["U_applied"].shape[-1]
-        if (X.ndim != 2 or len(X) != T + 1
-                or any(arrays[k].shape != (T, nu) for k in ("U_user", "U_opt", "U_applied"))):
+        if (
+            X.ndim != 2
+            or len(X) != T + 1
+            or any(arrays[k].shape != (T, nu) for k in ("U_user", "U_opt", "U_applied"))
+        ):
             raise ModelFileError(
                 f"{path}: array shapes disagree (X must be (T+1, nx), the inputs (T, nu)), got "
                 + ", ".join(f"{k} {v.shape}" for k, v in arrays.items())

@@ -8,7 +8,6 @@ derive from the trial's identity (:func:`~mpc_koopman.study.protocol.trial_seed`
 results do not depend on the executor or the number of workers.
 """
 
-import functools
 import json
 from concurrent.futures import Executor, as_completed
 from pathlib import Path
@@ -19,9 +18,10 @@ from ..edmd import EDMD
 from ..errors import ArgumentError, ModelFileError
 from ..io import write_text_atomic
 from ..pilots import make_population
+from .fleet import Fleet, Flight
 from .protocol import StudyConfig, paradigm_order, trial_seed
 from .records import TrialRecord, trial_path
-from .trial import fly, record, shared_control
+from .trial import shared_control
 
 __all__ = ["run_study", "fit_group_model", "MODEL_GROUPS"]
 
@@ -29,18 +29,9 @@ __all__ = ["run_study", "fit_group_model", "MODEL_GROUPS"]
 MODEL_GROUPS = {"individual": None, "general": "general", "expert": "expert"}
 
 
-def _max_steps(env):
-    return int(getattr(env.unwrapped, "max_steps", 1000))
-
-
-def _fly_record(env, pilot, shared, *, seed, practice, max_steps, **meta):
-    """Fly one trial (:func:`~mpc_koopman.study.trial.fly`) and wrap it as a TrialRecord."""
-    arrays = fly(env, pilot, shared, seed=seed, practice=practice, max_steps=max_steps)
-    return record(arrays, seed=seed, **meta)
-
-
 def load_or_fly(path, fly_trial):
-    """The trial at ``path`` if a valid file is there, else fly it and write it."""
+    """The trial at ``path`` if a valid file is there, else ``fly_trial()``'s record, written
+    there (the participant program's sessions)."""
     if path.exists():
         try:
             return TrialRecord.load(path)
@@ -51,59 +42,58 @@ def load_or_fly(path, fly_trial):
     return rec
 
 
-def intro_job(task, config, participant, out):
-    """Training (until ``streak`` successes in a row) then observed trials of one person.
+def _flight(task, config, out, participant, phase, paradigm, k, practice, shared, extra):
+    """The Flight of one trial of a study, its file and record fields."""
+    return Flight(
+        traits=participant.traits.at_trial(practice),
+        seed=trial_seed(config.seed, participant.id, phase, paradigm, k),
+        shared=shared,
+        path=trial_path(out, participant.id, phase, paradigm, k),
+        meta={
+            "participant": participant.id,
+            "paradigm": paradigm,
+            "phase": phase,
+            "trial": k,
+            "dt": task.dt,
+            "extra": dict(extra, practice=practice),
+        },
+    )
+
+
+def intro_program(task, config, participant, out):
+    """Training (until ``streak`` successes in a row) then observed trials of one person: a
+    :mod:`~mpc_koopman.study.fleet` program.
 
     Returns
     -------
     dict
         ``participant``, ``training`` (trials flown in training), ``observed`` (paths).
     """
-    env = task.make_env()
-    pilot = participant.pilot(task.pilot)
-    max_steps = _max_steps(env)
+    extra = {"group": participant.group}
 
-    def trial(phase, k, practice):
-        seed = trial_seed(config.seed, participant.id, phase, "none", k)
-        path = trial_path(out, participant.id, phase, "none", k)
-        fly_trial = functools.partial(
-            _fly_record,
-            env,
-            pilot,
-            None,
-            seed=seed,
-            practice=practice,
-            max_steps=max_steps,
-            participant=participant.id,
-            paradigm="none",
-            phase=phase,
-            trial=k,
-            dt=task.dt,
-            extra={"practice": practice, "group": participant.group},
-        )
-        return load_or_fly(path, fly_trial)
+    def flight(phase, k, practice):
+        return _flight(task, config, out, participant, phase, "none", k, practice, None, extra)
 
     streak = n_training = 0
     while streak < config.streak and n_training < config.max_training:
-        streak = streak + 1 if trial("training", n_training, n_training).success else 0
+        (rec,) = yield [flight("training", n_training, n_training)]
+        streak = streak + 1 if rec.success else 0
         n_training += 1
-    observed = []
-    for k in range(config.observed):
-        trial("observation", k, n_training + k)
-        observed.append(str(trial_path(out, participant.id, "observation", "none", k)))
-    env.close()
-    return {"participant": participant.id, "training": n_training, "observed": observed}
+    observed = [flight("observation", k, n_training + k) for k in range(config.observed)]
+    yield observed
+    return {
+        "participant": participant.id,
+        "training": n_training,
+        "observed": [str(f.path) for f in observed],
+    }
 
 
-def block_job(task, config, participant, paradigm, position, model, practice0, out):
-    """The ``config.trials`` trials of one participant in one paradigm.
+def block_program(task, config, participant, paradigm, position, model, practice0, out):
+    """The ``config.trials`` trials of one participant in one paradigm: a program.
 
     ``model`` is the LinearModel of the paradigm (None for User Control); ``position`` is the
     block's place in the participant's order; ``practice0`` the trials flown before it.
     """
-    env = task.make_env()
-    pilot = participant.pilot(task.pilot)
-    max_steps = _max_steps(env)
     shared = None
     extra = {
         "position": position,
@@ -115,29 +105,22 @@ def block_job(task, config, participant, paradigm, position, model, practice0, o
     if model is not None:
         shared, described = shared_control(model, task, config)
         extra.update(described)
-    for k in range(config.trials):
-        seed = trial_seed(config.seed, participant.id, "paradigm", paradigm, k)
-        path = trial_path(out, participant.id, "paradigm", paradigm, k)
-        if shared is not None and hasattr(shared.controller, "reset"):
-            shared.controller.reset()
-        fly_trial = functools.partial(
-            _fly_record,
-            env,
-            pilot,
-            shared,
-            seed=seed,
-            practice=practice0 + k,
-            max_steps=max_steps,
-            participant=participant.id,
-            paradigm=paradigm,
-            phase="paradigm",
-            trial=k,
-            dt=task.dt,
-            extra=dict(extra, practice=practice0 + k),
-        )
-        load_or_fly(path, fly_trial)
-    env.close()
+    args = (task, config, out, participant, "paradigm", paradigm)
+    yield [_flight(*args, k, practice0 + k, shared, extra) for k in range(config.trials)]
     return {"participant": participant.id, "paradigm": paradigm, "trials": config.trials}
+
+
+def fly_programs(task, programs):
+    """Run :mod:`~mpc_koopman.study.fleet` programs together in this process (a job of the
+    executor); returns their results in order."""
+    env = task.make_env()
+    max_steps = int(getattr(env.unwrapped, "max_steps", 1000))
+    envs = iter([env])
+    fleet = Fleet(task.pilot, lambda: next(envs, None) or task.make_env(), max_steps)
+    results = fleet.run([make(*args) for make, args in programs])
+    for e in fleet.envs:
+        e.close()
+    return results
 
 
 def fit_group_model(paths, task, config):
@@ -166,8 +149,24 @@ class _Inline(Executor):
         return f
 
 
+#: Programs per job on a pool (inline, all of a stage fly together): a job must hold enough
+#: trials to share the per-step work, and a stage enough jobs to keep the workers busy.
+JOB_SIZE = {"intro": 8, "block": 16}
+
+
+def _jobs(task, programs, executor):
+    """The stage's programs in jobs of :func:`fly_programs`: one job inline, else chunks."""
+    size = len(programs) if isinstance(executor, _Inline) else JOB_SIZE[_stage(programs)]
+    return [(fly_programs, (task, programs[i : i + size])) for i in range(0, len(programs), size)]
+
+
+def _stage(programs):
+    return "intro" if programs and programs[0][0] is intro_program else "block"
+
+
 def _run_jobs(executor, jobs, progress, weight):
-    """Submit ``jobs`` (fn, args) and return their results in submission order."""
+    """Submit ``jobs`` (fn, args), each returning a list of program results, and return all
+    the results in submission order."""
     futures = [executor.submit(fn, *args) for fn, args in jobs]
     index = {f: i for i, f in enumerate(futures)}
     results = [None] * len(futures)
@@ -176,12 +175,12 @@ def _run_jobs(executor, jobs, progress, weight):
             i = index[f]
             results[i] = f.result()
             if progress is not None:
-                progress.update(weight(results[i]))
+                progress.update(sum(weight(r) for r in results[i]))
     except BaseException:
         for f in futures:
             f.cancel()
         raise
-    return results
+    return [r for job in results for r in job]
 
 
 def _check_same_study(path, config):
@@ -246,7 +245,7 @@ def run_study(config, task, out, executor=None, progress=True):
     try:
         intros = _run_jobs(
             executor,
-            [(intro_job, (task, config, p, out)) for p in population],
+            _jobs(task, [(intro_program, (task, config, p, out)) for p in population], executor),
             bar,
             lambda r: len(r["observed"]),
         )
@@ -260,28 +259,16 @@ def run_study(config, task, out, executor=None, progress=True):
             models[p.id] = fit_group_model(by_id[p.id]["observed"], task, config)
         for name, m in models.items():
             m.save(model_dir / f"{name}.npz")
-        jobs, orders = [], {}
+        blocks, orders = [], {}
         for i, p in enumerate(population.individuals):
             orders[p.id] = paradigm_order(i)
             practice0 = by_id[p.id]["training"] + config.observed
             for pos, paradigm in enumerate(orders[p.id]):
                 model = None if paradigm == "user" else models[MODEL_GROUPS[paradigm] or p.id]
-                jobs.append(
-                    (
-                        block_job,
-                        (
-                            task,
-                            config,
-                            p,
-                            paradigm,
-                            pos,
-                            model,
-                            practice0 + pos * config.trials,
-                            out,
-                        ),
-                    )
-                )
-        _run_jobs(executor, jobs, bar, lambda r: r["trials"])
+                practice = practice0 + pos * config.trials
+                args = (task, config, p, paradigm, pos, model, practice, out)
+                blocks.append((block_program, args))
+        _run_jobs(executor, _jobs(task, blocks, executor), bar, lambda r: r["trials"])
     finally:
         if bar is not None:
             bar.close()

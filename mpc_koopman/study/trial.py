@@ -1,7 +1,5 @@
 """Fly one trial: a pilot, optionally under shared control, in a task's environment."""
 
-import numpy as np
-
 from .records import TrialRecord
 
 __all__ = ["fly", "make_controller", "shared_control", "record"]
@@ -48,12 +46,15 @@ def shared_control(model, task, config):
 def fly(env, pilot, shared, *, seed, practice, max_steps):
     """Run one trial to its end and return the arrays of a :class:`TrialRecord`.
 
+    (A study flies its trials many at once, :class:`~mpc_koopman.study.fleet.Fleet`; this is
+    the same flight alone, with the same result.)
+
     Parameters
     ----------
     env : gymnasium.Env
         Observation = physical state; ``info["outcome"]`` set when the episode ends.
     pilot : Pilot
-        The synthetic participant (``start_trial(rng, practice)``, ``act(x)``).
+        The synthetic participant: its policy and untrained traits.
     shared : SharedController or None
         None flies the user's input unchanged (User Control, training, observation).
     seed : int
@@ -69,35 +70,13 @@ def fly(env, pilot, shared, *, seed, practice, max_steps):
         ``X`` (T+1, nx), ``U_user``, ``U_opt`` (NaN without shared control), ``U_applied``
         (T, nu), ``outcome``.
     """
-    obs, _ = env.reset(seed=seed)
-    pilot.start_trial(np.random.default_rng([seed, 1]), practice)
-    # Python lists while flying (an append is cheaper than a numpy row assignment), stacked
-    # once at the end.
-    X, U_user, U_opt, U_applied = [obs], [], [], []
-    nan = np.full(env.action_space.shape[0], np.nan)
-    outcome = "timeout"
-    for _ in range(max_steps):
-        u_user = pilot.act(obs)
-        if shared is None:
-            u, u_opt = u_user, nan
-        else:
-            u, info = shared.step(obs, u_user)
-            u_opt = nan if info["u_opt"] is None else info["u_opt"]
-        U_user.append(u_user)
-        U_opt.append(u_opt)
-        U_applied.append(u)
-        obs, _, terminated, truncated, info = env.step(u)
-        X.append(obs)
-        if terminated or truncated:
-            outcome = info.get("outcome") or ("timeout" if truncated else "crash")
-            break
-    return {
-        "X": np.array(X, dtype=float),
-        "U_user": np.array(U_user, dtype=float),
-        "U_opt": np.array(U_opt, dtype=float),
-        "U_applied": np.array(U_applied, dtype=float),
-        "outcome": outcome,
-    }
+    from .fleet import Fleet, Flight
+
+    def program():
+        (arrays,) = yield [Flight(pilot.traits.at_trial(practice), seed, shared)]
+        return arrays
+
+    return Fleet(pilot.policy, lambda: env, max_steps, capacity=1).run([program()])[0]
 
 
 def record(arrays, *, participant, paradigm, phase, trial, seed, dt, extra):

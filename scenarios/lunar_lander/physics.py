@@ -228,6 +228,10 @@ class LanderPhysics:
             py = y - (math.sin(a) * ax + math.cos(a) * ay)
             bodies.append((leg, a, px, py, vx - w * (py - cgy), vy + w * (px - cgx), 0.0))
         for body, angle, bx, by, bvx, bvy, c in bodies:
+            # A contact's position correction of the last step waits in the body (Chipmunk's
+            # v_bias, w_bias) to be added to the next position update; a zero-length update
+            # spends it, so an episode does not inherit the last one's ground contact.
+            pymunk.Body.update_position(body, 0.0)
             # Chipmunk turns a body about its centre of mass: set the angle, then the origin.
             angle -= w * DT
             body.angle = angle

@@ -1,7 +1,5 @@
 """A heuristic PD pilot that flies the lander to a goal and holds it there."""
 
-import math
-
 import numpy as np
 
 from .constants import GOAL, GRAVITY, MAIN_ENGINE_POWER, MAIN_ENGINE_Y
@@ -46,20 +44,30 @@ class Pilot:
         self.k_theta, self.k_omega, self.max_tilt = k_theta, k_omega, max_tilt
 
     def __call__(self, x):
-        """Input ``[u_main, u_rot]`` (ndarray, (2,)) for state ``x`` (array_like, (6,))."""
-        px, py, th, vx, vy, w = np.asarray(x, dtype=float).tolist()
+        """Input ``[u_main, u_rot]`` for state ``x``: (2,) for x (6,), or (k, 2) for a batch
+        of states (k, 6) (the synthetic participants fly many trials at once)."""
+        x = np.asarray(x, dtype=float)
+        px, py, th, vx, vy, w = (x[..., i] for i in range(6))
         gx, gy = self.goal
-        ax = self.kx * (gx - px) - self.kvx * vx                   # wanted, m/s^2
-        tilt = min(max(-ax / -GRAVITY, -self.max_tilt), self.max_tilt)  # +theta pushes to -x
-        u_rot = self.k_theta * (th - tilt) + self.k_omega * w
+        ax = self.kx * (gx - px) - self.kvx * vx                       # wanted, m/s^2
+        tilt = _clip(ax / GRAVITY, -self.max_tilt, self.max_tilt)      # +theta pushes to -x
+        u = np.empty(x.shape[:-1] + (2,))
+        u[..., 1] = _clip(self.k_theta * (th - tilt) + self.k_omega * w, -1.0, 1.0)
 
-        y_target = gy + 0.5 * max(0.0, abs(gx - px) - 1.0)
-        ay = min(max(self.ky * (y_target - py) - self.kvy * vy, -8.0), 6.0)
-        power = (ay - GRAVITY) / (_FULL_THRUST * max(math.cos(th), 0.5))
+        y_target = gy + 0.5 * np.maximum(np.abs(gx - px) - 1.0, 0.0)
+        ay = _clip(self.ky * (y_target - py) - self.kvy * vy, -8.0, 6.0)
+        power = (ay - GRAVITY) / (_FULL_THRUST * np.maximum(np.cos(th), 0.5))
         # "on" starts at 0.1 (55 % power), clear of a joystick dead zone that would read a
         # barely positive stick as off
-        u_main = -1.0 if power < 0.25 else min(max(2.0 * power - 1.0, 0.1), 1.0)
-        return np.array([u_main, min(max(u_rot, -1.0), 1.0)])
+        u[..., 0] = np.where(power < 0.25, -1.0, _clip(2.0 * power - 1.0, 0.1, 1.0))
+        return u
+
+    batch = __call__  # the synthetic participants' vectorised entry point
+
+
+def _clip(a, lo, hi):
+    """np.clip without its Python-level overhead (the pilot runs every step)."""
+    return np.minimum(np.maximum(a, lo), hi)
 
 
 pilot = Pilot()

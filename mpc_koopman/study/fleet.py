@@ -1,0 +1,332 @@
+"""Fly many trials at once: the study's flying loop, in lockstep over up to ``capacity`` trials.
+
+Every step, the pilots of all trials in flight act in one vectorised call
+(:class:`~mpc_koopman.pilots.Squad`), the trials under the clipped LQR get u* and the gate's
+arbitration in a few array operations, and then each trial's environment steps. The per-step
+cost of the pilot and the controller is thus shared by the trials in flight, which is what
+keeps the loop near the cost of the physics alone (``mpc-koopman bench study``).
+
+A trial flies the same whichever trials share its steps: the pilot's and the LQR's arithmetic
+is elementwise per trial, each trial has its own generator (seeded from its seed) and its own
+environment reset with its seed. Controllers with memory (the MPC's warm starts) run one trial
+at a time per controller object, reset at the start of each trial, through
+:meth:`SharedController.step_list <mpc_koopman.shared.SharedController.step_list>`.
+
+Who decides what to fly is a *program*: a generator that yields a list of :class:`Flight`
+and receives, in the same order, their results (:class:`~mpc_koopman.study.records.TrialRecord`
+when the flight names a file, else :func:`~mpc_koopman.study.trial.fly`'s arrays); its return
+value is the program's result. A training loop that needs each outcome before it goes on
+yields one flight at a time; a block of independent trials yields them together.
+"""
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ModelFileError
+from ..gating import Gate
+from ..lqr import LQRController
+from ..pilots import Squad, Traits
+from ..shared import SharedController
+from .records import TrialRecord
+
+__all__ = ["Flight", "Fleet"]
+
+USER, LAW, STEP = 0, 1, 2  # a slot's shared control: none, clipped LQR in arrays, step_list
+
+#: Trials in flight at once by default: enough to share the per-step work, small enough to
+#: keep the logs (capacity x max_steps x (nx + 3 nu) floats) in a few megabytes.
+CAPACITY = 64
+
+
+@dataclass(eq=False)
+class Flight:
+    """One trial to fly.
+
+    Attributes
+    ----------
+    traits : Traits
+        The pilot's effective traits for this trial (:meth:`Traits.at_trial`).
+    seed : int
+        Resets the environment; ``[seed, 1]`` seeds the pilot's generator.
+    shared : SharedController or None
+        None flies the user's input unchanged.
+    path : path, optional
+        The trial's file: an existing valid file is loaded instead of flying, and a flown
+        trial is written there (atomically) as soon as it ends.
+    meta : dict, optional
+        The :class:`TrialRecord` fields besides the arrays, outcome and seed (participant,
+        paradigm, phase, trial, dt, extra); required with ``path``.
+    """
+
+    traits: Traits
+    seed: int
+    shared: object = None
+    path: object = None
+    meta: dict = field(default=None)
+
+    def load(self):
+        """The record on disk, or None if there is none (or it is damaged: fly it again)."""
+        if self.path is None or not self.path.exists():
+            return None
+        try:
+            return TrialRecord.load(self.path)
+        except ModelFileError:
+            return None
+
+    def finish(self, arrays):
+        """The flight's result from its arrays: a saved TrialRecord, or the arrays."""
+        if self.meta is None:
+            return arrays
+        rec = TrialRecord(seed=self.seed, **self.meta, **arrays)
+        if self.path is not None:
+            rec.save(self.path)
+        return rec
+
+
+class Fleet:
+    """Flies the flights of programs, up to ``capacity`` at once.
+
+    Parameters
+    ----------
+    policy : callable
+        The base policy of every pilot (the scenario's heuristic pilot).
+    make_env : callable
+        ``make_env() -> env``; one environment per slot, reused across trials.
+    max_steps : int
+        A bound on each trial's steps (the environment's own limit normally ends it).
+    capacity : int
+        Trials in flight at once.
+    """
+
+    def __init__(self, policy, make_env, max_steps, capacity=CAPACITY):
+        self.make_env, self.max_steps, self.capacity = make_env, int(max_steps), int(capacity)
+        self.squad = Squad(policy, self.capacity)
+        self.envs = []
+        self._shape = None  # (nx, nu)
+        self._laws = {}  # id(shared) -> (shared, its law or None)
+        self._gates, self._gate_keys = [], {}  # one gate per distinct rule seen
+
+    # -- programs ---------------------------------------------------------------------------
+
+    def run(self, programs):
+        """Run the ``programs`` (generators, see the module docstring) to their ends; returns
+        their return values in order."""
+        programs = list(programs)
+        results = [None] * len(programs)
+        self._queue = deque()  # (program, position, flight) waiting for a slot
+        self._pending = {}  # program -> [results so far, flights not done]
+        for i in range(len(programs)):
+            self._advance(programs, i, None, results)
+        self._fly(lambda i, j, value: self._deliver(programs, i, j, value, results))
+        return results
+
+    def _advance(self, programs, i, value, results):
+        """Send ``value`` to program ``i``; queue what it asks for (loading what is on disk)."""
+        while True:
+            try:
+                flights = programs[i].send(value)
+            except StopIteration as stop:
+                results[i] = stop.value
+                return
+            out, missing = [None] * len(flights), 0
+            for j, flight in enumerate(flights):
+                out[j] = flight.load()
+                if out[j] is None:
+                    self._queue.append((i, j, flight))
+                    missing += 1
+            if missing:
+                self._pending[i] = [out, missing]
+                return
+            value = out  # everything was on disk: the program goes on at once
+
+    def _deliver(self, programs, i, j, value, results):
+        entry = self._pending[i]
+        entry[0][j] = value
+        entry[1] -= 1
+        if entry[1] == 0:
+            del self._pending[i]
+            self._advance(programs, i, entry[0], results)
+
+    # -- flying -----------------------------------------------------------------------------
+
+    def _fly(self, deliver):
+        """Fly the queue (which ``deliver`` may grow) until it and the slots are empty."""
+        self._slots = []  # per slot: [program, position, flight, env(, outcome once ended)]
+        self._busy = set()  # ids of controllers with a trial in flight
+        while self._queue or self._slots:
+            self._fill()
+            if not self._slots:
+                raise RuntimeError("flights are waiting for controllers that are never freed")
+            for s in sorted(self._step(), reverse=True):  # descending: packing moves tails
+                deliver(*self._land(s))
+
+    def _fill(self):
+        """Start queued flights in the free slots (one flight per stateful controller)."""
+        waiting = deque()
+        while self._queue and len(self._slots) < self.capacity:
+            i, j, flight = self._queue.popleft()
+            shared = flight.shared
+            if shared is not None and self._law(shared) is None and id(shared) in self._busy:
+                waiting.append((i, j, flight))
+                continue
+            self._start(len(self._slots), i, j, flight)
+        self._queue.extendleft(reversed(waiting))
+
+    def _start(self, s, i, j, flight):
+        if s == len(self.envs):
+            self.envs.append(self.make_env())
+        env = self.envs[s]
+        obs, _ = env.reset(seed=flight.seed)
+        obs = np.asarray(obs, dtype=float)
+        if self._shape is None:
+            self._allocate(len(obs), env.action_space.shape[0])
+        self.squad.start(s, flight.traits, np.random.default_rng([flight.seed, 1]))
+        shared, kind = flight.shared, USER
+        if shared is not None:
+            law = self._law(shared)
+            if law is None:
+                kind = STEP
+                self._busy.add(id(shared))
+                if callable(getattr(shared.controller, "reset", None)):
+                    shared.controller.reset()
+            else:
+                kind = LAW
+                self._u0[s], self._K[s], self._lo[s], self._hi[s], self._blo[s], self._bhi[s] = law
+                self._gid[s] = self._gate_group(shared.gate)
+                self._zero[s] = shared.on_failure == "zero"
+        self._slots.append([i, j, flight, env])
+        self._kind[s], self._t[s] = kind, 0
+        self._X[s] = obs
+        self._logX[s, 0] = obs
+
+    def _allocate(self, nx, nu):
+        cap, T = self.capacity, self.max_steps
+        self._shape = (nx, nu)
+        self._X = np.zeros((cap, nx))
+        self._logX = np.zeros((cap, T + 1, nx))
+        self._logU = np.zeros((3, cap, T, nu))  # user, optimal, applied
+        self._u0, self._lo, self._hi = np.zeros((cap, nu)), np.zeros((cap, nu)), np.zeros((cap, nu))
+        self._blo, self._bhi = np.zeros((cap, nu)), np.zeros((cap, nu))
+        self._K = np.zeros((cap, nu, nx))
+        self._gid = np.zeros(cap, dtype=np.int64)  # slot -> index into self._gates
+        self._kind = np.zeros(cap, dtype=np.int64)  # USER, LAW or STEP
+        self._t = np.zeros(cap, dtype=np.int64)  # steps flown
+        self._zero = np.zeros(cap, dtype=bool)
+
+    def _law(self, shared):
+        """:func:`_affine_law` of ``shared``, worked out once per SharedController."""
+        entry = self._laws.get(id(shared))
+        if entry is None or entry[0] is not shared:
+            entry = self._laws[id(shared)] = (shared, _affine_law(shared))
+        return entry[1]
+
+    def _gate_group(self, gate):
+        """The index of ``gate``'s rule among the distinct rules seen (same type, options and
+        dead zones: one array call serves all the trials that share it)."""
+        dead = (
+            None if gate.dead_low is None else (gate.dead_low.tobytes(), gate.dead_high.tobytes())
+        )
+        key = (type(gate), gate.spec, dead)
+        if key not in self._gate_keys:
+            self._gate_keys[key] = len(self._gates)
+            self._gates.append(gate)
+        return self._gate_keys[key]
+
+    def _step(self):
+        """One step of every trial in flight; returns the slots whose trials ended."""
+        k = len(self._slots)
+        X, kind, t = self._X[:k], self._kind[:k], self._t[:k]
+        u_user = self.squad.act(X)
+        u_opt = np.full_like(u_user, np.nan)
+        u = u_user.copy()
+        n_law = np.count_nonzero(kind == LAW)
+        if n_law:
+            rows = slice(None, k) if n_law == k else np.flatnonzero(kind == LAW)
+            self._lqr(rows, X, u_user, u_opt, u)
+        if n_law < k:
+            for s in np.flatnonzero(kind == STEP).tolist():
+                shared = self._slots[s][2].shared
+                u_s, u_opt_s = shared.step_list(X[s].tolist(), u_user[s].tolist())
+                u[s] = u_s
+                if u_opt_s is not None:
+                    u_opt[s] = u_opt_s
+        rows = np.arange(k)
+        for log, value in zip(self._logU, (u_user, u_opt, u)):
+            log[rows, t] = value
+        t += 1
+        ended = []
+        last = self.max_steps
+        for s, slot in enumerate(self._slots):
+            X[s], _, terminated, truncated, info = slot[3].step(u[s])
+            if terminated or truncated or t[s] >= last:
+                slot.append(info.get("outcome") or ("crash" if terminated else "timeout"))
+                ended.append(s)
+        self._logX[rows, t] = X
+        return ended
+
+    def _lqr(self, s, X, u_user, u_opt, u):
+        """The shared-control step of the trials ``s`` under a clipped LQR, as arrays: the
+        same arithmetic and failure policy as :meth:`SharedController.step`, per row."""
+        x, uu = X[s], u_user[s]
+        if not np.isfinite(uu).all():  # a glitching input reads as 0
+            uu = np.where(np.isfinite(uu), uu, 0.0)
+        K = self._K[s]
+        opt = self._u0[s] - (K * x[:, None, :]).sum(axis=-1)
+        opt = np.minimum(np.maximum(opt, self._lo[s]), self._hi[s])
+        if len(self._gates) == 1:
+            applied = self._gates[0].apply_array(uu, opt)[0]
+        else:
+            applied = np.empty_like(uu)
+            gid = self._gid[s]
+            for g in np.unique(gid).tolist():
+                rows = gid == g
+                applied[rows] = self._gates[g].apply_array(uu[rows], opt[rows])[0]
+        # a non-finite state gives a non-finite u*; either, or a bad gate output, falls back
+        ok = np.isfinite(opt).all(axis=1) & np.isfinite(applied).all(axis=1)
+        fallback = np.where(self._zero[s][:, None], 0.0, uu)
+        applied = np.where(ok[:, None], applied, fallback)
+        u[s] = np.minimum(np.maximum(applied, self._blo[s]), self._bhi[s])
+        u_opt[s] = np.where(ok[:, None], opt, np.nan)
+
+    def _land(self, s):
+        """End the trial in slot ``s``: its result, and the slot freed (the last slot's trial
+        moves into it, keeping the slots in flight packed at 0..k-1)."""
+        i, j, flight, env, outcome = self._slots[s]
+        T = int(self._t[s])
+        arrays = {
+            "X": self._logX[s, : T + 1].copy(),
+            "U_user": self._logU[0, s, :T].copy(),
+            "U_opt": self._logU[1, s, :T].copy(),
+            "U_applied": self._logU[2, s, :T].copy(),
+            "outcome": outcome,
+        }
+        if self._kind[s] == STEP:
+            self._busy.discard(id(flight.shared))
+        last = len(self._slots) - 1
+        if s != last:
+            self._slots[s] = self._slots[last]
+            self.envs[s], self.envs[last] = self.envs[last], self.envs[s]
+            self.squad.move(last, s)
+            for a in (self._X, self._logX, self._u0, self._K, self._lo, self._hi):
+                a[s] = a[last]
+            for a in (self._blo, self._bhi, self._zero, self._gid, self._kind, self._t):
+                a[s] = a[last]
+            self._logU[:, s] = self._logU[:, last]
+        self._slots.pop()
+        return i, j, flight.finish(arrays)
+
+
+def _affine_law(shared):
+    """``(u0, K, u_min, u_max, bound_low, bound_high)`` of a SharedController whose u* is a
+    clipped LQR and whose gate has an array form, or None (it steps one trial at a time)."""
+    if type(shared) is not SharedController or not isinstance(shared.gate, Gate):
+        return None
+    controller = shared.controller
+    if type(controller) is not LQRController:
+        return None
+    u0, K = controller.law(shared.x_ref)
+    nu = len(u0)
+    bounds = [np.broadcast_to(b, (nu,)) for b in (shared.u_min, shared.u_max)]
+    return u0, K, controller.u_min, controller.u_max, *bounds
