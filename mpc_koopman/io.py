@@ -1,5 +1,6 @@
 """Atomic file writes: a file is written whole or not at all."""
 
+import io
 import json
 import os
 import tempfile
@@ -42,6 +43,24 @@ def write_text_atomic(path, text):
         tmp.write_text(text, encoding="utf-8")
 
 
+def write_bytes_atomic(path, data, durable=True):
+    """Write ``data`` (bytes-like) to ``path`` atomically, as :func:`atomic_path` does but
+    through the temporary file's own descriptor (one open fewer: a study writes hundreds)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    try:
+        with open(fd, "wb") as fh:
+            fh.write(data)
+            if durable:
+                fh.flush()
+                os.fsync(fd)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
 def read_archive(path, fmt, version, arrays, meta_keys, what):
     """Read an ``.npz`` archive of arrays plus a JSON ``meta`` entry, and check it.
 
@@ -71,7 +90,8 @@ def read_archive(path, fmt, version, arrays, meta_keys, what):
         No file at ``path``.
     """
     try:
-        with np.load(path, allow_pickle=False) as data:
+        # one read, then parse in memory: much cheaper than the zip reader's small reads
+        with np.load(io.BytesIO(Path(path).read_bytes()), allow_pickle=False) as data:
             found = {k: data[k] for k in data.files}
     except FileNotFoundError:
         raise

@@ -395,8 +395,13 @@ class Squad:
         rows = self._draws[s * _CHUNK : (s + 1) * _CHUNK]
         rows[:, nu : 2 * nu] = self._noise[s] * nrm
         rows[:, 2 * nu] = uni[:, 0] < self._sticky[s]
-        if self._t[s] == 0:
+        t0 = int(self._t[s])
+        if t0 == 0:
             rows[0, 2 * nu] = False  # nothing to repeat yet
+            # the states seen so far: none (a zeroed ring, so that the policy sees finite
+            # numbers in the steps before the delay has passed, whose inputs are zeroed)
+            d = self._depth
+            self._hist[s * d : (s + 1) * d] = 0.0
         flip = np.ones((_CHUNK, nu))
         rate = self._rate[s]
         if rate > 0.0:
@@ -415,6 +420,9 @@ class Squad:
                 free, left = end, max(end - _CHUNK, 0)
             self._burst_left[s], self._burst_dim[s] = left, dim
         rows[:, :nu] = self._gain[s] * flip
+        early = int(self._delay[s]) - t0  # steps of this chunk before the delay has passed
+        if early > 0:
+            rows[:early, :nu] = 0.0
 
     def act(self, X):
         """Inputs of slots ``0..k-1`` for their current states ``X`` (k, nx): ndarray (k, nu).
@@ -435,20 +443,15 @@ class Squad:
                 self._draw_chunk(s)
         draws = self._draws[self._slot_chunk[:k] + row]
         ring = self._ring[:k]
-        delay = self._delay[:k]
         self._hist[ring + t % self._depth] = X
-        u = self._batch(self._hist[ring + (t - delay) % self._depth]) * draws[:, :nu]
-        early = t < delay
-        if early.any():
-            u[early] = 0.0
+        seen = self._hist[ring + (t - self._delay[:k]) % self._depth]
+        u = self._batch(seen) * draws[:, :nu]  # gain x flip: 0 before the delay has passed
         u += draws[:, nu : 2 * nu]
         sat = self._saturation[:k, None]
         u = np.where(
             np.abs(u) < self._dead_zone[:k, None], 0.0, np.minimum(np.maximum(u, -sat), sat)
         )
-        sticky = draws[:, 2 * nu] > 0.0
-        if sticky.any():
-            u[sticky] = self._last[:k][sticky]
+        u = np.where(draws[:, 2 * nu, None] > 0.0, self._last[:k], u)  # sticky: repeat
         self._last[:k] = u
         t += 1
         return u

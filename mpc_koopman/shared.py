@@ -21,8 +21,9 @@ import numpy as np
 from ._validation import as_vector
 from .errors import DimensionError
 from .gating import Gate
+from .lqr import LQRController
 
-__all__ = ["SharedController"]
+__all__ = ["SharedController", "step_lqr_batch"]
 
 # What a controller may raise at run time and the step survives: numerical failures and
 # solver errors (solvers.SolverError is a RuntimeError). Argument errors still propagate.
@@ -111,6 +112,17 @@ class SharedController:
         """
         return self._step(x, u_user)[:2]
 
+    def lqr_law(self):
+        """The step as array arithmetic, when u* is a clipped LQR and the gate a :class:`Gate`:
+        ``(u0, K, u_min, u_max, bound_low, bound_high)`` for :func:`step_lqr_batch`, arrays
+        (nu,), (nu, nx) and four (nu,); None for any other controller or gate."""
+        controller = self.controller
+        if type(controller) is not LQRController or not isinstance(self.gate, Gate):
+            return None
+        u0, K = controller.law(self.x_ref)
+        bounds = [np.broadcast_to(b, u0.shape) for b in (self.u_min, self.u_max)]
+        return u0, K, controller.u_min, controller.u_max, *bounds
+
     def _control(self, x):
         """u* (list) for x (list): the controller's ``control_list`` if it has one (the
         clipped LQR), else its ``control`` on arrays."""
@@ -157,6 +169,51 @@ class SharedController:
             reason,
             user_fault,
         )
+
+
+def step_lqr_batch(x, u_user, law, gates, zero):
+    """:meth:`SharedController.step` of k systems at once, each under a clipped LQR law
+    (:meth:`SharedController.lqr_law`), as array operations; row i is what the step gives
+    system i, up to the order of the sums in K x, with the same failure policy.
+
+    Parameters
+    ----------
+    x : ndarray, (k, nx)
+    u_user : ndarray, (k, nu)
+    law : tuple of ndarray
+        ``u0`` (k, nu), ``K`` (k, nu, nx), ``u_min``, ``u_max``, ``bound_low``,
+        ``bound_high`` (k, nu): the rows' :meth:`~SharedController.lqr_law`.
+    gates : list of (Gate, rows)
+        Each gate's rule applies to its rows (an index array, or a slice for all).
+    zero : ndarray of bool, (k,)
+        Rows whose ``on_failure`` is ``"zero"``.
+
+    Returns
+    -------
+    u_applied : ndarray, (k, nu)
+    u_opt : ndarray, (k, nu)
+        NaN in the rows where u* is unavailable.
+    """
+    u0, K, lo, hi, bound_low, bound_high = law
+    if not np.isfinite(u_user).all():  # a glitching input reads as 0
+        u_user = np.where(np.isfinite(u_user), u_user, 0.0)
+    # einsum sums each row's products in the same order whatever the number of rows, so a
+    # system's u* does not depend on the others
+    u_opt = np.minimum(np.maximum(u0 - np.einsum("kij,kj->ki", K, x), lo), hi)
+    if len(gates) == 1:
+        u = gates[0][0].apply_array(u_user, u_opt)[0]
+    else:
+        u = np.empty_like(u_user)
+        for gate, rows in gates:
+            u[rows] = gate.apply_array(u_user[rows], u_opt[rows])[0]
+    # rows whose state and u* are finite (an infinite state can give a finite, clipped u*)
+    finite = np.isfinite(x).all(axis=1) & np.isfinite(u_opt).all(axis=1)
+    if not (finite.all() and np.isfinite(u).all()):
+        # a non-finite state or u*, or a bad gate output: the fallback
+        ok = (finite & np.isfinite(u).all(axis=1))[:, None]
+        u = np.where(ok, u, np.where(zero[:, None], 0.0, u_user))
+        u_opt = np.where(ok, u_opt, np.nan)
+    return np.minimum(np.maximum(u, bound_low), bound_high), u_opt
 
 
 def _generic_apply(gate):

@@ -1,10 +1,12 @@
 """The study's statistics: a one-way ANOVA per measure and Holm-corrected pairwise t-tests.
 
-As in the paper: per measure, a one-way ANOVA over the groups (the paradigms) with
-``scipy.stats.f_oneway``; when it is significant at ``alpha`` (0.05), Student t-tests
-(``scipy.stats.ttest_ind``, equal variances) between every pair of groups, their p-values
-adjusted by Holm-Bonferroni (``statsmodels.stats.multitest.multipletests(method="holm")``;
-that function's default method is Holm-Sidak, not Holm).
+As in the paper: per measure, a one-way ANOVA over the groups (the paradigms); when it is
+significant at ``alpha`` (0.05), Student t-tests (equal variances) between every pair of
+groups, their p-values adjusted by Holm-Bonferroni (:func:`holm`). The statistics are
+computed here and the distributions come from ``scipy.special`` (``fdtrc``, ``stdtr``); the
+tests check them against ``scipy.stats.f_oneway``, ``scipy.stats.ttest_ind`` and
+``statsmodels``' ``multipletests(method="holm")`` (whose default method is Holm-Sidak, not
+Holm). Importing those two takes about half a second, more than the rest of a report.
 
 Data rules and degenerate inputs (a result, never an exception):
 
@@ -28,7 +30,7 @@ from dataclasses import dataclass, field, fields
 from itertools import combinations
 
 import numpy as np
-from scipy import stats as sps
+from scipy import special
 
 from ._validation import check_scalar
 from .errors import ArgumentError
@@ -43,6 +45,7 @@ __all__ = [
     "pairwise_ttests",
     "compare",
     "compare_all",
+    "holm",
 ]
 
 ALPHA = 0.05
@@ -284,8 +287,8 @@ def anova(groups, alpha=ALPHA):
             excluded,
             "zero variance within every group; the groups differ",
         )
-    res = sps.f_oneway(*tested.values())
-    F, p = float(res.statistic), float(res.pvalue)
+    F = ((ss_total - ss_within) / df_b) / (ss_within / df_w)
+    p = float(special.fdtrc(df_b, df_w, F))  # the F distribution's survival function
     return AnovaResult(F, p, df_b, df_w, eta2, bool(p < alpha), alpha, list(tested), excluded)
 
 
@@ -298,8 +301,45 @@ def _ttest(x, y):
         if abs(diff) ** 2 * (x.size + y.size) <= 1e-24 * scale:
             return float("nan"), float("nan"), "both groups constant and equal"
         return math.copysign(math.inf, diff), 0.0, "zero variance within both groups"
-    res = sps.ttest_ind(x, y, equal_var=True)
-    return float(res.statistic), float(res.pvalue), ""
+    df = x.size + y.size - 2
+    t = float(diff / math.sqrt(ss_within / df * (1.0 / x.size + 1.0 / y.size)))
+    return t, float(2.0 * special.stdtr(df, -abs(t))), ""  # two-sided, Student's t
+
+
+def holm(p, alpha=ALPHA):
+    """Holm-Bonferroni step-down over a family of p-values.
+
+    The i-th smallest of m p-values is compared with ``alpha / (m - i)`` (i from 0), and the
+    hypotheses are rejected up to the first that fails; the adjusted p-values are the running
+    maximum of ``(m - i) p_(i)``, capped at 1 (as ``statsmodels``' ``multipletests(...,
+    method="holm")``, against which it is tested; that function's default is Holm-Sidak).
+
+    Parameters
+    ----------
+    p : array_like, (m,)
+        Finite p-values.
+    alpha : float
+        Family-wise significance level.
+
+    Returns
+    -------
+    p_adjusted : ndarray, (m,)
+    reject : ndarray of bool, (m,)
+    thresholds : ndarray, (m,)
+        The level each p-value was compared with, ``alpha / (m - rank)``.
+    """
+    p = np.asarray(p, dtype=float)
+    m = p.size
+    order = np.argsort(p, kind="stable")
+    ranked = p[order]
+    steps = m - np.arange(m)
+    adjusted = np.minimum(np.maximum.accumulate(ranked * steps), 1.0)
+    passed = ranked <= alpha / steps
+    first_fail = m if passed.all() else int(np.argmin(passed))
+    out_p, reject, thresholds = np.empty(m), np.zeros(m, dtype=bool), np.empty(m)
+    out_p[order], thresholds[order] = adjusted, alpha / steps
+    reject[order[:first_fail]] = True
+    return out_p, reject, thresholds
 
 
 def pairwise_ttests(groups, alpha=ALPHA):
@@ -331,17 +371,9 @@ def pairwise_ttests(groups, alpha=ALPHA):
     reject = np.zeros(len(rows), dtype=bool)
     if family:
         praw = np.array([rows[i][4] for i in family])
-        # imported here: statsmodels takes about half a second to import, and the post-hoc
-        # tests run only after a significant ANOVA
-        from statsmodels.stats.multitest import multipletests
-
-        rej, padj, _, _ = multipletests(praw, alpha=alpha, method="holm")
-        m = len(family)
-        rank = np.empty(m, dtype=int)
-        rank[np.argsort(praw, kind="stable")] = np.arange(m)
+        padj, rej, thresholds = holm(praw, alpha)
         for j, i in enumerate(family):
-            p_holm[i], reject[i] = padj[j], rej[j]
-            alpha_holm[i] = alpha / (m - rank[j])
+            p_holm[i], reject[i], alpha_holm[i] = padj[j], rej[j], thresholds[j]
     return [
         PairwiseResult(
             a,

@@ -3,6 +3,7 @@ import pytest
 
 import solvers
 from mpc_koopman import LinearModel, LQRController, RiccatiError, SharedController, gating
+from mpc_koopman.shared import step_lqr_batch
 
 
 class Scripted:
@@ -86,3 +87,62 @@ def test_user_input_of_the_wrong_shape_is_refused(lqr_ctrl):
     sc = SharedController(lqr_ctrl, gating.HalfPlane(), [0.0, 0.0])
     with pytest.raises(ValueError, match=r"u_user must have the controller's input shape \(2,\)"):
         sc.step([0.1, 0.0], [0.3, 0.2, 0.1])
+
+
+GATES = ["half-plane", "magnitude:delta=0.2", "replace", "blend:alpha=0.3", "user-only", "autonomy"]
+
+
+def _lqr_batch_case(seed):
+    """Three LQR systems of 4 states and 2 inputs, states and inputs with a few bad rows."""
+    rng = np.random.default_rng(seed)
+    ctrls = []
+    for _ in range(3):
+        A = np.eye(4) + 0.1 * rng.normal(size=(4, 4))
+        model = LinearModel(A, 0.2 * rng.normal(size=(4, 2)), c=0.01 * rng.normal(size=4))
+        ctrls.append(LQRController(model, np.eye(4), np.eye(2), u_min=-1, u_max=[1.0, 0.5]))
+    X = rng.normal(size=(24, 4))
+    U = rng.uniform(-1.2, 1.2, size=(24, 2))
+    X[3, 1], X[7, 0] = np.nan, np.inf  # non-finite states: fall back
+    U[5, 0] = np.nan  # a glitching input: read as 0
+    return ctrls, X, U, rng.normal(size=4)
+
+
+@pytest.mark.parametrize("spec", GATES)
+@pytest.mark.parametrize("dead", [False, True], ids=["raw-signs", "dead-zones"])
+@pytest.mark.parametrize("on_failure", ["user", "zero"])
+def test_lqr_batch_step_equals_the_step_row_by_row(spec, dead, on_failure):
+    """The study's array form of the shared step (many trials at once) against the step."""
+    ctrls, X, U, x_ref = _lqr_batch_case(sum(map(ord, spec)) + dead)
+    zones = {"dead_low": [-np.inf, -0.5], "dead_high": [0.0, 0.5]} if dead else {}
+    shared = [
+        SharedController(c, gating.get(spec, **zones), x_ref, on_failure=on_failure) for c in ctrls
+    ]
+    rows = [shared[i % 3] for i in range(len(X))]
+    law = [np.array(a) for a in zip(*(sc.lqr_law() for sc in rows))]
+    zero = np.array([sc.on_failure == "zero" for sc in rows])
+    u, u_opt = step_lqr_batch(X, U, law, [(rows[0].gate, slice(None))], zero)
+    for i, sc in enumerate(rows):
+        want, info = sc.step(X[i], U[i])
+        np.testing.assert_allclose(u[i], want, rtol=1e-12, atol=1e-12)
+        if info["u_opt"] is None:
+            assert np.isnan(u_opt[i]).all()
+        else:
+            np.testing.assert_allclose(u_opt[i], info["u_opt"], rtol=1e-12, atol=1e-12)
+
+
+def test_lqr_batch_step_with_a_gate_per_group_of_rows():
+    ctrls, X, U, x_ref = _lqr_batch_case(1)
+    half, blend = gating.get("half-plane"), gating.get("blend:alpha=0.3")
+    rows = [SharedController(ctrls[0], half if i % 2 else blend, x_ref) for i in range(len(X))]
+    law = [np.array(a) for a in zip(*(sc.lqr_law() for sc in rows))]
+    odd = np.arange(1, len(X), 2)
+    gates = [(half, odd), (blend, odd - 1)]
+    u, _ = step_lqr_batch(X, U, law, gates, np.zeros(len(X), dtype=bool))
+    for i, sc in enumerate(rows):
+        np.testing.assert_allclose(u[i], sc.step(X[i], U[i])[0], rtol=1e-12, atol=1e-12)
+
+
+def test_lqr_law_only_for_a_clipped_lqr_and_a_gate(lqr_ctrl):
+    assert SharedController(lqr_ctrl, gating.get("replace"), [0.0, 0.0]).lqr_law() is not None
+    assert SharedController(Scripted(np.zeros(2)), gating.get("replace"), [0, 0]).lqr_law() is None
+    assert SharedController(lqr_ctrl, lambda a, b: a, [0.0, 0.0]).lqr_law() is None

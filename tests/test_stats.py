@@ -9,7 +9,7 @@ from scipy import stats as sps
 from statsmodels.stats.multitest import multipletests
 
 from mpc_koopman.errors import ArgumentError
-from mpc_koopman.stats import anova, compare, compare_all, pairwise_ttests, summarize
+from mpc_koopman.stats import anova, compare, compare_all, holm, pairwise_ttests, summarize
 
 GROUPS = {"User": [1, 2, 3], "Individual": [4, 5, 6], "General": [7, 8, 9]}
 
@@ -73,6 +73,28 @@ def test_holm_step_down_by_hand_and_statsmodels():
     np.testing.assert_allclose(multipletests(p, method="holm")[1], [0.03, 0.06, 0.06, 0.02])
     # statsmodels' default is Holm-Sidak, which differs: the reason to name the method
     assert not np.allclose(multipletests(p)[1], [0.03, 0.06, 0.06, 0.02])
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_holm_agrees_with_statsmodels(seed):
+    rng = np.random.default_rng(seed)
+    p = rng.uniform(0, 0.08, size=rng.integers(1, 9))
+    p[rng.integers(len(p))] = p[0]  # a tie
+    adjusted, reject, thresholds = holm(p, alpha=0.05)
+    ref_reject, ref_adjusted, _, _ = multipletests(p, alpha=0.05, method="holm")
+    np.testing.assert_allclose(adjusted, ref_adjusted, rtol=1e-12)
+    np.testing.assert_array_equal(reject, ref_reject)
+    assert np.all(thresholds > 0) and thresholds.max() == pytest.approx(0.05)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_student_t_agrees_with_scipy(seed):
+    rng = np.random.default_rng(seed)
+    g = {"a": rng.normal(0, 1, 9), "b": rng.normal(0.8, 1.5, 14)}
+    (r,) = pairwise_ttests(g)
+    ref = sps.ttest_ind(g["a"], g["b"], equal_var=True)
+    assert r.t == pytest.approx(ref.statistic, rel=1e-12)
+    assert r.p == pytest.approx(ref.pvalue, rel=1e-10)
 
 
 def test_pairwise_holm_over_the_family():

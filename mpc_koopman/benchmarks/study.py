@@ -1,16 +1,19 @@
 """``mpc-koopman bench study``: the study loop's cost per simulated step against the raw
 physics step, measured in the same process, and the wall time of a paper-sized study.
 
-Loops timed (steps per second, reported as the ratio raw / loop = the loop's cost in raw
-physics steps):
+Loops timed (seconds per step; reported as loop / raw, the loop's cost in raw physics steps):
 
 * ``raw``: ``env.step`` with a fixed hover input (the baseline);
 * ``user``: synthetic pilots flying alone (User Control, training, observation);
 * ``lqr``: the pilots under shared control with the clipped LQR and the half-plane gate;
 * ``mpc``: the same with the MPC (DAQP back end, horizon 30).
 
-The pilots loops fly a paradigm block of each of 16 participants (10 trials each, as in the
-paper) the way a study flies them: in lockstep (:class:`~mpc_koopman.study.fleet.Fleet`).
+A pilots loop's sample is a paradigm block of 10 trials of each of 16 participants, flown the
+way a study flies them, in lockstep (:class:`~mpc_koopman.study.fleet.Fleet`). The machine's
+speed wanders (the same raw loop can take from 1x to 3x its best time from one tenth of a
+second to the next), so the samples alternate, raw then each loop, over several rounds, and
+the ratio reported is that of the fastest sample of each (as ``timeit`` advises: the minimum
+is the run least disturbed); the median of the per-round ratios is reported beside it.
 """
 
 import tempfile
@@ -36,48 +39,66 @@ def _raw_rate(env, n):
     return n / (time.perf_counter() - t0)
 
 
-def _loop_rate(task, people, shared, n_steps):
-    """Steps per second of blocks of 10 trials of each of ``people`` (a Population's
-    participants) under ``shared`` (a SharedController factory, or None), until n_steps."""
+def _raw_seconds(env, n):
+    """Seconds per step of ``n`` raw physics steps (hover input, reset when an episode ends)."""
+    env.reset(seed=1)
+    a = np.array([0.57, 0.0])
+    t0 = time.perf_counter()
+    for _ in range(n):
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+    return (time.perf_counter() - t0) / n
 
-    def block(p, b):
+
+def _block_seconds(fleet, people, shared, round_):
+    """Seconds per step of one paradigm block of 10 trials of each of ``people`` under
+    ``shared`` (a SharedController factory, or None); seeds differ from round to round."""
+
+    def block(p):
         ctrl = None if shared is None else shared()
-        flights = [
-            Flight(p.traits.at_trial(20 + k), seed=1000 * b + 10 * int(p.id[1:]) + k, shared=ctrl)
-            for k in range(10)
+        seeds = [10_000 * round_ + 100 * int(p.id[1:]) + k for k in range(10)]
+        results = yield [
+            Flight(p.traits.at_trial(20 + k), seed=seed, shared=ctrl)
+            for k, seed in enumerate(seeds)
         ]
-        results = yield flights
         return sum(len(r["U_applied"]) for r in results)
 
-    fleet = Fleet(task.pilot, task.make_env, 1000)
-    steps, b = 0, 0
     t0 = time.perf_counter()
-    while steps < n_steps:
-        steps += sum(fleet.run([block(p, b) for p in people]))
-        b += 1
-    return steps / (time.perf_counter() - t0)
+    steps = sum(fleet.run([block(p) for p in people]))
+    return (time.perf_counter() - t0) / steps
 
 
 def run(args):
     task = args.task
-    n = 5_000 if args.quick else 30_000
+    rounds = 2 if args.quick else 8
     env = task.make_env()
     people = make_population(0).individuals
     model = pilot_model(task)
-    rates = {"raw": np.median([_raw_rate(env, n) for _ in range(3)])}
-    rates["user"] = _loop_rate(task, people, None, n)
+    factories = {"user": None}
     for name in ("lqr", "mpc"):
         config = StudyConfig(controller=name, solver="daqp")
-        rates[name] = _loop_rate(
-            task, people, lambda c=config: shared_control(model, task, c)[0], n
-        )
-    print(f"study loop, steps per second ({n:,} steps each, same process)")
-    print(f"{'loop':6s} {'steps/s':>10s} {'x raw step':>11s}")
-    for k, v in rates.items():
-        print(f"{k:6s} {v:10.0f} {rates['raw'] / v:11.2f}")
+        factories[name] = lambda c=config: shared_control(model, task, c)[0]
+    fleet = Fleet(task.pilot, task.make_env, int(getattr(env.unwrapped, "max_steps", 1000)))
+    seconds = {"raw": [], **{k: [] for k in factories}}
+    ratios = {k: [] for k in factories}
+    for r in range(rounds):
+        for name, factory in factories.items():
+            raw = _raw_seconds(env, 5_000)
+            loop = _block_seconds(fleet, people, factory, r)
+            seconds["raw"].append(raw)
+            seconds[name].append(loop)
+            ratios[name].append(loop / raw)
+    best = {k: min(v) for k, v in seconds.items()}
+    print(f"study loop, {rounds} rounds of 16 participants x a 10-trial block (same process)")
+    print(f"{'loop':6s} {'us/step':>8s} {'x raw (best)':>13s} {'x raw (median)':>15s}")
+    for k, v in best.items():
+        median = np.median(ratios[k]) if k in ratios else 1.0
+        print(f"{k:6s} {v * 1e6:8.2f} {v / best['raw']:13.2f} {median:15.2f}")
     result = {
-        "steps_per_s": rates,
-        "cost_in_raw_steps": {k: rates["raw"] / v for k, v in rates.items()},
+        "us_per_step_best": {k: v * 1e6 for k, v in best.items()},
+        "cost_in_raw_steps": {k: v / best["raw"] for k, v in best.items()},
+        "cost_in_raw_steps_median": {k: float(np.median(v)) for k, v in ratios.items()},
     }
     sizes = [(4, 3)] if args.quick else [(16, 10)]
     for participants, trials in sizes:

@@ -25,19 +25,19 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ModelFileError
-from ..gating import Gate
-from ..lqr import LQRController
 from ..pilots import Squad, Traits
-from ..shared import SharedController
+from ..shared import SharedController, step_lqr_batch
 from .records import TrialRecord
 
 __all__ = ["Flight", "Fleet"]
 
 USER, LAW, STEP = 0, 1, 2  # a slot's shared control: none, clipped LQR in arrays, step_list
 
-#: Trials in flight at once by default: enough to share the per-step work, small enough to
-#: keep the logs (capacity x max_steps x (nx + 3 nu) floats) in a few megabytes.
-CAPACITY = 64
+#: Trials in flight at once at most, by default. A step's shared work is paid once per step
+#: of the longest trial in flight, so the more trials share it the cheaper each step: a
+#: paper-sized study's 640 paradigm trials all fly together. The logs take capacity x
+#: max_steps x (nx + 3 nu) floats (100 MB for the lander), allocated as slots are used.
+CAPACITY = 1024
 
 
 @dataclass(eq=False)
@@ -97,13 +97,16 @@ class Fleet:
     max_steps : int
         A bound on each trial's steps (the environment's own limit normally ends it).
     capacity : int
-        Trials in flight at once.
+        Trials in flight at once, at most.
+    envs : list, optional
+        Environments to use first; the fleet adds those it makes to this list (the caller
+        closes them). Default: a list of the fleet's own.
     """
 
-    def __init__(self, policy, make_env, max_steps, capacity=CAPACITY):
+    def __init__(self, policy, make_env, max_steps, capacity=CAPACITY, envs=None):
         self.make_env, self.max_steps, self.capacity = make_env, int(max_steps), int(capacity)
         self.squad = Squad(policy, self.capacity)
-        self.envs = []
+        self.envs = [] if envs is None else envs
         self._shape = None  # (nx, nu)
         self._laws = {}  # id(shared) -> (shared, its law or None)
         self._gates, self._gate_keys = [], {}  # one gate per distinct rule seen
@@ -206,7 +209,7 @@ class Fleet:
         self._shape = (nx, nu)
         self._X = np.zeros((cap, nx))
         self._logX = np.zeros((cap, T + 1, nx))
-        self._logU = np.zeros((3, cap, T, nu))  # user, optimal, applied
+        self._logU = np.zeros((cap, T, 3, nu))  # user, optimal, applied inputs
         self._u0, self._lo, self._hi = np.zeros((cap, nu)), np.zeros((cap, nu)), np.zeros((cap, nu))
         self._blo, self._bhi = np.zeros((cap, nu)), np.zeros((cap, nu))
         self._K = np.zeros((cap, nu, nx))
@@ -216,10 +219,12 @@ class Fleet:
         self._zero = np.zeros(cap, dtype=bool)
 
     def _law(self, shared):
-        """:func:`_affine_law` of ``shared``, worked out once per SharedController."""
+        """``shared``'s :meth:`~SharedController.lqr_law` (None: it steps one trial at a
+        time), worked out once per SharedController."""
         entry = self._laws.get(id(shared))
         if entry is None or entry[0] is not shared:
-            entry = self._laws[id(shared)] = (shared, _affine_law(shared))
+            law = shared.lqr_law() if type(shared) is SharedController else None
+            entry = self._laws[id(shared)] = (shared, law)
         return entry[1]
 
     def _gate_group(self, gate):
@@ -253,8 +258,7 @@ class Fleet:
                 if u_opt_s is not None:
                     u_opt[s] = u_opt_s
         rows = np.arange(k)
-        for log, value in zip(self._logU, (u_user, u_opt, u)):
-            log[rows, t] = value
+        self._logU[rows, t] = np.stack((u_user, u_opt, u), axis=1)
         t += 1
         ended = []
         last = self.max_steps
@@ -267,28 +271,14 @@ class Fleet:
         return ended
 
     def _lqr(self, s, X, u_user, u_opt, u):
-        """The shared-control step of the trials ``s`` under a clipped LQR, as arrays: the
-        same arithmetic and failure policy as :meth:`SharedController.step`, per row."""
-        x, uu = X[s], u_user[s]
-        if not np.isfinite(uu).all():  # a glitching input reads as 0
-            uu = np.where(np.isfinite(uu), uu, 0.0)
-        K = self._K[s]
-        opt = self._u0[s] - (K * x[:, None, :]).sum(axis=-1)
-        opt = np.minimum(np.maximum(opt, self._lo[s]), self._hi[s])
+        """The shared-control step of the trials in slots ``s`` (clipped LQR, in arrays)."""
+        law = tuple(a[s] for a in (self._u0, self._K, self._lo, self._hi, self._blo, self._bhi))
         if len(self._gates) == 1:
-            applied = self._gates[0].apply_array(uu, opt)[0]
+            gates = [(self._gates[0], slice(None))]
         else:
-            applied = np.empty_like(uu)
             gid = self._gid[s]
-            for g in np.unique(gid).tolist():
-                rows = gid == g
-                applied[rows] = self._gates[g].apply_array(uu[rows], opt[rows])[0]
-        # a non-finite state gives a non-finite u*; either, or a bad gate output, falls back
-        ok = np.isfinite(opt).all(axis=1) & np.isfinite(applied).all(axis=1)
-        fallback = np.where(self._zero[s][:, None], 0.0, uu)
-        applied = np.where(ok[:, None], applied, fallback)
-        u[s] = np.minimum(np.maximum(applied, self._blo[s]), self._bhi[s])
-        u_opt[s] = np.where(ok[:, None], opt, np.nan)
+            gates = [(self._gates[g], np.flatnonzero(gid == g)) for g in np.unique(gid).tolist()]
+        u[s], u_opt[s] = step_lqr_batch(X[s], u_user[s], law, gates, self._zero[s])
 
     def _land(self, s):
         """End the trial in slot ``s``: its result, and the slot freed (the last slot's trial
@@ -297,9 +287,9 @@ class Fleet:
         T = int(self._t[s])
         arrays = {
             "X": self._logX[s, : T + 1].copy(),
-            "U_user": self._logU[0, s, :T].copy(),
-            "U_opt": self._logU[1, s, :T].copy(),
-            "U_applied": self._logU[2, s, :T].copy(),
+            "U_user": self._logU[s, :T, 0].copy(),
+            "U_opt": self._logU[s, :T, 1].copy(),
+            "U_applied": self._logU[s, :T, 2].copy(),
             "outcome": outcome,
         }
         if self._kind[s] == STEP:
@@ -309,24 +299,9 @@ class Fleet:
             self._slots[s] = self._slots[last]
             self.envs[s], self.envs[last] = self.envs[last], self.envs[s]
             self.squad.move(last, s)
-            for a in (self._X, self._logX, self._u0, self._K, self._lo, self._hi):
+            for a in (self._X, self._logX, self._logU, self._u0, self._K, self._lo, self._hi):
                 a[s] = a[last]
             for a in (self._blo, self._bhi, self._zero, self._gid, self._kind, self._t):
                 a[s] = a[last]
-            self._logU[:, s] = self._logU[:, last]
         self._slots.pop()
         return i, j, flight.finish(arrays)
-
-
-def _affine_law(shared):
-    """``(u0, K, u_min, u_max, bound_low, bound_high)`` of a SharedController whose u* is a
-    clipped LQR and whose gate has an array form, or None (it steps one trial at a time)."""
-    if type(shared) is not SharedController or not isinstance(shared.gate, Gate):
-        return None
-    controller = shared.controller
-    if type(controller) is not LQRController:
-        return None
-    u0, K = controller.law(shared.x_ref)
-    nu = len(u0)
-    bounds = [np.broadcast_to(b, (nu,)) for b in (shared.u_min, shared.u_max)]
-    return u0, K, controller.u_min, controller.u_max, *bounds

@@ -12,6 +12,7 @@ block), ``seed``, ``outcome``, ``dt`` and ``extra`` (gate, controller, model dig
 index, ...). Files are written atomically (whole or not at all).
 """
 
+import io
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ModelFileError
-from ..io import atomic_path, read_archive
+from ..io import read_archive, write_bytes_atomic
 
 __all__ = ["TrialRecord", "trial_path", "PHASES", "PARADIGMS", "FORMAT", "FORMAT_VERSION"]
 
@@ -95,16 +96,16 @@ class TrialRecord:
         Not fsynced: a file lost to a power cut is flown again on resume (a damaged one is
         detected on load), and a study writes hundreds of them.
         """
-        with atomic_path(path, durable=False) as tmp:
-            with open(tmp, "wb") as fh:
-                np.savez(
-                    fh,
-                    X=self.X,
-                    U_user=self.U_user,
-                    U_opt=self.U_opt,
-                    U_applied=self.U_applied,
-                    meta=np.array(json.dumps(self.meta())),
-                )
+        buf = io.BytesIO()  # built in memory and written at once: cheaper than zip writes
+        np.savez(
+            buf,
+            X=self.X,
+            U_user=self.U_user,
+            U_opt=self.U_opt,
+            U_applied=self.U_applied,
+            meta=np.array(json.dumps(self.meta())),
+        )
+        write_bytes_atomic(path, buf.getbuffer(), durable=False)
         return Path(path)
 
     @classmethod

@@ -76,9 +76,14 @@ def intro_program(task, config, participant, out):
 
     streak = n_training = 0
     while streak < config.streak and n_training < config.max_training:
-        (rec,) = yield [flight("training", n_training, n_training)]
-        streak = streak + 1 if rec.success else 0
-        n_training += 1
+        # With ``streak`` successes in a row, the next ``config.streak - streak`` trials fly
+        # whatever their outcomes (training cannot end sooner), so they fly together.
+        wave = min(config.streak - streak, config.max_training - n_training)
+        for rec in (
+            yield [flight("training", n_training + i, n_training + i) for i in range(wave)]
+        ):
+            streak = streak + 1 if rec.success else 0
+        n_training += wave
     observed = [flight("observation", k, n_training + k) for k in range(config.observed)]
     yield observed
     return {
@@ -110,16 +115,23 @@ def block_program(task, config, participant, paradigm, position, model, practice
     return {"participant": participant.id, "paradigm": paradigm, "trials": config.trials}
 
 
-def fly_programs(task, programs):
+def fly_programs(task, programs, envs=None):
     """Run :mod:`~mpc_koopman.study.fleet` programs together in this process (a job of the
-    executor); returns their results in order."""
-    env = task.make_env()
-    max_steps = int(getattr(env.unwrapped, "max_steps", 1000))
-    envs = iter([env])
-    fleet = Fleet(task.pilot, lambda: next(envs, None) or task.make_env(), max_steps)
+    executor); returns their results in order.
+
+    ``envs``, a list, lends the fleet environments to reuse and keeps those it makes (one
+    study's stages share them in one process); without it the fleet's are closed at the end.
+    """
+    own = envs is None
+    envs = [] if own else envs
+    if not envs:
+        envs.append(task.make_env())
+    max_steps = int(getattr(envs[0].unwrapped, "max_steps", 1000))
+    fleet = Fleet(task.pilot, task.make_env, max_steps, envs=envs)
     results = fleet.run([make(*args) for make, args in programs])
-    for e in fleet.envs:
-        e.close()
+    if own:
+        for e in envs:
+            e.close()
     return results
 
 
@@ -154,9 +166,12 @@ class _Inline(Executor):
 JOB_SIZE = {"intro": 8, "block": 16}
 
 
-def _jobs(task, programs, executor):
-    """The stage's programs in jobs of :func:`fly_programs`: one job inline, else chunks."""
-    size = len(programs) if isinstance(executor, _Inline) else JOB_SIZE[_stage(programs)]
+def _jobs(task, programs, executor, envs):
+    """The stage's programs in jobs of :func:`fly_programs`: one job inline (flying with the
+    environments ``envs``), else chunks."""
+    if isinstance(executor, _Inline):
+        return [(fly_programs, (task, programs, envs))]
+    size = JOB_SIZE[_stage(programs)]
     return [(fly_programs, (task, programs[i : i + size])) for i in range(0, len(programs), size)]
 
 
@@ -237,15 +252,17 @@ def run_study(config, task, out, executor=None, progress=True):
         json.dumps({"config": config.to_dict(), "population": population.to_dict()}, indent=1),
     )
     bar = None
+    envs = []  # the inline stages' environments, reused from stage to stage
     if progress:
         from tqdm import tqdm
 
         total = len(population) * config.observed + config.participants * 4 * config.trials
         bar = tqdm(total=total, unit="trial", desc="study", leave=False)
     try:
+        intro = [(intro_program, (task, config, p, out)) for p in population]
         intros = _run_jobs(
             executor,
-            _jobs(task, [(intro_program, (task, config, p, out)) for p in population], executor),
+            _jobs(task, intro, executor, envs),
             bar,
             lambda r: len(r["observed"]),
         )
@@ -268,10 +285,12 @@ def run_study(config, task, out, executor=None, progress=True):
                 practice = practice0 + pos * config.trials
                 args = (task, config, p, paradigm, pos, model, practice, out)
                 blocks.append((block_program, args))
-        _run_jobs(executor, _jobs(task, blocks, executor), bar, lambda r: r["trials"])
+        _run_jobs(executor, _jobs(task, blocks, executor, envs), bar, lambda r: r["trials"])
     finally:
         if bar is not None:
             bar.close()
+        for env in envs:
+            env.close()
     return {
         "population": population.ids,
         "orders": orders,
