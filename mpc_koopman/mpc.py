@@ -17,6 +17,7 @@ unconstrained optimum, one matrix-vector product, is checked against the constra
 is feasible it is the solution and the back end is not called.
 """
 
+import copy
 import time
 
 import numpy as np
@@ -204,6 +205,20 @@ class MPC:
             self._backend.reset()
         if self._cvx is not None:
             self._cvx.reset()
+
+    def spawn(self):
+        """A controller of the same problem with its own memory (warm starts, plan, counts),
+        as :meth:`reset` leaves one, or None for the CVXPY forms. Much cheaper than building
+        another (the lander's N = 30 MPC takes 13 ms to build): the study flies many trials
+        of one paradigm block at once, each with its own."""
+        if self._qp is None:
+            return None
+        other = copy.copy(self)
+        other.fallback = copy.copy(self.fallback)
+        other._qp = copy.deepcopy(self._qp)  # its vectors change at every step
+        other._backend = self._backend.spawn()
+        other.reset()
+        return other
 
     def _reset_state(self):
         self._u_prev = None

@@ -321,6 +321,7 @@ class Squad:
         self._shape = None  # (nx, nu), known at the first act
         cap = self.capacity
         self._rng = [None] * cap
+        self._until_draw = 0  # acts until a slot needs its next chunk of draws
         for name in self._SCALARS:
             setattr(self, "_" + name, np.zeros(cap))
         for name in self._COUNTERS:
@@ -350,6 +351,7 @@ class Squad:
         }
         for name, v in values.items():
             getattr(self, "_" + name)[slot] = v
+        self._until_draw = 0  # its first act draws
         if self._shape is not None and traits.delay >= self._depth:
             self._grow_history(traits.delay + 1)
 
@@ -437,14 +439,16 @@ class Squad:
             self._allocate(X)
         nu = self._shape[1]
         t = self._t[:k]
-        row = t % _CHUNK
-        if not row.all():
+        self._until_draw -= 1
+        if self._until_draw <= 0:  # some slot is at the end of its chunk of draws
+            row = t % _CHUNK
             for s in np.flatnonzero(row == 0).tolist():
                 self._draw_chunk(s)
-        draws = self._draws[self._slot_chunk[:k] + row]
+            self._until_draw = int((_CHUNK - row).min())
+        draws = self._draws.take(self._slot_chunk[:k] + t % _CHUNK, axis=0)
         ring = self._ring[:k]
         self._hist[ring + t % self._depth] = X
-        seen = self._hist[ring + (t - self._delay[:k]) % self._depth]
+        seen = self._hist.take(ring + (t - self._delay[:k]) % self._depth, axis=0)
         u = self._batch(seen) * draws[:, :nu]  # gain x flip: 0 before the delay has passed
         u += draws[:, nu : 2 * nu]
         sat = self._saturation[:k, None]

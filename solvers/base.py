@@ -13,6 +13,7 @@ A back end never raises on a solver-side failure: that is a status. It raises
 :class:`SolverError` only when used wrongly.
 """
 
+import copy
 import enum
 import time
 from abc import ABC, abstractmethod
@@ -133,6 +134,16 @@ class QPBackend(ABC):
         if self.n is None:
             raise SolverError(f"{self.name}: reset() before setup()")
         self._setup(*self._problem)
+
+    def spawn(self):
+        """Another back end of this problem with these settings, as :meth:`reset` leaves this
+        one: for an independent second user of the same problem (the matrices are shared,
+        read-only; the solver's own state is new)."""
+        if self.n is None:
+            raise SolverError(f"{self.name}: spawn() before setup()")
+        other = copy.copy(self)
+        other._setup(*self._problem)
+        return other
 
     def update(self, q=None, l=None, u=None, lb=None, ub=None):
         """Change the vectors of the problem; the matrices stay as set up."""

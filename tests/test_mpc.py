@@ -46,15 +46,27 @@ def random_model(seed):
     return LinearModel(A=A, B=B, c=c, dt=0.05)
 
 
-MODELS = {"lander": lander_like, "random0": lambda: random_model(0),
-          "random1": lambda: random_model(1)}
+MODELS = {
+    "lander": lander_like,
+    "random0": lambda: random_model(0),
+    "random1": lambda: random_model(1),
+}
 
 
 @functools.cache
 def reference(model_name, horizon, state_bounds, du):
     kw = dict(x_min=-0.5 * np.ones(nx), x_max=0.5 * np.ones(nx)) if state_bounds else {}
-    return MPC(MODELS[model_name](), Q, R, horizon, U_MIN, U_MAX, solver=REFERENCE,
-               du_max=0.3 if du else None, **kw)
+    return MPC(
+        MODELS[model_name](),
+        Q,
+        R,
+        horizon,
+        U_MIN,
+        U_MAX,
+        solver=REFERENCE,
+        du_max=0.3 if du else None,
+        **kw,
+    )
 
 
 def states(scale, n=3, seed=7):
@@ -110,6 +122,35 @@ def test_reset_forgets_the_warm_start(name, bounds):
 
 
 @pytest.mark.parametrize("name", BACKENDS)
+@pytest.mark.parametrize("bounds", [False, True], ids=["box", "state-bounds"])
+def test_a_spawned_controller_answers_as_a_fresh_one(name, bounds):
+    """spawn() gives a second, independent controller of the same problem (the study flies
+    a block's trials at once, each with its own): interleaved use does not mix their warm
+    starts, and each answers exactly as a fresh MPC."""
+    kw = dict(x_min=-0.5 * np.ones(nx), x_max=0.5 * np.ones(nx), du_max=0.3) if bounds else {}
+    used = MPC(lander_like(), Q, R, 15, U_MIN, U_MAX, solver=name, shortcut=False, **kw)
+    for x in states(0.3, n=3, seed=11):
+        used.control(x, np.full(nx, 0.1))
+    spawned = used.spawn()
+    if name.startswith("cvxpy-"):
+        assert spawned is None  # the CVXPY forms do not spawn (their trials wait their turn)
+        return
+    fresh = MPC(lander_like(), Q, R, 15, U_MIN, U_MAX, solver=name, shortcut=False, **kw)
+    used.reset()
+    twin = MPC(lander_like(), Q, R, 15, U_MIN, U_MAX, solver=name, shortcut=False, **kw)
+    # ProxQP's answers move in the last bit with where its arrays lie in memory (Eigen's
+    # vectorised sums), so it is held to 1e-12; the others to the bit
+    same = (
+        functools.partial(np.testing.assert_allclose, rtol=0, atol=1e-12)
+        if name == "proxqp"
+        else np.testing.assert_array_equal
+    )
+    for x, y in zip(states(0.3, n=4, seed=3), states(0.3, n=4, seed=5)):
+        same(spawned.control(x, np.zeros(nx)), fresh.control(x, np.zeros(nx)))
+        same(used.control(y, np.zeros(nx)), twin.control(y, np.zeros(nx)))
+
+
+@pytest.mark.parametrize("name", BACKENDS)
 @pytest.mark.parametrize("du", [False, True], ids=["no-rate", "rate"])
 def test_agrees_with_the_reference_state_bounds_and_rate(name, du):
     ref = reference("lander", 15, True, du)
@@ -155,8 +196,18 @@ def test_at_the_reference_the_steady_input_comes_out(name):
 def test_soft_state_bounds_violated_give_a_finite_input_and_a_slack(name):
     # ADMM converges slowly with a large exact-penalty weight: a smaller one for OSQP
     weight = 1e2 if "osqp" in name else 1e3
-    mpc = MPC(lander_like(), Q, R, 10, U_MIN, U_MAX, x_min=-0.2, x_max=0.2, solver=name,
-              slack_weight=weight)
+    mpc = MPC(
+        lander_like(),
+        Q,
+        R,
+        10,
+        U_MIN,
+        U_MAX,
+        x_min=-0.2,
+        x_max=0.2,
+        solver=name,
+        slack_weight=weight,
+    )
     x = np.array([1.0, -1.0, 0.5, 0.0, 0.0, 0.0])  # outside the box, cannot return in 1 step
     u = mpc.control(x, np.zeros(nx))
     assert np.all(np.isfinite(u)) and not mpc.used_fallback
@@ -167,8 +218,7 @@ def test_soft_state_bounds_violated_give_a_finite_input_and_a_slack(name):
 @pytest.mark.parametrize("name", BACKENDS)
 def test_hard_state_bounds_violated_report_infeasible_and_fall_back(name):
     model = lander_like()
-    mpc = MPC(model, Q, R, 10, U_MIN, U_MAX, x_min=-0.2, x_max=0.2, soft_state=False,
-              solver=name)
+    mpc = MPC(model, Q, R, 10, U_MIN, U_MAX, x_min=-0.2, x_max=0.2, soft_state=False, solver=name)
     x = np.array([1.0, -1.0, 0.5, 0.0, 0.0, 0.0])
     u = mpc.control(x, np.zeros(nx))
     lqr_u = np.clip(-lqr(model.A, model.B, Q, R)[0] @ x, U_MIN, U_MAX)
@@ -245,8 +295,18 @@ def test_never_nan_even_when_the_fallback_fails(monkeypatch):
         def control(self, x, x_ref):
             return np.full(nu, np.nan)
 
-    mpc = MPC(lander_like(), Q, R, 10, U_MIN, U_MAX, x_max=0.1, soft_state=False,
-              solver="daqp", fallback=NaNController())
+    mpc = MPC(
+        lander_like(),
+        Q,
+        R,
+        10,
+        U_MIN,
+        U_MAX,
+        x_max=0.1,
+        soft_state=False,
+        solver="daqp",
+        fallback=NaNController(),
+    )
     u = mpc.control(np.ones(nx), np.zeros(nx))
     np.testing.assert_array_equal(u, np.zeros(nu))  # u_ss clipped to the box
 
@@ -265,36 +325,44 @@ def test_non_finite_solution_falls_back(monkeypatch):
     assert mpc.status == "non_finite" and np.all(np.isfinite(u))
 
 
-@pytest.mark.parametrize("kwargs, exc, match", [
-    (dict(model="A"), TypeError, "model must be a LinearModel"),
-    (dict(Q=np.eye(3)), DimensionError, r"Q must have shape \(6, 6\)"),
-    (dict(R=-np.eye(2)), ArgumentError, "R must be positive definite"),
-    (dict(horizon=0), ArgumentError, r"`horizon == 0`, must be >= 1"),
-    (dict(horizon=2.5), ArgumentError, "horizon must be an integer"),
-    (dict(u_min=2.0), ArgumentError, "u_min must be <= u_max"),
-    (dict(u_max=np.ones(3)), DimensionError, r"u_max must have shape \(2,\)"),
-    (dict(x_min=1.0, x_max=0.0), ArgumentError, "x_min must be <= x_max"),
-    (dict(du_max=0.0), ArgumentError, "du_max must be > 0"),
-    (dict(terminal="lqr"), ArgumentError, "terminal must be 'dare', None or"),
-    (dict(terminal=np.eye(2)), DimensionError, r"terminal must have shape \(6, 6\)"),
-    (dict(slack_weight=0.0), ArgumentError, r"`slack_weight == 0.0`, must be > 0"),
-    (dict(time_budget=-1.0), ArgumentError, r"`time_budget == -1.0`, must be > 0"),
-    (dict(fallback=object()), TypeError, "fallback must have a control"),
-    (dict(solver="nope"), solvers.SolverNotFound, "'nope' is not available"),
-])
+@pytest.mark.parametrize(
+    "kwargs, exc, match",
+    [
+        (dict(model="A"), TypeError, "model must be a LinearModel"),
+        (dict(Q=np.eye(3)), DimensionError, r"Q must have shape \(6, 6\)"),
+        (dict(R=-np.eye(2)), ArgumentError, "R must be positive definite"),
+        (dict(horizon=0), ArgumentError, r"`horizon == 0`, must be >= 1"),
+        (dict(horizon=2.5), ArgumentError, "horizon must be an integer"),
+        (dict(u_min=2.0), ArgumentError, "u_min must be <= u_max"),
+        (dict(u_max=np.ones(3)), DimensionError, r"u_max must have shape \(2,\)"),
+        (dict(x_min=1.0, x_max=0.0), ArgumentError, "x_min must be <= x_max"),
+        (dict(du_max=0.0), ArgumentError, "du_max must be > 0"),
+        (dict(terminal="lqr"), ArgumentError, "terminal must be 'dare', None or"),
+        (dict(terminal=np.eye(2)), DimensionError, r"terminal must have shape \(6, 6\)"),
+        (dict(slack_weight=0.0), ArgumentError, r"`slack_weight == 0.0`, must be > 0"),
+        (dict(time_budget=-1.0), ArgumentError, r"`time_budget == -1.0`, must be > 0"),
+        (dict(fallback=object()), TypeError, "fallback must have a control"),
+        (dict(solver="nope"), solvers.SolverNotFound, "'nope' is not available"),
+    ],
+)
 def test_bad_arguments_raise(kwargs, exc, match):
-    args = dict(model=lander_like(), Q=Q, R=R, horizon=5, u_min=U_MIN, u_max=U_MAX,
-                solver="daqp") | kwargs
+    args = (
+        dict(model=lander_like(), Q=Q, R=R, horizon=5, u_min=U_MIN, u_max=U_MAX, solver="daqp")
+        | kwargs
+    )
     with pytest.raises(exc, match=match):
         MPC(**args)
 
 
-@pytest.mark.parametrize("x, x_ref, exc, match", [
-    (np.zeros(5), np.zeros(nx), DimensionError, r"x must have shape \(6,\)"),
-    (np.zeros(nx), np.zeros(5), DimensionError, r"x_ref must have shape \(6,\)"),
-    (np.full(nx, np.nan), np.zeros(nx), ArgumentError, "x must be finite"),
-    (np.zeros(nx), np.full(nx, np.inf), ArgumentError, "x_ref must be finite"),
-])
+@pytest.mark.parametrize(
+    "x, x_ref, exc, match",
+    [
+        (np.zeros(5), np.zeros(nx), DimensionError, r"x must have shape \(6,\)"),
+        (np.zeros(nx), np.zeros(5), DimensionError, r"x_ref must have shape \(6,\)"),
+        (np.full(nx, np.nan), np.zeros(nx), ArgumentError, "x must be finite"),
+        (np.zeros(nx), np.full(nx, np.inf), ArgumentError, "x_ref must be finite"),
+    ],
+)
 def test_bad_states_raise(x, x_ref, exc, match):
     mpc = MPC(lander_like(), Q, R, 5, U_MIN, U_MAX, solver="daqp")
     with pytest.raises(exc, match=match):

@@ -8,8 +8,9 @@ Loops timed (seconds per step; reported as loop / raw, the loop's cost in raw ph
 * ``lqr``: the pilots under shared control with the clipped LQR and the half-plane gate;
 * ``mpc``: the same with the MPC (DAQP back end, horizon 30).
 
-A pilots loop's sample is a paradigm block of 10 trials of each of 16 participants, flown the
-way a study flies them, in lockstep (:class:`~mpc_koopman.study.fleet.Fleet`). The machine's
+A pilots loop's sample is the paradigm stage of a paper-sized study: 4 blocks of 10 trials of
+each of 16 participants (640 trials, each block with its own SharedController), all flown at
+once in lockstep as a study flies them (:class:`~mpc_koopman.study.fleet.Fleet`). The machine's
 speed wanders (the same raw loop can take from 1x to 3x its best time from one tenth of a
 second to the next), so the samples alternate, raw then each loop, over several rounds, and
 the ratio reported is that of the fastest sample of each (as ``timeit`` advises: the minimum
@@ -39,6 +40,9 @@ def _raw_rate(env, n):
     return n / (time.perf_counter() - t0)
 
 
+LOOPS = ("user", "lqr", "mpc")
+
+
 def _raw_seconds(env, n):
     """Seconds per step of ``n`` raw physics steps (hover input, reset when an episode ends)."""
     env.reset(seed=1)
@@ -51,29 +55,32 @@ def _raw_seconds(env, n):
     return (time.perf_counter() - t0) / n
 
 
-def _block_seconds(fleet, people, shared, round_):
-    """Seconds per step of one paradigm block of 10 trials of each of ``people`` under
-    ``shared`` (a SharedController factory, or None); seeds differ from round to round."""
+def _stage_seconds(fleet, people, factory, round_):
+    """Seconds per step of a paradigm stage: 4 blocks of 10 trials of each of ``people``,
+    all in flight at once as a study flies them, under ``factory()`` SharedControllers (one
+    per block, built before the clock starts; None: the pilots alone)."""
 
-    def block(p):
-        ctrl = None if shared is None else shared()
-        seeds = [10_000 * round_ + 100 * int(p.id[1:]) + k for k in range(10)]
+    def block(p, b, shared):
+        seeds = [100_000 * round_ + 1000 * int(p.id[1:]) + 10 * b + k for k in range(10)]
         results = yield [
-            Flight(p.traits.at_trial(20 + k), seed=seed, shared=ctrl)
+            Flight(p.traits.at_trial(20 + 10 * b + k), seed=seed, shared=shared)
             for k, seed in enumerate(seeds)
         ]
         return sum(len(r["U_applied"]) for r in results)
 
+    programs = [
+        block(p, b, None if factory is None else factory()) for p in people for b in range(4)
+    ]
     t0 = time.perf_counter()
-    steps = sum(fleet.run([block(p) for p in people]))
+    steps = sum(fleet.run(programs))
     return (time.perf_counter() - t0) / steps
 
 
 def run(args):
     task = args.task
-    rounds = 2 if args.quick else 8
+    people = make_population(0).individuals[: 4 if args.quick else 16]
+    rounds = {"user": 4, "lqr": 4, "mpc": 2} if not args.quick else dict.fromkeys(LOOPS, 1)
     env = task.make_env()
-    people = make_population(0).individuals
     model = pilot_model(task)
     factories = {"user": None}
     for name in ("lqr", "mpc"):
@@ -82,15 +89,20 @@ def run(args):
     fleet = Fleet(task.pilot, task.make_env, int(getattr(env.unwrapped, "max_steps", 1000)))
     seconds = {"raw": [], **{k: [] for k in factories}}
     ratios = {k: [] for k in factories}
-    for r in range(rounds):
+    for r in range(max(rounds.values())):
         for name, factory in factories.items():
-            raw = _raw_seconds(env, 5_000)
-            loop = _block_seconds(fleet, people, factory, r)
+            if r >= rounds[name]:
+                continue
+            raw = _raw_seconds(env, 20_000)
+            loop = _stage_seconds(fleet, people, factory, r)
             seconds["raw"].append(raw)
             seconds[name].append(loop)
             ratios[name].append(loop / raw)
     best = {k: min(v) for k, v in seconds.items()}
-    print(f"study loop, {rounds} rounds of 16 participants x a 10-trial block (same process)")
+    print(
+        f"study loop: the paradigm stage of {len(people)} participants x 4 blocks x 10 trials, "
+        f"rounds {rounds} (same process)"
+    )
     print(f"{'loop':6s} {'us/step':>8s} {'x raw (best)':>13s} {'x raw (median)':>15s}")
     for k, v in best.items():
         median = np.median(ratios[k]) if k in ratios else 1.0

@@ -8,9 +8,11 @@ keeps the loop near the cost of the physics alone (``mpc-koopman bench study``).
 
 A trial flies the same whichever trials share its steps: the pilot's and the LQR's arithmetic
 is elementwise per trial, each trial has its own generator (seeded from its seed) and its own
-environment reset with its seed. Controllers with memory (the MPC's warm starts) run one trial
-at a time per controller object, reset at the start of each trial, through
-:meth:`SharedController.step_list <mpc_koopman.shared.SharedController.step_list>`.
+environment reset with its seed (and a reused environment flies as a fresh one). A
+controller with memory (the MPC's warm starts) steps one trial at a time, through
+:meth:`SharedController.step_list <mpc_koopman.shared.SharedController.step_list>`, reset at
+the start of each trial; the other trials of its block get copies with a controller of their
+own (``controller.spawn()``, as :meth:`MPC.spawn <mpc_koopman.mpc.MPC.spawn>`), or wait.
 
 Who decides what to fly is a *program*: a generator that yields a list of :class:`Flight`
 and receives, in the same order, their results (:class:`~mpc_koopman.study.records.TrialRecord`
@@ -19,6 +21,7 @@ value is the program's result. A training loop that needs each outcome before it
 yields one flight at a time; a block of independent trials yields them together.
 """
 
+import copy
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -33,10 +36,11 @@ __all__ = ["Flight", "Fleet"]
 
 USER, LAW, STEP = 0, 1, 2  # a slot's shared control: none, clipped LQR in arrays, step_list
 
-#: Trials in flight at once at most, by default. A step's shared work is paid once per step
-#: of the longest trial in flight, so the more trials share it the cheaper each step: a
-#: paper-sized study's 640 paradigm trials all fly together. The logs take capacity x
-#: max_steps x (nx + 3 nu) floats (100 MB for the lander), allocated as slots are used.
+#: Trials in flight at once at most, by default. A step's shared work (the pilots, the LQR)
+#: is paid once per step for all the trials in flight, so the more the cheaper: a
+#: paper-sized study's 640 paradigm trials fly together (measured against 32, 64 and 160 at
+#: once, despite the environments' no longer fitting the processor's caches). The logs take
+#: capacity x max_steps x (nx + 3 nu) floats (100 MB for the lander), touched as slots fill.
 CAPACITY = 1024
 
 
@@ -156,8 +160,12 @@ class Fleet:
 
     def _fly(self, deliver):
         """Fly the queue (which ``deliver`` may grow) until it and the slots are empty."""
-        self._slots = []  # per slot: [program, position, flight, env(, outcome once ended)]
-        self._busy = set()  # ids of controllers with a trial in flight
+        # per slot: [program, position, flight, env, driver(, outcome once ended)]; the
+        # driver is the SharedController that steps the trial (for a stateful controller,
+        # the flight's own or a spawned copy of it: one trial per controller at a time)
+        self._slots = []
+        self._busy = set()  # ids of the flights' stateful SharedControllers in use
+        self._spares = {}  # id of a flight's SharedController -> idle spawned copies
         while self._queue or self._slots:
             self._fill()
             if not self._slots:
@@ -166,18 +174,43 @@ class Fleet:
                 deliver(*self._land(s))
 
     def _fill(self):
-        """Start queued flights in the free slots (one flight per stateful controller)."""
+        """Start queued flights in the free slots."""
         waiting = deque()
         while self._queue and len(self._slots) < self.capacity:
             i, j, flight = self._queue.popleft()
-            shared = flight.shared
-            if shared is not None and self._law(shared) is None and id(shared) in self._busy:
-                waiting.append((i, j, flight))
-                continue
-            self._start(len(self._slots), i, j, flight)
+            driver = flight.shared
+            if driver is not None and self._law(driver) is None:
+                driver = self._take_driver(driver)
+                if driver is None:  # its controller is busy and cannot be spawned: wait
+                    waiting.append((i, j, flight))
+                    continue
+            self._start(len(self._slots), i, j, flight, driver)
         self._queue.extendleft(reversed(waiting))
 
-    def _start(self, s, i, j, flight):
+    def _take_driver(self, shared):
+        """A SharedController free to step a trial of ``shared``: itself, an idle copy, a new
+        copy with a spawned controller (``controller.spawn()``), or None."""
+        if id(shared) not in self._busy:
+            self._busy.add(id(shared))
+            return shared
+        spares = self._spares.setdefault(id(shared), [])
+        if spares:
+            return spares.pop()
+        spawn = getattr(shared.controller, "spawn", None)
+        controller = spawn() if callable(spawn) else None
+        if controller is None:
+            return None
+        driver = copy.copy(shared)
+        driver.controller = controller
+        return driver
+
+    def _release_driver(self, flight, driver):
+        if driver is flight.shared:
+            self._busy.discard(id(driver))
+        else:
+            self._spares[id(flight.shared)].append(driver)
+
+    def _start(self, s, i, j, flight, driver):
         if s == len(self.envs):
             self.envs.append(self.make_env())
         env = self.envs[s]
@@ -186,20 +219,19 @@ class Fleet:
         if self._shape is None:
             self._allocate(len(obs), env.action_space.shape[0])
         self.squad.start(s, flight.traits, np.random.default_rng([flight.seed, 1]))
-        shared, kind = flight.shared, USER
-        if shared is not None:
-            law = self._law(shared)
+        kind = USER
+        if driver is not None:
+            law = self._law(driver)
             if law is None:
                 kind = STEP
-                self._busy.add(id(shared))
-                if callable(getattr(shared.controller, "reset", None)):
-                    shared.controller.reset()
+                if callable(getattr(driver.controller, "reset", None)):
+                    driver.controller.reset()
             else:
                 kind = LAW
                 self._u0[s], self._K[s], self._lo[s], self._hi[s], self._blo[s], self._bhi[s] = law
-                self._gid[s] = self._gate_group(shared.gate)
-                self._zero[s] = shared.on_failure == "zero"
-        self._slots.append([i, j, flight, env])
+                self._gid[s] = self._gate_group(driver.gate)
+                self._zero[s] = driver.on_failure == "zero"
+        self._slots.append([i, j, flight, env, driver])
         self._kind[s], self._t[s] = kind, 0
         self._X[s] = obs
         self._logX[s, 0] = obs
@@ -252,8 +284,8 @@ class Fleet:
             self._lqr(rows, X, u_user, u_opt, u)
         if n_law < k:
             for s in np.flatnonzero(kind == STEP).tolist():
-                shared = self._slots[s][2].shared
-                u_s, u_opt_s = shared.step_list(X[s].tolist(), u_user[s].tolist())
+                driver = self._slots[s][4]
+                u_s, u_opt_s = driver.step_list(X[s].tolist(), u_user[s].tolist())
                 u[s] = u_s
                 if u_opt_s is not None:
                     u_opt[s] = u_opt_s
@@ -261,13 +293,17 @@ class Fleet:
         self._logU[rows, t] = np.stack((u_user, u_opt, u), axis=1)
         t += 1
         ended = []
-        last = self.max_steps
         for s, slot in enumerate(self._slots):
             X[s], _, terminated, truncated, info = slot[3].step(u[s])
-            if terminated or truncated or t[s] >= last:
+            if terminated or truncated:
                 slot.append(info.get("outcome") or ("crash" if terminated else "timeout"))
                 ended.append(s)
         self._logX[rows, t] = X
+        if t.max() >= self.max_steps:  # the fleet's own bound (the env's normally comes first)
+            for s in np.flatnonzero(t >= self.max_steps).tolist():
+                if s not in ended:
+                    self._slots[s].append("timeout")
+                    ended.append(s)
         return ended
 
     def _lqr(self, s, X, u_user, u_opt, u):
@@ -283,7 +319,7 @@ class Fleet:
     def _land(self, s):
         """End the trial in slot ``s``: its result, and the slot freed (the last slot's trial
         moves into it, keeping the slots in flight packed at 0..k-1)."""
-        i, j, flight, env, outcome = self._slots[s]
+        i, j, flight, env, driver, outcome = self._slots[s]
         T = int(self._t[s])
         arrays = {
             "X": self._logX[s, : T + 1].copy(),
@@ -293,7 +329,7 @@ class Fleet:
             "outcome": outcome,
         }
         if self._kind[s] == STEP:
-            self._busy.discard(id(flight.shared))
+            self._release_driver(flight, driver)
         last = len(self._slots) - 1
         if s != last:
             self._slots[s] = self._slots[last]

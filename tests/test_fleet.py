@@ -1,0 +1,131 @@
+"""The study's lockstep flying (mpc_koopman.study.fleet): a trial flies the same alone as in
+company, whatever its controller; programs, files and waiting controllers."""
+
+import numpy as np
+import pytest
+
+from mpc_koopman.demonstrations import pilot_model
+from mpc_koopman.pilots import make_population
+from mpc_koopman.shared import SharedController
+from mpc_koopman.study import StudyConfig
+from mpc_koopman.study.fleet import Fleet, Flight
+from mpc_koopman.study.records import TrialRecord
+from mpc_koopman.study.trial import fly, shared_control
+from scenarios.lunar_lander.task import make_task
+
+TASK = make_task()
+PEOPLE = make_population(2, n=6).individuals
+KEYS = ("X", "U_user", "U_opt", "U_applied")
+
+
+@pytest.fixture(scope="module")
+def model():
+    return pilot_model(TASK)
+
+
+def run(flights, capacity=1024):
+    """Fly ``flights`` together; their arrays in order."""
+
+    def program():
+        return (yield flights)
+
+    return Fleet(TASK.pilot, TASK.make_env, 1000, capacity=capacity).run([program()])[0]
+
+
+def flights(shared=None, n=6):
+    return [Flight(PEOPLE[i].traits.at_trial(4), seed=50 + i, shared=shared) for i in range(n)]
+
+
+def assert_same(a, b):
+    assert a["outcome"] == b["outcome"]
+    for key in KEYS:
+        np.testing.assert_array_equal(a[key], b[key])
+
+
+class Sticky(SharedController):
+    """A SharedController the fleet cannot step in arrays (a subclass), over a controller it
+    cannot spawn: its trials fly one after another."""
+
+
+@pytest.mark.parametrize("controller", ["user", "lqr", "mpc", "lqr-stepped"])
+def test_a_trial_flies_the_same_alone_and_in_company(controller, model):
+    def make():
+        if controller == "user":
+            return None
+        name = "mpc" if controller == "mpc" else "lqr"
+        shared, _ = shared_control(model, TASK, StudyConfig(controller=name, solver="daqp"))
+        if controller == "lqr-stepped":
+            shared = Sticky(shared.controller, shared.gate, shared.x_ref)
+        return shared
+
+    together = run(flights(make()))
+    alone = [run([f]) for f in flights(make())]  # one flight per fleet, a fresh controller
+    for a, (b,) in zip(together, alone):
+        assert_same(a, b)
+    if controller == "user":
+        assert np.isnan(together[0]["U_opt"]).all()
+    else:
+        assert np.isfinite(together[0]["U_opt"]).all()
+
+
+def test_fly_is_a_fleet_of_one(model):
+    shared, _ = shared_control(model, TASK, StudyConfig())
+    pilot = PEOPLE[1].pilot(TASK.pilot)
+    arrays = fly(TASK.make_env(), pilot, shared, seed=51, practice=4, max_steps=1000)
+    assert_same(arrays, run(flights(shared, 2))[1])
+
+
+def test_capacity_does_not_change_a_trial(model):
+    shared, _ = shared_control(model, TASK, StudyConfig())
+    for a, b in zip(run(flights(shared), capacity=2), run(flights(shared))):
+        assert_same(a, b)
+
+
+def test_programs_wait_for_their_results_and_go_on(tmp_path):
+    """A program that needs each outcome before going on (training), beside one that yields a
+    batch; results arrive in order, and flights with a file write it and load it again."""
+    seen = []
+
+    def sequential():
+        for k in range(3):
+            (rec,) = yield [flights()[k]]
+            seen.append(("seq", k, rec["outcome"]))
+        return "done"
+
+    def batch():
+        fl = flights()[3:]
+        for k, f in enumerate(fl):
+            f.path = tmp_path / f"t{k}.npz"
+            f.meta = dict(
+                participant="P01", paradigm="user", phase="paradigm", trial=k, dt=TASK.dt, extra={}
+            )
+        recs = yield fl
+        return [r.outcome for r in recs]
+
+    fleet = Fleet(TASK.pilot, TASK.make_env, 1000)
+    done, outcomes = fleet.run([sequential(), batch()])
+    assert done == "done" and [s[1] for s in seen] == [0, 1, 2] and len(outcomes) == 3
+    saved = sorted(tmp_path.glob("*.npz"))
+    assert len(saved) == 3 and TrialRecord.load(saved[0]).seed == 53
+    # a second run loads them (nothing flies) and a damaged file is flown again
+    saved[1].write_bytes(b"not a trial")
+    again = Fleet(TASK.pilot, TASK.make_env, 1000).run([batch()])
+    assert again == [outcomes]
+    TrialRecord.load(saved[1])  # whole again
+
+
+def test_a_program_that_yields_nothing_new_goes_on_at_once():
+    def program():
+        first = yield []
+        return first
+
+    assert Fleet(TASK.pilot, TASK.make_env, 1000).run([program()]) == [[]]
+
+
+def test_the_fleets_step_bound_ends_trials_as_timeouts():
+    def program():
+        return (yield flights(n=3))
+
+    results = Fleet(TASK.pilot, TASK.make_env, max_steps=20).run([program()])[0]
+    assert [len(r["U_applied"]) for r in results] == [20, 20, 20]
+    assert {r["outcome"] for r in results} == {"timeout"} and len(results[0]["X"]) == 21
