@@ -116,3 +116,31 @@ def test_agreement_and_spec_round_trip():
 def test_errors(call, err, match):
     with pytest.raises(err, match=match):
         call()
+
+
+class _Negating(gating.Gate):
+    """A user's gate that defines only the per-value rule: its array form comes from it."""
+
+    name = "negating"
+
+    @staticmethod
+    def _rule(user, opt, agree):
+        return opt if agree else -user
+
+
+@pytest.mark.parametrize("spec", [*ALL, "negating"])
+@pytest.mark.parametrize("dead", [False, True], ids=["raw", "actuator-aware"])
+@settings(max_examples=60, deadline=None)
+@given(
+    uu=arrays(float, (5, 2), elements=st.floats(-2, 2)),
+    uo=arrays(float, (5, 2), elements=st.floats(-2, 2)),
+)
+def test_the_array_form_equals_the_rule_row_by_row(spec, dead, uu, uo):
+    """apply_array (the study's many trials at once) gives each row what apply gives it."""
+    zones = {"dead_low": [-np.inf, -0.5], "dead_high": [0.0, 0.5]} if dead else {}
+    gate = _Negating(**zones) if spec == "negating" else gating.get(spec, **zones)
+    u, agree = gate.apply_array(uu, uo)
+    for i in range(len(uu)):
+        want, want_agree = gate.apply(uu[i], uo[i])
+        np.testing.assert_allclose(u[i], want, rtol=1e-15, atol=0)
+        np.testing.assert_array_equal(agree[i], want_agree)

@@ -19,6 +19,7 @@ is the run least disturbed); the median of the per-round ratios is reported besi
 
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -26,19 +27,8 @@ from ..demonstrations import pilot_model
 from ..pilots import make_population
 from ..study import StudyConfig, run_study
 from ..study.fleet import Fleet, Flight
+from ..study.records import TrialRecord
 from ..study.trial import shared_control
-
-
-def _raw_rate(env, n):
-    env.reset(seed=1)
-    a = np.array([0.57, 0.0])
-    t0 = time.perf_counter()
-    for _ in range(n):
-        _, _, term, trunc, _ = env.step(a)
-        if term or trunc:
-            env.reset()
-    return n / (time.perf_counter() - t0)
-
 
 LOOPS = ("user", "lqr", "mpc")
 
@@ -119,14 +109,19 @@ def run(args):
                 cfg = StudyConfig(
                     participants=participants, trials=trials, observed=trials, controller=controller
                 )
+                raw = _raw_seconds(env, 20_000)
                 t0 = time.perf_counter()
                 run_study(cfg, task, out, progress=False)
                 wall = time.perf_counter() - t0
-            key = f"study_{participants}x{trials}_{controller}_s"
-            result[key] = wall
+                steps = sum(
+                    TrialRecord.load(f).steps for f in (Path(out) / "trials").rglob("*.npz")
+                )
+            key = f"study_{participants}x{trials}_{controller}"
+            result[key] = {"s": wall, "steps": steps, "cost_in_raw_steps": wall / steps / raw}
             print(
-                f"study of {participants} participants x {trials} trials, {controller}, "
-                f"1 process: {wall:.1f} s (trials only, no report)"
+                f"whole study of {participants} participants x {trials} trials, {controller}, "
+                f"1 process: {wall:.1f} s for {steps:,} steps, {wall / steps / raw:.2f}x the raw "
+                "step (training, models and trial files included; no report)"
             )
     print("target: lqr <= 2x the raw step")
     return result

@@ -37,11 +37,12 @@ __all__ = ["Flight", "Fleet"]
 USER, LAW, STEP = 0, 1, 2  # a slot's shared control: none, clipped LQR in arrays, step_list
 
 #: Trials in flight at once at most, by default. A step's shared work (the pilots, the LQR)
-#: is paid once per step for all the trials in flight, so the more the cheaper: a
-#: paper-sized study's 640 paradigm trials fly together (measured against 32, 64 and 160 at
-#: once, despite the environments' no longer fitting the processor's caches). The logs take
-#: capacity x max_steps x (nx + 3 nu) floats (100 MB for the lander), touched as slots fill.
-CAPACITY = 1024
+#: is paid once per step for all the trials in flight, so more trials share it better; but
+#: each trial has its own environment, and stepping hundreds of lander environments in turn
+#: costs up to half as much again per step (they no longer fit the processor's caches), and
+#: each takes memory and a fraction of a millisecond to make. A paper-sized study took the
+#: same time within noise with 96, 192 or 1024 at once; 128 keeps the environments few.
+CAPACITY = 128
 
 
 @dataclass(eq=False)
