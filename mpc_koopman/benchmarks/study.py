@@ -109,7 +109,6 @@ def run(args):
                 cfg = StudyConfig(
                     participants=participants, trials=trials, observed=trials, controller=controller
                 )
-                raw = _raw_seconds(env, 20_000)
                 t0 = time.perf_counter()
                 run_study(cfg, task, out, progress=False)
                 wall = time.perf_counter() - t0
@@ -117,11 +116,12 @@ def run(args):
                     TrialRecord.load(f).steps for f in (Path(out) / "trials").rglob("*.npz")
                 )
             key = f"study_{participants}x{trials}_{controller}"
-            result[key] = {"s": wall, "steps": steps, "cost_in_raw_steps": wall / steps / raw}
+            ratio = wall / steps / best["raw"]
+            result[key] = {"s": wall, "steps": steps, "cost_in_raw_steps": ratio}
             print(
                 f"whole study of {participants} participants x {trials} trials, {controller}, "
-                f"1 process: {wall:.1f} s for {steps:,} steps, {wall / steps / raw:.2f}x the raw "
-                "step (training, models and trial files included; no report)"
+                f"1 process: {wall:.1f} s for {steps:,} steps, {ratio:.2f}x the best raw step "
+                "(one run; training, models and trial files included; no report)"
             )
     print("target: lqr <= 2x the raw step")
     return result
