@@ -54,10 +54,10 @@ group (skill)                training  observation  User Control  no User Contro
                              capped                               success (10 trials)
 ===========================  ========  ===========  ============  ====================
 general novices (0-0.15)     100 %     0.03         -             -
-individuals, skill < 0.38    100 %     0.09         0.09          52 %
-individuals, 0.38-0.62       92 %      0.22         0.30          12 %
-individuals, >= 0.62         63 %      0.46         0.50          4 %
-all 16 individuals           85 %      0.26         0.30          22 %
+individuals, skill < 0.38    100 %     0.08         0.09          52 %
+individuals, 0.38-0.62       77 %      0.23         0.31          8 %
+individuals, >= 0.62         56 %      0.45         0.50          4 %
+all 16 individuals           78 %      0.26         0.30          21 %
 expert                       0 %       1.00         -             -
 ===========================  ========  ===========  ============  ====================
 
