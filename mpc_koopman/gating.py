@@ -131,9 +131,11 @@ class Gate:
         return rule(user, opt, agree).astype(float)
 
     def _signs_array(self, u):
+        sign = np.sign(u)
+        sign[np.isnan(u)] = 0.0  # as _signs: NaN is neither > 0 nor < 0
         if self.dead_low is None:
-            return np.sign(u)
-        return np.where((u >= self.dead_low) & (u <= self.dead_high), 0.0, np.sign(u))
+            return sign
+        return np.where((u >= self.dead_low) & (u <= self.dead_high), 0.0, sign)
 
     def _options(self):
         return {}

@@ -322,6 +322,7 @@ class Squad:
         cap = self.capacity
         self._rng = [None] * cap
         self._until_draw = 0  # acts until a slot needs its next chunk of draws
+        self._k_drawn = 0  # the slots 0..k-1 that count covers
         for name in self._SCALARS:
             setattr(self, "_" + name, np.zeros(cap))
         for name in self._COUNTERS:
@@ -400,10 +401,6 @@ class Squad:
         t0 = int(self._t[s])
         if t0 == 0:
             rows[0, 2 * nu] = False  # nothing to repeat yet
-            # the states seen so far: none (a zeroed ring, so that the policy sees finite
-            # numbers in the steps before the delay has passed, whose inputs are zeroed)
-            d = self._depth
-            self._hist[s * d : (s + 1) * d] = 0.0
         flip = np.ones((_CHUNK, nu))
         rate = self._rate[s]
         if rate > 0.0:
@@ -440,11 +437,16 @@ class Squad:
         nu = self._shape[1]
         t = self._t[:k]
         self._until_draw -= 1
-        if self._until_draw <= 0:  # some slot is at the end of its chunk of draws
+        if self._until_draw <= 0 or k > self._k_drawn:  # a slot may be at a chunk's end
             row = t % _CHUNK
             for s in np.flatnonzero(row == 0).tolist():
                 self._draw_chunk(s)
-            self._until_draw = int((_CHUNK - row).min())
+                if t[s] == 0:
+                    # no states seen yet: the ring holds the first one, so that the policy
+                    # sees a real state in the steps before the delay (their inputs are 0)
+                    d = self._depth
+                    self._hist[s * d : (s + 1) * d] = X[s]
+            self._until_draw, self._k_drawn = int((_CHUNK - row).min()), k
         draws = self._draws.take(self._slot_chunk[:k] + t % _CHUNK, axis=0)
         ring = self._ring[:k]
         self._hist[ring + t % self._depth] = X

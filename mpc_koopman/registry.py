@@ -81,6 +81,10 @@ class Registry:
         """The registered names, sorted."""
         return sorted(self._factories)
 
+    def items(self):
+        """``(name, factory)`` pairs, sorted by name."""
+        return sorted(self._factories.items())
+
     def get(self, spec, **overrides):
         """Build an object from a spec string; keyword ``overrides`` win over the spec's."""
         name, kwargs = parse_spec(spec)

@@ -112,12 +112,21 @@ class SharedController:
         """
         return self._step(x, u_user)[:2]
 
+    def gate_has_array_form(self):
+        """Whether the gate's :meth:`~Gate.apply_array` is its rule: a :class:`Gate` that
+        changes only ``_rule`` (and ``_rule_array``), not how the signs or the step work."""
+        gate = type(self.gate)
+        return isinstance(self.gate, Gate) and all(
+            getattr(gate, name) is getattr(Gate, name)
+            for name in ("apply", "apply_list", "apply_array", "_signs", "_signs_array")
+        )
+
     def lqr_law(self):
         """The step as array arithmetic, when u* is a clipped LQR and the gate a :class:`Gate`:
         ``(u0, K, u_min, u_max, bound_low, bound_high)`` for :func:`step_lqr_batch`, arrays
         (nu,), (nu, nx) and four (nu,); None for any other controller or gate."""
         controller = self.controller
-        if type(controller) is not LQRController or not isinstance(self.gate, Gate):
+        if type(controller) is not LQRController or not self.gate_has_array_form():
             return None
         u0, K = controller.law(self.x_ref)
         bounds = [np.broadcast_to(b, u0.shape) for b in (self.u_min, self.u_max)]
@@ -212,7 +221,7 @@ def step_lqr_batch(x, u_user, law, gates, zero):
         # a non-finite state or u*, or a bad gate output: the fallback
         ok = (finite & np.isfinite(u).all(axis=1))[:, None]
         u = np.where(ok, u, np.where(zero[:, None], 0.0, u_user))
-        u_opt = np.where(ok, u_opt, np.nan)
+        u_opt = np.where(finite[:, None], u_opt, np.nan)  # (a gate's fault keeps u*)
     return np.minimum(np.maximum(u, bound_low), bound_high), u_opt
 
 

@@ -265,15 +265,19 @@ def anova(groups, alpha=ALPHA):
     n_total = sum(x.size for x in tested.values())
     df_b, df_w = k - 1, n_total - k
     allx = np.concatenate(list(tested.values()))
-    ss_total = float(((allx - allx.mean()) ** 2).sum())
+    grand = allx.mean()
+    ss_total = float(((allx - grand) ** 2).sum())
     ss_within = float(sum(((x - x.mean()) ** 2).sum() for x in tested.values()))
+    # the between-groups sum directly (not ss_total - ss_within, which rounds below 0 when
+    # the means are equal and would give a negative F and a NaN p)
+    ss_between = float(sum(x.size * (x.mean() - grand) ** 2 for x in tested.values()))
     # Decide the degenerate cases on relative size, so rounding in a constant group counts as 0.
     scale = max(1.0, float(np.abs(allx).max())) ** 2 * n_total
     if ss_total <= 1e-24 * scale:
         return AnovaResult(
             nan, nan, df_b, df_w, nan, False, alpha, list(tested), excluded, "all values identical"
         )
-    eta2 = (ss_total - ss_within) / ss_total
+    eta2 = ss_between / ss_total
     if ss_within <= 1e-24 * scale:
         return AnovaResult(
             math.inf,
@@ -287,7 +291,7 @@ def anova(groups, alpha=ALPHA):
             excluded,
             "zero variance within every group; the groups differ",
         )
-    F = ((ss_total - ss_within) / df_b) / (ss_within / df_w)
+    F = (ss_between / df_b) / (ss_within / df_w)
     p = float(special.fdtrc(df_b, df_w, F))  # the F distribution's survival function
     return AnovaResult(F, p, df_b, df_w, eta2, bool(p < alpha), alpha, list(tested), excluded)
 

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from mpc_koopman.demonstrations import pilot_model
+from mpc_koopman.errors import ArgumentError
 from mpc_koopman.pilots import make_population
 from mpc_koopman.shared import SharedController
 from mpc_koopman.study import StudyConfig
@@ -129,3 +130,10 @@ def test_the_fleets_step_bound_ends_trials_as_timeouts():
     results = Fleet(TASK.pilot, TASK.make_env, max_steps=20).run([program()])[0]
     assert [len(r["U_applied"]) for r in results] == [20, 20, 20]
     assert {r["outcome"] for r in results} == {"timeout"} and len(results[0]["X"]) == 21
+
+
+def test_a_flight_with_a_path_needs_its_meta(tmp_path):
+    with pytest.raises(ArgumentError, match="meta"):
+        Flight(PEOPLE[0].traits, seed=1, path=tmp_path / "t.npz")
+    meta = dict(participant="P01", paradigm="user", phase="paradigm", trial=0, dt=0.02, extra={})
+    assert Flight(PEOPLE[0].traits, seed=1, path=str(tmp_path / "t.npz"), meta=meta).load() is None

@@ -144,3 +144,12 @@ def test_the_array_form_equals_the_rule_row_by_row(spec, dead, uu, uo):
         want, want_agree = gate.apply(uu[i], uo[i])
         np.testing.assert_allclose(u[i], want, rtol=1e-15, atol=0)
         np.testing.assert_array_equal(agree[i], want_agree)
+
+
+def test_the_array_form_reads_nan_as_sign_zero_like_the_rule():
+    gate = gating.get("replace")
+    uu, uo = np.array([[np.nan, 0.3]]), np.array([[0.0, -0.2]])
+    u, agree = gate.apply_array(uu, uo)
+    want_u, want_agree = gate.apply(uu[0], uo[0])
+    np.testing.assert_array_equal(agree[0], want_agree)
+    np.testing.assert_array_equal(u[0], want_u)

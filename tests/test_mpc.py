@@ -138,8 +138,9 @@ def test_a_spawned_controller_answers_as_a_fresh_one(name, bounds):
     fresh = MPC(lander_like(), Q, R, 15, U_MIN, U_MAX, solver=name, shortcut=False, **kw)
     used.reset()
     twin = MPC(lander_like(), Q, R, 15, U_MIN, U_MAX, solver=name, shortcut=False, **kw)
-    # ProxQP's answers move in the last bit with where its arrays lie in memory (Eigen's
-    # vectorised sums), so it is held to 1e-12; the others to the bit
+    # ProxQP's answers move in the last digits from one instance to another (a fresh one
+    # and a used-then-reset one differ too: about 1e-9 in u* over a lander trial), so it
+    # is held to 1e-12 here; the others to the bit
     same = (
         functools.partial(np.testing.assert_allclose, rtol=0, atol=1e-12)
         if name == "proxqp"

@@ -146,3 +146,47 @@ def test_lqr_law_only_for_a_clipped_lqr_and_a_gate(lqr_ctrl):
     assert SharedController(lqr_ctrl, gating.get("replace"), [0.0, 0.0]).lqr_law() is not None
     assert SharedController(Scripted(np.zeros(2)), gating.get("replace"), [0, 0]).lqr_law() is None
     assert SharedController(lqr_ctrl, lambda a, b: a, [0.0, 0.0]).lqr_law() is None
+
+
+class _Broken(gating.Gate):
+    """A user's gate whose rule fails (NaN) where the signs differ."""
+
+    name = "broken"
+
+    @staticmethod
+    def _rule(user, opt, agree):
+        return user if agree else float("nan")
+
+
+class _OwnStep(gating.Gate):
+    """A user's gate with its own apply_list: the array form would not be its rule."""
+
+    name = "own-step"
+
+    @staticmethod
+    def _rule(user, opt, agree):
+        return user
+
+    def apply_list(self, u_user, u_opt):
+        return [0.5 * (a + b) for a, b in zip(u_user, u_opt)], [True] * len(u_user)
+
+
+def test_a_gates_failure_falls_back_and_keeps_u_opt_in_both_forms():
+    ctrls, X, U, x_ref = _lqr_batch_case(3)
+    rows = [SharedController(ctrls[i % 3], _Broken(), x_ref) for i in range(len(X))]
+    law = [np.array(a) for a in zip(*(sc.lqr_law() for sc in rows))]
+    u, u_opt = step_lqr_batch(X, U, law, [(rows[0].gate, slice(None))], np.zeros(len(X), bool))
+    fell_back = 0
+    for i, sc in enumerate(rows):
+        want, info = sc.step(X[i], U[i])
+        np.testing.assert_allclose(u[i], want, rtol=1e-12, atol=1e-12)
+        if info["u_opt"] is not None:
+            np.testing.assert_allclose(u_opt[i], info["u_opt"], rtol=1e-12, atol=1e-12)
+        fell_back += info["fallback"] == "gate returned a non-finite input"
+    assert fell_back > 0
+
+
+def test_only_a_gate_whose_rule_is_its_step_has_an_array_form(lqr_ctrl):
+    assert SharedController(lqr_ctrl, _Broken(), [0.0, 0.0]).lqr_law() is not None
+    own = SharedController(lqr_ctrl, _OwnStep(), [0.0, 0.0])
+    assert not own.gate_has_array_form() and own.lqr_law() is None

@@ -132,3 +132,33 @@ def test_a_longer_delay_joining_keeps_the_others_history():
     squad.start(1, Traits(delay=6), np.random.default_rng(1))  # the ring grows
     got = [squad.act(np.stack([x, x]))[0] for x in X[10:]]
     np.testing.assert_array_equal(got, reference_inputs(short, np.random.default_rng(0), X)[10:])
+
+
+def test_a_slot_that_joins_later_draws_its_own_numbers():
+    """A trial started in a slot beyond those acting for a few steps still gets its draws
+    when it joins (the chunk countdown covered only the slots acting)."""
+    t = Traits(noise=0.3, sticky=0.2, burst_rate=0.2, burst_length=5.0)
+    X = np.random.default_rng(6).uniform(-1, 1, size=(40, 4))
+    squad = Squad(linear_policy, capacity=2)
+    squad.start(0, t, np.random.default_rng(0))
+    squad.start(1, t, np.random.default_rng(1))
+    for x in X[:5]:
+        squad.act(x[None])  # only slot 0 acts
+    got = [squad.act(np.stack([x, x]))[1] for x in X[:20]]
+    np.testing.assert_array_equal(got, reference_inputs(t, np.random.default_rng(1), X[:20]))
+
+
+def test_a_policy_undefined_at_the_origin_gives_zeros_before_the_delay():
+    """Before the delay has passed the input is 0 whatever the policy would say of the states
+    the ring holds (they are the trial's first state, not zeros)."""
+
+    def inverse(x):
+        x = np.asarray(x, dtype=float)
+        return np.stack([1.0 / x[..., 0], 1.0 / x[..., 1]], axis=-1)
+
+    inverse.batch = inverse
+    squad = Squad(inverse, capacity=1)
+    squad.start(0, Traits(delay=3), np.random.default_rng(0))
+    u = [squad.act(np.array([[0.5, 2.0, 0.0, 0.0]]))[0] for _ in range(5)]
+    np.testing.assert_array_equal(u[:3], np.zeros((3, 2)))
+    np.testing.assert_allclose(u[3], [1.0, 0.5])

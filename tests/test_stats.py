@@ -182,3 +182,16 @@ def test_bad_arguments():
         anova([[1, 2], [3, 4]])
     with pytest.raises(ArgumentError, match="alpha"):
         anova(GROUPS, alpha=0.0)
+
+
+def test_equal_means_give_F_0_and_p_1():
+    """Permutations of the same values: the between-groups sum is 0 exactly, not a rounding
+    below 0 (which gave a negative F and a NaN p, as scipy's f_oneway still can)."""
+    base = np.array(
+        [0.1, 0.3, 0.2, 0.0, 0.4, 0.3, 0.1, 0.2, 0.5, 0.3, 0.1, 0.0, 0.2, 0.6, 0.1, 0.3]
+    )
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        r = anova({k: rng.permutation(base) for k in "abcd"})
+        assert r.F >= 0 and r.eta_squared >= 0 and not r.significant
+        assert r.p == pytest.approx(1.0, abs=1e-9)

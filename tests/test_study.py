@@ -324,6 +324,19 @@ def test_resume_refuses_other_options(small_study, task):
         run(StudyConfig(seed=3, gate="autonomy", **SMALL), task, out, progress=False)
 
 
+def test_resume_refuses_a_study_of_another_version(small_study, task, tmp_path):
+    """A folder flown by an earlier version (no "version" in study.json: version 1, whose
+    lander carried a crash's contact correction into the next episode) is not resumed."""
+    out, _ = small_study
+    old = tmp_path / "old"
+    old.mkdir()
+    described = json.loads((out / "study.json").read_text())
+    del described["version"]
+    (old / "study.json").write_text(json.dumps(described))
+    with pytest.raises(ValueError, match=r"study version 1, this one flies version 2"):
+        run(StudyConfig(seed=3, **SMALL), task, old, progress=False)
+
+
 def test_demo_command_writes_the_report_set(tmp_path, capsys):
     from mpc_koopman.cli import main
 

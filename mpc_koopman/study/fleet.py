@@ -13,6 +13,9 @@ controller with memory (the MPC's warm starts) steps one trial at a time, throug
 :meth:`SharedController.step_list <mpc_koopman.shared.SharedController.step_list>`, reset at
 the start of each trial; the other trials of its block get copies with a controller of their
 own (``controller.spawn()``, as :meth:`MPC.spawn <mpc_koopman.mpc.MPC.spawn>`), or wait.
+One exception: ProxQP's answers differ in their last digits from one instance to another
+(about 1e-9 in u*), so a study with ``--solver proxqp`` is reproducible to that, not to the
+bit; every other back end gives the same trial alone, in company and after a resume.
 
 Who decides what to fly is a *program*: a generator that yields a list of :class:`Flight`
 and receives, in the same order, their results (:class:`~mpc_koopman.study.records.TrialRecord`
@@ -24,16 +27,19 @@ yields one flight at a time; a block of independent trials yields them together.
 import copy
 from collections import deque
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
-from ..errors import ModelFileError
+from .. import gating
+from ..errors import ArgumentError, ModelFileError
 from ..pilots import Squad, Traits
 from ..shared import SharedController, step_lqr_batch
 from .records import TrialRecord
 
 __all__ = ["Flight", "Fleet"]
 
+_BUILT_IN_GATES = frozenset(factory for _, factory in gating.REGISTRY.items())
 USER, LAW, STEP = 0, 1, 2  # a slot's shared control: none, clipped LQR in arrays, step_list
 
 #: Trials in flight at once at most, by default. A step's shared work (the pilots, the LQR)
@@ -70,6 +76,12 @@ class Flight:
     shared: object = None
     path: object = None
     meta: dict = field(default=None)
+
+    def __post_init__(self):
+        if self.path is not None:
+            if self.meta is None:
+                raise ArgumentError("a Flight with a path needs the record's meta to write it")
+            self.path = Path(self.path)
 
     def load(self):
         """The record on disk, or None if there is none (or it is damaged: fly it again)."""
@@ -263,10 +275,11 @@ class Fleet:
     def _gate_group(self, gate):
         """The index of ``gate``'s rule among the distinct rules seen (same type, options and
         dead zones: one array call serves all the trials that share it)."""
-        dead = (
-            None if gate.dead_low is None else (gate.dead_low.tobytes(), gate.dead_high.tobytes())
-        )
-        key = (type(gate), gate.spec, dead)
+        if type(gate) in _BUILT_IN_GATES:  # its spec and dead zones say all about its rule
+            dead = gate.dead_low is not None and (gate.dead_low.tobytes(), gate.dead_high.tobytes())
+            key = (type(gate), gate.spec, dead)
+        else:  # a user's Gate: its options need not all be in its spec
+            key = ("object", id(gate))
         if key not in self._gate_keys:
             self._gate_keys[key] = len(self._gates)
             self._gates.append(gate)
@@ -297,7 +310,7 @@ class Fleet:
         for s, slot in enumerate(self._slots):
             X[s], _, terminated, truncated, info = slot[3].step(u[s])
             if terminated or truncated:
-                slot.append(info.get("outcome") or ("crash" if terminated else "timeout"))
+                slot.append(info.get("outcome") or ("timeout" if truncated else "crash"))
                 ended.append(s)
         self._logX[rows, t] = X
         if t.max() >= self.max_steps:  # the fleet's own bound (the env's normally comes first)

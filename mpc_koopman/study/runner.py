@@ -25,6 +25,11 @@ from .trial import shared_control
 
 __all__ = ["run_study", "fit_group_model", "MODEL_GROUPS"]
 
+#: The version of what a study flies, in ``study.json``; a study of another version is not
+#: resumed (its trials on disk would not match the ones flown now).
+STUDY_VERSION = 2
+_VERSIONS = "2: the lander no longer carries a crash's contact correction into the next episode"
+
 #: Paradigm -> whose observed trials train its model (None: the participant's own).
 MODEL_GROUPS = {"individual": None, "general": "general", "expert": "expert"}
 
@@ -204,9 +209,18 @@ def _check_same_study(path, config):
     if not path.exists():
         return
     try:
-        before = json.loads(path.read_text())["config"]
+        described = json.loads(path.read_text())
+        before = described["config"]
     except (ValueError, KeyError, TypeError) as exc:
         raise ArgumentError(f"{path} is not a study description ({exc})") from exc
+    version = described.get("version", 1)
+    if version != STUDY_VERSION:
+        raise ArgumentError(
+            f"{path.parent} holds a study flown by another version of mpc-koopman (study "
+            f"version {version}, this one flies version {STUDY_VERSION}: {_VERSIONS}); its "
+            "trials would not match new ones. Choose another output folder (`mpc-koopman "
+            "report` still reads it)"
+        )
     changed = sorted(k for k, v in config.to_dict().items() if before.get(k) != v)
     if changed:
         diff = ", ".join(f"{k}: {before.get(k)!r} -> {getattr(config, k)!r}" for k in changed)
@@ -249,7 +263,14 @@ def run_study(config, task, out, executor=None, progress=True):
     )
     write_text_atomic(
         out / "study.json",
-        json.dumps({"config": config.to_dict(), "population": population.to_dict()}, indent=1),
+        json.dumps(
+            {
+                "version": STUDY_VERSION,
+                "config": config.to_dict(),
+                "population": population.to_dict(),
+            },
+            indent=1,
+        ),
     )
     bar = None
     envs = []  # the inline stages' environments, reused from stage to stage
