@@ -137,3 +137,18 @@ def test_a_flight_with_a_path_needs_its_meta(tmp_path):
         Flight(PEOPLE[0].traits, seed=1, path=tmp_path / "t.npz")
     meta = dict(participant="P01", paradigm="user", phase="paradigm", trial=0, dt=0.02, extra={})
     assert Flight(PEOPLE[0].traits, seed=1, path=str(tmp_path / "t.npz"), meta=meta).load() is None
+
+
+@pytest.mark.parametrize("seed", [364, 393])
+def test_a_reused_environment_flies_the_crash_step_as_a_fresh_one(seed):
+    """Trials that end in ground contact, flown after others in one environment: their last
+    state once differed from a fresh environment's (the collision indexes, updated in place,
+    kept an order of contact pairs that depended on the episodes flown before)."""
+    people = make_population(0).individuals
+    used = TASK.make_env()
+    for s in range(300, seed + 1):
+        pilot = people[s % 16].pilot(TASK.pilot)
+        again = fly(used, pilot, None, seed=s, practice=s % 30, max_steps=1000)
+    fresh = fly(TASK.make_env(), pilot, None, seed=seed, practice=seed % 30, max_steps=1000)
+    assert fresh["outcome"] == "crash"
+    assert_same(again, fresh)

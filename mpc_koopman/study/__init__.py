@@ -35,15 +35,16 @@ __all__ = [
 ]
 
 
-def report(folder, task):
+def report(folder, task, records=None):
     """(Re-)analyse the trial files under ``folder``: write ``trials.csv``, ``results.json``,
     the figures and ``report.md`` there; returns the results dict.
 
     Works on any folder of trial files (a synthetic study or sessions with people); uses
-    ``study.json`` for the participant order and config when present.
+    ``study.json`` for the participant order and config when present. ``records``, the
+    folder's TrialRecords already in memory (a study just run), saves reading them back.
     """
     folder = Path(folder)
-    records, bad = load_trials(folder)
+    records, bad = load_trials(folder) if records is None else (list(records), [])
     if not records:
         raise FileNotFoundError(f"no trial files under {folder}")
     meta_path = folder / "study.json"
@@ -72,5 +73,5 @@ def report(folder, task):
 
 def run(config, task, out, executor=None, progress=True):
     """Run or resume a study, then :func:`report` on it; returns the results dict."""
-    run_study(config, task, out, executor=executor, progress=progress)
-    return report(out, task)
+    ran = run_study(config, task, out, executor=executor, progress=progress)
+    return report(out, task, records=ran["records"])

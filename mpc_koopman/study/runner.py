@@ -28,7 +28,7 @@ __all__ = ["run_study", "fit_group_model", "MODEL_GROUPS"]
 #: The version of what a study flies, in ``study.json``; a study of another version is not
 #: resumed (its trials on disk would not match the ones flown now).
 STUDY_VERSION = 2
-_VERSIONS = "2: the lander no longer carries a crash's contact correction into the next episode"
+_VERSIONS = "2: a lander episode no longer inherits the last one's contact state"
 
 #: Paradigm -> whose observed trials train its model (None: the participant's own).
 MODEL_GROUPS = {"individual": None, "general": "general", "expert": "expert"}
@@ -72,7 +72,8 @@ def intro_program(task, config, participant, out):
     Returns
     -------
     dict
-        ``participant``, ``training`` (trials flown in training), ``observed`` (paths).
+        ``participant``, ``training`` (trials flown in training), ``observed`` (paths),
+        ``records`` (every TrialRecord, in order).
     """
     extra = {"group": participant.group}
 
@@ -80,6 +81,7 @@ def intro_program(task, config, participant, out):
         return _flight(task, config, out, participant, phase, "none", k, practice, None, extra)
 
     streak = n_training = 0
+    records = []
     while streak < config.streak and n_training < config.max_training:
         # With ``streak`` successes in a row, the next ``config.streak - streak`` trials fly
         # whatever their outcomes (training cannot end sooner), so they fly together.
@@ -88,13 +90,15 @@ def intro_program(task, config, participant, out):
             yield [flight("training", n_training + i, n_training + i) for i in range(wave)]
         ):
             streak = streak + 1 if rec.success else 0
+            records.append(rec)
         n_training += wave
     observed = [flight("observation", k, n_training + k) for k in range(config.observed)]
-    yield observed
+    records += yield observed
     return {
         "participant": participant.id,
         "training": n_training,
         "observed": [str(f.path) for f in observed],
+        "records": records,
     }
 
 
@@ -116,8 +120,13 @@ def block_program(task, config, participant, paradigm, position, model, practice
         shared, described = shared_control(model, task, config)
         extra.update(described)
     args = (task, config, out, participant, "paradigm", paradigm)
-    yield [_flight(*args, k, practice0 + k, shared, extra) for k in range(config.trials)]
-    return {"participant": participant.id, "paradigm": paradigm, "trials": config.trials}
+    records = yield [_flight(*args, k, practice0 + k, shared, extra) for k in range(config.trials)]
+    return {"participant": participant.id, "paradigm": paradigm, "records": records}
+
+
+def _observed(intro):
+    """The observed trials' records of an :func:`intro_program` result."""
+    return [r for r in intro["records"] if r.phase == "observation"]
 
 
 def fly_programs(task, programs, envs=None):
@@ -140,12 +149,12 @@ def fly_programs(task, programs, envs=None):
     return results
 
 
-def fit_group_model(paths, task, config):
-    """A LinearModel learned by EDMD from the trial files ``paths`` (states, applied inputs),
-    linearised at the goal with the data's mean input."""
+def fit_group_model(trials, task, config):
+    """A LinearModel learned by EDMD from ``trials`` (TrialRecords or their files: states and
+    applied inputs), linearised at the goal with the data's mean input."""
     episodes = []
-    for p in paths:
-        rec = TrialRecord.load(p)
+    for rec in trials:
+        rec = rec if isinstance(rec, TrialRecord) else TrialRecord.load(rec)
         episodes.append((rec.X, rec.U_applied))
     model = EDMD(config.basis, ridge=config.ridge, dt=task.dt).fit(episodes)
     u0 = model.z_mean[model.nx :]
@@ -248,7 +257,8 @@ def run_study(config, task, out, executor=None, progress=True):
     Returns
     -------
     dict
-        ``population``, ``orders``, ``training`` (trials per person), ``models`` (paths).
+        ``population``, ``orders``, ``training`` (trials per person), ``models`` (paths),
+        ``records`` (every trial's TrialRecord, flown or found on disk).
     """
     if not isinstance(config, StudyConfig):
         raise TypeError(f"config must be a StudyConfig, got {type(config).__name__}")
@@ -291,10 +301,10 @@ def run_study(config, task, out, executor=None, progress=True):
         models = {}
         model_dir = out / "models"
         for group in ("general", "expert"):
-            paths = [q for p in population.group(group) for q in by_id[p.id]["observed"]]
-            models[group] = fit_group_model(paths, task, config)
+            data = [r for p in population.group(group) for r in _observed(by_id[p.id])]
+            models[group] = fit_group_model(data, task, config)
         for p in population.individuals:
-            models[p.id] = fit_group_model(by_id[p.id]["observed"], task, config)
+            models[p.id] = fit_group_model(_observed(by_id[p.id]), task, config)
         for name, m in models.items():
             m.save(model_dir / f"{name}.npz")
         blocks, orders = [], {}
@@ -306,7 +316,9 @@ def run_study(config, task, out, executor=None, progress=True):
                 practice = practice0 + pos * config.trials
                 args = (task, config, p, paradigm, pos, model, practice, out)
                 blocks.append((block_program, args))
-        _run_jobs(executor, _jobs(task, blocks, executor, envs), bar, lambda r: r["trials"])
+        done = _run_jobs(
+            executor, _jobs(task, blocks, executor, envs), bar, lambda r: len(r["records"])
+        )
     finally:
         if bar is not None:
             bar.close()
@@ -317,4 +329,5 @@ def run_study(config, task, out, executor=None, progress=True):
         "orders": orders,
         "training": {k: v["training"] for k, v in by_id.items()},
         "models": {k: str(model_dir / f"{k}.npz") for k in models},
+        "records": [r for job in (*intros, *done) for r in job["records"]],
     }

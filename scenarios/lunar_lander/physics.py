@@ -195,10 +195,13 @@ class LanderPhysics:
             ``(x, y, theta, vx, vy, omega)`` of the hull as in :attr:`state`. The legs move
             rigidly with the hull.
         """
-        # Re-adding the lander's shapes drops the last episode's contacts (pymunk calls the
-        # separate callbacks on removal), so the counters start from zero.
-        self.space.remove(*self._shapes)
-        self.space.add(*self._shapes)
+        # Every shape leaves the space and comes back once the lander stands at the new start:
+        # that drops the last episode's contacts (pymunk calls the separate callbacks on
+        # removal, so the counters start from zero) and builds the collision indexes afresh,
+        # in one order, from the new positions. Indexes updated in place keep a shape of the
+        # last episode's, and the order in which they yield contact pairs, hence the solver's
+        # result at the first contact, would depend on the episodes flown before.
+        self.space.remove(*self._shapes, *self.ground)
         self._add_joints()
         self.hull_contact = False
         self.leg_contacts = [0, 0]
@@ -209,14 +212,20 @@ class LanderPhysics:
         padded = segments + [segments[-1]] * (len(self.ground) - len(segments))
         for seg, (a, b) in zip(self.ground, padded, strict=True):
             seg.unsafe_set_endpoints(a, b)
-        self.space.reindex_static()
-        self.set_state(state)
+        self._place(state)
+        self.space.add(*self.ground, *self._shapes)
 
     def set_state(self, state):
         """Put the hull at ``state`` (see :attr:`state`) and the legs hinged at rest on it.
 
         The bodies are placed one position update behind the state, as :meth:`step` keeps them.
         """
+        self._place(state)
+        for body in (self.hull, *self.legs):
+            self.space.reindex_shapes_for_body(body)
+
+    def _place(self, state):
+        """:meth:`set_state` without telling the collision index (reset re-adds the shapes)."""
         x, y, th, vx, vy, w = (float(v) for v in state)
         cog = self.cog
         cgx, cgy = x - math.sin(th) * cog, y + math.cos(th) * cog   # centre of mass
@@ -239,7 +248,6 @@ class LanderPhysics:
                              by - bvy * DT - math.cos(angle) * c)
             body.velocity = (bvx, bvy)
             body.angular_velocity = w
-            self.space.reindex_shapes_for_body(body)
         self.state = (x, y, th, vx, vy, w)
 
     def step(self, main, side, d0=0.0, d1=0.0, force_x=0.0, torque=0.0):
