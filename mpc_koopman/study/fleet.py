@@ -306,12 +306,14 @@ class Fleet:
         rows = np.arange(k)
         self._logU[rows, t] = np.stack((u_user, u_opt, u), axis=1)
         t += 1
-        ended = []
+        ended, states = [], []
         for s, slot in enumerate(self._slots):
-            X[s], _, terminated, truncated, info = slot[3].step(u[s])
+            obs, _, terminated, truncated, info = slot[3].step(u[s])
+            states.append(obs)
             if terminated or truncated:
                 slot.append(info.get("outcome") or ("timeout" if truncated else "crash"))
                 ended.append(s)
+        X[:] = states  # one copy of all rows (cheaper than a row assignment each)
         self._logX[rows, t] = X
         if t.max() >= self.max_steps:  # the fleet's own bound (the env's normally comes first)
             for s in np.flatnonzero(t >= self.max_steps).tolist():
