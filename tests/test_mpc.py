@@ -104,6 +104,15 @@ def test_agrees_with_the_reference_rate_limit_condensed(name):
         np.testing.assert_allclose(u, u_ref, atol=10 * tol(name))
 
 
+def _same_answers(name):
+    """How equal two controllers' answers must be: to the bit, except ProxQP's, which move
+    in the last digits from one instance to another (a fresh one and a used-then-reset one
+    too: about 1e-9 in u* over a lander trial), held to 1e-12 here."""
+    if name == "proxqp":
+        return functools.partial(np.testing.assert_allclose, rtol=0, atol=1e-12)
+    return np.testing.assert_array_equal
+
+
 @pytest.mark.parametrize("name", BACKENDS)
 @pytest.mark.parametrize("bounds", [False, True], ids=["box", "state-bounds"])
 def test_reset_forgets_the_warm_start(name, bounds):
@@ -117,8 +126,9 @@ def test_reset_forgets_the_warm_start(name, bounds):
     for x in states(scale, n=4, seed=11):
         used.control(x, np.full(nx, 0.1))
     used.reset()
+    same = _same_answers(name)
     for x in states(scale, n=4, seed=3):
-        np.testing.assert_array_equal(used.control(x, np.zeros(nx)), fresh.control(x, np.zeros(nx)))
+        same(used.control(x, np.zeros(nx)), fresh.control(x, np.zeros(nx)))
 
 
 @pytest.mark.parametrize("name", BACKENDS)
@@ -138,14 +148,7 @@ def test_a_spawned_controller_answers_as_a_fresh_one(name, bounds):
     fresh = MPC(lander_like(), Q, R, 15, U_MIN, U_MAX, solver=name, shortcut=False, **kw)
     used.reset()
     twin = MPC(lander_like(), Q, R, 15, U_MIN, U_MAX, solver=name, shortcut=False, **kw)
-    # ProxQP's answers move in the last digits from one instance to another (a fresh one
-    # and a used-then-reset one differ too: about 1e-9 in u* over a lander trial), so it
-    # is held to 1e-12 here; the others to the bit
-    same = (
-        functools.partial(np.testing.assert_allclose, rtol=0, atol=1e-12)
-        if name == "proxqp"
-        else np.testing.assert_array_equal
-    )
+    same = _same_answers(name)
     for x, y in zip(states(0.3, n=4, seed=3), states(0.3, n=4, seed=5)):
         same(spawned.control(x, np.zeros(nx)), fresh.control(x, np.zeros(nx)))
         same(used.control(y, np.zeros(nx)), twin.control(y, np.zeros(nx)))
