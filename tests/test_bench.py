@@ -1,0 +1,56 @@
+"""``mpc-koopman bench TARGET --quick``: each benchmark runs and writes its JSON of ratios
+against a baseline from the same run. (The figures are read by people; the tests check
+their structure and that they are finite, positive numbers, never how fast anything is.)"""
+
+import json
+import math
+
+import pytest
+
+from mpc_koopman.cli import main
+
+
+def _positive(value):
+    return isinstance(value, (int, float)) and math.isfinite(value) and value > 0
+
+
+@pytest.mark.parametrize(
+    "target, check",
+    [
+        ("sim", lambda r: _positive(r["ours"]) and _positive(r["box2d"]) and _positive(r["ratio"])),
+        (
+            "mpc",
+            lambda r: (
+                _positive(r["ratio_vs_qpsolvers"])
+                and _positive(r["speedup_vs_dpp"])
+                and all(map(_positive, r["per_solver_us"].values()))
+            ),
+        ),
+        (
+            "study",
+            lambda r: (
+                set(r["cost_in_raw_steps"]) == {"raw", "user", "lqr", "mpc"}
+                and r["cost_in_raw_steps"]["raw"] == 1.0
+                and all(map(_positive, r["cost_in_raw_steps"].values()))
+                and all(map(_positive, r["cost_in_raw_steps_median"].values()))
+                and r["study_4x3_lqr"]["steps"] > 0
+                and _positive(r["study_4x3_mpc"]["cost_in_raw_steps"])
+            ),
+        ),
+        (
+            "edmd",
+            lambda r: (
+                [row["basis"] for row in r["rows"]] == ["linear", "poly:degree=3"]
+                and all(
+                    _positive(row["time_ratio"]) and _positive(row["memory_ratio"])
+                    for row in r["rows"]
+                )
+            ),
+        ),
+    ],
+    ids=["sim", "mpc", "study", "edmd"],
+)
+def test_quick_benchmark_writes_its_ratios(target, check, tmp_path):
+    assert main(["bench", target, "--quick", "--out", str(tmp_path)]) == 0
+    result = json.loads((tmp_path / f"bench-{target}.json").read_text())
+    assert check(result), result
