@@ -307,11 +307,13 @@ class Fleet:
         self._logU[rows, t] = np.stack((u_user, u_opt, u), axis=1)
         t += 1
         ended, states = [], []
-        for s, slot in enumerate(self._slots):
-            obs, _, terminated, truncated, info = slot[3].step(u[s])
+        # (self.envs[s] is slot s's environment; the rows of u as a list of views at once)
+        for s, (env, action) in enumerate(zip(self.envs, list(u))):
+            obs, _, terminated, truncated, info = env.step(action)
             states.append(obs)
             if terminated or truncated:
-                slot.append(info.get("outcome") or ("timeout" if truncated else "crash"))
+                outcome = info.get("outcome") or ("timeout" if truncated else "crash")
+                self._slots[s].append(outcome)
                 ended.append(s)
         X[:] = states  # one copy of all rows (cheaper than a row assignment each)
         self._logX[rows, t] = X
