@@ -5,6 +5,7 @@ Messages name the argument and say what was expected and what was found, e.g.
 """
 
 import numbers
+import re
 
 import numpy as np
 
@@ -84,3 +85,26 @@ def check_symmetric_psd(M, name, *, definite=False, tol=1e-10):
             f"{name} must be positive semi-definite, smallest eigenvalue {eig_min:.3g}"
         )
     return M
+
+
+#: What a name that becomes part of a path may look like (participant IDs, paradigms, phases):
+#: a letter or digit, then letters, digits, '_' or '-', at most 64 characters. No separators,
+#: no dots (so no '..'), nothing a shell or a file system treats specially.
+NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
+
+
+def check_name(value, name):
+    """Return ``value`` if it is a string that is safe as one path component, else raise.
+
+    A name that becomes part of a file path (a participant ID in ``trials/<ID>/``, a log file
+    ``logs/<ID>.log``) must not be able to leave the folder it is joined to: ``../x``, ``/x``,
+    ``a/b`` and ``..`` are refused, as is anything outside :data:`NAME_PATTERN`.
+    """
+    if not isinstance(value, str):
+        raise ArgumentError(f"{name} must be a string, got {type(value).__name__}")
+    if not NAME_PATTERN.fullmatch(value):
+        raise ArgumentError(
+            f"{name} {value!r} is not a safe name: use 1-64 letters, digits, '_' or '-', "
+            "starting with a letter or digit"
+        )
+    return value

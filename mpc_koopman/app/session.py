@@ -13,6 +13,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from .._validation import check_name
 from ..errors import ArgumentError
 from ..linear_model import LinearModel
 from ..study.protocol import paradigm_order, trial_seed
@@ -34,6 +35,7 @@ _WHAT = {
 def participant_row(participant):
     """The Latin-square row of a participant ID: its number minus one (``"P01"`` -> 0), so
     people numbered like the synthetic population fly the same orders."""
+    check_name(participant, "participant ID")
     digits = re.findall(r"\d+", participant)
     if not digits or int(digits[-1]) < 1:
         raise ArgumentError(
@@ -77,6 +79,9 @@ class Session:
     result_frames: int | None = 75
     max_steps: int = 1000
     pace: float = 50.0
+
+    def __post_init__(self):
+        participant_row(self.participant)  # a safe name (it becomes a folder) with a number
 
     def log(self, msg):
         self.app.log(f"[{self.participant}] {msg}")

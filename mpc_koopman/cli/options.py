@@ -1,5 +1,19 @@
 """Options shared by several sub-commands."""
 
+import argparse
+
+from .._validation import check_name
+from ..errors import ArgumentError
+
+
+def safe_name(value):
+    """argparse ``type`` of an option that becomes part of a path (``--participant``): a name
+    that cannot leave ``--out`` (see :func:`~mpc_koopman._validation.check_name`)."""
+    try:
+        return check_name(value, "name")
+    except ArgumentError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("name ")) from None
+
 
 def add_control_options(p):
     """The gate, the controller and the scenario (``study``, ``demo``, ``play``, ``session``)."""

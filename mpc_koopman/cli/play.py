@@ -5,7 +5,7 @@ import os
 from pathlib import Path
 
 from . import load_scenario
-from .options import add_control_options, control_kwargs
+from .options import add_control_options, control_kwargs, safe_name
 
 HELP = """\
 Fly the task's system in a window: keyboard (Up/W main engine, Left/Right or A/D side engines;
@@ -79,7 +79,9 @@ def register(sub):
     p.add_argument(
         "--participant",
         default="play",
-        help="participant ID in the trial files (default %(default)s)",
+        type=safe_name,
+        help="participant ID in the trial files: letters, digits, '_' or '-' "
+        "(default %(default)s)",
     )
     p.add_argument(
         "--record-as",

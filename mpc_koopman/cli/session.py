@@ -5,7 +5,7 @@ import sys
 from pathlib import Path
 
 from . import load_scenario
-from .options import add_control_options
+from .options import add_control_options, safe_name
 from .play import add_app_options, finish, make_app, start_pygame, study_config
 
 HELP = """\
@@ -40,7 +40,11 @@ def register(sub):
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument(
-        "--participant", required=True, metavar="ID", help="participant ID with a number, e.g. P03"
+        "--participant",
+        required=True,
+        metavar="ID",
+        type=safe_name,
+        help="participant ID with a number, e.g. P03 (letters, digits, '_' or '-')",
     )
     p.add_argument(
         "--out", type=Path, required=True, help="study folder (resumes the participant's session)"

@@ -19,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ModelFileError
+from .._validation import check_name, check_scalar
+from ..errors import ArgumentError, ModelFileError
 from ..io import read_archive, write_bytes_atomic
 
 __all__ = ["TrialRecord", "trial_path", "PHASES", "PARADIGMS", "FORMAT", "FORMAT_VERSION"]
@@ -31,7 +32,19 @@ PARADIGMS = ("user", "individual", "general", "expert")
 
 
 def trial_path(out, participant, phase, paradigm, trial):
-    """Where a trial's file lives: ``out/trials/<participant>/<phase>-<paradigm>-<trial>.npz``."""
+    """Where a trial's file lives: ``out/trials/<participant>/<phase>-<paradigm>-<trial>.npz``.
+
+    Always inside ``out``: ``participant`` must be a safe name
+    (:func:`~mpc_koopman._validation.check_name`), ``phase`` one of :data:`PHASES`,
+    ``paradigm`` one of :data:`PARADIGMS` or ``"none"``, ``trial`` an integer >= 0; anything
+    else raises :class:`~mpc_koopman.errors.ArgumentError`.
+    """
+    check_name(participant, "participant")
+    if phase not in PHASES:
+        raise ArgumentError(f"phase must be one of {PHASES}, got {phase!r}")
+    if paradigm not in (*PARADIGMS, "none"):
+        raise ArgumentError(f"paradigm must be one of {(*PARADIGMS, 'none')}, got {paradigm!r}")
+    check_scalar(trial, "trial", low=0, integer=True)
     return Path(out) / "trials" / participant / f"{phase}-{paradigm}-{trial:03d}.npz"
 
 
