@@ -52,10 +52,10 @@ def test_fit_folder_matches_the_study_fit(tmp_path, capsys):
 def test_fit_phase_filter_and_errors(tmp_path, capsys):
     paths = write_trials(tmp_path, 2)
     assert (
-        main(["fit", str(paths[0]), "--phase", "training", "--out", str(tmp_path / "m.npz")]) == 1
+        main(["fit", str(paths[0]), "--phase", "training", "--out", str(tmp_path / "m.npz")]) == 2
     )
     assert "no trials" in capsys.readouterr().err
-    assert main(["fit", str(tmp_path / "nowhere"), "--out", str(tmp_path / "m.npz")]) == 1
+    assert main(["fit", str(tmp_path / "nowhere"), "--out", str(tmp_path / "m.npz")]) == 2
 
 
 @pytest.mark.parametrize(

@@ -191,7 +191,7 @@ def test_r_restarts(tmp_path):
 def test_script_errors(tmp_path):
     path = tmp_path / "s.json"
     path.write_text(json.dumps({"events": [{"frame": 1, "type": "jump"}]}))
-    assert main(["play", "--headless", "--out", str(tmp_path), "--input-script", str(path)]) == 1
+    assert main(["play", "--headless", "--out", str(tmp_path), "--input-script", str(path)]) == 2
 
 
 def test_recorded_script_replays_the_same_trial(tmp_path):

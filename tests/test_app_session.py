@@ -159,7 +159,7 @@ def test_session_needs_a_numbered_id(tmp_path, capsys):
                 "--headless",
             ]
         )
-        == 1
+        == 2
     )
     assert "must hold a number" in capsys.readouterr().err
 
@@ -180,7 +180,7 @@ def test_missing_model_file(tmp_path, capsys):
                 "--headless",
             ]
         )
-        == 1
+        == 2
     )
     assert "mpc-koopman fit" in capsys.readouterr().err
 

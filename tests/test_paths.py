@@ -88,9 +88,7 @@ def test_session_refuses_an_unsafe_id():
 def test_play_writes_nothing_outside_out(work, name, capsys):
     out = work / "cwd" / "out"
     argv = ["play", "--participant", name, "--out", str(out), "--headless", "--frames", "5"]
-    with pytest.raises(SystemExit) as exit_:
-        main(argv)
-    assert exit_.value.code == 2
+    assert main(argv) == 2
     assert "not a safe name" in capsys.readouterr().err
     assert tree(work) == {Path("cwd")}
 
@@ -100,9 +98,7 @@ def test_session_writes_nothing_outside_out(work, name, capsys):
     out = work / "cwd" / "out"
     argv = ["session", "--participant", name, "--out", str(out), "--general", "pilot"]
     argv += ["--expert", "pilot", "--headless"]
-    with pytest.raises(SystemExit) as exit_:
-        main(argv)
-    assert exit_.value.code == 2
+    assert main(argv) == 2
     assert "not a safe name" in capsys.readouterr().err
     assert tree(work) == {Path("cwd")}
 

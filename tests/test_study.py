@@ -366,6 +366,5 @@ def test_demo_command_writes_the_report_set(tmp_path, capsys):
     assert "report:" in printed and "success" in printed
     for name in ("trials.csv", "results.json", "report.md", "measures.png", "heatmaps.png"):
         assert (out / name).exists(), name
-    with pytest.raises(SystemExit):
-        main(["demo", "--help"])
+    assert main(["demo", "--help"]) == 0
     assert "16 participants" in capsys.readouterr().out

@@ -108,7 +108,8 @@ class Session:
                 extra=extra,
             )
 
-        rec = load_or_fly(path, run)
+        meta = {"participant": pid, "paradigm": paradigm, "phase": phase, "trial": k}
+        rec = load_or_fly(path, run, seed, dict(meta, dt=task.dt, extra=extra))
         if fresh:
             self.log(f"{path.name}: {rec.outcome} after {rec.steps} steps")
             self.app.hold(

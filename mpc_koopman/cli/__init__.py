@@ -3,29 +3,73 @@
 Each module named in :data:`COMMANDS` defines ``register(subparsers)`` that adds its parser
 and sets ``func`` (called with the parsed arguments, returns an exit code). This package is
 the one place of ``mpc_koopman`` that may look a scenario up by name.
+
+Exit codes: 0 done; 2 a bad input (an option, a file given on the command line, a value
+out of range), refused before any work with one line naming it; 1 a failure while working
+(a solver, the disk); 130 interrupted (completed work is on disk). No traceback is shown
+unless ``--debug`` is given.
 """
 
 import argparse
 import importlib
+import pkgutil
 import sys
 import warnings
 
-from ..errors import MPCKoopmanError
+from solvers.errors import SolverNotFound
+
+from .._validation import NAME_PATTERN
+from ..errors import (
+    ArgumentError,
+    DimensionError,
+    ModelFileError,
+    MPCKoopmanError,
+    UnknownNameError,
+)
 
 # Sub-command modules, in the order ``--help`` lists them.
 COMMANDS = ["demo", "study", "report", "solvers", "bench", "play", "session", "fit"]
 
 
+class Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line (no usage block) and exit code 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _add_debug(parser):
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        default=argparse.SUPPRESS,
+        help="show the traceback of an error",
+    )
+
+
 def build_parser():
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="mpc-koopman",
         description="Learned-model shared control: fit Koopman models, control with LQR/MPC, "
         "gate a user's input, and run the lunar-lander study.",
     )
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    _add_debug(parser)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     for name in COMMANDS:
         importlib.import_module(f"{__name__}.{name}").register(sub)
+    for p in _parsers(parser):
+        if p is not parser:
+            _add_debug(p)
     return parser
+
+
+def _parsers(parser):
+    """``parser`` and every sub-parser under it."""
+    yield parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for p in dict.fromkeys(action.choices.values()):
+                yield from _parsers(p)
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
@@ -33,28 +77,71 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
     print(f"mpc-koopman: warning: {message}", file=file or sys.stderr)
 
 
+#: Exceptions that mean "the input was bad" (exit 2): a bad argument or value, a damaged or
+#: foreign file, an unknown name, a missing input file.
+BAD_INPUT = (
+    ArgumentError,
+    DimensionError,
+    ModelFileError,
+    UnknownNameError,
+    SolverNotFound,
+    FileNotFoundError,
+)
+
+
 def main(argv=None):
     """Entry point of the console script; returns the process exit code."""
     warnings.showwarning = _show_warning
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exit_:  # --help (0) or a refused option (2, already printed)
+        return int(exit_.code or 0)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    prog = f"mpc-koopman {args.command}"
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print("\ninterrupted; completed work is on disk", file=sys.stderr)
         return 130
-    except (MPCKoopmanError, FileNotFoundError) as exc:
-        print(f"mpc-koopman {args.command}: error: {exc}", file=sys.stderr)
+    except Exception as exc:
+        if getattr(args, "debug", False):
+            raise
+        if isinstance(exc, BAD_INPUT):
+            print(f"{prog}: error: {exc}", file=sys.stderr)
+            return 2
+        if isinstance(exc, MPCKoopmanError):
+            print(f"{prog}: error: {exc}", file=sys.stderr)
+        elif isinstance(exc, OSError):
+            where = f": {exc.filename}" if exc.filename else ""
+            print(f"{prog}: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        else:
+            print(
+                f"{prog}: internal error: {type(exc).__name__}: {exc} "
+                "(rerun with --debug for the traceback, and please report it)",
+                file=sys.stderr,
+            )
         return 1
 
 
+def scenario_names():
+    """The scenario packages under ``scenarios/`` (each defines ``make_task()``)."""
+    import scenarios
+
+    return sorted(m.name for m in pkgutil.iter_modules(scenarios.__path__) if m.ispkg)
+
+
 def load_scenario(name):
-    """Import ``scenarios.<name>`` and return its :class:`~mpc_koopman.task.Task`."""
-    try:
-        module = importlib.import_module(f"scenarios.{name}")
-    except ModuleNotFoundError as exc:
-        raise MPCKoopmanError(f"unknown scenario {name!r}: {exc}") from exc
-    return module.make_task()
+    """Import ``scenarios.<name>`` and return its :class:`~mpc_koopman.task.Task`.
+
+    Raises
+    ------
+    UnknownNameError
+        ``name`` is not one of :func:`scenario_names`.
+    """
+    names = scenario_names()
+    if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name) or name not in names:
+        raise UnknownNameError(f"unknown scenario {name!r}; available: {', '.join(names)}")
+    return importlib.import_module(f"scenarios.{name}").make_task()

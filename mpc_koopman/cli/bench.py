@@ -4,9 +4,9 @@ same process (never absolute pass/fail times)."""
 import importlib
 import json
 import sys
-from pathlib import Path
 
 from . import load_scenario
+from .options import add_scenario_option, out_folder
 
 # target name -> (module, function, one-line description). The function takes the parsed
 # arguments and returns a JSON-serialisable dict of results, printing its own table.
@@ -44,11 +44,9 @@ def register(sub):
         formatter_class=__import__("argparse").RawDescriptionHelpFormatter,
     )
     p.add_argument("target", choices=sorted(TARGETS), help="what to measure")
-    p.add_argument("--out", type=Path, help="folder for bench-<target>.json")
+    p.add_argument("--out", type=out_folder, help="folder for bench-<target>.json")
     p.add_argument("--quick", action="store_true", help="smaller sizes, for a smoke run")
-    p.add_argument(
-        "--scenario", default="lunar_lander", help="scenario of the study and sim targets"
-    )
+    add_scenario_option(p, "scenario of the study and sim targets")
     p.set_defaults(func=run)
 
 

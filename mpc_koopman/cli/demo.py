@@ -1,8 +1,8 @@
 """``mpc-koopman demo``: the paper's study on the defaults, end to end (about 10 s here)."""
 
 import argparse
-from pathlib import Path
 
+from .options import out_folder
 from .study import add_study_options, run
 
 HELP = """\
@@ -23,8 +23,8 @@ def register(sub):
     add_study_options(p, participants=16, trials=10, seed=0)
     p.add_argument(
         "--out",
-        type=Path,
-        default=Path("mpc-koopman-demo"),
+        type=out_folder,
+        default="mpc-koopman-demo",
         help="output folder (default %(default)s)",
     )
     p.set_defaults(func=run)

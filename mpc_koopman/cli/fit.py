@@ -1,9 +1,9 @@
 """``mpc-koopman fit``: learn a LinearModel from recorded trials."""
 
 import argparse
-from pathlib import Path
 
 from . import load_scenario
+from .options import add_scenario_option, in_path, out_file, real
 
 HELP = """\
 Learn a model from trial files (a person's, a group's or synthetic pilots'): EDMD on the
@@ -23,22 +23,22 @@ def register(sub):
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument(
-        "data", nargs="+", type=Path, metavar="DATA", help="trial files or folders of them"
+        "data", nargs="+", type=in_path, metavar="DATA", help="trial files or folders of them"
     )
     p.add_argument(
         "--basis",
         default="linear",
         help="EDMD basis spec (default %(default)s: the paper's [1, x, u])",
     )
-    p.add_argument("--ridge", type=float, default=0.0, help="EDMD ridge (default %(default)s)")
+    p.add_argument("--ridge", type=real(0), default=0.0, help="EDMD ridge (default %(default)s)")
     p.add_argument(
         "--phase",
         choices=["training", "observation", "paradigm"],
         action="append",
         help="use only trials of this phase (repeatable; default all)",
     )
-    p.add_argument("--out", type=Path, required=True, help="model file to write (.npz)")
-    p.add_argument("--scenario", default="lunar_lander", help="scenario whose task gives the goal")
+    p.add_argument("--out", type=out_file, required=True, help="model file to write (.npz)")
+    add_scenario_option(p, "scenario whose task gives the goal")
     p.set_defaults(func=run)
 
 

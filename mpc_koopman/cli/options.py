@@ -1,9 +1,133 @@
-"""Options shared by several sub-commands."""
+"""Options shared by several sub-commands, and the argparse types that check every value
+where it enters: a bad option is refused with one line before any work (exit 2)."""
 
 import argparse
+import math
+import os
+import tempfile
+from pathlib import Path
 
 from .._validation import check_name
 from ..errors import ArgumentError
+
+#: Largest integer an option takes (a seed, a count): beyond it numpy and the seeding refuse.
+MAX_INT = 2**63 - 1
+
+
+def integer(low=None, high=MAX_INT):
+    """argparse ``type``: an integer in [low, high]."""
+
+    def parse(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if (low is not None and value < low) or (high is not None and value > high):
+            want = _range(low, high)
+            raise argparse.ArgumentTypeError(f"expected an integer in {want}, got {text}")
+        return value
+
+    return parse
+
+
+def real(low=None, high=None, *, low_inclusive=True):
+    """argparse ``type``: a finite real number in [low, high] (or (low, high])."""
+
+    def parse(text):
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        below = low is not None and (value < low or (value == low and not low_inclusive))
+        if not math.isfinite(value) or below or (high is not None and value > high):
+            want = _range(low, high, "(" if not low_inclusive else "[")
+            raise argparse.ArgumentTypeError(f"expected a finite number in {want}, got {text}")
+        return value
+
+    return parse
+
+
+def _range(low, high, left="["):
+    lo = "-inf" if low is None else low
+    hi = "inf" if high is None or high == MAX_INT else high
+    return f"{left}{lo}, {hi}]"
+
+
+def _probe(folder):
+    """Refuse a folder that cannot be written (read-only, no permission, full): a file is
+    created in it and removed, which is the only test that holds for root and read-only
+    mounts alike."""
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".mpc-koopman-probe-", dir=folder)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        raise argparse.ArgumentTypeError(f"{folder} is not writable ({exc.strerror})") from None
+
+
+def _writable_parent(path):
+    """The nearest existing ancestor of ``path`` must be a writable folder."""
+    for parent in path.absolute().parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise argparse.ArgumentTypeError(f"{path} is under {parent}, which is a file")
+            _probe(parent)
+            return
+    raise argparse.ArgumentTypeError(f"{path} has no existing parent folder")
+
+
+def out_folder(text):
+    """argparse ``type``: an output folder, existing and writable or creatable (not made
+    here: nothing is written before the command starts its work)."""
+    path = Path(text)
+    if path.exists():
+        if not path.is_dir():
+            raise argparse.ArgumentTypeError(f"{path} exists and is not a folder")
+        _probe(path)
+    else:
+        _writable_parent(path)
+    return path
+
+
+def out_file(text):
+    """argparse ``type``: a file to write, not a folder, in a writable or creatable folder."""
+    path = Path(text)
+    if path.is_dir() or text.endswith(("/", os.sep)):
+        raise argparse.ArgumentTypeError(f"{path} is a folder; expected a file name")
+    if path.exists():
+        _probe(path.parent)
+    else:
+        _writable_parent(path)
+    return path
+
+
+def in_file(text):
+    """argparse ``type``: an existing file to read."""
+    path = Path(text)
+    if not path.exists():
+        raise argparse.ArgumentTypeError(f"no such file: {path}")
+    if not path.is_file():
+        raise argparse.ArgumentTypeError(f"{path} is not a file")
+    return path
+
+
+def in_path(text):
+    """argparse ``type``: an existing file or folder to read."""
+    path = Path(text)
+    if not path.exists():
+        raise argparse.ArgumentTypeError(f"no such file or folder: {path}")
+    return path
+
+
+def in_folder(text):
+    """argparse ``type``: an existing folder to read and write results into (``report``)."""
+    path = Path(text)
+    if not path.is_dir():
+        raise argparse.ArgumentTypeError(
+            f"{path} is not a folder" if path.exists() else f"no such folder: {path}"
+        )
+    _probe(path)
+    return path
 
 
 def safe_name(value):
@@ -35,9 +159,24 @@ def add_control_options(p):
     )
     g.add_argument("--solver", default="daqp", help="QP back end of the MPC (default %(default)s)")
     g.add_argument(
-        "--horizon", type=int, default=30, help="MPC horizon in steps (default %(default)s)"
+        "--horizon",
+        type=integer(1, 10_000),
+        default=30,
+        help="MPC horizon in steps (default %(default)s)",
     )
-    g.add_argument("--scenario", default="lunar_lander", help="scenario package under scenarios/")
+    add_scenario_option(g)
+
+
+def add_scenario_option(p, help="scenario package under scenarios/"):
+    """``--scenario NAME``: one of the packages under ``scenarios/``."""
+    from . import scenario_names
+
+    p.add_argument(
+        "--scenario",
+        default="lunar_lander",
+        choices=scenario_names(),
+        help=help + " (default %(default)s)",
+    )
 
 
 def control_kwargs(args):

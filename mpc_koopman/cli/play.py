@@ -2,10 +2,18 @@
 
 import argparse
 import os
-from pathlib import Path
 
 from . import load_scenario
-from .options import add_control_options, control_kwargs, safe_name
+from .options import (
+    add_control_options,
+    control_kwargs,
+    in_file,
+    integer,
+    out_file,
+    out_folder,
+    real,
+    safe_name,
+)
 
 HELP = """\
 Fly the task's system in a window: keyboard (Up/W main engine, Left/Right or A/D side engines;
@@ -23,32 +31,32 @@ def add_app_options(p):
     g = p.add_argument_group("window, input and loop")
     g.add_argument(
         "--pace",
-        type=float,
+        type=real(0, 1000, low_inclusive=False),
         metavar="HZ",
         help="frames (= physics steps) per second; default 50 (real time) with a "
         "window, unpaced with --headless; the paper flew at 10",
     )
     g.add_argument(
         "--input-config",
-        type=Path,
+        type=in_file,
         metavar="FILE",
         help="JSON/TOML file remapping keys and joystick axes (see mpc_koopman.app.inputs)",
     )
     g.add_argument(
         "--input-script",
-        type=Path,
+        type=in_file,
         metavar="FILE",
         help="replay input events from FILE through the event queue (see mpc_koopman.app.script)",
     )
     g.add_argument(
         "--record-script",
-        type=Path,
+        type=out_file,
         metavar="FILE",
         help="write this run's input events to FILE, for --input-script",
     )
     g.add_argument("--headless", action="store_true", help="no window (SDL dummy video driver)")
-    g.add_argument("--frames", type=int, metavar="N", help="stop after N frames")
-    g.add_argument("--screenshot", type=Path, metavar="FILE", help="save the last frame as PNG")
+    g.add_argument("--frames", type=integer(1), metavar="N", help="stop after N frames")
+    g.add_argument("--screenshot", type=out_file, metavar="FILE", help="save the last frame as PNG")
 
 
 def register(sub):
@@ -66,22 +74,21 @@ def register(sub):
     )
     p.add_argument(
         "--model",
-        type=Path,
+        type=in_file,
         metavar="FILE",
         help="LinearModel file (mpc-koopman fit); default: the pilot's",
     )
     p.add_argument(
         "--out",
-        type=Path,
-        default=Path("mpc-koopman-play"),
+        type=out_folder,
+        default="mpc-koopman-play",
         help="output folder (default %(default)s)",
     )
     p.add_argument(
         "--participant",
         default="play",
         type=safe_name,
-        help="participant ID in the trial files: letters, digits, '_' or '-' "
-        "(default %(default)s)",
+        help="participant ID in the trial files: letters, digits, '_' or '-' (default %(default)s)",
     )
     p.add_argument(
         "--record-as",
@@ -90,7 +97,10 @@ def register(sub):
         "control with the pilot's model, general with --model)",
     )
     p.add_argument(
-        "--seed", type=int, default=0, help="seed of the trials' starts (default %(default)s)"
+        "--seed",
+        type=integer(0),
+        default=0,
+        help="seed of the trials' starts (default %(default)s)",
     )
     add_control_options(p)
     add_app_options(p)

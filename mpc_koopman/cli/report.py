@@ -1,8 +1,7 @@
 """``mpc-koopman report DIR``: re-analyse a folder of trial files (synthetic or real)."""
 
-from pathlib import Path
-
 from . import load_scenario
+from .options import add_scenario_option, in_folder
 
 
 def register(sub):
@@ -12,10 +11,8 @@ def register(sub):
         description="Recompute trials.csv, results.json, the figures and report.md "
         "from the trial files under DIR (a study's --out or a session folder).",
     )
-    p.add_argument("folder", type=Path, metavar="DIR")
-    p.add_argument(
-        "--scenario", default="lunar_lander", help="scenario whose task defines the measures"
-    )
+    p.add_argument("folder", type=in_folder, metavar="DIR")
+    add_scenario_option(p, "scenario whose task defines the measures")
     p.set_defaults(func=run)
 
 

@@ -5,7 +5,7 @@ import sys
 from pathlib import Path
 
 from . import load_scenario
-from .options import add_control_options, safe_name
+from .options import add_control_options, integer, out_folder, real, safe_name
 from .play import add_app_options, finish, make_app, start_pygame, study_config
 
 HELP = """\
@@ -47,14 +47,30 @@ def register(sub):
         help="participant ID with a number, e.g. P03 (letters, digits, '_' or '-')",
     )
     p.add_argument(
-        "--out", type=Path, required=True, help="study folder (resumes the participant's session)"
+        "--out",
+        type=out_folder,
+        required=True,
+        help="study folder (resumes the participant's session)",
     )
     p.add_argument(
-        "--general", required=True, metavar="FILE", help='General model file, or "pilot"'
+        "--general",
+        required=True,
+        type=model_spec,
+        metavar="FILE",
+        help='General model file, or "pilot"',
     )
-    p.add_argument("--expert", required=True, metavar="FILE", help='Expert model file, or "pilot"')
     p.add_argument(
-        "--seed", type=int, default=0, help="study seed of the trials' starts (default %(default)s)"
+        "--expert",
+        required=True,
+        type=model_spec,
+        metavar="FILE",
+        help='Expert model file, or "pilot"',
+    )
+    p.add_argument(
+        "--seed",
+        type=integer(0),
+        default=0,
+        help="study seed of the trials' starts (default %(default)s)",
     )
     add_control_options(p)
     add_app_options(p)
@@ -62,36 +78,43 @@ def register(sub):
         "protocol (defaults: the paper's; smaller values pilot the protocol or test it)"
     )
     g.add_argument(
-        "--trials", type=int, default=10, help="trials per paradigm (default %(default)s)"
+        "--trials",
+        type=integer(1, 1000),
+        default=10,
+        help="trials per paradigm (default %(default)s)",
     )
     g.add_argument(
         "--observed",
-        type=int,
+        type=integer(1, 1000),
         default=10,
         help="recorded trials for the Individual model (default %(default)s)",
     )
     g.add_argument(
         "--streak",
-        type=int,
+        type=integer(1, 1000),
         default=3,
         help="successes in a row that end training (default %(default)s)",
     )
     g.add_argument(
         "--training-minutes",
-        type=float,
+        type=real(0, 24 * 60, low_inclusive=False),
         default=15.0,
         help="flying time that ends training (default %(default)s)",
     )
-    g.add_argument("--max-steps", type=int, help="longest trial in steps (default: the scenario's)")
+    g.add_argument(
+        "--max-steps",
+        type=integer(1, 1_000_000),
+        help="longest trial in steps (default: the scenario's)",
+    )
     g.add_argument(
         "--pause-frames",
-        type=int,
+        type=integer(0),
         metavar="N",
         help="pause screens continue after N frames instead of on Space",
     )
     g.add_argument(
         "--result-frames",
-        type=int,
+        type=integer(0),
         default=75,
         metavar="N",
         help="frames a trial's result stays up unless Space is pressed (default %(default)s)",
@@ -99,19 +122,22 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def _model(spec, task, what):
+def model_spec(text):
+    """argparse ``type`` of ``--general``/``--expert``: "pilot" or an existing model file."""
+    if text == "pilot":
+        return text
+    if not Path(text).is_file():
+        raise argparse.ArgumentTypeError(
+            f"no such model file: {text} (make one with `mpc-koopman fit`, or pass 'pilot')"
+        )
+    return Path(text)
+
+
+def _model(spec, task):
     from ..app.pilot_model import pilot_model
     from ..linear_model import LinearModel
 
-    if spec == "pilot":
-        return pilot_model(task)
-    path = Path(spec)
-    if not path.exists():
-        raise FileNotFoundError(
-            f"--{what} {spec}: no such model file "
-            "(make one with `mpc-koopman fit`, or pass 'pilot')"
-        )
-    return LinearModel.load(path)
+    return pilot_model(task) if spec == "pilot" else LinearModel.load(spec)
 
 
 def run(args):
@@ -123,8 +149,8 @@ def run(args):
     task = load_scenario(args.scenario)
     config = study_config(args, trials=args.trials, observed=args.observed, streak=args.streak)
     models = {
-        "general": _model(args.general, task, "general"),
-        "expert": _model(args.expert, task, "expert"),
+        "general": _model(args.general, task),
+        "expert": _model(args.expert, task),
     }
     kw = {} if args.max_steps is None else {"max_steps": args.max_steps}
     env = task.make_env(render_mode="rgb_array", **kw)

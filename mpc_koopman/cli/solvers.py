@@ -4,11 +4,22 @@ Writes ``solvers.md`` (a table), ``solvers.json`` (rows and the speed ratios) an
 ``solvers.png`` (median time per step against horizon) under ``--out``.
 """
 
+import argparse
 import json
 import sys
-from pathlib import Path
 
 import numpy as np
+
+from .options import add_scenario_option, integer, out_folder
+
+
+def horizon_list(text):
+    """argparse ``type``: comma-separated horizons, each an integer in [1, 1000]."""
+    one = integer(1, 1000)
+    try:
+        return [one(h) for h in text.split(",")]
+    except argparse.ArgumentTypeError as exc:
+        raise argparse.ArgumentTypeError(f"{exc} (comma-separated horizons)") from None
 
 
 def register(sub):
@@ -17,14 +28,16 @@ def register(sub):
     action = p.add_subparsers(dest="action", metavar="ACTION")
     action.add_parser("list", help="the installed back ends").set_defaults(func=_list)
     c = action.add_parser("compare", help="closed-loop comparison of every back end")
-    c.add_argument("--horizons", default="10,30,50", help="comma-separated (default 10,30,50)")
-    c.add_argument("--steps", type=int, default=300, help="closed-loop steps per problem")
-    c.add_argument("--out", type=Path, default=Path("solvers-out"), help="output folder")
+    c.add_argument("--horizons", type=horizon_list, default="10,30,50",
+                   help="comma-separated (default 10,30,50)")
+    c.add_argument("--steps", type=integer(1, 100_000), default=300,
+                   help="closed-loop steps per problem (default %(default)s)")
+    c.add_argument("--out", type=out_folder, default="solvers-out",
+                   help="output folder (default %(default)s)")
     c.add_argument("--quick", action="store_true", help="horizons 10,30 and 40 steps")
     c.add_argument("--solvers", help="comma-separated subset of the back ends")
-    c.add_argument("--seed", type=int, default=0)
-    c.add_argument("--scenario", default="lunar_lander",
-                   help="scenario whose learned model is the 'lander' problem")
+    c.add_argument("--seed", type=integer(0), default=0, help="seed (default %(default)s)")
+    add_scenario_option(c, "scenario whose learned model is the 'lander' problem")
     c.set_defaults(func=compare)
     p.set_defaults(func=lambda args: p.print_help() or 2)
 
@@ -41,15 +54,10 @@ def compare(args):
 
     import solvers
 
+    from ..errors import ArgumentError
     from ..solver_compare import baseline_times, problems, run_comparison
 
-    try:
-        horizons = [int(h) for h in args.horizons.split(",")]
-    except ValueError:
-        print(f"--horizons must be integers separated by commas, got {args.horizons!r}",
-              file=sys.stderr)
-        return 2
-    steps = args.steps
+    horizons, steps = args.horizons, args.steps
     if args.quick:
         horizons, steps = [h for h in horizons if h <= 30] or horizons[:1], min(steps, 40)
     names = solvers.available()
@@ -57,8 +65,8 @@ def compare(args):
         wanted = args.solvers.split(",")
         unknown = sorted(set(wanted) - set(names))
         if unknown:
-            print(f"unknown back ends {unknown}; installed: {', '.join(names)}", file=sys.stderr)
-            return 2
+            raise ArgumentError(f"--solvers: unknown back ends {unknown}; installed: "
+                                + ", ".join(names))
         names = wanted
     from ..demonstrations import pilot_model
     from . import load_scenario

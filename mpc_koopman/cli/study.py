@@ -2,11 +2,12 @@
 
 import argparse
 import contextlib
+import os
 import sys
-from pathlib import Path
 
+from ..errors import ArgumentError
 from . import load_scenario
-from .options import add_control_options, control_kwargs
+from .options import add_control_options, control_kwargs, integer, out_folder, real
 
 HELP = """\
 Run the seed paper's study with synthetic pilots: every participant trains until 3 successes
@@ -16,26 +17,41 @@ file per trial, trials.csv, results.json, figures and report.md under --out. Rer
 same command resumes: trials already on disk are not flown again."""
 
 
+#: Largest study the options take: people, and trials per block or stage.
+MAX_PEOPLE, MAX_TRIALS = 1000, 1000
+
+
 def add_study_options(p, *, participants, trials, seed):
     """The options shared by ``study`` and ``demo``."""
     p.add_argument(
-        "--participants", type=int, default=participants, help="individuals (default %(default)s)"
+        "--participants",
+        type=integer(1, MAX_PEOPLE),
+        default=participants,
+        help="individuals (default %(default)s)",
     )
     p.add_argument(
-        "--trials", type=int, default=trials, help="trials per paradigm (default %(default)s)"
+        "--trials",
+        type=integer(1, MAX_TRIALS),
+        default=trials,
+        help="trials per paradigm (default %(default)s)",
     )
     p.add_argument(
-        "--observed", type=int, help="observed trials for the Individual model (default: --trials)"
+        "--observed",
+        type=integer(1, MAX_TRIALS),
+        help="observed trials for the Individual model (default: --trials)",
     )
-    p.add_argument("--seed", type=int, default=seed, help="study seed (default %(default)s)")
+    p.add_argument("--seed", type=integer(0), default=seed, help="study seed (default %(default)s)")
     p.add_argument(
         "--general",
-        type=int,
+        type=integer(1, MAX_PEOPLE),
         default=3,
         help="novices whose data make the General model (default %(default)s)",
     )
     p.add_argument(
-        "--max-training", type=int, default=15, help="cap on training trials (default %(default)s)"
+        "--max-training",
+        type=integer(1, MAX_TRIALS),
+        default=15,
+        help="cap on training trials (default %(default)s)",
     )
     add_control_options(p)
     p.add_argument(
@@ -44,9 +60,19 @@ def add_study_options(p, *, participants, trials, seed):
         help="EDMD basis spec (linear, poly:degree=2, rbf:n_centers=20)",
     )
     p.add_argument(
-        "--workers", type=int, default=1, help="worker processes (default 1: in this process)"
+        "--workers",
+        type=integer(1, 256),
+        default=1,
+        help="worker processes (default 1: in this process)",
     )
     p.add_argument("--scheduler", help="address of a Dask scheduler to run the trials on")
+    p.add_argument(
+        "--connect-timeout",
+        type=real(0, 3600, low_inclusive=False),
+        default=10.0,
+        metavar="S",
+        help="seconds to wait for the --scheduler (default %(default)s)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -59,7 +85,7 @@ def register(sub):
     )
     add_study_options(p, participants=16, trials=10, seed=0)
     p.add_argument(
-        "--out", type=Path, required=True, help="output folder (resumes if it holds a study)"
+        "--out", type=out_folder, required=True, help="output folder (resumes if it holds a study)"
     )
     p.set_defaults(func=run)
 
@@ -86,12 +112,23 @@ def executor_for(args):
     if args.scheduler:
         from dask.distributed import Client
 
-        with Client(args.scheduler) as client:
+        try:
+            client = Client(args.scheduler, timeout=args.connect_timeout)
+        except (OSError, TimeoutError, ValueError, TypeError) as exc:
+            raise ArgumentError(
+                f"--scheduler {args.scheduler}: no Dask scheduler answered within "
+                f"{args.connect_timeout:g} s ({exc})"
+            ) from None
+        with client:
             yield client.get_executor()  # closing the client cancels its pending futures
     elif args.workers > 1:
         from concurrent.futures import ProcessPoolExecutor
 
-        pool = ProcessPoolExecutor(args.workers)
+        from ..study.workers import die_with_parent
+
+        pool = ProcessPoolExecutor(
+            args.workers, initializer=die_with_parent, initargs=(os.getpid(),)
+        )
         try:
             yield pool
         finally:

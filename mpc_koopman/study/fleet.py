@@ -25,6 +25,8 @@ yields one flight at a time; a block of independent trials yields them together.
 """
 
 import copy
+import json
+import warnings
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,7 +39,7 @@ from ..pilots import Squad, Traits
 from ..shared import SharedController, step_lqr_batch
 from .records import TrialRecord
 
-__all__ = ["Flight", "Fleet"]
+__all__ = ["Flight", "Fleet", "is_trial_of"]
 
 _BUILT_IN_GATES = frozenset(factory for _, factory in gating.REGISTRY.items())
 USER, LAW, STEP = 0, 1, 2  # a slot's shared control: none, clipped LQR in arrays, step_list
@@ -49,6 +51,23 @@ USER, LAW, STEP = 0, 1, 2  # a slot's shared control: none, clipped LQR in array
 #: each takes memory and a fraction of a millisecond to make. A paper-sized study took the
 #: same time within noise with 96, 192 or 1024 at once; 128 keeps the environments few.
 CAPACITY = 128
+
+
+def is_trial_of(rec, seed, meta):
+    """Whether the TrialRecord ``rec`` (read from disk) is the trial with ``seed`` and the
+    record fields ``meta`` (participant, paradigm, phase, trial, dt and ``extra``, which in a
+    study holds the configuration's digest, the gate, the model's digest): a resume takes a
+    file on disk for a trial only if all of it matches."""
+    if rec.seed != seed:
+        return False
+    for key, want in meta.items():
+        if key == "extra":
+            # as it reads back from the file's JSON (tuples become lists)
+            if rec.extra != json.loads(json.dumps(want)):
+                return False
+        elif getattr(rec, key) != want:
+            return False
+    return True
 
 
 @dataclass(eq=False)
@@ -84,13 +103,24 @@ class Flight:
             self.path = Path(self.path)
 
     def load(self):
-        """The record on disk, or None if there is none (or it is damaged: fly it again)."""
+        """The record on disk, or None if there is none, or it is damaged, or it is not this
+        trial (another seed, other options: :func:`is_trial_of`); the last two are flown
+        again, with a warning."""
         if self.path is None or not self.path.exists():
             return None
         try:
-            return TrialRecord.load(self.path)
-        except ModelFileError:
+            rec = TrialRecord.load(self.path)
+        except ModelFileError as exc:
+            warnings.warn(f"flying {self.path} again: {exc}", stacklevel=2)
             return None
+        if not is_trial_of(rec, self.seed, self.meta):
+            warnings.warn(
+                f"flying {self.path} again: the file on disk is another trial (seed "
+                f"{rec.seed}, expected {self.seed}) or was flown with other options",
+                stacklevel=2,
+            )
+            return None
+        return rec
 
     def finish(self, arrays):
         """The flight's result from its arrays: a saved TrialRecord, or the arrays."""

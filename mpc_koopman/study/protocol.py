@@ -7,6 +7,8 @@ participant's row of a balanced Latin square. The General model is learned from 
 observed trials of the ``general`` novices, the Expert model from the expert's.
 """
 
+import hashlib
+import json
 import zlib
 from dataclasses import asdict, dataclass
 
@@ -16,7 +18,10 @@ from .._validation import check_scalar
 from ..errors import ArgumentError
 from .records import PARADIGMS
 
-__all__ = ["StudyConfig", "latin_square", "paradigm_order", "trial_seed"]
+__all__ = ["StudyConfig", "latin_square", "paradigm_order", "trial_seed", "MAX_COUNT"]
+
+#: Largest count a study takes (participants, trials per block, training trials, ...).
+MAX_COUNT = 1000
 
 
 def latin_square(n):
@@ -101,9 +106,17 @@ class StudyConfig:
     scenario: str = "lunar_lander"
 
     def __post_init__(self):
-        for name in ("participants", "trials", "observed", "streak", "max_training", "horizon"):
-            check_scalar(getattr(self, name), name, low=1, integer=True)
-        check_scalar(self.general, "general", low=1, integer=True)
+        for name in ("participants", "trials", "observed", "streak", "max_training", "general"):
+            check_scalar(getattr(self, name), name, low=1, high=MAX_COUNT, integer=True)
+        check_scalar(self.horizon, "horizon", low=1, integer=True)
+        check_scalar(self.seed, "seed", low=0, high=2**63 - 1, integer=True)
+        check_scalar(self.ridge, "ridge", low=0.0)
+        for name in ("actuator_aware",):
+            if not isinstance(getattr(self, name), bool):
+                raise ArgumentError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        for name in ("gate", "solver", "basis", "scenario"):
+            if not isinstance(getattr(self, name), str):
+                raise ArgumentError(f"{name} must be a string, got {getattr(self, name)!r}")
         if self.controller not in ("lqr", "mpc"):
             raise ArgumentError(f"controller must be 'lqr' or 'mpc', got {self.controller!r}")
         # Fail before any trial is flown, not when the first shared-control block starts.
@@ -112,14 +125,19 @@ class StudyConfig:
 
         get_gate(self.gate)
         get_basis(self.basis)
-        if self.controller == "mpc":
-            import solvers
+        import solvers
 
-            if self.solver not in solvers.available():
-                raise ArgumentError(
-                    f"solver {self.solver!r} is not installed; available: "
-                    + ", ".join(solvers.available())
-                )
+        if self.solver not in solvers.available():  # checked with the LQR too: a typo is a typo
+            raise ArgumentError(
+                f"solver {self.solver!r} is not installed; available: "
+                + ", ".join(solvers.available())
+            )
 
     def to_dict(self):
         return asdict(self)
+
+    def digest(self):
+        """A short hash of the options: every trial file of a study carries it, so a resume
+        never takes a file flown under other options for one of its own."""
+        text = json.dumps(self.to_dict(), sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]

@@ -9,6 +9,7 @@ results do not depend on the executor or the number of workers.
 """
 
 import json
+import warnings
 from concurrent.futures import Executor, as_completed
 from pathlib import Path
 
@@ -18,7 +19,7 @@ from ..edmd import EDMD
 from ..errors import ArgumentError, ModelFileError
 from ..io import write_text_atomic
 from ..pilots import make_population
-from .fleet import Fleet, Flight
+from .fleet import Fleet, Flight, is_trial_of
 from .protocol import StudyConfig, paradigm_order, trial_seed
 from .records import TrialRecord, trial_path
 from .trial import shared_control
@@ -34,14 +35,27 @@ _VERSIONS = "2: a lander episode no longer inherits the last one's contact state
 MODEL_GROUPS = {"individual": None, "general": "general", "expert": "expert"}
 
 
-def load_or_fly(path, fly_trial):
-    """The trial at ``path`` if a valid file is there, else ``fly_trial()``'s record, written
-    there (the participant program's sessions)."""
+def load_or_fly(path, fly_trial, seed, meta):
+    """The trial at ``path`` if a valid file of this trial is there, else ``fly_trial()``'s
+    record, written there (the participant program's sessions).
+
+    A damaged file is flown again (writes are atomic, so it was not a partial write). A
+    readable file of another trial (another ``seed`` or other record fields ``meta``, see
+    :func:`~mpc_koopman.study.fleet.is_trial_of`) raises ArgumentError: a person's trial
+    is never overwritten.
+    """
     if path.exists():
         try:
-            return TrialRecord.load(path)
-        except ModelFileError:
-            pass  # damaged (cannot be partial: writes are atomic); fly it again
+            rec = TrialRecord.load(path)
+        except ModelFileError as exc:
+            warnings.warn(f"flying {path} again: {exc}", stacklevel=2)
+        else:
+            if is_trial_of(rec, seed, meta):
+                return rec
+            raise ArgumentError(
+                f"{path} holds another trial (seed {rec.seed}, expected {seed}) or one flown "
+                "with other options; resume with the same options or choose another --out"
+            )
     rec = fly_trial()
     rec.save(path)
     return rec
@@ -60,7 +74,7 @@ def _flight(task, config, out, participant, phase, paradigm, k, practice, shared
             "phase": phase,
             "trial": k,
             "dt": task.dt,
-            "extra": dict(extra, practice=practice),
+            "extra": dict(extra, practice=practice, study=config.digest()),
         },
     )
 
@@ -216,12 +230,21 @@ def _check_same_study(path, config):
     """Refuse to resume into a folder that holds a study with other options: its trials on
     disk would be mixed silently with trials flown under the new ones."""
     if not path.exists():
+        trials = path.parent / "trials"
+        if trials.is_dir() and next(trials.rglob("*.npz"), None) is not None:
+            raise ArgumentError(
+                f"{path.parent} holds trial files but no study.json, so nothing tells which "
+                "study they belong to; choose another output folder (`mpc-koopman report` "
+                "still reads it)"
+            )
         return
     try:
-        described = json.loads(path.read_text())
+        described = json.loads(path.read_bytes())
         before = described["config"]
-    except (ValueError, KeyError, TypeError) as exc:
-        raise ArgumentError(f"{path} is not a study description ({exc})") from exc
+        if not isinstance(before, dict):
+            raise TypeError(f"config is a {type(before).__name__}, not an object")
+    except (ValueError, KeyError, TypeError, OSError) as exc:
+        raise ArgumentError(f"{path} is not a study description ({exc})") from None
     version = described.get("version", 1)
     if version != STUDY_VERSION:
         raise ArgumentError(
