@@ -27,6 +27,7 @@ def integer(low=None, high=MAX_INT):
             raise argparse.ArgumentTypeError(f"expected an integer in {want}, got {text}")
         return value
 
+    parse.low, parse.high = low, high  # read by the tests that try values outside
     return parse
 
 
@@ -44,6 +45,7 @@ def real(low=None, high=None, *, low_inclusive=True):
             raise argparse.ArgumentTypeError(f"expected a finite number in {want}, got {text}")
         return value
 
+    parse.low, parse.high, parse.low_inclusive = low, high, low_inclusive
     return parse
 
 
