@@ -11,6 +11,7 @@ command starts, still before any work.
 
 import argparse
 import time
+
 import pytest
 
 from mpc_koopman.cli import build_parser, main
