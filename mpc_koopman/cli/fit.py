@@ -58,11 +58,13 @@ def trial_files(data):
 def run(args):
     import numpy as np
 
+    from ..basis import get as get_basis
     from ..edmd import EDMD
     from ..errors import ArgumentError
     from ..study import TrialRecord
 
     task = load_scenario(args.scenario)
+    get_basis(args.basis)  # a bad spec is refused before any file is read
     records = [TrialRecord.load(f) for f in trial_files(args.data)]
     if args.phase:
         records = [r for r in records if r.phase in args.phase]
