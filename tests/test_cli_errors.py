@@ -18,6 +18,7 @@ from mpc_koopman.cli import build_parser, main
 from mpc_koopman.cli import options as opt
 from mpc_koopman.cli.session import model_spec
 from mpc_koopman.cli.solvers import horizon_list
+from mpc_koopman.errors import MPCKoopmanError
 
 #: Arguments each command needs besides the one under test ({out}: the output folder,
 #: {file}: an existing file, {dir}: an existing folder).
@@ -209,7 +210,7 @@ def test_help_of_every_command_exits_0(capsys):
 
 def test_debug_shows_the_traceback(work):
     out = work / "cwd" / "out"
-    with pytest.raises(ValueError, match="bogus"):
+    with pytest.raises(MPCKoopmanError, match="bogus"):
         main(["study", "--debug", "--gate", "bogus", "--out", str(out)])
 
 
