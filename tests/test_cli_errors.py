@@ -55,6 +55,8 @@ def bad_values(action):
         return ["{file}", "{file}/below"]
     if kind in (opt.out_file,):
         return ["{dir}", "{file}/below"]
+    if kind in (opt.png_file,):
+        return ["{dir}.png", "{file}/below.png", "{out}/shot.jpg"]
     if kind in (opt.in_file,):
         return ["{missing}", "{dir}"]
     if kind in (opt.in_path,):
@@ -111,6 +113,7 @@ def work(tmp_path, monkeypatch):
     cwd.mkdir()
     (tmp_path / "a-file").write_text("not a folder")
     (tmp_path / "a-dir").mkdir()
+    (tmp_path / "a-dir.png").mkdir()
     monkeypatch.chdir(cwd)
     monkeypatch.setenv("MPC_KOOPMAN_CACHE", str(tmp_path / "cache"))
     return tmp_path

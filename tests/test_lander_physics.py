@@ -232,7 +232,7 @@ def test_reset_forgets_the_last_episode():
     """Chipmunk warm-starts constraints; a reset makes new ones, so a used env flies as a new
     one does."""
     used = quiet_env()
-    fly(used, [(1.0, 1.0)] * 40 + [(1.0, -1.0)] * 40)
+    fly(used, [(1.0, 1.0)] * 40 + [(1.0, -1.0)] * 30)  # to just before it leaves the world
     actions = [(1.0, 0.0)] * 20 + [(0.5, 1.0)] * 20
     np.testing.assert_array_equal(fly(used, actions), fly(quiet_env(), actions))
 

@@ -103,6 +103,13 @@ def out_file(text):
     return path
 
 
+def png_file(text):
+    """argparse ``type``: a ``.png`` file to write (:func:`out_file`)."""
+    if not text.lower().endswith(".png"):
+        raise argparse.ArgumentTypeError(f"{text}: expected a file name ending in .png")
+    return out_file(text)
+
+
 def in_file(text):
     """argparse ``type``: an existing file to read."""
     path = Path(text)

@@ -11,6 +11,7 @@ from .options import (
     integer,
     out_file,
     out_folder,
+    png_file,
     real,
     safe_name,
 )
@@ -31,7 +32,7 @@ def add_app_options(p):
     g = p.add_argument_group("window, input and loop")
     g.add_argument(
         "--pace",
-        type=real(0, 1000, low_inclusive=False),
+        type=real(1, 1000),
         metavar="HZ",
         help="frames (= physics steps) per second; default 50 (real time) with a "
         "window, unpaced with --headless; the paper flew at 10",
@@ -56,7 +57,7 @@ def add_app_options(p):
     )
     g.add_argument("--headless", action="store_true", help="no window (SDL dummy video driver)")
     g.add_argument("--frames", type=integer(1), metavar="N", help="stop after N frames")
-    g.add_argument("--screenshot", type=out_file, metavar="FILE", help="save the last frame as PNG")
+    g.add_argument("--screenshot", type=png_file, metavar="FILE", help="save the last frame as PNG")
 
 
 def register(sub):
@@ -181,7 +182,7 @@ def run(args):
     env = task.make_env(render_mode="rgb_array")
     max_steps = int(getattr(env.unwrapped, "max_steps", 1000))
     app = make_app(args, task, env, args.out / "logs" / "play.log", "mpc-koopman play")
-    extra = dict(extra, source="play", pace_hz=app.pace)
+    extra = dict(extra, source="play", pace_hz=app.pace or 1.0 / task.dt)
     k = 0
     written = []
     app.log(f"play: {args.paradigm} ({extra['gate']}, {extra['controller']}), filed as {paradigm}")

@@ -53,6 +53,11 @@ USER, LAW, STEP = 0, 1, 2  # a slot's shared control: none, clipped LQR in array
 CAPACITY = 128
 
 
+#: Keys of a record's ``extra`` that the flight itself wrote (what happened, not what was
+#: asked for): left out when a file on disk is compared with the trial to fly.
+RESULT_KEYS = frozenset({"device_nonfinite_steps"})
+
+
 def is_trial_of(rec, seed, meta):
     """Whether the TrialRecord ``rec`` (read from disk) is the trial with ``seed`` and the
     record fields ``meta`` (participant, paradigm, phase, trial, dt and ``extra``, which in a
@@ -62,8 +67,9 @@ def is_trial_of(rec, seed, meta):
         return False
     for key, want in meta.items():
         if key == "extra":
+            found = {k: v for k, v in rec.extra.items() if k not in RESULT_KEYS}
             # as it reads back from the file's JSON (tuples become lists)
-            if rec.extra != json.loads(json.dumps(want)):
+            if found != json.loads(json.dumps(want)):
                 return False
         elif getattr(rec, key) != want:
             return False
