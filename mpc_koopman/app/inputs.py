@@ -19,18 +19,25 @@ and Left/A input 1. A JSON or TOML file remaps them::
                  "keys_pos": ["right", "d"], "keys_neg": ["left", "a"]}]}
 
 Axis numbers are pygame's (SDL's) for the device; ``python -m pygame.examples.joystick`` shows
-them as the sticks move.
+them as the sticks move. Every field is optional but ``inputs``: ``dead_zone`` a number in
+[0, 1), ``ramp_s`` one in [0, 10] s; per binding ``axis`` an integer >= 0 (absent: no stick),
+``invert`` true or false, ``keys_pos``/``keys_neg`` lists of pygame key names.
+
+A stick reading that is not finite (a faulty driver) is read as 0 until the axis reports a
+number again, and :attr:`UserInput.nonfinite` says so for the frame, so a trial goes on and
+the loop can flag it.
 """
 
-import json
-import tomllib
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pygame
 
+from .._validation import check_scalar
 from ..errors import ArgumentError
+from ._files import Fields, read_document
 
 __all__ = ["Binding", "InputConfig", "Keyboard", "Joysticks", "UserInput", "default_bindings"]
 
@@ -38,6 +45,10 @@ __all__ = ["Binding", "InputConfig", "Keyboard", "Joysticks", "UserInput", "defa
 DEAD_ZONE = 0.05
 #: Seconds a held key takes to ramp its input from 0 to full.
 RAMP_S = 0.4
+#: The longest ramp a config may ask for, s (half a trial of the paper's task).
+RAMP_MAX_S = 10.0
+_CONFIG_FIELDS = ("dead_zone", "ramp_s", "inputs")
+_BINDING_FIELDS = ("axis", "invert", "keys_pos", "keys_neg")
 
 
 @dataclass
@@ -98,32 +109,48 @@ class InputConfig:
     @classmethod
     def load(cls, path, nu):
         """Read a ``.json`` or ``.toml`` config (see the module docstring) for ``nu`` inputs;
-        ``path`` None gives the defaults."""
+        ``path`` None gives the defaults.
+
+        Raises
+        ------
+        ArgumentError
+            ``nu`` not an integer >= 1; or ``"<path>: ..."``, naming the field: the file cannot
+            be read, is not UTF-8 JSON/TOML, is not an object of the fields above, lists
+            another number of bindings than ``nu``, or holds a value of the wrong kind or
+            outside its range.
+        """
+        check_scalar(nu, "nu", low=1, integer=True)
         if path is None:
             return cls(default_bindings(nu))
         path = Path(path)
-        text = path.read_text(encoding="utf-8")
-        try:
-            data = tomllib.loads(text) if path.suffix == ".toml" else json.loads(text)
-        except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
-            raise ArgumentError(f"{path}: not a valid input config ({exc})") from exc
-        entries = data.get("inputs", [])
+        data = read_document(path, "input config", toml=path.suffix.lower() == ".toml")
+        f = Fields(path)
+        f.table(data, "the top level", _CONFIG_FIELDS, ("inputs",), kind="input config")
+        entries = f.array(data["inputs"], "inputs")
         if len(entries) != nu:
-            raise ArgumentError(f"{path}: 'inputs' must list {nu} bindings, got {len(entries)}")
-        try:
-            bindings = [Binding(**e) for e in entries]
-        except TypeError as exc:
-            raise ArgumentError(f"{path}: bad binding ({exc})") from exc
-        for b in bindings:
-            for name in b.keys_pos + b.keys_neg:
-                pygame.key.key_code(name)  # raises ValueError on an unknown key name
-        dz = float(data.get("dead_zone", DEAD_ZONE))
-        if not 0.0 <= dz < 1.0:
-            raise ArgumentError(f"{path}: `dead_zone == {dz}`, must be in [0, 1)")
-        ramp = float(data.get("ramp_s", RAMP_S))
-        if ramp < 0.0:
-            raise ArgumentError(f"{path}: `ramp_s == {ramp}`, must be >= 0")
-        return cls(bindings, dz, ramp)
+            f.fail("inputs", f"must list {nu} bindings, got {len(entries)}")
+        bindings = []
+        for i, entry in enumerate(entries):
+            where = f"inputs[{i}]"
+            f.table(entry, where, _BINDING_FIELDS, kind="binding")
+            axis = entry.get("axis")
+            keys = {
+                side: [
+                    f.key_name(name, f"{where}.{side}[{j}]")
+                    for j, name in enumerate(f.array(entry.get(side, []), f"{where}.{side}"))
+                ]
+                for side in ("keys_pos", "keys_neg")
+            }
+            bindings.append(
+                Binding(
+                    axis=None if axis is None else f.integer(axis, f"{where}.axis"),
+                    invert=f.boolean(entry.get("invert", False), f"{where}.invert"),
+                    **keys,
+                )
+            )
+        dead_zone = f.real(data.get("dead_zone", DEAD_ZONE), "dead_zone", 0.0, 1.0, high_open=True)
+        ramp = f.real(data.get("ramp_s", RAMP_S), "ramp_s", 0.0, RAMP_MAX_S)
+        return cls(bindings, dead_zone, ramp)
 
 
 class Keyboard:
@@ -172,13 +199,17 @@ class Joysticks:
     """Joysticks and gamepads, hot-plugged; the input is the sum over the devices.
 
     Axis positions are kept per device ``instance_id`` from ``JOYAXISMOTION`` events, so an
-    event posted without a device (a replayed script, a test) counts like a real one.
+    event posted without a device (a replayed script, a test) counts like a real one. A
+    reading that is not finite is kept as 0 and remembered in :attr:`nonfinite_axes` until
+    the axis reports a finite value (or its device is unplugged).
     """
 
     def __init__(self, config):
         self.config = config
         self.devices = {}  # instance_id -> pygame.joystick.Joystick
         self.axes = {}  # instance_id -> {axis: value}
+        self.nonfinite_axes = set()  # (instance_id, axis) whose last reading was not finite
+        self._bound = {b.axis for b in config.bindings if b.axis is not None}
 
     def handle(self, event):
         if event.type == pygame.JOYDEVICEADDED:
@@ -187,8 +218,20 @@ class Joysticks:
         elif event.type == pygame.JOYDEVICEREMOVED:
             self.devices.pop(event.instance_id, None)
             self.axes.pop(event.instance_id, None)  # an unplugged stick gives no input
+            self.nonfinite_axes = {k for k in self.nonfinite_axes if k[0] != event.instance_id}
         elif event.type == pygame.JOYAXISMOTION:
-            self.axes.setdefault(event.instance_id, {})[event.axis] = float(event.value)
+            value = float(event.value)
+            if math.isfinite(value):
+                self.nonfinite_axes.discard((event.instance_id, event.axis))
+            else:
+                self.nonfinite_axes.add((event.instance_id, event.axis))
+                value = 0.0
+            self.axes.setdefault(event.instance_id, {})[event.axis] = value
+
+    @property
+    def nonfinite(self):
+        """Whether an axis bound to an input holds a non-finite reading (read as 0)."""
+        return any(axis in self._bound for _, axis in self.nonfinite_axes)
 
     def value(self):
         """The sticks' input (nu,), dead zone applied, each entry in [-1, 1]."""
@@ -227,8 +270,14 @@ class UserInput:
         self.joysticks.handle(event)
 
     def read(self):
-        """The user's input (nu,) in [-1, 1] for this frame (advances the key ramps)."""
+        """The user's input (nu,) in [-1, 1] for this frame (advances the key ramps); always
+        finite (see :attr:`nonfinite`)."""
         return np.clip(self.keyboard.update() + self.joysticks.value(), -1.0, 1.0)
+
+    @property
+    def nonfinite(self):
+        """Whether this frame's input holds a stick reading that was not finite, read as 0."""
+        return self.joysticks.nonfinite
 
     def reset(self):
         self.keyboard.reset()

@@ -9,15 +9,20 @@ real time for the lander's 0.02 s step; the paper's 10 Hz: 0.2x). The work is ti
 
 import time
 from datetime import datetime
+from pathlib import Path
 
 import numpy as np
 import pygame
 
+from .._validation import check_scalar
+from ..errors import ArgumentError
 from .overlay import PANEL_H, Overlay
 
 __all__ = ["App", "Stop", "FrameTimer", "fly"]
 
 STAGES = ("input", "control", "physics", "draw")
+#: The slowest pace an App keeps, frames per second.
+PACE_MIN = 1.0
 
 
 class Stop(Exception):
@@ -88,9 +93,10 @@ class App:
     input_names : sequence of str
         Labels of the input dimensions.
     pace : float or None
-        Frames per second to keep; None runs as fast as it can (headless runs).
+        Frames per second to keep, at least :data:`PACE_MIN`; None runs as fast as it can
+        (headless runs).
     frames : int, optional
-        Stop (:class:`Stop` ``"frames"``) after this many frames.
+        Stop (:class:`Stop` ``"frames"``) after this many frames (>= 0).
     script : Script, optional
         Events to replay through the queue.
     recorder : Recorder, optional
@@ -98,6 +104,11 @@ class App:
     log : path, optional
         Text log, appended.
     caption : str
+
+    Raises
+    ------
+    ArgumentError
+        ``pace`` or ``frames`` of the wrong type or out of range.
     """
 
     def __init__(
@@ -113,6 +124,10 @@ class App:
         log=None,
         caption="mpc-koopman",
     ):
+        if pace is not None:
+            check_scalar(pace, "pace", low=PACE_MIN)
+        if frames is not None:
+            check_scalar(frames, "frames", low=0, integer=True)
         self.env, self.inputs, self.pace = env, user_input, pace
         self.frame_limit, self.script, self.recorder, self.log_path = frames, script, recorder, log
         env.reset(seed=0)
@@ -236,9 +251,27 @@ class App:
         )
 
     def screenshot(self, path):
-        """Save the last frame shown as PNG."""
-        path.parent.mkdir(parents=True, exist_ok=True)
-        pygame.image.save(self.window, str(path))
+        """Save the last frame shown as PNG at ``path`` (a file name ending in ``.png``; its
+        folder is made if missing).
+
+        Raises
+        ------
+        ArgumentError
+            ``"<path>: ..."``: not a ``.png`` name, a folder, or not writable (the reason).
+        """
+        path = Path(path)
+        if path.is_dir():
+            raise ArgumentError(
+                f"{path}: is a folder; the screenshot needs a file name ending in .png"
+            )
+        if path.suffix.lower() != ".png":
+            raise ArgumentError(f"{path}: the screenshot is a PNG file; give a name ending in .png")
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            pygame.image.save(self.window, str(path))
+        except (OSError, pygame.error) as exc:
+            reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
+            raise ArgumentError(f"{path}: cannot write the screenshot: {reason}") from exc
 
     def close(self):
         pygame.display.quit()
@@ -267,7 +300,10 @@ def fly(app, shared, *, seed, dt, header, max_steps, restart=False):
     -------
     dict
         ``X`` (T+1, nx), ``U_user``, ``U_opt`` (NaN without shared control), ``U_applied``
-        (T, nu), ``outcome``; the arrays cover the steps flown.
+        (T, nu), ``outcome``; the arrays cover the steps flown. ``device_nonfinite_steps``:
+        the number of steps whose user input held a stick reading that was not finite (read
+        as 0, :attr:`UserInput.nonfinite <mpc_koopman.app.inputs.UserInput.nonfinite>`);
+        :func:`mpc_koopman.study.trial.record` files it in the record's ``extra``.
 
     Raises
     ------
@@ -284,7 +320,7 @@ def fly(app, shared, *, seed, dt, header, max_steps, restart=False):
     X = np.empty((max_steps + 1, nx))
     U = np.full((3, max_steps, nu), np.nan)  # user, optimal, applied
     X[0] = obs
-    t, outcome = 0, None
+    t, outcome, nonfinite = 0, None, 0
 
     def arrays(outcome):
         return {
@@ -293,6 +329,7 @@ def fly(app, shared, *, seed, dt, header, max_steps, restart=False):
             "U_opt": U[1, :t].copy(),
             "U_applied": U[2, :t].copy(),
             "outcome": outcome,
+            "device_nonfinite_steps": nonfinite,
         }
 
     while t < max_steps:
@@ -305,6 +342,7 @@ def fly(app, shared, *, seed, dt, header, max_steps, restart=False):
         if restart and "restart" in commands:
             return arrays("restart")
         u_user = app.inputs.read()
+        nonfinite += app.inputs.nonfinite
         timer.mark("input")
         passed, u_opt = None, None
         if shared is None:

@@ -10,49 +10,52 @@ A script is a JSON object with two lists of events::
 ``events`` are posted at the program's frame ``frame`` (counted from its start); ``per_trial``
 events again in every trial, at the trial's frame ``frame`` (a scripted participant, whose
 trials then do not depend on where a resumed session started). Types: ``keydown``/``keyup``
-(``key``: a pygame key name), ``joyaxis`` (``axis``, ``value``, optional ``instance_id``,
-default 0), ``quit``. The events are real pygame events posted to the queue before the frame
-reads it, so the program handles them exactly as a person's.
+(``key``: a pygame key name), ``joyaxis`` (``axis``, an integer >= 0; ``value``, a number in
+[-1, 1]; optional ``instance_id``, an integer >= 0, default 0), ``quit``; ``frame`` is an
+integer >= 0. No other fields. The events are real pygame events posted to the queue before
+the frame reads it, so the program handles them exactly as a person's.
 """
 
 import json
-from pathlib import Path
+import math
 
 import pygame
 
-from ..errors import ArgumentError
 from ..io import write_text_atomic
+from ._files import Fields, read_document
 
 __all__ = ["Script", "Recorder"]
 
 _TYPES = ("keydown", "keyup", "joyaxis", "quit")
+#: The required and the optional fields of each event type.
+_FIELDS = {
+    "keydown": (("frame", "type", "key"), ()),
+    "keyup": (("frame", "type", "key"), ()),
+    "joyaxis": (("frame", "type", "axis", "value"), ("instance_id",)),
+    "quit": (("frame", "type"), ()),
+}
 
 
-def _check(entry, where):
-    if not isinstance(entry, dict) or entry.get("type") not in _TYPES:
-        raise ArgumentError(f"{where}: each event needs a 'type' in {_TYPES}, got {entry!r}")
-    if not isinstance(entry.get("frame"), int) or entry["frame"] < 0:
-        raise ArgumentError(f"{where}: event {entry!r} needs an integer 'frame' >= 0")
-    if entry["type"] in ("keydown", "keyup"):
-        pygame.key.key_code(entry.get("key", ""))  # ValueError on an unknown name
-    if entry["type"] == "joyaxis" and not {"axis", "value"} <= set(entry):
-        raise ArgumentError(f"{where}: joyaxis event {entry!r} needs 'axis' and 'value'")
-    return entry
-
-
-def _event(entry):
-    kind = entry["type"]
+def _event(fields, entry, where):
+    """The pygame event of a script entry, every field checked (see the module docstring)."""
+    kind = fields.table(entry, where, None, ("type",), kind="event")["type"]
+    if not isinstance(kind, str) or kind not in _TYPES:
+        fields.fail(f"{where}.type", f"must be one of {', '.join(_TYPES)}, got {fields.show(kind)}")
+    required, optional = _FIELDS[kind]
+    fields.table(entry, where, required + optional, required, kind=f"{kind} event")
+    fields.integer(entry["frame"], f"{where}.frame")
     if kind == "quit":
         return pygame.event.Event(pygame.QUIT)
     if kind == "joyaxis":
+        instance = fields.integer(entry.get("instance_id", 0), f"{where}.instance_id")
         return pygame.event.Event(
             pygame.JOYAXISMOTION,
-            instance_id=entry.get("instance_id", 0),
-            joy=entry.get("instance_id", 0),
-            axis=int(entry["axis"]),
-            value=float(entry["value"]),
+            instance_id=instance,
+            joy=instance,
+            axis=fields.integer(entry["axis"], f"{where}.axis"),
+            value=fields.real(entry["value"], f"{where}.value", -1.0, 1.0),
         )
-    key = pygame.key.key_code(entry["key"])
+    key = pygame.key.key_code(fields.key_name(entry["key"], f"{where}.key"))
     etype = pygame.KEYDOWN if kind == "keydown" else pygame.KEYUP
     return pygame.event.Event(etype, key=key, mod=0, scancode=0, unicode="")
 
@@ -64,28 +67,44 @@ class Script:
     ----------
     data : dict
         ``{"events": [...], "per_trial": [...]}`` as in the module docstring.
+    source : str
+        Where ``data`` came from (the file's path), the start of every error message.
+
+    Raises
+    ------
+    ArgumentError
+        ``data`` is not such an object: an unknown key, ``events`` or ``per_trial`` not a
+        list, an event of an unknown type, with an unknown or missing field, a ``frame``,
+        ``axis`` or ``instance_id`` that is not an integer >= 0, a ``value`` that is not a
+        number in [-1, 1], a ``key`` that is not a pygame key name. The message names the
+        field (``per_trial[3].value``).
     """
 
-    def __init__(self, data):
-        if not isinstance(data, dict) or not set(data) <= {"events", "per_trial"}:
-            raise ArgumentError("an input script is an object with 'events' and/or 'per_trial'")
-        self.events = self._index(data.get("events", []), "events")
-        self.per_trial = self._index(data.get("per_trial", []), "per_trial")
+    def __init__(self, data, source="input script"):
+        fields = Fields(source)
+        fields.table(data, "the top level", ("events", "per_trial"), kind="input script")
+        self.events = self._index(fields, data.get("events", []), "events")
+        self.per_trial = self._index(fields, data.get("per_trial", []), "per_trial")
 
     @staticmethod
-    def _index(entries, where):
+    def _index(fields, entries, where):
         by_frame = {}
-        for e in entries:
-            by_frame.setdefault(_check(e, where)["frame"], []).append(_event(e))
+        for i, entry in enumerate(fields.array(entries, where)):
+            event = _event(fields, entry, f"{where}[{i}]")
+            by_frame.setdefault(entry["frame"], []).append(event)
         return by_frame
 
     @classmethod
     def load(cls, path):
-        try:
-            data = json.loads(Path(path).read_text(encoding="utf-8"))
-        except json.JSONDecodeError as exc:
-            raise ArgumentError(f"{path}: not a JSON input script ({exc})") from exc
-        return cls(data)
+        """Read a JSON input script.
+
+        Raises
+        ------
+        ArgumentError
+            ``"<path>: ..."``: the file cannot be read, is not UTF-8 JSON, or its content is
+            not a script (see :class:`Script`).
+        """
+        return cls(read_document(path, "input script"), source=path)
 
     def post(self, frame=None, trial_frame=None):
         """Post the events due at program frame ``frame`` and trial frame ``trial_frame``
@@ -98,7 +117,10 @@ class Script:
 
 
 class Recorder:
-    """Collects the input events of a run as a script's ``events`` list (``--record-script``)."""
+    """Collects the input events of a run as a script's ``events`` list (``--record-script``).
+
+    A stick reading that is not finite is recorded as the 0 the program read for it.
+    """
 
     def __init__(self):
         self.entries = []
@@ -108,15 +130,16 @@ class Recorder:
             kind = "keydown" if event.type == pygame.KEYDOWN else "keyup"
             self.entries.append({"frame": frame, "type": kind, "key": pygame.key.name(event.key)})
         elif event.type == pygame.JOYAXISMOTION:
+            value = float(event.value)
             self.entries.append(
                 {
                     "frame": frame,
                     "type": "joyaxis",
                     "axis": event.axis,
-                    "value": round(float(event.value), 4),
+                    "value": round(value, 4) if math.isfinite(value) else 0.0,
                     "instance_id": event.instance_id,
                 }
             )
 
     def save(self, path):
-        write_text_atomic(path, json.dumps({"events": self.entries}, indent=0))
+        write_text_atomic(path, json.dumps({"events": self.entries}, indent=0, allow_nan=False))

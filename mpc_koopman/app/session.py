@@ -13,7 +13,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from .._validation import check_name
+from .._validation import check_name, check_scalar
 from ..errors import ArgumentError
 from ..linear_model import LinearModel
 from ..study.protocol import paradigm_order, trial_seed
@@ -59,13 +59,20 @@ class Session:
     models : dict
         ``"general"`` and ``"expert"`` LinearModels.
     training_minutes : float
-        Flying time that ends training (trial steps at the pace; pauses do not count).
+        Flying time that ends training (trial steps at the pace; pauses do not count), >= 0.
     pause_frames, result_frames : int or None
-        Frames a pause screen / a trial's result stays up; None waits for Space or Enter.
+        Frames a pause screen / a trial's result stays up (>= 0); None waits for Space or
+        Enter.
     max_steps : int
-        Longest trial, steps.
+        Longest trial, steps (>= 1).
     pace : float
-        Frames per second of the flying (the training clock).
+        Frames per second of the flying (the training clock), > 0.
+
+    Raises
+    ------
+    ArgumentError
+        A participant ID that is not a safe name with a number, or a field above of the
+        wrong type or out of range.
     """
 
     app: object
@@ -82,6 +89,12 @@ class Session:
 
     def __post_init__(self):
         participant_row(self.participant)  # a safe name (it becomes a folder) with a number
+        check_scalar(self.training_minutes, "training_minutes", low=0.0)
+        check_scalar(self.max_steps, "max_steps", low=1, integer=True)
+        check_scalar(self.pace, "pace", low=0.0, low_inclusive=False)
+        for name in ("pause_frames", "result_frames"):
+            if getattr(self, name) is not None:
+                check_scalar(getattr(self, name), name, low=0, integer=True)
 
     def log(self, msg):
         self.app.log(f"[{self.participant}] {msg}")

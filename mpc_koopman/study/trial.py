@@ -80,7 +80,25 @@ def fly(env, pilot, shared, *, seed, practice, max_steps):
 
 
 def record(arrays, *, participant, paradigm, phase, trial, seed, dt, extra):
-    """Wrap :func:`fly`'s arrays in a :class:`TrialRecord`."""
+    """Wrap a flight's arrays in a :class:`TrialRecord`.
+
+    Parameters
+    ----------
+    arrays : dict
+        ``X`` (T+1, nx), ``U_user``, ``U_opt``, ``U_applied`` (T, nu) and ``outcome``, as
+        :func:`fly` and the participant program's :func:`mpc_koopman.app.loop.fly` return
+        them; the latter's ``device_nonfinite_steps`` (int, optional), when > 0, goes into
+        the record's ``extra`` under that name (absent otherwise, so a trial without it
+        reads as before).
+    participant, paradigm, phase, trial, seed, dt
+        The record's fields (see :class:`TrialRecord`).
+    extra : dict
+        Not changed; the record holds a copy when a field is added.
+    """
+    arrays = dict(arrays)
+    nonfinite = int(arrays.pop("device_nonfinite_steps", 0))
+    if nonfinite:
+        extra = dict(extra, device_nonfinite_steps=nonfinite)
     return TrialRecord(
         participant=participant,
         paradigm=paradigm,

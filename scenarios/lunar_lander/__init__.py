@@ -9,12 +9,12 @@
 
 import gymnasium
 
-from .env import LunarLander
+from .env import EpisodeEnded, LunarLander
 from .pilot import Pilot, pilot
 from .success import SuccessTest
 from .task import make_task
 
-__all__ = ["ENV_ID", "LunarLander", "Pilot", "SuccessTest", "make_task", "pilot"]
+__all__ = ["ENV_ID", "EpisodeEnded", "LunarLander", "Pilot", "SuccessTest", "make_task", "pilot"]
 
 ENV_ID = "mpc_koopman/LunarLander-v0"
 

@@ -14,7 +14,8 @@ __all__ = [
     "START_X", "START_Y", "START_NOISE_XY", "START_NOISE_ANGLE", "CHUNKS", "TERRAIN_FRICTION",
     "HELIPAD_X1", "HELIPAD_X2", "HELIPAD_Y", "WIND_POWER", "TURBULENCE_POWER", "ITERATIONS",
     "GOAL", "GOAL_RADIUS", "MAX_STEPS", "SUCCESS_DIST", "SUCCESS_VX", "SUCCESS_VY",
-    "SUCCESS_OMEGA",
+    "SUCCESS_OMEGA", "MAX_ITERATIONS", "MAX_EPISODE_STEPS", "MAX_SCALE", "START_Y_MAX",
+    "MAX_START_SPEED", "MAX_START_RATE",
 ]
 
 SCALE = 30.0                      # pixels per metre
@@ -82,6 +83,9 @@ TURBULENCE_POWER = 1.5            # N m, at turbulence=1
 # their hinges under full thrust (10: 3 cm); the hull's free flight then agrees with 60
 # iterations within 1 cm (tests/test_lander_physics.py::test_iterations_enough).
 ITERATIONS = 30
+# The most a LunarLander accepts: a step's cost grows with the iterations, and 1000 (four times
+# Box2D's 180 + 60) still keeps a step far inside the 20 ms of real time.
+MAX_ITERATIONS = 1000
 
 # The paper's task.
 GOAL = (10.0, 6.0)
@@ -92,3 +96,22 @@ SUCCESS_VX = 1.0
 SUCCESS_VY = 1.0
 SUCCESS_OMEGA = 0.3
 
+# Limits of what a LunarLander accepts. The longest episode (max_steps): 100 times the
+# original's, 33 minutes of flight at 50 Hz (the participant program allocates a trial's
+# arrays to the environment's max_steps).
+MAX_EPISODE_STEPS = 100_000
+# The largest scale of the random start, push, engine dispersion, wind and turbulence: five
+# times the original's (start offsets up to 1 m and 0.25 rad, a push up to 20 m/s, wind up to
+# 75 N), so the drawn start always lies in the box a given start state must lie in (below).
+MAX_SCALE = 5.0
+
+# A start state given to reset (options={"state": ...}) must lie in this box: 0 < x < W (the
+# out-of-bounds rule), y at most START_Y_MAX (twice the screen's height; the original starts
+# at its top edge), |theta| <= pi (every orientation once), |vx|, |vy| <= MAX_START_SPEED and
+# |omega| <= MAX_START_RATE; and the hull above the terrain line (see LunarLander).
+START_Y_MAX = 2.0 * H             # m
+MAX_START_SPEED = 25.0            # m/s: 0.5 m a step, about half the hull's height, so that
+#                                   Chipmunk's discrete collision detection cannot carry the
+#                                   lander through the terrain line in one step
+MAX_START_RATE = 20.0             # rad/s: the lander's farthest points, 1.2 m from the
+#                                   hull's centre of mass, then move at most 0.5 m a step too

@@ -18,32 +18,49 @@ from .constants import (
     GOAL_RADIUS,
     INITIAL_FORCE,
     ITERATIONS,
+    MAX_EPISODE_STEPS,
+    MAX_ITERATIONS,
+    MAX_SCALE,
+    MAX_START_RATE,
+    MAX_START_SPEED,
     MAX_STEPS,
     SCALE,
     START_NOISE_ANGLE,
     START_NOISE_XY,
     START_X,
     START_Y,
+    START_Y_MAX,
     SUCCESS_DIST,
     SUCCESS_OMEGA,
     SUCCESS_VX,
     SUCCESS_VY,
     TURBULENCE_POWER,
     WIND_POWER,
+    H,
     W,
 )
 from .engines import main_power, side_power
-from .physics import LanderPhysics
+from .physics import LanderPhysics, outline
 from .success import SuccessTest
-from .terrain import terrain
+from .terrain import clearance, terrain
 
-__all__ = ["LunarLander"]
+__all__ = ["EpisodeEnded", "LunarLander"]
 
 CONTACTS = ("hull", "legs")
 OUTCOMES = ("success", "crash", "out_of_bounds", "timeout")
 _DISPERSION_BLOCK = 1024         # dispersion uniforms drawn at a time (two per step)
 SUCCESS_REWARD = 100.0
 FAILURE_REWARD = -100.0
+_STATE_NAMES = ("x", "y", "theta", "vx", "vy", "omega")
+
+
+class EpisodeEnded(ResetNeeded, RuntimeError):
+    """``step()`` after the episode ended (terminated or truncated): call ``reset()`` first.
+
+    Gymnasium leaves a step after the end undefined; :class:`LunarLander` refuses it, so that a
+    log can never run on past its outcome. A :class:`gymnasium.error.ResetNeeded` (as a step
+    before the first reset raises) and a ``RuntimeError``.
+    """
 
 
 class LunarLander(gym.Env):
@@ -69,12 +86,25 @@ class LunarLander(gym.Env):
     state exactly, with no push. The returned observation is the start state itself (the
     original took a first step inside ``reset``).
 
+    A start state given so must be finite and lie in the world: ``0 < x < 20`` m,
+    ``y <= 26.67`` m (twice the screen's height), ``|theta| <= pi``, ``|vx|, |vy| <= 25`` m/s,
+    ``|omega| <= 20`` rad/s (``constants.START_Y_MAX``, ``MAX_START_SPEED``,
+    ``MAX_START_RATE``), and above the ground, the episode's terrain line (which the seed
+    draws), with the lander placed at the start's position and angle, legs hinged at rest: no
+    point of the hull may lie below the line (touching it is allowed) and no leg wholly below
+    it (all four corners). A leg that crosses the line starts in contact, as on landing:
+    Chipmunk pushes it out in the first step, a leg contact (a crash under the paper's rule).
+    Otherwise ``reset`` raises :class:`~mpc_koopman.errors.ArgumentError` naming the entry;
+    a refused reset leaves no episode running. The drawn start always lies in that box, high
+    above any terrain.
+
     An episode ends (``terminated``) at the first step where a contact named in ``crash_on``
     touches the ground (``"crash"``), the hull origin leaves ``0 < x < 20`` (``"out_of_bounds"``),
     or the success test holds (``"success"``; as in the authors' code it ends the episode at
     once, so a policy meant to hold the goal is judged by the same test step after step). It is
     cut (``truncated``, ``"timeout"``) after ``max_steps`` steps. Sleeping bodies do not end
-    an episode (the original's "at rest" rule is not part of the task).
+    an episode (the original's "at rest" rule is not part of the task). A step after the end
+    raises :class:`EpisodeEnded` (Gymnasium leaves it undefined).
 
     ## Reward
     ``-d * dt`` per step, ``d`` the distance (m) of the hull origin from the goal, so a return
@@ -91,7 +121,8 @@ class LunarLander(gym.Env):
     ----------
     render_mode : {None, "human", "rgb_array"}
     dispersion : float
-        Scale of the engines' random nozzle offsets (1 = the original, 0 = none).
+        Scale of the engines' random nozzle offsets (1 = the original, 0 = none), at most
+        ``constants.MAX_SCALE`` = 5, as the four scales below.
     initial_push : float
         Scale of the random push at the start (1 = the original, 0 = none).
     start_noise : float
@@ -101,23 +132,27 @@ class LunarLander(gym.Env):
         (1 = 1.5 N m); 0 = off, the original's default. Both act only while no leg touches
         the ground.
     goal : tuple of float, (2,)
-        Goal position, m.
+        Goal position, m, inside the screen: ``0 < x < 20``, ``0 < y < 13.333``.
     goal_radius : float
-        Radius of the goal circle drawn, m.
+        Radius of the goal circle drawn, m, in (0, 20].
     max_steps : int
-        Steps before a timeout.
+        Steps before a timeout, 1 to ``constants.MAX_EPISODE_STEPS`` = 100 000.
     success_dist, success_vx, success_vy, success_omega : float
-        Thresholds of the success test (see :class:`~scenarios.lunar_lander.SuccessTest`).
+        Thresholds of the success test (see :class:`~scenarios.lunar_lander.SuccessTest`),
+        finite and > 0 (m, m/s, m/s, rad/s).
     crash_on : tuple of {"hull", "legs"}
         Ground contacts that end a trial as a crash: the paper's task, the default, any; the
         original, ``("hull",)``; ``()`` lets the lander land and rest.
     iterations : int
-        pymunk solver iterations per step.
+        pymunk solver iterations per step, 1 to ``constants.MAX_ITERATIONS`` = 1000 (a
+        step's cost grows with them).
 
     Raises
     ------
     ArgumentError
-        A parameter out of its domain.
+        A parameter of the wrong type, not finite, or out of its range; the message names it.
+    DimensionError
+        ``goal`` not of shape (2,).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": FPS}
@@ -133,17 +168,23 @@ class LunarLander(gym.Env):
         for name, value in (("dispersion", dispersion), ("initial_push", initial_push),
                             ("start_noise", start_noise), ("wind", wind),
                             ("turbulence", turbulence)):
-            check_scalar(value, name, low=0.0)
-        for name, value in (("goal_radius", goal_radius), ("success_dist", success_dist),
-                            ("success_vx", success_vx), ("success_vy", success_vy),
-                            ("success_omega", success_omega)):
+            check_scalar(value, name, low=0.0, high=MAX_SCALE)
+        for name, value in (("success_dist", success_dist), ("success_vx", success_vx),
+                            ("success_vy", success_vy), ("success_omega", success_omega)):
             check_scalar(value, name, low=0.0, low_inclusive=False)
-        check_scalar(max_steps, "max_steps", low=1, integer=True)
-        check_scalar(iterations, "iterations", low=1, integer=True)
+        check_scalar(goal_radius, "goal_radius", low=0.0, low_inclusive=False, high=W)
+        check_scalar(max_steps, "max_steps", low=1, high=MAX_EPISODE_STEPS, integer=True)
+        check_scalar(iterations, "iterations", low=1, high=MAX_ITERATIONS, integer=True)
+        if isinstance(crash_on, str) or not isinstance(crash_on, (tuple, list, set, frozenset)):
+            raise ArgumentError(
+                f"crash_on must be a tuple of names from {CONTACTS}, got {type(crash_on).__name__}")
         crash_on = tuple(crash_on)
         if any(c not in CONTACTS for c in crash_on):
             raise ArgumentError(f"crash_on must hold names from {CONTACTS}, got {crash_on!r}")
         goal = tuple(float(g) for g in as_array(goal, "goal", shape=(2,)))
+        if not (0.0 < goal[0] < W and 0.0 < goal[1] < H):
+            raise ArgumentError(f"goal == {goal}, must lie inside the screen, "
+                                f"0 < x < {W:g} and 0 < y < {H:.4g}")
 
         self.render_mode = render_mode
         self.dispersion = float(dispersion)
@@ -164,6 +205,7 @@ class LunarLander(gym.Env):
         self.terrain = None
         self.steps = 0
         self.outcome = None
+        self._running = False            # an episode was started and has not ended
         self._renderer = None
         self._dispersion = []
         self._wind_idx = self._torque_idx = 0
@@ -178,13 +220,27 @@ class LunarLander(gym.Env):
             Seeds the environment's generator; the episode is then fully determined by the
             actions.
         options : dict, optional
-            ``{"state": array_like (6,)}``: start exactly there, with no push.
+            ``{"state": array_like (6,)}``: start exactly there, with no push; the state must
+            lie in the world and clear of the ground (see the class docstring).
 
         Returns
         -------
         obs : ndarray, (6,)
         info : dict
+
+        Raises
+        ------
+        ArgumentError
+            ``seed`` not a non-negative integer; ``options`` not a dict or holding another
+            key; a start state that is not finite, outside the world or below the ground (the
+            message names its entry). No episode is running afterwards.
+        DimensionError
+            A start state not of shape (6,).
         """
+        self._running, self.outcome = False, None
+        if seed is not None:
+            seed = int(check_scalar(seed, "seed", low=0, integer=True))
+        start = self._start_state(options)
         super().reset(seed=seed)
         rng = self.np_random
         # The same draws in the same order whatever the scales, so that switching one source
@@ -195,12 +251,9 @@ class LunarLander(gym.Env):
         self._wind_idx, self._torque_idx = (int(k) for k in rng.integers(-9999, 9999, 2))
         self._dispersion = []
 
-        options = options or {}
-        unknown = set(options) - {"state"}
-        if unknown:
-            raise ArgumentError(f"options may hold 'state' only, got {sorted(unknown)}")
-        if options.get("state") is not None:
-            state = as_array(options["state"], "options['state']", shape=(6,))
+        if start is not None:
+            self._check_clear_of_ground(start, xs, ys)
+            state = start
         else:
             total_mass = self.physics.mass + sum(leg.mass for leg in self.physics.legs)
             vx, vy = push * DT / total_mass
@@ -210,12 +263,52 @@ class LunarLander(gym.Env):
         self.physics.reset(xs, ys, state)
         self.steps = 0
         self.outcome = None
+        self._running = True
         if self._renderer is not None:
             self._renderer.clear()
         if self.render_mode == "human":
             self.render()
         return np.array(self.physics.state), {"legs": (False, False), "outcome": None,
                                               "engine": (0.0, 0.0)}
+
+    @staticmethod
+    def _check_clear_of_ground(state, xs, ys):
+        """Refuse a start with the hull below the terrain line or a leg wholly under it."""
+        hull, *legs = outline(*state[:3])
+        depth = -clearance([hull], xs, ys)
+        where = f"options['state'][1] (y) == {state[1]}, x = {state[0]:.4g}"
+        if depth > 0.0:
+            raise ArgumentError(f"{where}: the hull would start {depth:.3g} m below the ground "
+                                "(this episode's terrain line); it must lie above it")
+        for k, leg in enumerate(legs):
+            if np.all(leg[:, 1] < np.interp(leg[:, 0], xs, ys)):
+                raise ArgumentError(f"{where}: leg {k} would start buried in the ground "
+                                    "(this episode's terrain line); it must reach above it")
+
+    @staticmethod
+    def _start_state(options):
+        """The start state in ``options`` (ndarray (6,)), or None; checked, see :meth:`reset`."""
+        if options is None:
+            return None
+        if not isinstance(options, dict):
+            raise ArgumentError(f"options must be a dict or None, got {type(options).__name__}")
+        unknown = set(options) - {"state"}
+        if unknown:
+            raise ArgumentError(f"options may hold 'state' only, got {sorted(map(str, unknown))}")
+        if options.get("state") is None:
+            return None
+        state = as_array(options["state"], "options['state']", shape=(6,))
+        bounds = ((0.0, W, False), (-np.inf, START_Y_MAX, True), (-math.pi, math.pi, True),
+                  (-MAX_START_SPEED, MAX_START_SPEED, True),
+                  (-MAX_START_SPEED, MAX_START_SPEED, True),
+                  (-MAX_START_RATE, MAX_START_RATE, True))
+        for i, (value, (lo, hi, closed)) in enumerate(zip(state.tolist(), bounds, strict=True)):
+            if not (lo <= value <= hi if closed else lo < value < hi):
+                want = (f"<= {hi:.4g}" if lo == -np.inf else
+                        f"in [{lo:.4g}, {hi:.4g}]" if closed else f"in ({lo:.4g}, {hi:.4g})")
+                raise ArgumentError(
+                    f"options['state'][{i}] ({_STATE_NAMES[i]}) == {value}, must be {want}")
+        return state
 
     def step(self, action):
         """Advance one physics step of 0.02 s.
@@ -238,10 +331,16 @@ class LunarLander(gym.Env):
             ``action`` is not of shape (2,).
         ArgumentError
             ``action`` holds NaN or inf.
+        EpisodeEnded
+            The episode has ended (a :class:`~gymnasium.error.ResetNeeded`); Gymnasium
+            leaves a step after the end undefined.
         ResetNeeded
-            No episode was started.
+            No episode was started (or the last reset was refused).
         """
-        if self.terrain is None:
+        if not self._running:
+            if self.outcome is not None:
+                raise EpisodeEnded(f"the episode ended ({self.outcome}) after {self.steps} "
+                                   "steps; call reset() before step()")
             raise ResetNeeded("call reset() before step()")
         if type(action) is np.ndarray and action.shape == (2,):
             u_main, u_rot = action.tolist()
@@ -293,6 +392,8 @@ class LunarLander(gym.Env):
         if truncated:
             outcome = "timeout"
         self.outcome = outcome
+        if outcome is not None:
+            self._running = False
 
         if self.render_mode is not None:
             self._get_renderer().emit(phys.flames, phys.state)

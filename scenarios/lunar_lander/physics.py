@@ -36,6 +36,7 @@ Where pymunk (Chipmunk 7) differs from the original's Box2D, and what this modul
 
 import math
 
+import numpy as np
 import pymunk
 
 from .constants import (
@@ -66,11 +67,44 @@ from .constants import (
     W,
 )
 
-__all__ = ["LanderPhysics"]
+__all__ = ["LEG_BOX", "LanderPhysics", "outline"]
 
 # Collision types: the legs are 1 + index, so a handler's data is the leg index + 1.
 HULL, LEG0, LEG1, GROUND = 1, 2, 3, 4
 _LANDER_GROUP = 1                  # shapes of one group never collide: hull and legs
+
+
+LEG_BOX = ((-LEG_HALF_W, -LEG_HALF_H), (LEG_HALF_W, -LEG_HALF_H),
+           (LEG_HALF_W, LEG_HALF_H), (-LEG_HALF_W, LEG_HALF_H))   # a leg's corners, m
+
+
+def _leg_poses(x, y, th):
+    """``(angle, x, y)`` of each leg's centre, hinged at rest on a hull origin at (x, y, th)."""
+    poses = []
+    for i, rest in zip(LEG_SIGNS, LEG_REST_ANGLE, strict=True):
+        a = th + rest
+        ax, ay = i * LEG_AWAY, LEG_DOWN          # hinge in the leg's frame, at the hull origin
+        poses.append((a, x - (math.cos(a) * ax - math.sin(a) * ay),
+                      y - (math.sin(a) * ax + math.cos(a) * ay)))
+    return poses
+
+
+def outline(x, y, th):
+    """The lander's shapes as placed at a start: hull origin at ``(x, y)`` m, angle ``th`` rad,
+    legs hinged at rest.
+
+    Returns
+    -------
+    list of ndarray, each (n_vertices, 2)
+        World vertices (m) of the hull's convex polygon, then of each leg's box, in order
+        around each polygon.
+    """
+    def place(vertices, cx, cy, angle):
+        c, s = math.cos(angle), math.sin(angle)
+        return np.array([(cx + c * vx - s * vy, cy + s * vx + c * vy) for vx, vy in vertices])
+
+    return [place(HULL_POLY, x, y, th)] + [place(LEG_BOX, px, py, a)
+                                           for a, px, py in _leg_poses(x, y, th)]
 
 
 class LanderPhysics:
@@ -230,11 +264,7 @@ class LanderPhysics:
         cog = self.cog
         cgx, cgy = x - math.sin(th) * cog, y + math.cos(th) * cog   # centre of mass
         bodies = [(self.hull, th, cgx, cgy, vx, vy, cog)]
-        for leg, i, rest in zip(self.legs, LEG_SIGNS, LEG_REST_ANGLE, strict=False):
-            a = th + rest
-            ax, ay = i * LEG_AWAY, LEG_DOWN      # hinge in the leg's frame, at the hull origin
-            px = x - (math.cos(a) * ax - math.sin(a) * ay)
-            py = y - (math.sin(a) * ax + math.cos(a) * ay)
+        for leg, (a, px, py) in zip(self.legs, _leg_poses(x, y, th), strict=True):
             bodies.append((leg, a, px, py, vx - w * (py - cgy), vy + w * (px - cgx), 0.0))
         for body, angle, bx, by, bvx, bvy, c in bodies:
             # A contact's position correction of the last step waits in the body (Chipmunk's

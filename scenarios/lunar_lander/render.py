@@ -22,12 +22,11 @@ from .constants import (
     HELIPAD_X1,
     HELIPAD_X2,
     HULL_POLY,
-    LEG_HALF_H,
-    LEG_HALF_W,
     SCALE,
     VIEWPORT_H_PX,
     VIEWPORT_W_PX,
 )
+from .physics import LEG_BOX
 
 __all__ = ["Renderer", "to_pixels", "SKY", "GROUND", "GOAL_COLOUR", "HULL_FILL", "LEG_FILL"]
 
@@ -42,8 +41,6 @@ LEG_FILL = (150, 130, 235)
 MAX_PARTICLES = 300
 EXHAUST_SPEED = 6.0        # m/s, exhaust speed relative to the nozzle at full power
 TTL_PER_STEP = 0.04        # particle life lost per step (a particle starts with its power)
-_LEG_BOX = ((-LEG_HALF_W, -LEG_HALF_H), (LEG_HALF_W, -LEG_HALF_H),
-            (LEG_HALF_W, LEG_HALF_H), (-LEG_HALF_W, LEG_HALF_H))
 
 
 def to_pixels(x, y):
@@ -128,7 +125,7 @@ class Renderer:
         # Chipmunk's bodies lag the reported state by one position update (see physics.py).
         for leg in phys.legs:
             (lx, ly), (lvx, lvy) = leg.position, leg.velocity
-            points = _polygon(_LEG_BOX, lx + lvx * DT, ly + lvy * DT,
+            points = _polygon(LEG_BOX, lx + lvx * DT, ly + lvy * DT,
                               leg.angle + leg.angular_velocity * DT)
             pygame.draw.polygon(surf, LEG_FILL, points)
             pygame.draw.polygon(surf, HULL_EDGE, points, 1)

@@ -1,0 +1,139 @@
+"""Reading the participant program's input files (input scripts, input configs).
+
+Whatever is wrong with such a file, it is refused with one
+:class:`~mpc_koopman.errors.ArgumentError` line that starts with the file's path, names the
+field (``per_trial[3].value``) and says what was expected.
+"""
+
+import json
+import math
+import numbers
+import reprlib
+import tomllib
+from pathlib import Path
+
+import pygame
+
+from ..errors import ArgumentError
+
+__all__ = ["read_document", "Fields"]
+
+_SHOW = reprlib.Repr()  # (keyword arguments need Python 3.12)
+_SHOW.maxstring, _SHOW.maxother, _SHOW.maxlist, _SHOW.maxdict = 40, 40, 4, 4
+
+
+def read_document(path, what, *, toml=False):
+    """The JSON (or, with ``toml``, TOML) document in the file at ``path``.
+
+    Raises
+    ------
+    ArgumentError
+        ``"<path>: ..."``: the file cannot be read, is not UTF-8 text, is not valid JSON/TOML
+        (truncated, binary, a number beyond Python's limits) or is nested too deeply.
+    """
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except OSError as exc:
+        raise ArgumentError(f"{path}: cannot read the {what}: {exc.strerror or exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise ArgumentError(
+            f"{path}: the {what} is not UTF-8 text (byte {exc.object[exc.start]:#04x} at "
+            f"offset {exc.start})"
+        ) from exc
+    kind = "TOML" if toml else "JSON"
+    try:
+        return tomllib.loads(text) if toml else json.loads(text)
+    except ValueError as exc:  # JSONDecodeError, TOMLDecodeError, a too long integer
+        message = " ".join(str(exc).split())
+        raise ArgumentError(f"{path}: not a valid {what} ({kind}: {message})") from exc
+    except RecursionError as exc:
+        raise ArgumentError(f"{path}: the {what} is nested too deeply to be {kind}") from exc
+
+
+class Fields:
+    """Checks of a document's fields; every failure raises ``"<source>: <where>: ..."``.
+
+    Parameters
+    ----------
+    source : str
+        The file's path (or another name of where the document came from).
+    """
+
+    def __init__(self, source):
+        self.source = str(source)
+
+    def fail(self, where, message):
+        """Raise the ArgumentError ``"<source>: <where> <message>"``."""
+        raise ArgumentError(f"{self.source}: {where} {message}")
+
+    @staticmethod
+    def show(value):
+        """A short one-line repr of ``value`` for a message."""
+        return _SHOW.repr(value)
+
+    def table(self, value, where, allowed, required=(), kind="table"):
+        """``value`` if it is a dict whose keys are among ``allowed`` (None: any) and hold
+        ``required``; ``kind`` names it in the messages (``"binding"``: "is a bad binding")."""
+        if not isinstance(value, dict):
+            self.fail(where, f"must be an object ({kind}), got {type(value).__name__}")
+        unknown = [k for k in value if allowed is not None and k not in allowed]
+        if unknown:
+            self.fail(
+                where,
+                f"is a bad {kind}: unknown field {self.show(unknown[0])} "
+                f"(fields: {', '.join(allowed)})",
+            )
+        missing = [k for k in required if k not in value]
+        if missing:
+            self.fail(where, f"is a bad {kind}: it needs the field {missing[0]!r}")
+        return value
+
+    def array(self, value, where):
+        """``value`` if it is a list."""
+        if not isinstance(value, list):
+            self.fail(where, f"must be a list, got {type(value).__name__}")
+        return value
+
+    def integer(self, value, where, low=0):
+        """``value`` if it is an integer (not a bool) >= ``low``."""
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            self.fail(where, f"must be an integer >= {low}, got {self.show(value)}")
+        return value
+
+    def real(self, value, where, low, high, *, high_open=False):
+        """``value`` as a float if it is a finite real number (not a bool) in
+        ``[low, high]`` (``[low, high)`` with ``high_open``)."""
+        ok = (
+            isinstance(value, numbers.Real)
+            and not isinstance(value, bool)
+            and math.isfinite(value)
+            and low <= value
+            and (value < high if high_open else value <= high)
+        )
+        if not ok:
+            close = ")" if high_open else "]"
+            self.fail(
+                where, f"must be a number in [{low:g}, {high:g}{close}, got {self.show(value)}"
+            )
+        return float(value)
+
+    def boolean(self, value, where):
+        """``value`` if it is true or false."""
+        if not isinstance(value, bool):
+            self.fail(where, f"must be true or false, got {self.show(value)}")
+        return value
+
+    def key_name(self, value, where):
+        """``value`` if it is a pygame key name (``pygame.key.name``, e.g. ``"up"``)."""
+        if not isinstance(value, str):
+            self.fail(where, f"must be a key name (a string), got {self.show(value)}")
+        try:
+            pygame.key.key_code(value)
+        except ValueError:
+            self.fail(
+                where,
+                f"is not a pygame key name: {self.show(value)} (such as 'up', "
+                "'w', 'space', 'left shift')",
+            )
+        return value
