@@ -1,16 +1,108 @@
-"""Atomic file writes: a file is written whole or not at all."""
+"""Files of the toolkit: atomic writes, and the checked readers every file goes through.
+
+Writes are atomic (a file is written whole or not at all) and the file gets the mode a plain
+``open()`` would give it (0o666 less the process's umask).
+
+Reads go through one checked reader per format: :func:`read_archive` for the ``.npz``
+archives (models, trial records), :func:`read_json_object` for JSON files. Any damage to a
+file (truncation, flipped bits, another format, wrong types) raises
+:class:`~mpc_koopman.errors.ModelFileError` whose one-line message starts with the file's path;
+the caller's schema (:class:`~mpc_koopman.linear_model.LinearModel`,
+:class:`~mpc_koopman.study.records.TrialRecord`) then checks the fields.
+"""
 
 import io
 import json
 import os
-import tempfile
+import secrets
+import struct
+import tokenize
 import zipfile
+import zlib
 from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
-from .errors import ModelFileError
+from .errors import ArgumentError, ModelFileError
+
+__all__ = [
+    "atomic_path",
+    "write_text_atomic",
+    "write_bytes_atomic",
+    "read_archive",
+    "read_json_object",
+    "json_text",
+]
+
+#: What zipfile and numpy's ``.npy`` header parser raise on damaged bytes: a bad directory or
+#: CRC, a truncated entry (EOFError), an encryption flag (RuntimeError), an unknown
+#: compression method or "version needed" (NotImplementedError), a bad deflate stream, header
+#: text that does not parse (ValueError, SyntaxError and TokenError from numpy's Python-2
+#: header filter, TypeError for an unhashable key).
+_DAMAGE = (
+    zipfile.BadZipFile,
+    zlib.error,
+    struct.error,
+    EOFError,
+    OSError,
+    ValueError,
+    TypeError,
+    RuntimeError,
+    SyntaxError,
+    tokenize.TokenError,
+)
+
+# JSON integers beyond 64 bits are refused on reading: the schemas hold integers as int64.
+_INT_MIN, _INT_MAX = -(2**63), 2**63 - 1
+
+
+def _parse_int(text):
+    value = int(text)
+    if not _INT_MIN <= value <= _INT_MAX:
+        raise ValueError(f"integer {text[:30]}{'...' if len(text) > 30 else ''} exceeds 64 bits")
+    return value
+
+
+_DECODER = json.JSONDecoder(parse_int=_parse_int)
+
+
+def json_text(value, name):
+    """``value`` as JSON text, checked to be what this module's readers accept.
+
+    Raises
+    ------
+    ArgumentError
+        ``value`` is not JSON-serialisable or holds an integer beyond 64 bits (which the
+        readers refuse); the message names ``name``.
+    """
+    try:
+        text = json.dumps(value)
+        _DECODER.decode(text)
+    except (TypeError, ValueError, RecursionError) as exc:
+        raise ArgumentError(f"{name} must be JSON-serialisable ({_reason(exc)})") from exc
+    return text
+
+
+def _reason(exc):
+    """``exc`` as a short single-line text, for a message."""
+    text = " ".join(str(exc).split())
+    if len(text) > 200:
+        text = text[:200] + "..."
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def _create_beside(path):
+    """Create a new, empty temporary file beside ``path``; returns (descriptor, its path).
+
+    Not ``tempfile.mkstemp``: that creates mode 0o600, so the renamed file would be private.
+    Opened with mode 0o666 the kernel applies the umask as it does for ``open()``, with no
+    process-wide ``os.umask`` round trip. ``O_EXCL`` never opens an existing file or symlink.
+    """
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}.part"
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)  # O_BINARY: Windows
+    return os.open(tmp, flags, 0o666), tmp
 
 
 @contextmanager
@@ -22,18 +114,16 @@ def atomic_path(path, durable=True):
     the temporary file is removed and ``path`` is left untouched. ``durable`` also flushes the
     data to disk before the rename (survives a power cut; costs about a millisecond).
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    fd, tmp = _create_beside(Path(path))
     os.close(fd)
     try:
-        yield Path(tmp)
+        yield tmp
         if durable:
             with open(tmp, "rb") as fh:
                 os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
 
 
@@ -46,9 +136,7 @@ def write_text_atomic(path, text):
 def write_bytes_atomic(path, data, durable=True):
     """Write ``data`` (bytes-like) to ``path`` atomically, as :func:`atomic_path` does but
     through the temporary file's own descriptor (one open fewer: a study writes hundreds)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    fd, tmp = _create_beside(Path(path))
     try:
         with open(fd, "wb") as fh:
             fh.write(data)
@@ -57,62 +145,170 @@ def write_bytes_atomic(path, data, durable=True):
                 os.fsync(fd)
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
 
 
-def read_archive(path, fmt, version, arrays, meta_keys, what):
-    """Read an ``.npz`` archive of arrays plus a JSON ``meta`` entry, and check it.
+def _read_file(path, what):
+    """The bytes of ``path``; a directory or an unreadable file is a ModelFileError."""
+    try:
+        return Path(path).read_bytes()
+    except FileNotFoundError:
+        raise
+    except IsADirectoryError as exc:
+        raise ModelFileError(f"{path}: is a directory, expected a {what}") from exc
+    except OSError as exc:
+        raise ModelFileError(f"{path}: cannot read the {what} ({_reason(exc)})") from exc
+
+
+def _npy(data):
+    """The array in the bytes of one ``.npy`` entry (a writable copy).
+
+    Checks that the data's length is exactly what the header declares before allocating, so a
+    damaged shape can neither allocate a huge array nor read a short one.
+    """
+    buf = io.BytesIO(data)
+    version = np.lib.format.read_magic(buf)
+    if version == (1, 0):
+        shape, fortran, dtype = np.lib.format.read_array_header_1_0(buf)
+    elif version == (2, 0):
+        shape, fortran, dtype = np.lib.format.read_array_header_2_0(buf)
+    else:
+        raise ValueError(f".npy version {version} (expected 1.0 or 2.0)")
+    if dtype.hasobject:
+        raise ValueError(f"dtype {dtype} holds Python objects (pickles are never read)")
+    count = 1
+    for n in shape:
+        if n < 0:
+            raise ValueError(f"negative shape {shape}")
+        count *= n
+    size = len(data) - buf.tell()
+    if count * dtype.itemsize != size:
+        raise ValueError(f"header says shape {shape} of {dtype}, the data hold {size} bytes")
+    flat = np.frombuffer(data, dtype=dtype, count=count, offset=buf.tell())
+    return flat.reshape(shape, order="F" if fortran else "C").copy()
+
+
+def read_archive(path, fmt, version, arrays, meta_keys, what, optional=()):
+    """Read an ``.npz`` archive of float arrays plus a JSON ``meta`` entry, and check it.
+
+    The archive must hold exactly the entries ``arrays`` and ``meta``, each a ``.npy`` whose
+    CRC, header and length agree; the arrays must be of a floating-point dtype (shapes and
+    values are the caller's schema); ``meta`` a 0-d string array holding a JSON object whose
+    ``format`` is ``fmt``, whose ``version`` is the integer ``version`` (not ``true``, not
+    ``1.0``), with every key of ``meta_keys`` and no key outside ``meta_keys`` and ``optional``.
+    JSON integers beyond 64 bits are refused.
 
     Parameters
     ----------
     path : path
-    fmt, version : str, int
-        The ``format`` and ``version`` the metadata must declare.
+    fmt : str
+    version : int
     arrays : iterable of str
-        Arrays the archive must hold (besides ``meta``).
-    meta_keys : iterable of str
-        Keys the metadata must hold.
+        Names of the float arrays the archive holds (besides ``meta``).
+    meta_keys, optional : iterable of str
+        Keys the metadata must hold, and may hold, besides ``format`` and ``version``.
     what : str
         What the file is, for messages ("model file", "trial file").
 
     Returns
     -------
     arrays : dict of str to ndarray
+        Writable arrays, in the archive's dtype.
     meta : dict
 
     Raises
     ------
     ModelFileError
-        Unreadable or truncated archive, metadata that is not a JSON object, another format
-        or version, a missing array or key; the message names the file and the problem.
+        Anything of the above not so; the message starts with ``path`` and says what is wrong.
     FileNotFoundError
         No file at ``path``.
     """
+    raw = _read_file(path, what)
     try:
-        # one read, then parse in memory: much cheaper than the zip reader's small reads
-        with np.load(io.BytesIO(Path(path).read_bytes()), allow_pickle=False) as data:
-            found = {k: data[k] for k in data.files}
-    except FileNotFoundError:
-        raise
-    except (zipfile.BadZipFile, EOFError, OSError, ValueError) as exc:
-        raise ModelFileError(f"{path}: not a readable {what} ({exc})") from exc
-    missing = sorted({*arrays, "meta"} - set(found))
+        zf = zipfile.ZipFile(io.BytesIO(raw))
+        names = zf.namelist()
+    except _DAMAGE as exc:
+        raise ModelFileError(f"{path}: not a readable {what} ({_reason(exc)})") from exc
+    entries = [n[:-4] if n.endswith(".npy") else n for n in names]
+    wanted = {*arrays, "meta"}
+    missing = sorted(wanted - set(entries))
     if missing:
         raise ModelFileError(f"{path}: missing arrays {missing}")
-    try:
-        meta = json.loads(str(found.pop("meta")))
-    except json.JSONDecodeError as exc:
-        raise ModelFileError(f"{path}: metadata is not JSON ({exc})") from exc
-    if not isinstance(meta, dict):
-        raise ModelFileError(f"{path}: metadata must be a JSON object, got {type(meta).__name__}")
+    unknown = sorted(n for n in names if not n.endswith(".npy") or n[:-4] not in wanted)
+    if unknown:
+        raise ModelFileError(f"{path}: unexpected entries {unknown}")
+    if len(names) != len(wanted):
+        raise ModelFileError(f"{path}: repeated entries in {sorted(names)}")
+    found = {}
+    for name in entries:
+        try:
+            found[name] = _npy(zf.read(name + ".npy"))  # zf.read checks the CRC
+        except _DAMAGE as exc:
+            raise ModelFileError(
+                f"{path}: not a readable {what} (entry {name!r}: {_reason(exc)})"
+            ) from exc
+    meta = found.pop("meta")
+    if meta.dtype.kind != "U" or meta.ndim != 0:
+        raise ModelFileError(
+            f"{path}: meta must be a 0-d string holding JSON, got {meta.dtype} {meta.shape}"
+        )
+    for name, arr in found.items():
+        if arr.dtype.kind != "f":
+            raise ModelFileError(f"{path}: {name} must be a float array, got dtype {arr.dtype}")
+    meta = _json_object(str(meta), path, "metadata")
     if meta.get("format") != fmt:
         raise ModelFileError(f"{path}: format {meta.get('format')!r}, expected {fmt!r}")
-    if meta.get("version") != version:
+    if type(meta.get("version")) is not int or meta["version"] != version:  # True == 1
         raise ModelFileError(
             f"{path}: format version {meta.get('version')!r}, this release reads version {version}"
         )
     missing = sorted(set(meta_keys) - set(meta))
     if missing:
         raise ModelFileError(f"{path}: metadata lacks {missing}")
+    unknown = sorted(set(meta) - {"format", "version", *meta_keys, *optional})
+    if unknown:
+        raise ModelFileError(f"{path}: metadata has unknown keys {unknown}")
     return found, meta
+
+
+def _json_object(text, path, what):
+    """``text`` parsed as a JSON object (dict), else a ModelFileError naming ``path``."""
+    try:
+        obj = _DECODER.decode(text)
+    except (ValueError, RecursionError) as exc:
+        raise ModelFileError(f"{path}: {what} is not JSON ({_reason(exc)})") from exc
+    if not isinstance(obj, dict):
+        raise ModelFileError(f"{path}: {what} must be a JSON object, got {type(obj).__name__}")
+    return obj
+
+
+def read_json_object(path, what):
+    """Read a UTF-8 JSON file that holds one object (``study.json``, configs).
+
+    Parameters
+    ----------
+    path : path
+    what : str
+        What the file is, for messages ("study file").
+
+    Returns
+    -------
+    dict
+        The parsed object; integers beyond 64 bits are refused, other values unchecked (the
+        caller's schema checks them).
+
+    Raises
+    ------
+    ModelFileError
+        A directory, an unreadable file, bytes that are not UTF-8 text, text that is not JSON
+        (truncated, binary), JSON that is not an object; the message starts with ``path``.
+    FileNotFoundError
+        No file at ``path``.
+    """
+    raw = _read_file(path, what)
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ModelFileError(f"{path}: {what} is not UTF-8 text ({_reason(exc)})") from exc
+    return _json_object(text, path, what)

@@ -5,26 +5,27 @@ File format (``.npz``, version 1)
 A NumPy ``.npz`` archive (no pickles) holding
 
 ``A`` (nx, nx), ``B`` (nx, nu), ``c`` (nx,)
-    The model's arrays, float64.
+    The model's arrays: floating point (float64 as written), finite.
 ``meta``
     A 0-d unicode array holding a JSON object: ``format`` (always
-    ``"mpc-koopman/linear-model"``), ``version`` (1), ``nx``, ``nu``, ``dt`` (seconds per
-    step), ``basis`` (the basis spec the model was learned with, or null), ``data_digest``
-    (SHA-256 of the training episodes, or null) and ``extra`` (free-form, JSON-serialisable).
+    ``"mpc-koopman/linear-model"``), ``version`` (the integer 1), ``nx`` and ``nu`` (integers),
+    ``dt`` (seconds per step, finite, > 0) and, optional on reading, ``basis`` (the basis spec
+    the model was learned with, a string or null), ``data_digest`` (SHA-256 of the training
+    episodes, a string or null) and ``extra`` (a JSON object, free-form); no other keys.
 
-The file is written atomically. :meth:`LinearModel.load` refuses another format or version, a
-truncated archive, missing arrays and shapes that disagree with ``nx``/``nu``, with a
-:class:`~mpc_koopman.errors.ModelFileError` that names the file and the problem.
+The file is written atomically. :meth:`LinearModel.load` refuses anything else (another format
+or version, a damaged or truncated archive, missing or extra entries, non-float or non-finite
+arrays, shapes that disagree with ``nx``/``nu``, fields of the wrong type) with a
+:class:`~mpc_koopman.errors.ModelFileError` whose message starts with the file's path.
 """
 
-import json
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ._validation import as_array, check_scalar
-from .errors import DimensionError, ModelFileError
-from .io import atomic_path, read_archive
+from .errors import ArgumentError, DimensionError, ModelFileError
+from .io import atomic_path, json_text, read_archive
 
 __all__ = ["LinearModel", "FORMAT", "FORMAT_VERSION"]
 
@@ -50,6 +51,12 @@ class LinearModel:
         Digest of the training data (metadata only).
     extra : dict
         Free-form JSON-serialisable metadata.
+
+    Raises
+    ------
+    DimensionError, ArgumentError
+        Shapes that disagree, non-finite arrays, ``dt`` not finite and > 0, ``basis`` or
+        ``data_digest`` neither a string nor None, ``extra`` not a dict.
     """
 
     A: np.ndarray
@@ -69,6 +76,13 @@ class LinearModel:
             raise DimensionError(f"B must have shape ({nx}, nu), got {self.B.shape}")
         self.c = np.zeros(nx) if self.c is None else as_array(np.ravel(self.c), "c", shape=(nx,))
         self.dt = float(check_scalar(self.dt, "dt", low=0.0, low_inclusive=False))
+        for name in ("basis", "data_digest"):
+            value = getattr(self, name)
+            if value is not None and not isinstance(value, str):
+                raise ArgumentError(f"{name} must be a string or None, got {type(value).__name__}")
+        if not isinstance(self.extra, dict):
+            raise ArgumentError(f"extra must be a dict, got {type(self.extra).__name__}")
+        json_text(self.extra, "extra")
 
     @property
     def nx(self):
@@ -105,7 +119,14 @@ class LinearModel:
 
     # ---- file format -------------------------------------------------------------------
     def save(self, path):
-        """Write the model to ``path`` (``.npz``, format version 1) atomically."""
+        """Write the model to ``path`` (``.npz``, format version 1) atomically.
+
+        Raises
+        ------
+        ArgumentError
+            ``extra`` (which may have changed since construction) is not JSON-serialisable;
+            nothing is written.
+        """
         meta = {
             "format": FORMAT,
             "version": FORMAT_VERSION,
@@ -116,9 +137,10 @@ class LinearModel:
             "data_digest": self.data_digest,
             "extra": self.extra,
         }
+        text = json_text(meta, "the model's metadata")
         with atomic_path(path) as tmp:
             with open(tmp, "wb") as fh:
-                np.savez(fh, A=self.A, B=self.B, c=self.c, meta=np.array(json.dumps(meta)))
+                np.savez(fh, A=self.A, B=self.B, c=self.c, meta=np.array(text))
         return path
 
     @classmethod
@@ -128,25 +150,32 @@ class LinearModel:
         Raises
         ------
         ModelFileError
-            The file is not a model archive, is truncated, has another format version, or
-            its arrays disagree with the shapes it declares.
+            The file is not a model archive, is damaged or truncated, has another format
+            version, or holds a field that is not as the file format states (see the module's
+            docstring); the message starts with ``path``.
         FileNotFoundError
             No file at ``path``.
         """
         arrays, meta = read_archive(path, FORMAT, FORMAT_VERSION, ("A", "B", "c"),
-                                    ("nx", "nu", "dt"), "model file")
-        nx, nu = meta.get("nx"), meta.get("nu")
+                                    ("nx", "nu", "dt"), "model file",
+                                    optional=("basis", "data_digest", "extra"))
+        nx, nu = meta["nx"], meta["nu"]
+        if type(nx) is not int or type(nu) is not int:  # not bool: (True, True) == (1, 1)
+            raise ModelFileError(f"{path}: nx and nu must be integers, got {nx!r} and {nu!r}")
         for name, want in (("A", (nx, nx)), ("B", (nx, nu)), ("c", (nx,))):
             if arrays[name].shape != want:
                 raise ModelFileError(
                     f"{path}: {name} has shape {arrays[name].shape}, metadata says {want}"
                 )
-        return cls(
-            A=arrays["A"],
-            B=arrays["B"],
-            c=arrays["c"],
-            dt=meta["dt"],
-            basis=meta.get("basis"),
-            data_digest=meta.get("data_digest"),
-            extra=meta.get("extra") or {},
-        )
+        try:
+            return cls(
+                A=arrays["A"],
+                B=arrays["B"],
+                c=arrays["c"],
+                dt=meta["dt"],
+                basis=meta.get("basis"),
+                data_digest=meta.get("data_digest"),
+                extra=meta.get("extra", {}),
+            )
+        except (ArgumentError, DimensionError) as exc:
+            raise ModelFileError(f"{path}: {exc}") from exc

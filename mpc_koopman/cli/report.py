@@ -21,7 +21,10 @@ def run(args):
 
     results = report(args.folder, load_scenario(args.scenario))
     print(summary_table(results))
-    if results.get("unreadable_files"):
-        print(f"skipped {len(results['unreadable_files'])} unreadable files")
+    for kind in ("files", "models"):
+        skipped = results.get(f"unreadable_{kind}") or []
+        if skipped:
+            print(f"skipped {len(skipped)} unreadable {kind}:")
+            print("\n".join(f"  {line}" for line in skipped))
     print(f"report: {args.folder / 'report.md'}")
     return 0

@@ -8,11 +8,14 @@ Outputs under the study's folder: ``trials/<participant>/*.npz`` (one file per t
 population), ``trials.csv``, ``results.json``, figures (PNG) and ``report.md``.
 """
 
-import json
+import warnings
 from pathlib import Path
 
 import numpy as np
 
+from .._validation import check_name
+from ..errors import ArgumentError, ModelFileError
+from ..io import read_json_object
 from .analysis import analyse, heatmaps, load_trials, trial_rows, write_csv, write_results
 from .protocol import StudyConfig, latin_square, paradigm_order, trial_seed
 from .records import PARADIGMS, PHASES, TrialRecord, trial_path
@@ -44,19 +47,16 @@ def report(folder, task, records=None):
     folder's TrialRecords already in memory (a study just run), saves reading them back.
     """
     folder = Path(folder)
-    records, bad = load_trials(folder) if records is None else (list(records), [])
+    records, bad = load_trials(folder, task) if records is None else (list(records), [])
     if not records:
         raise FileNotFoundError(f"no trial files under {folder}")
-    meta_path = folder / "study.json"
-    meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
-    people = [p["id"] for p in meta.get("population", {}).get("participants", [])]
+    config, population = _study_meta(folder / "study.json", bad)
+    people = [p["id"] for p in population]
     rows = trial_rows(records, task, people)
     write_csv(rows, folder / "trials.csv")
-    individuals = [
-        p["id"]
-        for p in meta.get("population", {}).get("participants", [])
-        if p.get("group") == "individual"
-    ] or sorted({r.participant for r in records if r.phase == "paradigm"})
+    individuals = [p["id"] for p in population if p.get("group") == "individual"] or sorted(
+        {r.participant for r in records if r.phase == "paradigm"}
+    )
     results = analyse(rows, folder / "models", individuals)
     results["unreadable_files"] = bad
     write_results(results, folder / "results.json")
@@ -67,8 +67,32 @@ def report(folder, task, records=None):
     figures = plot_all(
         results, maps, extent, folder, goal=goal, goal_radius=task.extra.get("goal_radius", 1.0)
     )
-    write_report(results, meta.get("config"), figures, folder / "report.md")
+    write_report(results, config, figures, folder / "report.md")
     return results
+
+
+def _study_meta(path, bad):
+    """The config and the population's participants of a folder's ``study.json``, or
+    (None, []) without one; a damaged one is reported in ``bad`` (the analysis goes on
+    without it: it only orders the participants)."""
+    if not path.exists():
+        return None, []
+    try:
+        meta = read_json_object(path, "study file")
+        config, population = meta.get("config"), meta.get("population", {})
+        people = population.get("participants", []) if isinstance(population, dict) else None
+        if not isinstance(people, list) or not all(isinstance(p, dict) for p in people):
+            raise ModelFileError(f"{path}: population.participants must be a list of objects")
+        for p in people:
+            try:
+                check_name(p.get("id"), "participant id")
+            except ArgumentError as exc:
+                raise ModelFileError(f"{path}: {exc}") from None
+        return (config if isinstance(config, dict) else None), people
+    except ModelFileError as exc:
+        warnings.warn(f"reporting without {path}: {exc}", stacklevel=3)
+        bad.append(str(exc))
+        return None, []
 
 
 def run(config, task, out, executor=None, progress=True):

@@ -16,6 +16,7 @@ import csv
 import io
 import json
 import math
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -79,19 +80,42 @@ FINDINGS = {
 }
 
 
-def load_trials(folder):
-    """Every trial file under ``folder/trials`` (or ``folder`` itself), sorted by path.
+def load_trials(folder, task=None):
+    """Every valid trial file under ``folder/trials`` (or ``folder`` itself), sorted by path.
 
-    Unreadable files are reported in the second return value, not fatal.
+    Parameters
+    ----------
+    folder : path
+    task : Task, optional
+        When given, a record whose states or inputs are not of the task's dimensions
+        (``task.nx``, ``task.nu``) counts as unreadable too.
+
+    Returns
+    -------
+    records : list of TrialRecord
+    unreadable : list of str
+        One line per file that is damaged, foreign, invalid or gone; each starts with the
+        file's path and says what is wrong. Not fatal: the report lists them.
     """
     folder = Path(folder)
     root = folder / "trials" if (folder / "trials").is_dir() else folder
     records, bad = [], []
     for path in sorted(root.rglob("*.npz")):
         try:
-            records.append(TrialRecord.load(path))
+            rec = TrialRecord.load(path)
         except ModelFileError as exc:
             bad.append(str(exc))
+            continue
+        except FileNotFoundError:  # a dangling link, or removed since the listing
+            bad.append(f"{path}: no such file")
+            continue
+        if task is not None and (rec.X.shape[1], rec.U_applied.shape[1]) != (task.nx, task.nu):
+            bad.append(
+                f"{path}: states and inputs of sizes {rec.X.shape[1]} and "
+                f"{rec.U_applied.shape[1]}, the task has {task.nx} and {task.nu}"
+            )
+            continue
+        records.append(rec)
     return records, bad
 
 
@@ -237,7 +261,9 @@ def analyse(rows, models_dir=None, individuals=None):
     rows : list of dict
         :func:`trial_rows`.
     models_dir : path, optional
-        Folder of ``<participant>.npz`` Individual models, for their similarity.
+        Folder of ``<participant>.npz`` Individual models, for their similarity. A model file
+        that cannot be read, or whose dimensions differ from most models', is left out and
+        listed in ``results["unreadable_models"]``.
     individuals : list of str, optional
         The participants whose models count as Individual models.
     """
@@ -265,10 +291,24 @@ def analyse(rows, models_dir=None, individuals=None):
                 "detail": detail,
             }
         )
-    similarity = None
+    similarity, models, unreadable = None, [], []
     if models_dir is not None and individuals:
-        paths = [Path(models_dir) / f"{p}.npz" for p in individuals]
-        models = [LinearModel.load(p) for p in paths if p.exists()]
+        for path in (Path(models_dir) / f"{p}.npz" for p in individuals):
+            try:
+                models.append((path, LinearModel.load(path)))
+            except FileNotFoundError:
+                pass  # no model of this participant (yet)
+            except ModelFileError as exc:
+                unreadable.append(str(exc))
+        if models:  # a model of other dimensions than most is from elsewhere: left out
+            shape = Counter((m.nx, m.nu) for _, m in models).most_common(1)[0][0]
+            unreadable += [
+                f"{path}: a model of {m.nx} states and {m.nu} inputs, the others have "
+                f"{shape[0]} and {shape[1]}"
+                for path, m in models
+                if (m.nx, m.nu) != shape
+            ]
+            models = [m for _, m in models if (m.nx, m.nu) == shape]
         if len(models) >= 2:
             similarity = model_similarity(models)
     paradigm_trials = [r for r in rows if r["phase"] == "paradigm"]
@@ -287,6 +327,7 @@ def analyse(rows, models_dir=None, individuals=None):
         "training_trials": training,
         "comparisons": comparisons,
         "model_similarity": similarity,
+        "unreadable_models": unreadable,
         "findings": findings,
         "ergodicity_metric": {"sigma_m": 1.0, "coefficients_per_axis": 10},
     }

@@ -2,33 +2,78 @@
 
 File format (``.npz``, version 1)
 ---------------------------------
-Arrays ``X`` (T+1, nx) states, ``U_user`` (T, nu) the user's inputs, ``U_opt`` (T, nu) the
-optimal inputs (NaN where none was computed, e.g. User Control), ``U_applied`` (T, nu) the
-inputs sent to the system; ``meta``, a 0-d string holding JSON: ``format``
-(``"mpc-koopman/trial"``), ``version`` (1), ``participant``, ``paradigm`` (``"user"``,
-``"individual"``, ``"general"``, ``"expert"``, or ``"none"`` in training and observation),
-``phase`` (``"training"``, ``"observation"``, ``"paradigm"``), ``trial`` (index within its
-block), ``seed``, ``outcome``, ``dt`` and ``extra`` (gate, controller, model digest, practice
-index, ...). Files are written atomically (whole or not at all).
+Float arrays ``X`` (T+1, nx) states, finite; ``U_user`` (T, nu) the user's inputs, finite;
+``U_opt`` (T, nu) the optimal inputs, finite or NaN where none was computed (e.g. User
+Control), never inf; ``U_applied`` (T, nu) the inputs sent to the system, finite. ``meta``, a
+0-d string holding a JSON object with these keys and no others: ``format``
+(``"mpc-koopman/trial"``), ``version`` (the integer 1), ``participant`` (a safe name,
+:func:`~mpc_koopman._validation.check_name`), ``paradigm`` (one of :data:`PARADIGMS`, or
+``"none"`` in training and observation), ``phase`` (one of :data:`PHASES`), ``trial`` (index
+within its block, an integer >= 0), ``seed`` (an integer in [0, 2**32)), ``outcome`` (one of
+:data:`OUTCOMES`), ``dt`` (seconds per step, > 0) and, optional on reading, ``extra``: a JSON
+object (gate, controller, model digest, ...) in which the keys the toolkit reads have these
+types: ``position`` and ``practice`` integers >= 0, ``group`` a string, ``actuator_aware`` a
+boolean, ``pace_hz`` a number > 0. Integers beyond 64 bits are refused anywhere in ``meta``.
+
+Files are written atomically (whole or not at all). :meth:`TrialRecord.load` refuses anything
+else with a :class:`~mpc_koopman.errors.ModelFileError` whose message starts with the file's
+path and names the field.
 """
 
 import io
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .._validation import check_name, check_scalar
-from ..errors import ArgumentError, ModelFileError
-from ..io import read_archive, write_bytes_atomic
+from .._validation import as_array, check_name, check_scalar
+from ..errors import ArgumentError, DimensionError, ModelFileError
+from ..io import json_text, read_archive, write_bytes_atomic
 
-__all__ = ["TrialRecord", "trial_path", "PHASES", "PARADIGMS", "FORMAT", "FORMAT_VERSION"]
+__all__ = [
+    "TrialRecord",
+    "trial_path",
+    "PHASES",
+    "PARADIGMS",
+    "OUTCOMES",
+    "FORMAT",
+    "FORMAT_VERSION",
+]
 
 FORMAT = "mpc-koopman/trial"
 FORMAT_VERSION = 1
 PHASES = ("training", "observation", "paradigm")
 PARADIGMS = ("user", "individual", "general", "expert")
+#: How a trial can end: the environment's outcomes, and ``"aborted"`` (stopped by the person).
+OUTCOMES = ("success", "crash", "out_of_bounds", "timeout", "aborted")
+SEED_MAX = 2**32 - 1
+_ARRAYS = ("X", "U_user", "U_opt", "U_applied")
+_META = ("participant", "paradigm", "phase", "trial", "seed", "outcome", "dt")
+
+
+def _check_choice(value, name, choices):
+    if not isinstance(value, str) or value not in choices:
+        raise ArgumentError(f"{name} must be one of {choices}, got {value!r}")
+    return value
+
+
+def _check_extra(extra):
+    """Check ``extra`` is a dict a trial file can hold whose keys read by the toolkit have the
+    documented types (the analysis sorts by ``position``, a session divides by ``pace_hz``)."""
+    if not isinstance(extra, dict):
+        raise ArgumentError(f"extra must be a dict (a JSON object), got {type(extra).__name__}")
+    for key in ("position", "practice"):
+        if key in extra:
+            check_scalar(extra[key], f"extra[{key!r}]", low=0, integer=True)
+    if "group" in extra and not isinstance(extra["group"], str):
+        raise ArgumentError(f"extra['group'] must be a string, got {type(extra['group']).__name__}")
+    if "actuator_aware" in extra and not isinstance(extra["actuator_aware"], bool):
+        raise ArgumentError(
+            f"extra['actuator_aware'] must be a boolean, got {extra['actuator_aware']!r}"
+        )
+    if "pace_hz" in extra:
+        check_scalar(extra["pace_hz"], "extra['pace_hz']", low=0, low_inclusive=False)
+    json_text(extra, "extra")
 
 
 def trial_path(out, participant, phase, paradigm, trial):
@@ -40,32 +85,45 @@ def trial_path(out, participant, phase, paradigm, trial):
     else raises :class:`~mpc_koopman.errors.ArgumentError`.
     """
     check_name(participant, "participant")
-    if phase not in PHASES:
-        raise ArgumentError(f"phase must be one of {PHASES}, got {phase!r}")
-    if paradigm not in (*PARADIGMS, "none"):
-        raise ArgumentError(f"paradigm must be one of {(*PARADIGMS, 'none')}, got {paradigm!r}")
+    _check_choice(phase, "phase", PHASES)
+    _check_choice(paradigm, "paradigm", (*PARADIGMS, "none"))
     check_scalar(trial, "trial", low=0, integer=True)
     return Path(out) / "trials" / participant / f"{phase}-{paradigm}-{trial:03d}.npz"
 
 
 @dataclass(eq=False)
 class TrialRecord:
-    """The data of one trial.
+    """The data of one trial; the constructor checks every field as the file format states.
 
     Attributes
     ----------
-    participant, paradigm, phase : str
+    participant : str
+        A safe name (:func:`~mpc_koopman._validation.check_name`).
+    paradigm : str
+        One of :data:`PARADIGMS`, or ``"none"``.
+    phase : str
+        One of :data:`PHASES`.
     trial : int
-        Index within its block (phase and paradigm).
+        Index within its block (phase and paradigm), >= 0.
     seed : int
-        The seed the environment was reset with.
+        The seed the environment was reset with, in [0, 2**32).
     X : ndarray, (T+1, nx)
-    U_user, U_opt, U_applied : ndarray, (T, nu)
+        States, finite.
+    U_user, U_applied : ndarray, (T, nu)
+        The user's inputs and the inputs sent to the system, finite.
+    U_opt : ndarray, (T, nu)
+        The optimal inputs, NaN where none was computed, never inf.
     outcome : str
-        ``"success"``, ``"crash"``, ``"out_of_bounds"``, ``"timeout"`` or ``"aborted"``.
+        One of :data:`OUTCOMES`.
     dt : float
-        Seconds per step.
+        Seconds per step, > 0.
     extra : dict
+        JSON-serialisable; see the module's docstring for the keys with a type.
+
+    Raises
+    ------
+    ArgumentError, DimensionError
+        A field that is not as above; the message names it.
     """
 
     participant: str
@@ -80,6 +138,33 @@ class TrialRecord:
     outcome: str
     dt: float
     extra: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        check_name(self.participant, "participant")
+        _check_choice(self.paradigm, "paradigm", (*PARADIGMS, "none"))
+        _check_choice(self.phase, "phase", PHASES)
+        self.trial = int(check_scalar(self.trial, "trial", low=0, integer=True))
+        self.seed = int(check_scalar(self.seed, "seed", low=0, high=SEED_MAX, integer=True))
+        _check_choice(self.outcome, "outcome", OUTCOMES)
+        self.dt = float(check_scalar(self.dt, "dt", low=0.0, low_inclusive=False))
+        _check_extra(self.extra)
+        for name in _ARRAYS:
+            setattr(self, name, as_array(getattr(self, name), name, ndim=2, finite=False))
+        T, nu = self.U_applied.shape
+        if len(self.X) != T + 1 or any(
+            getattr(self, k).shape != (T, nu) for k in ("U_user", "U_opt")
+        ):
+            raise DimensionError(
+                "array shapes disagree (X must be (T+1, nx), the inputs (T, nu)), got "
+                + ", ".join(f"{k} {getattr(self, k).shape}" for k in _ARRAYS)
+            )
+        for name in ("X", "U_user", "U_applied"):
+            as_array(getattr(self, name), name)  # finite
+        if np.isinf(self.U_opt).any():
+            i, j = np.argwhere(np.isinf(self.U_opt))[0]
+            raise ArgumentError(
+                f"U_opt must be finite or NaN (no u*), found {self.U_opt[i, j]} at index ({i}, {j})"
+            )
 
     @property
     def steps(self):
@@ -96,17 +181,19 @@ class TrialRecord:
             "participant": self.participant,
             "paradigm": self.paradigm,
             "phase": self.phase,
-            "trial": int(self.trial),
-            "seed": int(self.seed),
+            "trial": self.trial,
+            "seed": self.seed,
             "outcome": self.outcome,
-            "dt": float(self.dt),
+            "dt": self.dt,
             "extra": self.extra,
         }
 
     def save(self, path):
         """Write the record atomically to ``path``; returns the path.
 
-        Not fsynced: a file lost to a power cut is flown again on resume (a damaged one is
+        ``extra`` is checked again (it may have changed since construction): an
+        :class:`~mpc_koopman.errors.ArgumentError` and nothing written if a file cannot hold
+        it. Not fsynced: a file lost to a power cut is flown again on resume (a damaged one is
         detected on load), and a study writes hundreds of them.
         """
         buf = io.BytesIO()  # built in memory and written at once: cheaper than zip writes
@@ -116,41 +203,27 @@ class TrialRecord:
             U_user=self.U_user,
             U_opt=self.U_opt,
             U_applied=self.U_applied,
-            meta=np.array(json.dumps(self.meta())),
+            meta=np.array(json_text(self.meta(), "the record's metadata")),
         )
         write_bytes_atomic(path, buf.getbuffer(), durable=False)
         return Path(path)
 
     @classmethod
     def load(cls, path):
-        """Read a trial file; a damaged or foreign file raises :class:`ModelFileError`."""
+        """Read a trial file.
+
+        Raises
+        ------
+        ModelFileError
+            A damaged or foreign file, or a field not as the file format states; the message
+            starts with ``path`` and names the field.
+        FileNotFoundError
+            No file at ``path``.
+        """
         arrays, meta = read_archive(
-            path,
-            FORMAT,
-            FORMAT_VERSION,
-            ("X", "U_user", "U_opt", "U_applied"),
-            ("participant", "paradigm", "phase", "trial", "seed", "outcome", "dt"),
-            "trial file",
+            path, FORMAT, FORMAT_VERSION, _ARRAYS, _META, "trial file", optional=("extra",)
         )
-        T = len(arrays["U_applied"])
-        X, nu = arrays["X"], arrays["U_applied"].shape[-1]
-        if (
-            X.ndim != 2
-            or len(X) != T + 1
-            or any(arrays[k].shape != (T, nu) for k in ("U_user", "U_opt", "U_applied"))
-        ):
-            raise ModelFileError(
-                f"{path}: array shapes disagree (X must be (T+1, nx), the inputs (T, nu)), got "
-                + ", ".join(f"{k} {v.shape}" for k, v in arrays.items())
-            )
-        return cls(
-            participant=meta["participant"],
-            paradigm=meta["paradigm"],
-            phase=meta["phase"],
-            trial=meta["trial"],
-            seed=meta["seed"],
-            outcome=meta["outcome"],
-            dt=meta["dt"],
-            extra=meta.get("extra") or {},
-            **arrays,
-        )
+        try:
+            return cls(**{k: meta[k] for k in _META}, extra=meta.get("extra", {}), **arrays)
+        except (ArgumentError, DimensionError) as exc:
+            raise ModelFileError(f"{path}: {exc}") from exc

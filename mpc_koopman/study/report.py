@@ -47,6 +47,12 @@ def write_report(results, config, figures, path):
         f"{results['n_trials']} trials in all, {results['n_paradigm_trials']} in the "
         "paradigm blocks.",
         "",
+    ]
+    skipped = [*results.get("unreadable_files", []), *results.get("unreadable_models", [])]
+    if skipped:
+        out += [f"Skipped {len(skipped)} unreadable files:", ""]
+        out += [f"- {line}" for line in skipped] + [""]
+    out += [
         "## The paper's findings",
         "",
         "| measure | paper's finding | paper | this study | reproduced |",

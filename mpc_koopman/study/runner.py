@@ -17,7 +17,7 @@ import numpy as np
 
 from ..edmd import EDMD
 from ..errors import ArgumentError, ModelFileError
-from ..io import write_text_atomic
+from ..io import read_json_object, write_text_atomic
 from ..pilots import make_population
 from .fleet import Fleet, Flight, is_trial_of
 from .protocol import StudyConfig, paradigm_order, trial_seed
@@ -239,12 +239,12 @@ def _check_same_study(path, config):
             )
         return
     try:
-        described = json.loads(path.read_bytes())
-        before = described["config"]
-        if not isinstance(before, dict):
-            raise TypeError(f"config is a {type(before).__name__}, not an object")
-    except (ValueError, KeyError, TypeError, OSError) as exc:
-        raise ArgumentError(f"{path} is not a study description ({exc})") from None
+        described = read_json_object(path, "study file")
+    except ModelFileError as exc:
+        raise ArgumentError(f"{exc}; not a study description") from None
+    before = described.get("config")
+    if not isinstance(before, dict):
+        raise ArgumentError(f"{path}: not a study description (no 'config' object)")
     version = described.get("version", 1)
     if version != STUDY_VERSION:
         raise ArgumentError(
