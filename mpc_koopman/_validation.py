@@ -4,6 +4,7 @@ Messages name the argument and say what was expected and what was found, e.g.
 ``A must have shape (6, 6), got (6, 5)``.
 """
 
+import math
 import numbers
 import re
 
@@ -29,6 +30,8 @@ def as_array(value, name, *, ndim=None, shape=None, finite=True):
     """
     try:
         arr = np.asarray(value, dtype=float)
+    except OverflowError as exc:  # a Python int beyond the float range
+        raise ArgumentError(f"{name} must be finite, found a value beyond the float range") from exc
     except (TypeError, ValueError) as exc:
         raise ArgumentError(f"{name} must be a numeric array, got {type(value).__name__}") from exc
     if ndim is not None and arr.ndim != ndim:
@@ -48,28 +51,99 @@ def as_array(value, name, *, ndim=None, shape=None, finite=True):
 
 def as_vector(value, name, n=None, *, finite=True):
     """Return a 1-D float array of length ``n``; a scalar is broadcast when ``n`` is given."""
-    arr = np.asarray(value, dtype=float)
+    arr = as_array(value, name, finite=False)
     if arr.ndim == 0 and n is not None:
         arr = np.full(n, float(arr))
     return as_array(arr, name, shape=(n,), finite=finite)
 
 
+def _show(value):
+    """``value`` for a message, kept short: a huge integer by its size in bits, anything
+    else cut to 40 characters (``str`` of an int of over 4300 digits raises in Python 3.11)."""
+    if isinstance(value, numbers.Integral) and abs(int(value)) >= 10**20:
+        return f"an integer of {int(value).bit_length()} bits"
+    try:
+        text = repr(value) if isinstance(value, str) else str(value)
+    except ValueError:
+        return f"a {type(value).__name__} too long to print"
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
 def check_scalar(value, name, *, low=None, high=None, low_inclusive=True, integer=False):
-    """Check a real (or integer) scalar against optional bounds and return it."""
+    """Check a real (or integer) scalar against optional bounds and return it unchanged.
+
+    Python and numpy numbers are accepted, ``bool`` is not. A real number must be finite as
+    a float (so ``10**400`` is refused); an integer must fit in numpy's int64
+    (``-2**63 <= value < 2**63``), so that arrays and ranges can hold it. Bounds are
+    compared exactly. Every refusal is an :class:`~mpc_koopman.errors.ArgumentError` whose
+    one line names ``name``.
+    """
     kind = numbers.Integral if integer else numbers.Real
-    if isinstance(value, bool) or not isinstance(value, kind):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, kind):
         raise ArgumentError(
             f"{name} must be {'an integer' if integer else 'a real number'}, "
             f"got {type(value).__name__}"
         )
-    if not np.isfinite(value):
-        raise ArgumentError(f"`{name} == {value}`, must be finite")
+    if integer:
+        if not -(2**63) <= value < 2**63:
+            raise ArgumentError(f"`{name} == {_show(value)}`, must fit in 64 bits (< 2**63)")
+    else:
+        try:
+            finite = math.isfinite(value)
+        except (OverflowError, TypeError, ValueError):  # an int or Fraction beyond the floats
+            finite = False
+        if not finite:
+            raise ArgumentError(f"`{name} == {_show(value)}`, must be finite")
     if low is not None and (value < low or (not low_inclusive and value == low)):
         op = ">=" if low_inclusive else ">"
-        raise ArgumentError(f"`{name} == {value}`, must be {op} {low}")
+        raise ArgumentError(f"`{name} == {_show(value)}`, must be {op} {low}")
     if high is not None and value > high:
-        raise ArgumentError(f"`{name} == {value}`, must be <= {high}")
+        raise ArgumentError(f"`{name} == {_show(value)}`, must be <= {high}")
     return value
+
+
+def check_dead_zones(dead_low, dead_high, nu=None):
+    """Return the actuator dead zones as float vectors (nu,), or ``(None, None)``.
+
+    Parameters
+    ----------
+    dead_low, dead_high : array_like, (nu,), or None
+        Per input, the closed interval ``[dead_low, dead_high]`` in which the actuator does
+        nothing; ``-inf``/``inf`` are allowed (a one-sided zone), NaN is not. Both or neither.
+        A scalar is refused: one entry per input, so a zone meant for another system is not
+        broadcast silently.
+    nu : int, optional
+        The number of inputs, when known; both vectors must have that length.
+
+    Raises
+    ------
+    ArgumentError
+        One given without the other, a non-numeric or NaN entry, or ``dead_low > dead_high``.
+    DimensionError
+        Not vectors, lengths that differ from each other or from ``nu``.
+    """
+    if (dead_low is None) != (dead_high is None):
+        raise ArgumentError("give both dead_low and dead_high, or neither")
+    if dead_low is None:
+        return None, None
+    out = []
+    for name, value in (("dead_low", dead_low), ("dead_high", dead_high)):
+        arr = as_array(value, name, finite=False)
+        if arr.ndim != 1:
+            got = "a scalar" if arr.ndim == 0 else f"shape {arr.shape}"
+            raise DimensionError(f"{name} must be a vector (nu,), one entry per input, got {got}")
+        if np.isnan(arr).any():
+            raise ArgumentError(f"{name} must not contain NaN, got {arr}")
+        out.append(arr)
+    low, high = out
+    want = len(low) if nu is None else nu
+    for name, arr in (("dead_low", low), ("dead_high", high)):
+        if len(arr) != want:
+            what = f"one per input, nu = {nu}" if nu is not None else "as many as dead_low"
+            raise DimensionError(f"{name} must have {want} entries ({what}), got {len(arr)}")
+    if np.any(low > high):
+        raise ArgumentError(f"dead_low must be <= dead_high, got {low} and {high}")
+    return low, high
 
 
 def check_symmetric_psd(M, name, *, definite=False, tol=1e-10):

@@ -12,6 +12,16 @@ spec               basis                                       features
 ``poly:degree=3``  :class:`Polynomial` (all monomials <= deg)   C(d + deg, deg)
 ``rbf:n_centers=20,kind=gauss``  :class:`RBF` ([1, z, phi_j])   1 + d + n_centers
 =================  ==========================================  ===========================
+
+Size limit
+----------
+A basis may have at most :data:`MAX_FEATURES` features. The count is computed from the
+formula above, never by enumerating, and checked before anything is built: at construction
+when the dimension is known (``dim=``, explicit RBF centres), else first thing in
+:meth:`Basis.fit`. :meth:`Basis.check_dimension` makes the same check before any data exist,
+so a program can refuse ``poly:degree=50`` on an 8-dimensional z (1.7e9 features) at once::
+
+    basis.get("poly:degree=50").check_dimension(8)   # ArgumentError, one line
 """
 
 import itertools
@@ -23,9 +33,25 @@ from ._validation import as_array, check_scalar
 from .errors import ArgumentError, DimensionError, NotFittedError
 from .registry import Registry
 
-__all__ = ["Basis", "Linear", "Polynomial", "RBF", "get", "names", "REGISTRY"]
+__all__ = [
+    "Basis",
+    "Linear",
+    "Polynomial",
+    "RBF",
+    "get",
+    "names",
+    "n_monomials",
+    "MAX_FEATURES",
+    "REGISTRY",
+]
 
 REGISTRY = Registry("basis")
+
+#: Most lifted features m a basis may have. EDMD holds about eight (m, m) float arrays while
+#: fitting (Gram matrices, their right-hand sides, solutions: 64 m^2 bytes, 1 GB at m = 4000)
+#: and factorises (m, m) matrices (m^3 / 3 flops each); a lifted chunk of data is
+#: ``edmd.CHUNK_ROWS`` x m floats (130 MB at m = 4000).
+MAX_FEATURES = 4000
 
 
 class Basis:
@@ -39,14 +65,53 @@ class Basis:
         if dim is not None:
             self._set_dim(check_scalar(dim, "dim", low=1, integer=True))
 
+    # -- size ----------------------------------------------------------------------------
+    def n_features_for(self, d):
+        """Number of features this basis has on ``d`` coordinates (formula, no enumeration).
+
+        Parameters
+        ----------
+        d : int
+            Dimension of z = [x, u] (nx + nu), >= 1.
+        """
+        d = check_scalar(d, "d", low=1, integer=True)
+        return self._count(int(d))
+
+    def check_dimension(self, d):
+        """Check that this basis fits ``d`` coordinates within :data:`MAX_FEATURES`; returns
+        the number of features. Cheap (a formula), so call it before any data exist.
+
+        Raises
+        ------
+        ArgumentError
+            ``d`` is not an integer >= 1, or the basis would have more than
+            :data:`MAX_FEATURES` features on it.
+        DimensionError
+            Explicit RBF centres of another dimension.
+        """
+        m = self.n_features_for(d)
+        if m > MAX_FEATURES:
+            raise ArgumentError(
+                f"basis {self.spec!r} on d = {d} coordinates has {_count_text(m)} features, more "
+                f"than MAX_FEATURES = {MAX_FEATURES}; choose a smaller basis"
+            )
+        return m
+
     # -- fitting -------------------------------------------------------------------------
     def fit(self, Z):
-        """Fit the basis to samples ``Z`` (n, d) of the joint state; returns ``self``."""
+        """Fit the basis to samples ``Z`` (n, d) of the joint state; returns ``self``.
+
+        Raises
+        ------
+        ArgumentError, DimensionError
+            ``Z`` not a finite 2-D array, or a basis too large for d (:meth:`check_dimension`).
+        """
         Z = as_array(Z, "Z", ndim=2)
         self._set_dim(Z.shape[1])
         return self
 
     def _set_dim(self, d):
+        self.check_dimension(d)
         self.dim = int(d)
 
     def _check_fitted(self):
@@ -55,10 +120,10 @@ class Basis:
 
     def _check_z(self, Z, name="Z"):
         self._check_fitted()
-        Z = np.asarray(Z, dtype=float)
+        Z = as_array(Z, name, finite=False)
         if Z.ndim != 2 or Z.shape[1] != self.dim:
             raise DimensionError(f"{name} must have shape (n, {self.dim}), got {Z.shape}")
-        return Z
+        return as_array(Z, name)  # names the first non-finite entry, if any
 
     # -- interface -----------------------------------------------------------------------
     @property
@@ -68,13 +133,27 @@ class Basis:
         return self._n_features()
 
     def transform(self, Z):
-        """Lift a batch: ``Z`` (n, d) -> ``Psi`` (n, m)."""
+        """Lift a batch: ``Z`` (n, d) -> ``Psi`` (n, m).
+
+        Raises
+        ------
+        NotFittedError
+            Before :meth:`fit` (or ``dim=``).
+        ArgumentError, DimensionError
+            ``Z`` not numeric, with NaN or inf, or not of shape (n, d).
+        """
         return self._transform(self._check_z(Z))
 
     def jacobian(self, z):
-        """Analytic Jacobian d psi / d z at one point ``z`` (d,) -> (m, d)."""
-        z = self._check_z(np.asarray(z, dtype=float).reshape(1, -1), "z")[0]
-        return self._jacobian(z)
+        """Analytic Jacobian d psi / d z at one point ``z`` (d,) -> (m, d).
+
+        Raises
+        ------
+        NotFittedError, ArgumentError, DimensionError
+            As :meth:`transform`, for ``z`` of shape (d,).
+        """
+        self._check_fitted()
+        return self._jacobian(as_array(z, "z", shape=(self.dim,)))
 
     def feature_names(self, input_names=None):
         """Readable names of the m features, from the names of the d coordinates."""
@@ -106,6 +185,9 @@ class Linear(Basis):
 
     name = "linear"
 
+    def _count(self, d):
+        return 1 + d
+
     def _n_features(self):
         return 1 + self.dim
 
@@ -128,16 +210,27 @@ class Polynomial(Basis):
     """All monomials of z of total degree 0..``degree``, graded (1, z, then degree 2, ...).
 
     With d = 8 and degree 3 there are C(11, 3) = 165 features.
+
+    Parameters
+    ----------
+    degree : int
+        Highest total degree, 1 .. ``MAX_FEATURES - 1`` (d = 1 has degree + 1 features).
+    dim : int, optional
+        Dimension d of z, when known (else set by :meth:`fit`).
     """
 
     name = "poly"
 
     def __init__(self, degree=2, dim=None):
-        self.degree = check_scalar(degree, "degree", low=1, integer=True)
+        degree = check_scalar(degree, "degree", low=1, high=MAX_FEATURES - 1, integer=True)
+        self.degree = int(degree)
         super().__init__(dim)
 
+    def _count(self, d):
+        return n_monomials(d, self.degree)
+
     def _set_dim(self, d):
-        super()._set_dim(d)
+        super()._set_dim(d)  # checks the count first: nothing is enumerated above the limit
         # Exponents (m, d), graded; each monomial of degree >= 1 is its parent (one degree
         # lower) times one coordinate, which makes the batch transform one product a feature.
         exps = [(0,) * d]
@@ -198,38 +291,56 @@ class RBF(Basis):
     kind : {"thinplate", "gauss"}
         ``thinplate``: phi(r) = r^2 log r (0 at r = 0); ``gauss``: phi(r) = exp(-(r/width)^2).
     width : float
-        Length scale of the Gaussian kind, in the units of z.
+        Length scale of the Gaussian kind, in the units of z, in [1e-100, 1e100] (so that
+        width^2 is a normal float).
     n_centers : int
-        Number of centres drawn from data when ``centers`` is not given.
+        Number of centres drawn from data when ``centers`` is not given, 1 ..
+        ``MAX_FEATURES - 2`` (the features are 1 + d + n_centers).
     seed : int
-        Seed of the draw of centres from data.
+        Seed (>= 0) of the draw of centres from data.
+    dim : int, optional
+        Dimension d of z, when known (else that of ``centers``, or set by :meth:`fit`).
     """
 
     name = "rbf"
     KINDS = ("thinplate", "gauss")
 
     def __init__(self, centers=None, kind="thinplate", width=1.0, n_centers=20, seed=0, dim=None):
-        if kind not in self.KINDS:
+        if not isinstance(kind, str) or kind not in self.KINDS:
             raise ArgumentError(f"kind must be one of {self.KINDS}, got {kind!r}")
         self.kind = kind
-        self.width = float(check_scalar(width, "width", low=0.0, low_inclusive=False))
-        self.n_centers = check_scalar(n_centers, "n_centers", low=1, integer=True)
-        self.seed = seed
+        self.width = float(check_scalar(width, "width", low=1e-100, high=1e100))
+        self.n_centers = int(
+            check_scalar(n_centers, "n_centers", low=1, high=MAX_FEATURES - 2, integer=True)
+        )
+        self.seed = int(check_scalar(seed, "seed", low=0, integer=True))
         self.centers = None
         if centers is not None:
-            self.centers = as_array(centers, "centers", ndim=2)
-            self.n_centers = self.centers.shape[0]
-            dim = self.centers.shape[1] if dim is None else dim
+            centers = as_array(centers, "centers", ndim=2)
+            if centers.shape[0] < 1 or centers.shape[1] < 1:
+                raise DimensionError(
+                    f"centers must have shape (k, d), k, d >= 1, got {centers.shape}"
+                )
+            self.centers = centers
+            self.n_centers = centers.shape[0]
+            dim = centers.shape[1] if dim is None else dim
         super().__init__(dim)
 
-    def _set_dim(self, d):
+    def _count(self, d):
+        return 1 + d + self.n_centers
+
+    def check_dimension(self, d):
+        m = super().check_dimension(d)
         if self.centers is not None and self.centers.shape[1] != d:
             raise DimensionError(f"centers must have shape (k, {d}), got {self.centers.shape}")
-        super()._set_dim(d)
+        return m
+
+    check_dimension.__doc__ = Basis.check_dimension.__doc__
 
     def fit(self, Z):
         """Fit to ``Z`` (n, d); draw ``n_centers`` distinct rows of Z as centres if none given."""
         Z = as_array(Z, "Z", ndim=2)
+        self.check_dimension(Z.shape[1])  # before drawing centres
         if self.centers is None:
             if Z.shape[0] < self.n_centers:
                 raise ArgumentError(
@@ -299,3 +410,8 @@ def names():
 def n_monomials(d, degree):
     """Number of monomials of total degree <= ``degree`` in ``d`` variables: C(d+deg, deg)."""
     return math.comb(d + degree, degree)
+
+
+def _count_text(m):
+    """A feature count for a message: exact when short, else in scientific notation."""
+    return str(m) if m < 10**12 else f"about {float(m):.2g}" if m < 10**300 else "over 1e300"

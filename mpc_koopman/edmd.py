@@ -22,9 +22,15 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
-from ._validation import check_scalar
+from ._validation import as_array, check_scalar
 from .basis import Basis
-from .errors import ArgumentError, DimensionError, NotFittedError, RankDeficiencyWarning
+from .errors import (
+    ArgumentError,
+    DimensionError,
+    NotFittedError,
+    NumericalError,
+    RankDeficiencyWarning,
+)
 from .linear_model import LinearModel
 
 __all__ = ["EDMD", "KoopmanModel", "check_episodes", "episodes_digest"]
@@ -33,6 +39,11 @@ __all__ = ["EDMD", "KoopmanModel", "check_episodes", "episodes_digest"]
 CHUNK_ROWS = 4096
 #: Rows of the data sample used to fit data-dependent bases (RBF centres).
 FIT_SAMPLE_ROWS = 20000
+#: Largest magnitude of a state or input accepted in the data. Squares of such values summed
+#: over any realistic number of rows stay far inside the float range (1.8e308), so the Gram
+#: matrices of the linear basis cannot overflow; physical data in SI units are many orders
+#: below it. Richer bases are checked on their lifted features and sums as they are formed.
+DATA_LIMIT = 1e100
 
 
 def check_episodes(episodes):
@@ -41,7 +52,8 @@ def check_episodes(episodes):
     Raises
     ------
     ValueError (ArgumentError or DimensionError)
-        With the episode index, the argument and, for non-finite data, the row.
+        With the episode index, the argument and, for non-finite data or a value beyond
+        :data:`DATA_LIMIT` in magnitude, the row and column.
     """
     if isinstance(episodes, tuple) and len(episodes) == 2 and np.ndim(episodes[0]) == 2:
         raise ArgumentError("episodes must be a list of (X, U) pairs; wrap a single one in [..]")
@@ -77,12 +89,18 @@ def check_episodes(episodes):
                 f"episode 0's {(nx, nu)}"
             )
         for name, M in (("X", X), ("U", U)):
-            bad = ~np.isfinite(M)
+            bad = ~(np.abs(M) <= DATA_LIMIT)  # NaN, inf and huge values in one pass
             if bad.any():
                 row, col = np.argwhere(bad)[0]
+                value = M[row, col]
+                what = "a non-finite value" if not np.isfinite(value) else "a value"
+                beyond = (
+                    ""
+                    if not np.isfinite(value)
+                    else f", beyond DATA_LIMIT = {DATA_LIMIT:.0e} in magnitude; scale the data"
+                )
                 raise ArgumentError(
-                    f"episodes[{k}]: {name} has a non-finite value {M[row, col]} at row {row}, "
-                    f"column {col}"
+                    f"episodes[{k}]: {name} has {what} {value} at row {row}, column {col}{beyond}"
                 )
         out.append((X, U))
     return out, nx, nu
@@ -125,8 +143,12 @@ class _RLS:
         self.P, self.W = P, W
 
     def update(self, Phi, Y):
+        """Add rows ``Phi`` (n, m), targets ``Y`` (n, p); NumericalError if the
+        products leave the float range (nothing is changed then)."""
         PPhiT = self.P @ Phi.T
         S = np.eye(Phi.shape[0]) + Phi @ PPhiT
+        if not np.isfinite(S).all():
+            raise NumericalError("the recursive least-squares products overflow")
         gain = scipy.linalg.solve(S, PPhiT.T, assume_a="pos").T  # (m, n)
         self.W = self.W + gain @ (Y - Phi @ self.W)
         self.P = self.P - gain @ PPhiT.T
@@ -141,13 +163,21 @@ class EDMD:
     basis : Basis or str
         Lifting functions (an instance or a spec such as ``"poly:degree=2"``).
     ridge : float
-        Tikhonov weight (>= 0) added to G. 0 gives the plain least-squares solution; when the
-        data are rank deficient it is the minimum-norm one and a
+        Tikhonov weight (>= 0, finite) added to G. 0 gives the plain least-squares solution;
+        when the data are rank deficient it is the minimum-norm one and a
         :class:`~mpc_koopman.errors.RankDeficiencyWarning` is issued.
     dt : float
-        Seconds per step of the data; carried into the linear model.
+        Seconds per step of the data (> 0, finite); carried into the linear model.
     rcond : float
-        Relative eigenvalue threshold below which G counts as rank deficient.
+        Relative eigenvalue threshold, in [0, 1), below which G counts as rank deficient.
+
+    Raises
+    ------
+    ArgumentError
+        A bad ``ridge``, ``dt``, ``rcond`` or basis spec (at construction, and again at fit
+        if an attribute was changed since).
+    TypeError
+        ``basis`` neither a :class:`~mpc_koopman.basis.Basis` nor a spec string.
 
     Examples
     --------
@@ -155,7 +185,7 @@ class EDMD:
     >>> from mpc_koopman import EDMD, basis
     >>> X = np.cumsum(np.ones((11, 1)), axis=0); U = np.zeros((10, 1))
     >>> model = EDMD(basis.Linear()).fit([(X, U)])
-    >>> float(model.predict([3.0], [0.0])[0])
+    >>> round(float(model.predict([3.0], [0.0])[0]), 9)
     4.0
     """
 
@@ -165,25 +195,15 @@ class EDMD:
         self.dt = dt
         self.rcond = rcond
         self._rls = None
+        self._basis()  # refuse bad arguments here, before any data
 
-    def _lifted_pairs(self, episodes, basis, nx):
-        """Yield (Psi_t, X_next, Psi_next) chunks: rows t of an episode, X_{t+1}, psi_{t+1}.
-
-        ``Psi_next`` has one row fewer than ``Psi_t`` in the chunk that holds an episode's
-        last transition (no successor input there).
-        """
-        for X, U in episodes:
-            T = U.shape[0]
-            Z = np.hstack([X[:-1], U])
-            for s in range(0, T, CHUNK_ROWS):
-                e = min(s + CHUNK_ROWS, T)
-                Psi = basis.transform(Z[s : min(e + 1, T)])  # one extra row: the successor
-                yield Psi[: e - s], X[s + 1 : e + 1], Psi[1:]
-
-    def _prepare(self, episodes):
+    def _basis(self):
+        """Check the parameters; return the basis (built from its spec if a string)."""
         check_scalar(self.ridge, "ridge", low=0.0)
         check_scalar(self.dt, "dt", low=0.0, low_inclusive=False)
-        episodes, nx, nu = check_episodes(episodes)
+        check_scalar(self.rcond, "rcond", low=0.0, high=1.0)
+        if self.rcond == 1.0:
+            raise ArgumentError("`rcond == 1.0`, must be < 1")
         basis = self.basis
         if isinstance(basis, str):
             from .basis import get
@@ -191,6 +211,41 @@ class EDMD:
             basis = get(basis)
         if not isinstance(basis, Basis):
             raise TypeError(f"basis must be a Basis or a spec string, got {type(basis).__name__}")
+        return basis
+
+    def _lifted_pairs(self, episodes, basis, nx):
+        """Yield (k, Psi_t, X_next, Psi_next) chunks: the episode's index, rows t of it,
+        X_{t+1}, psi_{t+1}.
+
+        ``Psi_next`` has one row fewer than ``Psi_t`` in the chunk that holds an episode's
+        last transition (no successor input there).
+
+        Raises
+        ------
+        ArgumentError
+            A row whose lifted features are not finite (the episode and row named).
+        """
+        for k, (X, U) in enumerate(episodes):
+            T = U.shape[0]
+            Z = np.hstack([X[:-1], U])
+            for s in range(0, T, CHUNK_ROWS):
+                e = min(s + CHUNK_ROWS, T)
+                with np.errstate(over="ignore", invalid="ignore"):
+                    Psi = basis.transform(Z[s : min(e + 1, T)])  # one extra row: the successor
+                if not np.isfinite(Psi).all():
+                    row = s + int(np.argwhere(~np.isfinite(Psi))[0][0])
+                    raise ArgumentError(
+                        f"episodes[{k}]: row {row} of (X, U) lifts to a non-finite feature "
+                        f"under basis {basis.spec!r} (|z| up to {np.abs(Z[row]).max():.3g}); "
+                        "scale the data or choose a smaller basis"
+                    )
+                yield k, Psi[: e - s], X[s + 1 : e + 1], Psi[1:]
+
+    def _prepare(self, episodes):
+        basis = self._basis()
+        episodes, nx, nu = check_episodes(episodes)
+        # the basis' size from its formula, before a sample is drawn or anything is lifted
+        basis.check_dimension(nx + nu)
         return episodes, nx, nu, basis
 
     def fit(self, episodes):
@@ -203,9 +258,12 @@ class EDMD:
 
         Raises
         ------
-        ValueError
-            Bad data (names the episode, the argument and the row), a negative ridge, or fewer
-            transitions than lifted features. Nothing half-fitted is kept.
+        ValueError (ArgumentError, DimensionError)
+            Bad data (names the episode, the argument and the row: non-finite, beyond
+            :data:`DATA_LIMIT`, or lifting or summing to values beyond the float range), a
+            bad parameter, a basis above :data:`~mpc_koopman.basis.MAX_FEATURES` features on
+            these data, fewer transitions than lifted features, or data so ill-conditioned
+            that the solution is not finite. Nothing half-fitted is kept.
         """
         episodes, nx, nu, basis = self._prepare(episodes)
         basis = copy.deepcopy(basis)
@@ -220,15 +278,22 @@ class EDMD:
         state = _Normal(m, nx)  # targets x_{t+1}, every transition
         joint = _Normal(m, m)  # targets psi(z_{t+1}), transitions that have a successor
         z_sum = np.zeros(nx + nu)
-        for Psi, Xn, Psin in self._lifted_pairs(episodes, basis, nx):
-            state.add(Psi, Xn)
-            # The joint rows are the state rows less an episode's last one: reuse G.
-            joint.G += state.last_gram
-            if len(Psin) < len(Psi):
-                joint.G -= np.outer(Psi[-1], Psi[-1])
-            joint.C += Psi[: len(Psin)].T @ Psin
+        for k, Psi, Xn, Psin in self._lifted_pairs(episodes, basis, nx):
+            with np.errstate(over="ignore", invalid="ignore"):
+                state.add(Psi, Xn)
+                # The joint rows are the state rows less an episode's last one: reuse G.
+                joint.G += state.last_gram
+                if len(Psin) < len(Psi):
+                    joint.G -= np.outer(Psi[-1], Psi[-1])
+                joint.C += Psi[: len(Psin)].T @ Psin
             joint.n += len(Psin)
             z_sum += Psi[:, 1 : 1 + nx + nu].sum(0)
+            if not all(np.isfinite(M).all() for M in (state.G, state.C, joint.G, joint.C)):
+                raise ArgumentError(
+                    f"episodes[{k}]: the sums of lifted products over its rows overflow the "
+                    f"float range under basis {basis.spec!r} (|psi| up to "
+                    f"{np.abs(Psi).max():.3g}); scale the data or choose a smaller basis"
+                )
         W_state = self._solve(state, "state")
         W_joint = self._solve(joint, "joint") if joint.n else np.zeros((m, m))
         K = W_joint.copy()
@@ -248,18 +313,24 @@ class EDMD:
         return self._model
 
     def _solve(self, normal, what):
+        """W = (G + ridge I)^-1 C, or the minimum-norm solution when G is rank deficient."""
         G = normal.G + self.ridge * np.eye(len(normal.G))
+        # G / scale has entries <= 1: the eigensolver and the factorisations cannot overflow
+        # inside (the solution and the rank test do not change)
+        scale = _scale(G)
+        G, C = G / scale, normal.C / scale
         eig = np.linalg.eigvalsh(G)
         if eig[0] > self.rcond * max(eig[-1], 1e-300):
-            return scipy.linalg.solve(G, normal.C, assume_a="pos")
+            return _finite(scipy.linalg.solve(G, C, assume_a="pos"), what)
+        low, high = float(eig[0]) * scale, float(eig[-1]) * scale  # Python floats: no warning
         warnings.warn(
             f"the lifted data are rank deficient ({what} part: smallest/largest eigenvalue of "
-            f"G = {eig[0]:.2e}/{eig[-1]:.2e}); using the minimum-norm least-squares solution. "
+            f"G = {low:.2e}/{high:.2e}); using the minimum-norm least-squares solution. "
             "Richer data (varied inputs, several starts) or ridge > 0 make it unique.",
             RankDeficiencyWarning,
             stacklevel=3,
         )
-        return scipy.linalg.lstsq(G, normal.C, cond=self.rcond)[0]
+        return _finite(scipy.linalg.lstsq(G, C, cond=self.rcond)[0], what)
 
     def partial_fit(self, episodes):
         """Add episodes by recursive least squares; returns the updated KoopmanModel.
@@ -268,7 +339,13 @@ class EDMD:
         round-off). A first call without a prior ``fit`` with ``ridge > 0`` starts the
         recursion from P = I / ridge, which equals the ridge batch fit; with ``ridge == 0`` a
         first call is a batch fit.
+
+        Raises
+        ------
+        ValueError
+            As :meth:`fit`; also episodes of other widths than the model's.
         """
+        self._basis()  # the parameters, before the recursion reads them
         if self._rls is None and not hasattr(self, "_model"):
             if self.ridge > 0:
                 return self._start_recursion(episodes)
@@ -279,17 +356,18 @@ class EDMD:
             raise DimensionError(
                 f"episodes have (nx, nu) = {(nx, nu)}, the model {(model.nx, model.nu)}"
             )
-        if self._rls is None:
-            self._init_rls_from_stats()
-        return self._rls_step(episodes)
+        rls, digest = self._rls, getattr(self, "_digest", None)
+        if rls is None:
+            rls, digest = self._rls_from_stats()
+        return self._rls_step(episodes, rls, model, digest)
 
     def _start_recursion(self, episodes):
         episodes, nx, nu, basis = self._prepare(episodes)
         basis = copy.deepcopy(basis).fit(_sample_rows(episodes, FIT_SAMPLE_ROWS))
         m = basis.n_features
         P = np.eye(m) / self.ridge
-        self._rls = (_RLS(P.copy(), np.zeros((m, nx))), _RLS(P.copy(), np.zeros((m, m))))
-        self._model = KoopmanModel(
+        rls = (_RLS(P.copy(), np.zeros((m, nx))), _RLS(P.copy(), np.zeros((m, m))))
+        model = KoopmanModel(
             basis=basis,
             K=np.zeros((m, m)),
             nx=nx,
@@ -299,40 +377,54 @@ class EDMD:
             n_samples=0,
             data_digest=None,
         )
-        self._digest = hashlib.sha256()
-        return self._rls_step(episodes)
+        return self._rls_step(episodes, rls, model, hashlib.sha256())
 
-    def _init_rls_from_stats(self):
+    def _rls_from_stats(self):
+        """The recursion's start from the last batch fit: (state, joint) _RLS and digest."""
         for normal in self._stats:
             G = normal.G + self.ridge * np.eye(len(normal.G))
-            if np.linalg.eigvalsh(G)[0] <= self.rcond * np.linalg.eigvalsh(G)[-1]:
+            eig = np.linalg.eigvalsh(G / _scale(G))
+            if eig[0] <= self.rcond * eig[-1]:
                 raise ArgumentError(
                     "cannot start recursive least squares: the data so far are rank deficient; "
                     "fit on richer data first or use ridge > 0"
                 )
         state, joint = self._stats
         m = len(state.G)
-        self._rls = tuple(
+        rls = tuple(
             _RLS(np.linalg.inv(n.G + self.ridge * np.eye(m)), w)
             for n, w in ((state, self._model.K[:, 1 : 1 + self._model.nx]), (joint, self._model.K))
         )
-        self._digest = hashlib.sha256(self._model.data_digest.encode())
+        return rls, hashlib.sha256(self._model.data_digest.encode())
 
-    def _rls_step(self, episodes):
-        model = self._model
-        state_rls, joint_rls = self._rls
+    def _rls_step(self, episodes, rls, model, digest):
+        """Update copies of ``rls`` with ``episodes``; keep them, the new model and the
+        digest only when every step succeeded (nothing half-updated is kept)."""
+        state_rls, joint_rls = (_RLS(r.P.copy(), r.W.copy()) for r in rls)
+        digest = digest.copy()
         z_sum = model.z_mean * model.n_samples
         n = model.n_samples
-        for Psi, Xn, Psin in self._lifted_pairs(episodes, model.basis, model.nx):
-            for s in range(0, len(Psi), 256):  # keep the Woodbury system small
-                state_rls.update(Psi[s : s + 256], Xn[s : s + 256])
-                if s < len(Psin):
-                    joint_rls.update(Psi[s : min(s + 256, len(Psin))], Psin[s : s + 256])
+        for k, Psi, Xn, Psin in self._lifted_pairs(episodes, model.basis, model.nx):
+            try:
+                with np.errstate(over="ignore", invalid="ignore"):
+                    for s in range(0, len(Psi), 256):  # keep the Woodbury system small
+                        state_rls.update(Psi[s : s + 256], Xn[s : s + 256])
+                        if s < len(Psin):
+                            joint_rls.update(Psi[s : min(s + 256, len(Psin))], Psin[s : s + 256])
+                if not (np.isfinite(state_rls.W).all() and np.isfinite(joint_rls.W).all()):
+                    raise NumericalError("the recursive least-squares solution overflows")
+            except NumericalError as exc:
+                raise ArgumentError(
+                    f"episodes[{k}]: {exc} under basis {model.basis.spec!r} (|psi| up to "
+                    f"{np.abs(Psi).max():.3g}); scale the data, use a larger ridge or a smaller "
+                    "basis"
+                ) from exc
             z_sum += Psi[:, 1 : 1 + model.nx + model.nu].sum(0)
             n += len(Psi)
-        self._digest.update(episodes_digest(episodes).encode())
         K = joint_rls.W.copy()
         K[:, 1 : 1 + model.nx] = state_rls.W
+        digest.update(episodes_digest(episodes).encode())
+        self._rls, self._digest = (state_rls, joint_rls), digest
         self._model = KoopmanModel(
             basis=model.basis,
             K=K,
@@ -341,9 +433,25 @@ class EDMD:
             dt=model.dt,
             z_mean=z_sum / n,
             n_samples=n,
-            data_digest=self._digest.hexdigest(),
+            data_digest=digest.hexdigest(),
         )
         return self._model
+
+
+def _scale(G):
+    """A positive scale of the square matrix ``G``: its largest absolute entry (1 if 0)."""
+    top = float(np.abs(G).max()) if G.size else 0.0
+    return top if top > 0.0 else 1.0
+
+
+def _finite(W, what):
+    """``W`` if every entry is finite, else an ArgumentError (the data, not the code)."""
+    if not np.isfinite(W).all():
+        raise ArgumentError(
+            f"the least-squares solution ({what} part) is not finite: the data are too badly "
+            "conditioned for this basis; scale the data, use ridge > 0 or a smaller basis"
+        )
+    return W
 
 
 def _sample_rows(episodes, n_max):
@@ -390,26 +498,63 @@ class KoopmanModel:
         return self.K[:, 1 : 1 + self.nx]
 
     def predict(self, x, u):
-        """Next state from ``x`` (nx,) or (n, nx) and ``u`` (nu,) or (n, nu)."""
-        x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
+        """Next state from ``x`` (nx,) or (n, nx) and ``u`` (nu,) or (n, nu).
+
+        Raises
+        ------
+        ArgumentError
+            A non-finite entry of ``x`` or ``u`` (named, with its index).
+        DimensionError
+            Shapes other than those above.
+        NumericalError
+            The prediction leaves the float range (a model evaluated far outside its data).
+        """
+        x = as_array(x, "x")
+        u = as_array(u, "u")
         single = x.ndim == 1
         x, u = np.atleast_2d(x), np.atleast_2d(u)
-        if x.shape[1] != self.nx or u.shape[1] != self.nu or len(x) != len(u):
+        if x.ndim != 2 or x.shape[1] != self.nx or u.shape != (len(x), self.nu):
             raise DimensionError(
                 f"x must be (n, {self.nx}) and u (n, {self.nu}), got {x.shape} and {u.shape}"
             )
-        out = self.basis.transform(np.hstack([x, u])) @ self.K_state
+        with np.errstate(over="ignore", invalid="ignore"):
+            out = self.basis.transform(np.hstack([x, u])) @ self.K_state
+        if not np.isfinite(out).all():
+            row = int(np.argwhere(~np.isfinite(out))[0][0])
+            raise NumericalError(
+                f"the model's prediction from row {row} of (x, u) is not finite: it leaves the "
+                "float range there"
+            )
         return out[0] if single else out
 
     def rollout(self, x0, U):
-        """Simulate from ``x0`` (nx,) under inputs ``U`` (T, nu); returns X (T+1, nx)."""
-        U = np.asarray(U, dtype=float)
+        """Simulate from ``x0`` (nx,) under inputs ``U`` (T, nu); returns X (T+1, nx).
+
+        Raises
+        ------
+        ArgumentError
+            A non-finite entry of ``x0`` or ``U``.
+        DimensionError
+            Shapes other than those above.
+        NumericalError
+            The simulated state leaves the float range (the model diverges under ``U``); the
+            message gives the step.
+        """
+        x0 = as_array(x0, "x0", shape=(self.nx,))
+        U = as_array(U, "U", finite=False)
         if U.ndim != 2 or U.shape[1] != self.nu:
             raise DimensionError(f"U must have shape (T, {self.nu}), got {U.shape}")
+        U = as_array(U, "U")
         X = np.empty((len(U) + 1, self.nx))
         X[0] = x0
         for t, u in enumerate(U):
-            X[t + 1] = self.predict(X[t], u)
+            try:
+                X[t + 1] = self.predict(X[t], u)
+            except NumericalError as exc:
+                raise NumericalError(
+                    f"rollout: the state leaves the float range at step {t + 1} of {len(U)} "
+                    "(the model diverges under U)"
+                ) from exc
         return X
 
     def linearize(self, x0=None, u0=None):
@@ -421,8 +566,8 @@ class KoopmanModel:
         """
         if self.K is None:
             raise NotFittedError("model is not fitted")
-        x0 = self.z_mean[: self.nx] if x0 is None else np.asarray(x0, dtype=float)
-        u0 = self.z_mean[self.nx :] if u0 is None else np.asarray(u0, dtype=float)
+        x0 = self.z_mean[: self.nx] if x0 is None else as_array(x0, "x0")
+        u0 = self.z_mean[self.nx :] if u0 is None else as_array(u0, "u0")
         if x0.shape != (self.nx,) or u0.shape != (self.nu,):
             raise DimensionError(
                 f"x0 must be ({self.nx},) and u0 ({self.nu},), got {x0.shape} and {u0.shape}"

@@ -12,6 +12,7 @@ __all__ = [
     "NotFittedError",
     "RankDeficiencyWarning",
     "NotStabilizableError",
+    "NumericalError",
     "RiccatiError",
     "ModelFileError",
     "UnknownNameError",
@@ -42,7 +43,12 @@ class NotStabilizableError(MPCKoopmanError, ValueError):
     """(A, B) has an unstable mode that the input cannot reach: no stabilising LQR exists."""
 
 
-class RiccatiError(MPCKoopmanError, ArithmeticError):
+class NumericalError(MPCKoopmanError, ArithmeticError):
+    """A computation failed on valid input: a model's prediction leaves the float range, a
+    factorisation or an equation has no solution. The message says what and where."""
+
+
+class RiccatiError(NumericalError):
     """The discrete algebraic Riccati equation could not be solved."""
 
 

@@ -22,11 +22,23 @@ interval of each input in which its actuator does nothing (the lander's main eng
 user who leaves the main engine off agrees with a u* that asks for ``-0.3`` (also off), and a
 side command of 0.8 disagrees with a u* of 0.3 (which fires nothing). Without dead zones the
 raw signs are compared, exactly as the paper did.
+
+Inputs and specs
+----------------
+A gate called directly, ``gate(u_user, u_opt)``, refuses NaN and inf with an
+:class:`~mpc_koopman.errors.ArgumentError` (it never turns them into an output); for finite
+inputs every built-in gate's output is finite and lies per dimension between
+``min(u_user, u_opt, 0)`` and ``max(u_user, u_opt, 0)``, so inside any input box that holds
+both inputs and 0. Inside :class:`~mpc_koopman.SharedController` the step's own policy applies
+instead (a non-finite user input reads as 0; no u*: the fallback input). A spec such as
+``"half-plane:dead_low=[-inf,-0.5],dead_high=[0,0.5]"`` is checked whole before a gate is
+built: an unknown name or option, a malformed option, a bad value are each one line.
 """
 
 import numpy as np
 
-from ._validation import as_vector, check_scalar
+from ._validation import as_array, check_dead_zones, check_scalar
+from .errors import DimensionError
 from .registry import Registry
 
 __all__ = [
@@ -51,22 +63,43 @@ class Gate:
     Parameters
     ----------
     dead_low, dead_high : array_like, (nu,), optional
-        Per input, the closed interval in which the actuator is off. Both or neither.
+        Per input, the closed interval in which the actuator is off (``-inf``/``inf`` for a
+        one-sided zone; no NaN). Both or neither; vectors, one entry per input.
+    nu : int, optional
+        The number of inputs, when known: the dead zones and every call are checked against
+        it. :class:`~mpc_koopman.SharedController` checks the gate against its controller's
+        nu (:meth:`check_nu`) when it is built.
+
+    Raises
+    ------
+    ArgumentError, DimensionError
+        Bad dead zones (see :func:`~mpc_koopman._validation.check_dead_zones`) or ``nu``.
     """
 
     name = ""
 
-    def __init__(self, dead_low=None, dead_high=None):
-        if (dead_low is None) != (dead_high is None):
-            raise ValueError("give both dead_low and dead_high, or neither")
-        if dead_low is not None:
-            dead_low = as_vector(dead_low, "dead_low", finite=False)
-            dead_high = as_vector(dead_high, "dead_high", len(dead_low), finite=False)
-            if np.any(dead_low > dead_high):
-                raise ValueError(f"dead_low must be <= dead_high, got {dead_low} and {dead_high}")
-        self.dead_low, self.dead_high = dead_low, dead_high
-        if dead_low is not None:
-            self._lo, self._hi = dead_low.tolist(), dead_high.tolist()
+    def __init__(self, dead_low=None, dead_high=None, nu=None):
+        if nu is not None:
+            nu = int(check_scalar(nu, "nu", low=1, integer=True))
+        self.dead_low, self.dead_high = check_dead_zones(dead_low, dead_high, nu)
+        self.nu = nu
+        if self.dead_low is not None:
+            self._lo, self._hi = self.dead_low.tolist(), self.dead_high.tolist()
+
+    def check_nu(self, nu):
+        """Check that this gate can serve a system of ``nu`` inputs; returns ``nu``.
+
+        Raises
+        ------
+        DimensionError
+            The dead zones, or the ``nu`` the gate was built with, are for another number of
+            inputs (the message names ``dead_low``/``dead_high``, expected and found lengths).
+        """
+        if self.nu is not None and nu != self.nu:
+            raise DimensionError(f"the gate was built for nu = {self.nu} inputs, not {nu}")
+        if self.dead_low is not None:
+            check_dead_zones(self.dead_low, self.dead_high, nu)
+        return nu
 
     def _signs(self, values):
         """Effective signs (-1, 0, 1) of a list of floats, one per input."""
@@ -77,30 +110,61 @@ class Gate:
             for v, lo, hi in zip(values, self._lo, self._hi)
         ]
 
-    def effective_sign(self, u):
-        """Sign of what each actuator does: -1, 0 or +1 per dimension of ``u`` (nu,)."""
-        return np.array(self._signs(np.asarray(u, dtype=float).tolist()), dtype=float)
-
-    def agreement(self, u_user, u_opt):
-        """Per dimension, whether the user's input lies in u*'s half-plane: bool (nu,)."""
-        return self.effective_sign(u_user) == self.effective_sign(u_opt)
-
-    def __call__(self, u_user, u_opt):
-        """The applied input (nu,) from the user's ``u_user`` (nu,) and the optimal ``u_opt``."""
-        u_user = np.asarray(u_user, dtype=float)
-        u_opt = np.asarray(u_opt, dtype=float)
-        if u_user.shape != u_opt.shape or u_user.ndim != 1:
-            raise ValueError(
+    def _check_call(self, u_user, u_opt):
+        """``u_user``, ``u_opt`` as finite float vectors of one shape (nu,), or raise."""
+        nu = self.nu
+        if nu is None and self.dead_low is not None:
+            nu = len(self.dead_low)
+        u_user = as_array(u_user, "u_user", ndim=1)
+        u_opt = as_array(u_opt, "u_opt", ndim=1)
+        if u_user.shape != u_opt.shape:
+            raise DimensionError(
                 "u_user and u_opt must be vectors of the same shape (nu,), got "
                 f"{u_user.shape} and {u_opt.shape}"
             )
-        return self.apply(u_user, u_opt)[0]
+        if nu is not None and len(u_user) != nu:
+            raise DimensionError(f"u_user and u_opt must have shape ({nu},), got {u_user.shape}")
+        return u_user, u_opt
+
+    def effective_sign(self, u):
+        """Sign of what each actuator does: -1, 0 or +1 per dimension of ``u`` (nu,)."""
+        u = as_array(u, "u", ndim=1, finite=False)
+        if self.dead_low is not None and len(u) != len(self.dead_low):
+            raise DimensionError(f"u must have shape ({len(self.dead_low)},), got {u.shape}")
+        return np.array(self._signs(u.tolist()), dtype=float)
+
+    def agreement(self, u_user, u_opt):
+        """Per dimension, whether the user's input lies in u*'s half-plane: bool (nu,).
+
+        The inputs are checked as by :meth:`__call__` (finite vectors of one shape)."""
+        return self.apply(*self._check_call(u_user, u_opt))[1]
+
+    def __call__(self, u_user, u_opt):
+        """The applied input (nu,) from the user's ``u_user`` (nu,) and the optimal ``u_opt``.
+
+        Both must be finite vectors of one shape (of length ``nu`` when the gate knows it):
+        a gate called directly refuses NaN and inf (``ArgumentError``) rather than pass them
+        on. (:class:`~mpc_koopman.SharedController` instead reads a non-finite user input as
+        0 and falls back when u* is not finite, as its docstring says.)
+
+        For finite inputs the output is finite and lies between ``min(u_user, u_opt, 0)``
+        and ``max(u_user, u_opt, 0)`` per dimension for every built-in gate.
+
+        Raises
+        ------
+        ArgumentError
+            A non-numeric or non-finite entry (named, with its index).
+        DimensionError
+            Not vectors, of different shapes, or of another length than the gate's ``nu``.
+        """
+        return self.apply(*self._check_call(u_user, u_opt))[0]
 
     def apply(self, u_user, u_opt):
         """The applied input and the per-dimension agreement, computed once for both.
 
-        ``u_user`` and ``u_opt`` must already be float vectors of one shape (nu,); no checks
-        are made (:meth:`__call__` makes them).
+        ``u_user`` and ``u_opt`` must already be finite float vectors of one shape (nu,) (the
+        dead zones' length); no checks are made (:meth:`__call__` makes them, the
+        shared-control step makes its own).
 
         Returns
         -------
@@ -173,13 +237,16 @@ class Magnitude(Gate):
     Parameters
     ----------
     delta : float
-        Half-width of the box (>= 0); 0 is full autonomy, large values pass the user.
+        Half-width of the box (>= 0, finite), in input units; 0 is full autonomy, large
+        values pass the user.
+    dead_low, dead_high, nu :
+        As for :class:`Gate`.
     """
 
     name = "magnitude"
 
-    def __init__(self, delta=0.3, **dead_zones):
-        super().__init__(**dead_zones)
+    def __init__(self, delta=0.3, dead_low=None, dead_high=None, nu=None):
+        super().__init__(dead_low, dead_high, nu)
         self.delta = float(check_scalar(delta, "delta", low=0.0))
 
     def _rule(self, user, opt, agree):
@@ -209,19 +276,33 @@ class Replace(Gate):
 
 @REGISTRY.register("blend")
 class Blend(Gate):
-    """Linear arbitration alpha u* + (1 - alpha) u_user, alpha in [0, 1]."""
+    """Linear arbitration alpha u* + (1 - alpha) u_user, alpha in [0, 1].
+
+    The result is kept between u_user and u* (rounding could otherwise carry a mix of two
+    values near the float limit past the larger one, to inf).
+
+    Parameters
+    ----------
+    alpha : float
+        Weight of u*, in [0, 1]: 0 is the user alone, 1 full autonomy.
+    dead_low, dead_high, nu :
+        As for :class:`Gate`.
+    """
 
     name = "blend"
 
-    def __init__(self, alpha=0.5, **dead_zones):
-        super().__init__(**dead_zones)
+    def __init__(self, alpha=0.5, dead_low=None, dead_high=None, nu=None):
+        super().__init__(dead_low, dead_high, nu)
         self.alpha = float(check_scalar(alpha, "alpha", low=0.0, high=1.0))
 
     def _rule(self, user, opt, agree):
-        return self.alpha * opt + (1.0 - self.alpha) * user
+        v = self.alpha * opt + (1.0 - self.alpha) * user
+        lo, hi = (opt, user) if opt < user else (user, opt)
+        return lo if v < lo else hi if v > hi else v
 
     def _rule_array(self, user, opt, agree):
-        return self.alpha * opt + (1.0 - self.alpha) * user
+        v = self.alpha * opt + (1.0 - self.alpha) * user
+        return np.minimum(np.maximum(v, np.minimum(user, opt)), np.maximum(user, opt))
 
     def _options(self):
         return {"alpha": self.alpha}

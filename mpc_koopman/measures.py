@@ -47,7 +47,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ._validation import as_array, as_vector, check_scalar
+from ._validation import as_array, as_vector, check_dead_zones, check_scalar
 from .errors import ArgumentError, DimensionError
 
 __all__ = [
@@ -92,13 +92,6 @@ def path_length(P):
     return float(np.sqrt((np.diff(P, axis=0) ** 2).sum(axis=1)).sum())
 
 
-def _dead_zone(dead, name, nu):
-    dead = as_vector(dead, name, nu, finite=False)
-    if np.isnan(dead).any():
-        raise ArgumentError(f"{name} must not contain NaN")
-    return dead
-
-
 def actuated(U, dead_low, dead_high):
     """Inputs as the actuators act on them: values inside a dead zone become 0.
 
@@ -108,7 +101,9 @@ def actuated(U, dead_low, dead_high):
         Inputs.
     dead_low, dead_high : array_like, (nu,)
         Per input, the closed interval in which the actuator does nothing (``-inf``/``inf``
-        allowed for a one-sided zone).
+        allowed for a one-sided zone); checked as a gate checks its dead zones
+        (:func:`~mpc_koopman._validation.check_dead_zones`: vectors of nu entries, no NaN,
+        ``dead_low <= dead_high``).
 
     Returns
     -------
@@ -116,8 +111,7 @@ def actuated(U, dead_low, dead_high):
         ``U`` with every entry in ``[dead_low, dead_high]`` set to 0.
     """
     U = as_array(U, "U", ndim=2)
-    low = _dead_zone(dead_low, "dead_low", U.shape[1])
-    high = _dead_zone(dead_high, "dead_high", U.shape[1])
+    low, high = check_dead_zones(dead_low, dead_high, U.shape[1])
     return np.where((U >= low) & (U <= high), 0.0, U)
 
 

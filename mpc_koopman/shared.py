@@ -12,14 +12,28 @@ Failure policy (never a NaN to an actuator)
   (all actuators off). ``info["fallback"]`` names the reason.
 * A non-finite user input (a glitching device) is read as 0 in that dimension;
   ``info["user_fault"]`` is True.
+* The applied input is then clipped to ``[u_min, u_max]``: it is always finite and inside
+  the box, whatever finite or non-finite ``x`` and ``u_user`` are given.
+
+Argument checks (programming errors, raised, never a fallback)
+--------------------------------------------------------------
+At construction, where the number of inputs nu is known from the controller (its
+``model.nu``, else the length of its ``u_min``/``u_max``, else of the bounds given): the
+bounds must be (nu,) or scalars, without NaN, with ``u_min <= u_max``; a :class:`Gate`'s dead
+zones must have nu entries (:meth:`Gate.check_nu`); ``x_ref`` must have the model's nx.
+When nothing tells nu, the same checks run on the first step, with the user input's length.
+On each step: ``x`` must have the length of ``x_ref`` and ``u_user`` nu entries; a
+controller's u* and a gate's output must have shape (nu,)
+(:class:`~mpc_koopman.errors.DimensionError`).
 """
 
 from math import isfinite
+from numbers import Integral
 
 import numpy as np
 
-from ._validation import as_vector
-from .errors import DimensionError
+from ._validation import as_array, as_vector
+from .errors import ArgumentError, DimensionError
 from .gating import Gate
 from .lqr import LQRController
 
@@ -39,14 +53,24 @@ class SharedController:
         Anything with ``control(x, x_ref) -> u (nu,)`` (``LQRController``, ``MPC``); its
         ``status`` attribute, if any, is reported.
     gate : Gate or callable
-        ``gate(u_user, u_opt) -> u_applied``.
+        ``gate(u_user, u_opt) -> u_applied``, arrays (nu,).
     x_ref : array_like, (nx,)
-        The reference (goal) state.
-    u_min, u_max : array_like, (nu,), optional
-        Bounds of the applied input; default the controller's ``u_min``/``u_max`` if it has
-        them, else none.
+        The reference (goal) state, finite.
+    u_min, u_max : array_like, (nu,) or float, optional
+        Bounds of the applied input (``-inf``/``inf`` for none); default the controller's
+        ``u_min``/``u_max`` if it has them, else none.
     on_failure : {"user", "zero"}
         What to apply when u* is unavailable (see the module docstring).
+
+    Raises
+    ------
+    TypeError
+        ``controller`` without ``control``, ``gate`` not callable.
+    ArgumentError
+        A bad ``on_failure``, NaN or inverted bounds, a non-finite ``x_ref``.
+    DimensionError
+        Bounds, dead zones of the gate or ``x_ref`` of another length than the controller's
+        (the message names the argument, the expected and the found length).
     """
 
     def __init__(self, controller, gate, x_ref, u_min=None, u_max=None, on_failure="user"):
@@ -55,19 +79,44 @@ class SharedController:
         if not callable(gate):
             raise TypeError("gate must be callable as gate(u_user, u_opt)")
         if on_failure not in ("user", "zero"):
-            raise ValueError(f"on_failure must be 'user' or 'zero', got {on_failure!r}")
+            raise ArgumentError(f"on_failure must be 'user' or 'zero', got {on_failure!r}")
         self.controller, self.gate, self.on_failure = controller, gate, on_failure
         self.x_ref = as_vector(x_ref, "x_ref")
         self.x_ref.flags.writeable = False  # lets controllers cache what depends on it
-        self.u_min = np.asarray(
-            getattr(controller, "u_min", -np.inf) if u_min is None else u_min, dtype=float
-        )
-        self.u_max = np.asarray(
-            getattr(controller, "u_max", np.inf) if u_max is None else u_max, dtype=float
-        )
+        nx, nu = _controller_shape(controller)
+        if nx is not None and len(self.x_ref) != nx:
+            raise DimensionError(
+                f"x_ref must have shape ({nx},), the controller's state, got {self.x_ref.shape}"
+            )
+        bounds = []
+        for name, given in (("u_min", u_min), ("u_max", u_max)):
+            default = -np.inf if name == "u_min" else np.inf
+            b = getattr(controller, name, default) if given is None else given
+            b = as_array(b, name, finite=False)
+            if b.ndim > 1:
+                raise DimensionError(f"{name} must be a vector (nu,) or a scalar, got {b.shape}")
+            if nu is None and b.ndim == 1:
+                nu = len(b)
+            bounds.append(b)
+        self.u_min, self.u_max = bounds
         self._apply = gate.apply_list if isinstance(gate, Gate) else _generic_apply(gate)
         self._fast_control = callable(getattr(controller, "control_list", None))
-        self._bounds = None  # u_min, u_max as lists of floats, broadcast on the first step
+        self._nx = len(self.x_ref)
+        self._nu = self._bounds = None  # nu, and u_min, u_max as lists of floats
+        if nu is not None:
+            self._set_nu(nu)
+        else:  # scalar bounds; nu comes with the first step
+            _check_box(self.u_min, self.u_max)
+
+    def _set_nu(self, nu):
+        """Check the bounds and the gate against ``nu`` inputs; keep the bounds as lists."""
+        self.u_min = as_vector(self.u_min, "u_min", nu, finite=False)
+        self.u_max = as_vector(self.u_max, "u_max", nu, finite=False)
+        _check_box(self.u_min, self.u_max)
+        if isinstance(self.gate, Gate):
+            self.gate.check_nu(nu)
+        self._bounds = (self.u_min.tolist(), self.u_max.tolist())
+        self._nu = nu
 
     def step(self, x, u_user):
         """One shared-control step.
@@ -86,9 +135,20 @@ class SharedController:
         info : dict
             ``u_opt`` (nu,) or None, ``agree`` bool (nu,) (None when u* is unavailable),
             ``status`` (the controller's), ``fallback`` (None or the reason), ``user_fault``.
+
+        Raises
+        ------
+        ArgumentError, DimensionError
+            Non-numeric ``x`` or ``u_user``, or of the wrong shape; a u* or gate output of
+            another shape than (nu,). (Non-finite values are not errors: see the module
+            docstring.)
         """
-        x = np.asarray(x, dtype=float)
-        u_user = np.asarray(u_user, dtype=float)
+        try:
+            x = np.asarray(x, dtype=float)
+            u_user = np.asarray(u_user, dtype=float)
+        except (TypeError, ValueError, OverflowError):  # name the culprit
+            x = as_array(x, "x", finite=False)
+            u_user = as_array(u_user, "u_user", finite=False)
         for name, a in (("x", x), ("u_user", u_user)):
             if a.ndim != 1:
                 raise DimensionError(f"{name} must be a vector, got shape {a.shape}")
@@ -129,8 +189,7 @@ class SharedController:
         if type(controller) is not LQRController or not self.gate_has_array_form():
             return None
         u0, K = controller.law(self.x_ref)
-        bounds = [np.broadcast_to(b, u0.shape) for b in (self.u_min, self.u_max)]
-        return u0, K, controller.u_min, controller.u_max, *bounds
+        return u0, K, controller.u_min, controller.u_max, self.u_min, self.u_max
 
     def _control(self, x):
         """u* (list) for x (list): the controller's ``control_list`` if it has one (the
@@ -142,6 +201,16 @@ class SharedController:
 
     def _step(self, x, uu):
         """The step on lists: (u_applied, u_opt, agree, fallback reason, user_fault)."""
+        nu = self._nu
+        if len(uu) != nu:
+            if nu is not None:
+                raise DimensionError(
+                    f"u_user must have the controller's input shape ({nu},), got ({len(uu)},)"
+                )
+            self._set_nu(len(uu))  # nothing told nu before the first step
+            nu = self._nu
+        if len(x) != self._nx:
+            raise DimensionError(f"x must have shape ({self._nx},) as x_ref, got ({len(x)},)")
         user_fault = not all(map(isfinite, uu))
         if user_fault:
             uu = [v if isfinite(v) else 0.0 for v in uu]
@@ -154,30 +223,22 @@ class SharedController:
             except _NUMERICAL_ERRORS as exc:
                 reason = f"controller failed: {type(exc).__name__}: {exc}"
             else:
+                if len(u_opt) != nu:
+                    raise DimensionError(
+                        f"the controller returned u* of shape ({len(u_opt)},), expected ({nu},)"
+                    )
                 if not all(map(isfinite, u_opt)):
                     reason, u_opt = "controller returned a non-finite input", None
         if reason is None:
-            if len(uu) != len(u_opt):
-                raise DimensionError(
-                    f"u_user must have the controller's input shape ({len(u_opt)},), got "
-                    f"({len(uu)},)"
-                )
             u, agree = self._apply(uu, u_opt)
+            if len(u) != nu:
+                raise DimensionError(f"the gate returned shape ({len(u)},), expected ({nu},)")
             if not all(map(isfinite, u)):  # a custom gate's fault: no NaN goes to an actuator
                 reason, agree = "gate returned a non-finite input", None
         if reason is not None:
-            u = uu if self.on_failure == "user" else [0.0] * len(uu)
-        if self._bounds is None or len(self._bounds[0]) != len(u):
-            self._bounds = [
-                np.broadcast_to(b, (len(u),)).tolist() for b in (self.u_min, self.u_max)
-            ]
-        return (
-            [min(max(v, lo), hi) for v, lo, hi in zip(u, *self._bounds)],
-            u_opt,
-            agree,
-            reason,
-            user_fault,
-        )
+            u = uu if self.on_failure == "user" else [0.0] * nu
+        lo, hi = self._bounds
+        return [min(max(v, l), h) for v, l, h in zip(u, lo, hi)], u_opt, agree, reason, user_fault
 
 
 def step_lqr_batch(x, u_user, law, gates, zero):
@@ -225,11 +286,40 @@ def step_lqr_batch(x, u_user, law, gates, zero):
     return np.minimum(np.maximum(u, bound_low), bound_high), u_opt
 
 
+def _controller_shape(controller):
+    """(nx, nu) of a controller as far as it tells them (its ``model``), else None each."""
+    model = getattr(controller, "model", None)
+    nx, nu = getattr(model, "nx", None), getattr(model, "nu", None)
+    return tuple(int(n) if isinstance(n, Integral) else None for n in (nx, nu))
+
+
+def _check_box(u_min, u_max):
+    """Bounds of the applied input (broadcastable arrays): no NaN, u_min <= u_max, and a
+    finite value can lie between them (u_min < inf, u_max > -inf)."""
+    for name, b in (("u_min", u_min), ("u_max", u_max)):
+        if np.isnan(b).any():
+            raise ArgumentError(f"{name} must not contain NaN, got {b}")
+    if np.any(u_min > u_max):
+        raise ArgumentError(f"u_min must be <= u_max, got {u_min} and {u_max}")
+    if np.any(u_min == np.inf) or np.any(u_max == -np.inf):
+        raise ArgumentError(f"the box [u_min, u_max] holds no finite input: {u_min}, {u_max}")
+
+
 def _generic_apply(gate):
-    """``apply_list`` for a plain callable gate: its output, and the raw sign agreement."""
+    """``apply_list`` for a plain callable gate: its output, and the raw sign agreement.
+
+    The output must be numeric of shape (nu,) (``ArgumentError``/``DimensionError``)."""
 
     def apply(u_user, u_opt):
-        u = np.asarray(gate(np.array(u_user), np.array(u_opt)), dtype=float).ravel().tolist()
-        return u, [(a > 0) - (a < 0) == (b > 0) - (b < 0) for a, b in zip(u_user, u_opt)]
+        out = gate(np.array(u_user), np.array(u_opt))
+        try:
+            u = np.asarray(out, dtype=float)
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise ArgumentError(
+                f"the gate must return a numeric array (nu,), got {type(out).__name__}"
+            ) from exc
+        if u.shape != (len(u_user),):
+            raise DimensionError(f"the gate returned shape {u.shape}, expected ({len(u_user)},)")
+        return u.tolist(), [(a > 0) - (a < 0) == (b > 0) - (b < 0) for a, b in zip(u_user, u_opt)]
 
     return apply
