@@ -64,7 +64,7 @@ def run(args):
     from ..study import TrialRecord
 
     task = load_scenario(args.scenario)
-    get_basis(args.basis)  # a bad spec is refused before any file is read
+    get_basis(args.basis).check_dimension(task.nx + task.nu)  # before any file is read
     records = [TrialRecord.load(f) for f in trial_files(args.data)]
     if args.phase:
         records = [r for r in records if r.phase in args.phase]

@@ -156,10 +156,13 @@ def finish(app, args):
     return line
 
 
-def study_config(args, **kw):
+def study_config(args, task, **kw):
+    """The StudyConfig of the options, checked against ``task`` before any window opens."""
     from ..study import StudyConfig
 
-    return StudyConfig(**control_kwargs(args), seed=args.seed, **kw)
+    config = StudyConfig(**control_kwargs(args), seed=args.seed, **kw)
+    config.check_task(task)
+    return config
 
 
 def run(args):
@@ -171,7 +174,7 @@ def run(args):
     from ..study.trial import record, shared_control
 
     task = load_scenario(args.scenario)
-    config = study_config(args)
+    config = study_config(args, task)
     shared, extra = None, {"gate": "user-only", "controller": None, "model": None}
     if args.paradigm == "shared":
         model = LinearModel.load(args.model) if args.model else pilot_model(task)

@@ -147,7 +147,9 @@ def run(args):
 
     participant_row(args.participant)  # fail before any window if the ID has no number
     task = load_scenario(args.scenario)
-    config = study_config(args, trials=args.trials, observed=args.observed, streak=args.streak)
+    config = study_config(
+        args, task, trials=args.trials, observed=args.observed, streak=args.streak
+    )
     models = {
         "general": _model(args.general, task),
         "expert": _model(args.expert, task),

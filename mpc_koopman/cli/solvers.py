@@ -61,7 +61,7 @@ def compare(args):
     if args.quick:
         horizons, steps = [h for h in horizons if h <= 30] or horizons[:1], min(steps, 40)
     names = solvers.available()
-    if args.solvers:
+    if args.solvers is not None:
         wanted = args.solvers.split(",")
         unknown = sorted(set(wanted) - set(names))
         if unknown:

@@ -143,6 +143,7 @@ def run(args):
 
     config = config_from(args)
     task = load_scenario(config.scenario)
+    config.check_task(task)
     with executor_for(args) as executor:
         results = run_study(
             config, task, args.out, executor=executor, progress=not args.no_progress

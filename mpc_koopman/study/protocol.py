@@ -133,6 +133,19 @@ class StudyConfig:
                 + ", ".join(solvers.available())
             )
 
+    def check_task(self, task):
+        """Refuse, before any trial is flown, options that the task's sizes make impossible:
+        a basis too large for the joint state, a gate whose dead zones do not fit the
+        inputs, an MPC whose QP would not fit in memory."""
+        from ..basis import get as get_basis
+        from ..mpc import check_size
+        from .trial import make_gate
+
+        get_basis(self.basis).check_dimension(task.nx + task.nu)
+        make_gate(task, self).check_nu(task.nu)
+        if self.controller == "mpc":
+            check_size(task.nx, task.nu, self.horizon)
+
     def to_dict(self):
         return asdict(self)
 

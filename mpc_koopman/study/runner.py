@@ -285,6 +285,7 @@ def run_study(config, task, out, executor=None, progress=True):
     """
     if not isinstance(config, StudyConfig):
         raise TypeError(f"config must be a StudyConfig, got {type(config).__name__}")
+    config.check_task(task)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     for stale in out.rglob(".*.part"):  # temporaries of writes a killed run did not finish

@@ -2,7 +2,7 @@
 
 from .records import TrialRecord
 
-__all__ = ["fly", "make_controller", "shared_control", "record"]
+__all__ = ["fly", "make_controller", "make_gate", "shared_control", "record"]
 
 
 def make_controller(model, task, config):
@@ -25,15 +25,22 @@ def make_controller(model, task, config):
     return MPC(model, task.Q, task.R, config.horizon, task.u_min, task.u_max, solver=config.solver)
 
 
+def make_gate(task, config):
+    """The gate of a study's shared control: ``config.gate``, through the task's dead zones
+    when ``config.actuator_aware``."""
+    from ..gating import get as get_gate
+
+    dead = {"dead_low": task.dead_low, "dead_high": task.dead_high} if config.actuator_aware else {}
+    return get_gate(config.gate, **dead)
+
+
 def shared_control(model, task, config):
     """The SharedController of a shared-control block on ``model`` (the config's controller
     and gate, through the dead zones when ``config.actuator_aware``), and the ``extra``
     fields of a trial record that describe it."""
-    from ..gating import get as get_gate
     from ..shared import SharedController
 
-    dead = {"dead_low": task.dead_low, "dead_high": task.dead_high} if config.actuator_aware else {}
-    gate = get_gate(config.gate, **dead)
+    gate = make_gate(task, config)
     shared = SharedController(make_controller(model, task, config), gate, task.x_goal)
     return shared, {
         "gate": gate.spec,
