@@ -5,16 +5,42 @@ the reference (see :meth:`LinearModel.steady_input`); the paper's controller wit
 affine term is the special case c = 0.
 """
 
+from math import isfinite
 from operator import mul
 
 import numpy as np
 import scipy.linalg
 
 from ._validation import as_array, as_vector, check_symmetric_psd
-from .errors import DimensionError, NotStabilizableError, RiccatiError
+from .errors import ArgumentError, DimensionError, NotStabilizableError, RiccatiError
 from .linear_model import LinearModel
 
-__all__ = ["lqr", "check_stabilizable", "LQRController"]
+__all__ = ["lqr", "check_stabilizable", "check_box", "LQRController"]
+
+
+def check_box(low, high, name, n):
+    """Lower and upper bounds ``{name}_min``, ``{name}_max`` as float vectors (n,) each.
+
+    A scalar is broadcast. ``-inf`` in the lower and ``inf`` in the upper bound mean "no
+    bound" on that entry; NaN, ``inf`` in the lower or ``-inf`` in the upper bound are
+    refused, and so is ``low > high``.
+
+    Raises
+    ------
+    DimensionError
+        A bound of another length than ``n``.
+    ArgumentError
+        A refused entry (the message names the bound).
+    """
+    lo = as_vector(low, f"{name}_min", n, finite=False)
+    hi = as_vector(high, f"{name}_max", n, finite=False)
+    for arr, which, wrong in ((lo, "min", np.inf), (hi, "max", -np.inf)):
+        if np.isnan(arr).any() or (arr == wrong).any():
+            raise ArgumentError(f"{name}_{which} must not hold NaN or {wrong} (use "
+                                f"{-wrong} for no bound), got {arr}")
+    if np.any(lo > hi):
+        raise ArgumentError(f"{name}_min must be <= {name}_max, got {lo} and {hi}")
+    return lo, hi
 
 
 def check_stabilizable(A, B, *, tol=1e-9):
@@ -104,7 +130,7 @@ class LQRController:
     Q : array_like, (nx, nx)
     R : array_like, (nu, nu)
     u_min, u_max : array_like, (nu,) or float
-        Input bounds; ``-inf``/``inf`` for none.
+        Input bounds; ``-inf`` (``u_min``) / ``inf`` (``u_max``) for none, never NaN.
 
     Attributes
     ----------
@@ -112,6 +138,19 @@ class LQRController:
     P : ndarray, (nx, nx)
     status : str
         ``"optimal"`` when the law's input lay inside the bounds, ``"clipped"`` otherwise.
+
+    Raises
+    ------
+    TypeError
+        ``model`` is not a LinearModel.
+    DimensionError, ArgumentError
+        As :func:`lqr`, and bounds refused by :func:`check_box`.
+
+    Notes
+    -----
+    A state so large that K x overflows still gets the input of the law, saturated: the law
+    is evaluated on x scaled to unit size and scaled back. Only where that input is infinite
+    and its side of the box open is there no finite answer (``OverflowError``).
     """
 
     def __init__(self, model, Q, R, u_min=-np.inf, u_max=np.inf):
@@ -120,10 +159,7 @@ class LQRController:
         self.model = model
         self.Q = as_array(Q, "Q", shape=(model.nx, model.nx))
         self.R = as_array(R, "R", shape=(model.nu, model.nu))
-        self.u_min = as_vector(u_min, "u_min", model.nu, finite=False)
-        self.u_max = as_vector(u_max, "u_max", model.nu, finite=False)
-        if np.any(self.u_min > self.u_max):
-            raise ValueError(f"u_min must be <= u_max, got {self.u_min} and {self.u_max}")
+        self.u_min, self.u_max = check_box(u_min, u_max, "u", model.nu)
         self.K, self.P = lqr(model.A, model.B, self.Q, self.R)
         self._K = self.K.tolist()
         self._lo, self._hi = self.u_min.tolist(), self.u_max.tolist()
@@ -141,8 +177,31 @@ class LQRController:
         return self.steady_input(x_ref) + self.K @ x_ref, self.K
 
     def control(self, x, x_ref):
-        """The clipped LQR input for state ``x`` (nx,) and reference ``x_ref`` (nx,)."""
-        return np.array(self.control_list(np.asarray(x, dtype=float).tolist(), x_ref))
+        """The clipped LQR input for state ``x`` (nx,) and reference ``x_ref`` (nx,).
+
+        Returns
+        -------
+        u : ndarray, (nu,)
+            Finite, inside [u_min, u_max].
+
+        Raises
+        ------
+        DimensionError
+            ``x`` or ``x_ref`` has the wrong shape.
+        ArgumentError
+            ``x`` or ``x_ref`` is not finite (or not numeric).
+        OverflowError
+            The law's input is infinite on a side the box leaves open (see the Notes).
+        """
+        try:
+            x = np.asarray(x, dtype=float)
+        except OverflowError as exc:  # a Python int beyond the floats
+            raise ArgumentError("x must be finite, found a value beyond the float range") from exc
+        except (TypeError, ValueError) as exc:
+            raise ArgumentError(f"x must be a numeric array, got {type(x).__name__}") from exc
+        if x.ndim != 1:
+            raise DimensionError(f"x must have shape ({self.model.nx},), got {x.shape}")
+        return np.array(self.control_list(x.tolist(), x_ref))
 
     def control_list(self, x, x_ref):
         """:meth:`control` for ``x`` a list of floats, returning a list: the flying loop's hot
@@ -151,9 +210,13 @@ class LQRController:
         # cache is keyed on a read-only array: when the caller passes that very array (as
         # SharedController does), it cannot have changed and the comparison is skipped.
         if x_ref is not self._ref:
-            x_ref = np.asarray(x_ref, dtype=float)
+            x_ref = as_array(x_ref, "x_ref", shape=(self.model.nx,))
             if self._ref is None or not np.array_equal(x_ref, self._ref):
-                self._u0 = self.law(x_ref)[0].tolist()
+                u0 = self.law(x_ref)[0]
+                if not np.isfinite(u0).all():
+                    raise ArgumentError(f"x_ref is too large: the law's offset u_ss + K x_ref "
+                                        f"overflows, got x_ref = {x_ref}")
+                self._u0 = u0.tolist()
             if x_ref.flags.writeable:
                 x_ref = x_ref.copy()
                 x_ref.flags.writeable = False
@@ -161,9 +224,23 @@ class LQRController:
         if len(x) != self.model.nx:
             raise DimensionError(f"x must have {self.model.nx} entries, got {len(x)}")
         u = [c - sum(map(mul, row, x)) for c, row in zip(self._u0, self._K)]
+        if not isfinite(sum(u)):  # every entry of x enters every u: a NaN or inf shows here
+            u = self._scaled(x)
         out = [min(max(v, lo), hi) for v, lo, hi in zip(u, self._lo, self._hi)]
         self._clipped = u != out
+        if not isfinite(sum(out)):
+            raise OverflowError(f"the LQR input {out} is infinite and the box {self._lo} .. "
+                                f"{self._hi} leaves that side open")
         return out
+
+    def _scaled(self, x):
+        """u0 - K x for a finite ``x`` whose product overflows: s (u0 / s - K (x / s)) with
+        s = max |x_i|, so each entry is the law's value or its signed infinity, never NaN."""
+        if not all(map(isfinite, x)):
+            raise ArgumentError(f"x must be finite, got {x}")
+        s = max(map(abs, x))
+        unit = [v / s for v in x]
+        return [s * (c / s - sum(map(mul, row, unit))) for c, row in zip(self._u0, self._K)]
 
     @property
     def status(self):

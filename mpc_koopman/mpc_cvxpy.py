@@ -11,10 +11,9 @@ import cvxpy as cp
 import numpy as np
 
 from solvers.base import Status
-from solvers.cvxpy_backend import DEFAULT_OPTIONS, CvxpyBackend
+from solvers.cvxpy_backend import DEFAULT_OPTIONS, CvxpyBackend, raw_status
 
 __all__ = ["CvxpyMPC"]
-
 
 
 def _factor(M):
@@ -39,7 +38,9 @@ class CvxpyMPC:
     slack_weight : float
     solver : {"OSQP", "CLARABEL"}
     options : dict, optional
-        Solver options replacing the defaults.
+        The keyword arguments of ``problem.solve`` for the solver, as checked and translated
+        by :class:`solvers.cvxpy_backend.CvxpyBackend` (its ``options``); default
+        :data:`~solvers.cvxpy_backend.DEFAULT_OPTIONS`.
 
     Attributes
     ----------
@@ -50,7 +51,7 @@ class CvxpyMPC:
                  soft=True, slack_weight=1e3, solver="OSQP", options=None):
         nx, nu = model.nx, model.nu
         self.solver = solver
-        self.options = {**DEFAULT_OPTIONS.get(solver, {}), **(options or {})}
+        self.options = dict(DEFAULT_OPTIONS[solver] if options is None else options)
         X, U = cp.Variable((nx, N + 1)), cp.Variable((nu, N))
         self.x0, self.x_ref = cp.Parameter(nx), cp.Parameter(nx)
         self.u_ss, self.u_prev = cp.Parameter(nu), cp.Parameter(nu)
@@ -110,7 +111,8 @@ class CvxpyMPC:
             self.problem.solve(solver=self.solver, warm_start=warm, **self.options)
         except cp.error.SolverError:
             return Status.ERROR, 0
-        status = CvxpyBackend.STATUS_MAP.get(self.problem.status, Status.ERROR)
+        status = CvxpyBackend.STATUS_MAP.get(raw_status(self.problem, self.options),
+                                             Status.ERROR)
         return status, int(self.problem.solver_stats.num_iters or 0)
 
     def plan(self):

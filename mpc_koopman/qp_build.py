@@ -24,7 +24,7 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
 
-__all__ = ["MPCQP", "prediction_matrices"]
+__all__ = ["MPCQP", "prediction_matrices", "qp_sizes", "qp_bytes"]
 
 _INF = np.inf
 
@@ -43,13 +43,47 @@ def prediction_matrices(A, B, N):
     for _ in range(N):
         powers.append(A @ powers[-1])
     Sx = np.vstack(powers[1:])
-    Su = np.zeros((N * nx, N * nu))
-    AkB = [P @ B for P in powers[:N]]
-    for i in range(N):
-        for j in range(i + 1):
-            Su[i * nx:(i + 1) * nx, j * nu:(j + 1) * nu] = AkB[i - j]
+    Su = np.zeros((N, nx, N, nu))  # block (i, j) = A^(i-j) B for j <= i
+    for k in range(N):  # the k-th block sub-diagonal, i - j = k
+        i = np.arange(k, N)
+        Su[i, :, i - k, :] = powers[k] @ B
     Sd = np.vstack(np.cumsum(powers[:N], axis=0))
-    return Sx, Su, Sd
+    return Sx, Su.reshape(N * nx, N * nu), Sd
+
+
+def qp_sizes(nx, nu, N, n_bounded=0, rate_limit=False, soft=True):
+    """(n, m): variables and constraint rows of the QP :class:`MPCQP` builds.
+
+    Condensed (``n_bounded == 0``): n = N nu, m = N nu with a rate limit (else 0). Sparse:
+    n = N (nx + nu) (+ N n_bounded slacks when soft), m = N nx dynamics rows, 2 N n_bounded
+    (soft) or N n_bounded (hard) state-bound rows, and N nu rate rows.
+    """
+    rate = N * nu if rate_limit else 0
+    if not n_bounded:
+        return N * nu, rate
+    n = N * (nx + nu) + (N * n_bounded if soft else 0)
+    return n, N * nx + (2 if soft else 1) * N * n_bounded + rate
+
+
+def qp_bytes(nx, nu, N, n_bounded=0, rate_limit=False, soft=True, dense=True):
+    """Upper estimate of the memory, in bytes, that building and solving the QP takes.
+
+    8 bytes times the sum of what every form builds: 3 N^2 nx nu (Su, Su' Q and a product
+    of that size), 3 (N nu)^2 (the condensed Hessian, its Cholesky factor, a temporary),
+    8 N nx^2 (the powers of A, Sx, Sd, the stacked weights; the sparse form's block
+    diagonals), 4 N nx nu (F, G and the unconstrained law); and of what the back end holds:
+    3 (2n + m)^2 for one that holds the QP ``dense`` (DAQP, ProxQP: the matrices, the bounds
+    as rows, the KKT system and its factorisation), for a sparse one 3 (n + m)^2 in the
+    condensed form (whose Hessian is dense) and nothing more in the sparse form; (n, m) from
+    :func:`qp_sizes`. Vectors, O(N (nx + nu)), are left out.
+    """
+    n, m = qp_sizes(nx, nu, N, n_bounded, rate_limit, soft)
+    if dense:
+        solver = 3 * (2 * n + m) ** 2
+    else:
+        solver = 0 if n_bounded else 3 * (n + m) ** 2
+    built = 3 * N * N * nx * nu + 3 * (N * nu) ** 2 + 8 * N * nx * nx + 4 * N * nx * nu
+    return 8 * (built + solver)
 
 
 class MPCQP:
@@ -94,11 +128,20 @@ class MPCQP:
         self.u_min, self.u_max = u_min, u_max
         self.du_max = du_max
         self.Sx, self.Su, self.Sd = prediction_matrices(A, B, N)
-        Qb = scipy.linalg.block_diag(*([Q] * (N - 1) + [P]))
-        SuQ = self.Su.T @ Qb
+        # Su' blockdiag(Q, .., Q, P), block-column by block-column (the block diagonal
+        # matrix itself, (N nx)^2, is never formed)
+        weights = np.stack([Q] * (N - 1) + [P])  # (N, nx, nx)
+        Su3 = self.Su.reshape(N, nx, N * nu)
+        SuQ = np.matmul(Su3.transpose(0, 2, 1), weights).transpose(1, 0, 2).reshape(N * nu, -1)
         # Condensed cost 0.5 v'Hv + (F e0 + G d)'v; also the unconstrained law for all forms.
-        self.Hc = 2.0 * (SuQ @ self.Su + np.kron(np.eye(N), R))
-        self.Hc = 0.5 * (self.Hc + self.Hc.T)
+        H = SuQ @ self.Su
+        H4 = H.reshape(N, nu, N, nu)
+        t = np.arange(N)
+        H4[t, :, t, :] += R  # + blockdiag(R, .., R)
+        H *= 2.0
+        H += H.T
+        H *= 0.5
+        self.Hc = H
         self.F, self.G = 2.0 * SuQ @ self.Sx, 2.0 * SuQ @ self.Sd
         cho = scipy.linalg.cho_factor(self.Hc)
         self.Kc, self.Kd = scipy.linalg.cho_solve(cho, self.F), scipy.linalg.cho_solve(cho, self.G)

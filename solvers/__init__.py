@@ -12,8 +12,8 @@ for the names.
 """
 
 from .base import INF, QPBackend, QPResult, Status
-from .errors import SolverError, SolverException, SolverNotFound
+from .errors import SettingError, SolverError, SolverException, SolverNotFound
 from .registry import available, get
 
 __all__ = ["available", "get", "QPBackend", "QPResult", "Status", "INF", "SolverException",
-           "SolverNotFound", "SolverError"]
+           "SolverNotFound", "SolverError", "SettingError"]

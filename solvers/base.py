@@ -10,23 +10,32 @@ The problem, in the one form every back end accepts::
 ``u``, ``lb``, ``ub``), keeping the sparsity and the finite/infinite pattern of the bounds
 fixed; ``warm_start`` gives a primal (and dual) guess; ``solve`` returns a :class:`QPResult`.
 A back end never raises on a solver-side failure: that is a status. It raises
-:class:`SolverError` only when used wrongly.
+:class:`SolverError` only when used wrongly (NaN data among them). Bounds updated to cross
+(l > u or lb > ub) are not handed to the solver: ``solve`` reports ``Status.INFEASIBLE``
+until they uncross. Every back end stops by itself: each has an iteration cap by default.
 """
 
 import copy
+import difflib
 import enum
+import math
+import numbers
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import SolverError
+from .errors import SettingError, SolverError
 
-__all__ = ["Status", "QPResult", "QPBackend", "INF"]
+__all__ = ["Status", "QPResult", "QPBackend", "INF", "MAX_ITER_LIMIT", "GENERIC_SETTINGS"]
 
 # Bounds beyond this are treated as absent (OSQP's convention, shared by all back ends).
 INF = 1e30
+#: Largest ``max_iter`` a back end takes: the solvers hold it in a C ``int``.
+MAX_ITER_LIMIT = 2**31 - 1
+#: The settings every back end takes under these names and translates to its solver's own.
+GENERIC_SETTINGS = ("tol", "max_iter", "time_limit")
 
 
 class Status(enum.StrEnum):
@@ -80,13 +89,23 @@ class QPBackend(ABC):
     Parameters
     ----------
     tol : float, optional
-        Absolute and relative tolerance handed to the solver (its own default if None).
+        Absolute and relative tolerance handed to the solver (its own default if None);
+        finite, > 0.
     max_iter : int, optional
-        Iteration limit.
+        Iteration limit, 1 <= max_iter <= :data:`MAX_ITER_LIMIT`. Every back end has a
+        default cap, so a solve always ends.
     time_limit : float, optional
-        Seconds per solve, where the solver supports it.
+        Seconds per solve, finite, > 0: the solver's own time limit where it has one, else
+        an iteration cap sized from it (each back end says how).
     **native
-        Further settings under the solver's own names, passed through unchanged.
+        Further settings under the solver's own names (:meth:`native_settings`), passed
+        through unchanged.
+
+    Raises
+    ------
+    SettingError
+        A generic setting of the wrong type or outside its domain, or a native setting the
+        solver does not know (the message lists those it knows) or refuses the value of.
 
     Attributes
     ----------
@@ -97,6 +116,8 @@ class QPBackend(ABC):
     n, m : int
         Number of variables and of rows of ``A`` after :meth:`setup`.
     takes_primal_warm_start : bool
+    holds_dense : bool
+        The matrices are held dense (DAQP, ProxQP, dense qpsolvers solvers).
     """
 
     name = "abstract"
@@ -104,27 +125,63 @@ class QPBackend(ABC):
     # True when the solver gains from an explicit primal guess (the MPC then passes the
     # shifted previous plan); False when it carries its own warm start between solves.
     takes_primal_warm_start = False
+    # True when the back end holds the QP's matrices as dense arrays (memory and time grow
+    # with (n + m)^2 and (n + m)^3 even for a sparse problem).
+    holds_dense = True
 
     def __init__(self, *, tol=None, max_iter=None, time_limit=None, **native):
-        self.tol, self.max_iter, self.time_limit = tol, max_iter, time_limit
+        self.tol = _positive_real(tol, "tol", self.name)
+        self.max_iter = _iteration_cap(max_iter, self.name)
+        self.time_limit = _positive_real(time_limit, "time_limit", self.name)
+        known = self.native_settings()
+        if known is not None:
+            for key in native:
+                if key not in known:
+                    raise SettingError(_unknown(self.name, key, known))
+        self._check_values(native)
         self.native = native
         self.n = self.m = None
+        self._pace = 0.0  # the longest seconds per iteration seen (see _sized_cap)
+
+    @abstractmethod
+    def native_settings(self):
+        """The names of the solver's own settings this back end passes through (a set), or
+        None when the solver cannot list them (it then checks them itself, at setup)."""
+
+    @abstractmethod
+    def _check_values(self, native):
+        """Refuse (:class:`SettingError`) values of ``native`` the solver would refuse at
+        setup, as far as the solver can tell without a problem."""
 
     # ---- the interface ---------------------------------------------------------------
     def setup(self, P, q, A=None, l=None, u=None, lb=None, ub=None):
-        """Take the problem once. ``P`` (n, n) dense or sparse, ``A`` (m, n) or None."""
+        """Take the problem once. ``P`` (n, n) dense or sparse, ``A`` (m, n) or None.
+
+        Raises
+        ------
+        SolverError
+            Shapes that disagree, a non-finite entry of ``P``, ``A`` or ``q``, a NaN bound
+            (``-inf``/``inf`` and beyond +-:data:`INF` mean none).
+        """
         q = np.asarray(q, dtype=float)
         n = q.shape[0]
         if P.shape != (n, n):
             raise SolverError(f"P must have shape ({n}, {n}), got {P.shape}")
         if A is not None and A.shape[1:] != (n,):
             raise SolverError(f"A must have shape (m, {n}), got {A.shape}")
+        for name, M in (("P", P), ("A", A)):
+            if M is not None and not np.isfinite(M.data if hasattr(M, "tocsc") else M).all():
+                raise SolverError(f"{self.name}: {name} must be finite")
         m = 0 if A is None else A.shape[0]
         l, u = _bounds(l, m, -INF, "l"), _bounds(u, m, INF, "u")
         lb, ub = _bounds(lb, n, -INF, "lb"), _bounds(ub, n, INF, "ub")
+        self._check_vectors(q, l, u, lb, ub)
+        if np.any(l > u) or np.any(lb > ub):
+            raise SolverError(f"{self.name}: crossed bounds at setup (l > u or lb > ub)")
         self.n, self.m = n, m
         self._problem = (P, q.copy(), A, l, u, lb, ub)  # (callers may reuse their q buffer)
         self._setup(P, q, A, l, u, lb, ub)
+        self._keep_bounds()
 
     def reset(self):
         """Forget every warm start: the solver is rebuilt as :meth:`setup` left it, with the
@@ -134,6 +191,7 @@ class QPBackend(ABC):
         if self.n is None:
             raise SolverError(f"{self.name}: reset() before setup()")
         self._setup(*self._problem)
+        self._keep_bounds()
 
     def spawn(self):
         """Another back end of this problem with these settings, as :meth:`reset` leaves this
@@ -143,13 +201,55 @@ class QPBackend(ABC):
             raise SolverError(f"{self.name}: spawn() before setup()")
         other = copy.copy(self)
         other._setup(*self._problem)
+        other._keep_bounds()
         return other
 
     def update(self, q=None, l=None, u=None, lb=None, ub=None):
-        """Change the vectors of the problem; the matrices stay as set up."""
+        """Change the vectors of the problem; the matrices stay as set up.
+
+        Raises
+        ------
+        SolverError
+            Before :meth:`setup`; a non-finite ``q`` or a NaN bound (crossed bounds are a
+            problem without a solution, reported by :meth:`solve`, not an error).
+        """
         if self.n is None:
             raise SolverError(f"{self.name}: update() before setup()")
-        self._update(q, l, u, lb, ub)
+        self._check_vectors(q, l, u, lb, ub)
+        if l is u is lb is ub is None and not self._crossed:  # the usual MPC step: q only
+            self._update(q, None, None, None, None)
+            return
+        # Bounds change: keep them and test for a crossing. Crossed bounds never reach the
+        # solver (OSQP refuses them silently, DAQP and ProxQP report "solved", DAQP's
+        # workspace is broken afterwards); it keeps the last valid problem until they uncross.
+        kept = self._kept
+        for key, v in (("l", l), ("u", u), ("lb", lb), ("ub", ub)):
+            if v is not None:
+                kept[key][:] = v
+        if np.any(kept["l"] > kept["u"]) or np.any(kept["lb"] > kept["ub"]):
+            if q is not None:
+                self._pending_q = np.array(q, dtype=float)
+            self._crossed = True
+        elif self._crossed:  # everything since the last valid update
+            self._update(q if q is not None else self._pending_q, kept["l"], kept["u"],
+                         kept["lb"], kept["ub"])
+            self._crossed, self._pending_q = False, None
+        else:
+            self._update(q, l, u, lb, ub)
+
+    def _keep_bounds(self):
+        """Start keeping copies of the bounds, as set up (see :meth:`update`)."""
+        _, _, _, l, u, lb, ub = self._problem
+        self._kept = {"l": l.copy(), "u": u.copy(), "lb": lb.copy(), "ub": ub.copy()}
+        self._crossed, self._pending_q = False, None
+
+    def _check_vectors(self, q, l, u, lb, ub):
+        # q @ q is finite for every finite q below 1e154 per entry: one cheap test first
+        if q is not None and not math.isfinite(np.dot(q, q)) and not np.isfinite(q).all():
+            raise SolverError(f"{self.name}: q must be finite")
+        for name, v in (("l", l), ("u", u), ("lb", lb), ("ub", ub)):
+            if v is not None and np.isnan(v).any():
+                raise SolverError(f"{self.name}: {name} must not hold NaN")
 
     def warm_start(self, x=None, y=None):  # noqa: B027 - a no-op unless a back end uses it
         """Start the next solve from primal ``x`` (n,) and, if given, dual ``y`` (m,)."""
@@ -158,6 +258,8 @@ class QPBackend(ABC):
         """Solve the current problem and return a :class:`QPResult`."""
         if self.n is None:
             raise SolverError(f"{self.name}: solve() before setup()")
+        if self._crossed:
+            return QPResult(np.full(self.n, np.nan), Status.INFEASIBLE, 0, 0.0, "crossed bounds")
         t0 = time.perf_counter()
         x, raw, iterations = self._solve()
         elapsed = time.perf_counter() - t0
@@ -167,6 +269,18 @@ class QPBackend(ABC):
         return QPResult(x, status, int(iterations), elapsed, raw)
 
     # ---- for subclasses ----------------------------------------------------------------
+    def _sized_cap(self, cap):
+        """The iteration cap for the next solve of a solver without a time limit of its own:
+        ``cap``, or with ``time_limit`` set as many iterations as fit in it at the slowest
+        pace seen so far on this back end (at least 1; ``cap`` before the first solve)."""
+        if self.time_limit is None or not self._pace:
+            return cap
+        return max(1, min(cap, int(self.time_limit / self._pace)))
+
+    def _record_pace(self, seconds, iterations):
+        """Note the pace of a solve that took ``seconds`` for ``iterations``."""
+        self._pace = max(self._pace, seconds / max(1, iterations))
+
     @abstractmethod
     def _setup(self, P, q, A, l, u, lb, ub):
         """Build the solver's workspace; bounds arrive as float arrays with +-INF."""
@@ -178,6 +292,68 @@ class QPBackend(ABC):
     @abstractmethod
     def _solve(self):
         """Return (x or None, native status, iterations)."""
+
+
+def _positive_real(value, name, backend):
+    """``value`` (None, or a real number, finite, > 0) as a float."""
+    if value is None:
+        return None
+    ok = isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+    try:
+        ok = ok and math.isfinite(value) and value > 0
+    except OverflowError:  # an int beyond the floats
+        ok = False
+    if not ok:
+        raise SettingError(f"{backend}: {name} must be a finite real number > 0, got "
+                           f"{brief(value)}")
+    return float(value)
+
+
+def _iteration_cap(value, backend):
+    """``value`` (None, or an integer in [1, MAX_ITER_LIMIT]) as an int."""
+    if value is None:
+        return None
+    if (not isinstance(value, numbers.Integral) or isinstance(value, (bool, np.bool_))
+            or not 1 <= value <= MAX_ITER_LIMIT):
+        raise SettingError(f"{backend}: max_iter must be an integer in [1, 2**31 - 1], got "
+                           f"{brief(value)}")
+    return int(value)
+
+
+def brief(value):
+    """``value`` for a one-line message: a huge integer by its size, else cut to 40."""
+    if isinstance(value, numbers.Integral) and abs(int(value)) >= 10**20:
+        return f"an integer of {int(value).bit_length()} bits"
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _unknown(backend, key, known):
+    """The message for a setting ``key`` that ``backend`` does not know."""
+    names = sorted(known)
+    close = difflib.get_close_matches(str(key), [*GENERIC_SETTINGS, *names], n=1)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    return (f"{backend}: unknown setting {brief(key)}{hint}; known: "
+            f"{', '.join(GENERIC_SETTINGS)} and the solver's {', '.join(names)}")
+
+
+def try_settings(backend, target, native):
+    """Set each of ``native`` on the solver's settings object ``target`` (a scratch one),
+    so that a value of the wrong type is refused at construction with a one-line
+    :class:`SettingError` rather than at setup with the binding's own message."""
+    for key, value in native.items():
+        default = getattr(target, key, None)
+        try:
+            setattr(target, key, value)
+        except (TypeError, ValueError, AttributeError, OverflowError) as exc:
+            raise SettingError(f"{backend}: setting {key} = {brief(value)} refused by the "
+                               f"solver; its default is {brief(default)} "
+                               f"({type(default).__name__})") from exc
+
+
+def public_attributes(obj):
+    """The names of the public, non-callable attributes of a settings object."""
+    return {a for a in dir(obj) if not a.startswith("_") and not callable(getattr(obj, a))}
 
 
 def _bounds(v, n, default, name):

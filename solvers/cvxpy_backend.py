@@ -3,26 +3,83 @@
 The vectors are ``cvxpy.Parameter``s, so the problem is DPP and a re-solve only re-applies
 the cached parameter map instead of canonicalising again. Bounds that are infinite at setup
 are left out (the pattern is fixed by the interface).
+
+The settings go to the solver through ``problem.solve``: the back end translates the generic
+ones (``tol``, ``max_iter``, ``time_limit``: OSQP's and Clarabel's own time limits) and checks
+the native ones against the solver's settings; its ``options`` serve the MPC's cvxpy
+formulation too.
 """
+
+import functools
 
 import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from .base import QPBackend, Status
+from .base import QPBackend, Status, public_attributes, try_settings
 
-__all__ = ["CvxpyBackend", "DEFAULT_OPTIONS"]
+__all__ = ["CvxpyBackend", "DEFAULT_OPTIONS", "raw_status"]
 
 # Solver options used unless overridden: tight enough to serve as a reference.
 DEFAULT_OPTIONS = {
     "OSQP": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 100000, "polishing": True},
     "CLARABEL": {},
 }
+# The solver's names of the generic settings: tol (all of these), max_iter, time_limit.
+_GENERIC = {
+    "OSQP": (("eps_abs", "eps_rel"), "max_iter", "time_limit"),
+    "CLARABEL": (("tol_gap_abs", "tol_gap_rel", "tol_feas"), "max_iter", "time_limit"),
+}
+
+
+@functools.cache
+def _setting_names(solver):
+    """The native settings cvxpy passes to ``solver`` ("OSQP" or "CLARABEL"), and
+    ``verbose``."""
+    if solver == "OSQP":
+        from .osqp_backend import osqp_setting_names
+
+        return osqp_setting_names() | {"verbose"}
+    import clarabel
+
+    return frozenset(public_attributes(clarabel.DefaultSettings())) | {"verbose"}
+
+
+def _check_values(name, solver, native):
+    native = {k: v for k, v in native.items() if k != "verbose"}
+    if solver == "OSQP":
+        from .osqp_backend import check_osqp_values
+
+        check_osqp_values(name, native)
+    else:
+        import clarabel
+
+        try_settings(name, clarabel.DefaultSettings(), native)
+
+
+def raw_status(problem, options):
+    """cvxpy's status of the solved ``problem``, its "user_limit" (iterations and time alike)
+    told apart: "time_limit" when ``options`` set a time limit and the solver's own solve
+    time reached it."""
+    limit = options.get("time_limit")
+    seconds = problem.solver_stats.solve_time
+    if (problem.status == cp.USER_LIMIT and limit is not None and seconds is not None
+            and seconds >= limit):
+        return "time_limit"
+    return problem.status
 
 
 class CvxpyBackend(QPBackend):
-    """cvxpy with ``solver`` (``"OSQP"`` or ``"CLARABEL"``), the problem compiled once."""
+    """cvxpy with ``solver`` (``"OSQP"`` or ``"CLARABEL"``), the problem compiled once.
 
+    Attributes
+    ----------
+    options : dict
+        The keyword arguments for ``problem.solve``: :data:`DEFAULT_OPTIONS`, then the
+        generic settings under the solver's names, then the native ones.
+    """
+
+    holds_dense = False
     STATUS_MAP = {
         cp.OPTIMAL: Status.SOLVED,
         cp.OPTIMAL_INACCURATE: Status.SOLVED_INACCURATE,
@@ -32,12 +89,28 @@ class CvxpyBackend(QPBackend):
         cp.UNBOUNDED_INACCURATE: Status.UNBOUNDED,
         cp.USER_LIMIT: Status.MAX_ITER,
         cp.SOLVER_ERROR: Status.ERROR,
+        "time_limit": Status.TIME_LIMIT,  # see raw_status
     }
 
     def __init__(self, solver, **settings):
-        super().__init__(**settings)
         self.solver = solver
         self.name = f"cvxpy-{solver.lower()}"
+        super().__init__(**settings)
+        tols, iter_name, time_name = _GENERIC[solver]
+        self.options = {**DEFAULT_OPTIONS[solver]}
+        if self.tol is not None:
+            self.options.update(dict.fromkeys(tols, self.tol))
+        if self.max_iter is not None:
+            self.options[iter_name] = self.max_iter
+        if self.time_limit is not None:
+            self.options[time_name] = self.time_limit
+        self.options.update(self.native)
+
+    def native_settings(self):
+        return _setting_names(self.solver)
+
+    def _check_values(self, native):
+        _check_values(self.name, self.solver, native)
 
     def _setup(self, P, q, A, l, u, lb, ub):
         n = self.n
@@ -60,11 +133,6 @@ class CvxpyBackend(QPBackend):
             self._rows[key] = (mask, par)
         objective = 0.5 * cp.quad_form(z, cp.psd_wrap(P)) + self._q @ z
         self._z, self.problem = z, cp.Problem(cp.Minimize(objective), cons)
-        self._opts = {**DEFAULT_OPTIONS.get(self.solver, {}), **self.native}
-        if self.max_iter is not None:
-            self._opts["max_iter"] = int(self.max_iter)
-        if self.time_limit is not None and self.solver == "OSQP":
-            self._opts["time_limit"] = float(self.time_limit)
 
     def _update(self, q, l, u, lb, ub):
         if q is not None:
@@ -85,8 +153,8 @@ class CvxpyBackend(QPBackend):
     def _solve(self):
         warm, self._cold = not getattr(self, "_cold", False), False
         try:
-            self.problem.solve(solver=self.solver, warm_start=warm, **self._opts)
+            self.problem.solve(solver=self.solver, warm_start=warm, **self.options)
         except cp.error.SolverError:
             return None, cp.SOLVER_ERROR, 0
         stats = self.problem.solver_stats
-        return self._z.value, self.problem.status, (stats.num_iters or 0)
+        return self._z.value, raw_status(self.problem, self.options), (stats.num_iters or 0)

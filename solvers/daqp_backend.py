@@ -5,10 +5,13 @@ re-solve after ``update(f=...)`` starts from the previous active set (the warm s
 allocates nothing. ``warm_start(x)`` replaces that guess by the bounds active at ``x``.
 """
 
+import functools
+
 import daqp
 import numpy as np
 
-from .base import QPBackend, Status, dense
+from .base import QPBackend, Status, brief, dense
+from .errors import SettingError
 
 __all__ = ["DAQPBackend"]
 
@@ -16,8 +19,14 @@ __all__ = ["DAQPBackend"]
 _ACTIVE, _LOWER, _EQUALITY = 1, 2, 5  # equality = active | immutable
 
 
+@functools.cache
+def _setting_names():
+    return frozenset(daqp.Model().settings)
+
+
 class DAQPBackend(QPBackend):
-    """Direct DAQP (dense). ``tol`` sets ``primal_tol``."""
+    """Direct DAQP (dense). ``tol`` sets ``primal_tol``; ``max_iter`` is DAQP's
+    ``iter_limit`` (default 10000), ``time_limit`` its own time limit."""
 
     name = "daqp"
     # exitflags (daqp docs): 1 optimal, 2 soft optimal, -1 infeasible, -2 cycling,
@@ -28,6 +37,20 @@ class DAQPBackend(QPBackend):
         -3: Status.UNBOUNDED, -4: Status.MAX_ITER, -5: Status.ERROR, -6: Status.ERROR,
         -7: Status.TIME_LIMIT,
     }
+
+    def native_settings(self):
+        return _setting_names()
+
+    def _check_values(self, native):
+        scratch = daqp.Model()  # its settings are a dict, checked as a whole when set
+        for key, value in native.items():
+            try:
+                scratch.settings = {key: value}
+            except (TypeError, ValueError, OverflowError) as exc:
+                default = daqp.Model().settings[key]
+                raise SettingError(f"{self.name}: setting {key} = {brief(value)} refused by the "
+                                   f"solver; its default is {brief(default)} "
+                                   f"({type(default).__name__})") from exc
 
     def _setup(self, P, q, A, l, u, lb, ub):
         n, m = self.n, self.m
@@ -40,11 +63,11 @@ class DAQPBackend(QPBackend):
         A = np.zeros((0, n)) if A is None else dense(A)
         settings = {}
         if self.tol is not None:
-            settings["primal_tol"] = float(self.tol)
+            settings["primal_tol"] = self.tol
         if self.max_iter is not None:
-            settings["iter_limit"] = int(self.max_iter)
+            settings["iter_limit"] = self.max_iter
         if self.time_limit is not None:
-            settings["time_limit"] = float(self.time_limit)
+            settings["time_limit"] = self.time_limit
         settings.update(self.native)
         if settings:
             self._model.settings = settings

@@ -1,6 +1,6 @@
 """Exceptions of the QP back ends (independent of mpc_koopman, which sits above this layer)."""
 
-__all__ = ["SolverException", "SolverNotFound", "SolverError"]
+__all__ = ["SolverException", "SolverNotFound", "SolverError", "SettingError"]
 
 
 class SolverException(Exception):
@@ -17,3 +17,11 @@ class SolverNotFound(SolverException, LookupError):
 
 class SolverError(SolverException, RuntimeError):
     """A back end was used wrongly (solve before setup, sizes changed) or crashed."""
+
+
+class SettingError(SolverException, ValueError):
+    """A back end setting is unknown to the solver, or has a value outside its domain.
+
+    Raised when the back end is constructed, before any work; the one-line message names the
+    back end and the setting, and lists the settings the solver knows.
+    """

@@ -1,25 +1,49 @@
 """``"osqp"``: OSQP called directly on the sparse problem, set up once, ``update()`` per step.
 
 Simple bounds become identity rows appended to ``A`` (OSQP has none of its own), only for
-the variables that have a finite bound at setup.
+the variables that have a finite bound at setup. (OSQP refuses crossed bounds on update with
+a printed "Problem data validation" and keeps its old data, without telling its Python
+caller; :class:`~solvers.base.QPBackend` never hands it crossed bounds.)
 """
+
+import functools
 
 import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from .base import QPBackend, Status
+from .base import QPBackend, Status, try_settings
 
-__all__ = ["OSQPBackend"]
+__all__ = ["OSQPBackend", "osqp_setting_names"]
 
 _S = osqp.SolverStatus
+# Settings OSQP's Python interface takes besides the attributes of its settings struct.
+_EXTRA = {"solver_type", "cg_preconditioner"}
+
+
+@functools.cache
+def osqp_setting_names():
+    """The names of OSQP's settings (those of its settings struct, and ``solver_type``,
+    ``cg_preconditioner``), for the back ends that pass settings through to OSQP."""
+    fields = osqp.OSQP().ext.OSQPSettings.__dict__
+    return frozenset(k for k in fields if not k.startswith("_")) | _EXTRA
+
+
+def check_osqp_values(backend, native):
+    """Try the values of ``native`` on a scratch OSQP settings struct (see
+    :func:`~solvers.base.try_settings`); the two non-struct settings are left to OSQP."""
+    ext = osqp.OSQP().ext
+    scratch = ext.OSQPSettings()
+    ext.osqp_set_default_settings(scratch)
+    try_settings(backend, scratch, {k: v for k, v in native.items() if k not in _EXTRA})
 
 
 class OSQPBackend(QPBackend):
     """Direct OSQP. Defaults: ``eps_abs = eps_rel = 1e-5``, polishing on, 20000 iterations
-    (exact slack penalties make ADMM slow)."""
+    (exact slack penalties make ADMM slow); ``time_limit`` is OSQP's own."""
 
     name = "osqp"
+    holds_dense = False
     takes_primal_warm_start = True
     STATUS_MAP = {
         int(_S.OSQP_SOLVED): Status.SOLVED,
@@ -31,6 +55,12 @@ class OSQPBackend(QPBackend):
         int(_S.OSQP_MAX_ITER_REACHED): Status.MAX_ITER,
         int(_S.OSQP_TIME_LIMIT_REACHED): Status.TIME_LIMIT,
     }
+
+    def native_settings(self):
+        return osqp_setting_names()
+
+    def _check_values(self, native):
+        check_osqp_values(self.name, native)
 
     def _setup(self, P, q, A, l, u, lb, ub):
         n = self.n
@@ -45,9 +75,9 @@ class OSQPBackend(QPBackend):
         if self.tol is not None:
             settings.update(eps_abs=self.tol, eps_rel=self.tol)
         if self.max_iter is not None:
-            settings["max_iter"] = int(self.max_iter)
+            settings["max_iter"] = self.max_iter
         if self.time_limit is not None:
-            settings["time_limit"] = float(self.time_limit)
+            settings["time_limit"] = self.time_limit
         settings.update(self.native)
         self._solver = osqp.OSQP()
         self._solver.setup(sp.triu(sp.csc_matrix(P), format="csc"), q, self._A, self._l,

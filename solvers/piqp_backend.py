@@ -1,20 +1,39 @@
-"""``"piqp"``: the proximal interior-point solver PIQP, dense or sparse as ``P`` is given."""
+"""``"piqp"``: the proximal interior-point solver PIQP, dense or sparse as ``P`` is given.
+
+PIQP has no time limit of its own. With ``time_limit`` the iteration cap of each solve is
+sized from it: the time limit over the longest time per iteration seen so far (the first
+solve runs under the plain cap, 250 by default); a solve stopped by that smaller cap reports
+``Status.TIME_LIMIT``.
+"""
+
+import functools
+import time
 
 import numpy as np
 import piqp
 import scipy.sparse as sp
 
-from .base import QPBackend, Status, dense, with_inf
+from .base import QPBackend, Status, dense, public_attributes, try_settings, with_inf
 
 __all__ = ["PIQPBackend"]
 
 _S = piqp.Status
+_DEFAULT_MAX_ITER = 250  # PIQP's own
+
+
+@functools.cache
+def piqp_setting_names():
+    """The names of PIQP's settings (dense and sparse solver)."""
+    return frozenset(public_attributes(piqp.DenseSolver().settings)
+                     | public_attributes(piqp.SparseSolver().settings))
 
 
 class PIQPBackend(QPBackend):
-    """PIQP. Default ``eps_abs = eps_rel = 1e-8``; ``tol`` overrides both."""
+    """PIQP. Default ``eps_abs = eps_rel = 1e-8``; ``tol`` overrides both; ``max_iter`` caps
+    the iterations (default 250), ``time_limit`` sizes the cap (see the module docstring)."""
 
     name = "piqp"
+    holds_dense = False  # the sparse solver for a sparse problem
     STATUS_MAP = {
         _S.PIQP_SOLVED: Status.SOLVED,
         _S.PIQP_MAX_ITER_REACHED: Status.MAX_ITER,
@@ -23,7 +42,14 @@ class PIQPBackend(QPBackend):
         _S.PIQP_NUMERICS: Status.ERROR,
         _S.PIQP_UNSOLVED: Status.ERROR,
         _S.PIQP_INVALID_SETTINGS: Status.ERROR,
+        "time_limit": Status.TIME_LIMIT,  # the iteration cap sized from time_limit was hit
     }
+
+    def native_settings(self):
+        return piqp_setting_names()
+
+    def _check_values(self, native):
+        try_settings(self.name, piqp.SparseSolver().settings, native)
 
     def _setup(self, P, q, A, l, u, lb, ub):
         is_sparse = sp.issparse(P)
@@ -39,10 +65,10 @@ class PIQPBackend(QPBackend):
         A_eq, A_in = A[self._eq], A[~self._eq]
         st = self._solver.settings
         st.eps_abs = st.eps_rel = 1e-8 if self.tol is None else self.tol
-        if self.max_iter is not None:
-            st.max_iter = int(self.max_iter)
+        st.max_iter = _DEFAULT_MAX_ITER if self.max_iter is None else self.max_iter
         for key, value in self.native.items():
             setattr(st, key, value)
+        self._cap = st.max_iter
         P = sp.triu(P, format="csc") if is_sparse else P
         self._solver.setup(conv(P), q, conv(A_eq), l[self._eq], conv(A_in), with_inf(l[~self._eq]),
                            with_inf(u[~self._eq]), with_inf(lb), with_inf(ub))
@@ -62,6 +88,12 @@ class PIQPBackend(QPBackend):
         self._solver.update(**kw)
 
     def _solve(self):
+        st = self._solver.settings
+        st.max_iter = self._sized_cap(self._cap)
+        t0 = time.perf_counter()
         status = self._solver.solve()
         res = self._solver.result
+        self._record_pace(time.perf_counter() - t0, res.info.iter)
+        if status == _S.PIQP_MAX_ITER_REACHED and st.max_iter < self._cap:
+            status = "time_limit"
         return res.x.copy(), status, res.info.iter

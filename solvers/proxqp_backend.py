@@ -2,21 +2,43 @@
 
 Rows of ``A`` with ``l == u`` go to ProxQP's equality block, the others to its inequality
 block. Every solve after the first starts from the previous result (the warm start).
+
+ProxQP has no time limit of its own, and its default caps (10000 outer iterations of up to
+1500 inner ones) let a badly scaled problem run for minutes. The defaults here are 200 outer
+iterations of at most 100 inner ones (the closed-loop MPC problems of the tests take up to
+about 90 outer iterations, and a problem that needs more mostly fails under ProxQP's own
+caps too). With ``time_limit`` the outer cap of each solve is sized from it: the time limit
+over the longest time per outer iteration seen so far (the first solve runs under the plain
+cap); a solve stopped by that smaller cap reports ``Status.TIME_LIMIT``.
 """
+
+import functools
+import time
 
 import numpy as np
 import proxsuite
 
-from .base import QPBackend, Status, dense, with_inf
+from .base import QPBackend, Status, dense, public_attributes, try_settings, with_inf
 
 __all__ = ["ProxQPBackend"]
 
 _O = proxsuite.proxqp.QPSolverOutput
 _WARM = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+_DEFAULT_MAX_ITER, _DEFAULT_MAX_ITER_IN = 200, 100
+
+
+def _scratch_settings():
+    return proxsuite.proxqp.dense.QP(1, 0, 0, True).settings
+
+
+@functools.cache
+def _setting_names():
+    return frozenset(public_attributes(_scratch_settings()))
 
 
 class ProxQPBackend(QPBackend):
-    """ProxQP dense. Default ``eps_abs = 1e-9`` on residuals and duality gap; ``tol`` overrides."""
+    """ProxQP dense. Default ``eps_abs = 1e-9`` on residuals and duality gap; ``tol``
+    overrides; ``max_iter`` caps the outer iterations (see the module docstring)."""
 
     name = "proxqp"
     STATUS_MAP = {
@@ -25,7 +47,14 @@ class ProxQPBackend(QPBackend):
         _O.PROXQP_MAX_ITER_REACHED: Status.MAX_ITER,
         _O.PROXQP_PRIMAL_INFEASIBLE: Status.INFEASIBLE,
         _O.PROXQP_DUAL_INFEASIBLE: Status.UNBOUNDED,
+        "time_limit": Status.TIME_LIMIT,  # the iteration cap sized from time_limit was hit
     }
+
+    def native_settings(self):
+        return _setting_names()
+
+    def _check_values(self, native):
+        try_settings(self.name, _scratch_settings(), native)
 
     def _setup(self, P, q, A, l, u, lb, ub):
         A = np.zeros((0, self.n)) if A is None else dense(A)
@@ -38,10 +67,11 @@ class ProxQPBackend(QPBackend):
         st.check_duality_gap, st.eps_duality_gap_abs = True, st.eps_abs
         # its default infeasibility test fires on feasible warm-started MPC problems
         st.eps_primal_inf = 1e-12
-        if self.max_iter is not None:
-            st.max_iter = int(self.max_iter)
+        st.max_iter = _DEFAULT_MAX_ITER if self.max_iter is None else self.max_iter
+        st.max_iter_in = _DEFAULT_MAX_ITER_IN
         for key, value in self.native.items():
             setattr(st, key, value)
+        self._cap = st.max_iter
         # ProxQP crashes on empty (0, n) blocks: pass None for an absent block.
         eq_block = (A[self._eq], l[self._eq]) if n_eq else (None, None)
         ineq = ~self._eq
@@ -63,8 +93,15 @@ class ProxQPBackend(QPBackend):
         self._qp.update(**kw)
 
     def _solve(self):
+        st = self._qp.settings
+        st.max_iter = self._sized_cap(self._cap)
+        t0 = time.perf_counter()
         self._qp.solve()
         # Only now is there a previous result; asking for it earlier crashes ProxQP 0.8.
-        self._qp.settings.initial_guess = _WARM
-        res = self._qp.results
-        return res.x.copy(), res.info.status, res.info.iter
+        st.initial_guess = _WARM
+        info = self._qp.results.info
+        self._record_pace(time.perf_counter() - t0, info.iter_ext)
+        status = info.status
+        if status == _O.PROXQP_MAX_ITER_REACHED and st.max_iter < self._cap:
+            status = "time_limit"
+        return self._qp.results.x.copy(), status, info.iter

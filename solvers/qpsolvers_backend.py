@@ -4,40 +4,147 @@ qpsolvers has no persistent workspace, so every solve hands the whole problem ov
 the previous solution is passed as ``initvals``. qpsolvers reports only found / not found,
 so a failure maps to ``Status.ERROR`` (infeasibility is not told apart) and the iteration
 count is -1 (unknown).
+
+Settings. For the solvers of :data:`GENERIC` the generic ``tol``, ``max_iter`` and
+``time_limit`` are translated to the solver's own names; ``time_limit`` has no counterpart
+in PIQP and ProxQP, whose iteration caps (250; 100 outer iterations here) bound a solve
+instead. A solver outside that table takes no ``tol`` or ``max_iter`` (refused) and ignores
+``time_limit``. Native settings are checked by name where the solver can list them, and
+every set of native settings is tried on a one-variable problem when the back end is built
+(HiGHS, which refuses a value only by a status that qpsolvers ignores, has each value tried
+on its options first), so a name or a value the solver refuses is a
+:class:`~solvers.errors.SettingError` then, never a failure of every solve.
 """
+
+import functools
+import inspect
+import re
+import time
+import warnings
 
 import numpy as np
 import qpsolvers
 import scipy.sparse as sp
 
-from .base import QPBackend, Status
+from .base import QPBackend, Status, brief, public_attributes
+from .errors import SettingError
 
-__all__ = ["QpsolversBackend"]
+__all__ = ["QpsolversBackend", "GENERIC"]
 
-# Tighter than the solvers' defaults so that every back end agrees with the reference.
+# Tighter than the solvers' defaults so that every back end agrees with the reference; and
+# iteration caps where the solver's own let a solve run for minutes.
 _DEFAULTS = {
     "osqp": {"eps_abs": 1e-5, "eps_rel": 1e-5, "polishing": True, "max_iter": 20000},
-    "scs": {"eps_abs": 1e-7, "eps_rel": 1e-7},
-    "proxqp": {"eps_abs": 1e-9, "eps_rel": 0.0},
-    "highs": {"output_flag": False},
+    "scs": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 20000},
+    "proxqp": {"eps_abs": 1e-9, "eps_rel": 0.0, "max_iter": 100},
+    "highs": {"output_flag": False, "qp_iteration_limit": 10000},
+}
+#: solver -> (its settings that ``tol`` sets, its ``max_iter``, its ``time_limit`` or None)
+GENERIC = {
+    "osqp": (("eps_abs", "eps_rel"), "max_iter", "time_limit"),
+    "scs": (("eps_abs", "eps_rel"), "max_iters", "time_limit_secs"),
+    "proxqp": (("eps_abs", "eps_rel"), "max_iter", None),
+    "piqp": (("eps_abs", "eps_rel"), "max_iter", None),
+    "clarabel": (("tol_gap_abs", "tol_gap_rel", "tol_feas"), "max_iter", "time_limit"),
+    "daqp": (("primal_tol",), "iter_limit", "time_limit"),
+    "highs": (("primal_feasibility_tolerance", "dual_feasibility_tolerance"),
+              "qp_iteration_limit", "time_limit"),
 }
 # Solvers that warn when given initvals they cannot use.
 _NO_WARM_START = {"highs", "clarabel", "cvxopt", "ecos", "quadprog"}
 
 
-class QpsolversBackend(QPBackend):
-    """qpsolvers dispatch to ``solver``. ``tol`` is not translated; use native settings."""
+@functools.cache
+def setting_names(solver):
+    """The native settings ``solver`` takes through qpsolvers (and qpsolvers' ``verbose``),
+    or None when the solver cannot list them (SCS, and solvers this module does not know)."""
+    if solver == "osqp":
+        from .osqp_backend import osqp_setting_names
 
-    STATUS_MAP = {True: Status.SOLVED, False: Status.ERROR}
+        names = osqp_setting_names()
+    elif solver == "daqp":
+        import daqp
+
+        taken = {"H", "f", "A", "bupper", "blower", "sense", "primal_start"}
+        names = set(inspect.signature(daqp.solve).parameters) - taken
+    elif solver == "piqp":
+        from .piqp_backend import piqp_setting_names
+
+        names = piqp_setting_names() | {"backend"}
+    elif solver == "proxqp":
+        import proxsuite
+
+        # the keywords of proxsuite's one-shot solve, as its signature in the docstring says
+        doc = proxsuite.proxqp.dense.solve.__doc__
+        names = set(re.findall(r"(\w+): [^=,]+ = ", doc)) - {"x", "y", "z"} | {"backend"}
+    elif solver == "clarabel":
+        import clarabel
+
+        names = public_attributes(clarabel.DefaultSettings())
+    elif solver == "highs":
+        import highspy
+
+        names = public_attributes(highspy.HighsOptions())
+    else:
+        return None
+    return frozenset(names) | {"verbose"}
+
+
+class QpsolversBackend(QPBackend):
+    """qpsolvers dispatch to ``solver``; settings as the module docstring says."""
+
+    # (a failure is "time_limit" when the solver had a time limit and the solve reached it)
+    STATUS_MAP = {True: Status.SOLVED, False: Status.ERROR, "time_limit": Status.TIME_LIMIT}
     takes_primal_warm_start = True
 
     def __init__(self, solver, **settings):
-        super().__init__(**settings)
         self.solver = solver
         self.name = f"qpsolvers:{solver}"
+        self.holds_dense = solver not in qpsolvers.sparse_solvers
+        super().__init__(**settings)
+        self._kwargs = {**_DEFAULTS.get(self.solver, {})}
+        tols, iter_name, time_name = GENERIC.get(solver, ((), None, None))
+        if (self.tol is not None and not tols) or (self.max_iter is not None and not iter_name):
+            raise SettingError(f"{self.name}: no translation of tol or max_iter is known for "
+                               "this solver; pass its own setting instead")
+        if self.tol is not None:
+            self._kwargs.update(dict.fromkeys(tols, self.tol))
+        if self.max_iter is not None:
+            self._kwargs[iter_name] = self.max_iter
+        self._timed = self.time_limit is not None and time_name is not None
+        if self._timed:
+            self._kwargs[time_name] = self.time_limit
+        self._kwargs.update(self.native)
+
+    def native_settings(self):
+        return setting_names(self.solver)
+
+    def _check_values(self, native):
+        if not native:
+            return
+        if self.solver == "highs":  # HiGHS refuses by a status, which qpsolvers ignores
+            import highspy
+
+            scratch = highspy.Highs()
+            scratch.setOptionValue("output_flag", False)
+            for key, value in native.items():
+                if scratch.setOptionValue(key, value) != highspy.HighsStatus.kOk:
+                    raise SettingError(f"{self.name}: setting {key} = {brief(value)} refused "
+                                       "by the solver")
+        # the problem the settings are tried on: min 0.5 z^2 subject to -1 <= z <= 1
+        to = _dense if self.holds_dense else sp.csc_matrix
+        probe = qpsolvers.Problem(to(np.eye(1)), np.zeros(1), lb=-np.ones(1), ub=np.ones(1))
+        try:  # (whether it solves the probe is not asked: max_iter=1 is a fine setting)
+            with warnings.catch_warnings():  # a solver's notices are not its refusals
+                warnings.simplefilter("ignore")
+                qpsolvers.solve_problem(probe, self.solver, **native)
+        except Exception as exc:  # whatever the solver raises about its settings
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise SettingError(f"{self.name}: the settings {sorted(native)} refused by the "
+                               f"solver ({first})") from exc
 
     def _setup(self, P, q, A, l, u, lb, ub):
-        to = sp.csc_matrix if self.solver in qpsolvers.sparse_solvers else _dense
+        to = _dense if self.holds_dense else sp.csc_matrix
         self._P, self._q = to(P), np.array(q, dtype=float)
         A = np.zeros((0, self.n)) if A is None else A
         self._eq = l == u
@@ -48,19 +155,14 @@ class QpsolversBackend(QPBackend):
         self._G = to(sp.vstack([A[self._up], -A[self._lo]]))
         self._l, self._u, self._lb, self._ub = l.copy(), u.copy(), _inf(lb), _inf(ub)
         self._x0 = None
-        self._kwargs = {**_DEFAULTS.get(self.solver, {}), **self.native}
-        if self.max_iter is not None and self.solver in ("osqp", "scs", "proxqp", "piqp"):
-            self._kwargs["max_iter"] = int(self.max_iter)
-        if self.time_limit is not None and self.solver in ("osqp", "highs"):
-            self._kwargs["time_limit"] = float(self.time_limit)
 
     def _update(self, q, l, u, lb, ub):
         if q is not None:
             self._q = np.array(q, dtype=float)
         if l is not None:
-            self._l = np.asarray(l, dtype=float)
+            self._l = np.array(l, dtype=float)
         if u is not None:
-            self._u = np.asarray(u, dtype=float)
+            self._u = np.array(u, dtype=float)
         if lb is not None:
             self._lb = _inf(lb)
         if ub is not None:
@@ -79,6 +181,7 @@ class QpsolversBackend(QPBackend):
             self._A_eq if has_eq else None, self._l[self._eq] if has_eq else None,
             self._lb, self._ub,
         )
+        t0 = time.perf_counter()
         try:
             sol = qpsolvers.solve_problem(problem, self.solver, initvals=self._x0,
                                           **self._kwargs)
@@ -87,6 +190,8 @@ class QpsolversBackend(QPBackend):
         found = bool(sol.found) and sol.x is not None
         if self.solver not in _NO_WARM_START:
             self._x0 = sol.x if found else None
+        if not found and self._timed and time.perf_counter() - t0 >= self.time_limit:
+            return sol.x, "time_limit", -1
         return sol.x, found, -1
 
 

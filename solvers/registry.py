@@ -6,6 +6,7 @@ imported (to ask it which solvers it found); that happens on the first call of
 :func:`available`, never at import of :mod:`solvers`.
 """
 
+import difflib
 import importlib
 import importlib.util
 
@@ -70,8 +71,12 @@ def get(name, **settings):
     Raises
     ------
     SolverNotFound
-        The name is unknown or its package is not installed; the message lists the
-        installed back ends and how to install the one asked for.
+        The name is unknown (the message suggests the closest) or its package is not
+        installed; the message lists the installed back ends and how to install the one
+        asked for.
+    SettingError
+        A setting is unknown to the solver or has a value outside its domain (see
+        :class:`~solvers.base.QPBackend`).
     """
     if not isinstance(name, str):
         raise TypeError(f"solver name must be a str, got {type(name).__name__}")
@@ -83,8 +88,9 @@ def get(name, **settings):
             hint = (f"; qpsolvers does not find {name[len(QPSOLVERS_PREFIX):]!r} (install "
                     "qpsolvers and that solver, e.g. `pip install qpsolvers[open_source_solvers]`)")
         else:
-            hint = ""
-        raise SolverNotFound(f"QP back end {name!r} is not available{hint}. "
+            close = difflib.get_close_matches(name.lower(), names, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise SolverNotFound(f"QP back end {name[:60]!r} is not available{hint}. "
                              f"Installed: {', '.join(names) or 'none'}")
     if name.startswith(QPSOLVERS_PREFIX):
         from .qpsolvers_backend import QpsolversBackend

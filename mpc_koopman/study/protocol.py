@@ -144,7 +144,10 @@ class StudyConfig:
         get_basis(self.basis).check_dimension(task.nx + task.nu)
         make_gate(task, self).check_nu(task.nu)
         if self.controller == "mpc":
-            check_size(task.nx, task.nu, self.horizon)
+            import solvers
+
+            dense = solvers.get(self.solver).holds_dense
+            check_size(task.nx, task.nu, self.horizon, dense=dense)
 
     def to_dict(self):
         return asdict(self)
