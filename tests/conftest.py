@@ -35,3 +35,14 @@ def simulate_episodes(step, rng, nx, nu, n_episodes=5, T=60):
             X[t + 1] = step(X[t], U[t])
         episodes.append((X, U))
     return episodes
+
+
+def pytest_terminal_summary(terminalreporter):
+    """The hardening suites' case counts (tests/tally.py), when any ran."""
+    from tests.tally import table
+
+    lines = table()
+    if lines:
+        terminalreporter.section("hardening cases")
+        for line in lines:
+            terminalreporter.write_line(line)

@@ -19,6 +19,7 @@ from mpc_koopman.cli import options as opt
 from mpc_koopman.cli.session import model_spec
 from mpc_koopman.cli.solvers import horizon_list
 from mpc_koopman.errors import MPCKoopmanError
+from tests import tally
 
 #: Arguments each command needs besides the one under test ({out}: the output folder,
 #: {file}: an existing file, {dir}: an existing folder).
@@ -155,6 +156,7 @@ def refuse(argv, work, capsys, expect=None):
         assert expect in lines[0], lines[0]
     assert snapshot(work) == before, "a refused command wrote something"
     assert elapsed < SECONDS, f"refusal took {elapsed:.1f} s"
+    tally.add("CLI: every sub-command's options and specs", refused=1)
     return lines[0]
 
 

@@ -14,7 +14,6 @@ import math
 import os
 import re
 import struct
-import time
 import zipfile
 from collections import Counter
 
@@ -28,6 +27,7 @@ from mpc_koopman.errors import ModelFileError
 from mpc_koopman.linear_model import LinearModel
 from mpc_koopman.study.records import TrialRecord, trial_path
 from scenarios.lunar_lander import make_task
+from tests import tally
 
 TASK = make_task()
 OUTCOMES = ("success", "crash", "out_of_bounds", "timeout", "aborted")  # as documented
@@ -39,19 +39,18 @@ COUNTS = {}
 
 
 @pytest.fixture(scope="module", autouse=True)
-def report_counts(request):
-    """At the end of the module, print the counts past pytest's output capture."""
+def report_counts():
+    """At the end of the module, hand the counts to the run's tally (tests/tally.py)."""
     yield
-    capture = request.config.pluginmanager.getplugin("capturemanager")
-    with capture.global_and_fixture_disabled():
-        print()
-        for name, c in COUNTS.items():
-            print(
-                f"fuzz: {name}: tried {c['tried']}, clean refusal {c['refused']}, "
-                f"loaded intact {c['intact']}, accepted garbage {c['changed']}, "
-                f"traceback {c['traceback']}, non-finite {c['non-finite']}"
-                + (f", {c['cpu_s']:.1f} s CPU" if "cpu_s" in c else "")
-            )
+    for name, c in COUNTS.items():
+        tally.add(
+            f"files: {name}",
+            refused=c["refused"],
+            accepted=c["intact"],
+            garbage=c["changed"],
+            traceback=c["traceback"],
+            non_finite=c["non-finite"],
+        )
 
 
 # ---- real files --------------------------------------------------------------------------
@@ -196,7 +195,6 @@ def test_bit_flips_are_refused_or_harmless(tmp_path, kind):
     good = original.save(tmp_path / f"{kind}.npz")
     raw = good.read_bytes()
     camp = Campaign(f"bit flips, {kind} file ({len(raw)} bytes)", kind, original)
-    t0 = time.process_time()
     structure = structure_bytes(raw)
     # patched in place, one byte and back: rewriting the whole file costs ms on some disks
     with open(good, "r+b", buffering=0) as fh:
@@ -207,7 +205,6 @@ def test_bit_flips_are_refused_or_harmless(tmp_path, kind):
                 camp.attempt(good, f"byte {i} bit {bit}")
             fh.seek(i)
             fh.write(raw[i : i + 1])
-    camp.counts["cpu_s"] = time.process_time() - t0
     camp.check()
     assert camp.counts["refused"] > len(raw) // 2  # the zip CRC sees payload flips
 
@@ -667,8 +664,14 @@ def model_meta_ok(meta):
     )
 
 
+# JSON values as the format holds them (integers within int64: larger ones are refused on
+# reading and writing, as tests/test_io.py and tests/test_records.py check)
 JSON = st.recursive(
-    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8),
+    st.none()
+    | st.booleans()
+    | st.integers(-(2**63), 2**63 - 1)
+    | st.floats()
+    | st.text(max_size=8),
     lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=6), inner,
                                                                  max_size=3),
     max_leaves=6,

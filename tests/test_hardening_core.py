@@ -30,6 +30,7 @@ from mpc_koopman.errors import (
 )
 from mpc_koopman.registry import MAX_SPEC_LENGTH, Registry, parse_spec
 from mpc_koopman.shared import step_lqr_batch
+from tests import tally
 
 CLEAN = (ArgumentError, DimensionError, UnknownNameError)
 TALLY = Counter()
@@ -91,9 +92,14 @@ def run_case(call, *, ok=None, clean=CLEAN):
 @pytest.fixture(scope="module", autouse=True)
 def _report_tally():
     yield
-    counts = {k: TALLY[k] for k in ("tried", "accepted", "refused")}
-    counts.update({k: TALLY[k] for k in ("tracebacks", "hangs", "bad outputs")})
-    print("\nhardening cases: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
+    tally.add(
+        "core: gates, shared step, EDMD, bases, specs",
+        accepted=TALLY["accepted"],
+        refused=TALLY["refused"],
+        traceback=TALLY["tracebacks"],
+        hang=TALLY["hangs"],
+        non_finite=TALLY["bad outputs"],
+    )
 
 
 def _refused(call, err, match):

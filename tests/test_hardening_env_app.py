@@ -41,6 +41,9 @@ from scenarios.lunar_lander.constants import (
     W,
 )
 from scenarios.lunar_lander.physics import LanderPhysics
+from tests import tally
+
+SUITE = "lander, app and files it reads"
 
 TASK = make_task()
 NAMES = ("x", "y", "theta", "vx", "vy", "omega")
@@ -94,6 +97,7 @@ NAMES = ("x", "y", "theta", "vx", "vy", "omega")
 def test_bad_constructor_arguments(kwargs, match):
     with pytest.raises((ArgumentError, DimensionError), match=match):
         LunarLander(**kwargs)
+    tally.add(SUITE, refused=1)
 
 
 def test_the_limits_themselves_are_accepted_and_a_step_stays_cheap():
@@ -222,12 +226,14 @@ def test_start_states_property(state, seed):
             assert np.isfinite(obs).all() and math.isfinite(reward)
             if terminated or truncated:
                 break
+        tally.add(SUITE, accepted=1)
     else:
         with pytest.raises(ArgumentError, match=want) as err:
             env.reset(seed=seed, options={"state": state})
         assert "\n" not in str(err.value)
         with pytest.raises(ResetNeeded, match=r"call reset\(\) before step\(\)"):
             env.step(np.zeros(2))
+        tally.add(SUITE, refused=1)
 
 
 @pytest.mark.parametrize(
@@ -281,6 +287,7 @@ def test_touching_legs_start_in_contact_and_a_buried_leg_is_refused():
 def test_bad_reset_arguments(seed, options, match):
     with pytest.raises(ArgumentError, match=match):
         LunarLander().reset(seed=seed, options=options)
+    tally.add(SUITE, refused=1)
 
 
 def test_a_numpy_integer_seed_is_a_seed():
@@ -306,9 +313,11 @@ def test_actions_property(action, as_list):
         main, side = info["engine"]
         assert main == 0.0 or 0.5 <= main <= 1.0
         assert side == 0.0 or 0.5 <= abs(side) <= 1.0
+        tally.add(SUITE, accepted=1)
     else:
         with pytest.raises(ArgumentError, match="action must be finite"):
             env.step(a)
+        tally.add(SUITE, refused=1)
 
 
 @pytest.mark.parametrize(
@@ -321,6 +330,7 @@ def test_mis_shaped_actions(action):
     env.reset(seed=3)
     with pytest.raises((ArgumentError, DimensionError), match="action must"):
         env.step(action)
+    tally.add(SUITE, refused=1)
 
 
 # -- after the end -----------------------------------------------------------------------------
@@ -794,6 +804,7 @@ def _refused(load, path, regex):
     assert message.startswith(f"{path}: "), message
     assert "\n" not in message and len(message) < 400, message
     assert re.search(regex, message[len(str(path)) + 2 :]), message
+    tally.add(SUITE, refused=1)
 
 
 @pytest.mark.parametrize("name, content, regex", BAD_SCRIPTS, ids=[c[0] for c in BAD_SCRIPTS])

@@ -28,6 +28,7 @@ from mpc_koopman.lqr import LQRController
 from mpc_koopman.mpc import BOX_TOL, MAX_QP_BYTES, MPC, STATE_LIMIT, check_size
 from mpc_koopman.qp_build import MPCQP, qp_bytes
 from solvers import Status
+from tests import tally
 
 NAMES = solvers.available()
 BACKENDS = [pytest.param(n, id=n) for n in NAMES]
@@ -59,9 +60,9 @@ TALLY = collections.Counter()
 @pytest.fixture(scope="module", autouse=True)
 def _print_tally():
     yield
-    rows = ["tried", "refused", "solved", "fallback", "unexpected exception", "slow",
-            "bad output"]
-    print("\nhardening cases: " + ", ".join(f"{k} {TALLY[k]}" for k in rows))
+    tally.add("MPC, LQR and QP back ends", accepted=TALLY["solved"], fallback=TALLY["fallback"],
+              refused=TALLY["refused"], traceback=TALLY["unexpected exception"],
+              hang=TALLY["slow"], non_finite=TALLY["bad output"])
 
 
 def model():
