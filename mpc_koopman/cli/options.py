@@ -51,7 +51,7 @@ def real(low=None, high=None, *, low_inclusive=True):
 
 def _range(low, high, left="["):
     lo = "-inf" if low is None else low
-    hi = "inf" if high is None or high == MAX_INT else high
+    hi = "inf" if high is None else "2**63 - 1" if high == MAX_INT else high
     return f"{left}{lo}, {hi}]"
 
 
