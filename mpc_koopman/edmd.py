@@ -16,6 +16,7 @@ the least-squares solution on all the data there is.
 
 import copy
 import hashlib
+import math
 import warnings
 from dataclasses import dataclass, field
 
@@ -439,9 +440,17 @@ class EDMD:
 
 
 def _scale(G):
-    """A positive scale of the square matrix ``G``: its largest absolute entry (1 if 0)."""
+    """A power of 4 about the largest absolute entry of the square matrix ``G`` (1 if 0).
+
+    Dividing by a power of 4 is exact in binary floating point, and so are the square roots
+    a factorisation takes of the scaled entries, so a solve on ``G / scale`` gives the same
+    bits as one on ``G`` would, wherever that one does not overflow.
+    """
     top = float(np.abs(G).max()) if G.size else 0.0
-    return top if top > 0.0 else 1.0
+    if not 0.0 < top < math.inf:
+        return 1.0
+    exponent = math.frexp(top)[1]
+    return math.ldexp(1.0, min(exponent - exponent % 2, 1022))
 
 
 def _finite(W, what):
