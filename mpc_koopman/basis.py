@@ -29,9 +29,9 @@ import math
 
 import numpy as np
 
-from ._validation import as_array, check_scalar
 from .errors import ArgumentError, DimensionError, NotFittedError
 from .registry import Registry
+from .validation import as_array, check_scalar
 
 __all__ = [
     "Basis",

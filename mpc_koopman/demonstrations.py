@@ -8,7 +8,7 @@ import numpy as np
 
 from .edmd import EDMD
 from .pilots import Pilot, Traits
-from .study.trial import fly
+from .rollout import fly
 
 __all__ = ["pilot_demonstrations", "pilot_model"]
 

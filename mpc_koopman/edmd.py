@@ -23,7 +23,6 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
-from ._validation import as_array, check_scalar
 from .basis import Basis
 from .errors import (
     ArgumentError,
@@ -33,6 +32,7 @@ from .errors import (
     RankDeficiencyWarning,
 )
 from .linear_model import LinearModel
+from .validation import as_array, check_scalar
 
 __all__ = ["EDMD", "KoopmanModel", "check_episodes", "episodes_digest"]
 

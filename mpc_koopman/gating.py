@@ -37,9 +37,9 @@ built: an unknown name or option, a malformed option, a bad value are each one l
 
 import numpy as np
 
-from ._validation import as_array, check_dead_zones, check_scalar
 from .errors import DimensionError
 from .registry import Registry
+from .validation import as_array, check_dead_zones, check_scalar
 
 __all__ = [
     "Gate",
@@ -73,7 +73,7 @@ class Gate:
     Raises
     ------
     ArgumentError, DimensionError
-        Bad dead zones (see :func:`~mpc_koopman._validation.check_dead_zones`) or ``nu``.
+        Bad dead zones (see :func:`~mpc_koopman.validation.check_dead_zones`) or ``nu``.
     """
 
     name = ""

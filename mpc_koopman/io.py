@@ -8,7 +8,7 @@ archives (models, trial records), :func:`read_json_object` for JSON files. Any d
 file (truncation, flipped bits, another format, wrong types) raises
 :class:`~mpc_koopman.errors.ModelFileError` whose one-line message starts with the file's path;
 the caller's schema (:class:`~mpc_koopman.linear_model.LinearModel`,
-:class:`~mpc_koopman.study.records.TrialRecord`) then checks the fields.
+:class:`~mpc_koopman.rollout.TrialRecord`) then checks the fields.
 """
 
 import io

@@ -23,9 +23,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._validation import as_array, check_scalar
 from .errors import ArgumentError, DimensionError, ModelFileError
 from .io import atomic_path, json_text, read_archive
+from .validation import as_array, check_scalar
 
 __all__ = ["LinearModel", "FORMAT", "FORMAT_VERSION"]
 

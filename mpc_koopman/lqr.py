@@ -11,9 +11,9 @@ from operator import mul
 import numpy as np
 import scipy.linalg
 
-from ._validation import as_array, as_vector, check_symmetric_psd
 from .errors import ArgumentError, DimensionError, NotStabilizableError, RiccatiError
 from .linear_model import LinearModel
+from .validation import as_array, as_vector, check_symmetric_psd
 
 __all__ = ["lqr", "check_stabilizable", "check_box", "LQRController"]
 

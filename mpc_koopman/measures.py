@@ -47,8 +47,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ._validation import as_array, as_vector, check_dead_zones, check_scalar
 from .errors import ArgumentError, DimensionError
+from .validation import as_array, as_vector, check_dead_zones, check_scalar
 
 __all__ = [
     "path_length",
@@ -102,7 +102,7 @@ def actuated(U, dead_low, dead_high):
     dead_low, dead_high : array_like, (nu,)
         Per input, the closed interval in which the actuator does nothing (``-inf``/``inf``
         allowed for a one-sided zone); checked as a gate checks its dead zones
-        (:func:`~mpc_koopman._validation.check_dead_zones`: vectors of nu entries, no NaN,
+        (:func:`~mpc_koopman.validation.check_dead_zones`: vectors of nu entries, no NaN,
         ``dead_low <= dead_high``).
 
     Returns

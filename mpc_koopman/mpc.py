@@ -42,11 +42,11 @@ import numpy as np
 import solvers
 from solvers import Status
 
-from ._validation import as_array, as_vector, check_scalar, check_symmetric_psd
 from .errors import ArgumentError, DimensionError
 from .linear_model import LinearModel
 from .lqr import LQRController, check_box, lqr
 from .qp_build import MPCQP, qp_bytes
+from .validation import as_array, as_vector, check_scalar, check_symmetric_psd
 
 __all__ = ["MPC", "check_size", "STATE_LIMIT", "MAX_QP_BYTES", "BOX_TOL"]
 

@@ -32,10 +32,10 @@ from numbers import Integral
 
 import numpy as np
 
-from ._validation import as_array, as_vector
 from .errors import ArgumentError, DimensionError
 from .gating import Gate
 from .lqr import LQRController
+from .validation import as_array, as_vector
 
 __all__ = ["SharedController", "step_lqr_batch"]
 

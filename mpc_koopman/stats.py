@@ -32,8 +32,8 @@ from itertools import combinations
 import numpy as np
 from scipy import special
 
-from ._validation import check_scalar
 from .errors import ArgumentError
+from .validation import check_scalar
 
 __all__ = [
     "GroupSummary",

@@ -1,4 +1,4 @@
-"""The study's lockstep flying (mpc_koopman.study.fleet): a trial flies the same alone as in
+"""The study's lockstep flying (mpc_koopman.rollout): a trial flies the same alone as in
 company, whatever its controller; programs, files and waiting controllers."""
 
 import numpy as np
@@ -7,11 +7,10 @@ import pytest
 from mpc_koopman.demonstrations import pilot_model
 from mpc_koopman.errors import ArgumentError
 from mpc_koopman.pilots import make_population
+from mpc_koopman.rollout import Fleet, Flight, TrialRecord, fly
 from mpc_koopman.shared import SharedController
 from mpc_koopman.study import StudyConfig
-from mpc_koopman.study.fleet import Fleet, Flight
-from mpc_koopman.study.records import TrialRecord
-from mpc_koopman.study.trial import fly, shared_control
+from mpc_koopman.study.trial import shared_control
 from scenarios.lunar_lander.task import make_task
 
 TASK = make_task()

@@ -25,7 +25,7 @@ from hypothesis import strategies as st
 from mpc_koopman.demonstrations import pilot_demonstrations
 from mpc_koopman.errors import ModelFileError
 from mpc_koopman.linear_model import LinearModel
-from mpc_koopman.study.records import TrialRecord, trial_path
+from mpc_koopman.rollout.records import TrialRecord, trial_path
 from scenarios.lunar_lander import make_task
 from tests import tally
 

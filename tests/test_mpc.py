@@ -9,6 +9,7 @@ import pytest
 
 import solvers
 from mpc_koopman import LinearModel, lqr
+from mpc_koopman.benchmarks import solver_compare
 from mpc_koopman.errors import ArgumentError, DimensionError
 from mpc_koopman.mpc import MPC
 
@@ -33,12 +34,8 @@ def tol(name):
 
 
 def lander_like(c=None):
-    A = np.eye(nx)
-    A[0, 3] = A[1, 4] = A[2, 5] = 0.02
-    A[3, 2] = -0.06
-    B = np.zeros((nx, nu))
-    B[4, 0], B[5, 1], B[3, 1] = 0.35, 0.3, 0.05
-    return LinearModel(A=A, B=B, c=np.zeros(nx) if c is None else c, dt=0.02)
+    """The comparison's lander-like model, without gravity unless ``c`` says otherwise."""
+    return solver_compare.lander_like(c=np.zeros(nx) if c is None else c)
 
 
 def random_model(seed):

@@ -8,8 +8,8 @@ import pytest
 
 from mpc_koopman.errors import ArgumentError, DimensionError, ModelFileError
 from mpc_koopman.linear_model import LinearModel
+from mpc_koopman.rollout.records import OUTCOMES, TrialRecord, trial_path
 from mpc_koopman.study.analysis import analyse, load_trials
-from mpc_koopman.study.records import OUTCOMES, TrialRecord, trial_path
 from scenarios.lunar_lander import make_task
 
 TASK = make_task()

@@ -15,8 +15,8 @@ import pytest
 
 from mpc_koopman.cli import main
 from mpc_koopman.errors import ArgumentError
+from mpc_koopman.rollout import is_trial_of
 from mpc_koopman.study import StudyConfig, TrialRecord, run
-from mpc_koopman.study.fleet import is_trial_of
 from mpc_koopman.study.runner import load_or_fly
 from scenarios.lunar_lander import make_task
 

@@ -163,6 +163,4 @@ def test_solvers_does_not_import_mpc_koopman():
         lines = [ln.split("#")[0] for ln in path.read_text().splitlines()]
         offending = [ln for ln in lines if ln.lstrip().startswith(("import mpc_koopman",
                                                                     "from mpc_koopman"))]
-        # compare.py may reach up only under its __main__ guard (see its docstring)
-        if path.name != "compare.py":
-            assert not offending, path
+        assert not offending, path

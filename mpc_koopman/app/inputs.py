@@ -35,8 +35,8 @@ from pathlib import Path
 import numpy as np
 import pygame
 
-from .._validation import check_scalar
 from ..errors import ArgumentError
+from ..validation import check_scalar
 from ._files import Fields, read_document
 
 __all__ = ["Binding", "InputConfig", "Keyboard", "Joysticks", "UserInput", "default_bindings"]

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pygame
 
-from .._validation import check_scalar
 from ..errors import ArgumentError
+from ..validation import check_scalar
 from .overlay import PANEL_H, Overlay
 
 __all__ = ["App", "Stop", "FrameTimer", "fly"]

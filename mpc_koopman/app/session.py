@@ -13,13 +13,11 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from .._validation import check_name, check_scalar
 from ..errors import ArgumentError
 from ..linear_model import LinearModel
-from ..study.protocol import paradigm_order, trial_seed
-from ..study.records import trial_path
-from ..study.runner import fit_group_model, load_or_fly
-from ..study.trial import record, shared_control
+from ..rollout import trial_path
+from ..study import fit_group_model, load_or_fly, paradigm_order, record, shared_control, trial_seed
+from ..validation import check_name, check_scalar
 from .loop import fly
 
 __all__ = ["Session", "participant_row"]

@@ -7,7 +7,7 @@ Targets of the issue: fastest back end <= plain qpsolvers+DAQP on the condensed 
 
 import solvers
 
-from ..solver_compare import baseline_times
+from .solver_compare import baseline_times
 
 
 def run(args):

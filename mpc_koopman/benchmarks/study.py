@@ -10,7 +10,7 @@ Loops timed (seconds per step; reported as loop / raw, the loop's cost in raw ph
 
 A pilots loop's sample is the paradigm stage of a paper-sized study: 4 blocks of 10 trials of
 each of 16 participants (640 trials, each block with its own SharedController), all flown at
-once in lockstep as a study flies them (:class:`~mpc_koopman.study.fleet.Fleet`). The machine's
+once in lockstep as a study flies them (:class:`~mpc_koopman.rollout.Fleet`). The machine's
 speed wanders (the same raw loop can take from 1x to 3x its best time from one tenth of a
 second to the next), so the samples alternate, raw then each loop, over several rounds, and
 the ratio reported is that of the fastest sample of each (as ``timeit`` advises: the minimum
@@ -25,9 +25,8 @@ import numpy as np
 
 from ..demonstrations import pilot_model
 from ..pilots import make_population
+from ..rollout import Fleet, Flight, TrialRecord
 from ..study import StudyConfig, run_study
-from ..study.fleet import Fleet, Flight
-from ..study.records import TrialRecord
 from ..study.trial import shared_control
 
 LOOPS = ("user", "lqr", "mpc")

@@ -18,7 +18,6 @@ import warnings
 
 from solvers.errors import SolverNotFound
 
-from .._validation import NAME_PATTERN
 from ..errors import (
     ArgumentError,
     DimensionError,
@@ -26,6 +25,7 @@ from ..errors import (
     MPCKoopmanError,
     UnknownNameError,
 )
+from ..validation import NAME_PATTERN
 
 # Sub-command modules, in the order ``--help`` lists them.
 COMMANDS = ["demo", "study", "report", "solvers", "bench", "play", "session", "fit"]

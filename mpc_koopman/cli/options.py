@@ -7,8 +7,8 @@ import os
 import tempfile
 from pathlib import Path
 
-from .._validation import check_name
 from ..errors import ArgumentError
+from ..validation import check_name
 
 #: Largest integer an option takes (a seed, a count): beyond it numpy and the seeding refuse.
 MAX_INT = 2**63 - 1
@@ -141,7 +141,7 @@ def in_folder(text):
 
 def safe_name(value):
     """argparse ``type`` of an option that becomes part of a path (``--participant``): a name
-    that cannot leave ``--out`` (see :func:`~mpc_koopman._validation.check_name`)."""
+    that cannot leave ``--out`` (see :func:`~mpc_koopman.validation.check_name`)."""
     try:
         return check_name(value, "name")
     except ArgumentError as exc:

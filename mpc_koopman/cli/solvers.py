@@ -54,8 +54,8 @@ def compare(args):
 
     import solvers
 
+    from ..benchmarks.solver_compare import baseline_times, problems, run_comparison
     from ..errors import ArgumentError
-    from ..solver_compare import baseline_times, problems, run_comparison
 
     horizons, steps = args.horizons, args.steps
     if args.quick:

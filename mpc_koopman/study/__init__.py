@@ -4,7 +4,7 @@
 >>> run(StudyConfig(participants=4, trials=3), task, "out/")  # trials, models, report set
 
 Outputs under the study's folder: ``trials/<participant>/*.npz`` (one file per trial,
-:mod:`~mpc_koopman.study.records`), ``models/*.npz``, ``study.json`` (config and
+:mod:`~mpc_koopman.rollout.records`), ``models/*.npz``, ``study.json`` (config and
 population), ``trials.csv``, ``results.json``, figures (PNG) and ``report.md``.
 """
 
@@ -13,14 +13,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .._validation import check_name
 from ..errors import ArgumentError, ModelFileError
 from ..io import read_json_object
+from ..rollout import PARADIGMS, PHASES, TrialRecord, trial_path
+from ..validation import check_name
 from .analysis import analyse, heatmaps, load_trials, trial_rows, write_csv, write_results
 from .protocol import StudyConfig, latin_square, paradigm_order, trial_seed
-from .records import PARADIGMS, PHASES, TrialRecord, trial_path
 from .report import summary_table, write_report
-from .runner import run_study
+from .runner import fit_group_model, load_or_fly, run_study
+from .trial import make_controller, make_gate, record, shared_control
 
 __all__ = [
     "StudyConfig",
@@ -35,6 +36,12 @@ __all__ = [
     "PARADIGMS",
     "PHASES",
     "summary_table",
+    "fit_group_model",
+    "load_or_fly",
+    "make_controller",
+    "make_gate",
+    "record",
+    "shared_control",
 ]
 
 

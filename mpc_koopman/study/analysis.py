@@ -25,7 +25,7 @@ from ..errors import ModelFileError
 from ..io import write_text_atomic
 from ..linear_model import LinearModel
 from ..measures import Ergodicity, heatmap, measure_trial, model_similarity
-from .records import PARADIGMS, PHASES, TrialRecord
+from ..rollout import PARADIGMS, PHASES, TrialRecord
 
 __all__ = ["COLUMNS", "load_trials", "trial_rows", "write_csv", "analyse", "heatmaps", "FINDINGS"]
 

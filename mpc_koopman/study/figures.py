@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .records import PARADIGMS
+from ..rollout import PARADIGMS
 
 __all__ = ["plot_all"]
 

@@ -14,9 +14,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .._validation import check_scalar
 from ..errors import ArgumentError
-from .records import PARADIGMS
+from ..rollout import PARADIGMS
+from ..validation import check_scalar
 
 __all__ = ["StudyConfig", "latin_square", "paradigm_order", "trial_seed", "MAX_COUNT"]
 

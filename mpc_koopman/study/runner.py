@@ -2,7 +2,7 @@
 paradigm blocks), each stage's jobs on any ``concurrent.futures.Executor``.
 
 Resumption: every trial is a file written atomically as soon as it ends
-(:func:`~mpc_koopman.study.records.trial_path`); a job skips the trials already on disk, so
+(:func:`~mpc_koopman.rollout.trial_path`); a job skips the trials already on disk, so
 an interrupted study loses at most the trials in flight and a rerun completes it. Seeds
 derive from the trial's identity (:func:`~mpc_koopman.study.protocol.trial_seed`), so the
 results do not depend on the executor or the number of workers.
@@ -19,12 +19,11 @@ from ..edmd import EDMD
 from ..errors import ArgumentError, ModelFileError
 from ..io import read_json_object, write_text_atomic
 from ..pilots import make_population
-from .fleet import Fleet, Flight, is_trial_of
+from ..rollout import Fleet, Flight, TrialRecord, is_trial_of, trial_path
 from .protocol import StudyConfig, paradigm_order, trial_seed
-from .records import TrialRecord, trial_path
 from .trial import shared_control
 
-__all__ = ["run_study", "fit_group_model", "MODEL_GROUPS"]
+__all__ = ["run_study", "fit_group_model", "load_or_fly", "MODEL_GROUPS"]
 
 #: The version of what a study flies, in ``study.json``; a study of another version is not
 #: resumed (its trials on disk would not match the ones flown now).
@@ -41,7 +40,7 @@ def load_or_fly(path, fly_trial, seed, meta):
 
     A damaged file is flown again (writes are atomic, so it was not a partial write). A
     readable file of another trial (another ``seed`` or other record fields ``meta``, see
-    :func:`~mpc_koopman.study.fleet.is_trial_of`) raises ArgumentError: a person's trial
+    :func:`~mpc_koopman.rollout.is_trial_of`) raises ArgumentError: a person's trial
     is never overwritten.
     """
     if path.exists():
@@ -81,7 +80,7 @@ def _flight(task, config, out, participant, phase, paradigm, k, practice, shared
 
 def intro_program(task, config, participant, out):
     """Training (until ``streak`` successes in a row) then observed trials of one person: a
-    :mod:`~mpc_koopman.study.fleet` program.
+    :mod:`~mpc_koopman.rollout` program.
 
     Returns
     -------
@@ -144,7 +143,7 @@ def _observed(intro):
 
 
 def fly_programs(task, programs, envs=None):
-    """Run :mod:`~mpc_koopman.study.fleet` programs together in this process (a job of the
+    """Run :mod:`~mpc_koopman.rollout` programs together in this process (a job of the
     executor); returns their results in order.
 
     ``envs``, a list, lends the fleet environments to reuse and keeps those it makes (one

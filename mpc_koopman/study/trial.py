@@ -1,8 +1,8 @@
-"""Fly one trial: a pilot, optionally under shared control, in a task's environment."""
+"""The controllers, gate and shared control of a study's trials, and their records."""
 
-from .records import TrialRecord
+from ..rollout import TrialRecord
 
-__all__ = ["fly", "make_controller", "make_gate", "shared_control", "record"]
+__all__ = ["make_controller", "make_gate", "shared_control", "record"]
 
 
 def make_controller(model, task, config):
@@ -48,42 +48,6 @@ def shared_control(model, task, config):
         "model": model.data_digest,
         "actuator_aware": config.actuator_aware,
     }
-
-
-def fly(env, pilot, shared, *, seed, practice, max_steps):
-    """Run one trial to its end and return the arrays of a :class:`TrialRecord`.
-
-    (A study flies its trials many at once, :class:`~mpc_koopman.study.fleet.Fleet`; this is
-    the same flight alone, with the same result.)
-
-    Parameters
-    ----------
-    env : gymnasium.Env
-        Observation = physical state; ``info["outcome"]`` set when the episode ends.
-    pilot : Pilot
-        The synthetic participant: its policy and untrained traits.
-    shared : SharedController or None
-        None flies the user's input unchanged (User Control, training, observation).
-    seed : int
-        Seeds the environment's reset and, through a derived stream, the pilot.
-    practice : int
-        Trials the pilot has flown before (its learning curve).
-    max_steps : int
-        A bound on the steps flown; the environment's own limit normally ends the episode.
-
-    Returns
-    -------
-    dict
-        ``X`` (T+1, nx), ``U_user``, ``U_opt`` (NaN without shared control), ``U_applied``
-        (T, nu), ``outcome``.
-    """
-    from .fleet import Fleet, Flight
-
-    def program():
-        (arrays,) = yield [Flight(pilot.traits.at_trial(practice), seed, shared)]
-        return arrays
-
-    return Fleet(pilot.policy, lambda: env, max_steps, capacity=1).run([program()])[0]
 
 
 def record(arrays, *, participant, paradigm, phase, trial, seed, dt, extra):

@@ -8,8 +8,8 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
-from mpc_koopman._validation import as_array, check_scalar
 from mpc_koopman.errors import ArgumentError
+from mpc_koopman.validation import as_array, check_scalar
 
 from .constants import (
     DT,

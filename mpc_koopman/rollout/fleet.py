@@ -18,8 +18,8 @@ One exception: ProxQP's answers differ in their last digits from one instance to
 bit; every other back end gives the same trial alone, in company and after a resume.
 
 Who decides what to fly is a *program*: a generator that yields a list of :class:`Flight`
-and receives, in the same order, their results (:class:`~mpc_koopman.study.records.TrialRecord`
-when the flight names a file, else :func:`~mpc_koopman.study.trial.fly`'s arrays); its return
+and receives, in the same order, their results (:class:`~mpc_koopman.rollout.records.TrialRecord`
+when the flight names a file, else :func:`fly`'s arrays); its return
 value is the program's result. A training loop that needs each outcome before it goes on
 yields one flight at a time; a block of independent trials yields them together.
 """
@@ -39,7 +39,7 @@ from ..pilots import Squad, Traits
 from ..shared import SharedController, step_lqr_batch
 from .records import TrialRecord
 
-__all__ = ["Flight", "Fleet", "is_trial_of"]
+__all__ = ["Flight", "Fleet", "fly", "is_trial_of", "CAPACITY"]
 
 _BUILT_IN_GATES = frozenset(factory for _, factory in gating.REGISTRY.items())
 USER, LAW, STEP = 0, 1, 2  # a slot's shared control: none, clipped LQR in arrays, step_list
@@ -395,3 +395,37 @@ class Fleet:
                 a[s] = a[last]
         self._slots.pop()
         return i, j, flight.finish(arrays)
+
+
+def fly(env, pilot, shared, *, seed, practice, max_steps):
+    """Run one trial to its end and return the arrays of a :class:`TrialRecord`.
+
+    (A study flies its trials many at once, :class:`Fleet`; this is the same flight alone,
+    with the same result.)
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        Observation = physical state; ``info["outcome"]`` set when the episode ends.
+    pilot : Pilot
+        The synthetic participant: its policy and untrained traits.
+    shared : SharedController or None
+        None flies the user's input unchanged (User Control, training, observation).
+    seed : int
+        Seeds the environment's reset and, through a derived stream, the pilot.
+    practice : int
+        Trials the pilot has flown before (its learning curve).
+    max_steps : int
+        A bound on the steps flown; the environment's own limit normally ends the episode.
+
+    Returns
+    -------
+    dict
+        ``X`` (T+1, nx), ``U_user``, ``U_opt`` (NaN without shared control), ``U_applied``
+        (T, nu), ``outcome``.
+    """
+    def program():
+        (arrays,) = yield [Flight(pilot.traits.at_trial(practice), seed, shared)]
+        return arrays
+
+    return Fleet(pilot.policy, lambda: env, max_steps, capacity=1).run([program()])[0]

@@ -22,10 +22,10 @@ import time
 import numpy as np
 import scipy.linalg
 
-from .linear_model import LinearModel
-from .lqr import check_stabilizable, lqr
-from .mpc import MPC
-from .qp_build import prediction_matrices
+from ..linear_model import LinearModel
+from ..lqr import check_stabilizable, lqr
+from ..mpc import MPC
+from ..qp_build import prediction_matrices
 
 __all__ = ["lander_like", "problems", "run_comparison", "baseline_times"]
 
@@ -34,15 +34,20 @@ Q = np.diag([10.0, 10, 5, 1, 1, 1])
 R = 0.1 * np.eye(2)
 
 
-def lander_like(dt=0.02):
-    """A fixed linear lander-like model: x = [x, y, theta, vx, vy, omega], u = [main, rot]."""
+def lander_like(dt=0.02, c=None):
+    """A fixed linear lander-like model: x = [x, y, theta, vx, vy, omega], u = [main, rot].
+
+    ``c`` (6,) defaults to gravity: -0.2 m/s per step on vy at dt = 0.02 s (hovering needs
+    u_main = 0.2 / 0.35).
+    """
     A = np.eye(6)
     A[0, 3] = A[1, 4] = A[2, 5] = dt
     A[3, 2] = -0.06
     B = np.zeros((6, 2))
     B[4, 0], B[5, 1], B[3, 1] = 0.35, 0.3, 0.05
-    c = np.zeros(6)
-    c[4] = -10.0 * dt  # gravity: -0.2 m/s per step on vy; hover needs u_main = 0.2 / 0.35
+    if c is None:
+        c = np.zeros(6)
+        c[4] = -10.0 * dt
     return LinearModel(A=A, B=B, c=c, dt=dt)
 
 

@@ -12,6 +12,16 @@ import numpy as np
 
 from .errors import ArgumentError, DimensionError
 
+__all__ = [
+    "as_array",
+    "as_vector",
+    "check_scalar",
+    "check_symmetric_psd",
+    "check_name",
+    "check_dead_zones",
+    "NAME_PATTERN",
+]
+
 
 def as_array(value, name, *, ndim=None, shape=None, finite=True):
     """Return ``value`` as a float array after checking its dimension, shape and finiteness.

@@ -7,7 +7,7 @@ Float arrays ``X`` (T+1, nx) states, finite; ``U_user`` (T, nu) the user's input
 Control), never inf; ``U_applied`` (T, nu) the inputs sent to the system, finite. ``meta``, a
 0-d string holding a JSON object with these keys and no others: ``format``
 (``"mpc-koopman/trial"``), ``version`` (the integer 1), ``participant`` (a safe name,
-:func:`~mpc_koopman._validation.check_name`), ``paradigm`` (one of :data:`PARADIGMS`, or
+:func:`~mpc_koopman.validation.check_name`), ``paradigm`` (one of :data:`PARADIGMS`, or
 ``"none"`` in training and observation), ``phase`` (one of :data:`PHASES`), ``trial`` (index
 within its block, an integer >= 0), ``seed`` (an integer in [0, 2**32)), ``outcome`` (one of
 :data:`OUTCOMES`), ``dt`` (seconds per step, > 0) and, optional on reading, ``extra``: a JSON
@@ -26,9 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .._validation import as_array, check_name, check_scalar
 from ..errors import ArgumentError, DimensionError, ModelFileError
 from ..io import json_text, read_archive, write_bytes_atomic
+from ..validation import as_array, check_name, check_scalar
 
 __all__ = [
     "TrialRecord",
@@ -80,7 +80,7 @@ def trial_path(out, participant, phase, paradigm, trial):
     """Where a trial's file lives: ``out/trials/<participant>/<phase>-<paradigm>-<trial>.npz``.
 
     Always inside ``out``: ``participant`` must be a safe name
-    (:func:`~mpc_koopman._validation.check_name`), ``phase`` one of :data:`PHASES`,
+    (:func:`~mpc_koopman.validation.check_name`), ``phase`` one of :data:`PHASES`,
     ``paradigm`` one of :data:`PARADIGMS` or ``"none"``, ``trial`` an integer >= 0; anything
     else raises :class:`~mpc_koopman.errors.ArgumentError`.
     """
@@ -98,7 +98,7 @@ class TrialRecord:
     Attributes
     ----------
     participant : str
-        A safe name (:func:`~mpc_koopman._validation.check_name`).
+        A safe name (:func:`~mpc_koopman.validation.check_name`).
     paradigm : str
         One of :data:`PARADIGMS`, or ``"none"``.
     phase : str

@@ -1,0 +1,66 @@
+"""Synthetic participants: a scenario's heuristic pilot corrupted by human-like traits.
+
+A :class:`Pilot` wraps a base policy ``policy(x) -> u`` (the scenario's heuristic pilot,
+passed in; this module knows no scenario) and degrades it step by step, each trait a field of
+:class:`Traits`:
+
+1. **reaction delay** -- the pilot acts on the state seen ``delay`` steps ago, and holds the
+   stick at rest (u = 0) until it has seen that many;
+2. **gain** -- the intended input is scaled (< 1 under-corrects, as novices do; > 1 over-);
+3. **bursts of wrong-direction input** -- a burst starts with probability ``burst_rate`` per
+   step, lasts a geometric number of steps of mean ``burst_length``, and flips the sign of one
+   input (chosen at the burst's start);
+4. **remnant** -- white Gaussian noise of standard deviation ``noise`` on every input;
+5. **sticky lag** -- with probability ``sticky`` the previous output is repeated unchanged
+   (the "laggy" pilot of the shared-autonomy literature);
+6. **joystick dead zone** (|u_i| < ``dead_zone`` -> 0, no rescaling) and **saturation**
+   (clip to +-``saturation``, the range the participant actually deflects the stick).
+
+**Learning with practice.** Before trial n the pilot's noise, sticky and burst
+probabilities, and gain error (``gain - 1``) are the initial values times
+``r(n) = plateau + (1 - plateau) exp(-n / learning_trials)``: an exponential skill curve from
+the untrained traits (n = 0) toward a fraction ``plateau`` of them (``plateau = 1``: no
+learning). Delay, dead zone and saturation do not learn: they are physiology and hardware.
+
+**Pacing.** Delays are in environment steps. The population generator assumes the paper's
+pacing: 0.02 s steps shown at 0.2x real time (10 steps per wall-clock second), so a human
+reaction time of 0.2-0.4 s is 2-4 steps (:func:`delay_steps`; pass ``dt`` and ``speed`` to
+:func:`make_population` for another pacing).
+
+
+All randomness comes from the ``numpy.random.Generator`` given to :meth:`Pilot.start_trial`;
+the same generator state and states give the same inputs. The base policy must be a pure
+function of the state (it is called once more per trial, to learn the input size) and, for a
+picklable pilot, itself picklable (a module-level function or a picklable object).
+
+The calibration of the population to the paper's user-alone evidence, and what it achieves
+alone, are in ``docs/pilots.md`` with the commands that regenerate them.
+
+Modules: :mod:`~mpc_koopman.pilots.traits` (the traits, the pacing),
+:mod:`~mpc_koopman.pilots.squad` (:class:`Pilot`, and :class:`Squad`, many pilots in one
+vectorised call), :mod:`~mpc_koopman.pilots.population` (:func:`make_population`).
+"""
+
+from .population import (
+    DEAD_ZONE,
+    GROUPS,
+    Participant,
+    Population,
+    make_population,
+)
+from .squad import Pilot, Squad
+from .traits import PAPER_DT, PAPER_SPEED, Traits, delay_steps
+
+__all__ = [
+    "Traits",
+    "Pilot",
+    "Squad",
+    "Participant",
+    "Population",
+    "make_population",
+    "GROUPS",
+    "DEAD_ZONE",
+    "delay_steps",
+    "PAPER_DT",
+    "PAPER_SPEED",
+]
