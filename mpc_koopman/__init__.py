@@ -8,6 +8,8 @@ Layers: ``scenarios`` (physical systems) -> ``mpc_koopman`` (learning, control, 
 -> ``solvers`` (QP back ends).
 """
 
+from solvers.base import Status
+
 from . import basis, gating
 from .edmd import EDMD, KoopmanModel
 from .errors import (
@@ -40,6 +42,7 @@ __all__ = [
     "MPC",
     "SharedController",
     "Task",
+    "Status",
     "MPCKoopmanError",
     "DimensionError",
     "ArgumentError",

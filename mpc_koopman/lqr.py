@@ -13,34 +13,9 @@ import scipy.linalg
 
 from .errors import ArgumentError, DimensionError, NotStabilizableError, RiccatiError
 from .linear_model import LinearModel
-from .validation import as_array, as_vector, check_symmetric_psd
+from .validation import as_array, check_box, check_symmetric_psd
 
-__all__ = ["lqr", "check_stabilizable", "check_box", "LQRController"]
-
-
-def check_box(low, high, name, n):
-    """Lower and upper bounds ``{name}_min``, ``{name}_max`` as float vectors (n,) each.
-
-    A scalar is broadcast. ``-inf`` in the lower and ``inf`` in the upper bound mean "no
-    bound" on that entry; NaN, ``inf`` in the lower or ``-inf`` in the upper bound are
-    refused, and so is ``low > high``.
-
-    Raises
-    ------
-    DimensionError
-        A bound of another length than ``n``.
-    ArgumentError
-        A refused entry (the message names the bound).
-    """
-    lo = as_vector(low, f"{name}_min", n, finite=False)
-    hi = as_vector(high, f"{name}_max", n, finite=False)
-    for arr, which, wrong in ((lo, "min", np.inf), (hi, "max", -np.inf)):
-        if np.isnan(arr).any() or (arr == wrong).any():
-            raise ArgumentError(f"{name}_{which} must not hold NaN or {wrong} (use "
-                                f"{-wrong} for no bound), got {arr}")
-    if np.any(lo > hi):
-        raise ArgumentError(f"{name}_min must be <= {name}_max, got {lo} and {hi}")
-    return lo, hi
+__all__ = ["lqr", "check_stabilizable", "LQRController"]
 
 
 def check_stabilizable(A, B, *, tol=1e-9):
@@ -144,7 +119,7 @@ class LQRController:
     TypeError
         ``model`` is not a LinearModel.
     DimensionError, ArgumentError
-        As :func:`lqr`, and bounds refused by :func:`check_box`.
+        As :func:`lqr`, and bounds refused by :func:`~mpc_koopman.validation.check_box`.
 
     Notes
     -----

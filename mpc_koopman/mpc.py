@@ -44,9 +44,9 @@ from solvers import Status
 
 from .errors import ArgumentError, DimensionError
 from .linear_model import LinearModel
-from .lqr import LQRController, check_box, lqr
+from .lqr import LQRController, lqr
 from .qp_build import MPCQP, qp_bytes
-from .validation import as_array, as_vector, check_scalar, check_symmetric_psd
+from .validation import as_array, as_vector, check_box, check_scalar, check_symmetric_psd
 
 __all__ = ["MPC", "check_size", "STATE_LIMIT", "MAX_QP_BYTES", "BOX_TOL"]
 

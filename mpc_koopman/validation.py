@@ -18,6 +18,7 @@ __all__ = [
     "check_scalar",
     "check_symmetric_psd",
     "check_name",
+    "check_box",
     "check_dead_zones",
     "NAME_PATTERN",
 ]
@@ -192,3 +193,28 @@ def check_name(value, name):
             "starting with a letter or digit"
         )
     return value
+
+
+def check_box(low, high, name, n):
+    """Lower and upper bounds ``{name}_min``, ``{name}_max`` as float vectors (n,) each.
+
+    A scalar is broadcast. ``-inf`` in the lower and ``inf`` in the upper bound mean "no
+    bound" on that entry; NaN, ``inf`` in the lower or ``-inf`` in the upper bound are
+    refused, and so is ``low > high``.
+
+    Raises
+    ------
+    DimensionError
+        A bound of another length than ``n``.
+    ArgumentError
+        A refused entry (the message names the bound).
+    """
+    lo = as_vector(low, f"{name}_min", n, finite=False)
+    hi = as_vector(high, f"{name}_max", n, finite=False)
+    for arr, which, wrong in ((lo, "min", np.inf), (hi, "max", -np.inf)):
+        if np.isnan(arr).any() or (arr == wrong).any():
+            raise ArgumentError(f"{name}_{which} must not hold NaN or {wrong} (use "
+                                f"{-wrong} for no bound), got {arr}")
+    if np.any(lo > hi):
+        raise ArgumentError(f"{name}_min must be <= {name}_max, got {lo} and {hi}")
+    return lo, hi

@@ -42,11 +42,14 @@ class Status(enum.StrEnum):
     """Outcome of a solve, shared by all back ends (each maps its codes via ``STATUS_MAP``)."""
 
     SOLVED = "solved"
+    CLIPPED = "clipped"  # an unconstrained optimum clipped onto the input box (the LQR)
     SOLVED_INACCURATE = "solved_inaccurate"
     INFEASIBLE = "infeasible"
     UNBOUNDED = "unbounded"
     MAX_ITER = "max_iter"
     TIME_LIMIT = "time_limit"
+    NON_FINITE = "non_finite"  # an answer with NaN or inf, discarded
+    STATE_LIMIT = "state_limit"  # a state beyond the controller's magnitude limit
     ERROR = "error"
 
     @property
