@@ -46,3 +46,8 @@ def pytest_terminal_summary(terminalreporter):
         terminalreporter.section("hardening cases")
         for line in lines:
             terminalreporter.write_line(line)
+
+
+# tests/data holds golden files and the script that makes them (make_golden.py), no tests;
+# --doctest-modules would otherwise import that script as a top-level module.
+collect_ignore = ["data"]

@@ -8,3 +8,8 @@ timing, one trial), :mod:`.session` (the protocol), :mod:`.pilot_model` (a cache
 the task's heuristic pilot). The scene comes from the scenario's own renderer
 (``task.make_env(render_mode="rgb_array")``), so nothing here knows the scenario.
 """
+
+import os
+
+# pygame greets on import unless told not to; a library import stays silent
+os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")

@@ -1,7 +1,7 @@
 """The paper's four-paradigm study: protocol, trial files, analysis, figures and report.
 
 >>> from mpc_koopman.study import StudyConfig, run, report   # doctest: +SKIP
->>> run(StudyConfig(participants=4, trials=3), task, "out/")  # trials, models, report set
+>>> run(StudyConfig(participants=4, trials=3), task, "out/")  # doctest: +SKIP
 
 Outputs under the study's folder: ``trials/<participant>/*.npz`` (one file per trial,
 :mod:`~mpc_koopman.rollout.records`), ``models/*.npz``, ``study.json`` (config and

@@ -6,9 +6,11 @@ physics world, so rendering never changes a trajectory.
 """
 
 import math
+import os
 
 import numpy as np
 
+os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")  # a library import stays silent
 try:
     import pygame
 except ImportError as exc:  # pragma: no cover - pygame is a dependency
