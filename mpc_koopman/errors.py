@@ -5,6 +5,8 @@ builtin a caller would catch anyway (``ValueError`` for bad values and shapes, `
 for wrong kinds of argument), so ``except ValueError`` keeps working.
 """
 
+import numpy as np
+
 __all__ = [
     "MPCKoopmanError",
     "DimensionError",
@@ -13,6 +15,7 @@ __all__ = [
     "RankDeficiencyWarning",
     "NotStabilizableError",
     "NumericalError",
+    "NUMERICAL_ERRORS",
     "RiccatiError",
     "ModelFileError",
     "UnknownNameError",
@@ -50,6 +53,12 @@ class NumericalError(MPCKoopmanError, ArithmeticError):
 
 class RiccatiError(NumericalError):
     """The discrete algebraic Riccati equation could not be solved."""
+
+
+#: What a numerical failure raises, and all that a fallback catches: ``ArithmeticError``
+#: (:class:`NumericalError`, ``OverflowError``, ``FloatingPointError``...) and numpy's
+#: ``LinAlgError``; never a programming error (``TypeError``, ``RuntimeError``...).
+NUMERICAL_ERRORS = (ArithmeticError, np.linalg.LinAlgError)
 
 
 class ModelFileError(MPCKoopmanError, ValueError):

@@ -1,6 +1,8 @@
 """Gates: how the user's input and the optimal input u* combine into the applied input.
 
-Each gate is a callable ``gate(u_user, u_opt) -> u_applied`` on arrays of shape (nu,).
+A gate is its rule on arrays of shape (k, nu), one row per system: ``Gate.rule(u_user,
+u_opt, agree) -> (k, nu)``, ``agree`` (k, nu) telling where the two have the same effective
+sign. :meth:`Gate.apply` computes both for k rows; ``gate(u_user, u_opt)`` for one system.
 
 =================  =============================================================  ==========
 name               rule, per input dimension                                      source
@@ -13,35 +15,32 @@ name               rule, per input dimension                                    
 ``autonomy``       u* (the user is ignored)                                       baseline
 =================  =============================================================  ==========
 
-Actuator-aware comparison
--------------------------
-The sign rules (``half-plane``, ``replace``) and :meth:`Gate.agreement` can compare what the
-actuators will *do* rather than the raw numbers: give ``dead_low``/``dead_high`` (nu,), the
-interval of each input in which its actuator does nothing (the lander's main engine:
-``(-inf, 0]``; its side engines ``[-0.5, 0.5]``). A value in the dead zone counts as 0, so a
-user who leaves the main engine off agrees with a u* that asks for ``-0.3`` (also off), and a
-side command of 0.8 disagrees with a u* of 0.3 (which fires nothing). Without dead zones the
-raw signs are compared, exactly as the paper did.
+With ``dead_low``/``dead_high`` (a :class:`DeadZone`: per input, the interval in which its
+actuator does nothing, e.g. the lander's main engine ``(-inf, 0]``, its side engines
+``[-0.5, 0.5]``) the signs compare what the actuators will *do*: a value in the zone counts
+as 0. Without, the raw signs are compared, as the paper did.
 
-Inputs and specs
-----------------
-A gate called directly, ``gate(u_user, u_opt)``, refuses NaN and inf with an
-:class:`~mpc_koopman.errors.ArgumentError` (it never turns them into an output); for finite
-inputs every built-in gate's output is finite and lies per dimension between
-``min(u_user, u_opt, 0)`` and ``max(u_user, u_opt, 0)``, so inside any input box that holds
-both inputs and 0. Inside :class:`~mpc_koopman.SharedController` the step's own policy applies
-instead (a non-finite user input reads as 0; no u*: the fallback input). A spec such as
-``"half-plane:dead_low=[-inf,-0.5],dead_high=[0,0.5]"`` is checked whole before a gate is
-built: an unknown name or option, a malformed option, a bad value are each one line.
+A gate is a value: its parameters are its ``__init__``'s arguments, kept under their names;
+gates of one class with equal parameters are equal and hash alike, and ``get(gate.spec) ==
+gate`` (the spec names every parameter set, dead zones included:
+``"half-plane:dead_low=[-inf,-0.5],dead_high=[0,0.5]"``). A gate called directly refuses NaN
+and inf; for finite inputs every built-in gate's output is finite and lies per dimension
+between ``min(u_user, u_opt, 0)`` and ``max(u_user, u_opt, 0)``. :meth:`Gate.apply` makes no
+checks (:class:`~mpc_koopman.SharedController` gives it finite inputs only).
 """
+
+import inspect
+from abc import ABC, abstractmethod
+from functools import cache
 
 import numpy as np
 
-from .errors import DimensionError
+from .errors import ArgumentError, DimensionError
 from .registry import Registry
 from .validation import as_array, check_dead_zones, check_scalar
 
 __all__ = [
+    "DeadZone",
     "Gate",
     "HalfPlane",
     "Magnitude",
@@ -57,23 +56,65 @@ __all__ = [
 REGISTRY = Registry("gate")
 
 
-class Gate:
-    """Base class of the gates.
+class DeadZone:
+    """Per input, the closed interval ``[low, high]`` in which an actuator does nothing: a
+    value (equal bounds, equal zones). ``low``, ``high`` (nu,): ``-inf``/``inf`` for a
+    one-sided zone, no NaN, ``low <= high``; ``nu``, optional, the number of inputs.
+
+    Raises ArgumentError or DimensionError as
+    :func:`~mpc_koopman.validation.check_dead_zones`, and for a bound that is None.
+    """
+
+    __slots__ = ("low", "high", "_rows")
+
+    def __init__(self, low, high, nu=None):
+        low, high = check_dead_zones(low, high, nu)
+        if low is None:
+            raise ArgumentError("a DeadZone needs both bounds low and high, got None")
+        low, high = low.copy(), high.copy()
+        low.flags.writeable = high.flags.writeable = False
+        self.low, self.high = low, high
+        self._rows = low[None], high[None]  # one system's rows (1, nu): no broadcasting
+
+    def actuated(self, U):
+        """``U`` (..., nu) with every entry inside its zone set to 0: what the actuators do."""
+        low, high = self._rows
+        return np.where((U >= low) & (U <= high), 0.0, U)
+
+    def signs(self, U):
+        """Effective signs of ``U`` (..., nu): 0 inside the zone, else ``np.sign``."""
+        low, high = self._rows
+        return np.where((U >= low) & (U <= high), 0.0, np.sign(U))
+
+    def _key(self):
+        return _hashable(self.low), _hashable(self.high)
+
+    def __eq__(self, other):
+        return isinstance(other, DeadZone) and self._key() == other._key()
+
+    def __hash__(self):
+        return hash(self._key())
+
+    def __repr__(self):
+        return f"DeadZone(low={_format(self.low)}, high={_format(self.high)})"
+
+
+class Gate(ABC):
+    """Base class of the gates: a subclass defines :meth:`rule` (and a registry ``name``).
 
     Parameters
     ----------
     dead_low, dead_high : array_like, (nu,), optional
-        Per input, the closed interval in which the actuator is off (``-inf``/``inf`` for a
-        one-sided zone; no NaN). Both or neither; vectors, one entry per input.
+        The actuators' dead zones (read-only, None if not given), kept as ``dead_zone``
+        (a :class:`DeadZone` or None).
     nu : int, optional
-        The number of inputs, when known: the dead zones and every call are checked against
-        it. :class:`~mpc_koopman.SharedController` checks the gate against its controller's
-        nu (:meth:`check_nu`) when it is built.
+        The number of inputs, when known: the dead zones and every call are checked
+        against it (and :meth:`check_nu` against a controller's).
 
     Raises
     ------
     ArgumentError, DimensionError
-        Bad dead zones (see :func:`~mpc_koopman.validation.check_dead_zones`) or ``nu``.
+        Bad dead zones (:func:`~mpc_koopman.validation.check_dead_zones`) or ``nu``.
     """
 
     name = ""
@@ -81,40 +122,38 @@ class Gate:
     def __init__(self, dead_low=None, dead_high=None, nu=None):
         if nu is not None:
             nu = int(check_scalar(nu, "nu", low=1, integer=True))
-        self.dead_low, self.dead_high = check_dead_zones(dead_low, dead_high, nu)
+        low, high = check_dead_zones(dead_low, dead_high, nu)
+        zone = self.dead_zone = None if low is None else DeadZone(low, high)
+        self.dead_low, self.dead_high = (None, None) if zone is None else (zone.low, zone.high)
         self.nu = nu
-        if self.dead_low is not None:
-            self._lo, self._hi = self.dead_low.tolist(), self.dead_high.tolist()
 
-    def check_nu(self, nu):
-        """Check that this gate can serve a system of ``nu`` inputs; returns ``nu``.
+    @abstractmethod
+    def rule(self, u_user, u_opt, agree):
+        """The applied inputs (k, nu) from ``u_user``, ``u_opt`` (k, nu), finite, and
+        ``agree`` (k, nu) bool, where the effective signs of the two are equal."""
 
-        Raises
-        ------
-        DimensionError
-            The dead zones, or the ``nu`` the gate was built with, are for another number of
-            inputs (the message names ``dead_low``/``dead_high``, expected and found lengths).
+    def apply(self, u_user, u_opt):
+        """``(u_applied, agree)``, (k, nu) each, for the finite float arrays ``u_user``,
+        ``u_opt`` (k, nu); no checks."""
+        signs = np.sign if self.dead_zone is None else self.dead_zone.signs
+        agree = signs(u_user) == signs(u_opt)
+        return self.rule(u_user, u_opt, agree), agree
+
+    def __call__(self, u_user, u_opt):
+        """The applied input (nu,) for one system, from finite vectors ``u_user``, ``u_opt``.
+
+        Raises ArgumentError for a non-numeric or non-finite entry, DimensionError for
+        inputs that are not vectors of one shape and of the gate's nu.
         """
-        if self.nu is not None and nu != self.nu:
-            raise DimensionError(f"the gate was built for nu = {self.nu} inputs, not {nu}")
-        if self.dead_low is not None:
-            check_dead_zones(self.dead_low, self.dead_high, nu)
-        return nu
+        return self.apply(*self._check_call(u_user, u_opt))[0][0]
 
-    def _signs(self, values):
-        """Effective signs (-1, 0, 1) of a list of floats, one per input."""
-        if self.dead_low is None:
-            return [(v > 0) - (v < 0) for v in values]
-        return [
-            0 if lo <= v <= hi else (v > 0) - (v < 0)
-            for v, lo, hi in zip(values, self._lo, self._hi)
-        ]
+    def agreement(self, u_user, u_opt):
+        """Whether ``u_user`` lies in u*'s half-plane, bool (nu,); checks as :meth:`__call__`."""
+        return self.apply(*self._check_call(u_user, u_opt))[1][0]
 
     def _check_call(self, u_user, u_opt):
-        """``u_user``, ``u_opt`` as finite float vectors of one shape (nu,), or raise."""
-        nu = self.nu
-        if nu is None and self.dead_low is not None:
-            nu = len(self.dead_low)
+        """``u_user``, ``u_opt`` as finite float rows (1, nu), or raise."""
+        nu = self.nu if self.dead_zone is None else len(self.dead_zone.low)
         u_user = as_array(u_user, "u_user", ndim=1)
         u_opt = as_array(u_opt, "u_opt", ndim=1)
         if u_user.shape != u_opt.shape:
@@ -124,95 +163,62 @@ class Gate:
             )
         if nu is not None and len(u_user) != nu:
             raise DimensionError(f"u_user and u_opt must have shape ({nu},), got {u_user.shape}")
-        return u_user, u_opt
+        return u_user[None], u_opt[None]
 
-    def effective_sign(self, u):
-        """Sign of what each actuator does: -1, 0 or +1 per dimension of ``u`` (nu,)."""
-        u = as_array(u, "u", ndim=1, finite=False)
-        if self.dead_low is not None and len(u) != len(self.dead_low):
-            raise DimensionError(f"u must have shape ({len(self.dead_low)},), got {u.shape}")
-        return np.array(self._signs(u.tolist()), dtype=float)
+    def check_nu(self, nu):
+        """Check that this gate can serve ``nu`` inputs; returns ``nu``. Raises
+        DimensionError when its dead zones or its own ``nu`` are for another number."""
+        if self.nu is not None and nu != self.nu:
+            raise DimensionError(f"the gate was built for nu = {self.nu} inputs, not {nu}")
+        if self.dead_zone is not None:
+            check_dead_zones(self.dead_low, self.dead_high, nu)
+        return nu
 
-    def agreement(self, u_user, u_opt):
-        """Per dimension, whether the user's input lies in u*'s half-plane: bool (nu,).
-
-        The inputs are checked as by :meth:`__call__` (finite vectors of one shape)."""
-        return self.apply(*self._check_call(u_user, u_opt))[1]
-
-    def __call__(self, u_user, u_opt):
-        """The applied input (nu,) from the user's ``u_user`` (nu,) and the optimal ``u_opt``.
-
-        Both must be finite vectors of one shape (of length ``nu`` when the gate knows it):
-        a gate called directly refuses NaN and inf (``ArgumentError``) rather than pass them
-        on. (:class:`~mpc_koopman.SharedController` instead reads a non-finite user input as
-        0 and falls back when u* is not finite, as its docstring says.)
-
-        For finite inputs the output is finite and lies between ``min(u_user, u_opt, 0)``
-        and ``max(u_user, u_opt, 0)`` per dimension for every built-in gate.
-
-        Raises
-        ------
-        ArgumentError
-            A non-numeric or non-finite entry (named, with its index).
-        DimensionError
-            Not vectors, of different shapes, or of another length than the gate's ``nu``.
-        """
-        return self.apply(*self._check_call(u_user, u_opt))[0]
-
-    def apply(self, u_user, u_opt):
-        """The applied input and the per-dimension agreement, computed once for both.
-
-        ``u_user`` and ``u_opt`` must already be finite float vectors of one shape (nu,) (the
-        dead zones' length); no checks are made (:meth:`__call__` makes them, the
-        shared-control step makes its own).
-
-        Returns
-        -------
-        u_applied : ndarray, (nu,)
-        agree : ndarray of bool, (nu,)
-        """
-        u, agree = self.apply_list(u_user.tolist(), u_opt.tolist())
-        return np.array(u), np.array(agree)
-
-    def apply_list(self, u_user, u_opt):
-        """:meth:`apply` on lists of floats, returning lists: the shared-control step's hot
-        path. The rule runs on Python floats, which for the handful of inputs a machine has is
-        several times faster than numpy calls."""
-        agree = [a == b for a, b in zip(self._signs(u_user), self._signs(u_opt))]
-        rule = self._rule
-        return [rule(a, b, g) for a, b, g in zip(u_user, u_opt, agree)], agree
-
-    def apply_array(self, u_user, u_opt):
-        """:meth:`apply` on a batch: ``u_user``, ``u_opt`` float arrays (k, nu), one row per
-        system (the study flies many trials at once); returns ``u_applied`` (k, nu) and
-        ``agree`` bool (k, nu), row ``i`` equal to :meth:`apply` on row ``i``."""
-        agree = self._signs_array(u_user) == self._signs_array(u_opt)
-        return self._rule_array(u_user, u_opt, agree), agree
-
-    def _rule_array(self, user, opt, agree):
-        # the rule on arrays; the built-in gates override this with numpy expressions
-        rule = np.frompyfunc(self._rule, 3, 1)
-        return rule(user, opt, agree).astype(float)
-
-    def _signs_array(self, u):
-        sign = np.sign(u)
-        sign[np.isnan(u)] = 0.0  # as _signs: NaN is neither > 0 nor < 0
-        if self.dead_low is None:
-            return sign
-        return np.where((u >= self.dead_low) & (u <= self.dead_high), 0.0, sign)
-
-    def _options(self):
-        return {}
+    def params(self):
+        """The gate's parameters, ``{name: value}`` in ``__init__``'s order (None: not set)."""
+        return {name: getattr(self, name) for name in _parameters(type(self))}
 
     @property
     def spec(self):
-        """The registry spec of this gate, e.g. ``"magnitude:delta=0.3"`` (the dead zones are
-        not part of it: pass them to :func:`get` again)."""
-        opts = self._options()
-        return self.name + (":" + ",".join(f"{k}={v}" for k, v in opts.items()) if opts else "")
+        """The registry spec of this gate, every parameter that is set included, e.g.
+        ``"magnitude:delta=0.3"``, ``"half-plane:dead_low=[-inf,-0.5],dead_high=[0,0.5]"``."""
+        opts = ",".join(self._options())
+        return self.name + (":" + opts if opts else "")
+
+    def _options(self):
+        return [f"{k}={_format(v)}" for k, v in self.params().items() if v is not None]
+
+    def _key(self):
+        return tuple((k, _hashable(v)) for k, v in self.params().items())
+
+    def __eq__(self, other):
+        return type(other) is type(self) and other._key() == self._key()
+
+    def __hash__(self):
+        return hash((type(self), self._key()))
 
     def __repr__(self):
-        return f"{type(self).__name__}({', '.join(f'{k}={v}' for k, v in self._options().items())})"
+        return f"{type(self).__name__}({', '.join(self._options())})"
+
+
+@cache
+def _parameters(cls):
+    """The names of the parameters of ``cls.__init__`` (without self, *args, **kwargs)."""
+    params = list(inspect.signature(cls.__init__).parameters.values())[1:]
+    return tuple(p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY))
+
+
+def _hashable(value):
+    return tuple(value.tolist()) if isinstance(value, np.ndarray) else value
+
+
+def _format(value):
+    """A spec value that reads back equal: ``[-inf,-0.5]``, ``0``, ``0.25``, ``1e+300``."""
+    if isinstance(value, (np.ndarray, list, tuple)):
+        return "[" + ",".join(_format(v) for v in np.asarray(value).tolist()) + "]"
+    if isinstance(value, float):
+        return str(int(value)) if value.is_integer() and abs(value) < 1e16 else repr(value)
+    return str(value)
 
 
 @REGISTRY.register("half-plane")
@@ -221,13 +227,8 @@ class HalfPlane(Gate):
 
     name = "half-plane"
 
-    @staticmethod
-    def _rule(user, opt, agree):
-        return user if agree else 0.0
-
-    @staticmethod
-    def _rule_array(user, opt, agree):
-        return np.where(agree, user, 0.0)
+    def rule(self, u_user, u_opt, agree):
+        return np.where(agree, u_user, 0.0)
 
 
 @REGISTRY.register("magnitude")
@@ -249,14 +250,8 @@ class Magnitude(Gate):
         super().__init__(dead_low, dead_high, nu)
         self.delta = float(check_scalar(delta, "delta", low=0.0))
 
-    def _rule(self, user, opt, agree):
-        return min(max(user, opt - self.delta), opt + self.delta)
-
-    def _rule_array(self, user, opt, agree):
-        return np.minimum(np.maximum(user, opt - self.delta), opt + self.delta)
-
-    def _options(self):
-        return {"delta": self.delta}
+    def rule(self, u_user, u_opt, agree):
+        return np.minimum(np.maximum(u_user, u_opt - self.delta), u_opt + self.delta)
 
 
 @REGISTRY.register("replace")
@@ -265,13 +260,8 @@ class Replace(Gate):
 
     name = "replace"
 
-    @staticmethod
-    def _rule(user, opt, agree):
-        return user if agree else opt
-
-    @staticmethod
-    def _rule_array(user, opt, agree):
-        return np.where(agree, user, opt)
+    def rule(self, u_user, u_opt, agree):
+        return np.where(agree, u_user, u_opt)
 
 
 @REGISTRY.register("blend")
@@ -295,17 +285,9 @@ class Blend(Gate):
         super().__init__(dead_low, dead_high, nu)
         self.alpha = float(check_scalar(alpha, "alpha", low=0.0, high=1.0))
 
-    def _rule(self, user, opt, agree):
-        v = self.alpha * opt + (1.0 - self.alpha) * user
-        lo, hi = (opt, user) if opt < user else (user, opt)
-        return lo if v < lo else hi if v > hi else v
-
-    def _rule_array(self, user, opt, agree):
-        v = self.alpha * opt + (1.0 - self.alpha) * user
-        return np.minimum(np.maximum(v, np.minimum(user, opt)), np.maximum(user, opt))
-
-    def _options(self):
-        return {"alpha": self.alpha}
+    def rule(self, u_user, u_opt, agree):
+        v = self.alpha * u_opt + (1.0 - self.alpha) * u_user
+        return np.minimum(np.maximum(v, np.minimum(u_user, u_opt)), np.maximum(u_user, u_opt))
 
 
 @REGISTRY.register("user-only")
@@ -314,13 +296,8 @@ class UserOnly(Gate):
 
     name = "user-only"
 
-    @staticmethod
-    def _rule(user, opt, agree):
-        return user
-
-    @staticmethod
-    def _rule_array(user, opt, agree):
-        return user.copy()
+    def rule(self, u_user, u_opt, agree):
+        return u_user.copy()
 
 
 @REGISTRY.register("autonomy")
@@ -329,13 +306,8 @@ class Autonomy(Gate):
 
     name = "autonomy"
 
-    @staticmethod
-    def _rule(user, opt, agree):
-        return opt
-
-    @staticmethod
-    def _rule_array(user, opt, agree):
-        return opt.copy()
+    def rule(self, u_user, u_opt, agree):
+        return u_opt.copy()
 
 
 def get(spec, **overrides):

@@ -5,17 +5,19 @@ the reference (see :meth:`LinearModel.steady_input`); the paper's controller wit
 affine term is the special case c = 0.
 """
 
+from dataclasses import dataclass
 from math import isfinite
-from operator import mul
 
 import numpy as np
 import scipy.linalg
+
+from solvers import Status
 
 from .errors import ArgumentError, DimensionError, NotStabilizableError, RiccatiError
 from .linear_model import LinearModel
 from .validation import as_array, check_box, check_symmetric_psd
 
-__all__ = ["lqr", "check_stabilizable", "LQRController"]
+__all__ = ["lqr", "check_stabilizable", "AffineLaw", "LQRController"]
 
 
 def check_stabilizable(A, B, *, tol=1e-9):
@@ -96,6 +98,50 @@ def lqr(A, B, Q, R):
     return K, P
 
 
+@dataclass(frozen=True, eq=False)
+class AffineLaw:
+    """The clipped affine law u = clip(u0 - K x, u_min, u_max): one law, or one per row.
+
+    ``u0``, ``u_min``, ``u_max`` (1, nu) or (k, nu); ``K`` (nu, nx) or (k, nu, nx). Each row's
+    product is summed in the same order whatever the other rows (``einsum``). A finite state
+    whose product overflows is evaluated scaled to unit size and back, s (u0 / s - K (x / s))
+    with s = max |x_i|: the law's value or its signed infinity, never NaN.
+    """
+
+    u0: np.ndarray
+    K: np.ndarray
+    u_min: np.ndarray
+    u_max: np.ndarray
+
+    def __call__(self, X):
+        """The inputs (k, nu) for the states ``X`` (k, nx)."""
+        return self.apply(X)[0]
+
+    def apply(self, X):
+        """``(U, raw, finite)`` for the states ``X`` (k, nx): the inputs, the values before
+        the clip, (k, nu) each (not finite in the rows of non-finite states, inf where a
+        value overflows), and whether those were all finite at once (False: a non-finite
+        state, or a row evaluated scaled)."""
+        raw = self.u0 - np.einsum("...ij,...j->...i", self.K, X)
+        finite = isfinite(np.vdot(raw, raw)) or bool(np.isfinite(raw).all())
+        if not finite:
+            raw = self._rescaled(X, raw)
+        return np.minimum(np.maximum(raw, self.u_min), self.u_max), raw, finite
+
+    def _rescaled(self, X, raw):
+        """``raw``, the rows of finite states whose value is not finite evaluated scaled."""
+        rows = np.isfinite(X).all(axis=1) & ~np.isfinite(raw).all(axis=1)
+        if not rows.any():
+            return raw
+        Xs = X[rows]
+        s = np.abs(Xs).max(axis=1, keepdims=True)
+        u0 = np.broadcast_to(self.u0, raw.shape)[rows]
+        K = np.broadcast_to(self.K, raw.shape + X.shape[1:])[rows]
+        raw = raw.copy()
+        raw[rows] = s * (u0 / s - np.einsum("kij,kj->ki", K, Xs / s))
+        return raw
+
+
 class LQRController:
     """Clipped LQR on an affine model: u = clip(u_ss(x_ref) - K (x - x_ref), u_min, u_max).
 
@@ -111,8 +157,9 @@ class LQRController:
     ----------
     K : ndarray, (nu, nx)
     P : ndarray, (nx, nx)
-    status : str
-        ``"optimal"`` when the law's input lay inside the bounds, ``"clipped"`` otherwise.
+    status : Status or None
+        ``Status.SOLVED`` when the last inputs lay inside the bounds, ``Status.CLIPPED`` when
+        one was clipped, None before the first.
 
     Raises
     ------
@@ -120,12 +167,6 @@ class LQRController:
         ``model`` is not a LinearModel.
     DimensionError, ArgumentError
         As :func:`lqr`, and bounds refused by :func:`~mpc_koopman.validation.check_box`.
-
-    Notes
-    -----
-    A state so large that K x overflows still gets the input of the law, saturated: the law
-    is evaluated on x scaled to unit size and scaled back. Only where that input is infinite
-    and its side of the box open is there no finite answer (``OverflowError``).
     """
 
     def __init__(self, model, Q, R, u_min=-np.inf, u_max=np.inf):
@@ -136,94 +177,67 @@ class LQRController:
         self.R = as_array(R, "R", shape=(model.nu, model.nu))
         self.u_min, self.u_max = check_box(u_min, u_max, "u", model.nu)
         self.K, self.P = lqr(model.A, model.B, self.Q, self.R)
-        self._K = self.K.tolist()
-        self._lo, self._hi = self.u_min.tolist(), self.u_max.tolist()
-        self._ref = None
-        self._clipped = None
+        self._ref = self._law = self.status = None
 
     def steady_input(self, x_ref):
         """u_ss for ``x_ref`` (nx,): the input that holds the affine model at the reference."""
         return self.model.steady_input(x_ref)
 
-    def law(self, x_ref):
-        """The law at ``x_ref`` (nx,) as u = clip(u0 - K x, u_min, u_max): ``(u0, K)``,
-        ndarrays (nu,) and (nu, nx), with u0 = u_ss(x_ref) + K x_ref."""
-        x_ref = np.asarray(x_ref, dtype=float)
-        return self.steady_input(x_ref) + self.K @ x_ref, self.K
+    def affine_law(self, x_ref):
+        """The law at ``x_ref`` (nx,): an :class:`AffineLaw`, u0 = u_ss(x_ref) + K x_ref.
+
+        Worked out once per reference (a read-only ``x_ref``, as
+        :class:`~mpc_koopman.SharedController` passes, is not even compared again). Raises
+        DimensionError or ArgumentError for an ``x_ref`` that is not a finite vector (nx,) or
+        so large that u0 overflows.
+        """
+        if x_ref is self._ref:
+            return self._law
+        x_ref = as_array(x_ref, "x_ref", shape=(self.model.nx,))
+        if self._ref is None or not np.array_equal(x_ref, self._ref):
+            u0 = self.steady_input(x_ref) + self.K @ x_ref
+            if not np.isfinite(u0).all():
+                raise ArgumentError(f"x_ref is too large: the law's offset u_ss + K x_ref "
+                                    f"overflows, got x_ref = {x_ref}")
+            # (rows (1, nu): the arithmetic of one system, the common case, without broadcasting)
+            self._law = AffineLaw(u0[None], self.K, self.u_min[None], self.u_max[None])
+        if x_ref.flags.writeable:
+            x_ref = x_ref.copy()
+            x_ref.flags.writeable = False
+        self._ref = x_ref
+        return self._law
 
     def control(self, x, x_ref):
-        """The clipped LQR input for state ``x`` (nx,) and reference ``x_ref`` (nx,).
+        """The clipped LQR input u (nu,), finite and in the box, for the state ``x`` (nx,) and
+        the reference ``x_ref`` (nx,).
 
-        Returns
-        -------
-        u : ndarray, (nu,)
-            Finite, inside [u_min, u_max].
-
-        Raises
-        ------
-        DimensionError
-            ``x`` or ``x_ref`` has the wrong shape.
-        ArgumentError
-            ``x`` or ``x_ref`` is not finite (or not numeric).
-        OverflowError
-            The law's input is infinite on a side the box leaves open (see the Notes).
+        Raises DimensionError for a shape, ArgumentError for a non-finite or non-numeric
+        ``x`` or ``x_ref``, OverflowError where the input is infinite on an open side of the
+        box.
         """
-        try:
-            x = np.asarray(x, dtype=float)
-        except OverflowError as exc:  # a Python int beyond the floats
-            raise ArgumentError("x must be finite, found a value beyond the float range") from exc
-        except (TypeError, ValueError) as exc:
-            raise ArgumentError(f"x must be a numeric array, got {type(x).__name__}") from exc
-        if x.ndim != 1:
-            raise DimensionError(f"x must have shape ({self.model.nx},), got {x.shape}")
-        return np.array(self.control_list(x.tolist(), x_ref))
+        return self._evaluate(x, x_ref, "x", 1)[0]
 
-    def control_list(self, x, x_ref):
-        """:meth:`control` for ``x`` a list of floats, returning a list: the flying loop's hot
-        path (a (nu, nx) product on Python floats beats numpy's per-call overhead)."""
-        # u = u_ss - K (x - x_ref) = u0 - K x, with u0 cached for the (usually one) goal. The
-        # cache is keyed on a read-only array: when the caller passes that very array (as
-        # SharedController does), it cannot have changed and the comparison is skipped.
-        if x_ref is not self._ref:
-            x_ref = as_array(x_ref, "x_ref", shape=(self.model.nx,))
-            if self._ref is None or not np.array_equal(x_ref, self._ref):
-                u0 = self.law(x_ref)[0]
-                if not np.isfinite(u0).all():
-                    raise ArgumentError(f"x_ref is too large: the law's offset u_ss + K x_ref "
-                                        f"overflows, got x_ref = {x_ref}")
-                self._u0 = u0.tolist()
-            if x_ref.flags.writeable:
-                x_ref = x_ref.copy()
-                x_ref.flags.writeable = False
-            self._ref = x_ref
-        if len(x) != self.model.nx:
-            raise DimensionError(f"x must have {self.model.nx} entries, got {len(x)}")
-        u = [c - sum(map(mul, row, x)) for c, row in zip(self._u0, self._K)]
-        if not isfinite(sum(u)):  # every entry of x enters every u: a NaN or inf shows here
-            u = self._scaled(x)
-        out = [min(max(v, lo), hi) for v, lo, hi in zip(u, self._lo, self._hi)]
-        self._clipped = u != out
-        if not isfinite(sum(out)):
-            raise OverflowError(f"the LQR input {out} is infinite and the box {self._lo} .. "
-                                f"{self._hi} leaves that side open")
-        return out
+    def control_batch(self, X, x_ref):
+        """:meth:`control` for k states ``X`` (k, nx), one product: U (k, nu); ``status`` is
+        ``Status.CLIPPED`` when any row was clipped. Raises as :meth:`control`."""
+        return self._evaluate(X, x_ref, "X", 2)
 
-    def _scaled(self, x):
-        """u0 - K x for a finite ``x`` whose product overflows: s (u0 / s - K (x / s)) with
-        s = max |x_i|, so each entry is the law's value or its signed infinity, never NaN."""
-        if not all(map(isfinite, x)):
-            raise ArgumentError(f"x must be finite, got {x}")
-        s = max(map(abs, x))
-        unit = [v / s for v in x]
-        return [s * (c / s - sum(map(mul, row, unit))) for c, row in zip(self._u0, self._K)]
-
-    @property
-    def status(self):
-        """``"optimal"`` when the last input lay inside the bounds, ``"clipped"`` otherwise."""
-        if self._clipped is None:
-            return "not-run"
-        return "clipped" if self._clipped else "optimal"
+    def _evaluate(self, X, x_ref, name, ndim):
+        """The law for the states ``X`` (as ``ndim``-dimensional rows of nx); sets ``status``."""
+        X, nx = as_array(X, name, finite=False), self.model.nx
+        if X.ndim != ndim or X.shape[-1] != nx:
+            want = f"({nx},)" if ndim == 1 else f"(k, {nx})"
+            raise DimensionError(f"{name} must have shape {want}, got {X.shape}")
+        U, raw, finite = self.affine_law(x_ref).apply(X.reshape(-1, nx))
+        if not finite:  # (a non-finite entry of a state makes every value of its row so)
+            if not np.isfinite(X).all():
+                raise ArgumentError(f"{name} must be finite, got {X}")
+            if not np.isfinite(U).all():
+                raise OverflowError(f"the LQR input {U} is infinite and the box {self.u_min}"
+                                    f" .. {self.u_max} leaves that side open")
+        self.status = Status.CLIPPED if U.tolist() != raw.tolist() else Status.SOLVED
+        return U
 
     def reset(self):
         """Forget the last input (LQR has no other per-episode state)."""
-        self._clipped = None
+        self.status = None

@@ -48,7 +48,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .errors import ArgumentError, DimensionError
-from .validation import as_array, as_vector, check_dead_zones, check_scalar
+from .gating import DeadZone
+from .validation import as_array, as_vector, check_scalar
 
 __all__ = [
     "path_length",
@@ -100,10 +101,7 @@ def actuated(U, dead_low, dead_high):
     U : array_like, (T, nu)
         Inputs.
     dead_low, dead_high : array_like, (nu,)
-        Per input, the closed interval in which the actuator does nothing (``-inf``/``inf``
-        allowed for a one-sided zone); checked as a gate checks its dead zones
-        (:func:`~mpc_koopman.validation.check_dead_zones`: vectors of nu entries, no NaN,
-        ``dead_low <= dead_high``).
+        The actuators' dead zones, as a gate's (:class:`~mpc_koopman.gating.DeadZone`).
 
     Returns
     -------
@@ -111,17 +109,15 @@ def actuated(U, dead_low, dead_high):
         ``U`` with every entry in ``[dead_low, dead_high]`` set to 0.
     """
     U = as_array(U, "U", ndim=2)
-    low, high = check_dead_zones(dead_low, dead_high, U.shape[1])
-    return np.where((U >= low) & (U <= high), 0.0, U)
+    return DeadZone(dead_low, dead_high, U.shape[1]).actuated(U)
 
 
 def agreement(U_user, U_opt, dead_low=None, dead_high=None):
     """Fraction of (step, input) entries where the user's input has the sign of u*.
 
     Signs are compared with ``np.sign``, so a 0 agrees only with a 0: a user at rest while
-    the controller asks for thrust disagrees. With dead zones given, both inputs are first
-    mapped through :func:`actuated`, so what is compared is what the actuators would do
-    (a user's 0.01 and the controller's 0.02 on a main engine that ignores u <= 0.05 agree).
+    the controller asks for thrust disagrees. With dead zones, the effective signs
+    (:meth:`DeadZone.signs <mpc_koopman.gating.DeadZone.signs>`, as an actuator-aware gate).
 
     Parameters
     ----------
@@ -139,12 +135,11 @@ def agreement(U_user, U_opt, dead_low=None, dead_high=None):
     U_opt = as_array(U_opt, "U_opt", shape=U_user.shape)
     if (dead_low is None) != (dead_high is None):
         raise ArgumentError("dead_low and dead_high must be given together")
-    if dead_low is not None:
-        U_user = actuated(U_user, dead_low, dead_high)
-        U_opt = actuated(U_opt, dead_low, dead_high)
+    zone = None if dead_low is None else DeadZone(dead_low, dead_high, U_user.shape[1])
+    signs = np.sign if zone is None else zone.signs
     if U_user.size == 0:
         return float("nan")
-    return float(np.mean(np.sign(U_user) == np.sign(U_opt)))
+    return float(np.mean(signs(U_user) == signs(U_opt)))
 
 
 def running_cost(X, U, x_ref, u_ref=None, Q=None, R=None):

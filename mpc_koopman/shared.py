@@ -1,66 +1,61 @@
 """The shared-control step: the controller proposes u*, the gate arbitrates the user's input.
 
-``SharedController(controller, gate, x_ref).step(x, u_user) -> (u_applied, info)``.
+``SharedController(controller, gate, x_ref)``: ``.step(x, u_user)`` for one system,
+``.step_batch(X, U_user)`` for k systems, one per row. Both are the same two halves, which
+the rollout engine also applies to the trials it flies at once: :func:`propose` (u* for k
+states) and :func:`arbitrate` (the gate and the failure policy on k rows).
+
+A controller has ``control(x, x_ref) -> u (nu,)``; it may offer ``control_batch(X, x_ref) ->
+U (k, nu)`` (:func:`control_batch` loops over the rows of one that does not) and, when u* is
+a clipped affine function of the state, ``affine_law(x_ref)`` (an
+:class:`~mpc_koopman.lqr.AffineLaw`: the rollout engine stacks the laws of many trials).
+Its ``status``, if any, is reported.
 
 Failure policy (never a NaN to an actuator)
 -------------------------------------------
-* A non-finite state, a controller that raises a numerical or solver error
-  (``ArithmeticError``, :class:`~mpc_koopman.errors.RiccatiError` among them,
-  ``LinAlgError``, ``RuntimeError`` such as ``solvers.SolverError``), a non-finite u*, or a
-  gate whose output is not finite: the step applies the ``on_failure`` input:
-  ``"user"`` (default: the user keeps the controls, clipped to the bounds) or ``"zero"``
-  (all actuators off). ``info["fallback"]`` names the reason.
-* A non-finite user input (a glitching device) is read as 0 in that dimension;
-  ``info["user_fault"]`` is True.
-* The applied input is then clipped to ``[u_min, u_max]``: it is always finite and inside
-  the box, whatever finite or non-finite ``x`` and ``u_user`` are given.
-
-Argument checks (programming errors, raised, never a fallback)
---------------------------------------------------------------
-At construction, where the number of inputs nu is known from the controller (its
-``model.nu``, else the length of its ``u_min``/``u_max``, else of the bounds given): the
-bounds must be (nu,) or scalars, without NaN, with ``u_min <= u_max``; a :class:`Gate`'s dead
-zones must have nu entries (:meth:`Gate.check_nu`); ``x_ref`` must have the model's nx.
-When nothing tells nu, the same checks run on the first step, with the user input's length.
-On each step: ``x`` must have the length of ``x_ref`` and ``u_user`` nu entries; a
-controller's u* and a gate's output must have shape (nu,)
-(:class:`~mpc_koopman.errors.DimensionError`).
+* A non-finite state, a numerical error of the controller (one of
+  :data:`~mpc_koopman.errors.NUMERICAL_ERRORS`; in a batch it fails every row), a non-finite
+  u*, or a non-finite gate output: the ``on_failure`` input is applied, ``"user"`` (the
+  user's input) or ``"zero"`` (all actuators off), and ``info["fallback"]`` names the reason.
+  Any other exception of the controller is a programming error and propagates.
+* A non-finite user input (a glitching device) reads as 0; ``info["user_fault"]`` is True.
+* The applied input is clipped to ``[u_min, u_max]``: always finite and inside the box.
 """
 
+from functools import partial
 from math import isfinite
 from numbers import Integral
 
 import numpy as np
 
-from .errors import ArgumentError, DimensionError
+from solvers import Status
+
+from .errors import NUMERICAL_ERRORS, ArgumentError, DimensionError
 from .gating import Gate
-from .lqr import LQRController
 from .validation import as_array, as_vector
 
-__all__ = ["SharedController", "step_lqr_batch"]
+__all__ = ["SharedController", "control_batch", "propose", "arbitrate"]
 
-# What a controller may raise at run time and the step survives: numerical failures and
-# solver errors (solvers.SolverError is a RuntimeError). Argument errors still propagate.
-_NUMERICAL_ERRORS = (ArithmeticError, np.linalg.LinAlgError, RuntimeError)
+_BAD_U_OPT, _BAD_GATE = "the controller returned u* of shape", "the gate returned shape"
 
 
 class SharedController:
-    """Shared control of one system: an optimal controller and a gate.
+    """Shared control: an optimal controller and a gate.
 
     Parameters
     ----------
     controller : object
-        Anything with ``control(x, x_ref) -> u (nu,)`` (``LQRController``, ``MPC``); its
-        ``status`` attribute, if any, is reported.
+        With ``control(x, x_ref) -> u (nu,)`` (``LQRController``, ``MPC``; see the module
+        docstring).
     gate : Gate or callable
-        ``gate(u_user, u_opt) -> u_applied``, arrays (nu,).
+        A :class:`Gate`, or a plain ``gate(u_user, u_opt) -> u_applied`` on vectors (nu,),
+        called once per system (its agreement: that of the raw signs).
     x_ref : array_like, (nx,)
         The reference (goal) state, finite.
     u_min, u_max : array_like, (nu,) or float, optional
-        Bounds of the applied input (``-inf``/``inf`` for none); default the controller's
-        ``u_min``/``u_max`` if it has them, else none.
+        Bounds of the applied input (``-inf``/``inf`` for none); default the controller's.
     on_failure : {"user", "zero"}
-        What to apply when u* is unavailable (see the module docstring).
+        What to apply when u* is unavailable.
 
     Raises
     ------
@@ -69,8 +64,9 @@ class SharedController:
     ArgumentError
         A bad ``on_failure``, NaN or inverted bounds, a non-finite ``x_ref``.
     DimensionError
-        Bounds, dead zones of the gate or ``x_ref`` of another length than the controller's
-        (the message names the argument, the expected and the found length).
+        Bounds, the gate's dead zones or ``x_ref`` of another length than the controller's
+        nu and nx (its ``model``'s, else the length of its bounds; when nothing tells nu, the
+        checks run on the first step).
     """
 
     def __init__(self, controller, gate, x_ref, u_min=None, u_max=None, on_failure="user"):
@@ -99,191 +95,236 @@ class SharedController:
                 nu = len(b)
             bounds.append(b)
         self.u_min, self.u_max = bounds
-        self._apply = gate.apply_list if isinstance(gate, Gate) else _generic_apply(gate)
-        self._fast_control = callable(getattr(controller, "control_list", None))
-        self._nx = len(self.x_ref)
-        self._nu = self._bounds = None  # nu, and u_min, u_max as lists of floats
+        self._nu = None
         if nu is not None:
             self._set_nu(nu)
         else:  # scalar bounds; nu comes with the first step
             _check_box(self.u_min, self.u_max)
 
     def _set_nu(self, nu):
-        """Check the bounds and the gate against ``nu`` inputs; keep the bounds as lists."""
+        """Check the bounds and the gate against ``nu`` inputs; keep the bounds as (nu,)."""
         self.u_min = as_vector(self.u_min, "u_min", nu, finite=False)
         self.u_max = as_vector(self.u_max, "u_max", nu, finite=False)
         _check_box(self.u_min, self.u_max)
         if isinstance(self.gate, Gate):
             self.gate.check_nu(nu)
-        self._bounds = (self.u_min.tolist(), self.u_max.tolist())
         self._nu = nu
+        self._box = self.u_min[None], self.u_max[None]  # rows: one system's, unbroadcast
 
     def step(self, x, u_user):
-        """One shared-control step.
+        """One step of one system, ``x`` (nx,), ``u_user`` (nu,): ``(u_applied, info)``.
 
-        Parameters
-        ----------
-        x : array_like, (nx,)
-            Current state.
-        u_user : array_like, (nu,)
-            The user's input.
+        ``u_applied`` (nu,) is finite and within the bounds. ``info``: ``u_opt`` (nu,) or
+        None, ``agree`` bool (nu,) (None when the gate's output was not applied), ``status``
+        (the controller's; ``Status.NON_FINITE`` for a non-finite state or u*,
+        ``Status.ERROR`` for a numerical error), ``fallback`` (None or the reason),
+        ``user_fault``.
 
-        Returns
-        -------
-        u_applied : ndarray, (nu,)
-            Always finite and within the bounds.
-        info : dict
-            ``u_opt`` (nu,) or None, ``agree`` bool (nu,) (None when u* is unavailable),
-            ``status`` (the controller's), ``fallback`` (None or the reason), ``user_fault``.
-
-        Raises
-        ------
-        ArgumentError, DimensionError
-            Non-numeric ``x`` or ``u_user``, or of the wrong shape; a u* or gate output of
-            another shape than (nu,). (Non-finite values are not errors: see the module
-            docstring.)
+        Raises ArgumentError or DimensionError for an ``x`` or ``u_user`` not numeric or of
+        the wrong shape, a u* or gate output not (nu,); non-finite values are not errors.
         """
-        try:
-            x = np.asarray(x, dtype=float)
-            u_user = np.asarray(u_user, dtype=float)
-        except (TypeError, ValueError, OverflowError):  # name the culprit
-            x = as_array(x, "x", finite=False)
-            u_user = as_array(u_user, "u_user", finite=False)
-        for name, a in (("x", x), ("u_user", u_user)):
-            if a.ndim != 1:
-                raise DimensionError(f"{name} must be a vector, got shape {a.shape}")
-        u, u_opt, agree, reason, user_fault = self._step(x.tolist(), u_user.tolist())
-        info = {
-            "u_opt": None if u_opt is None else np.array(u_opt),
-            "agree": None if agree is None else np.array(agree),
-            "status": getattr(self.controller, "status", None),
-            "fallback": reason,
-            "user_fault": user_fault,
-        }
-        return np.array(u), info
-
-    def step_list(self, x, u_user):
-        """:meth:`step` on lists of floats, the flying loop's hot path.
-
-        Returns
-        -------
-        u_applied : list of float, (nu,)
-        u_opt : list of float, (nu,), or None when u* is unavailable
-        """
-        return self._step(x, u_user)[:2]
-
-    def gate_has_array_form(self):
-        """Whether the gate's :meth:`~Gate.apply_array` is its rule: a :class:`Gate` that
-        changes only ``_rule`` (and ``_rule_array``), not how the signs or the step work."""
-        gate = type(self.gate)
-        return isinstance(self.gate, Gate) and all(
-            getattr(gate, name) is getattr(Gate, name)
-            for name in ("apply", "apply_list", "apply_array", "_signs", "_signs_array")
-        )
-
-    def lqr_law(self):
-        """The step as array arithmetic, when u* is a clipped LQR and the gate a :class:`Gate`:
-        ``(u0, K, u_min, u_max, bound_low, bound_high)`` for :func:`step_lqr_batch`, arrays
-        (nu,), (nu, nx) and four (nu,); None for any other controller or gate."""
-        controller = self.controller
-        if type(controller) is not LQRController or not self.gate_has_array_form():
-            return None
-        u0, K = controller.law(self.x_ref)
-        return u0, K, controller.u_min, controller.u_max, self.u_min, self.u_max
-
-    def _control(self, x):
-        """u* (list) for x (list): the controller's ``control_list`` if it has one (the
-        clipped LQR), else its ``control`` on arrays."""
-        if self._fast_control:
-            return self.controller.control_list(x, self.x_ref)
-        u = self.controller.control(np.array(x), self.x_ref)
-        return np.asarray(u, dtype=float).ravel().tolist()
-
-    def _step(self, x, uu):
-        """The step on lists: (u_applied, u_opt, agree, fallback reason, user_fault)."""
-        nu = self._nu
-        if len(uu) != nu:
-            if nu is not None:
-                raise DimensionError(
-                    f"u_user must have the controller's input shape ({nu},), got ({len(uu)},)"
-                )
-            self._set_nu(len(uu))  # nothing told nu before the first step
-            nu = self._nu
-        if len(x) != self._nx:
-            raise DimensionError(f"x must have shape ({self._nx},) as x_ref, got ({len(x)},)")
-        user_fault = not all(map(isfinite, uu))
-        if user_fault:
-            uu = [v if isfinite(v) else 0.0 for v in uu]
-        u_opt = agree = reason = None
-        if not all(map(isfinite, x)):
-            reason = "non-finite state"
+        x, u = self._inputs(x, u_user, ("x", "u_user"), 1)
+        U, U_opt, agree, failures, fault = self._run(x[None], u[None], self._control_one)
+        u_opt, agree = U_opt[0], agree[0]
+        if failures is None:
+            reason, status = None, getattr(self.controller, "status", None)
         else:
-            try:
-                u_opt = self._control(x)
-            except _NUMERICAL_ERRORS as exc:
-                reason = f"controller failed: {type(exc).__name__}: {exc}"
-            else:
-                if len(u_opt) != nu:
-                    raise DimensionError(
-                        f"the controller returned u* of shape ({len(u_opt)},), expected ({nu},)"
-                    )
-                if not all(map(isfinite, u_opt)):
-                    reason, u_opt = "controller returned a non-finite input", None
-        if reason is None:
-            u, agree = self._apply(uu, u_opt)
-            if len(u) != nu:
-                raise DimensionError(f"the gate returned shape ({len(u)},), expected ({nu},)")
-            if not all(map(isfinite, u)):  # a custom gate's fault: no NaN goes to an actuator
-                reason, agree = "gate returned a non-finite input", None
-        if reason is not None:
-            u = uu if self.on_failure == "user" else [0.0] * nu
-        lo, hi = self._bounds
-        return [min(max(v, l), h) for v, l, h in zip(u, lo, hi)], u_opt, agree, reason, user_fault
+            ((reason, status),) = failures
+            u_opt, agree = (u_opt if np.isfinite(u_opt).all() else None), None
+        return U[0], {"u_opt": u_opt, "agree": agree, "status": status, "fallback": reason,
+                      "user_fault": fault is not None}
+
+    def step_batch(self, X, U_user):
+        """The step of k systems, ``X`` (k, nx), ``U_user`` (k, nu): row i as :meth:`step`
+        steps system i, through the controller's :func:`control_batch`.
+
+        Returns ``U_applied`` (k, nu) and ``info``: ``u_opt`` (k, nu), NaN where there is no
+        u*; ``agree`` bool (k, nu), False where the gate's output was not applied; ``status``
+        (where u* was used, the controller's after the batch) and ``fallback``, lists of k;
+        ``user_fault`` bool (k,). Raises as :meth:`step`, for matrices with as many rows.
+        """
+        X, U_user = self._inputs(X, U_user, ("X", "U_user"), 2)
+        control = partial(control_batch, self.controller, x_ref=self.x_ref)
+        U, U_opt, agree, failures, fault = self._run(X, U_user, control)
+        if failures is None:
+            failures = [(None, getattr(self.controller, "status", None))] * len(X)
+        return U, {"u_opt": U_opt, "agree": agree, "status": [st for _, st in failures],
+                   "fallback": [reason for reason, _ in failures],
+                   "user_fault": np.zeros(len(X), dtype=bool) if fault is None else fault}
+
+    def _run(self, X, U_user, control):
+        """Both halves on k rows: ``(U, U_opt, agree, failures, fault)``; ``failures`` per
+        row (reason or None, status), None when nothing fell back."""
+        U_opt, ok, error = propose(control, X, self._nu)
+        zero = self.on_failure == "zero"
+        U, agree, used, fault = arbitrate(self.gate, U_user, U_opt, ok, zero, *self._box)
+        if used is None:
+            return U, U_opt, agree, None, fault
+        status, failures = getattr(self.controller, "status", None), []
+        for state_ok, opt_ok, gated in zip(np.isfinite(X).all(axis=1).tolist(),
+                                           np.isfinite(U_opt).all(axis=1).tolist(),
+                                           used.tolist()):
+            failures.append(
+                (None, status) if gated
+                else ("non-finite state", Status.NON_FINITE) if not state_ok
+                else (f"controller failed: {error}", Status.ERROR) if error is not None
+                else ("controller returned a non-finite input", Status.NON_FINITE) if not opt_ok
+                else ("gate returned a non-finite input", status)
+            )
+        return U, U_opt, agree, failures, fault
+
+    def _inputs(self, x, u, names, ndim):
+        """``x``, ``u`` as float arrays of ``ndim`` dimensions, of widths nx and nu."""
+        try:
+            x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
+        except (TypeError, ValueError, OverflowError):  # name the culprit
+            x, u = (as_array(a, name, finite=False) for a, name in zip((x, u), names))
+        for name, a in zip(names, (x, u)):
+            if a.ndim != ndim:
+                raise DimensionError(f"{name} must be {ndim}-dimensional, got shape {a.shape}")
+        if len(x) != len(u) and ndim == 2:
+            raise DimensionError(f"{names[0]} and {names[1]} must have as many rows, got "
+                                 f"{x.shape} and {u.shape}")
+        if self._nu is None:  # nothing told nu before the first step
+            self._set_nu(u.shape[-1])
+        form = "({},)" if ndim == 1 else "(k, {})"
+        if u.shape[-1] != self._nu:
+            raise DimensionError(f"{names[1]} must have the controller's input shape "
+                                 f"{form.format(self._nu)}, got {u.shape}")
+        if x.shape[-1] != len(self.x_ref):
+            raise DimensionError(f"{names[0]} must have shape {form.format(len(self.x_ref))} "
+                                 f"as x_ref, got {x.shape}")
+        return x, u
+
+    def _control_one(self, X):
+        """u* (1, nu): the controller's ``control`` for the one state in ``X`` (1, nx)."""
+        return np.asarray(self.controller.control(X[0], self.x_ref), dtype=float)[None]
 
 
-def step_lqr_batch(x, u_user, law, gates, zero):
-    """:meth:`SharedController.step` of k systems at once, each under a clipped LQR law
-    (:meth:`SharedController.lqr_law`), as array operations; row i is what the step gives
-    system i, up to the order of the sums in K x, with the same failure policy.
+def control_batch(controller, X, x_ref):
+    """u* (k, nu) of ``controller`` for the k >= 1 states ``X`` (k, nx): its own
+    ``control_batch(X, x_ref)`` if it offers one, else its ``control`` on each row."""
+    batch = getattr(controller, "control_batch", None)
+    if callable(batch):
+        return batch(X, x_ref)
+    return np.stack([np.asarray(controller.control(x, x_ref), dtype=float) for x in np.array(X)])
 
-    Parameters
-    ----------
-    x : ndarray, (k, nx)
-    u_user : ndarray, (k, nu)
-    law : tuple of ndarray
-        ``u0`` (k, nu), ``K`` (k, nu, nx), ``u_min``, ``u_max``, ``bound_low``,
-        ``bound_high`` (k, nu): the rows' :meth:`~SharedController.lqr_law`.
-    gates : list of (Gate, rows)
-        Each gate's rule applies to its rows (an index array, or a slice for all).
-    zero : ndarray of bool, (k,)
-        Rows whose ``on_failure`` is ``"zero"``.
+
+def propose(control, X, nu, *, finite_only=True):
+    """u* for the k states ``X`` (k, nx): the failure policy's first half.
+
+    ``control(X) -> U (j, nu)`` is called once, with the rows of finite states (not at all
+    when there are none), or with every row when ``finite_only`` is False (a stack of
+    :class:`~mpc_koopman.lqr.AffineLaw` rows, which takes any state).
 
     Returns
     -------
-    u_applied : ndarray, (k, nu)
-    u_opt : ndarray, (k, nu)
-        NaN in the rows where u* is unavailable.
+    U_opt : ndarray, (k, nu)
+        NaN in the rows without u*: a non-finite state or u*, or every row when ``control``
+        raised a numerical error.
+    ok : ndarray of bool, (k,), or None
+        The rows with u* (None: all).
+    error : str or None
+        That error, ``"TypeName: message"``.
+
+    Raises DimensionError when ``control`` returns another shape than (j, nu).
     """
-    u0, K, lo, hi, bound_low, bound_high = law
-    if not np.isfinite(u_user).all():  # a glitching input reads as 0
-        u_user = np.where(np.isfinite(u_user), u_user, 0.0)
-    # einsum sums each row's products in the same order whatever the number of rows, so a
-    # system's u* does not depend on the others
-    u_opt = np.minimum(np.maximum(u0 - np.einsum("kij,kj->ki", K, x), lo), hi)
-    if len(gates) == 1:
-        u = gates[0][0].apply_array(u_user, u_opt)[0]
+    k = len(X)
+    finite = None if _finite(X) else np.isfinite(X).all(axis=1)
+    try:
+        if finite is None or not finite_only:
+            U_opt = _checked(control(X), k, nu, _BAD_U_OPT)
+        else:
+            U_opt = np.full((k, nu), np.nan)
+            if finite.any():
+                n = np.count_nonzero(finite)
+                U_opt[finite] = _checked(control(X[finite]), n, nu, _BAD_U_OPT)
+    except NUMERICAL_ERRORS as exc:
+        return np.full((k, nu), np.nan), np.zeros(k, dtype=bool), f"{type(exc).__name__}: {exc}"
+    if finite is None and _finite(U_opt):
+        return U_opt, None, None
+    ok = np.isfinite(U_opt).all(axis=1) & (True if finite is None else finite)
+    if ok.all():  # (the sum of finite values overflowed)
+        return U_opt, None, None
+    return np.where(ok[:, None], U_opt, np.nan), ok, None
+
+
+def arbitrate(gate, U_user, U_opt, ok, zero, low, high):
+    """The gate and the failure policy on k rows: the second half.
+
+    ``gate`` is a :class:`Gate` (one :meth:`~Gate.apply` for all rows) or a plain
+    ``gate(u_user, u_opt) -> (nu,)`` (called row by row; agreement of the raw signs).
+    ``U_user`` (k, nu): a non-finite entry reads as 0. ``U_opt``, ``ok``: as :func:`propose`
+    returns them (the gate gets 0 for a missing u*; its output there is not used). ``zero``,
+    bool or (k,): where the fallback is all actuators off (else the user's input). ``low``,
+    ``high`` (nu,) or (k, nu): the bounds of the applied input.
+
+    Returns
+    -------
+    U : ndarray, (k, nu)
+        The applied inputs, finite and within the bounds.
+    agree : ndarray of bool, (k, nu)
+        False where the gate's output was not applied.
+    used, fault : ndarray of bool, (k,), or None
+        The rows where the gate's output was applied (None: all), the rows with a non-finite
+        user input (None: none).
+
+    Raises
+    ------
+    DimensionError, ArgumentError
+        The gate's output is not (k, nu), or (a plain gate's) not numeric.
+    """
+    fault = None
+    if not _finite(U_user):
+        finite = np.isfinite(U_user)
+        if not finite.all():
+            fault = ~finite.all(axis=1)
+            U_user = np.where(finite, U_user, 0.0)
+    if ok is not None:
+        U_opt = np.where(ok[:, None], U_opt, 0.0)
+    apply = gate.apply if isinstance(gate, Gate) else partial(_apply_each, gate)
+    U, agree = apply(U_user, U_opt)
+    U = _checked(U, *U_user.shape, _BAD_GATE)
+    used = ok
+    if not _finite(U):
+        used = np.isfinite(U).all(axis=1) & (True if ok is None else ok)
+    if used is not None and not used.all():
+        U = np.where(used[:, None], U, np.where(np.reshape(zero, (-1, 1)), 0.0, U_user))
+        agree = agree & used[:, None]
     else:
-        u = np.empty_like(u_user)
-        for gate, rows in gates:
-            u[rows] = gate.apply_array(u_user[rows], u_opt[rows])[0]
-    # rows whose state and u* are finite (an infinite state can give a finite, clipped u*)
-    finite = np.isfinite(x).all(axis=1) & np.isfinite(u_opt).all(axis=1)
-    if not (finite.all() and np.isfinite(u).all()):
-        # a non-finite state or u*, or a bad gate output: the fallback
-        ok = (finite & np.isfinite(u).all(axis=1))[:, None]
-        u = np.where(ok, u, np.where(zero[:, None], 0.0, u_user))
-        u_opt = np.where(finite[:, None], u_opt, np.nan)  # (a gate's fault keeps u*)
-    return np.minimum(np.maximum(u, bound_low), bound_high), u_opt
+        used = None
+    return np.minimum(np.maximum(U, low), high), agree, used, fault
+
+
+def _finite(A):
+    """True when every entry of the float array ``A`` is finite; False when one is not, or
+    their sum overflows (callers then test each entry). A small array (one system's) is
+    summed as Python floats, which costs less than a numpy call."""
+    return isfinite(sum(A.ravel().tolist()) if A.size <= 16 else np.vdot(A, A))
+
+
+def _checked(U, k, nu, what):
+    """``U`` as a float array (k, nu), or a DimensionError: ``what`` and its shape per row."""
+    U = np.asarray(U, dtype=float)
+    if U.shape != (k, nu):
+        shape = U.shape[1:] if U.shape[:1] == (k,) else U.shape
+        raise DimensionError(f"{what} {shape}, expected ({nu},)")
+    return U
+
+
+def _apply_each(gate, U_user, U_opt):
+    """:meth:`Gate.apply` of a plain gate: its output row by row (fresh vectors in), and
+    the agreement of the raw signs."""
+    rows = []
+    for u_user, u_opt in zip(U_user.copy(), U_opt.copy()):
+        out = gate(u_user, u_opt)
+        try:
+            rows.append(np.asarray(out, dtype=float))
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise ArgumentError(
+                f"the gate must return a numeric array (nu,), got {type(out).__name__}"
+            ) from exc
+    return np.stack(rows), np.sign(U_user) == np.sign(U_opt)
 
 
 def _controller_shape(controller):
@@ -303,23 +344,3 @@ def _check_box(u_min, u_max):
         raise ArgumentError(f"u_min must be <= u_max, got {u_min} and {u_max}")
     if np.any(u_min == np.inf) or np.any(u_max == -np.inf):
         raise ArgumentError(f"the box [u_min, u_max] holds no finite input: {u_min}, {u_max}")
-
-
-def _generic_apply(gate):
-    """``apply_list`` for a plain callable gate: its output, and the raw sign agreement.
-
-    The output must be numeric of shape (nu,) (``ArgumentError``/``DimensionError``)."""
-
-    def apply(u_user, u_opt):
-        out = gate(np.array(u_user), np.array(u_opt))
-        try:
-            u = np.asarray(out, dtype=float)
-        except (TypeError, ValueError, OverflowError) as exc:
-            raise ArgumentError(
-                f"the gate must return a numeric array (nu,), got {type(out).__name__}"
-            ) from exc
-        if u.shape != (len(u_user),):
-            raise DimensionError(f"the gate returned shape {u.shape}, expected ({len(u_user)},)")
-        return u.tolist(), [(a > 0) - (a < 0) == (b > 0) - (b < 0) for a, b in zip(u_user, u_opt)]
-
-    return apply

@@ -4,6 +4,7 @@ company, whatever its controller; programs, files and waiting controllers."""
 import numpy as np
 import pytest
 
+from mpc_koopman import LQRController, gating
 from mpc_koopman.demonstrations import pilot_model
 from mpc_koopman.errors import ArgumentError
 from mpc_koopman.pilots import make_population
@@ -42,30 +43,73 @@ def assert_same(a, b):
         np.testing.assert_array_equal(a[key], b[key])
 
 
-class Sticky(SharedController):
-    """A SharedController the fleet cannot step in arrays (a subclass), over a controller it
-    cannot spawn: its trials fly one after another."""
+class Stepped:
+    """A controller without an affine law nor copies (``spawn``): the fleet steps its trials
+    one after another, each through SharedController.step."""
+
+    def __init__(self, controller):
+        self.inner, self.u_min, self.u_max = controller, controller.u_min, controller.u_max
+
+    def control(self, x, x_ref):
+        return self.inner.control(x, x_ref)
 
 
-@pytest.mark.parametrize("controller", ["user", "lqr", "mpc", "lqr-stepped"])
+class OwnLQR(LQRController):
+    """A user's subclass of the LQR: it keeps the stacked law."""
+
+
+class CountingHalfPlane(gating.Gate):
+    """A user's gate that defines only its rule (the paper's) and records the rows it gets."""
+
+    name = "counting"
+    rows = []
+
+    def rule(self, u_user, u_opt, agree):
+        self.rows.append(len(u_user))
+        return np.where(agree, u_user, 0.0)
+
+
+def make_shared(controller, model):
+    if controller == "user":
+        return None
+    name = "mpc" if controller == "mpc" else "lqr"
+    shared, _ = shared_control(model, TASK, StudyConfig(controller=name, solver="daqp"))
+    lqr = shared.controller
+    if controller == "lqr-stepped":
+        return SharedController(Stepped(lqr), shared.gate, shared.x_ref)
+    if controller == "lqr-subclass":
+        own = OwnLQR(lqr.model, lqr.Q, lqr.R, lqr.u_min, lqr.u_max)
+        return SharedController(own, shared.gate, shared.x_ref)
+    if controller == "lqr-own-gate":
+        return SharedController(lqr, CountingHalfPlane(), shared.x_ref)
+    return shared
+
+
+CONTROLLERS = ["user", "lqr", "mpc", "lqr-stepped", "lqr-subclass", "lqr-own-gate"]
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
 def test_a_trial_flies_the_same_alone_and_in_company(controller, model):
-    def make():
-        if controller == "user":
-            return None
-        name = "mpc" if controller == "mpc" else "lqr"
-        shared, _ = shared_control(model, TASK, StudyConfig(controller=name, solver="daqp"))
-        if controller == "lqr-stepped":
-            shared = Sticky(shared.controller, shared.gate, shared.x_ref)
-        return shared
-
-    together = run(flights(make()))
-    alone = [run([f]) for f in flights(make())]  # one flight per fleet, a fresh controller
+    together = run(flights(make_shared(controller, model)))
+    alone = [run([f]) for f in flights(make_shared(controller, model))]  # a fresh controller
     for a, (b,) in zip(together, alone):
         assert_same(a, b)
     if controller == "user":
         assert np.isnan(together[0]["U_opt"]).all()
     else:
         assert np.isfinite(together[0]["U_opt"]).all()
+
+
+@pytest.mark.parametrize("controller", ["lqr-stepped", "lqr-subclass", "lqr-own-gate"])
+def test_every_way_of_flying_the_lqr_gives_the_stacked_laws_trials(controller, model):
+    """Stepped one at a time, a subclass, a user's gate with the paper's rule: the same
+    trials, to the bit, as the study's stacked laws and built-in gate."""
+    CountingHalfPlane.rows.clear()
+    stacked = run(flights(make_shared("lqr", model)))
+    for a, b in zip(run(flights(make_shared(controller, model))), stacked):
+        assert_same(a, b)
+    if controller == "lqr-own-gate":  # the batch path: one arbitration for all six trials
+        assert max(CountingHalfPlane.rows) == 6
 
 
 def test_fly_is_a_fleet_of_one(model):

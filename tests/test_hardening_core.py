@@ -28,7 +28,6 @@ from mpc_koopman.errors import (
     UnknownNameError,
 )
 from mpc_koopman.registry import MAX_SPEC_LENGTH, Registry, parse_spec
-from mpc_koopman.shared import step_lqr_batch
 from mpc_koopman.validation import check_dead_zones, check_scalar
 from tests import tally
 
@@ -400,7 +399,7 @@ def test_every_gate_on_finite_inputs_gives_finite_output_of_shape_nu(name, data)
 
     run_case(lambda: gate(uu, uo), ok=ok)
     # the study's array form (many trials at once) keeps the same promise
-    run_case(lambda: gate.apply_array(uu[None], uo[None])[0][0], ok=ok)
+    run_case(lambda: gate.apply(uu[None], uo[None])[0][0], ok=ok)
 
 
 @pytest.mark.parametrize("name", GATE_NAMES)
@@ -438,7 +437,6 @@ def test_gate_shape_faults_are_refused(name):
     sized = gating.get(name, nu=2)
     _refused(lambda: sized([1.0, 2.0, 3.0], [1.0, 2.0, 3.0]), DimensionError, r"shape \(2,\)")
     _refused(lambda: sized.check_nu(1), DimensionError, "built for nu = 2 inputs, not 1")
-    _refused(lambda: gate.effective_sign([0.0]), DimensionError, r"u must have shape \(2,\)")
 
 
 def test_blend_stays_finite_at_the_float_limit():
@@ -446,7 +444,7 @@ def test_blend_stays_finite_at_the_float_limit():
     gate = gating.Blend(0.3)
     u = gate([top, -top], [top, -top])
     np.testing.assert_array_equal(u, [top, -top])
-    u, _ = gate.apply_array(np.array([[top, -top]]), np.array([[top, -top]]))
+    u, _ = gate.apply(np.array([[top, -top]]), np.array([[top, -top]]))
     np.testing.assert_array_equal(u[0], [top, -top])
 
 
@@ -518,19 +516,11 @@ def test_the_lqr_shared_step_never_emits_non_finite_or_out_of_box(
 
     for state, user in ((x, uu), (bad_x, uu), (x, bad_u), (bad_x, bad_u)):
         run_case(lambda s=state, v=user: sc.step(s, v), ok=ok)
-    # the study's lockstep form, row by row the same promise
-    law = [np.array([a]) for a in sc.lqr_law()]
-    for state, user in ((x, uu), (bad_x, bad_u)):
-        run_case(
-            lambda s=state, v=user: step_lqr_batch(
-                np.array([s]),
-                np.array([v]),
-                law,
-                [(sc.gate, slice(None))],
-                np.array([on_failure == "zero"]),
-            ),
-            ok=lambda out: ok((out[0][0],)),
-        )
+    # k systems at once, row by row the same promise
+    run_case(
+        lambda: sc.step_batch(np.array([x, bad_x, x, bad_x]), np.array([uu, uu, bad_u, bad_u])),
+        ok=lambda out: all(ok((u,)) for u in out[0]),
+    )
 
 
 @pytest.mark.parametrize("name", GATE_NAMES)
@@ -540,7 +530,9 @@ def test_the_lqr_shared_step_never_emits_non_finite_or_out_of_box(
     uu=st.lists(ANY, min_size=2, max_size=2),
     u_opt=st.one_of(
         st.lists(ANY, min_size=2, max_size=2).map(np.array),
-        st.sampled_from([ArithmeticError("x"), np.linalg.LinAlgError("y"), RuntimeError("z")]),
+        st.sampled_from(
+            [ArithmeticError("x"), np.linalg.LinAlgError("y"), FloatingPointError("z")]
+        ),
     ),
 )
 def test_a_wild_controllers_shared_step_never_emits_non_finite_or_out_of_box(name, x, uu, u_opt):
@@ -703,12 +695,12 @@ def test_shared_step_refuses_shape_faults_met_on_the_way():
 
 
 class _Wide(gating.Gate):
-    """A user's gate whose own apply_list returns one value too many."""
+    """A user's gate whose rule returns one value too many per system."""
 
     name = "wide"
 
-    def apply_list(self, u_user, u_opt):
-        return [*u_user, 0.0], [True] * len(u_user)
+    def rule(self, u_user, u_opt, agree):
+        return np.hstack([u_user, np.zeros((len(u_user), 1))])
 
 
 def test_a_gate_subclass_returning_another_shape_is_refused():

@@ -2,7 +2,8 @@ import control
 import numpy as np
 import pytest
 
-from mpc_koopman import LinearModel, LQRController, NotStabilizableError, lqr
+from mpc_koopman import LinearModel, LQRController, NotStabilizableError, Status, lqr
+from mpc_koopman.errors import ArgumentError, DimensionError
 
 
 def random_stabilizable(seed, nx, nu):
@@ -60,12 +61,14 @@ def test_controller_uses_steady_input_and_clips(rng):
     c = x_ref - A @ x_ref - B @ u_ss  # an affine term (gravity-like) holding x_ref with u_ss
     ctrl = LQRController(LinearModel(A, B, c), Q, R, u_min=-1, u_max=1)
     np.testing.assert_allclose(ctrl.control(x_ref, x_ref), u_ss, atol=1e-10)
-    assert ctrl.status == "optimal"
+    assert ctrl.status is Status.SOLVED
     x = x_ref + 0.01 * rng.standard_normal(4)
     np.testing.assert_allclose(ctrl.control(x, x_ref), u_ss - ctrl.K @ (x - x_ref), atol=1e-12)
     far = x_ref + 100.0
     u = ctrl.control(far, x_ref)
-    assert np.all(np.abs(u) <= 1) and ctrl.status == "clipped"
+    assert np.all(np.abs(u) <= 1) and ctrl.status is Status.CLIPPED
+    ctrl.reset()
+    assert ctrl.status is None
 
 
 def test_controller_checks():
@@ -74,3 +77,54 @@ def test_controller_checks():
         LQRController("m", np.eye(2), np.eye(2))
     with pytest.raises(ValueError, match="u_min must be <= u_max"):
         LQRController(m, np.eye(2), np.eye(2), u_min=1, u_max=0)
+
+
+def _controller(u_min=-1.0, u_max=1.0):
+    A, B, Q, R = random_stabilizable(5, 4, 2)
+    return LQRController(LinearModel(A, B, 0.01 * np.ones(4)), Q, R, u_min=u_min, u_max=u_max)
+
+
+def test_the_batch_is_one_product_giving_each_row_its_own_input(rng):
+    """control_batch (k states, one einsum) equals control row by row, to the bit, and the
+    law stacked for k controllers (the rollout engine's) gives the same rows."""
+    ctrl, x_ref = _controller(), rng.standard_normal(4)
+    X = 3.0 * rng.standard_normal((50, 4))
+    U = ctrl.control_batch(X, x_ref)
+    assert ctrl.status is Status.CLIPPED  # some rows are
+    for x, u in zip(X, U):
+        np.testing.assert_array_equal(ctrl.control(x, x_ref), u)
+    law = ctrl.affine_law(x_ref)
+    stacked = type(law)(np.repeat(law.u0, 50, axis=0), np.repeat(law.K[None], 50, axis=0),
+                        np.repeat(law.u_min, 50, axis=0), np.repeat(law.u_max, 50, axis=0))
+    np.testing.assert_array_equal(stacked(X), U)
+    np.testing.assert_allclose(law.u0[0], ctrl.steady_input(x_ref) + ctrl.K @ x_ref)
+
+
+def test_a_state_whose_product_overflows_gets_the_saturated_input():
+    """K x beyond the floats: the law's input saturated, or OverflowError on an open side."""
+    model = LinearModel([[2.0]], [[0.01]])
+    ctrl = LQRController(model, [[1.0]], [[1.0]], u_min=-1.0, u_max=1.0)
+    assert ctrl.K[0, 0] > 100.0  # so that K x overflows for x = -1e307
+    np.testing.assert_array_equal(ctrl.control_batch([[-1e307], [1e307]], [0.0]), [[1], [-1]])
+    open_box = LQRController(model, [[1.0]], [[1.0]], u_min=-1.0)
+    with pytest.raises(OverflowError, match="is infinite and the box"):
+        open_box.control([-1e307], [0.0])
+
+
+@pytest.mark.parametrize(
+    "call, err, match",
+    [
+        (lambda c: c.control_batch(np.zeros(4), np.zeros(4)), DimensionError,
+         r"X must have shape \(k, 4\), got \(4,\)"),
+        (lambda c: c.control_batch(np.zeros((2, 3)), np.zeros(4)), DimensionError,
+         r"X must have shape \(k, 4\)"),
+        (lambda c: c.control_batch([[0, 0, np.nan, 0]], np.zeros(4)), ArgumentError,
+         "X must be finite"),
+        (lambda c: c.control(np.zeros(4), np.full(4, 1.7e308)), ArgumentError,
+         "x_ref is too large"),
+        (lambda c: c.affine_law(np.zeros(3)), DimensionError, r"x_ref must have shape \(4,\)"),
+    ],
+)
+def test_batch_and_law_refusals(call, err, match):
+    with pytest.raises(err, match=match):
+        call(_controller())

@@ -1,21 +1,17 @@
 """Fly many trials at once: the study's flying loop, in lockstep over up to ``capacity`` trials.
 
 Every step, the pilots of all trials in flight act in one vectorised call
-(:class:`~mpc_koopman.pilots.Squad`), the trials under the clipped LQR get u* and the gate's
-arbitration in a few array operations, and then each trial's environment steps. The per-step
-cost of the pilot and the controller is thus shared by the trials in flight, which is what
-keeps the loop near the cost of the physics alone (``mpc-koopman bench study``).
-
-A trial flies the same whichever trials share its steps: the pilot's and the LQR's arithmetic
-is elementwise per trial, each trial has its own generator (seeded from its seed) and its own
-environment reset with its seed (and a reused environment flies as a fresh one). A
-controller with memory (the MPC's warm starts) steps one trial at a time, through
-:meth:`SharedController.step_list <mpc_koopman.shared.SharedController.step_list>`, reset at
-the start of each trial; the other trials of its block get copies with a controller of their
-own (``controller.spawn()``, as :meth:`MPC.spawn <mpc_koopman.mpc.MPC.spawn>`), or wait.
-One exception: ProxQP's answers differ in their last digits from one instance to another
-(about 1e-9 in u*), so a study with ``--solver proxqp`` is reproducible to that, not to the
-bit; every other back end gives the same trial alone, in company and after a resume.
+(:class:`~mpc_koopman.pilots.Squad`); the trials whose controller offers a clipped affine law
+(``affine_law(x_ref)``, the LQR) get u* from their laws stacked into one product and one
+arbitration per distinct gate (:func:`~mpc_koopman.shared.propose`,
+:func:`~mpc_koopman.shared.arbitrate`); then each trial's environment steps. Any other
+controller may have memory (the MPC's warm starts): it steps one trial at a time through
+:meth:`SharedController.step <mpc_koopman.shared.SharedController.step>`, reset at the start of
+each (``controller.reset()``); the other trials of its block get copies with a controller of
+their own (``controller.spawn()``), or wait. A trial flies the same whichever trials share its
+steps: the arithmetic is elementwise per trial, each trial has its own generator (seeded from
+its seed) and its own environment reset with its seed. ``docs/rollout.md`` has the measured
+costs and which back ends reproduce to the bit.
 
 Who decides what to fly is a *program*: a generator that yields a list of :class:`Flight`
 and receives, in the same order, their results (:class:`~mpc_koopman.rollout.records.TrialRecord`
@@ -33,23 +29,18 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import gating
 from ..errors import ArgumentError, ModelFileError
+from ..lqr import AffineLaw
 from ..pilots import Squad, Traits
-from ..shared import SharedController, step_lqr_batch
+from ..shared import arbitrate, propose
 from .records import TrialRecord
 
 __all__ = ["Flight", "Fleet", "fly", "is_trial_of", "CAPACITY"]
 
-_BUILT_IN_GATES = frozenset(factory for _, factory in gating.REGISTRY.items())
-USER, LAW, STEP = 0, 1, 2  # a slot's shared control: none, clipped LQR in arrays, step_list
+USER, LAW, STEP = 0, 1, 2  # a slot's shared control: none, a stacked affine law, its own step
 
-#: Trials in flight at once at most, by default. A step's shared work (the pilots, the LQR)
-#: is paid once per step for all the trials in flight, so more trials share it better; but
-#: each trial has its own environment, and stepping hundreds of lander environments in turn
-#: costs up to half as much again per step (they no longer fit the processor's caches), and
-#: each takes memory and a fraction of a millisecond to make. A paper-sized study took the
-#: same time within noise with 96, 192 or 1024 at once; 128 keeps the environments few.
+#: Trials in flight at once at most, by default: more trials share a step's work better, but
+#: each has its own environment, which takes memory and time to make (``docs/rollout.md``).
 CAPACITY = 128
 
 
@@ -161,8 +152,7 @@ class Fleet:
         self.squad = Squad(policy, self.capacity)
         self.envs = [] if envs is None else envs
         self._shape = None  # (nx, nu)
-        self._laws = {}  # id(shared) -> (shared, its law or None)
-        self._gates, self._gate_keys = [], {}  # one gate per distinct rule seen
+        self._gates, self._gate_ids = [], {}  # the distinct gates seen, and their indexes
 
     # -- programs ---------------------------------------------------------------------------
 
@@ -228,7 +218,7 @@ class Fleet:
         while self._queue and len(self._slots) < self.capacity:
             i, j, flight = self._queue.popleft()
             driver = flight.shared
-            if driver is not None and self._law(driver) is None:
+            if driver is not None and _affine_law(driver) is None:
                 driver = self._take_driver(driver)
                 if driver is None:  # its controller is busy and cannot be spawned: wait
                     waiting.append((i, j, flight))
@@ -270,14 +260,16 @@ class Fleet:
         self.squad.start(s, flight.traits, np.random.default_rng([flight.seed, 1]))
         kind = USER
         if driver is not None:
-            law = self._law(driver)
+            law = _affine_law(driver)
             if law is None:
                 kind = STEP
                 if callable(getattr(driver.controller, "reset", None)):
                     driver.controller.reset()
             else:
                 kind = LAW
-                self._u0[s], self._K[s], self._lo[s], self._hi[s], self._blo[s], self._bhi[s] = law
+                self._u0[s], self._K[s] = law.u0, law.K
+                self._lo[s], self._hi[s] = law.u_min, law.u_max
+                self._blo[s], self._bhi[s] = driver.u_min, driver.u_max
                 self._gid[s] = self._gate_group(driver.gate)
                 self._zero[s] = driver.on_failure == "zero"
         self._slots.append([i, j, flight, env, driver])
@@ -299,27 +291,13 @@ class Fleet:
         self._t = np.zeros(cap, dtype=np.int64)  # steps flown
         self._zero = np.zeros(cap, dtype=bool)
 
-    def _law(self, shared):
-        """``shared``'s :meth:`~SharedController.lqr_law` (None: it steps one trial at a
-        time), worked out once per SharedController."""
-        entry = self._laws.get(id(shared))
-        if entry is None or entry[0] is not shared:
-            law = shared.lqr_law() if type(shared) is SharedController else None
-            entry = self._laws[id(shared)] = (shared, law)
-        return entry[1]
-
     def _gate_group(self, gate):
-        """The index of ``gate``'s rule among the distinct rules seen (same type, options and
-        dead zones: one array call serves all the trials that share it)."""
-        if type(gate) in _BUILT_IN_GATES:  # its spec and dead zones say all about its rule
-            dead = gate.dead_low is not None and (gate.dead_low.tobytes(), gate.dead_high.tobytes())
-            key = (type(gate), gate.spec, dead)
-        else:  # a user's Gate: its options need not all be in its spec
-            key = ("object", id(gate))
-        if key not in self._gate_keys:
-            self._gate_keys[key] = len(self._gates)
+        """The index of ``gate`` among the distinct gates seen: gates are values, so one
+        arbitration serves all the trials whose gates are equal."""
+        if gate not in self._gate_ids:
+            self._gate_ids[gate] = len(self._gates)
             self._gates.append(gate)
-        return self._gate_keys[key]
+        return self._gate_ids[gate]
 
     def _step(self):
         """One step of every trial in flight; returns the slots whose trials ended."""
@@ -330,15 +308,13 @@ class Fleet:
         u = u_user.copy()
         n_law = np.count_nonzero(kind == LAW)
         if n_law:
-            rows = slice(None, k) if n_law == k else np.flatnonzero(kind == LAW)
-            self._lqr(rows, X, u_user, u_opt, u)
+            self._laws(slice(None, k) if n_law == k else np.flatnonzero(kind == LAW),
+                       X, u_user, u_opt, u)
         if n_law < k:
-            for s in np.flatnonzero(kind == STEP).tolist():
-                driver = self._slots[s][4]
-                u_s, u_opt_s = driver.step_list(X[s].tolist(), u_user[s].tolist())
-                u[s] = u_s
-                if u_opt_s is not None:
-                    u_opt[s] = u_opt_s
+            for s in np.flatnonzero(kind == STEP).tolist():  # (a state of its own, fresh)
+                u[s], info = self._slots[s][4].step(X[s].copy(), u_user[s])
+                if info["u_opt"] is not None:
+                    u_opt[s] = info["u_opt"]
         rows = np.arange(k)
         self._logU[rows, t] = np.stack((u_user, u_opt, u), axis=1)
         t += 1
@@ -360,15 +336,20 @@ class Fleet:
                     ended.append(s)
         return ended
 
-    def _lqr(self, s, X, u_user, u_opt, u):
-        """The shared-control step of the trials in slots ``s`` (clipped LQR, in arrays)."""
-        law = tuple(a[s] for a in (self._u0, self._K, self._lo, self._hi, self._blo, self._bhi))
+    def _laws(self, s, X, u_user, u_opt, u):
+        """The shared-control step of the trials in slots ``s`` (clipped affine laws): their
+        laws stacked into one u*, then one arbitration per gate."""
+        law = AffineLaw(self._u0[s], self._K[s], self._lo[s], self._hi[s])
+        u_opt[s], ok, _ = propose(law, X[s], u.shape[1], finite_only=False)
         if len(self._gates) == 1:
-            gates = [(self._gates[0], slice(None))]
+            groups = [(self._gates[0], s, ok)]
         else:
-            gid = self._gid[s]
-            gates = [(self._gates[g], np.flatnonzero(gid == g)) for g in np.unique(gid).tolist()]
-        u[s], u_opt[s] = step_lqr_batch(X[s], u_user[s], law, gates, self._zero[s])
+            gid, slots = self._gid[s], np.arange(len(X))[s]
+            groups = [(self._gates[g], slots[gid == g], None if ok is None else ok[gid == g])
+                      for g in np.unique(gid).tolist()]
+        for gate, rows, good in groups:
+            u[rows] = arbitrate(gate, u_user[rows], u_opt[rows], good, self._zero[rows],
+                                self._blo[rows], self._bhi[rows])[0]
 
     def _land(self, s):
         """End the trial in slot ``s``: its result, and the slot freed (the last slot's trial
@@ -395,6 +376,12 @@ class Fleet:
                 a[s] = a[last]
         self._slots.pop()
         return i, j, flight.finish(arrays)
+
+
+def _affine_law(shared):
+    """The affine law of ``shared``'s controller at its reference, or None if it has none."""
+    law = getattr(shared.controller, "affine_law", None)
+    return None if law is None else law(shared.x_ref)
 
 
 def fly(env, pilot, shared, *, seed, practice, max_steps):
