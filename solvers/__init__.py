@@ -12,8 +12,16 @@ for the names.
 """
 
 from .base import INF, QPBackend, QPResult, Status
-from .errors import SettingError, SolverError, SolverException, SolverNotFound
+from .errors import (
+    NonFiniteDataError,
+    SettingError,
+    SolverError,
+    SolverException,
+    SolverNotFound,
+    SolverUsageError,
+)
 from .registry import available, get
 
 __all__ = ["available", "get", "QPBackend", "QPResult", "Status", "INF", "SolverException",
-           "SolverNotFound", "SolverError", "SettingError"]
+           "SolverNotFound", "SolverError", "SolverUsageError", "NonFiniteDataError",
+           "SettingError"]

@@ -9,10 +9,12 @@ The problem, in the one form every back end accepts::
 ``setup`` takes the matrices once; per step ``update`` changes only vectors (``q``, ``l``,
 ``u``, ``lb``, ``ub``), keeping the sparsity and the finite/infinite pattern of the bounds
 fixed; ``warm_start`` gives a primal (and dual) guess; ``solve`` returns a :class:`QPResult`.
-A back end never raises on a solver-side failure: that is a status. It raises
-:class:`SolverError` only when used wrongly (NaN data among them). Bounds updated to cross
-(l > u or lb > ub) are not handed to the solver: ``solve`` reports ``Status.INFEASIBLE``
-until they uncross. Every back end stops by itself: each has an iteration cap by default.
+A back end never raises on a solver-side failure in a solve: that is a status. Used wrongly
+it raises :class:`~solvers.errors.SolverUsageError` (a ``ValueError``;
+:class:`~solvers.errors.NonFiniteDataError` for NaN data); :class:`SolverError` only when
+the solver fails at setup. Bounds updated to cross (l > u or lb > ub) are not handed to the
+solver: ``solve`` reports ``Status.INFEASIBLE`` until they uncross. Every back end stops by
+itself: each has an iteration cap by default.
 """
 
 import copy
@@ -26,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import SettingError, SolverError
+from .errors import NonFiniteDataError, SettingError, SolverUsageError
 
 __all__ = ["Status", "QPResult", "QPBackend", "INF", "MAX_ITER_LIMIT", "GENERIC_SETTINGS"]
 
@@ -121,6 +123,9 @@ class QPBackend(ABC):
     takes_primal_warm_start : bool
     holds_dense : bool
         The matrices are held dense (DAQP, ProxQP, dense qpsolvers solvers).
+    takes_cvxpy_problems : bool
+        The back end also solves a cvxpy problem built elsewhere (the cvxpy back ends'
+        ``solve_problem``: what the MPC's cvxpy formulation runs on).
     """
 
     name = "abstract"
@@ -131,6 +136,7 @@ class QPBackend(ABC):
     # True when the back end holds the QP's matrices as dense arrays (memory and time grow
     # with (n + m)^2 and (n + m)^3 even for a sparse problem).
     holds_dense = True
+    takes_cvxpy_problems = False
 
     def __init__(self, *, tol=None, max_iter=None, time_limit=None, **native):
         self.tol = _positive_real(tol, "tol", self.name)
@@ -162,25 +168,29 @@ class QPBackend(ABC):
 
         Raises
         ------
+        SolverUsageError
+            Shapes that disagree, bounds that cross (l > u or lb > ub).
+        NonFiniteDataError
+            A non-finite entry of ``P``, ``A`` or ``q``, a NaN bound (``-inf``/``inf`` and
+            beyond +-:data:`INF` mean none).
         SolverError
-            Shapes that disagree, a non-finite entry of ``P``, ``A`` or ``q``, a NaN bound
-            (``-inf``/``inf`` and beyond +-:data:`INF` mean none).
+            The solver refuses the problem (OSQP: a ``P`` it cannot factorise).
         """
         q = np.asarray(q, dtype=float)
         n = q.shape[0]
         if P.shape != (n, n):
-            raise SolverError(f"P must have shape ({n}, {n}), got {P.shape}")
+            raise SolverUsageError(f"P must have shape ({n}, {n}), got {P.shape}")
         if A is not None and A.shape[1:] != (n,):
-            raise SolverError(f"A must have shape (m, {n}), got {A.shape}")
+            raise SolverUsageError(f"A must have shape (m, {n}), got {A.shape}")
         for name, M in (("P", P), ("A", A)):
             if M is not None and not np.isfinite(M.data if hasattr(M, "tocsc") else M).all():
-                raise SolverError(f"{self.name}: {name} must be finite")
+                raise NonFiniteDataError(f"{self.name}: {name} must be finite")
         m = 0 if A is None else A.shape[0]
         l, u = _bounds(l, m, -INF, "l"), _bounds(u, m, INF, "u")
         lb, ub = _bounds(lb, n, -INF, "lb"), _bounds(ub, n, INF, "ub")
         self._check_vectors(q, l, u, lb, ub)
         if np.any(l > u) or np.any(lb > ub):
-            raise SolverError(f"{self.name}: crossed bounds at setup (l > u or lb > ub)")
+            raise SolverUsageError(f"{self.name}: crossed bounds at setup (l > u or lb > ub)")
         self.n, self.m = n, m
         self._problem = (P, q.copy(), A, l, u, lb, ub)  # (callers may reuse their q buffer)
         self._setup(P, q, A, l, u, lb, ub)
@@ -190,18 +200,30 @@ class QPBackend(ABC):
         """Forget every warm start: the solver is rebuilt as :meth:`setup` left it, with the
         vectors given there (``update`` those that changed before the next solve). After a
         reset the same sequence of problems gives the same answers, bit for bit, as on a
-        fresh back end."""
+        fresh back end.
+
+        Raises
+        ------
+        SolverUsageError
+            Before :meth:`setup`.
+        """
         if self.n is None:
-            raise SolverError(f"{self.name}: reset() before setup()")
+            raise SolverUsageError(f"{self.name}: reset() before setup()")
         self._setup(*self._problem)
         self._keep_bounds()
 
     def spawn(self):
         """Another back end of this problem with these settings, as :meth:`reset` leaves this
         one: for an independent second user of the same problem (the matrices are shared,
-        read-only; the solver's own state is new)."""
+        read-only; the solver's own state is new).
+
+        Raises
+        ------
+        SolverUsageError
+            Before :meth:`setup`.
+        """
         if self.n is None:
-            raise SolverError(f"{self.name}: spawn() before setup()")
+            raise SolverUsageError(f"{self.name}: spawn() before setup()")
         other = copy.copy(self)
         other._setup(*self._problem)
         other._keep_bounds()
@@ -212,12 +234,14 @@ class QPBackend(ABC):
 
         Raises
         ------
-        SolverError
-            Before :meth:`setup`; a non-finite ``q`` or a NaN bound (crossed bounds are a
-            problem without a solution, reported by :meth:`solve`, not an error).
+        SolverUsageError
+            Before :meth:`setup`.
+        NonFiniteDataError
+            A non-finite ``q`` or a NaN bound (crossed bounds are a problem without a
+            solution, reported by :meth:`solve`, not an error).
         """
         if self.n is None:
-            raise SolverError(f"{self.name}: update() before setup()")
+            raise SolverUsageError(f"{self.name}: update() before setup()")
         self._check_vectors(q, l, u, lb, ub)
         if l is u is lb is ub is None and not self._crossed:  # the usual MPC step: q only
             self._update(q, None, None, None, None)
@@ -247,27 +271,32 @@ class QPBackend(ABC):
         self._crossed, self._pending_q = False, None
 
     def _check_vectors(self, q, l, u, lb, ub):
-        # q @ q is finite for every finite q below 1e154 per entry: one cheap test first
-        if q is not None and not math.isfinite(np.dot(q, q)) and not np.isfinite(q).all():
-            raise SolverError(f"{self.name}: q must be finite")
+        if q is not None and not _finite(q):
+            raise NonFiniteDataError(f"{self.name}: q must be finite")
         for name, v in (("l", l), ("u", u), ("lb", lb), ("ub", ub)):
             if v is not None and np.isnan(v).any():
-                raise SolverError(f"{self.name}: {name} must not hold NaN")
+                raise NonFiniteDataError(f"{self.name}: {name} must not hold NaN")
 
     def warm_start(self, x=None, y=None):  # noqa: B027 - a no-op unless a back end uses it
         """Start the next solve from primal ``x`` (n,) and, if given, dual ``y`` (m,)."""
 
     def solve(self):
-        """Solve the current problem and return a :class:`QPResult`."""
+        """Solve the current problem and return a :class:`QPResult`.
+
+        Raises
+        ------
+        SolverUsageError
+            Before :meth:`setup`.
+        """
         if self.n is None:
-            raise SolverError(f"{self.name}: solve() before setup()")
+            raise SolverUsageError(f"{self.name}: solve() before setup()")
         if self._crossed:
             return QPResult(np.full(self.n, np.nan), Status.INFEASIBLE, 0, 0.0, "crossed bounds")
         t0 = time.perf_counter()
         x, raw, iterations = self._solve()
         elapsed = time.perf_counter() - t0
         status = map_status(self.STATUS_MAP, raw)
-        if x is None or (status.ok and not np.all(np.isfinite(x))):
+        if x is None or (status.ok and not _finite(x)):
             x, status = np.full(self.n, np.nan), Status.ERROR if status.ok else status
         return QPResult(x, status, int(iterations), elapsed, raw)
 
@@ -295,6 +324,12 @@ class QPBackend(ABC):
     @abstractmethod
     def _solve(self):
         """Return (x or None, native status, iterations)."""
+
+
+def _finite(v):
+    """Whether every entry of the vector ``v`` is finite (v @ v is finite for every finite v
+    below 1e154 per entry: one cheap test first)."""
+    return math.isfinite(np.dot(v, v)) or bool(np.isfinite(v).all())
 
 
 def _positive_real(value, name, backend):
@@ -364,7 +399,7 @@ def _bounds(v, n, default, name):
         return np.full(n, default)
     v = np.clip(np.asarray(v, dtype=float), -INF, INF)
     if v.shape != (n,):
-        raise SolverError(f"{name} must have shape ({n},), got {v.shape}")
+        raise SolverUsageError(f"{name} must have shape ({n},), got {v.shape}")
     return v
 
 

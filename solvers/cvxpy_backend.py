@@ -1,22 +1,26 @@
-"""``"cvxpy-osqp"``, ``"cvxpy-clarabel"``: the generic QP written in cvxpy with Parameters.
+"""``"cvxpy-osqp"``, ``"cvxpy-clarabel"``: cvxpy with OSQP or Clarabel, and its settings.
 
-The vectors are ``cvxpy.Parameter``s, so the problem is DPP and a re-solve only re-applies
-the cached parameter map instead of canonicalising again. Bounds that are infinite at setup
-are left out (the pattern is fixed by the interface).
+One back end solves two kinds of problem, in one way (solver, settings, status map, warm
+start): the generic QP of the interface, written in cvxpy with Parameters (``setup``,
+``update``, ``solve``), and a cvxpy problem built elsewhere (:meth:`CvxpyBackend.solve_problem`:
+the MPC's cvxpy formulation, which ``MPC(..., solver="cvxpy-osqp")`` runs on this very back
+end). In the generic QP the vectors are ``cvxpy.Parameter``s, so the problem is DPP and a
+re-solve only re-applies the cached parameter map instead of canonicalising again; bounds
+that are infinite at setup are left out (the pattern is fixed by the interface).
 
 The settings go to the solver through ``problem.solve``: the back end translates the generic
 ones (``tol``, ``max_iter``, ``time_limit``: OSQP's and Clarabel's own time limits) and checks
-the native ones against the solver's settings; its ``options`` serve the MPC's cvxpy
-formulation too.
+the native ones against the solver's settings.
 """
 
+import copy
 import functools
 
 import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from .base import QPBackend, Status, public_attributes, try_settings
+from .base import QPBackend, Status, map_status, public_attributes, try_settings
 
 __all__ = ["CvxpyBackend", "DEFAULT_OPTIONS", "raw_status"]
 
@@ -70,7 +74,7 @@ def raw_status(problem, options):
 
 
 class CvxpyBackend(QPBackend):
-    """cvxpy with ``solver`` (``"OSQP"`` or ``"CLARABEL"``), the problem compiled once.
+    """cvxpy with ``solver`` (``"OSQP"`` or ``"CLARABEL"``), each problem compiled once.
 
     Attributes
     ----------
@@ -80,6 +84,7 @@ class CvxpyBackend(QPBackend):
     """
 
     holds_dense = False
+    takes_cvxpy_problems = True
     STATUS_MAP = {
         cp.OPTIMAL: Status.SOLVED,
         cp.OPTIMAL_INACCURATE: Status.SOLVED_INACCURATE,
@@ -105,6 +110,7 @@ class CvxpyBackend(QPBackend):
         if self.time_limit is not None:
             self.options[time_name] = self.time_limit
         self.options.update(self.native)
+        self._cold = False
 
     def native_settings(self):
         return _setting_names(self.solver)
@@ -147,14 +153,47 @@ class CvxpyBackend(QPBackend):
             self._z.value = np.asarray(x, dtype=float)
 
     def reset(self):
-        """The next solve starts cold (rebuilding the cvxpy problem would re-canonicalise)."""
+        """The next solve starts cold, the generic QP's Parameters back at the vectors of
+        :meth:`setup` (rebuilding the cvxpy problem would re-canonicalise); a back end that
+        only solves others' problems (never set up) just starts cold."""
         self._cold = True
+        if self.n is not None:
+            _, q, _, l, u, lb, ub = self._problem
+            self._update(q, l, u, lb, ub)
+            self._keep_bounds()
+
+    def spawn(self):
+        """Another back end with these settings, as :meth:`reset` leaves this one: of the
+        same generic QP after :meth:`setup`, else (a back end of others' problems) a copy
+        whose next solve starts cold."""
+        if self.n is not None:
+            return super().spawn()
+        other = copy.copy(self)
+        other._cold = True
+        return other
+
+    def solve_problem(self, problem):
+        """Solve the cvxpy ``problem`` (built elsewhere, DPP for speed) with this back end's
+        solver and settings, warm-started from the last solve unless :meth:`reset` came in
+        between.
+
+        Returns
+        -------
+        status : Status
+        iterations : int
+        """
+        raw, iterations = self._run(problem)
+        return map_status(self.STATUS_MAP, raw), iterations
+
+    def _run(self, problem):
+        """(native status, iterations) of solving ``problem``."""
+        warm, self._cold = not self._cold, False
+        try:
+            problem.solve(solver=self.solver, warm_start=warm, **self.options)
+        except cp.error.SolverError:
+            return cp.SOLVER_ERROR, 0
+        return raw_status(problem, self.options), int(problem.solver_stats.num_iters or 0)
 
     def _solve(self):
-        warm, self._cold = not getattr(self, "_cold", False), False
-        try:
-            self.problem.solve(solver=self.solver, warm_start=warm, **self.options)
-        except cp.error.SolverError:
-            return None, cp.SOLVER_ERROR, 0
-        stats = self.problem.solver_stats
-        return self._z.value, raw_status(self.problem, self.options), (stats.num_iters or 0)
+        raw, iterations = self._run(self.problem)
+        return self._z.value, raw, iterations

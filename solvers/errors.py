@@ -1,6 +1,13 @@
-"""Exceptions of the QP back ends (independent of mpc_koopman, which sits above this layer)."""
+"""Exceptions of the QP back ends (independent of mpc_koopman, which sits above this layer).
 
-__all__ = ["SolverException", "SolverNotFound", "SolverError", "SettingError"]
+A back end used wrongly raises a :class:`SolverUsageError` (a ``ValueError``: a programming
+error or bad data, never caught by a failure policy); a solver that fails where it cannot
+report a status raises a :class:`SolverError` (a ``RuntimeError``); a failure in a solve is a
+status, never an exception.
+"""
+
+__all__ = ["SolverException", "SolverNotFound", "SolverError", "SolverUsageError",
+           "NonFiniteDataError", "SettingError"]
 
 
 class SolverException(Exception):
@@ -16,7 +23,18 @@ class SolverNotFound(SolverException, LookupError):
 
 
 class SolverError(SolverException, RuntimeError):
-    """A back end was used wrongly (solve before setup, sizes changed) or crashed."""
+    """The solver failed where it cannot report a status: at setup (OSQP refuses a problem
+    whose KKT matrix it cannot factorise, e.g. a ``P`` that is not positive semi-definite)."""
+
+
+class SolverUsageError(SolverException, ValueError):
+    """A back end was used wrongly: shapes that disagree, bounds crossed at setup, a call
+    (``update``, ``solve``, ``reset``, ``spawn``) before ``setup``."""
+
+
+class NonFiniteDataError(SolverUsageError):
+    """Problem data handed to a back end hold NaN (or, for ``P``, ``A`` and ``q``, inf); the
+    message names the back end and the argument."""
 
 
 class SettingError(SolverException, ValueError):

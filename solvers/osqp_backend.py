@@ -1,7 +1,9 @@
 """``"osqp"``: OSQP called directly on the sparse problem, set up once, ``update()`` per step.
 
 Simple bounds become identity rows appended to ``A`` (OSQP has none of its own), only for
-the variables that have a finite bound at setup. (OSQP refuses crossed bounds on update with
+the variables that have a finite bound at setup. A problem OSQP refuses at setup (a ``P``
+that is not positive semi-definite, among others) raises :class:`~solvers.errors.SolverError`
+with OSQP's name of the error. (OSQP refuses crossed bounds on update with
 a printed "Problem data validation" and keeps its old data, without telling its Python
 caller; :class:`~solvers.base.QPBackend` never hands it crossed bounds.)
 """
@@ -13,10 +15,12 @@ import osqp
 import scipy.sparse as sp
 
 from .base import QPBackend, Status, try_settings
+from .errors import SolverError
 
 __all__ = ["OSQPBackend", "osqp_setting_names"]
 
 _S = osqp.SolverStatus
+_ERRORS = osqp.ext_builtin.osqp_error_type  # OSQP's setup error codes
 # Settings OSQP's Python interface takes besides the attributes of its settings struct.
 _EXTRA = {"solver_type", "cg_preconditioner"}
 
@@ -80,8 +84,13 @@ class OSQPBackend(QPBackend):
             settings["time_limit"] = self.time_limit
         settings.update(self.native)
         self._solver = osqp.OSQP()
-        self._solver.setup(sp.triu(sp.csc_matrix(P), format="csc"), q, self._A, self._l,
-                           self._u, **settings)
+        try:
+            self._solver.setup(sp.triu(sp.csc_matrix(P), format="csc"), q, self._A, self._l,
+                               self._u, **settings)
+        except osqp.OSQPException as exc:
+            code = exc.args[0] if exc.args else None
+            names = {int(e): name for name, e in _ERRORS.__members__.items()}
+            raise SolverError(f"{self.name}: setup failed, {names.get(code, code)}") from exc
 
     def _update(self, q, l, u, lb, ub):
         m = self.m

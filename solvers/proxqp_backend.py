@@ -10,6 +10,9 @@ about 90 outer iterations, and a problem that needs more mostly fails under Prox
 caps too). With ``time_limit`` the outer cap of each solve is sized from it: the time limit
 over the longest time per outer iteration seen so far (the first solve runs under the plain
 cap); a solve stopped by that smaller cap reports ``Status.TIME_LIMIT``.
+
+A ProxQP back end refuses to be pickled (``TypeError``): proxsuite's workspace crashes the
+process when pickled.
 """
 
 import functools
@@ -52,6 +55,16 @@ class ProxQPBackend(QPBackend):
 
     def native_settings(self):
         return _setting_names()
+
+    def __reduce__(self):
+        raise TypeError("proxqp: a ProxQP back end is not picklable (proxsuite's workspace "
+                        "crashes the process when pickled); build another with "
+                        "solvers.get('proxqp')")
+
+    def __copy__(self):  # (copy.copy would go through __reduce__; spawn copies)
+        other = object.__new__(type(self))
+        other.__dict__.update(self.__dict__)
+        return other
 
     def _check_values(self, native):
         try_settings(self.name, _scratch_settings(), native)

@@ -1,7 +1,8 @@
 """``"qpsolvers:<name>"``: any solver that qpsolvers finds, through ``qpsolvers.solve_problem``.
 
 qpsolvers has no persistent workspace, so every solve hands the whole problem over again;
-the previous solution is passed as ``initvals``. qpsolvers reports only found / not found,
+the previous solution is passed as ``initvals`` (not to ProxQP, HiGHS, Clarabel and other
+solvers that cannot use it). qpsolvers reports only found / not found,
 so a failure maps to ``Status.ERROR`` (infeasibility is not told apart) and the iteration
 count is -1 (unknown).
 
@@ -50,8 +51,10 @@ GENERIC = {
     "highs": (("primal_feasibility_tolerance", "dual_feasibility_tolerance"),
               "qp_iteration_limit", "time_limit"),
 }
-# Solvers that warn when given initvals they cannot use.
-_NO_WARM_START = {"highs", "clarabel", "cvxopt", "ecos", "quadprog"}
+# Solvers given no initvals: those that warn when given initvals they cannot use, and
+# ProxQP, whose answer moves within its tolerance when warm-started (a solve would then
+# depend on the one before it, and a reset or a second instance answer otherwise).
+_NO_WARM_START = {"highs", "clarabel", "cvxopt", "ecos", "quadprog", "proxqp"}
 
 
 @functools.cache

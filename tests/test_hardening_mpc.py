@@ -25,17 +25,19 @@ import solvers
 from mpc_koopman import LinearModel, lqr
 from mpc_koopman.errors import ArgumentError, DimensionError
 from mpc_koopman.lqr import LQRController
-from mpc_koopman.mpc import BOX_TOL, MAX_QP_BYTES, MPC, STATE_LIMIT, check_size
-from mpc_koopman.qp_build import MPCQP, qp_bytes
+from mpc_koopman.mpc import BOX_TOL, MAX_QP_BYTES, MPC, STATE_LIMIT, UnknownSolverError, check_size
+from mpc_koopman.mpc.condensed import CondensedQP
+from mpc_koopman.mpc.formulation import MPCProblem, qp_bytes
+from mpc_koopman.mpc.sparse import SparseQP
 from solvers import Status
 from tests import tally
 
-NAMES = solvers.available()
+from .tolerances import NAMES, tol
+
 BACKENDS = [pytest.param(n, id=n) for n in NAMES]
 # a solve that ran for over 40 s before must now end well within this (seconds)
 SLOW = 5.0
-STATUSES = {"solved", "solved_inaccurate", "infeasible", "unbounded", "max_iter",
-            "time_limit", "error", "non_finite", "state_limit"}
+STATUSES = set(Status) - {Status.CLIPPED}  # (CLIPPED is the LQR's)
 # The campaign's system: a double integrator, inputs in [-1, 1], horizon 20.
 CONFIGS = {
     "box": {},
@@ -95,7 +97,7 @@ def control(mpc, x, x_ref=(0.0, 0.0)):
     TALLY["fallback" if mpc.used_fallback else "solved"] += 1
     assert ok, (x, u, mpc.status)
     assert u.shape == (1,)
-    assert mpc.status in STATUSES
+    assert isinstance(mpc.status, Status) and mpc.status in STATUSES
     assert seconds < SLOW, (x, seconds, mpc.status)
     return u, seconds
 
@@ -121,9 +123,9 @@ def test_huge_states_give_a_finite_input_in_the_box_quickly(name, config):
         for a, b in PATTERNS:
             control(mpc, [a * mag, b * mag])
             if mag > STATE_LIMIT:  # never handed to the solver
-                assert mpc.status == "state_limit" and mpc.used_fallback
+                assert mpc.status is Status.STATE_LIMIT and mpc.used_fallback
                 assert mpc.iterations == 0 and mpc.u_plan is None
-    assert mpc.fallback_counts.get("state_limit") == 9  # 1e9, 1e15, 1e300 x 3 patterns
+    assert mpc.fallback_counts.get(Status.STATE_LIMIT) == 9  # 1e9, 1e15, 1e300 x 3 patterns
 
 
 @pytest.mark.parametrize("name", BACKENDS)
@@ -138,9 +140,9 @@ def test_the_campaigns_hang_is_gone(name):
 def test_state_limit_is_inclusive_and_applies_per_entry():
     mpc = build("daqp")
     control(mpc, [STATE_LIMIT, -STATE_LIMIT])
-    assert mpc.status != "state_limit"
+    assert mpc.status is not Status.STATE_LIMIT
     control(mpc, [0.0, math.nextafter(STATE_LIMIT, math.inf)])
-    assert mpc.status == "state_limit"
+    assert mpc.status is Status.STATE_LIMIT
 
 
 @pytest.mark.parametrize("name", BACKENDS)
@@ -156,24 +158,31 @@ def test_a_fallback_answer_is_clipped_into_the_box(name):
 
     mpc = build(name, fallback=Wild())
     u, _ = control(mpc, [1e12, 0.0])
-    assert mpc.status == "state_limit" and u[0] == 1.0
+    assert mpc.status is Status.STATE_LIMIT and u[0] == 1.0
     u, _ = control(mpc, [1e12, 0.0])  # the steady input (0), clipped to the box
-    assert mpc.status == "state_limit" and u[0] == 0.0
+    assert mpc.status is Status.STATE_LIMIT and u[0] == 0.0
 
 
 # ---- answers of the solvers ---------------------------------------------------------------
-def first_input_of_osqp(x, **settings):
-    """OSQP's own first input for the MPC problem of :func:`build` at ``x``, the vectors
-    handed over as ``MPC.control`` does (set up at 0, then updated)."""
+def problem(N=20, x_min=None, x_max=None, du_max=None, terminal=True):
+    """The campaign's problem (:func:`build`) as the formulations take it."""
     m = model()
-    qp = MPCQP(m.A, m.B, np.eye(2), np.eye(1), lqr(m.A, m.B, np.eye(2), np.eye(1))[1], 20,
-               -np.ones(1), np.ones(1))
-    qp.set_reference(np.zeros(2), np.zeros(1), np.zeros(2))
-    raw = solvers.get("osqp", **settings)
-    raw.setup(qp.H, A=qp.A_con, **qp.initial_vectors(np.zeros(2)))
-    raw.update(**qp.step_vectors(np.asarray(x, dtype=float)))
-    res = raw.solve()
-    return res.status, res.x[0]
+    P = lqr(m.A, m.B, np.eye(2), np.eye(1))[1] if terminal else np.eye(2)
+    free = np.full(2, np.inf)
+    return MPCProblem(m.A, m.B, m.c, np.eye(2), np.eye(1), P, N, -np.ones(1), np.ones(1),
+                      -free if x_min is None else np.asarray(x_min),
+                      free if x_max is None else np.asarray(x_max),
+                      None if du_max is None else np.asarray(du_max))
+
+
+def first_input_of_osqp(x, **settings):
+    """OSQP's own first input for the MPC problem of :func:`build` at ``x``: the condensed
+    form on a bare OSQP back end, without the MPC's checks of the answer."""
+    qp = CondensedQP(problem(), solvers.get("osqp", **settings), shortcut=False)
+    qp.set_reference(np.zeros(2), np.zeros(1))
+    qp.update(np.asarray(x, dtype=float))
+    status, _ = qp.solve()
+    return status, qp.z[0]
 
 
 def test_a_solved_answer_outside_the_box_becomes_the_fallback():
@@ -183,7 +192,8 @@ def test_a_solved_answer_outside_the_box_becomes_the_fallback():
     assert status == Status.SOLVED and u_raw < -1.0 - BOX_TOL
     mpc = build("osqp", solver_options=loose)
     control(mpc, [5.0, 0.0])
-    assert mpc.status == "error" and mpc.used_fallback and mpc.fallback_counts == {"error": 1}
+    assert mpc.status is Status.ERROR and mpc.used_fallback
+    assert mpc.fallback_counts == {Status.ERROR: 1}
 
 
 def test_an_answer_within_the_tolerance_is_clipped_onto_the_box():
@@ -192,20 +202,18 @@ def test_an_answer_within_the_tolerance_is_clipped_onto_the_box():
     assert status == Status.SOLVED and -1.0 - BOX_TOL < u_raw < -1.0
     mpc = build("osqp")
     u, _ = control(mpc, [-1e6, 1e6])
-    assert mpc.status == "solved" and u[0] == -1.0
+    assert mpc.status is Status.SOLVED and u[0] == -1.0
 
 
 @pytest.mark.parametrize("name", BACKENDS)
 def test_crossed_bounds_never_say_solved(name):
-    m = model()
-    qp = MPCQP(m.A, m.B, np.eye(2), np.eye(1), np.eye(2), 10, -np.ones(1), np.ones(1),
-               du_max=np.array([0.5]))
-    qp.set_reference(np.zeros(2), np.zeros(1), np.zeros(2))
-    init = {k: np.array(v) for k, v in qp.initial_vectors(np.array([1.0, 0.0])).items()}
+    qp = CondensedQP(problem(10, du_max=[0.5], terminal=False), solvers.get(name))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        backend = solvers.get(name)
-        backend.setup(qp.H, A=qp.A_con, **init)
+        qp.set_reference(np.zeros(2), np.zeros(1))  # the back end set up at x = 0
+        init = dict(q=qp.F @ [1.0, 0.0], lb=qp.lb.copy())
+        backend = qp.backend
+        backend.update(q=init["q"])
         first = backend.solve()
         crossed_lb = init["lb"].copy()
         crossed_lb[0] = 2.0  # above its upper bound 1
@@ -220,7 +228,7 @@ def test_crossed_bounds_never_say_solved(name):
     assert during.status == still.status == Status.INFEASIBLE
     assert np.isnan(during.x).all()
     assert after.status.ok
-    np.testing.assert_allclose(after.x, first.x, atol=1e-4)  # the solver was not disturbed
+    np.testing.assert_allclose(after.x, first.x, atol=tol(name))  # the solver undisturbed
     TALLY["refused"] += 1
 
 
@@ -228,13 +236,13 @@ def test_crossed_bounds_never_say_solved(name):
 def test_nan_vectors_are_refused_by_the_back_end(name):
     backend = solvers.get(name)
     backend.setup(np.eye(2), np.zeros(2), lb=-np.ones(2), ub=np.ones(2))
-    refused(solvers.SolverError, f"{name}: q must be finite", backend.update,
+    refused(solvers.NonFiniteDataError, f"{name}: q must be finite", backend.update,
             q=np.array([np.nan, 0.0]))
-    refused(solvers.SolverError, f"{name}: ub must not hold NaN", backend.update,
+    refused(solvers.NonFiniteDataError, f"{name}: ub must not hold NaN", backend.update,
             ub=np.array([np.nan, 1.0]))
-    refused(solvers.SolverError, f"{name}: P must be finite", solvers.get(name).setup,
+    refused(solvers.NonFiniteDataError, f"{name}: P must be finite", solvers.get(name).setup,
             np.array([[np.inf, 0.0], [0.0, 1.0]]), np.zeros(2))
-    refused(solvers.SolverError, "crossed bounds at setup", solvers.get(name).setup,
+    refused(solvers.SolverUsageError, "crossed bounds at setup", solvers.get(name).setup,
             np.eye(2), np.zeros(2), lb=np.ones(2), ub=-np.ones(2))
 
 
@@ -245,7 +253,8 @@ def test_a_time_budget_too_small_is_a_time_limit(name):
     mpc = build(name, "state+rate", time_budget=1e-7)
     for x in ([3.0, 1.0], [1e6, 0.0]):
         control(mpc, x)
-        expected = {"time_limit", "error"} if name in NO_TIME_LIMIT else {"time_limit"}
+        expected = {Status.TIME_LIMIT, Status.ERROR} if name in NO_TIME_LIMIT else {
+            Status.TIME_LIMIT}
         assert mpc.status in expected and mpc.used_fallback
 
 
@@ -254,31 +263,28 @@ def test_the_time_limit_reaches_the_solver(name):
     # A back end given a time limit it cannot meet stops: at its own time limit, or (PIQP,
     # ProxQP) at an iteration cap sized from it after the first solve. qpsolvers gives no
     # iteration count for PIQP and ProxQP: there the time limit has no effect.
-    m = model()
-    qp = MPCQP(m.A, m.B, np.eye(2), np.eye(1), np.eye(2), 20, -np.ones(1), np.ones(1),
-               np.array([-5.0, -2.0]), np.array([5.0, 2.0]), np.array([0.2]))
-    qp.set_reference(np.zeros(2), np.zeros(1), np.zeros(2))
+    p = problem(20, [-5.0, -2.0], [5.0, 2.0], [0.2], terminal=False)
     runs = {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for key, limit in (("free", {}), ("capped", dict(time_limit=1e-9))):
-            backend = solvers.get(name, **limit)
-            backend.setup(qp.H, A=qp.A_con, **qp.initial_vectors(np.zeros(2)))
+            qp = SparseQP(p, solvers.get(name, **limit), shortcut=False)
+            qp.set_reference(np.zeros(2), np.zeros(1))
             runs[key] = []
             for x in ([4.0, 0.0], [-4.0, 1.0]):
-                backend.update(**qp.step_vectors(np.array(x), np.zeros(1), np.ones(1)))
-                runs[key].append(backend.solve())
+                qp.update(np.array(x), np.zeros(1), np.ones(1))
+                runs[key].append(qp.solve())
     TALLY["tried"] += 1
-    assert all(r.status.ok for r in runs["free"])
-    first, second = runs["capped"]
+    assert all(status.ok for status, _ in runs["free"])
+    (first, _), (second, iterations) = runs["capped"]
     if name in NO_TIME_LIMIT:
-        assert first.status.ok and second.status.ok
+        assert first.ok and second.ok
     elif name in ("piqp", "proxqp"):
-        assert first.status.ok  # the first solve runs under the full cap: no pace known yet
-        assert second.status == Status.TIME_LIMIT
-        assert second.iterations < runs["free"][1].iterations
+        assert first.ok  # the first solve runs under the full cap: no pace known yet
+        assert second is Status.TIME_LIMIT
+        assert iterations < runs["free"][1][1]
     else:
-        assert first.status == Status.TIME_LIMIT
+        assert first is Status.TIME_LIMIT
     TALLY["solved"] += 1
 
 
@@ -327,7 +333,7 @@ def test_open_sides_of_the_box_are_allowed():
     mpc = MPC(model(), np.eye(2), np.eye(1), 10, [-np.inf], [np.inf], x_min=[-np.inf, -2.0],
               solver="daqp")
     u, _ = control(mpc, [1.0, 0.0])
-    assert mpc.status == "solved"
+    assert mpc.status is Status.SOLVED
 
 
 BAD_SETTINGS = [
@@ -401,9 +407,9 @@ def test_other_bad_arguments_are_refused_before_any_work(name):
 
 def test_an_unknown_solver_name_lists_the_installed_and_suggests_one():
     t0 = time.perf_counter()
-    refused(solvers.SolverNotFound, r"'proxqp2' is not available \(did you mean 'proxqp'\?\)"
+    refused(UnknownSolverError, r"'proxqp2' is not available \(did you mean 'proxqp'\?\)"
             r"\. Installed: .*daqp", build, "proxqp2")
-    refused(solvers.SolverNotFound, r"did you mean 'cvxpy-osqp'", build, "CVXPY-OSQP")
+    refused(UnknownSolverError, r"did you mean 'cvxpy-osqp'", build, "CVXPY-OSQP")
     refused(TypeError, "solver name must be a str", build, None)
     assert time.perf_counter() - t0 < SLOW
 
@@ -478,7 +484,7 @@ def test_lqr_refuses_non_finite_states_and_references():
     lqr = lqr_controller()
     for x in ([np.inf, -np.inf], [np.nan, 0.0], [1.0, np.inf]):
         refused(ArgumentError, "x must be finite", lqr.control, x, [0.0, 0.0])
-        refused(ArgumentError, "x must be finite", lqr.control_list, x, [0.0, 0.0])
+        refused(ArgumentError, "X must be finite", lqr.control_batch, [x], [0.0, 0.0])
     refused(ArgumentError, "x_ref must be finite", lqr.control, [0.0, 0.0], [np.nan, 0.0])
     refused(ArgumentError, "x_ref is too large: the law's offset", lqr.control, [0.0, 0.0],
             [1e308, 1e308])

@@ -1,5 +1,7 @@
 """MPC on every available back end: agreement with the cvxpy reference, LQR limit,
-steady state, soft/hard state bounds, fallbacks, warm start, argument errors."""
+steady state, soft/hard state bounds, fallbacks and their statuses, warm start, spawned
+copies and batches, the choice of formulation, argument errors (tolerances:
+tests/tolerances.py)."""
 
 import functools
 
@@ -8,29 +10,22 @@ import numpy as np
 import pytest
 
 import solvers
-from mpc_koopman import LinearModel, lqr
+from mpc_koopman import LinearModel, LQRController, lqr
 from mpc_koopman.benchmarks import solver_compare
-from mpc_koopman.errors import ArgumentError, DimensionError
-from mpc_koopman.mpc import MPC
+from mpc_koopman.errors import ArgumentError, DimensionError, UnknownNameError
+from mpc_koopman.mpc import MPC, UnknownSolverError
+from solvers import Status
 
 from .conftest import random_affine_system
+from .tolerances import NAMES, REFERENCE, REFERENCE_OPTIONS, REPORTS_INFEASIBLE, tol
 
-NAMES = solvers.available()
 BACKENDS = [pytest.param(n, id=n) for n in NAMES]
-REFERENCE = "cvxpy-clarabel"
-# First-input agreement with the reference. OSQP (ADMM, eps 1e-5 then polished) is stated
-# at 1e-3; the accurate solvers at 1e-4 (they typically agree to 1e-7).
-TOL = {"osqp": 1e-3, "qpsolvers:osqp": 1e-3, "qpsolvers:scs": 1e-3, "cvxpy-osqp": 1e-4}
-REPORTS_INFEASIBLE = {n for n in NAMES if not n.startswith("qpsolvers:")} - {"proxqp"}
+CVXPY = [n for n in NAMES if n.startswith("cvxpy-")]
 
 nx, nu = 6, 2
 Q = np.diag([10.0, 10, 5, 1, 1, 1])
 R = 0.1 * np.eye(nu)
 U_MIN, U_MAX = -np.ones(nu), np.ones(nu)
-
-
-def tol(name):
-    return TOL.get(name, 1e-4)
 
 
 def lander_like(c=None):
@@ -61,6 +56,7 @@ def reference(model_name, horizon, state_bounds, du):
         U_MIN,
         U_MAX,
         solver=REFERENCE,
+        solver_options=REFERENCE_OPTIONS,
         du_max=0.3 if du else None,
         **kw,
     )
@@ -81,8 +77,8 @@ def test_agrees_with_the_reference_input_box(name, model_name, horizon):
     for scale in (0.05, 3.0):  # inside, then far outside, the unconstrained region
         for x in states(scale):
             u, u_ref = mpc.control(x, x_ref), ref.control(x, x_ref)
-            assert mpc.status in ("solved", "solved_inaccurate")
-            np.testing.assert_allclose(u, u_ref, atol=tol(name))
+            assert mpc.status.ok and isinstance(mpc.status, Status)
+            np.testing.assert_allclose(u, u_ref, atol=tol(name, reference=True))
             active += bool(np.any(np.isclose(np.abs(ref.u_plan), 1.0, atol=1e-6)))
     assert active >= 3  # the large states did hit the bounds
 
@@ -97,8 +93,8 @@ def test_agrees_with_the_reference_rate_limit_condensed(name):
     x_ref = np.zeros(nx)
     for x in states(2.0):  # large states: the first input wants to jump, the limit binds
         u, u_ref = mpc.control(x, x_ref), ref.control(x, x_ref)
-        assert mpc.status in ("solved", "solved_inaccurate")
-        np.testing.assert_allclose(u, u_ref, atol=10 * tol(name))
+        assert mpc.status.ok
+        np.testing.assert_allclose(u, u_ref, atol=tol(name, reference=True))
 
 
 def _same_answers(name):
@@ -139,9 +135,6 @@ def test_a_spawned_controller_answers_as_a_fresh_one(name, bounds):
     for x in states(0.3, n=3, seed=11):
         used.control(x, np.full(nx, 0.1))
     spawned = used.spawn()
-    if name.startswith("cvxpy-"):
-        assert spawned is None  # the CVXPY forms do not spawn (their trials wait their turn)
-        return
     fresh = MPC(lander_like(), Q, R, 15, U_MIN, U_MAX, solver=name, shortcut=False, **kw)
     used.reset()
     twin = MPC(lander_like(), Q, R, 15, U_MIN, U_MAX, solver=name, shortcut=False, **kw)
@@ -162,7 +155,7 @@ def test_agrees_with_the_reference_state_bounds_and_rate(name, du):
     x_ref = np.zeros(nx)
     for x in states(0.3):  # successive calls, so the rate limit binds against the last input
         u, u_ref = mpc.control(x, x_ref), ref.control(x, x_ref)
-        np.testing.assert_allclose(u, u_ref, atol=10 * tol(name))
+        np.testing.assert_allclose(u, u_ref, atol=tol(name, reference=True))
         assert mpc.x_plan.shape == (16, nx) and mpc.u_plan.shape == (15, nu)
 
 
@@ -175,10 +168,11 @@ def test_unconstrained_with_dare_terminal_is_lqr(name, shortcut):
     mpc = MPC(model, Q, R, 10, -1e6, 1e6, solver=name, shortcut=shortcut)
     x = np.random.default_rng(3).standard_normal(nx)
     u = mpc.control(x, np.zeros(nx))
-    atol = 1e-6 if shortcut or name not in TOL else 1e-6 + tol(name)
+    exact = shortcut and mpc.form != "cvxpy"  # (the cvxpy form has no shortcut)
+    atol = 1e-9 + (0.0 if exact else tol(name))
     np.testing.assert_allclose(u, -K @ x, atol=atol)
     np.testing.assert_allclose(u, -K_ctrl @ x, atol=atol)
-    if shortcut and not name.startswith("cvxpy-"):
+    if exact:
         assert mpc.iterations == 0  # no solver call
 
 
@@ -190,6 +184,7 @@ def test_at_the_reference_the_steady_input_comes_out(name):
     c = (np.eye(nx) - base.A) @ x_ref - base.B @ u_ss
     mpc = MPC(lander_like(c), Q, R, 20, U_MIN, U_MAX, solver=name)
     np.testing.assert_allclose(mpc.control(x_ref, x_ref), u_ss, atol=tol(name))
+    # (the states carry the inputs' error over the horizon)
     np.testing.assert_allclose(mpc.x_plan, np.tile(x_ref, (21, 1)), atol=10 * tol(name))
 
 
@@ -225,8 +220,8 @@ def test_hard_state_bounds_violated_report_infeasible_and_fall_back(name):
     lqr_u = np.clip(-lqr(model.A, model.B, Q, R)[0] @ x, U_MIN, U_MAX)
     np.testing.assert_allclose(u, lqr_u, atol=1e-12)
     assert mpc.used_fallback and mpc.u_plan is None
-    expected = "infeasible" if name in REPORTS_INFEASIBLE else mpc.status
-    assert mpc.status == expected != "solved"
+    expected = Status.INFEASIBLE if name in REPORTS_INFEASIBLE else mpc.status
+    assert mpc.status is expected and not mpc.status.ok
     assert mpc.fallback_counts == {mpc.status: 1}
 
 
@@ -256,42 +251,32 @@ def test_a_changed_reference_equals_a_fresh_controller(name):
 def test_reference_problem_is_dpp():
     for du, bounds in ((None, {}), (0.2, dict(x_min=-1.0, x_max=1.0))):
         mpc = MPC(lander_like(), Q, R, 8, U_MIN, U_MAX, du_max=du, solver=REFERENCE, **bounds)
-        assert mpc._cvx.problem.is_dpp()
+        assert mpc.form == "cvxpy" and mpc.formulation.cvxpy_problem.is_dpp()
 
 
 def test_terminal_options():
     model = lander_like()
     x = 0.1 * np.ones(nx)
     none = MPC(model, Q, R, 8, -1e6, 1e6, terminal=None, solver="daqp").control(x, 0 * x)
-    ref = MPC(model, Q, R, 8, -1e6, 1e6, terminal=None, solver=REFERENCE).control(x, 0 * x)
-    np.testing.assert_allclose(none, ref, atol=1e-6)
+    ref = MPC(model, Q, R, 8, -1e6, 1e6, terminal=None, solver=REFERENCE,
+              solver_options=REFERENCE_OPTIONS).control(x, 0 * x)
+    np.testing.assert_allclose(none, ref, atol=tol("daqp", reference=True))
     P = lqr(model.A, model.B, Q, R)[1]
     given = MPC(model, Q, R, 8, -1e6, 1e6, terminal=P, solver="daqp").control(x, 0 * x)
     dare = MPC(model, Q, R, 8, -1e6, 1e6, solver="daqp").control(x, 0 * x)
-    np.testing.assert_allclose(given, dare, atol=1e-12)
+    np.testing.assert_array_equal(given, dare)
 
 
 def test_time_budget_exceeded_falls_back():
     mpc = MPC(lander_like(), Q, R, 10, U_MIN, U_MAX, solver="daqp", time_budget=1e-12)
     u = mpc.control(3 * np.ones(nx), np.zeros(nx))
-    assert mpc.status == "time_limit" and mpc.used_fallback and np.all(np.isfinite(u))
-
-
-def test_solver_error_falls_back(monkeypatch):
-    mpc = MPC(lander_like(), Q, R, 10, U_MIN, U_MAX, solver="daqp")
-
-    def broken():
-        raise solvers.SolverError("boom")
-
-    monkeypatch.setattr(mpc._backend, "solve", broken)
-    mpc.control(3 * np.ones(nx), np.zeros(nx))
-    mpc.control(3 * np.ones(nx), np.zeros(nx))
-    assert mpc.status == "error" and mpc.fallback_counts == {"error": 2}
+    assert mpc.status is Status.TIME_LIMIT and mpc.used_fallback and np.all(np.isfinite(u))
+    assert mpc.fallback_counts == {Status.TIME_LIMIT: 1}
     mpc.reset()
-    assert mpc.fallback_counts == {} and mpc.status == "not-run"
+    assert mpc.fallback_counts == {} and mpc.status is None
 
 
-def test_never_nan_even_when_the_fallback_fails(monkeypatch):
+def test_never_nan_even_when_the_fallback_fails():
     class NaNController:
         def control(self, x, x_ref):
             return np.full(nu, np.nan)
@@ -310,20 +295,33 @@ def test_never_nan_even_when_the_fallback_fails(monkeypatch):
     )
     u = mpc.control(np.ones(nx), np.zeros(nx))
     np.testing.assert_array_equal(u, np.zeros(nu))  # u_ss clipped to the box
+    assert mpc.status is Status.INFEASIBLE
 
 
-def test_non_finite_solution_falls_back(monkeypatch):
-    mpc = MPC(lander_like(), Q, R, 10, U_MIN, U_MAX, solver="daqp")
-    real = mpc._backend.solve
+@pytest.mark.parametrize("name", BACKENDS)
+def test_vectors_that_overflow_are_a_non_finite_status(name):
+    """A model whose linear term F e_0 overflows at a state within the limit (A^2 = 1e302):
+    the condensed QP's q is infinite, the back end is not called."""
+    wild = LinearModel(A=[[1e151]], B=[[1e-151]], dt=1.0)
+    tame = LQRController(LinearModel(A=[[1.0]], B=[[1.0]], dt=1.0), np.eye(1), np.eye(1),
+                         -1.0, 1.0)
+    mpc = MPC(wild, np.eye(1), np.eye(1), 2, -1.0, 1.0, terminal=np.eye(1), solver=name,
+              form="condensed", fallback=tame)
+    assert not np.isfinite(mpc.formulation.F @ [1e7]).all()
+    u = mpc.control([1e7], [0.0])
+    assert mpc.status is Status.NON_FINITE and mpc.iterations == 0 and u[0] == -1.0
+    assert mpc.fallback_counts == {Status.NON_FINITE: 1} and mpc.u_plan is None
 
-    def nan_solution():
-        res = real()
-        res.x[:] = np.inf
-        return res
 
-    monkeypatch.setattr(mpc._backend, "solve", nan_solution)
-    u = mpc.control(3 * np.ones(nx), np.zeros(nx))
-    assert mpc.status == "non_finite" and np.all(np.isfinite(u))
+def test_an_infinite_answer_on_an_open_box_is_a_non_finite_status():
+    """The same model without an input box: the shortcut's optimum is -inf, "feasible" on the
+    open box, and must not be returned."""
+    wild = LinearModel(A=[[1e151]], B=[[1e-151]], dt=1.0)
+    tame = LQRController(LinearModel(A=[[1.0]], B=[[1.0]], dt=1.0), np.eye(1), np.eye(1),
+                         -1.0, 1.0)
+    mpc = MPC(wild, np.eye(1), np.eye(1), 2, -np.inf, np.inf, terminal=np.eye(1),
+              solver="daqp", fallback=tame)
+    assert mpc.control([1e7], [0.0])[0] == -1.0 and mpc.status is Status.NON_FINITE
 
 
 @pytest.mark.parametrize(
@@ -343,7 +341,11 @@ def test_non_finite_solution_falls_back(monkeypatch):
         (dict(slack_weight=0.0), ArgumentError, r"`slack_weight == 0.0`, must be > 0"),
         (dict(time_budget=-1.0), ArgumentError, r"`time_budget == -1.0`, must be > 0"),
         (dict(fallback=object()), TypeError, "fallback must have a control"),
-        (dict(solver="nope"), solvers.SolverNotFound, "'nope' is not available"),
+        (dict(solver="nope"), UnknownSolverError, "'nope' is not available"),
+        (dict(form="dense"), ArgumentError, "form must be one of 'auto', 'condensed', "),
+        (dict(form=None), ArgumentError, "form must be one of .*, got None"),
+        (dict(form="cvxpy"), ArgumentError, "form 'cvxpy' needs a cvxpy back end"),
+        (dict(form="condensed", x_max=1.0), ArgumentError, "the condensed form takes no state"),
     ],
 )
 def test_bad_arguments_raise(kwargs, exc, match):
@@ -368,3 +370,106 @@ def test_bad_states_raise(x, x_ref, exc, match):
     mpc = MPC(lander_like(), Q, R, 5, U_MIN, U_MAX, solver="daqp")
     with pytest.raises(exc, match=match):
         mpc.control(x, x_ref)
+
+
+# ---- the formulation and the back end ----------------------------------------------------
+@pytest.mark.parametrize("name", BACKENDS)
+@pytest.mark.parametrize("bounds", [False, True], ids=["box", "state-bounds"])
+def test_auto_picks_cvxpy_for_cvxpy_back_ends_else_by_the_bounds(name, bounds):
+    kw = dict(x_max=0.5) if bounds else {}
+    mpc = MPC(lander_like(), Q, R, 5, U_MIN, U_MAX, solver=name, **kw)
+    expected = "cvxpy" if name in CVXPY else ("sparse" if bounds else "condensed")
+    assert mpc.form == mpc.formulation.name == expected
+    assert MPC(lander_like(), Q, R, 5, U_MIN, U_MAX, solver=name, form="sparse").form == "sparse"
+
+
+@pytest.mark.parametrize("name", CVXPY)
+def test_a_cvxpy_name_is_one_back_end_whatever_the_form(name):
+    """``MPC(..., solver=name)`` runs ``solvers.get(name)`` itself, with its settings, in the
+    cvxpy formulation and in the QP forms alike: an iteration cap of 1 reaches the solver."""
+    for form in ("cvxpy", "condensed", "sparse"):
+        mpc = MPC(lander_like(), Q, R, 10, U_MIN, U_MAX, solver=name, form=form,
+                  solver_options={"max_iter": 1}, shortcut=False)
+        backend = mpc.formulation.backend
+        assert type(backend) is type(solvers.get(name)) and backend.name == name
+        assert backend.options == solvers.get(name, max_iter=1).options
+        mpc.control(3 * np.ones(nx), np.zeros(nx))
+        assert mpc.status is Status.MAX_ITER, form
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_the_forms_agree_with_each_other(name):
+    """Without state bounds: condensed == sparse (== cvxpy on a cvxpy back end)."""
+    forms = ["condensed", "sparse"] + (["cvxpy"] if name in CVXPY else [])
+    mpcs = [MPC(lander_like(), Q, R, 15, U_MIN, U_MAX, solver=name, form=f, du_max=0.3)
+            for f in forms]
+    for x in states(2.0):
+        u = [m.control(x, np.zeros(nx)) for m in mpcs]
+        for other in u[1:]:
+            np.testing.assert_allclose(other, u[0], atol=2 * tol(name))
+
+
+def test_an_unknown_solver_is_a_lookup_error_of_both_layers():
+    with pytest.raises(LookupError, match=r"'dqap' is not available \(did you mean 'daqp'\?\)"
+                       r"\. Installed: ") as err:
+        MPC(lander_like(), Q, R, 5, U_MIN, U_MAX, solver="dqap")
+    assert isinstance(err.value, UnknownNameError) and isinstance(err.value, KeyError)
+    assert isinstance(err.value, solvers.SolverNotFound)
+    assert isinstance(err.value.__cause__, solvers.SolverNotFound)
+
+
+def test_the_status_is_none_before_the_first_call():
+    mpc = MPC(lander_like(), Q, R, 5, U_MIN, U_MAX, solver="daqp")
+    assert mpc.status is None and mpc.u_plan is None and mpc.n_calls == 0
+    mpc.control(np.zeros(nx), np.zeros(nx))
+    assert mpc.status is Status.SOLVED and mpc.u_plan.shape == (5, nu)
+
+
+# ---- batches -------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", BACKENDS)
+def test_control_batch_rows_fly_as_separate_controllers(name):
+    """Row i of successive batches is the closed loop of one controller of its own (warm
+    start and previous input included), bit for bit (ProxQP: to 1e-12)."""
+    kw = dict(du_max=0.3, shortcut=False)
+    mpc = MPC(lander_like(), Q, R, 10, U_MIN, U_MAX, solver=name, **kw)
+    alone = [MPC(lander_like(), Q, R, 10, U_MIN, U_MAX, solver=name, **kw) for _ in range(3)]
+    mpc.control(np.ones(nx), np.zeros(nx))  # its own state is not the batch's
+    X, x_ref = states(1.0, n=3, seed=2), np.zeros(nx)
+    same = _same_answers(name)
+    for _ in range(3):
+        U = mpc.control_batch(X, x_ref)
+        assert U.shape == (3, nu) and len(mpc.copies) == 3
+        for i, other in enumerate(alone):
+            same(U[i], other.control(X[i], x_ref))
+            assert mpc.copies[i].status is other.status
+        X = np.array([mpc.model.step(x, u) for x, u in zip(X, U)])
+    assert mpc.n_calls == 1
+    mpc.reset()
+    assert all(c.n_calls == 0 for c in mpc.copies)
+
+
+def test_control_batch_of_no_and_of_more_rows():
+    mpc = MPC(lander_like(), Q, R, 5, U_MIN, U_MAX, solver="daqp")
+    assert mpc.control_batch(np.zeros((0, nx)), np.zeros(nx)).shape == (0, nu)
+    first = mpc.control_batch(states(1.0, n=2), np.zeros(nx))
+    more = mpc.control_batch(states(1.0, n=4), np.zeros(nx))
+    assert len(mpc.copies) == 4 and more.shape == (4, nu)
+    np.testing.assert_array_equal(first, mpc.spawn().control_batch(states(1.0, n=2),
+                                                                   np.zeros(nx)))
+
+
+@pytest.mark.parametrize(
+    "X, x_ref, exc, match",
+    [
+        (np.zeros(nx), np.zeros(nx), DimensionError, r"X must have shape \(n, 6\), got \(6,\)"),
+        (np.zeros((2, 5)), np.zeros(nx), DimensionError, r"X must have shape \(n, 6\)"),
+        (np.array([np.zeros(nx), np.full(nx, np.nan)]), np.zeros(nx), ArgumentError,
+         r"X must be finite, found nan at index \(1, 0\)"),
+        (np.zeros((2, nx)), np.zeros(3), DimensionError, r"x_ref must have shape \(6,\)"),
+    ],
+)
+def test_control_batch_refuses_bad_states_before_any_row(X, x_ref, exc, match):
+    mpc = MPC(lander_like(), Q, R, 5, U_MIN, U_MAX, solver="daqp")
+    with pytest.raises(exc, match=match):
+        mpc.control_batch(X, x_ref)
+    assert all(c.n_calls == 0 for c in mpc.copies)

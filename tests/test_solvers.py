@@ -1,4 +1,5 @@
-"""The QP back ends of :mod:`solvers` on problems with analytic answers."""
+"""The QP back ends of :mod:`solvers` on problems with analytic answers (tolerances:
+tests/tolerances.py)."""
 
 import numpy as np
 import pytest
@@ -8,18 +9,9 @@ import solvers
 from solvers import Status
 from solvers.base import map_status
 
-NAMES = solvers.available()
+from .tolerances import NAMES, REPORTS_INFEASIBLE, TOL, tol
+
 BACKENDS = [pytest.param(n, id=n) for n in NAMES]
-# Agreement with the analytic solution: ADMM (OSQP, SCS) looser, the rest tight.
-TOL = {"osqp": 1e-3, "cvxpy-osqp": 1e-4, "qpsolvers:osqp": 1e-4, "qpsolvers:scs": 1e-4,
-       "qpsolvers:proxqp": 1e-4}
-# qpsolvers says found / not found only, so infeasibility comes back as an error; ProxQP
-# runs into its iteration limit on an infeasible problem with its default settings.
-REPORTS_INFEASIBLE = {n for n in NAMES if not n.startswith("qpsolvers:")} - {"proxqp"}
-
-
-def tol(name):
-    return TOL.get(name, 1e-6)
 
 
 def box_qp(rng, n=6):
@@ -121,12 +113,15 @@ def test_name_must_be_a_string():
         solvers.get(3)
 
 
-def test_solve_and_update_before_setup_raise():
+@pytest.mark.parametrize("call", ["solve", "update", "reset", "spawn"])
+def test_calls_before_setup_are_usage_errors(call):
     qp = solvers.get("daqp")
-    with pytest.raises(solvers.SolverError, match=r"solve\(\) before setup\(\)"):
-        qp.solve()
-    with pytest.raises(solvers.SolverError, match=r"update\(\) before setup\(\)"):
-        qp.update(q=np.zeros(2))
+    with pytest.raises(solvers.SolverUsageError, match=rf"daqp: {call}\(\) before setup\(\)"):
+        getattr(qp, call)()
+
+
+def test_every_back_end_has_a_tolerance():
+    assert set(NAMES) <= set(TOL)
 
 
 @pytest.mark.parametrize("bad, match", [
@@ -137,13 +132,43 @@ def test_solve_and_update_before_setup_raise():
 ])
 def test_setup_checks_shapes(bad, match):
     args = dict(P=np.eye(2), q=np.zeros(2), A=None, l=None, u=None, lb=None, ub=None) | bad
-    with pytest.raises(solvers.SolverError, match=match):
+    with pytest.raises(solvers.SolverUsageError, match=match):
         solvers.get("osqp").setup(**args)
 
 
+def test_a_problem_osqp_refuses_at_setup_is_a_solver_error():
+    with pytest.raises(solvers.SolverError, match="osqp: setup failed, OSQP_NONCVX_ERROR"):
+        solvers.get("osqp").setup(np.diag([1.0, -1.0]), np.zeros(2))
+
+
 def test_exceptions_subclass_the_builtins():
+    """Misuse is a ValueError (a failure policy that catches RuntimeError lets it through);
+    a solver's crash a RuntimeError."""
     assert issubclass(solvers.SolverNotFound, LookupError)
     assert issubclass(solvers.SolverError, RuntimeError)
+    assert issubclass(solvers.SolverUsageError, ValueError)
+    assert not issubclass(solvers.SolverUsageError, RuntimeError)
+    assert issubclass(solvers.NonFiniteDataError, solvers.SolverUsageError)
+
+
+@pytest.mark.parametrize("name", [n for n in NAMES if solvers.get(n).takes_cvxpy_problems])
+def test_a_cvxpy_back_end_solves_a_problem_built_elsewhere(name, rng):
+    """``solve_problem``: the back end's settings and status map on a caller's problem, warm
+    unless reset, and a spawned copy of it runs the same."""
+    import cvxpy as cp
+
+    z, q = cp.Variable(3), cp.Parameter(3)
+    problem = cp.Problem(cp.Minimize(0.5 * cp.sum_squares(z) + q @ z), [z >= -1, z <= 1])
+    backend = solvers.get(name)
+    for _ in range(2):
+        q.value = 3 * rng.standard_normal(3)
+        assert backend.solve_problem(problem)[0] is Status.SOLVED
+        np.testing.assert_allclose(z.value, np.clip(-q.value, -1, 1), atol=tol(name))
+    backend.reset()
+    assert backend.spawn().solve_problem(problem)[0] is Status.SOLVED
+    capped = solvers.get(name, max_iter=1)
+    q.value = np.array([3.0, -3.0, 0.5])
+    assert capped.solve_problem(problem)[0] is Status.MAX_ITER
 
 
 def test_importing_solvers_imports_no_solver():
@@ -164,3 +189,26 @@ def test_solvers_does_not_import_mpc_koopman():
         offending = [ln for ln in lines if ln.lstrip().startswith(("import mpc_koopman",
                                                                     "from mpc_koopman"))]
         assert not offending, path
+
+
+@pytest.mark.skipif("proxqp" not in NAMES, reason="proxsuite not installed")
+def test_a_proxqp_back_end_refuses_to_be_pickled_but_spawns():
+    import pickle
+
+    qp = solvers.get("proxqp")
+    qp.setup(np.eye(2), np.ones(2), lb=-np.ones(2), ub=np.ones(2))
+    with pytest.raises(TypeError, match="proxqp: a ProxQP back end is not picklable"):
+        pickle.dumps(qp)
+    np.testing.assert_array_equal(qp.spawn().solve().x, qp.solve().x)
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_reset_brings_back_the_vectors_of_setup(name, rng):
+    P, q, lb, ub = box_qp(rng)
+    qp = solvers.get(name)
+    qp.setup(P, q, lb=lb, ub=ub)
+    first = qp.solve().x
+    qp.update(q=-q, ub=ub + 0.5)
+    qp.solve()
+    qp.reset()
+    np.testing.assert_allclose(qp.solve().x, first, atol=tol(name))

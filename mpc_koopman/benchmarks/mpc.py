@@ -3,6 +3,7 @@
 6 states, 2 inputs, horizon 30, input box only; every ratio is measured in this process.
 Targets of the issue: fastest back end <= plain qpsolvers+DAQP on the condensed QP, and
 >= 20x faster than a CVXPY-DPP re-solve. ``--quick`` uses fewer states and back ends.
+The measured figures are in docs/mpc.md.
 """
 
 import solvers

@@ -12,9 +12,11 @@ Problems (all 2 inputs in [-1, 1]):
 ``random``
     Random stabilisable 6-state systems, input box only.
 
-For each problem and horizon the reference (``cvxpy-clarabel``) drives the closed loop;
-every back end is then called on the same sequence of states, so its first input can be
-compared with the reference's and its warm start sees a realistic sequence.
+For each problem and horizon the reference (the cvxpy formulation on ``cvxpy-clarabel`` at
+a tolerance of 1e-10, so that its own error, about 1e-5 at Clarabel's default, does not
+mask the others') drives the closed loop; every back end is then called on the same sequence
+of states, so its first input can be compared with the reference's and its warm start sees
+a realistic sequence. The measured tables: docs/mpc.md.
 """
 
 import time
@@ -25,11 +27,12 @@ import scipy.linalg
 from ..linear_model import LinearModel
 from ..lqr import check_stabilizable, lqr
 from ..mpc import MPC
-from ..qp_build import prediction_matrices
+from ..mpc.condensed import prediction_matrices
 
 __all__ = ["lander_like", "problems", "run_comparison", "baseline_times"]
 
 REFERENCE = "cvxpy-clarabel"
+REFERENCE_OPTIONS = {"tol": 1e-10}
 Q = np.diag([10.0, 10, 5, 1, 1, 1])
 R = 0.1 * np.eye(2)
 
@@ -82,7 +85,8 @@ def problems(rng, n_random=2, lander=None, x_goal=None):
 
 
 def _trajectory(model, kwargs, x0, x_ref, horizon, steps):
-    ref = MPC(model, Q, R, horizon, -1.0, 1.0, solver=REFERENCE, **kwargs)
+    ref = MPC(model, Q, R, horizon, -1.0, 1.0, solver=REFERENCE,
+              solver_options=REFERENCE_OPTIONS, **kwargs)
     xs, us, x = [], [], x0
     for _ in range(steps):
         u = ref.control(x, x_ref)
