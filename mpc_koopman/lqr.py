@@ -6,18 +6,21 @@ affine term is the special case c = 0.
 """
 
 from dataclasses import dataclass
-from math import isfinite
-
 import numpy as np
 import scipy.linalg
+
+try:  # np.einsum without its Python wrapper (which adds a third of a one-system step)
+    from numpy._core.multiarray import c_einsum as _einsum
+except ImportError:  # numpy < 2
+    _einsum = np.einsum
 
 from solvers import Status
 
 from .errors import ArgumentError, DimensionError, NotStabilizableError, RiccatiError
 from .linear_model import LinearModel
-from .validation import as_array, check_box, check_symmetric_psd
+from .validation import all_finite, as_array, check_box, check_symmetric_psd
 
-__all__ = ["lqr", "check_stabilizable", "AffineLaw", "LQRController"]
+__all__ = ["lqr", "check_stabilizable", "AffineLaw", "law_status", "LQRController"]
 
 
 def check_stabilizable(A, B, *, tol=1e-9):
@@ -122,8 +125,8 @@ class AffineLaw:
         the clip, (k, nu) each (not finite in the rows of non-finite states, inf where a
         value overflows), and whether those were all finite at once (False: a non-finite
         state, or a row evaluated scaled)."""
-        raw = self.u0 - np.einsum("...ij,...j->...i", self.K, X)
-        finite = isfinite(np.vdot(raw, raw)) or bool(np.isfinite(raw).all())
+        raw = self.u0 - _einsum("...ij,...j->...i", self.K, X)
+        finite = all_finite(raw) or bool(np.isfinite(raw).all())
         if not finite:
             raw = self._rescaled(X, raw)
         return np.minimum(np.maximum(raw, self.u_min), self.u_max), raw, finite
@@ -140,6 +143,13 @@ class AffineLaw:
         raw = raw.copy()
         raw[rows] = s * (u0 / s - np.einsum("kij,kj->ki", K, Xs / s))
         return raw
+
+
+def law_status(U, raw):
+    """``Status.CLIPPED`` when the inputs ``U`` of an :class:`AffineLaw` differ from its
+    values before the clip ``raw`` (as :meth:`AffineLaw.apply` returns them), else
+    ``Status.SOLVED``."""
+    return Status.CLIPPED if U.tolist() != raw.tolist() else Status.SOLVED
 
 
 class LQRController:
@@ -224,7 +234,9 @@ class LQRController:
 
     def _evaluate(self, X, x_ref, name, ndim):
         """The law for the states ``X`` (as ``ndim``-dimensional rows of nx); sets ``status``."""
-        X, nx = as_array(X, name, finite=False), self.model.nx
+        nx = self.model.nx
+        if type(X) is not np.ndarray or X.dtype != float:
+            X = as_array(X, name, finite=False)
         if X.ndim != ndim or X.shape[-1] != nx:
             want = f"({nx},)" if ndim == 1 else f"(k, {nx})"
             raise DimensionError(f"{name} must have shape {want}, got {X.shape}")
@@ -235,7 +247,7 @@ class LQRController:
             if not np.isfinite(U).all():
                 raise OverflowError(f"the LQR input {U} is infinite and the box {self.u_min}"
                                     f" .. {self.u_max} leaves that side open")
-        self.status = Status.CLIPPED if U.tolist() != raw.tolist() else Status.SOLVED
+        self.status = law_status(U, raw)
         return U
 
     def reset(self):

@@ -8,8 +8,9 @@ states) and :func:`arbitrate` (the gate and the failure policy on k rows).
 A controller has ``control(x, x_ref) -> u (nu,)``; it may offer ``control_batch(X, x_ref) ->
 U (k, nu)`` (:func:`control_batch` loops over the rows of one that does not) and, when u* is
 a clipped affine function of the state, ``affine_law(x_ref)`` (an
-:class:`~mpc_koopman.lqr.AffineLaw`: the rollout engine stacks the laws of many trials).
-Its ``status``, if any, is reported.
+:class:`~mpc_koopman.lqr.AffineLaw`). Such a controller's u* is its law's, in one step as in
+the rollout engine, which stacks the laws of many trials; its status is the law's
+(:func:`~mpc_koopman.lqr.law_status`). Any other controller's ``status``, if any, is reported.
 
 Failure policy (never a NaN to an actuator)
 -------------------------------------------
@@ -23,7 +24,6 @@ Failure policy (never a NaN to an actuator)
 """
 
 from functools import partial
-from math import isfinite
 from numbers import Integral
 
 import numpy as np
@@ -32,7 +32,8 @@ from solvers import Status
 
 from .errors import NUMERICAL_ERRORS, ArgumentError, DimensionError
 from .gating import Gate
-from .validation import as_array, as_vector
+from .lqr import law_status
+from .validation import all_finite, as_array, as_vector
 
 __all__ = ["SharedController", "control_batch", "propose", "arbitrate"]
 
@@ -77,6 +78,7 @@ class SharedController:
         if on_failure not in ("user", "zero"):
             raise ArgumentError(f"on_failure must be 'user' or 'zero', got {on_failure!r}")
         self.controller, self.gate, self.on_failure = controller, gate, on_failure
+        self._zero = on_failure == "zero"
         self.x_ref = as_vector(x_ref, "x_ref")
         self.x_ref.flags.writeable = False  # lets controllers cache what depends on it
         nx, nu = _controller_shape(controller)
@@ -124,12 +126,22 @@ class SharedController:
         the wrong shape, a u* or gate output not (nu,); non-finite values are not errors.
         """
         x, u = self._inputs(x, u_user, ("x", "u_user"), 1)
-        U, U_opt, agree, failures, fault = self._run(x[None], u[None], self._control_one)
-        u_opt, agree = U_opt[0], agree[0]
-        if failures is None:
-            reason, status = None, getattr(self.controller, "status", None)
-        else:
-            ((reason, status),) = failures
+        X, U_user = x[None], u[None]
+        law = getattr(self.controller, "affine_law", None)
+        if law is None:
+            U_opt, ok, error = propose(self._control_one, X, self._nu)
+            status = getattr(self.controller, "status", None)
+        else:  # the fleet's path: the law, which takes any state
+            law = law(self.x_ref)
+            U_opt, raw, finite = law.apply(X)
+            ok = error = None
+            if not finite:  # (raw is finite iff the state is and nothing overflowed)
+                U_opt, ok, error = propose(law, X, self._nu, finite_only=False)
+            status = law_status(U_opt, raw)
+        U, agree, used, fault = arbitrate(self.gate, U_user, U_opt, ok, self._zero, *self._box)
+        u_opt, agree, reason = U_opt[0], agree[0], None
+        if used is not None:
+            ((reason, status),) = _failures(X, U_opt, used, error, status)
             u_opt, agree = (u_opt if np.isfinite(u_opt).all() else None), None
         return U[0], {"u_opt": u_opt, "agree": agree, "status": status, "fallback": reason,
                       "user_fault": fault is not None}
@@ -145,33 +157,16 @@ class SharedController:
         """
         X, U_user = self._inputs(X, U_user, ("X", "U_user"), 2)
         control = partial(control_batch, self.controller, x_ref=self.x_ref)
-        U, U_opt, agree, failures, fault = self._run(X, U_user, control)
-        if failures is None:
-            failures = [(None, getattr(self.controller, "status", None))] * len(X)
+        U_opt, ok, error = propose(control, X, self._nu)
+        U, agree, used, fault = arbitrate(self.gate, U_user, U_opt, ok, self._zero, *self._box)
+        status = getattr(self.controller, "status", None)
+        if used is None:
+            failures = [(None, status)] * len(X)
+        else:
+            failures = _failures(X, U_opt, used, error, status)
         return U, {"u_opt": U_opt, "agree": agree, "status": [st for _, st in failures],
                    "fallback": [reason for reason, _ in failures],
                    "user_fault": np.zeros(len(X), dtype=bool) if fault is None else fault}
-
-    def _run(self, X, U_user, control):
-        """Both halves on k rows: ``(U, U_opt, agree, failures, fault)``; ``failures`` per
-        row (reason or None, status), None when nothing fell back."""
-        U_opt, ok, error = propose(control, X, self._nu)
-        zero = self.on_failure == "zero"
-        U, agree, used, fault = arbitrate(self.gate, U_user, U_opt, ok, zero, *self._box)
-        if used is None:
-            return U, U_opt, agree, None, fault
-        status, failures = getattr(self.controller, "status", None), []
-        for state_ok, opt_ok, gated in zip(np.isfinite(X).all(axis=1).tolist(),
-                                           np.isfinite(U_opt).all(axis=1).tolist(),
-                                           used.tolist()):
-            failures.append(
-                (None, status) if gated
-                else ("non-finite state", Status.NON_FINITE) if not state_ok
-                else (f"controller failed: {error}", Status.ERROR) if error is not None
-                else ("controller returned a non-finite input", Status.NON_FINITE) if not opt_ok
-                else ("gate returned a non-finite input", status)
-            )
-        return U, U_opt, agree, failures, fault
 
     def _inputs(self, x, u, names, ndim):
         """``x``, ``u`` as float arrays of ``ndim`` dimensions, of widths nx and nu."""
@@ -179,14 +174,17 @@ class SharedController:
             x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
         except (TypeError, ValueError, OverflowError):  # name the culprit
             x, u = (as_array(a, name, finite=False) for a, name in zip((x, u), names))
-        for name, a in zip(names, (x, u)):
-            if a.ndim != ndim:
-                raise DimensionError(f"{name} must be {ndim}-dimensional, got shape {a.shape}")
-        if len(x) != len(u) and ndim == 2:
-            raise DimensionError(f"{names[0]} and {names[1]} must have as many rows, got "
-                                 f"{x.shape} and {u.shape}")
+        if x.ndim != ndim or u.ndim != ndim:
+            name, a = (names[0], x) if x.ndim != ndim else (names[1], u)
+            raise DimensionError(f"{name} must be {ndim}-dimensional, got shape {a.shape}")
         if self._nu is None:  # nothing told nu before the first step
             self._set_nu(u.shape[-1])
+        if u.shape[-1] != self._nu or x.shape[-1] != len(self.x_ref) or x.shape[:-1] != u.shape[:-1]:
+            self._shape_error(x, u, names, ndim)
+        return x, u
+
+    def _shape_error(self, x, u, names, ndim):
+        """Raise the DimensionError that says which of ``x``, ``u`` has the wrong shape."""
         form = "({},)" if ndim == 1 else "(k, {})"
         if u.shape[-1] != self._nu:
             raise DimensionError(f"{names[1]} must have the controller's input shape "
@@ -194,11 +192,26 @@ class SharedController:
         if x.shape[-1] != len(self.x_ref):
             raise DimensionError(f"{names[0]} must have shape {form.format(len(self.x_ref))} "
                                  f"as x_ref, got {x.shape}")
-        return x, u
+        raise DimensionError(f"{names[0]} and {names[1]} must have as many rows, got "
+                             f"{x.shape} and {u.shape}")
 
     def _control_one(self, X):
         """u* (1, nu): the controller's ``control`` for the one state in ``X`` (1, nx)."""
         return np.asarray(self.controller.control(X[0], self.x_ref), dtype=float)[None]
+
+
+def _failures(X, U_opt, used, error, status):
+    """Per row of a step that fell back somewhere: ``(reason or None, status)``."""
+    return [
+        (None, status) if gated
+        else ("non-finite state", Status.NON_FINITE) if not state_ok
+        else (f"controller failed: {error}", Status.ERROR) if error is not None
+        else ("controller returned a non-finite input", Status.NON_FINITE) if not opt_ok
+        else ("gate returned a non-finite input", status)
+        for state_ok, opt_ok, gated in zip(np.isfinite(X).all(axis=1).tolist(),
+                                           np.isfinite(U_opt).all(axis=1).tolist(),
+                                           used.tolist())
+    ]
 
 
 def control_batch(controller, X, x_ref):
@@ -230,7 +243,7 @@ def propose(control, X, nu, *, finite_only=True):
     Raises DimensionError when ``control`` returns another shape than (j, nu).
     """
     k = len(X)
-    finite = None if _finite(X) else np.isfinite(X).all(axis=1)
+    finite = None if all_finite(X) else np.isfinite(X).all(axis=1)
     try:
         if finite is None or not finite_only:
             U_opt = _checked(control(X), k, nu, _BAD_U_OPT)
@@ -241,7 +254,7 @@ def propose(control, X, nu, *, finite_only=True):
                 U_opt[finite] = _checked(control(X[finite]), n, nu, _BAD_U_OPT)
     except NUMERICAL_ERRORS as exc:
         return np.full((k, nu), np.nan), np.zeros(k, dtype=bool), f"{type(exc).__name__}: {exc}"
-    if finite is None and _finite(U_opt):
+    if finite is None and all_finite(U_opt):
         return U_opt, None, None
     ok = np.isfinite(U_opt).all(axis=1) & (True if finite is None else finite)
     if ok.all():  # (the sum of finite values overflowed)
@@ -275,32 +288,29 @@ def arbitrate(gate, U_user, U_opt, ok, zero, low, high):
         The gate's output is not (k, nu), or (a plain gate's) not numeric.
     """
     fault = None
-    if not _finite(U_user):
+    if not all_finite(U_user):
         finite = np.isfinite(U_user)
         if not finite.all():
             fault = ~finite.all(axis=1)
             U_user = np.where(finite, U_user, 0.0)
     if ok is not None:
         U_opt = np.where(ok[:, None], U_opt, 0.0)
-    apply = gate.apply if isinstance(gate, Gate) else partial(_apply_each, gate)
+    apply = gate.apply if Gate in type(gate).__mro__ else partial(_apply_each, gate)
     U, agree = apply(U_user, U_opt)
-    U = _checked(U, *U_user.shape, _BAD_GATE)
+    if type(U) is not np.ndarray or U.dtype != float or U.shape != U_user.shape:
+        U = _checked(U, *U_user.shape, _BAD_GATE)
     used = ok
-    if not _finite(U):
+    if all_finite(U):
+        if ok is None:  # (the common case: nothing falls back)
+            return np.minimum(np.maximum(U, low), high), agree, None, fault
+    else:
         used = np.isfinite(U).all(axis=1) & (True if ok is None else ok)
-    if used is not None and not used.all():
+    if not used.all():
         U = np.where(used[:, None], U, np.where(np.reshape(zero, (-1, 1)), 0.0, U_user))
         agree = agree & used[:, None]
     else:
         used = None
     return np.minimum(np.maximum(U, low), high), agree, used, fault
-
-
-def _finite(A):
-    """True when every entry of the float array ``A`` is finite; False when one is not, or
-    their sum overflows (callers then test each entry). A small array (one system's) is
-    summed as Python floats, which costs less than a numpy call."""
-    return isfinite(sum(A.ravel().tolist()) if A.size <= 16 else np.vdot(A, A))
 
 
 def _checked(U, k, nu, what):

@@ -13,6 +13,7 @@ import numpy as np
 from .errors import ArgumentError, DimensionError
 
 __all__ = [
+    "all_finite",
     "as_array",
     "as_vector",
     "check_scalar",
@@ -22,6 +23,13 @@ __all__ = [
     "check_dead_zones",
     "NAME_PATTERN",
 ]
+
+
+def all_finite(A):
+    """True when every entry of the float array ``A`` is finite; False when one is not, or
+    their sum overflows (callers then test each entry). A small array (one system's) is
+    summed as Python floats, which costs less than a numpy call."""
+    return math.isfinite(sum(A.ravel().tolist()) if A.size <= 16 else np.vdot(A, A))
 
 
 def as_array(value, name, *, ndim=None, shape=None, finite=True):

@@ -6,9 +6,10 @@ change, and say so), which also holds the procedures both sides run, so the test
 exactly what was recorded:
 
 - a small lunar-lander study (configuration in ``golden_study.json``): its ``trials.csv``,
-  byte for byte;
+  cell for cell (real numbers to 1e-12 relative: see the test);
 - EDMD on stored episodes, for each basis spec in ``golden_edmd.npz``: the linearisation
-  (A, B, c) at the data mean, to 1e-12;
+  (A, B, c) at the data mean, to 1e-10 (relative and absolute: the least squares run
+  through BLAS, whose kernels differ in their last bits between CPUs);
 - MPC on two fixed problems (input box: the condensed form; soft state bounds: the sparse
   form), for every back end: the first input and the planned inputs, to the accuracy the back
   end reached against the stored reference plan (cvxpy + Clarabel at tight tolerances on the
@@ -42,17 +43,39 @@ GOLDEN_MPC = json.loads((DATA / "golden_mpc.json").read_text())
 EPISODES, GOLDEN_EDMD = MAKER.read_edmd(DATA / "golden_edmd.npz")
 
 
-def test_study_trials_csv_is_byte_identical(tmp_path):
+def _cells(csv_bytes):
+    return [line.split(",") for line in csv_bytes.decode().splitlines()]
+
+
+def test_study_trials_csv_matches_golden(tmp_path):
+    """Every cell equal, except that a real number may differ by STUDY_RTOL: the trajectories
+    are bit for bit, but a measure computed through np.cos and BLAS (the ergodicity) differs
+    in its last bits between CPUs with other SIMD widths (AVX2 against AVX-512)."""
     spec = json.loads((DATA / "golden_study.json").read_text())
-    got = MAKER.study_csv(tmp_path, spec)
-    want = (DATA / "golden_study_trials.csv").read_bytes()
-    if got != want:
-        got_lines, want_lines = got.decode().splitlines(), want.decode().splitlines()
-        diff = next((i for i, (a, b) in enumerate(zip(got_lines, want_lines)) if a != b),
-                    min(len(got_lines), len(want_lines)))
-        pytest.fail(f"trials.csv differs from the golden file at line {diff + 1}:\n"
-                    f"  got:    {got_lines[diff] if diff < len(got_lines) else '<end>'}\n"
-                    f"  golden: {want_lines[diff] if diff < len(want_lines) else '<end>'}")
+    got = _cells(MAKER.study_csv(tmp_path, spec))
+    want = _cells((DATA / "golden_study_trials.csv").read_bytes())
+    assert len(got) == len(want), f"{len(got)} lines, the golden file has {len(want)}"
+    header = want[0]
+    for i, (g_row, w_row) in enumerate(zip(got, want)):
+        for name, g, w in zip(header, g_row, w_row):
+            if g != w and not _close(g, w):
+                pytest.fail(f"trials.csv line {i + 1}, {name}: got {g}, golden {w}\n"
+                            f"  got:    {','.join(g_row)}\n  golden: {','.join(w_row)}")
+        assert len(g_row) == len(w_row), f"line {i + 1}: another number of cells"
+
+
+STUDY_RTOL = 1e-12
+
+
+def _close(got, want):
+    """Whether two cells are real numbers (not integers) within STUDY_RTOL of each other."""
+    if "." not in want and "e" not in want:
+        return False
+    try:
+        g, w = float(got), float(want)
+    except ValueError:
+        return False
+    return abs(g - w) <= STUDY_RTOL * abs(w)
 
 
 @pytest.mark.parametrize("spec", list(GOLDEN_EDMD))
@@ -60,7 +83,7 @@ def test_edmd_fit_matches_golden(spec):
     got = MAKER.edmd_models(EPISODES, [spec])[spec]
     for name, g, w in zip("ABc", got, GOLDEN_EDMD[spec]):
         assert g.shape == w.shape, name
-        np.testing.assert_allclose(g, w, rtol=0, atol=1e-12, err_msg=f"{spec}: {name}")
+        np.testing.assert_allclose(g, w, rtol=1e-10, atol=1e-10, err_msg=f"{spec}: {name}")
 
 
 def test_the_golden_files_cover_something():

@@ -14,11 +14,11 @@ Files written next to this script:
 
 ``golden_study.json``, ``golden_study_trials.csv``
     A small synthetic study on the lunar lander (the configuration is in the JSON) and its
-    ``trials.csv``, compared byte for byte.
+    ``trials.csv``, compared cell for cell (real numbers to 1e-12 relative).
 ``golden_edmd.npz``
     Fixed episodes of a damped, driven pendulum (``episode<k>_X`` (T+1, 2), ``episode<k>_U``
     (T, 1)), and for each basis spec in ``specs`` the EDMD fit's linearisation at the data
-    mean, ``<i>_A``, ``<i>_B``, ``<i>_c``; compared to 1e-12.
+    mean, ``<i>_A``, ``<i>_B``, ``<i>_c``; compared to 1e-10 relative and absolute.
 ``golden_mpc.json``
     Two fixed MPC problems on a planar double integrator under gravity (``"box"``: the input
     box only, the condensed form; ``"state-bounds"``: soft state bounds, the sparse form), with
