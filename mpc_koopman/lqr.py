@@ -6,6 +6,7 @@ affine term is the special case c = 0.
 """
 
 from dataclasses import dataclass
+
 import numpy as np
 import scipy.linalg
 

@@ -179,7 +179,8 @@ class SharedController:
             raise DimensionError(f"{name} must be {ndim}-dimensional, got shape {a.shape}")
         if self._nu is None:  # nothing told nu before the first step
             self._set_nu(u.shape[-1])
-        if u.shape[-1] != self._nu or x.shape[-1] != len(self.x_ref) or x.shape[:-1] != u.shape[:-1]:
+        if (u.shape[-1] != self._nu or x.shape[-1] != len(self.x_ref)
+                or x.shape[:-1] != u.shape[:-1]):
             self._shape_error(x, u, names, ndim)
         return x, u
 

@@ -263,9 +263,11 @@ def test_population_round_trip_and_pilots():
 
 
 def test_documented_burst_coverage_of_the_calibrated_ranges():
-    # module docstring: one input reversed about 45 % of steps at skill 0, about 17 % at skill 1
-    from mpc_koopman.pilots.population import _NOVICE, _SKILLED
+    # docs/pilots.md: one input reversed about 45 % of steps at skill 0, about 17 % at skill 1
+    from mpc_koopman.pilots import population_spec
 
+    spec = population_spec("calibrated")
+    _NOVICE, _SKILLED = spec.novice, spec.skilled
     X = states(20000)
     for ends, want in ((_NOVICE, 0.45), (_SKILLED, 0.17)):
         t = Traits(burst_rate=ends["burst_rate"], burst_length=ends["burst_length"])

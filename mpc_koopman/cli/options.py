@@ -139,6 +139,18 @@ def in_folder(text):
     return path
 
 
+def population(text):
+    """argparse ``type`` of ``--population``: a population's name, or a TOML file (returned
+    as its absolute path, so that a resume from another folder is the same study)."""
+    from ..pilots import population_names, population_spec
+
+    try:
+        population_spec(text)
+    except ArgumentError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text if text in population_names() else str(Path(text).resolve())
+
+
 def safe_name(value):
     """argparse ``type`` of an option that becomes part of a path (``--participant``): a name
     that cannot leave ``--out`` (see :func:`~mpc_koopman.validation.check_name`)."""

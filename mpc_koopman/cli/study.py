@@ -7,7 +7,7 @@ import sys
 
 from ..errors import ArgumentError
 from . import load_scenario
-from .options import add_control_options, control_kwargs, integer, out_folder, real
+from .options import add_control_options, control_kwargs, integer, out_folder, population, real
 
 HELP = """\
 Run the seed paper's study with synthetic pilots: every participant trains until 3 successes
@@ -23,6 +23,8 @@ MAX_PEOPLE, MAX_TRIALS = 1000, 1000
 
 def add_study_options(p, *, participants, trials, seed):
     """The options shared by ``study`` and ``demo``."""
+    from ..pilots import population_names
+
     p.add_argument(
         "--participants",
         type=integer(1, MAX_PEOPLE),
@@ -52,6 +54,14 @@ def add_study_options(p, *, participants, trials, seed):
         type=integer(1, MAX_TRIALS),
         default=15,
         help="cap on training trials (default %(default)s)",
+    )
+    p.add_argument(
+        "--population",
+        type=population,
+        default="calibrated",
+        metavar="NAME|FILE",
+        help=f"pilot population, one of {', '.join(population_names())} (default "
+        "%(default)s), or a TOML file in their format (docs/pilots.md)",
     )
     add_control_options(p)
     p.add_argument(
@@ -101,6 +111,7 @@ def config_from(args):
         general=args.general,
         seed=args.seed,
         basis=args.basis,
+        population=args.population,
         **control_kwargs(args),
     )
 

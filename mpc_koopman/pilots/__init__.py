@@ -14,7 +14,16 @@ passed in; this module knows no scenario) and degrades it step by step, each tra
 5. **sticky lag** -- with probability ``sticky`` the previous output is repeated unchanged
    (the "laggy" pilot of the shared-autonomy literature);
 6. **joystick dead zone** (|u_i| < ``dead_zone`` -> 0, no rescaling) and **saturation**
-   (clip to +-``saturation``, the range the participant actually deflects the stick).
+   (clip to +-``saturation``, the range the participant actually deflects the stick);
+7. **corruption** -- with probability ``corrupt`` per step and input, the input is replaced
+   by a uniform random value in [-saturation, saturation] (the literature's "noisy" pilot).
+
+**Populations.** :func:`make_population` draws the participants of a study from a
+population's trait ranges, read from a TOML file (:mod:`~mpc_koopman.pilots.spec`): the
+package holds ``calibrated`` (the default, calibrated to the paper's user-alone evidence),
+one population per deficit family (``delay``, ``remnant``, ``lag``, ``bursts``,
+``low-gain``) and the literature's ``laggy`` and ``noisy`` pilots
+(:func:`population_names`).
 
 **Learning with practice.** Before trial n the pilot's noise, sticky and burst
 probabilities, and gain error (``gain - 1``) are the initial values times
@@ -38,7 +47,8 @@ alone, are in ``docs/pilots.md`` with the commands that regenerate them.
 
 Modules: :mod:`~mpc_koopman.pilots.traits` (the traits, the pacing),
 :mod:`~mpc_koopman.pilots.squad` (:class:`Pilot`, and :class:`Squad`, many pilots in one
-vectorised call), :mod:`~mpc_koopman.pilots.population` (:func:`make_population`).
+vectorised call), :mod:`~mpc_koopman.pilots.spec` (populations as data),
+:mod:`~mpc_koopman.pilots.population` (:func:`make_population`).
 """
 
 from .population import (
@@ -48,6 +58,7 @@ from .population import (
     Population,
     make_population,
 )
+from .spec import JITTER, RANGE_KEYS, PopulationSpec, population_names, population_spec
 from .squad import Pilot, Squad
 from .traits import PAPER_DT, PAPER_SPEED, Traits, delay_steps
 
@@ -58,6 +69,11 @@ __all__ = [
     "Participant",
     "Population",
     "make_population",
+    "PopulationSpec",
+    "population_spec",
+    "population_names",
+    "RANGE_KEYS",
+    "JITTER",
     "GROUPS",
     "DEAD_ZONE",
     "delay_steps",

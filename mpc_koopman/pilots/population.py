@@ -6,6 +6,7 @@ import numpy as np
 
 from ..errors import ArgumentError
 from ..validation import check_scalar
+from .spec import population_spec
 from .squad import Pilot
 from .traits import PAPER_DT, PAPER_SPEED, Traits, delay_steps
 
@@ -68,11 +69,14 @@ class Population:
         Seed it was drawn from.
     pacing : dict
         ``{"dt": ..., "speed": ...}`` the delays assume (see :func:`delay_steps`).
+    name : str
+        The population it was drawn from (``"calibrated"``...).
     """
 
     participants: list
     seed: int | None = None
     pacing: dict = field(default_factory=lambda: {"dt": PAPER_DT, "speed": PAPER_SPEED})
+    name: str = "calibrated"
 
     def __post_init__(self):
         ids = [p.id for p in self.participants]
@@ -118,6 +122,7 @@ class Population:
     def to_dict(self):
         """JSON-ready dict."""
         return {
+            "name": self.name,
             "seed": self.seed,
             "pacing": dict(self.pacing),
             "participants": [p.to_dict() for p in self.participants],
@@ -130,77 +135,51 @@ class Population:
             [Participant.from_dict(p) for p in d["participants"]],
             d.get("seed"),
             dict(d.get("pacing", {"dt": PAPER_DT, "speed": PAPER_SPEED})),
+            str(d.get("name", "calibrated")),
         )
 
 
-# Trait ranges from a novice (skill 0) to a skilled pilot (skill 1), each jittered per person.
-# Reaction delays follow the visual reaction times of the manual-control literature
-# (0.2-0.4 s); remnant, stickiness and bursts shrink and gain rises toward 1 with skill. The
-# burst, gain, sticky, noise and learning values are calibrated to the paper's user-alone
-# evidence (see "Calibration of the population" in the module docstring); skill 1 is the
-# best of the study's novices, not an expert.
-_NOVICE = dict(
-    delay_s=0.40,
-    noise=0.30,
-    sticky=0.50,
-    burst_rate=0.07,
-    burst_length=12.0,
-    gain=0.65,
-    saturation=0.80,
-    learning_trials=12.0,
-    plateau=0.90,
-)
-_SKILLED = dict(
-    delay_s=0.20,
-    noise=0.10,
-    sticky=0.20,
-    burst_rate=0.02,
-    burst_length=10.0,
-    gain=1.00,
-    saturation=1.00,
-    learning_trials=4.0,
-    plateau=0.60,
-)
-_EXPERT_DELAY_S = 0.18
-_EXPERT = dict(
-    noise=0.03,
-    sticky=0.02,
-    burst_rate=0.0005,
-    burst_length=3.0,
-    gain=1.0,
-    saturation=1.0,
-    learning_trials=1.0,
-    plateau=1.0,
-)
-DEAD_ZONE = 0.05  # a gamepad driver's typical stick dead zone
+DEAD_ZONE = 0.05  # the calibrated population's stick dead zone (a gamepad driver's typical)
 
 
-def _draw_traits(skill, rng, dt, speed):
-    """Traits of a person of the given skill, with log-normal jitter on each trait."""
-    lerp = {k: _NOVICE[k] + (_SKILLED[k] - _NOVICE[k]) * skill for k in _NOVICE}
-    jit = np.exp(rng.normal(0.0, 0.2, size=7))
-    delay_s = float(np.clip(lerp["delay_s"] + rng.normal(0.0, 0.03), 0.12, 0.6))
+def _draw_traits(skill, rng, dt, speed, spec):
+    """Traits of a person of the given skill: the spec's line from novice to skilled, each
+    trait jittered as its ``[jitter]`` says."""
+    lerp = {k: spec.novice[k] + (spec.skilled[k] - spec.novice[k]) * skill for k in spec.novice}
+    jitter = spec.jitter
+    jit = np.exp(rng.normal(0.0, jitter["log_sigma"], size=7))
+    delay_s = float(np.clip(lerp["delay_s"] + rng.normal(0.0, jitter["delay_sd_s"]),
+                            *jitter["delay_range_s"]))
     return Traits(
         delay=delay_steps(delay_s, dt, speed),
         noise=float(lerp["noise"] * jit[0]),
-        sticky=float(min(lerp["sticky"] * jit[1], 0.9)),
+        sticky=float(min(lerp["sticky"] * jit[1], jitter["sticky_max"])),
         burst_rate=float(lerp["burst_rate"] * jit[2]),
         burst_length=float(max(lerp["burst_length"] * jit[3], 1.0)),
-        gain=float(lerp["gain"] * np.exp(rng.normal(0.0, 0.15))),
-        dead_zone=DEAD_ZONE,
-        saturation=float(np.clip(lerp["saturation"] + rng.normal(0.0, 0.03), 0.6, 1.0)),
+        gain=float(lerp["gain"] * np.exp(rng.normal(0.0, jitter["gain_log_sigma"]))),
+        dead_zone=spec.dead_zone,
+        saturation=float(np.clip(lerp["saturation"] + rng.normal(0.0, jitter["saturation_sd"]),
+                                 *jitter["saturation_range"])),
         learning_trials=float(lerp["learning_trials"] * jit[4]),
-        plateau=float(np.clip(lerp["plateau"] * jit[5], 0.05, 1.0)),
+        plateau=float(np.clip(lerp["plateau"] * jit[5], *jitter["plateau_range"])),
+        corrupt=float(min(lerp["corrupt"] * jit[6], 1.0)),
     )
 
 
-def make_population(seed, n=16, n_general=3, *, dt=PAPER_DT, speed=PAPER_SPEED):
+def _expert_traits(spec, dt, speed):
+    values = dict(spec.expert)
+    delay = delay_steps(values.pop("delay_s"), dt, speed)
+    return Traits(delay=delay, dead_zone=spec.dead_zone, **values)
+
+
+def make_population(seed, n=16, n_general=3, *, population="calibrated", dt=PAPER_DT,
+                    speed=PAPER_SPEED):
     """Draw a study population from one seed.
 
     ``n`` individuals ``P01``... with skills stratified over [0.15, 0.85] (one per stratum of
     width 0.7 / n, in a random order, so every population spans weak to good pilots),
-    ``n_general`` novices ``G1``... with skills in [0, 0.15], and one expert ``E1`` (short
-    delay, little remnant, no bursts to speak of, no further learning).
+    ``n_general`` novices ``G1``... with skills in [0, 0.15], and one expert ``E1``, their
+    traits drawn from the ranges of ``population`` (see :mod:`~mpc_koopman.pilots.spec`).
 
     Parameters
     ----------
@@ -210,6 +189,9 @@ def make_population(seed, n=16, n_general=3, *, dt=PAPER_DT, speed=PAPER_SPEED):
         Individuals (the paper: 16).
     n_general : int
         Novices for the General model (the paper: 3).
+    population : str, path or PopulationSpec
+        A population name (:func:`~mpc_koopman.pilots.population_names`; default
+        ``"calibrated"``, the paper's), a TOML file, or a spec.
     dt, speed : float
         Pacing the delays assume (see :func:`delay_steps`).
 
@@ -220,17 +202,17 @@ def make_population(seed, n=16, n_general=3, *, dt=PAPER_DT, speed=PAPER_SPEED):
     check_scalar(seed, "seed", low=0, integer=True)
     check_scalar(n, "n", low=1, integer=True)
     check_scalar(n_general, "n_general", low=0, integer=True)
+    spec = population_spec(population)
     ss_ind, ss_gen = np.random.SeedSequence(seed).spawn(2)
     rng = np.random.default_rng(ss_ind)
     skills = 0.15 + 0.7 * (rng.permutation(n) + rng.random(n)) / n
     people = []
     for i, child in enumerate(ss_ind.spawn(n)):
         s = float(skills[i])
-        traits = _draw_traits(s, np.random.default_rng(child), dt, speed)
+        traits = _draw_traits(s, np.random.default_rng(child), dt, speed, spec)
         people.append(Participant(f"P{i + 1:02d}", "individual", s, traits))
     for i, r in enumerate(map(np.random.default_rng, ss_gen.spawn(n_general))):
         s = float(0.15 * r.random())
-        people.append(Participant(f"G{i + 1}", "general", s, _draw_traits(s, r, dt, speed)))
-    expert = Traits(delay=delay_steps(_EXPERT_DELAY_S, dt, speed), dead_zone=DEAD_ZONE, **_EXPERT)
-    people.append(Participant("E1", "expert", 1.0, expert))
-    return Population(people, int(seed), {"dt": float(dt), "speed": float(speed)})
+        people.append(Participant(f"G{i + 1}", "general", s, _draw_traits(s, r, dt, speed, spec)))
+    people.append(Participant("E1", "expert", 1.0, _expert_traits(spec, dt, speed)))
+    return Population(people, int(seed), {"dt": float(dt), "speed": float(speed)}, spec.name)

@@ -93,7 +93,8 @@ class Squad:
     The random part of a pilot does not depend on the states, so it is drawn and worked out
     ahead, 256 steps at a time per slot: 4 uniforms per step (sticky, burst start, burst
     length, burst input) then ``nu`` normals per step, and from them each step's sign flips
-    (the bursts), noise and sticky flag.
+    (the bursts), noise and sticky flag; a pilot with corruption draws ``2 nu`` uniforms per
+    step more (which inputs, and their values), after those.
 
     Parameters
     ----------
@@ -103,7 +104,7 @@ class Squad:
         Number of slots.
     """
 
-    _SCALARS = ("gain", "noise", "sticky", "rate", "dead_zone", "saturation", "log_q")
+    _SCALARS = ("gain", "noise", "sticky", "rate", "dead_zone", "saturation", "log_q", "corrupt")
     _COUNTERS = ("delay", "t", "burst_left", "burst_dim")
 
     def __init__(self, policy, capacity):
@@ -115,6 +116,7 @@ class Squad:
         self._rng = [None] * cap
         self._until_draw = 0  # acts until a slot needs its next chunk of draws
         self._k_drawn = 0  # the slots 0..k-1 that count covers
+        self._corrupting = False  # whether any trial started so far corrupts its inputs
         for name in self._SCALARS:
             setattr(self, "_" + name, np.zeros(cap))
         for name in self._COUNTERS:
@@ -134,6 +136,7 @@ class Squad:
             "rate": traits.burst_rate,
             "dead_zone": traits.dead_zone,
             "saturation": traits.saturation,
+            "corrupt": traits.corrupt,
             # the length of a burst is geometric (>= 1) of mean burst_length, by inversion
             # of a uniform: 1 + floor(log(1 - U) / log(1 - q)); q = 1 gives 1 (log_q = -inf)
             "log_q": math.log1p(-q) if q < 1.0 else -math.inf,
@@ -145,6 +148,7 @@ class Squad:
         for name, v in values.items():
             getattr(self, "_" + name)[slot] = v
         self._until_draw = 0  # its first act draws
+        self._corrupting = self._corrupting or traits.corrupt > 0.0
         if self._shape is not None and traits.delay >= self._depth:
             self._grow_history(traits.delay + 1)
 
@@ -167,7 +171,8 @@ class Squad:
         self._depth = int(self._delay.max()) + 1
         # flat (slot, index) arrays: one 1-D gather per step instead of a 2-D fancy index
         self._hist = np.zeros((cap * self._depth, nx))  # ring of seen states, step t at t % depth
-        self._draws = np.zeros((cap * _CHUNK, 2 * nu + 1))  # gain x flip, noise, sticky
+        # gain x flip, noise, sticky, corrupted value (NaN: none)
+        self._draws = np.zeros((cap * _CHUNK, 3 * nu + 1))
         self._last = np.zeros((cap, nu))
         self._slot_chunk = np.arange(cap) * _CHUNK
         self._ring = np.arange(cap) * self._depth
@@ -211,6 +216,12 @@ class Squad:
                 free, left = end, max(end - _CHUNK, 0)
             self._burst_left[s], self._burst_dim[s] = left, dim
         rows[:, :nu] = self._gain[s] * flip
+        rows[:, 2 * nu + 1 :] = np.nan
+        if self._corrupt[s] > 0.0:
+            which, value = np.split(rng.random((_CHUNK, 2 * nu)), 2, axis=1)
+            corrupted = which < self._corrupt[s]
+            values = (2.0 * value - 1.0) * self._saturation[s]
+            rows[:, 2 * nu + 1 :][corrupted] = values[corrupted]
         early = int(self._delay[s]) - t0  # steps of this chunk before the delay has passed
         if early > 0:
             rows[:early, :nu] = 0.0
@@ -220,7 +231,7 @@ class Squad:
 
         Each slot's trial acts on the state it saw ``delay`` steps ago (zeros before it has
         seen that many), scaled by its gain, with its wrong-direction bursts, noise, dead zone,
-        saturation and sticky lag (see the module docstring).
+        saturation, corruption and sticky lag (see the package docstring).
         """
         X = np.asarray(X, dtype=float)
         k = len(X)
@@ -249,6 +260,9 @@ class Squad:
         u = np.where(
             np.abs(u) < self._dead_zone[:k, None], 0.0, np.minimum(np.maximum(u, -sat), sat)
         )
+        if self._corrupting:
+            corrupted = draws[:, 2 * nu + 1 :]
+            u = np.where(np.isnan(corrupted), u, corrupted)
         u = np.where(draws[:, 2 * nu, None] > 0.0, self._last[:k], u)  # sticky: repeat
         self._last[:k] = u
         t += 1

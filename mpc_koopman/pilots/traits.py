@@ -59,6 +59,9 @@ class Traits:
         Time constant of the skill curve (trials), > 0.
     plateau : float
         Fraction of the initial deficit left after long practice, in [0, 1].
+    corrupt : float
+        Probability per step and input of replacing the input by a uniform random one in
+        [-saturation, saturation] (the literature's "noisy" pilot), in [0, 1].
     """
 
     delay: int = 0
@@ -71,6 +74,7 @@ class Traits:
     saturation: float = 1.0
     learning_trials: float = 1.0
     plateau: float = 1.0
+    corrupt: float = 0.0
 
     def __post_init__(self):
         check_scalar(self.delay, "delay", low=0, integer=True)
@@ -85,6 +89,7 @@ class Traits:
         check_scalar(self.saturation, "saturation", low=0.0, low_inclusive=False)
         check_scalar(self.learning_trials, "learning_trials", low=0.0, low_inclusive=False)
         check_scalar(self.plateau, "plateau", low=0.0, high=1.0)
+        check_scalar(self.corrupt, "corrupt", low=0.0, high=1.0)
 
     def residual(self, trial_index):
         """r(n): the fraction of the initial deficit left before trial ``trial_index``."""
@@ -97,8 +102,8 @@ class Traits:
         Returns
         -------
         Traits
-            Noise, sticky, burst rate and gain error scaled by :meth:`residual`; the learning
-            parameters are kept, so ``t.at_trial(n)`` describes the same person.
+            Noise, sticky, burst rate, corruption and gain error scaled by :meth:`residual`;
+            the learning parameters are kept, so ``t.at_trial(n)`` describes the same person.
         """
         r = self.residual(trial_index)
         return Traits(
@@ -112,6 +117,7 @@ class Traits:
             saturation=self.saturation,
             learning_trials=self.learning_trials,
             plateau=self.plateau,
+            corrupt=self.corrupt * r,
         )
 
     def to_dict(self):

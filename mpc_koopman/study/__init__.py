@@ -74,7 +74,7 @@ def report(folder, task, records=None):
     figures = plot_all(
         results, maps, extent, folder, goal=goal, goal_radius=task.extra.get("goal_radius", 1.0)
     )
-    write_report(results, config, figures, folder / "report.md")
+    write_report(results, config, figures, folder / "report.md", population)
     return results
 
 

@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ..errors import ArgumentError
+from ..pilots import population_spec
 from ..rollout import PARADIGMS
 from ..validation import check_scalar
 
@@ -87,6 +88,9 @@ class StudyConfig:
         EDMD ridge.
     scenario : str
         Scenario package under ``scenarios``.
+    population : str
+        The pilot population: a name of :func:`~mpc_koopman.pilots.population_names` (default
+        ``"calibrated"``) or a TOML file (see :mod:`~mpc_koopman.pilots.spec`).
     """
 
     participants: int = 16
@@ -104,6 +108,7 @@ class StudyConfig:
     basis: str = "linear"
     ridge: float = 0.0
     scenario: str = "lunar_lander"
+    population: str = "calibrated"
 
     def __post_init__(self):
         for name in ("participants", "trials", "observed", "streak", "max_training", "general"):
@@ -114,7 +119,7 @@ class StudyConfig:
         for name in ("actuator_aware",):
             if not isinstance(getattr(self, name), bool):
                 raise ArgumentError(f"{name} must be True or False, got {getattr(self, name)!r}")
-        for name in ("gate", "solver", "basis", "scenario"):
+        for name in ("gate", "solver", "basis", "scenario", "population"):
             if not isinstance(getattr(self, name), str):
                 raise ArgumentError(f"{name} must be a string, got {getattr(self, name)!r}")
         if self.controller not in ("lqr", "mpc"):
@@ -125,6 +130,7 @@ class StudyConfig:
 
         get_gate(self.gate)
         get_basis(self.basis)
+        population_spec(self.population)
         import solvers
 
         if self.solver not in solvers.available():  # checked with the LQR too: a typo is a typo
@@ -154,6 +160,13 @@ class StudyConfig:
 
     def digest(self):
         """A short hash of the options: every trial file of a study carries it, so a resume
-        never takes a file flown under other options for one of its own."""
-        text = json.dumps(self.to_dict(), sort_keys=True)
+        never takes a file flown under other options for one of its own. A population other
+        than the calibrated one (every study's before populations could be chosen) enters
+        by its content, so an edited population file is another study."""
+        options = self.to_dict()
+        if self.population == "calibrated":
+            del options["population"]
+        else:
+            options["population"] = population_spec(self.population).digest()
+        text = json.dumps(options, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]

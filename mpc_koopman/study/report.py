@@ -30,8 +30,36 @@ def summary_table(results):
     return "\n".join(lines)
 
 
-def write_report(results, config, figures, path):
-    """Write ``report.md`` at ``path`` from the analysis results and the figure paths."""
+def _population(name, people):
+    """The report's lines on the pilot population: its name, description and traits."""
+    from ..errors import ArgumentError
+    from ..pilots import population_spec
+
+    try:
+        spec = population_spec(name)
+        out = [f"Pilot population `{spec.name}`: {spec.description}", ""]
+    except ArgumentError:  # a user's file that is gone since
+        out = [f"Pilot population `{name}`.", ""]
+    individuals = [p["traits"] for p in people
+                   if p.get("group") == "individual" and isinstance(p.get("traits"), dict)]
+    expert = next((p["traits"] for p in people if p.get("group") == "expert"
+                   and isinstance(p.get("traits"), dict)), {})
+    if not individuals:
+        return out
+    out += ["| trait (untrained) | individuals: mean | min | max | expert |",
+            "|---|---|---|---|---|"]
+    for trait in individuals[0]:
+        values = [t[trait] for t in individuals if isinstance(t.get(trait), (int, float))]
+        if values:
+            out.append(f"| {trait} | {sum(values) / len(values):.3g} | {min(values):.3g} | "
+                       f"{max(values):.3g} | {_num(expert.get(trait))} |")
+    return out + ["", "(delay in steps; see `mpc_koopman.pilots.Traits` for the units.)", ""]
+
+
+def write_report(results, config, figures, path, people=()):
+    """Write ``report.md`` at ``path`` from the analysis results, the figure paths and the
+    participants of ``study.json`` (dicts with ``group`` and ``traits``; none: no table of
+    the population's traits)."""
     comps = results["comparisons"]
     out = ["# Shared-control study report", ""]
     if config:
@@ -43,6 +71,7 @@ def write_report(results, config, figures, path):
             f"basis `{config.get('basis')}`, seed {config.get('seed')}.",
             "",
         ]
+        out += _population(config.get("population", "calibrated"), people)
     out += [
         f"{results['n_trials']} trials in all, {results['n_paradigm_trials']} in the "
         "paradigm blocks.",

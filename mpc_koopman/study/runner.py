@@ -252,7 +252,8 @@ def _check_same_study(path, config):
             "trials would not match new ones. Choose another output folder (`mpc-koopman "
             "report` still reads it)"
         )
-    changed = sorted(k for k, v in config.to_dict().items() if before.get(k) != v)
+    defaults = StudyConfig().to_dict()  # an option the file predates had its default value
+    changed = sorted(k for k, v in config.to_dict().items() if before.get(k, defaults[k]) != v)
     if changed:
         diff = ", ".join(f"{k}: {before.get(k)!r} -> {getattr(config, k)!r}" for k in changed)
         raise ArgumentError(
@@ -292,7 +293,8 @@ def run_study(config, task, out, executor=None, progress=True):
     executor = executor or _Inline()
     _check_same_study(out / "study.json", config)
     population = make_population(
-        config.seed, n=config.participants, n_general=config.general, dt=task.dt
+        config.seed, n=config.participants, n_general=config.general, dt=task.dt,
+        population=config.population,
     )
     write_text_atomic(
         out / "study.json",
