@@ -29,6 +29,7 @@ FAMILIES = {
     "low-gain": {"gain"},
     "laggy": {"sticky"},
     "noisy": {"corrupt"},
+    "practised": set(),
 }
 IDEAL = Traits()
 

@@ -28,7 +28,7 @@ from ..errors import (
 from ..validation import NAME_PATTERN
 
 # Sub-command modules, in the order ``--help`` lists them.
-COMMANDS = ["demo", "study", "report", "solvers", "bench", "play", "session", "fit"]
+COMMANDS = ["demo", "study", "sweep", "report", "solvers", "bench", "play", "session", "fit"]
 
 
 class Parser(argparse.ArgumentParser):

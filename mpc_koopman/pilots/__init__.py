@@ -56,6 +56,7 @@ from .population import (
     GROUPS,
     Participant,
     Population,
+    fix_traits,
     make_population,
 )
 from .spec import JITTER, RANGE_KEYS, PopulationSpec, population_names, population_spec
@@ -69,6 +70,7 @@ __all__ = [
     "Participant",
     "Population",
     "make_population",
+    "fix_traits",
     "PopulationSpec",
     "population_spec",
     "population_names",

@@ -1,5 +1,6 @@
 """A study population: individuals stratified by skill, novices and an expert."""
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -172,8 +173,18 @@ def _expert_traits(spec, dt, speed):
     return Traits(delay=delay, dead_zone=spec.dead_zone, **values)
 
 
-def make_population(seed, n=16, n_general=3, *, population="calibrated", dt=PAPER_DT,
-                    speed=PAPER_SPEED):
+def fix_traits(traits, values):
+    """``traits`` with the fields of ``values`` replaced; an ArgumentError names an unknown
+    trait or a bad value."""
+    known = Traits.__dataclass_fields__
+    unknown = sorted(set(values) - set(known))
+    if unknown:
+        raise ArgumentError(f"unknown trait(s) {unknown}; known: {sorted(known)}")
+    return dataclasses.replace(traits, **values)
+
+
+def make_population(seed, n=16, n_general=3, *, population="calibrated", traits=None,
+                    dt=PAPER_DT, speed=PAPER_SPEED):
     """Draw a study population from one seed.
 
     ``n`` individuals ``P01``... with skills stratified over [0.15, 0.85] (one per stratum of
@@ -192,6 +203,10 @@ def make_population(seed, n=16, n_general=3, *, population="calibrated", dt=PAPE
     population : str, path or PopulationSpec
         A population name (:func:`~mpc_koopman.pilots.population_names`; default
         ``"calibrated"``, the paper's), a TOML file, or a spec.
+    traits : dict, optional
+        Trait values (:class:`Traits` fields, e.g. ``{"burst_rate": 0.03, "delay": 3}``) that
+        replace the drawn ones of every individual and novice (not the expert's): a sweep's
+        grid point. Every other draw is as without them.
     dt, speed : float
         Pacing the delays assume (see :func:`delay_steps`).
 
@@ -209,10 +224,13 @@ def make_population(seed, n=16, n_general=3, *, population="calibrated", dt=PAPE
     people = []
     for i, child in enumerate(ss_ind.spawn(n)):
         s = float(skills[i])
-        traits = _draw_traits(s, np.random.default_rng(child), dt, speed, spec)
-        people.append(Participant(f"P{i + 1:02d}", "individual", s, traits))
+        drawn = _draw_traits(s, np.random.default_rng(child), dt, speed, spec)
+        people.append(Participant(f"P{i + 1:02d}", "individual", s, drawn))
     for i, r in enumerate(map(np.random.default_rng, ss_gen.spawn(n_general))):
         s = float(0.15 * r.random())
         people.append(Participant(f"G{i + 1}", "general", s, _draw_traits(s, r, dt, speed, spec)))
+    if traits:
+        people = [Participant(p.id, p.group, p.skill, fix_traits(p.traits, traits))
+                  for p in people]
     people.append(Participant("E1", "expert", 1.0, _expert_traits(spec, dt, speed)))
     return Population(people, int(seed), {"dt": float(dt), "speed": float(speed)}, spec.name)

@@ -10,12 +10,12 @@ observed trials of the ``general`` novices, the Expert model from the expert's.
 import hashlib
 import json
 import zlib
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
 from ..errors import ArgumentError
-from ..pilots import population_spec
+from ..pilots import Traits, fix_traits, population_spec
 from ..rollout import PARADIGMS
 from ..validation import check_scalar
 
@@ -91,6 +91,9 @@ class StudyConfig:
     population : str
         The pilot population: a name of :func:`~mpc_koopman.pilots.population_names` (default
         ``"calibrated"``) or a TOML file (see :mod:`~mpc_koopman.pilots.spec`).
+    traits : dict
+        Trait values fixed for every individual and novice (a sweep's grid point; see
+        :func:`~mpc_koopman.pilots.make_population`); empty: as drawn.
     """
 
     participants: int = 16
@@ -109,6 +112,7 @@ class StudyConfig:
     ridge: float = 0.0
     scenario: str = "lunar_lander"
     population: str = "calibrated"
+    traits: dict = field(default_factory=dict)
 
     def __post_init__(self):
         for name in ("participants", "trials", "observed", "streak", "max_training", "general"):
@@ -131,6 +135,9 @@ class StudyConfig:
         get_gate(self.gate)
         get_basis(self.basis)
         population_spec(self.population)
+        if not isinstance(self.traits, dict):
+            raise ArgumentError(f"traits must be a dict, got {self.traits!r}")
+        fix_traits(Traits(), self.traits)
         import solvers
 
         if self.solver not in solvers.available():  # checked with the LQR too: a typo is a typo
@@ -164,6 +171,8 @@ class StudyConfig:
         than the calibrated one (every study's before populations could be chosen) enters
         by its content, so an edited population file is another study."""
         options = self.to_dict()
+        if not self.traits:
+            del options["traits"]
         if self.population == "calibrated":
             del options["population"]
         else:

@@ -294,7 +294,7 @@ def run_study(config, task, out, executor=None, progress=True):
     _check_same_study(out / "study.json", config)
     population = make_population(
         config.seed, n=config.participants, n_general=config.general, dt=task.dt,
-        population=config.population,
+        population=config.population, traits=config.traits,
     )
     write_text_atomic(
         out / "study.json",

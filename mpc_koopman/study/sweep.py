@@ -1,0 +1,277 @@
+"""Sweeps: the study over a grid of pilot deficits (or populations), gates and controllers.
+
+Each cell of a sweep is a whole study (:func:`~mpc_koopman.study.run_study`) in its own
+folder ``cells/<index>``, at one grid point (trait values fixed for every individual and
+novice, see :func:`~mpc_koopman.pilots.make_population`, or one population), one gate, one
+controller and one seed. A cell is a job of its own (in this process, on worker processes
+or on a Dask cluster); a finished cell leaves ``cell.json`` with its per-participant means,
+so a rerun reads it back instead of flying or analysing again, and an interrupted sweep
+loses no finished cell (an unfinished one resumes as a study does).
+
+Outputs under ``--out``:
+
+``sweep.json``
+    The sweep's definition (a rerun with other options into the same folder is refused).
+``sweep.csv``
+    One row per cell and paradigm: the cell's grid point, gate, controller and seed, the
+    number of trials, and the mean of every measure over the paradigm's trials.
+``effects.csv``
+    For each grid point, gate, controller, shared paradigm (and ``shared``, the mean of the
+    three) and measure: the effect against User Control, the mean over participants (of
+    every seed) of their paradigm mean minus their User Control mean, with a 95 % bootstrap
+    confidence interval over participants.
+``effect_<measure>_<controller>.png``, ``sweep.md``
+    Effect maps (one panel per gate) and the answer: which deficits each gate rescues.
+"""
+
+import csv
+import dataclasses
+import io
+import itertools
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ArgumentError
+from ..io import read_json_object, write_text_atomic
+from ..pilots import Traits
+from .analysis import MEASURES, trial_rows, write_csv
+from .protocol import StudyConfig
+from .runner import run_study
+
+__all__ = ["SweepSpec", "cells", "run_sweep", "effects", "SHARED", "BOOTSTRAP"]
+
+SHARED = ("individual", "general", "expert")
+PARADIGM_ORDER = ("user", *SHARED)
+BOOTSTRAP = 2000  # resamples of the participants for an effect's confidence interval
+TRAITS = tuple(f.name for f in dataclasses.fields(Traits))
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepSpec:
+    """What a sweep varies.
+
+    Attributes
+    ----------
+    grid : dict
+        ``{axis: [values...]}``, one or two axes: trait names (``burst_rate``, ``delay``, any
+        :class:`~mpc_koopman.pilots.Traits` field) with their values, or ``"population"``
+        with population names or files.
+    gates, controllers : tuple of str
+        Gate specs and controllers (``"lqr"``, ``"mpc"``).
+    seeds : int
+        Studies per grid point, gate and controller: the base config's seed, seed + 1, ...
+    base : StudyConfig
+        Every other option of each cell's study.
+    """
+
+    grid: dict
+    gates: tuple
+    controllers: tuple
+    seeds: int
+    base: StudyConfig
+
+    def __post_init__(self):
+        if not 1 <= len(self.grid) <= 2:
+            raise ArgumentError(f"a sweep has one or two grid axes, got {list(self.grid)}")
+        for axis, values in self.grid.items():
+            if axis != "population" and axis not in TRAITS:
+                raise ArgumentError(f"unknown grid axis {axis!r}; axes: population, "
+                                    + ", ".join(TRAITS))
+            if not values or len(set(map(str, values))) != len(values):
+                raise ArgumentError(f"grid axis {axis} needs distinct values, got {values}")
+        if not self.gates or not self.controllers:
+            raise ArgumentError("a sweep needs at least one gate and one controller")
+        if int(self.seeds) < 1:
+            raise ArgumentError(f"seeds must be >= 1, got {self.seeds}")
+        for cell in cells(self):  # every cell's options checked before any is flown
+            cell_config(self, cell)
+
+    def to_dict(self):
+        return {"grid": {k: list(v) for k, v in self.grid.items()}, "gates": list(self.gates),
+                "controllers": list(self.controllers), "seeds": int(self.seeds),
+                "base": self.base.to_dict()}
+
+
+def cells(spec):
+    """The cells of a sweep, in its canonical order: dicts of the grid point (``point``,
+    ``{axis: value}``), ``gate``, ``controller`` and ``seed``."""
+    axes = list(spec.grid)
+    out = []
+    for values in itertools.product(*(spec.grid[a] for a in axes)):
+        for gate, controller in itertools.product(spec.gates, spec.controllers):
+            for k in range(int(spec.seeds)):
+                out.append({"point": dict(zip(axes, values)), "gate": gate,
+                            "controller": controller, "seed": spec.base.seed + k})
+    return out
+
+
+def cell_config(spec, cell):
+    """The StudyConfig of one cell."""
+    point = dict(cell["point"])
+    population = point.pop("population", spec.base.population)
+    return dataclasses.replace(spec.base, gate=cell["gate"], controller=cell["controller"],
+                               seed=cell["seed"], population=population,
+                               traits={**spec.base.traits, **point})
+
+
+def fly_cell(task, config, folder):
+    """Run (or resume) one cell's study in ``folder``; write its ``trials.csv`` and
+    ``cell.json``; return the per-participant means (see :func:`_participant_means`)."""
+    folder = Path(folder)
+    done = folder / "cell.json"
+    if done.exists():
+        saved = read_json_object(done, "sweep cell")
+        if saved.get("study") == config.digest():
+            return saved["means"]
+    ran = run_study(config, task, folder, progress=False)
+    rows = trial_rows(ran["records"], task, ran["population"])
+    write_csv(rows, folder / "trials.csv")
+    means = _participant_means(rows)
+    write_text_atomic(done, json.dumps({"study": config.digest(), "means": means}))
+    return means
+
+
+def _participant_means(rows):
+    """``[{participant, paradigm, trials, <measure>: mean}]`` over the paradigm trials
+    (NaN-free means; None where a measure has no value, e.g. time without a success)."""
+    out = []
+    keys = sorted({(r["participant"], r["paradigm"]) for r in rows if r["phase"] == "paradigm"},
+                  key=lambda k: (k[0], PARADIGM_ORDER.index(k[1])))
+    for participant, paradigm in keys:
+        mine = [r for r in rows if r["phase"] == "paradigm" and r["participant"] == participant
+                and r["paradigm"] == paradigm]
+        entry = {"participant": participant, "paradigm": paradigm, "trials": len(mine)}
+        for m in MEASURES:
+            values = [float(r[m]) for r in mine if r[m] is not None and np.isfinite(float(r[m]))]
+            entry[m] = float(np.mean(values)) if values else None
+        out.append(entry)
+    return out
+
+
+def _job(task, config, folder):
+    return fly_cell(task, config, folder)
+
+
+def run_sweep(spec, task, out, executor=None, progress=True):
+    """Run or resume a sweep into ``out``; returns ``(cells, means)``, the cells and each
+    one's per-participant means, in the canonical order. ``executor``: a
+    ``concurrent.futures`` executor (processes, a Dask client's) or None (this process)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    _check_same_sweep(out / "sweep.json", spec)
+    write_text_atomic(out / "sweep.json", json.dumps(spec.to_dict(), indent=1))
+    todo = cells(spec)
+    args = [(task, cell_config(spec, c), out / "cells" / f"{i:03d}") for i, c in enumerate(todo)]
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(todo), unit="cell", desc="sweep", leave=False)
+    try:
+        if executor is None:
+            means = []
+            for a in args:
+                means.append(_job(*a))
+                if bar is not None:
+                    bar.update()
+        else:
+            futures = [executor.submit(_job, *a) for a in args]
+            means = []
+            for f in futures:  # in order: the outputs do not depend on who finished first
+                means.append(f.result())
+                if bar is not None:
+                    bar.update()
+    finally:
+        if bar is not None:
+            bar.close()
+    return todo, means
+
+
+def _check_same_sweep(path, spec):
+    if not path.exists():
+        return
+    before = read_json_object(path, "sweep file")
+    if before != json.loads(json.dumps(spec.to_dict())):
+        raise ArgumentError(f"{path.parent} holds another sweep ({path}); choose another "
+                            "output folder")
+
+
+def sweep_rows(spec, todo, means):
+    """The rows of ``sweep.csv``: one per cell and paradigm."""
+    rows = []
+    for i, (cell, cell_means) in enumerate(zip(todo, means)):
+        for paradigm in PARADIGM_ORDER:
+            mine = [m for m in cell_means if m["paradigm"] == paradigm]
+            if not mine:
+                continue
+            row = {"cell": i, **cell["point"], "gate": cell["gate"],
+                   "controller": cell["controller"], "seed": cell["seed"],
+                   "paradigm": paradigm, "trials": sum(m["trials"] for m in mine)}
+            for m in MEASURES:
+                # the trial-weighted mean of the participants' means: the mean over trials
+                pairs = [(p[m], p["trials"]) for p in mine if p[m] is not None]
+                row[m] = (sum(v * n for v, n in pairs) / sum(n for _, n in pairs)
+                          if pairs else None)
+            rows.append(row)
+    return rows
+
+
+def effects(spec, todo, means, rng_seed=0):
+    """The rows of ``effects.csv`` (see the module docstring), grid points in order."""
+    groups = {}
+    for cell, cell_means in zip(todo, means):
+        key = (tuple(cell["point"].items()), cell["gate"], cell["controller"])
+        groups.setdefault(key, []).extend(
+            [dict(m, participant=f"{cell['seed']}:{m['participant']}") for m in cell_means])
+    rng = np.random.default_rng(rng_seed)
+    rows = []
+    for (point, gate, controller), pooled in groups.items():
+        by_person = {}
+        for m in pooled:
+            by_person.setdefault(m["participant"], {})[m["paradigm"]] = m
+        for paradigm in (*SHARED, "shared"):
+            for measure in MEASURES:
+                diffs = _differences(by_person, paradigm, measure)
+                effect, low, high = _bootstrap(diffs, rng)
+                rows.append({**dict(point), "gate": gate, "controller": controller,
+                             "paradigm": paradigm, "measure": measure, "effect": effect,
+                             "ci_low": low, "ci_high": high, "participants": len(diffs)})
+    return rows
+
+
+def _differences(by_person, paradigm, measure):
+    """Per participant with a User Control value: paradigm mean minus User Control mean
+    (``"shared"``: the mean over the shared paradigms they have a value in)."""
+    diffs = []
+    for person in by_person.values():
+        user = person.get("user", {}).get(measure)
+        names = SHARED if paradigm == "shared" else (paradigm,)
+        values = [person[n][measure] for n in names
+                  if n in person and person[n][measure] is not None]
+        if user is not None and values:
+            diffs.append(float(np.mean(values)) - user)
+    return np.array(diffs)
+
+
+def _bootstrap(diffs, rng):
+    """Mean of ``diffs`` and the 2.5 % and 97.5 % quantiles of its bootstrap means."""
+    if len(diffs) == 0:
+        return None, None, None
+    idx = rng.integers(0, len(diffs), size=(BOOTSTRAP, len(diffs)))
+    boot = diffs[idx].mean(axis=1)
+    low, high = np.quantile(boot, [0.025, 0.975])
+    return round(float(diffs.mean()), 12), round(float(low), 12), round(float(high), 12)
+
+
+def write_table(rows, path):
+    """Write dict rows as CSV (columns of the first row; floats in round-trip precision)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    columns = list(rows[0]) if rows else []
+    w.writerow(columns)
+    for r in rows:
+        w.writerow(["" if r[c] is None else repr(r[c]) if isinstance(r[c], float) else r[c]
+                    for c in columns])
+    write_text_atomic(path, buf.getvalue())

@@ -1,0 +1,134 @@
+"""A sweep's effect maps and ``sweep.md``: which deficits each gate rescues."""
+
+from ..io import write_text_atomic
+
+__all__ = ["plot_effects", "write_sweep_md", "MAPPED"]
+
+#: The measures drawn as effect maps (success: higher is better; cost: lower is better).
+MAPPED = ("success", "cost")
+
+
+def _shared(rows, measure, controller):
+    return [r for r in rows if r["paradigm"] == "shared" and r["measure"] == measure
+            and r["controller"] == controller]
+
+
+def plot_effects(spec, effect_rows, folder):
+    """One PNG per mapped measure and controller, a panel per gate: the effect of shared
+    control (the mean of the three shared paradigms) against User Control over the grid, a
+    heat map for two axes, a line with its confidence band for one. Returns the paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    axes = list(spec.grid)
+    paths = []
+    for controller in spec.controllers:
+        for measure in MAPPED:
+            rows = _shared(effect_rows, measure, controller)
+            fig, panels = plt.subplots(1, len(spec.gates), figsize=(4.2 * len(spec.gates), 3.6),
+                                       squeeze=False, constrained_layout=True)
+            values = [r["effect"] for r in rows if r["effect"] is not None]
+            scale = max((abs(v) for v in values), default=1.0) or 1.0
+            for ax, gate in zip(panels[0], spec.gates):
+                mine = [r for r in rows if r["gate"] == gate]
+                if len(axes) == 2:
+                    _heat(ax, spec, axes, mine, scale, fig)
+                else:
+                    _line(ax, spec, axes[0], mine)
+                ax.set_title(gate, fontsize=9)
+            fig.suptitle(f"{measure}: shared control minus User Control ({controller})")
+            path = folder / f"effect_{measure}_{controller}.png"
+            fig.savefig(path, dpi=110)
+            plt.close(fig)
+            paths.append(path)
+    return paths
+
+
+def _heat(ax, spec, axes, rows, scale, fig):
+    import numpy as np
+
+    xs, ys = spec.grid[axes[0]], spec.grid[axes[1]]
+    grid = np.full((len(ys), len(xs)), np.nan)
+    for r in rows:
+        if r["effect"] is not None:
+            grid[ys.index(r[axes[1]]), xs.index(r[axes[0]])] = r["effect"]
+    image = ax.imshow(grid, origin="lower", cmap="RdBu", vmin=-scale, vmax=scale, aspect="auto")
+    for r in rows:
+        if r["effect"] is not None:
+            mark = "*" if r["ci_low"] > 0 or r["ci_high"] < 0 else ""
+            ax.text(xs.index(r[axes[0]]), ys.index(r[axes[1]]), f"{r['effect']:.2g}{mark}",
+                    ha="center", va="center", fontsize=7)
+    ax.set_xticks(range(len(xs)), [str(x) for x in xs], fontsize=7)
+    ax.set_yticks(range(len(ys)), [str(y) for y in ys], fontsize=7)
+    ax.set_xlabel(axes[0])
+    ax.set_ylabel(axes[1])
+    fig.colorbar(image, ax=ax, shrink=0.8)
+
+
+def _line(ax, spec, axis, rows):
+    xs = spec.grid[axis]
+    by_x = {str(r[axis]): r for r in rows if r["effect"] is not None}
+    pts = [(i, by_x[str(x)]) for i, x in enumerate(xs) if str(x) in by_x]
+    ax.axhline(0.0, color="0.6", lw=0.8)
+    ax.plot([i for i, _ in pts], [r["effect"] for _, r in pts], "o-")
+    ax.fill_between([i for i, _ in pts], [r["ci_low"] for _, r in pts],
+                    [r["ci_high"] for _, r in pts], alpha=0.25)
+    ax.set_xticks(range(len(xs)), [str(x) for x in xs], fontsize=7, rotation=20)
+    ax.set_xlabel(axis)
+
+
+def _point(r, axes):
+    return ", ".join(f"{a} = {r[a]}" for a in axes)
+
+
+def write_sweep_md(spec, effect_rows, figures, path):
+    """``sweep.md``: per controller and gate, the grid points where shared control's
+    success effect is significantly positive (rescued), negative (hurt) or neither, then the
+    table of effects and the figures."""
+    axes = list(spec.grid)
+    base = spec.base
+    out = ["# Sweep report", "",
+           f"Grid {', '.join(f'{a} in {spec.grid[a]}' for a in axes)}; gates "
+           f"{', '.join(f'`{g}`' for g in spec.gates)}; controllers "
+           f"{', '.join(spec.controllers)}; {spec.seeds} seed(s) from {base.seed}; population "
+           f"`{base.population}`; {base.participants} participants x {base.trials} trials per "
+           "paradigm per study.", "",
+           "An effect is shared control (the mean of the Individual, General and Expert "
+           "paradigms) minus User Control, per participant, averaged over the participants "
+           "of every seed; significant: its 95 % bootstrap interval excludes 0.", ""]
+    for controller in spec.controllers:
+        rows = _shared(effect_rows, "success", controller)
+        out += [f"## Which deficits each gate rescues ({controller})", ""]
+        for gate in spec.gates:
+            mine = [r for r in rows if r["gate"] == gate and r["effect"] is not None]
+            up = [r for r in mine if r["ci_low"] > 0]
+            down = [r for r in mine if r["ci_high"] < 0]
+            best = max(mine, key=lambda r: r["effect"], default=None)
+            line = (f"- `{gate}`: success raised significantly at {len(up)} of {len(mine)} "
+                    f"grid points, lowered at {len(down)}.")
+            if up:
+                line += " Rescued: " + "; ".join(_point(r, axes) for r in up) + "."
+            if best is not None:
+                line += (f" Largest effect {best['effect']:+.2f} "
+                         f"[{best['ci_low']:+.2f}, {best['ci_high']:+.2f}] at "
+                         f"{_point(best, axes)}.")
+            out.append(line)
+        out += ["", "| " + " | ".join(axes) + " | gate | success effect [95 % CI] | "
+                "cost effect [95 % CI] |", "|" + "---|" * (len(axes) + 3)]
+        costs = {(tuple(r[a] for a in axes), r["gate"]): r
+                 for r in _shared(effect_rows, "cost", controller)}
+        for r in rows:
+            c = costs.get((tuple(r[a] for a in axes), r["gate"]))
+            out.append("| " + " | ".join(str(r[a]) for a in axes) + f" | `{r['gate']}` | "
+                       f"{_ci(r)} | {_ci(c)} |")
+        out.append("")
+    out += ["## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures] + [""]
+    write_text_atomic(path, "\n".join(out))
+
+
+def _ci(r):
+    if r is None or r["effect"] is None:
+        return "-"
+    return f"{r['effect']:+.3g} [{r['ci_low']:+.3g}, {r['ci_high']:+.3g}]"
