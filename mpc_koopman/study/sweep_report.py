@@ -38,7 +38,8 @@ def plot_effects(spec, effect_rows, folder):
                 else:
                     _line(ax, spec, axes[0], mine)
                 ax.set_title(gate, fontsize=9)
-            fig.suptitle(f"{measure}: shared control minus User Control ({controller})")
+            fig.suptitle(f"{measure}: shared control minus User Control ({controller}; "
+                         "*: 95 % interval excludes 0)")
             path = folder / f"effect_{measure}_{controller}.png"
             fig.savefig(path, dpi=110)
             plt.close(fig)
@@ -58,8 +59,9 @@ def _heat(ax, spec, axes, rows, scale, fig):
     for r in rows:
         if r["effect"] is not None:
             mark = "*" if r["ci_low"] > 0 or r["ci_high"] < 0 else ""
+            colour = "white" if abs(r["effect"]) > 0.6 * scale else "black"  # on a dark cell
             ax.text(xs.index(r[axes[0]]), ys.index(r[axes[1]]), f"{r['effect']:.2g}{mark}",
-                    ha="center", va="center", fontsize=7)
+                    ha="center", va="center", fontsize=7, color=colour)
     ax.set_xticks(range(len(xs)), [str(x) for x in xs], fontsize=7)
     ax.set_yticks(range(len(ys)), [str(y) for y in ys], fontsize=7)
     ax.set_xlabel(axes[0])

@@ -1,0 +1,127 @@
+"""Effect sizes and statistical power: was an effect absent, or was the study too small?
+
+For the one-way ANOVA over k groups: Cohen's f = sqrt(eta^2 / (1 - eta^2)), and the power
+of the F test at effect f with N observations in all, from the noncentral F distribution with
+noncentrality f^2 N (as G*Power and ``statsmodels``' ``FTestAnovaPower``, against which it is
+tested). For two groups: Cohen's d with the pooled standard deviation, and the power of the
+two-sided Student t-test from the noncentral t distribution (``TTestIndPower``). The
+participants a study would need for 80 % power is the smallest equal group size that
+reaches it.
+
+:func:`judge_null` says of an effect that was not found whether it is absent or the study
+lacked the power to see it, from the confidence interval of the mean difference: an
+interval that excludes every effect of at least :data:`SMALLEST_OF_INTEREST` (Cohen's d, a
+"medium" effect) says absent; one that still holds such effects says underpowered.
+"""
+
+import math
+
+import numpy as np
+from scipy import stats
+
+from .validation import check_scalar
+
+__all__ = [
+    "cohens_f",
+    "cohens_d",
+    "anova_power",
+    "ttest_power",
+    "n_for_power",
+    "mean_difference_ci",
+    "judge_null",
+    "SMALLEST_OF_INTEREST",
+    "TARGET_POWER",
+]
+
+SMALLEST_OF_INTEREST = 0.5  # Cohen's d of an effect worth finding (a "medium" effect)
+TARGET_POWER = 0.8
+MAX_N = 100_000  # the search for a group size stops here (None: not reachable)
+
+
+def cohens_f(eta_squared):
+    """Cohen's f of an ANOVA's eta^2 (in [0, 1]): inf for eta^2 = 1, NaN for NaN."""
+    if not math.isfinite(eta_squared):
+        return math.nan
+    check_scalar(eta_squared, "eta_squared", low=0.0, high=1.0)
+    return math.inf if eta_squared == 1.0 else math.sqrt(eta_squared / (1.0 - eta_squared))
+
+
+def cohens_d(x, y):
+    """Cohen's d of ``mean(x) - mean(y)`` over the pooled standard deviation (ddof 1); NaN
+    with fewer than 2 values in a group or no spread at all."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    if x.size < 2 or y.size < 2:
+        return math.nan
+    pooled = ((x.size - 1) * x.var(ddof=1) + (y.size - 1) * y.var(ddof=1)) / (x.size + y.size - 2)
+    if pooled <= 0.0:
+        return math.nan
+    return float((x.mean() - y.mean()) / math.sqrt(pooled))
+
+
+def anova_power(f, k, n_total, alpha=0.05):
+    """Power of the one-way ANOVA F test at effect ``f`` for ``k`` groups and ``n_total``
+    observations (NaN when f is not finite or n_total <= k)."""
+    if not math.isfinite(f) or n_total <= k or k < 2:
+        return math.nan
+    df_b, df_w = k - 1, n_total - k
+    crit = stats.f.isf(alpha, df_b, df_w)
+    return float(stats.ncf.sf(crit, df_b, df_w, f * f * n_total))
+
+
+def ttest_power(d, n1, n2, alpha=0.05):
+    """Power of the two-sided two-sample Student t-test at effect ``d`` (NaN when d is not
+    finite or a group has fewer than 2)."""
+    if not math.isfinite(d) or n1 < 2 or n2 < 2:
+        return math.nan
+    df = n1 + n2 - 2
+    nc = abs(d) * math.sqrt(n1 * n2 / (n1 + n2))
+    crit = stats.t.isf(alpha / 2, df)
+    return float(stats.nct.sf(crit, df, nc) + stats.nct.cdf(-crit, df, nc))
+
+
+def n_for_power(power_of_n, power=TARGET_POWER):
+    """The smallest group size n >= 2 with ``power_of_n(n) >= power`` (power grows with n),
+    or None when none up to :data:`MAX_N` does (or the effect is 0 or not finite)."""
+    high = 2
+    while not power_of_n(high) >= power:  # doubling (noncentral tails are slow and inexact
+        if high >= MAX_N:  # far out, so the search stays near the answer); NaN never reaches
+            return None
+        high = min(2 * high, MAX_N)
+    low = max(2, high // 2)
+    while low < high:
+        mid = (low + high) // 2
+        if power_of_n(mid) >= power:
+            high = mid
+        else:
+            low = mid + 1
+    return low
+
+
+def mean_difference_ci(x, y, level=0.95):
+    """The Student confidence interval of ``mean(x) - mean(y)`` (pooled variance):
+    ``(low, high)``, NaN each with fewer than 2 values in a group."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    if x.size < 2 or y.size < 2:
+        return math.nan, math.nan
+    df = x.size + y.size - 2
+    pooled = ((x.size - 1) * x.var(ddof=1) + (y.size - 1) * y.var(ddof=1)) / df
+    half = stats.t.isf((1 - level) / 2, df) * math.sqrt(pooled * (1 / x.size + 1 / y.size))
+    diff = float(x.mean() - y.mean())
+    return diff - half, diff + half
+
+
+def judge_null(x, y, smallest=SMALLEST_OF_INTEREST):
+    """Of a difference ``mean(x) - mean(y)`` that was not found significant: ``"absent"``
+    when its 95 % interval excludes every effect of at least ``smallest`` pooled standard
+    deviations either way, ``"underpowered"`` when it still holds such an effect, ``"-"``
+    without enough data. Returns ``(verdict, (low, high), smallest in the measure's units)``.
+    """
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    low, high = mean_difference_ci(x, y)
+    if not (math.isfinite(low) and math.isfinite(high)):
+        return "-", (low, high), math.nan
+    df = x.size + y.size - 2
+    sd = math.sqrt(((x.size - 1) * x.var(ddof=1) + (y.size - 1) * y.var(ddof=1)) / df)
+    bound = smallest * sd
+    verdict = "absent" if -bound < low and high < bound else "underpowered"
+    return verdict, (low, high), bound
