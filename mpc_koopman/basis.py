@@ -118,19 +118,12 @@ class Basis:
         if self.dim is None:
             raise NotFittedError(f"{type(self).__name__} is not fitted: call fit(Z) or pass dim=")
 
-    def _check_z(self, Z, name="Z"):
-        self._check_fitted()
-        Z = as_array(Z, name, finite=False)
-        if Z.ndim != 2 or Z.shape[1] != self.dim:
-            raise DimensionError(f"{name} must have shape (n, {self.dim}), got {Z.shape}")
-        return as_array(Z, name)  # names the first non-finite entry, if any
-
     # -- interface -----------------------------------------------------------------------
     @property
     def n_features(self):
         """Number m of lifted features."""
         self._check_fitted()
-        return self._n_features()
+        return self._count(self.dim)
 
     def transform(self, Z):
         """Lift a batch: ``Z`` (n, d) -> ``Psi`` (n, m).
@@ -142,7 +135,8 @@ class Basis:
         ArgumentError, DimensionError
             ``Z`` not numeric, with NaN or inf, or not of shape (n, d).
         """
-        return self._transform(self._check_z(Z))
+        self._check_fitted()
+        return self._transform(as_array(Z, "Z", shape=(None, self.dim)))
 
     def jacobian(self, z):
         """Analytic Jacobian d psi / d z at one point ``z`` (d,) -> (m, d).
@@ -188,9 +182,6 @@ class Linear(Basis):
     def _count(self, d):
         return 1 + d
 
-    def _n_features(self):
-        return 1 + self.dim
-
     def _transform(self, Z):
         out = np.empty((Z.shape[0], 1 + self.dim))
         out[:, 0] = 1.0
@@ -233,25 +224,19 @@ class Polynomial(Basis):
         super()._set_dim(d)  # checks the count first: nothing is enumerated above the limit
         # Exponents (m, d), graded; each monomial of degree >= 1 is its parent (one degree
         # lower) times one coordinate, which makes the batch transform one product a feature.
-        exps = [(0,) * d]
+        # A monomial is the sorted tuple of its coordinates; its parent drops the last one.
+        exps, parent, var, index = [[0] * d], [0], [0], {(): 0}
         for deg in range(1, self.degree + 1):
             for combo in itertools.combinations_with_replacement(range(d), deg):
                 e = [0] * d
                 for i in combo:
                     e[i] += 1
-                exps.append(tuple(e))
+                index[combo] = len(exps)
+                exps.append(e)
+                parent.append(index[combo[:-1]])
+                var.append(combo[-1])
         self.exponents = np.array(exps, dtype=int)
-        index = {e: j for j, e in enumerate(exps)}
-        self._parent = np.zeros(len(exps), dtype=int)
-        self._var = np.zeros(len(exps), dtype=int)
-        for j, e in enumerate(exps[1:], start=1):
-            i = max(k for k in range(d) if e[k] > 0)  # strip the last coordinate present
-            p = list(e)
-            p[i] -= 1
-            self._parent[j], self._var[j] = index[tuple(p)], i
-
-    def _n_features(self):
-        return len(self.exponents)
+        self._parent, self._var = np.array(parent, dtype=int), np.array(var, dtype=int)
 
     def _transform(self, Z):
         out = np.empty((Z.shape[0], len(self.exponents)))
@@ -356,9 +341,6 @@ class RBF(Basis):
         super()._check_fitted()
         if self.centers is None:
             raise NotFittedError("RBF has no centres: pass centers= or call fit(Z)")
-
-    def _n_features(self):
-        return 1 + self.dim + self.n_centers
 
     def _radial(self, r2):
         if self.kind == "gauss":

@@ -24,10 +24,10 @@ import numpy as np
 import scipy.linalg
 
 from .basis import Basis
+from .basis import get as get_basis
 from .errors import (
     ArgumentError,
     DimensionError,
-    NotFittedError,
     NumericalError,
     RankDeficiencyWarning,
 )
@@ -94,14 +94,11 @@ def check_episodes(episodes):
             if bad.any():
                 row, col = np.argwhere(bad)[0]
                 value = M[row, col]
-                what = "a non-finite value" if not np.isfinite(value) else "a value"
-                beyond = (
-                    ""
-                    if not np.isfinite(value)
-                    else f", beyond DATA_LIMIT = {DATA_LIMIT:.0e} in magnitude; scale the data"
-                )
+                finite = np.isfinite(value)
+                limit = f", beyond DATA_LIMIT = {DATA_LIMIT:.0e} in magnitude; scale the data"
                 raise ArgumentError(
-                    f"episodes[{k}]: {name} has {what} {value} at row {row}, column {col}{beyond}"
+                    f"episodes[{k}]: {name} has {'a' if finite else 'a non-finite'} value {value} "
+                    f"at row {row}, column {col}{limit if finite else ''}"
                 )
         out.append((X, U))
     return out, nx, nu
@@ -116,21 +113,6 @@ def episodes_digest(episodes):
             h.update(str(M.shape).encode())
             h.update(M.tobytes())
     return h.hexdigest()
-
-
-class _Normal:
-    """Sufficient statistics of a least-squares problem: G = sum phi phi^T, C = sum phi y^T."""
-
-    def __init__(self, m, p):
-        self.G = np.zeros((m, m))
-        self.C = np.zeros((m, p))
-        self.n = 0
-
-    def add(self, Phi, Y):
-        self.last_gram = Phi.T @ Phi  # kept: the joint statistics reuse it
-        self.G += self.last_gram
-        self.C += Phi.T @ Y
-        self.n += Phi.shape[0]
 
 
 class _RLS:
@@ -205,16 +187,12 @@ class EDMD:
         check_scalar(self.rcond, "rcond", low=0.0, high=1.0)
         if self.rcond == 1.0:
             raise ArgumentError("`rcond == 1.0`, must be < 1")
-        basis = self.basis
-        if isinstance(basis, str):
-            from .basis import get
-
-            basis = get(basis)
+        basis = get_basis(self.basis) if isinstance(self.basis, str) else self.basis
         if not isinstance(basis, Basis):
             raise TypeError(f"basis must be a Basis or a spec string, got {type(basis).__name__}")
         return basis
 
-    def _lifted_pairs(self, episodes, basis, nx):
+    def _lifted_pairs(self, episodes, basis):
         """Yield (k, Psi_t, X_next, Psi_next) chunks: the episode's index, rows t of it,
         X_{t+1}, psi_{t+1}.
 
@@ -267,8 +245,7 @@ class EDMD:
             that the solution is not finite. Nothing half-fitted is kept.
         """
         episodes, nx, nu, basis = self._prepare(episodes)
-        basis = copy.deepcopy(basis)
-        basis.fit(_sample_rows(episodes, FIT_SAMPLE_ROWS))
+        basis = copy.deepcopy(basis).fit(_sample_rows(episodes, FIT_SAMPLE_ROWS))
         m = basis.n_features
         n_pairs = sum(U.shape[0] for _, U in episodes)
         if n_pairs < m:
@@ -276,30 +253,34 @@ class EDMD:
                 f"episodes hold {n_pairs} transitions, fewer than the basis' {m} features; "
                 "record more data or choose a smaller basis"
             )
-        state = _Normal(m, nx)  # targets x_{t+1}, every transition
-        joint = _Normal(m, m)  # targets psi(z_{t+1}), transitions that have a successor
-        z_sum = np.zeros(nx + nu)
-        for k, Psi, Xn, Psin in self._lifted_pairs(episodes, basis, nx):
+        # G = sum psi psi^T and C = sum psi y^T: of the state part (targets x_{t+1}, every
+        # transition) and of the joint part (targets psi(z_{t+1}), the transitions that have one)
+        G_state, G_joint = np.zeros((m, m)), np.zeros((m, m))
+        C_state, C_joint = np.zeros((m, nx)), np.zeros((m, m))
+        n_joint, z_sum = 0, np.zeros(nx + nu)
+        for k, Psi, Xn, Psin in self._lifted_pairs(episodes, basis):
             with np.errstate(over="ignore", invalid="ignore"):
-                state.add(Psi, Xn)
-                # The joint rows are the state rows less an episode's last one: reuse G.
-                joint.G += state.last_gram
+                gram = Psi.T @ Psi
+                G_state += gram
+                C_state += Psi.T @ Xn
+                # The joint rows are the state rows less an episode's last one: reuse the gram.
+                G_joint += gram
                 if len(Psin) < len(Psi):
-                    joint.G -= np.outer(Psi[-1], Psi[-1])
-                joint.C += Psi[: len(Psin)].T @ Psin
-            joint.n += len(Psin)
+                    G_joint -= np.outer(Psi[-1], Psi[-1])
+                C_joint += Psi[: len(Psin)].T @ Psin
+            n_joint += len(Psin)
             z_sum += Psi[:, 1 : 1 + nx + nu].sum(0)
-            if not all(np.isfinite(M).all() for M in (state.G, state.C, joint.G, joint.C)):
+            if not all(np.isfinite(M).all() for M in (G_state, C_state, G_joint, C_joint)):
                 raise ArgumentError(
                     f"episodes[{k}]: the sums of lifted products over its rows overflow the "
                     f"float range under basis {basis.spec!r} (|psi| up to "
                     f"{np.abs(Psi).max():.3g}); scale the data or choose a smaller basis"
                 )
-        W_state = self._solve(state, "state")
-        W_joint = self._solve(joint, "joint") if joint.n else np.zeros((m, m))
+        W_state = self._solve(G_state, C_state, "state")
+        W_joint = self._solve(G_joint, C_joint, "joint") if n_joint else np.zeros((m, m))
         K = W_joint.copy()
         K[:, 1 : 1 + nx] = W_state
-        self._stats = (state, joint)
+        self._stats = (G_state, G_joint)
         self._rls = None
         self._model = KoopmanModel(
             basis=basis,
@@ -313,13 +294,13 @@ class EDMD:
         )
         return self._model
 
-    def _solve(self, normal, what):
+    def _solve(self, G, C, what):
         """W = (G + ridge I)^-1 C, or the minimum-norm solution when G is rank deficient."""
-        G = normal.G + self.ridge * np.eye(len(normal.G))
+        G = G + self.ridge * np.eye(len(G))
         # G / scale has entries <= 1: the eigensolver and the factorisations cannot overflow
         # inside (the solution and the rank test do not change)
         scale = _scale(G)
-        G, C = G / scale, normal.C / scale
+        G, C = G / scale, C / scale
         eig = np.linalg.eigvalsh(G)
         if eig[0] > self.rcond * max(eig[-1], 1e-300):
             return _finite(scipy.linalg.solve(G, C, assume_a="pos"), what)
@@ -382,21 +363,17 @@ class EDMD:
 
     def _rls_from_stats(self):
         """The recursion's start from the last batch fit: (state, joint) _RLS and digest."""
-        for normal in self._stats:
-            G = normal.G + self.ridge * np.eye(len(normal.G))
+        grams = [G + self.ridge * np.eye(len(G)) for G in self._stats]
+        for G in grams:
             eig = np.linalg.eigvalsh(G / _scale(G))
             if eig[0] <= self.rcond * eig[-1]:
                 raise ArgumentError(
                     "cannot start recursive least squares: the data so far are rank deficient; "
                     "fit on richer data first or use ridge > 0"
                 )
-        state, joint = self._stats
-        m = len(state.G)
-        rls = tuple(
-            _RLS(np.linalg.inv(n.G + self.ridge * np.eye(m)), w)
-            for n, w in ((state, self._model.K[:, 1 : 1 + self._model.nx]), (joint, self._model.K))
-        )
-        return rls, hashlib.sha256(self._model.data_digest.encode())
+        model = self._model
+        rls = tuple(_RLS(np.linalg.inv(G), W) for G, W in zip(grams, (model.K_state, model.K)))
+        return rls, hashlib.sha256(model.data_digest.encode())
 
     def _rls_step(self, episodes, rls, model, digest):
         """Update copies of ``rls`` with ``episodes``; keep them, the new model and the
@@ -405,7 +382,7 @@ class EDMD:
         digest = digest.copy()
         z_sum = model.z_mean * model.n_samples
         n = model.n_samples
-        for k, Psi, Xn, Psin in self._lifted_pairs(episodes, model.basis, model.nx):
+        for k, Psi, Xn, Psin in self._lifted_pairs(episodes, model.basis):
             try:
                 with np.errstate(over="ignore", invalid="ignore"):
                     for s in range(0, len(Psi), 256):  # keep the Woodbury system small
@@ -573,8 +550,6 @@ class KoopmanModel:
         learned map at that point (it carries gravity in the lander). The point defaults to
         the mean of the training data.
         """
-        if self.K is None:
-            raise NotFittedError("model is not fitted")
         x0 = self.z_mean[: self.nx] if x0 is None else as_array(x0, "x0")
         u0 = self.z_mean[self.nx :] if u0 is None else as_array(u0, "u0")
         if x0.shape != (self.nx,) or u0.shape != (self.nu,):

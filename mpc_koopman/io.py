@@ -13,6 +13,7 @@ the caller's schema (:class:`~mpc_koopman.linear_model.LinearModel`,
 
 import io
 import json
+import math
 import os
 import secrets
 import struct
@@ -177,11 +178,9 @@ def _npy(data):
         raise ValueError(f".npy version {version} (expected 1.0 or 2.0)")
     if dtype.hasobject:
         raise ValueError(f"dtype {dtype} holds Python objects (pickles are never read)")
-    count = 1
-    for n in shape:
-        if n < 0:
-            raise ValueError(f"negative shape {shape}")
-        count *= n
+    if any(n < 0 for n in shape):
+        raise ValueError(f"negative shape {shape}")
+    count = math.prod(shape)
     size = len(data) - buf.tell()
     if count * dtype.itemsize != size:
         raise ValueError(f"header says shape {shape} of {dtype}, the data hold {size} bytes")

@@ -31,6 +31,8 @@ __all__ = ["LinearModel", "FORMAT", "FORMAT_VERSION"]
 
 FORMAT = "mpc-koopman/linear-model"
 FORMAT_VERSION = 1
+#: The metadata keys besides ``format`` and ``version``: required, and optional on reading.
+_META, _OPTIONAL = ("nx", "nu", "dt"), ("basis", "data_digest", "extra")
 
 
 @dataclass(eq=False)
@@ -127,16 +129,8 @@ class LinearModel:
             ``extra`` (which may have changed since construction) is not JSON-serialisable;
             nothing is written.
         """
-        meta = {
-            "format": FORMAT,
-            "version": FORMAT_VERSION,
-            "nx": self.nx,
-            "nu": self.nu,
-            "dt": self.dt,
-            "basis": self.basis,
-            "data_digest": self.data_digest,
-            "extra": self.extra,
-        }
+        meta = {"format": FORMAT, "version": FORMAT_VERSION}
+        meta.update({k: getattr(self, k) for k in (*_META, *_OPTIONAL)})
         text = json_text(meta, "the model's metadata")
         with atomic_path(path) as tmp:
             with open(tmp, "wb") as fh:
@@ -156,9 +150,8 @@ class LinearModel:
         FileNotFoundError
             No file at ``path``.
         """
-        arrays, meta = read_archive(path, FORMAT, FORMAT_VERSION, ("A", "B", "c"),
-                                    ("nx", "nu", "dt"), "model file",
-                                    optional=("basis", "data_digest", "extra"))
+        arrays, meta = read_archive(path, FORMAT, FORMAT_VERSION, ("A", "B", "c"), _META,
+                                    "model file", optional=_OPTIONAL)
         nx, nu = meta["nx"], meta["nu"]
         if type(nx) is not int or type(nu) is not int:  # not bool: (True, True) == (1, 1)
             raise ModelFileError(f"{path}: nx and nu must be integers, got {nx!r} and {nu!r}")
@@ -167,15 +160,7 @@ class LinearModel:
                 raise ModelFileError(
                     f"{path}: {name} has shape {arrays[name].shape}, metadata says {want}"
                 )
-        try:
-            return cls(
-                A=arrays["A"],
-                B=arrays["B"],
-                c=arrays["c"],
-                dt=meta["dt"],
-                basis=meta.get("basis"),
-                data_digest=meta.get("data_digest"),
-                extra=meta.get("extra", {}),
-            )
+        try:  # an optional key not in the file takes the field's default
+            return cls(**arrays, **{k: v for k, v in meta.items() if k in ("dt", *_OPTIONAL)})
         except (ArgumentError, DimensionError) as exc:
             raise ModelFileError(f"{path}: {exc}") from exc

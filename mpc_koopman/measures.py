@@ -88,8 +88,6 @@ def path_length(P):
         Sum of the Euclidean distances between consecutive rows (metres); 0 for T < 2.
     """
     P = as_array(P, "P", ndim=2)
-    if len(P) < 2:
-        return 0.0
     return float(np.sqrt((np.diff(P, axis=0) ** 2).sum(axis=1)).sum())
 
 
@@ -135,8 +133,7 @@ def agreement(U_user, U_opt, dead_low=None, dead_high=None):
     U_opt = as_array(U_opt, "U_opt", shape=U_user.shape)
     if (dead_low is None) != (dead_high is None):
         raise ArgumentError("dead_low and dead_high must be given together")
-    zone = None if dead_low is None else DeadZone(dead_low, dead_high, U_user.shape[1])
-    signs = np.sign if zone is None else zone.signs
+    signs = np.sign if dead_low is None else DeadZone(dead_low, dead_high, U_user.shape[1]).signs
     if U_user.size == 0:
         return float("nan")
     return float(np.mean(signs(U_user) == signs(U_opt)))
@@ -267,17 +264,8 @@ class Ergodicity:
         return (Cx.T @ Cy) / (len(S) * self.h)
 
     def metric(self, P):
-        """Ergodic metric of a trajectory (>= 0; 0 when its coefficients match the target's).
-
-        Parameters
-        ----------
-        P : array_like, (T, 2)
-            Plane positions (metres), T >= 1.
-
-        Returns
-        -------
-        float
-        """
+        """Ergodic metric (a float >= 0; 0 when the coefficients match the target's) of the
+        plane positions ``P`` (T, 2) in metres, T >= 1, as :meth:`coefficients` takes them."""
         return float(np.sum(self.lam * (self.coefficients(P) - self.phi) ** 2))
 
     __call__ = metric

@@ -182,20 +182,15 @@ class Registry:
         params = signature.parameters.values()
         if any(p.kind is p.VAR_KEYWORD for p in params):
             return
-        accepted = [p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+        named = [p for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+        accepted = [p.name for p in named]
         unknown = [k for k in kwargs if k not in accepted]
         if unknown:
             raise ArgumentError(
                 f"bad options for {self.kind} {name!r}: unknown option {unknown[0]!r}; it takes "
                 + (", ".join(accepted) if accepted else "no options")
             )
-        missing = [
-            p.name
-            for p in params
-            if p.default is p.empty
-            and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
-            and p.name not in kwargs
-        ]
+        missing = [p.name for p in named if p.default is p.empty and p.name not in kwargs]
         if missing:
             raise ArgumentError(
                 f"bad options for {self.kind} {name!r}: option {missing[0]!r} is required"

@@ -27,6 +27,7 @@ written as ``None`` (the ``reason`` says why a value is missing).
 
 import math
 from dataclasses import dataclass, field, fields
+from functools import partial
 from itertools import combinations
 
 import numpy as np
@@ -215,9 +216,7 @@ def summarize(groups):
         n = x.size
         mean = float(x.mean()) if n else float("nan")
         sd = float(x.std(ddof=1)) if n > 1 else float("nan")
-        out[name] = GroupSummary(
-            n, mean, sd, sd / math.sqrt(n) if n > 1 else float("nan"), dropped[name]
-        )
+        out[name] = GroupSummary(n, mean, sd, sd / math.sqrt(max(n, 1)), dropped[name])
     return out
 
 
@@ -249,19 +248,11 @@ def anova(groups, alpha=ALPHA):
     tested = {name: x for name, x in data.items() if name not in excluded}
     k = len(tested)
     nan = float("nan")
+    # every outcome below shares alpha, the groups tested and those excluded
+    result = partial(AnovaResult, alpha=alpha, groups=list(tested), excluded=excluded)
     if k < 2:
-        return AnovaResult(
-            nan,
-            nan,
-            0,
-            0,
-            nan,
-            False,
-            alpha,
-            list(tested),
-            excluded,
-            f"{k} group{'s' if k != 1 else ''} with >= 2 values; need >= 2",
-        )
+        reason = f"{k} group{'s' if k != 1 else ''} with >= 2 values; need >= 2"
+        return result(nan, nan, 0, 0, nan, False, reason=reason)
     n_total = sum(x.size for x in tested.values())
     df_b, df_w = k - 1, n_total - k
     allx = np.concatenate(list(tested.values()))
@@ -274,26 +265,14 @@ def anova(groups, alpha=ALPHA):
     # Decide the degenerate cases on relative size, so rounding in a constant group counts as 0.
     scale = max(1.0, float(np.abs(allx).max())) ** 2 * n_total
     if ss_total <= 1e-24 * scale:
-        return AnovaResult(
-            nan, nan, df_b, df_w, nan, False, alpha, list(tested), excluded, "all values identical"
-        )
+        return result(nan, nan, df_b, df_w, nan, False, reason="all values identical")
     eta2 = ss_between / ss_total
     if ss_within <= 1e-24 * scale:
-        return AnovaResult(
-            math.inf,
-            0.0,
-            df_b,
-            df_w,
-            eta2,
-            True,
-            alpha,
-            list(tested),
-            excluded,
-            "zero variance within every group; the groups differ",
-        )
+        reason = "zero variance within every group; the groups differ"
+        return result(math.inf, 0.0, df_b, df_w, eta2, True, reason=reason)
     F = (ss_between / df_b) / (ss_within / df_w)
     p = float(special.fdtrc(df_b, df_w, F))  # the F distribution's survival function
-    return AnovaResult(F, p, df_b, df_w, eta2, bool(p < alpha), alpha, list(tested), excluded)
+    return result(F, p, df_b, df_w, eta2, bool(p < alpha))
 
 
 def _ttest(x, y):
@@ -368,31 +347,15 @@ def pairwise_ttests(groups, alpha=ALPHA):
     for a, b in combinations(data, 2):
         x, y = data[a], data[b]
         t, p, reason = _ttest(x, y)
-        rows.append([a, b, float(x.mean() - y.mean()), t, p, x.size + y.size - 2, reason])
-    family = [i for i, r in enumerate(rows) if math.isfinite(r[4])]
-    p_holm = np.full(len(rows), np.nan)
-    alpha_holm = np.full(len(rows), np.nan)
-    reject = np.zeros(len(rows), dtype=bool)
+        diff, df = float(x.mean() - y.mean()), x.size + y.size - 2
+        # out of the Holm family (p_holm NaN, not significant) until it is found in it below
+        rows.append(PairwiseResult(a, b, diff, t, p, df, math.nan, math.nan, False, reason))
+    family = [r for r in rows if math.isfinite(r.p)]
     if family:
-        praw = np.array([rows[i][4] for i in family])
-        padj, rej, thresholds = holm(praw, alpha)
-        for j, i in enumerate(family):
-            p_holm[i], reject[i], alpha_holm[i] = padj[j], rej[j], thresholds[j]
-    return [
-        PairwiseResult(
-            a,
-            b,
-            diff,
-            t,
-            p,
-            int(df),
-            float(p_holm[i]),
-            float(alpha_holm[i]),
-            bool(reject[i]),
-            reason,
-        )
-        for i, (a, b, diff, t, p, df, reason) in enumerate(rows)
-    ]
+        p_holm, reject, thresholds = holm([r.p for r in family], alpha)
+        for r, p_adj, rejected, threshold in zip(family, p_holm, reject, thresholds):
+            r.p_holm, r.alpha_holm, r.significant = float(p_adj), float(threshold), bool(rejected)
+    return rows
 
 
 def compare(groups, measure="", alpha=ALPHA):
@@ -416,16 +379,6 @@ def compare(groups, measure="", alpha=ALPHA):
 
 
 def compare_all(table, alpha=ALPHA):
-    """:func:`compare` for several measures.
-
-    Parameters
-    ----------
-    table : mapping of str to (mapping of str to array_like)
-        ``{measure: {group: values}}``.
-    alpha : float
-
-    Returns
-    -------
-    dict of str to Comparison
-    """
+    """:func:`compare` for several measures: ``table`` ``{measure: {group: values}}`` (mappings
+    of str to mappings of str to array_like) gives ``{measure: Comparison}``."""
     return {str(m): compare(groups, m, alpha) for m, groups in table.items()}

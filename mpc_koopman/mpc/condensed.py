@@ -158,12 +158,7 @@ class CondensedQP(Formulation):
                 self.x_ref + np.vstack([self.e0, E.reshape(self.N, self.nx)]), s)
 
     def shift(self):
-        z, nu = self.z, self.nu
-        if z is None:
-            return None
-        out = np.empty_like(z)
-        out[:-nu], out[-nu:] = z[nu:], z[-nu:]
-        return out
+        return None if self.z is None else np.concatenate([self.z[self.nu :], self.z[-self.nu :]])
 
     def forget(self):
         self.z = None

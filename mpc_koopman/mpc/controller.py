@@ -8,7 +8,7 @@ import numpy as np
 import solvers
 from solvers import Status
 
-from ..errors import ArgumentError, DimensionError, UnknownNameError
+from ..errors import ArgumentError, UnknownNameError
 from ..linear_model import LinearModel
 from ..lqr import LQRController, lqr
 from ..validation import as_array, as_vector, check_box, check_scalar, check_symmetric_psd
@@ -234,14 +234,7 @@ class MPC:
             the limit.
         """
         t0 = time.perf_counter()
-        try:
-            x = np.asarray(x, dtype=float)
-        except OverflowError as exc:  # a Python int beyond the floats
-            raise ArgumentError("x must be finite, found a value beyond the float range") from exc
-        except (TypeError, ValueError) as exc:
-            raise ArgumentError(f"x must be a numeric array, got {type(x).__name__}") from exc
-        if x.shape != (self.model.nx,):
-            raise DimensionError(f"x must have shape ({self.model.nx},), got {x.shape}")
+        x = as_array(x, "x", shape=(self.model.nx,), finite=False)  # finite: checked below
         self._set_reference(x_ref)
         in_range = all(-STATE_LIMIT <= v <= STATE_LIMIT for v in x.tolist())  # False for NaN
         if not in_range and not np.isfinite(x).all():
@@ -360,12 +353,9 @@ class MPC:
 
 def _backend(solver, solver_options, time_budget):
     """The back end ``solver`` (not yet set up) with its settings checked."""
-    if solver_options is None:
-        options = {}
-    elif isinstance(solver_options, dict):
-        options = dict(solver_options)
-    else:
+    if solver_options is not None and not isinstance(solver_options, dict):
         raise TypeError(f"solver_options must be a dict, got {type(solver_options).__name__}")
+    options = dict(solver_options or {})
     for key in options:
         if not isinstance(key, str):
             raise ArgumentError(f"solver_options keys must be setting names (str), got "

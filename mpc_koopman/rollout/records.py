@@ -93,16 +93,13 @@ def trial_path(out, participant, phase, paradigm, trial):
 
 @dataclass(eq=False)
 class TrialRecord:
-    """The data of one trial; the constructor checks every field as the file format states.
+    """The data of one trial; the constructor checks every field as the file format (the
+    module's docstring) states.
 
     Attributes
     ----------
-    participant : str
-        A safe name (:func:`~mpc_koopman.validation.check_name`).
-    paradigm : str
-        One of :data:`PARADIGMS`, or ``"none"``.
-    phase : str
-        One of :data:`PHASES`.
+    participant, paradigm, phase : str
+        As the metadata of the same names.
     trial : int
         Index within its block (phase and paradigm), >= 0.
     seed : int
@@ -175,18 +172,8 @@ class TrialRecord:
         return self.outcome == "success"
 
     def meta(self):
-        return {
-            "format": FORMAT,
-            "version": FORMAT_VERSION,
-            "participant": self.participant,
-            "paradigm": self.paradigm,
-            "phase": self.phase,
-            "trial": self.trial,
-            "seed": self.seed,
-            "outcome": self.outcome,
-            "dt": self.dt,
-            "extra": self.extra,
-        }
+        values = {k: getattr(self, k) for k in (*_META, "extra")}
+        return {"format": FORMAT, "version": FORMAT_VERSION, **values}
 
     def save(self, path):
         """Write the record atomically to ``path``; returns the path.
@@ -197,14 +184,8 @@ class TrialRecord:
         detected on load), and a study writes hundreds of them.
         """
         buf = io.BytesIO()  # built in memory and written at once: cheaper than zip writes
-        np.savez(
-            buf,
-            X=self.X,
-            U_user=self.U_user,
-            U_opt=self.U_opt,
-            U_applied=self.U_applied,
-            meta=np.array(json_text(self.meta(), "the record's metadata")),
-        )
+        meta = np.array(json_text(self.meta(), "the record's metadata"))
+        np.savez(buf, **{k: getattr(self, k) for k in _ARRAYS}, meta=meta)
         write_bytes_atomic(path, buf.getbuffer(), durable=False)
         return Path(path)
 

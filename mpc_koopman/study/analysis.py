@@ -198,10 +198,9 @@ def _groups(rows, measure):
         for r in trials:
             if r["paradigm"] != p:
                 continue
-            if measure in ("time_s", "path_length", "cost") and not r["success"]:
-                per_person.setdefault(r["participant"], [])
-                continue
-            per_person.setdefault(r["participant"], []).append(float(r[measure]))
+            values = per_person.setdefault(r["participant"], [])  # a person with none counts
+            if r["success"] or measure not in ("time_s", "path_length", "cost"):
+                values.append(float(r[measure]))
         out[p] = [
             float(np.nanmean(v)) if v and not np.all(np.isnan(v)) else float("nan")
             for v in per_person.values()
@@ -216,16 +215,12 @@ def _judge(measure, comp):
     sig = {frozenset((p["a"], p["b"])): p["significant"] for p in comp["posthoc"]}
     if a["p"] is None:
         return False, "not testable (too few values)"
+    significant = "significant" if a["significant"] else "not significant"
     if measure == "success":
         user = means["user"]
         trend = user is not None and all(means[s] is not None and means[s] > user for s in SHARED)
         ok = trend and not a["significant"]
-        return ok, (
-            "trend "
-            + ("up" if trend else "not up")
-            + ", "
-            + ("significant" if a["significant"] else "not significant")
-        )
+        return ok, f"trend {'up' if trend else 'not up'}, {significant}"
     if measure == "agreement":
         return not a["significant"], "differs" if a["significant"] else "no difference"
     better = [
@@ -236,20 +231,12 @@ def _judge(measure, comp):
         and means["user"] is not None
         and means[s] < means["user"]
     ]
+    shared = f"ANOVA {significant}; {len(better)}/3 shared paradigms significantly"
     if measure == "ergodicity":
-        ok = a["significant"] and len(better) == 3
-        return (
-            ok,
-            f"ANOVA {'significant' if a['significant'] else 'not significant'}; "
-            f"{len(better)}/3 shared paradigms significantly more ergodic",
-        )
+        return a["significant"] and len(better) == 3, f"{shared} more ergodic"
     among = [k for k, v in sig.items() if v and "user" not in k]
     ok = a["significant"] and len(better) == 3 and not among
-    return ok, (
-        f"ANOVA {'significant' if a['significant'] else 'not significant'}; "
-        f"{len(better)}/3 shared paradigms significantly better than User; "
-        f"{len(among)} model pairs differ"
-    )
+    return ok, f"{shared} better than User; {len(among)} model pairs differ"
 
 
 def analyse(rows, models_dir=None, individuals=None):
@@ -312,32 +299,22 @@ def analyse(rows, models_dir=None, individuals=None):
         if len(models) >= 2:
             similarity = model_similarity(models)
     paradigm_trials = [r for r in rows if r["phase"] == "paradigm"]
-    training = {}
-    for r in rows:
-        if r["phase"] == "training":
-            training[r["participant"]] = training.get(r["participant"], 0) + 1
+    training = Counter(r["participant"] for r in rows if r["phase"] == "training")
     return {
         "n_trials": len(rows),
         "n_paradigm_trials": len(paradigm_trials),
         "participants": sorted({r["participant"] for r in paradigm_trials}),
         "outcomes": {
-            p: _count([r["outcome"] for r in paradigm_trials if r["paradigm"] == p])
+            p: dict(Counter(r["outcome"] for r in paradigm_trials if r["paradigm"] == p))
             for p in PARADIGMS
         },
-        "training_trials": training,
+        "training_trials": dict(training),
         "comparisons": comparisons,
         "model_similarity": similarity,
         "unreadable_models": unreadable,
         "findings": findings,
         "ergodicity_metric": {"sigma_m": 1.0, "coefficients_per_axis": 10},
     }
-
-
-def _count(values):
-    out = {}
-    for v in values:
-        out[v] = out.get(v, 0) + 1
-    return out
 
 
 def heatmaps(records, task, bins=(40, 27)):
@@ -357,8 +334,7 @@ def heatmaps(records, task, bins=(40, 27)):
             continue
         H, _, _ = heatmap(rec.X[:, plane], task.box, bins=bins, dt=rec.dt)
         out[(rec.paradigm, "success" if rec.success else "failure")] += H
-    box = np.asarray(task.box, dtype=float)
-    return out, [box[0, 0], box[0, 1], box[1, 0], box[1, 1]]
+    return out, list(np.asarray(task.box, dtype=float).ravel())  # [x_lo, x_hi, y_lo, y_hi]
 
 
 def write_results(results, path):

@@ -33,21 +33,14 @@ def _pyplot():
 
 
 def _bars(ax, comp, measure):
-    names = list(comp["summary"])
-    mean = [comp["summary"][n]["mean"] for n in names]
-    sem = [comp["summary"][n]["sem"] for n in names]
-    mean = [np.nan if m is None else m for m in mean]
-    sem = [0.0 if s is None else s for s in sem]
-    ax.bar(names, mean, yerr=sem, capsize=4, color=[COLORS[n] for n in names])
-    a = comp["anova"]
+    summary, a = comp["summary"], comp["anova"]
+    mean = [np.nan if g["mean"] is None else g["mean"] for g in summary.values()]
+    sem = [0.0 if g["sem"] is None else g["sem"] for g in summary.values()]
+    ax.bar(list(summary), mean, yerr=sem, capsize=4, color=[COLORS[n] for n in summary])
+    title = LABELS[measure]
     if a["F"] is not None and a["p"] is not None:
-        ax.set_title(
-            f"{LABELS[measure]}\nF({a['df_between']},{a['df_within']}) = {a['F']:.2f}, "
-            f"p = {a['p']:.3g}",
-            fontsize=9,
-        )
-    else:
-        ax.set_title(LABELS[measure], fontsize=9)
+        title += f"\nF({a['df_between']},{a['df_within']}) = {a['F']:.2f}, p = {a['p']:.3g}"
+    ax.set_title(title, fontsize=9)
     ax.tick_params(axis="x", labelsize=8)
 
 
@@ -60,22 +53,23 @@ def plot_all(results, maps, extent, out, goal=None, goal_radius=1.0):
     comps = results["comparisons"]
     paths = []
 
+    def save(fig, name):
+        paths.append(out / f"{name}.png")
+        fig.savefig(paths[-1], dpi=110)
+        plt.close(fig)
+
     fig, axes = plt.subplots(2, 2, figsize=(9, 7))
     for ax, m in zip(axes.flat, ["success", "time_s", "path_length", "cost"]):
         _bars(ax, comps[m], m)
     fig.suptitle("Measures by paradigm (mean +- s.e.m.; time, path, cost on successful trials)")
     fig.subplots_adjust(left=0.08, right=0.98, top=0.87, bottom=0.06, hspace=0.42, wspace=0.22)
-    paths.append(out / "measures.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    save(fig, "measures")
 
     for m in ("agreement", "ergodicity"):
         fig, ax = plt.subplots(figsize=(5, 4))
         _bars(ax, comps[m], m)
         fig.subplots_adjust(left=0.16, right=0.97, top=0.86, bottom=0.09)
-        paths.append(out / f"{m}.png")
-        fig.savefig(paths[-1], dpi=110)
-        plt.close(fig)
+        save(fig, m)
 
     fig, axes = plt.subplots(
         2, len(PARADIGMS), figsize=(3.2 * len(PARADIGMS), 5.2), sharex=True, sharey=True
@@ -99,7 +93,5 @@ def plot_all(results, maps, extent, out, goal=None, goal_radius=1.0):
             ax.set_title(f"{p} / {o} ({H.sum():.0f} s)", fontsize=9)
     fig.suptitle("Time spent in the (x, y) plane, log(1 + seconds)")
     fig.subplots_adjust(left=0.04, right=0.99, top=0.87, bottom=0.06, wspace=0.06, hspace=0.3)
-    paths.append(out / "heatmaps.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    save(fig, "heatmaps")
     return paths

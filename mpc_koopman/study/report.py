@@ -1,6 +1,7 @@
 """``report.md``: the study's numbers, tests and figures on one page."""
 
 from ..io import write_text_atomic
+from ..rollout import PARADIGMS
 from .analysis import MEASURES
 from .figures import LABELS
 
@@ -11,21 +12,22 @@ def _num(v, fmt=".3g"):
     return "-" if v is None else format(v, fmt)
 
 
+def _cell(g, with_n=False):
+    """A group summary ``g`` as "mean (sd)" or "mean (sd, n)"; "-" without a mean."""
+    if g is None or g["mean"] is None:
+        return "-"
+    n = f", {g['n']}" if with_n else ""
+    return f"{g['mean']:.3g} ({_num(g['sd'], '.2g')}{n})"
+
+
 def summary_table(results):
     """A plain-text table of per-paradigm means (sd) for the terminal."""
     comps = results["comparisons"]
-    names = ["user", "individual", "general", "expert"]
     width = 20
-    lines = [f"{'measure':12s}" + "".join(f"{n:>{width}s}" for n in names) + f"{'ANOVA p':>10s}"]
+    header = "".join(f"{n:>{width}s}" for n in PARADIGMS)
+    lines = [f"{'measure':12s}{header}{'ANOVA p':>10s}"]
     for m in MEASURES:
-        s = comps[m]["summary"]
-        cells = []
-        for n in names:
-            if n in s and s[n]["mean"] is not None:
-                cell = f"{s[n]['mean']:.3g} ({_num(s[n]['sd'], '.2g')})"
-            else:
-                cell = "-"
-            cells.append(f"{cell:>{width}s}")
+        cells = [f"{_cell(comps[m]['summary'].get(n)):>{width}s}" for n in PARADIGMS]
         lines.append(f"{m:12s}" + "".join(cells) + f"{_num(comps[m]['anova']['p']):>10s}")
     return "\n".join(lines)
 
@@ -100,15 +102,8 @@ def write_report(results, config, figures, path, people=()):
         "|---|---|---|---|---|---|",
     ]
     for m in MEASURES:
-        s, a = comps[m]["summary"], comps[m]["anova"]
-        cells = []
-        for n in ("user", "individual", "general", "expert"):
-            g = s.get(n)
-            cells.append(
-                "-"
-                if g is None or g["mean"] is None
-                else f"{g['mean']:.3g} ({_num(g['sd'], '.2g')}, {g['n']})"
-            )
+        a = comps[m]["anova"]
+        cells = [_cell(comps[m]["summary"].get(n), with_n=True) for n in PARADIGMS]
         test = (
             f"F({a['df_between']},{a['df_within']}) = {_num(a['F'], '.2f')}, p = {_num(a['p'])}"
             if a["F"] is not None
@@ -120,21 +115,19 @@ def write_report(results, config, figures, path, people=()):
         "## Post-hoc tests (Student t, Holm-Bonferroni), where the ANOVA is significant",
         "",
     ]
-    any_posthoc = False
-    for m in MEASURES:
-        for p in comps[m]["posthoc"]:
-            if not any_posthoc:
-                out += [
-                    "| measure | pair | mean diff | t | p | p (Holm) | significant |",
-                    "|---|---|---|---|---|---|---|",
-                ]
-                any_posthoc = True
-            out.append(
-                f"| {m} | {p['a']} - {p['b']} | {_num(p['mean_diff'])} | {_num(p['t'])} | "
-                f"{_num(p['p'])} | {_num(p['p_holm'])} | {'yes' if p['significant'] else 'no'} |"
-            )
-    if not any_posthoc:
+    posthoc = [(m, p) for m in MEASURES for p in comps[m]["posthoc"]]
+    if posthoc:
+        out += [
+            "| measure | pair | mean diff | t | p | p (Holm) | significant |",
+            "|---|---|---|---|---|---|---|",
+        ]
+    else:
         out.append("No ANOVA was significant, so no post-hoc test ran.")
+    for m, p in posthoc:
+        out.append(
+            f"| {m} | {p['a']} - {p['b']} | {_num(p['mean_diff'])} | {_num(p['t'])} | "
+            f"{_num(p['p'])} | {_num(p['p_holm'])} | {'yes' if p['significant'] else 'no'} |"
+        )
     sim = results.get("model_similarity")
     out += ["", "## Similarity of the Individual models", ""]
     if sim:
