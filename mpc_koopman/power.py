@@ -29,6 +29,8 @@ __all__ = [
     "n_for_power",
     "mean_difference_ci",
     "judge_null",
+    "power_summary",
+    "null_verdict",
     "SMALLEST_OF_INTEREST",
     "TARGET_POWER",
 ]
@@ -125,3 +127,78 @@ def judge_null(x, y, smallest=SMALLEST_OF_INTEREST):
     bound = smallest * sd
     verdict = "absent" if -bound < low and high < bound else "underpowered"
     return verdict, (low, high), bound
+
+
+def _finite(values):
+    arr = np.asarray(values, dtype=float)
+    return arr[np.isfinite(arr)]
+
+
+def _none(value):
+    return value if value is None or math.isfinite(value) else None
+
+
+def power_summary(groups, anova, against="user", alpha=0.05):
+    """Effect sizes and power of one measure (JSON-ready; NaN and inf as None).
+
+    Parameters
+    ----------
+    groups : mapping of str to array_like
+        The values per paradigm the ANOVA was run on.
+    anova : dict
+        Its :class:`~mpc_koopman.stats.AnovaResult` as a dict (``eta_squared``, ``groups``,
+        ``df_within``).
+    against : str
+        The group each other one is compared with (User Control).
+
+    Returns
+    -------
+    dict
+        ``cohens_f``, ``power`` (at the observed f), ``n_per_group_80`` (None: out of reach),
+        and ``pairs``: per other group, ``d``, ``power``, ``n_per_group_80``, ``ci`` (of the
+        difference from ``against``) and ``verdict`` (:func:`judge_null`).
+    """
+    tested = list(anova.get("groups") or [])
+    k = len(tested)
+    eta2 = anova.get("eta_squared")
+    f = cohens_f(eta2) if eta2 is not None else math.nan
+    n_total = (anova.get("df_within") or 0) + k
+    out = {
+        "cohens_f": _none(f),
+        "power": _none(anova_power(f, k, n_total, alpha)),
+        "n_per_group_80": n_for_power(lambda n: anova_power(f, k, k * n, alpha)),
+        "pairs": {},
+    }
+    if against not in groups:
+        return out
+    y = _finite(groups[against])
+    for name, values in groups.items():
+        if name == against:
+            continue
+        x = _finite(values)
+        d = cohens_d(x, y)
+        verdict, (low, high), _ = judge_null(x, y)
+        out["pairs"][name] = {
+            "d": _none(d),
+            "power": _none(ttest_power(d, x.size, y.size, alpha)),
+            "n_per_group_80": n_for_power(lambda n, d=d: ttest_power(d, n, n, alpha)),
+            "ci": [_none(low), _none(high)],
+            "verdict": verdict,
+        }
+    return out
+
+
+def null_verdict(summary):
+    """A line on a non-significant result: the ANOVA's power at the observed effect, the
+    participants per group 80 % power would need, and per pair whether the effect is absent
+    or the study underpowered (its interval)."""
+    f, power, n80 = summary["cohens_f"], summary["power"], summary["n_per_group_80"]
+    parts = []
+    if f is not None and power is not None:
+        need = f"{n80} per group" if n80 is not None else "out of reach"
+        parts.append(f"power {power:.2f} at the observed f = {f:.2f} (80 % needs {need})")
+    for name, pair in summary["pairs"].items():
+        low, high = pair["ci"]
+        if low is not None and high is not None:
+            parts.append(f"{name} - user {pair['verdict']} [{low:.3g}, {high:.3g}]")
+    return "; ".join(parts)

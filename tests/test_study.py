@@ -17,6 +17,7 @@ from mpc_koopman.study import (
     TrialRecord,
     latin_square,
     paradigm_order,
+    report,
     run,
     trial_path,
     trial_seed,
@@ -368,3 +369,31 @@ def test_demo_command_writes_the_report_set(tmp_path, capsys):
         assert (out / name).exists(), name
     assert main(["demo", "--help"]) == 0
     assert "16 participants" in capsys.readouterr().out
+
+
+def test_results_carry_power_model_quality_and_why_a_finding_failed(small_study):
+    out, results = small_study
+    saved = json.loads((out / "results.json").read_text())
+    for m, s in saved["power"].items():
+        assert set(s) == {"cohens_f", "power", "n_per_group_80", "pairs"}, m
+        for pair in s["pairs"].values():
+            assert pair["verdict"] in ("absent", "underpowered", "-")
+    for f in saved["findings"]:
+        if not f["reproduced"] and "not testable" not in f["detail"]:
+            assert "power" in f["detail"] or " - user " in f["detail"], f
+    quality = saved["model_quality"]
+    assert {"P01", "P02", "general", "expert"} <= set(quality)
+    for q in quality.values():
+        assert 0.0 <= q["autonomous_success"] <= 1.0
+        assert q["prediction_error"] is None or q["prediction_error"] > 0.0
+    text = (out / "report.md").read_text()
+    assert "## Effect sizes and power" in text and "## Model quality" in text
+    assert "## Within-subject analysis" not in text
+
+
+def test_the_within_subject_analysis_is_an_option_of_the_report(small_study, task):
+    out, _ = small_study
+    results = report(out, task, within=True)
+    assert set(results["within_subject"]) == {"anova_rm", "mixed_success"}
+    assert "## Within-subject analysis" in (out / "report.md").read_text()
+    report(out, task)  # leave the fixture's folder as the other tests expect it

@@ -15,7 +15,7 @@ def _rows(values, measure="cost", trials=1):
         for paradigm, v in zip(PARADIGMS, per_paradigm):
             for _ in range(trials):
                 rows.append({"participant": f"P{i + 1:02d}", "phase": "paradigm",
-                             "paradigm": paradigm, measure: v})
+                             "paradigm": paradigm, "success": 1.0, measure: v})
     rows.append({"participant": "P01", "phase": "training", "paradigm": "none", measure: 1e9})
     return rows
 
@@ -37,6 +37,12 @@ def test_repeated_measures_anova_gives_the_hand_computed_f():
     from scipy import stats
 
     assert got["p"] == pytest.approx(stats.f.sf(F, 3, 15), rel=1e-9)
+
+
+def test_time_path_and_cost_count_successful_trials_only():
+    rows = _rows([[1.0, 2.0, 3.0, 4.0], [2.0, 2.5, 3.5, 4.1], [0.5, 1.0, 2.2, 3.0]])
+    failed = [dict(r, success=0.0, cost=1e6) for r in rows if r["phase"] == "paradigm"]
+    assert repeated_measures_anova(rows + failed, "cost") == repeated_measures_anova(rows, "cost")
 
 
 def test_participants_missing_a_paradigm_are_left_out_and_degenerate_cases_say_why():

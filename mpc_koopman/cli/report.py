@@ -12,6 +12,8 @@ def register(sub):
         "from the trial files under DIR (a study's --out or a session folder).",
     )
     p.add_argument("folder", type=in_folder, metavar="DIR")
+    p.add_argument("--within-subject", action="store_true",
+                   help="add the repeated-measures ANOVA and a mixed model of success")
     add_scenario_option(p, "scenario whose task defines the measures")
     p.set_defaults(func=run)
 
@@ -19,7 +21,7 @@ def register(sub):
 def run(args):
     from ..study import report, summary_table
 
-    results = report(args.folder, load_scenario(args.scenario))
+    results = report(args.folder, load_scenario(args.scenario), within=args.within_subject)
     print(summary_table(results))
     for kind in ("files", "models"):
         skipped = results.get(f"unreadable_{kind}") or []

@@ -56,6 +56,12 @@ def add_study_options(p, *, participants, trials, seed):
         help="cap on training trials (default %(default)s)",
     )
     p.add_argument(
+        "--within-subject",
+        action="store_true",
+        help="add the within-subject analysis (repeated-measures ANOVA of the participants' "
+        "means, a mixed model of success) to the report",
+    )
+    p.add_argument(
         "--population",
         type=population,
         default="calibrated",
@@ -157,7 +163,8 @@ def run(args):
     config.check_task(task)
     with executor_for(args) as executor:
         results = run_study(
-            config, task, args.out, executor=executor, progress=not args.no_progress
+            config, task, args.out, executor=executor, progress=not args.no_progress,
+            within=args.within_subject,
         )
     print(summary_table(results))
     print()

@@ -17,7 +17,15 @@ from ..errors import ArgumentError, ModelFileError
 from ..io import read_json_object
 from ..rollout import PARADIGMS, PHASES, TrialRecord, trial_path
 from ..validation import check_name
-from .analysis import analyse, heatmaps, load_trials, trial_rows, write_csv, write_results
+from .analysis import (
+    MEASURES,
+    analyse,
+    heatmaps,
+    load_trials,
+    trial_rows,
+    write_csv,
+    write_results,
+)
 from .protocol import StudyConfig, latin_square, paradigm_order, trial_seed
 from .report import summary_table, write_report
 from .runner import fit_group_model, load_or_fly, run_study
@@ -45,13 +53,17 @@ __all__ = [
 ]
 
 
-def report(folder, task, records=None):
+def report(folder, task, records=None, within=False):
     """(Re-)analyse the trial files under ``folder``: write ``trials.csv``, ``results.json``,
     the figures and ``report.md`` there; returns the results dict.
 
     Works on any folder of trial files (a synthetic study or sessions with people); uses
     ``study.json`` for the participant order and config when present. ``records``, the
     folder's TrialRecords already in memory (a study just run), saves reading them back.
+    Beside the paper's analysis, the results hold each measure's effect sizes and power
+    (:mod:`~mpc_koopman.power`), each model's quality
+    (:mod:`~mpc_koopman.study.model_quality`) and, with ``within``, the within-subject
+    analysis (:mod:`~mpc_koopman.study.within`).
     """
     folder = Path(folder)
     records, bad = load_trials(folder, task) if records is None else (list(records), [])
@@ -66,6 +78,11 @@ def report(folder, task, records=None):
     )
     results = analyse(rows, folder / "models", individuals)
     results["unreadable_files"] = bad
+    results["model_quality"] = _model_quality(folder / "models", records, task, config)
+    if within:
+        from .within import within_subject
+
+        results["within_subject"] = within_subject(rows, MEASURES)
     write_results(results, folder / "results.json")
     from .figures import plot_all
 
@@ -76,6 +93,27 @@ def report(folder, task, records=None):
     )
     write_report(results, config, figures, folder / "report.md", population)
     return results
+
+
+def _model_quality(models_dir, records, task, config):
+    """:func:`~mpc_koopman.study.model_quality.model_quality` of the readable models of the
+    folder (the study's controller options, or the defaults without a readable config)."""
+    from ..linear_model import LinearModel
+    from .model_quality import model_quality
+
+    try:
+        options = StudyConfig(**config) if config else StudyConfig()
+    except (TypeError, ArgumentError):
+        options = StudyConfig()
+    models = {}
+    for path in sorted(Path(models_dir).glob("*.npz")):
+        try:
+            model = LinearModel.load(path)
+        except ModelFileError:
+            continue  # listed among the unreadable models by the analysis
+        if (model.nx, model.nu) == (task.nx, task.nu):
+            models[path.stem] = model
+    return model_quality(models, records, task, options)
 
 
 def _study_meta(path, bad):
@@ -102,7 +140,7 @@ def _study_meta(path, bad):
         return None, []
 
 
-def run(config, task, out, executor=None, progress=True):
+def run(config, task, out, executor=None, progress=True, within=False):
     """Run or resume a study, then :func:`report` on it; returns the results dict."""
     ran = run_study(config, task, out, executor=executor, progress=progress)
-    return report(out, task, records=ran["records"])
+    return report(out, task, records=ran["records"], within=within)

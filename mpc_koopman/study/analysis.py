@@ -254,12 +254,17 @@ def analyse(rows, models_dir=None, individuals=None):
     individuals : list of str, optional
         The participants whose models count as Individual models.
     """
+    from ..power import null_verdict, power_summary
     from ..stats import compare
 
-    comparisons = {m: compare(_groups(rows, m), measure=m).to_dict() for m in MEASURES}
+    groups = {m: _groups(rows, m) for m in MEASURES}
+    comparisons = {m: compare(groups[m], measure=m).to_dict() for m in MEASURES}
+    power = {m: power_summary(groups[m], comparisons[m]["anova"]) for m in MEASURES}
     findings = []
     for m in MEASURES:
         ok, detail = _judge(m, comparisons[m])
+        if not ok and comparisons[m]["anova"]["p"] is not None:
+            detail += f" ({null_verdict(power[m])})"
         a = comparisons[m]["anova"]
         claim, paper = FINDINGS[m]
         findings.append(
@@ -310,6 +315,7 @@ def analyse(rows, models_dir=None, individuals=None):
         },
         "training_trials": dict(training),
         "comparisons": comparisons,
+        "power": power,
         "model_similarity": similarity,
         "unreadable_models": unreadable,
         "findings": findings,

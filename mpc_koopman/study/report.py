@@ -58,6 +58,69 @@ def _population(name, people):
     return out + ["", "(delay in steps; see `mpc_koopman.pilots.Traits` for the units.)", ""]
 
 
+def _power(power):
+    """Effect sizes, power and the participants 80 % power would need, per measure."""
+    if not power:
+        return []
+    out = ["", "## Effect sizes and power", "",
+           "Cohen's f of the ANOVA and the power of the F test at that effect; per shared "
+           "paradigm, Cohen's d against User Control, its power, the 95 % interval of the "
+           "difference, and whether an effect of 0.5 sd is excluded (absent) or not "
+           "(underpowered). N80: participants (or trials, for ergodicity) per paradigm for "
+           "80 % power at the observed effect.", "",
+           "| measure | f | power | N80 | pair | d | power | N80 | interval | verdict |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
+    for m, s in power.items():
+        head = f"| {LABELS[m]} | {_num(s['cohens_f'], '.2f')} | {_num(s['power'], '.2f')} | " \
+               f"{_num(s['n_per_group_80'], 'd')} |"
+        if not s["pairs"]:
+            out.append(head + " - | - | - | - | - | - |")
+        for i, (name, pair) in enumerate(s["pairs"].items()):
+            low, high = pair["ci"]
+            out.append((head if i == 0 else "| | | | |")
+                       + f" {name} | {_num(pair['d'], '.2f')} | {_num(pair['power'], '.2f')}"
+                       f" | {_num(pair['n_per_group_80'], 'd')} | [{_num(low)}, {_num(high)}]"
+                       f" | {pair['verdict']} |")
+    return out
+
+
+def _model_quality(quality):
+    """Each learned model flying alone, and its prediction error."""
+    if not quality:
+        return []
+    out = ["", "## Model quality", "",
+           "Each model's controller alone (the autonomy gate) from the User Control trials' "
+           "starts, and its relative RMS error over 50-step open-loop predictions on those "
+           "held-out trials.", "",
+           "| model | autonomous success | prediction error |", "|---|---|---|"]
+    for name, q in quality.items():
+        out.append(f"| {name} | {_num(q['autonomous_success'], '.2f')} | "
+                   f"{_num(q['prediction_error'], '.3f')} |")
+    return out
+
+
+def _within(within):
+    """The within-subject analysis, when it ran."""
+    if not within:
+        return []
+    out = ["", "## Within-subject analysis", "",
+           "Repeated-measures ANOVA of the per-participant means (participants with every "
+           "paradigm):", "", "| measure | F | df | p | participants |", "|---|---|---|---|---|"]
+    for m, a in within["anova_rm"].items():
+        test = (f"{a['F']:.2f} | {a['df_num']}, {a['df_den']} | {_num(a['p'])}"
+                if a["F"] is not None else f"- | - | {a['reason']}")
+        out.append(f"| {LABELS[m]} | {test} | {a['participants']} |")
+    mixed = within["mixed_success"]
+    out += ["", "Mixed-effects model of success (random intercept per participant), "
+            "against User Control:", ""]
+    if not mixed["effects"]:
+        out.append(mixed["reason"])
+    for name, e in mixed["effects"].items():
+        out.append(f"- {name}: {e['coef']:+.3f} [{e['ci_low']:+.3f}, {e['ci_high']:+.3f}], "
+                   f"p = {_num(e['p'])}")
+    return out
+
+
 def write_report(results, config, figures, path, people=()):
     """Write ``report.md`` at ``path`` from the analysis results, the figure paths and the
     participants of ``study.json`` (dicts with ``group`` and ``traits``; none: no table of
@@ -140,6 +203,9 @@ def write_report(results, config, figures, path, people=()):
         )
     else:
         out.append("Fewer than two Individual models: no similarity computed.")
+    out += _power(results.get("power", {}))
+    out += _model_quality(results.get("model_quality", {}))
+    out += _within(results.get("within_subject"))
     out += ["", "## Outcomes of the paradigm trials", ""]
     for p, counts in results["outcomes"].items():
         out.append(

@@ -4,7 +4,7 @@ independent groups).
 
 * :func:`repeated_measures_anova`: the repeated-measures ANOVA of the per-participant means
   of a measure (``statsmodels``' ``AnovaRM``), over the participants with a value in every
-  paradigm.
+  paradigm (time, path length and cost: on successful trials, as the paper).
 * :func:`mixed_success`: a linear mixed-effects model of per-trial success (``MixedLM``):
   paradigm as a fixed effect against User Control, participant as a random intercept.
 
@@ -18,31 +18,36 @@ import warnings
 
 import numpy as np
 
-from ..rollout import PARADIGMS
-
 __all__ = ["repeated_measures_anova", "mixed_success", "within_subject"]
+
+
+#: Measured on successful trials only, as in the paper's analysis.
+ON_SUCCESS = ("time_s", "path_length", "cost")
 
 
 def _paradigm_rows(rows, measure):
     return [(r["participant"], r["paradigm"], float(r[measure])) for r in rows
             if r["phase"] == "paradigm" and r.get(measure) is not None
-            and math.isfinite(float(r[measure]))]
+            and math.isfinite(float(r[measure]))
+            and (measure not in ON_SUCCESS or r.get("success"))]
 
 
 def repeated_measures_anova(rows, measure):
     """``{"F", "df_num", "df_den", "p", "participants", "reason"}`` of the repeated-measures
-    ANOVA of ``measure``'s per-participant means over the paradigms."""
+    ANOVA of ``measure``'s per-participant means over the paradigms it has values in (time,
+    path length and cost on successful trials)."""
     import pandas as pd
     from statsmodels.stats.anova import AnovaRM
 
     data = pd.DataFrame(_paradigm_rows(rows, measure), columns=["participant", "paradigm", "y"])
     means = data.groupby(["participant", "paradigm"], as_index=False)["y"].mean()
-    complete = means.groupby("participant")["paradigm"].transform("nunique") == len(PARADIGMS)
+    present = means["paradigm"].nunique()
+    complete = means.groupby("participant")["paradigm"].transform("nunique") == present
     means = means[complete]
     n = means["participant"].nunique()
     out = {"F": None, "df_num": None, "df_den": None, "p": None, "participants": int(n),
            "reason": ""}
-    if n < 2:
+    if n < 2 or present < 2:
         out["reason"] = "fewer than 2 participants with a value in every paradigm"
         return out
     Y = means.pivot(index="participant", columns="paradigm", values="y").to_numpy()
