@@ -262,7 +262,8 @@ def _bootstrap(diffs, rng):
     idx = rng.integers(0, len(diffs), size=(BOOTSTRAP, len(diffs)))
     boot = diffs[idx].mean(axis=1)
     low, high = np.quantile(boot, [0.025, 0.975])
-    return round(float(diffs.mean()), 12), round(float(low), 12), round(float(high), 12)
+    # (rounded: no last-bit noise in the tables; + 0.0: no "-0")
+    return tuple(round(float(v), 12) + 0.0 for v in (diffs.mean(), low, high))
 
 
 def write_table(rows, path):
