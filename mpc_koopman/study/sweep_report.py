@@ -110,7 +110,9 @@ def write_sweep_md(spec, effect_rows, figures, path):
             best = max(mine, key=lambda r: r["effect"], default=None)
             line = (f"- `{gate}`: success raised significantly at {len(up)} of {len(mine)} "
                     f"grid points, lowered at {len(down)}.")
-            if up:
+            if up and len(up) == len(mine):
+                line += " Rescued: every grid point."
+            elif up:
                 line += " Rescued: " + "; ".join(_point(r, axes) for r in up) + "."
             if best is not None:
                 line += (f" Largest effect {best['effect']:+.2f} "
