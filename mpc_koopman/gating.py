@@ -118,6 +118,9 @@ class Gate(ABC):
     """
 
     name = ""
+    #: Whether the rule needs the systems' states and a model (a
+    #: :class:`~mpc_koopman.safety.StateGate`); the rule of every other gate is on the inputs.
+    needs_state = False
 
     def __init__(self, dead_low=None, dead_high=None, nu=None):
         if nu is not None:
@@ -315,6 +318,12 @@ def get(spec, **overrides):
     return REGISTRY.get(spec, **overrides)
 
 
-def names():
-    """Registered gate names."""
-    return REGISTRY.names()
+def names(needs_state=None):
+    """Registered gate names, sorted; ``needs_state`` True or False: only the gates that do
+    (the state gates of :mod:`~mpc_koopman.safety`) or do not need the systems' states."""
+    factories = dict(REGISTRY.items())
+    return [n for n in REGISTRY.names()
+            if needs_state is None or factories[n].needs_state == needs_state]
+
+
+from . import safety  # noqa: E402, F401  (registers the state gates: safety-filter, sampled-filter)

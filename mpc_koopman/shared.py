@@ -57,6 +57,10 @@ class SharedController:
         Bounds of the applied input (``-inf``/``inf`` for none); default the controller's.
     on_failure : {"user", "zero"}
         What to apply when u* is unavailable.
+    safe_set : (H, h), optional
+        The safe set ``H x <= h`` of a gate that needs one (a
+        :class:`~mpc_koopman.safety.StateGate` not yet bound): the gate is bound to it, to
+        the controller's ``model`` and to the bounds of the applied input.
 
     Raises
     ------
@@ -70,7 +74,8 @@ class SharedController:
         checks run on the first step).
     """
 
-    def __init__(self, controller, gate, x_ref, u_min=None, u_max=None, on_failure="user"):
+    def __init__(self, controller, gate, x_ref, u_min=None, u_max=None, on_failure="user",
+                 safe_set=None):
         if not callable(getattr(controller, "control", None)):
             raise TypeError("controller must have a control(x, x_ref) method")
         if not callable(gate):
@@ -102,6 +107,11 @@ class SharedController:
             self._set_nu(nu)
         else:  # scalar bounds; nu comes with the first step
             _check_box(self.u_min, self.u_max)
+        if getattr(gate, "needs_state", False) and not gate.bound:
+            if safe_set is None or getattr(controller, "model", None) is None or nu is None:
+                raise ArgumentError(f"the {gate.name} gate needs a safe_set and a controller "
+                                    "with a model")
+            self.gate = gate.bind(controller.model, safe_set, self.u_min, self.u_max)
 
     def _set_nu(self, nu):
         """Check the bounds and the gate against ``nu`` inputs; keep the bounds as (nu,)."""
@@ -138,7 +148,8 @@ class SharedController:
             if not finite:  # (raw is finite iff the state is and nothing overflowed)
                 U_opt, ok, error = propose(law, X, self._nu, finite_only=False)
             status = law_status(U_opt, raw)
-        U, agree, used, fault = arbitrate(self.gate, U_user, U_opt, ok, self._zero, *self._box)
+        U, agree, used, fault = arbitrate(self.gate, U_user, U_opt, ok, self._zero, *self._box,
+                                          X=X)
         u_opt, agree, reason = U_opt[0], agree[0], None
         if used is not None:
             ((reason, status),) = _failures(X, U_opt, used, error, status)
@@ -158,7 +169,8 @@ class SharedController:
         X, U_user = self._inputs(X, U_user, ("X", "U_user"), 2)
         control = partial(control_batch, self.controller, x_ref=self.x_ref)
         U_opt, ok, error = propose(control, X, self._nu)
-        U, agree, used, fault = arbitrate(self.gate, U_user, U_opt, ok, self._zero, *self._box)
+        U, agree, used, fault = arbitrate(self.gate, U_user, U_opt, ok, self._zero, *self._box,
+                                          X=X)
         status = getattr(self.controller, "status", None)
         if used is None:
             failures = [(None, status)] * len(X)
@@ -263,7 +275,7 @@ def propose(control, X, nu, *, finite_only=True):
     return np.where(ok[:, None], U_opt, np.nan), ok, None
 
 
-def arbitrate(gate, U_user, U_opt, ok, zero, low, high):
+def arbitrate(gate, U_user, U_opt, ok, zero, low, high, X=None):
     """The gate and the failure policy on k rows: the second half.
 
     ``gate`` is a :class:`Gate` (one :meth:`~Gate.apply` for all rows) or a plain
@@ -271,7 +283,9 @@ def arbitrate(gate, U_user, U_opt, ok, zero, low, high):
     ``U_user`` (k, nu): a non-finite entry reads as 0. ``U_opt``, ``ok``: as :func:`propose`
     returns them (the gate gets 0 for a missing u*; its output there is not used). ``zero``,
     bool or (k,): where the fallback is all actuators off (else the user's input). ``low``,
-    ``high`` (nu,) or (k, nu): the bounds of the applied input.
+    ``high`` (nu,) or (k, nu): the bounds of the applied input. ``X`` (k, nx): the states,
+    for a gate that needs them (``gate.needs_state``, a :class:`~mpc_koopman.safety.StateGate`;
+    a missing state's row is 0 for it, and its output there is not used).
 
     Returns
     -------
@@ -296,8 +310,11 @@ def arbitrate(gate, U_user, U_opt, ok, zero, low, high):
             U_user = np.where(finite, U_user, 0.0)
     if ok is not None:
         U_opt = np.where(ok[:, None], U_opt, 0.0)
-    apply = gate.apply if Gate in type(gate).__mro__ else partial(_apply_each, gate)
-    U, agree = apply(U_user, U_opt)
+    if getattr(gate, "needs_state", False):
+        U, agree = gate.apply(U_user, U_opt, np.where(np.isfinite(X), X, 0.0))
+    else:
+        apply = gate.apply if Gate in type(gate).__mro__ else partial(_apply_each, gate)
+        U, agree = apply(U_user, U_opt)
     if type(U) is not np.ndarray or U.dtype != float or U.shape != U_user.shape:
         U = _checked(U, *U_user.shape, _BAD_GATE)
     used = ok

@@ -46,6 +46,9 @@ class Task:
         ``pilot(x) -> u``: a heuristic policy that flies the task (the synthetic participants'
         core).
     state_names, input_names : tuple of str
+    safe_set : (H, h) or None
+        The safe set ``H x <= h`` (H (m, nx), h (m,)) of the minimal-intervention gates
+        (:mod:`~mpc_koopman.safety`); None: the task has none.
     """
 
     name: str
@@ -64,6 +67,7 @@ class Task:
     pilot: Callable
     state_names: tuple = ()
     input_names: tuple = ()
+    safe_set: tuple | None = None
     extra: dict = field(default_factory=dict)
 
     @property

@@ -234,7 +234,10 @@ GATE_CHECKS = [
     check_gate_agreement_compares_effective_signs,
     check_gate_rule_promise,
 ]
-GATE_CASES = [f"{name}@{variant}" for name in gating.names() for variant in GATE_VARIANTS]
+# The state gates (mpc_koopman.safety) need a model and a state: their battery is in
+# tests/test_safety.py, generated from the same registry.
+GATE_CASES = [f"{name}@{variant}" for name in gating.names(needs_state=False)
+              for variant in GATE_VARIANTS]
 
 
 @pytest.mark.parametrize("case, check", generate("gate", GATE_CASES, GATE_CHECKS))

@@ -89,7 +89,7 @@ def test_agreement_and_spec_round_trip():
     assert isinstance(g, gating.Magnitude) and g.delta == 0.25
     assert gating.get(g.spec).delta == 0.25
     np.testing.assert_array_equal(g.agreement([0.5, -0.5], [0.1, 0.2]), [True, False])
-    assert set(gating.names()) == {
+    assert set(gating.names(needs_state=False)) == {
         "half-plane",
         "magnitude",
         "replace",
@@ -153,7 +153,7 @@ def _variants(name):
     ]
 
 
-@pytest.mark.parametrize("name", gating.names())
+@pytest.mark.parametrize("name", gating.names(needs_state=False))
 def test_every_gate_is_a_value_its_spec_and_a_pickle_give_back(name):
     gates = _variants(name)
     for gate in gates:
@@ -183,7 +183,7 @@ def test_a_users_gate_is_a_value_through_its_init_parameters():
     assert _Negating() != gating.HalfPlane()  # same parameters, another class
 
 
-GATES = [*(pytest.param(name, id=name) for name in gating.names()), "negating", "scaled"]
+GATES = [*(pytest.param(name, id=name) for name in gating.names(needs_state=False)), "negating", "scaled"]
 
 
 def _gate(name, zones):
@@ -212,7 +212,7 @@ def test_the_rule_on_rows_equals_one_system_at_a_time(name, dead, uu, uo):
         np.testing.assert_array_equal(agree[i], gate.agreement(uu[i], uo[i]))
 
 
-@pytest.mark.parametrize("name", gating.names())
+@pytest.mark.parametrize("name", gating.names(needs_state=False))
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
 def test_a_gate_called_directly_refuses_non_finite_inputs(name, bad):
     gate = gating.get(name, **LANDER_DEAD)

@@ -34,7 +34,7 @@ from tests import tally
 CLEAN = (ArgumentError, DimensionError, UnknownNameError)
 TALLY = Counter()
 HANG_SECONDS = 20  # far above any case here (all take milliseconds): only a real hang trips it
-GATE_NAMES = gating.names()
+GATE_NAMES = gating.names(needs_state=False)
 BASIS_NAMES = basis.names()
 SETTINGS = settings(deadline=None, suppress_health_check=[HealthCheck.too_slow])
 

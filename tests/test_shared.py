@@ -40,7 +40,7 @@ def lqr_ctrl():
     return LQRController(LinearModel(A, B), np.eye(2), np.eye(2), u_min=-1, u_max=1)
 
 
-@pytest.mark.parametrize("spec", gating.names())
+@pytest.mark.parametrize("spec", gating.names(needs_state=False))
 def test_step_applies_the_gate(spec, lqr_ctrl):
     sc = SharedController(lqr_ctrl, gating.get(spec), x_ref=[0.0, 0.0])
     x, uu = np.array([0.5, -0.2]), np.array([0.3, -0.9])
@@ -168,7 +168,7 @@ def _gate(spec, zones):
     return _Broken(**zones) if spec == "broken" else gating.get(spec, **zones)
 
 
-@pytest.mark.parametrize("spec", [*gating.names(), "broken"])
+@pytest.mark.parametrize("spec", [*gating.names(needs_state=False), "broken"])
 @pytest.mark.parametrize("dead", [False, True], ids=["raw-signs", "dead-zones"])
 @pytest.mark.parametrize("on_failure", ["user", "zero"])
 def test_the_batch_step_equals_the_step_row_by_row(spec, dead, on_failure):
@@ -248,7 +248,7 @@ def test_a_controller_of_another_shape_is_refused_in_a_batch(lqr_ctrl):
         propose(lambda X: np.zeros((1, 2)), np.zeros((3, 2)), 2)
 
 
-@pytest.mark.parametrize("name", gating.names())
+@pytest.mark.parametrize("name", gating.names(needs_state=False))
 def test_a_subclass_defining_only_its_rule_gets_the_batch_path_and_the_same_answers(name):
     """A user's subclass of each registered gate that only (re)defines ``rule``: one call of
     its rule serves all k systems of a batch, and the answers are the gate's, to the bit."""

@@ -349,7 +349,7 @@ class Fleet:
                       for g in np.unique(gid).tolist()]
         for gate, rows, good in groups:
             u[rows] = arbitrate(gate, u_user[rows], u_opt[rows], good, self._zero[rows],
-                                self._blo[rows], self._bhi[rows])[0]
+                                self._blo[rows], self._bhi[rows], X=X[rows])[0]
 
     def _land(self, s):
         """End the trial in slot ``s``: its result, and the slot freed (the last slot's trial

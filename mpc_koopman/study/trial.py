@@ -41,7 +41,8 @@ def shared_control(model, task, config):
     from ..shared import SharedController
 
     gate = make_gate(task, config)
-    shared = SharedController(make_controller(model, task, config), gate, task.x_goal)
+    shared = SharedController(make_controller(model, task, config), gate, task.x_goal,
+                              safe_set=task.safe_set)
     return shared, {
         "gate": gate.spec,
         "controller": config.controller,

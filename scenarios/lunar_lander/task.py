@@ -14,6 +14,38 @@ from .success import SuccessTest
 __all__ = ["make_task"]
 
 
+#: The safe set's limits: the screen's sides (m, with a margin), the tilt (rad), the spin
+#: (rad/s), and the descent speed, 1 m/s at the pad's height growing 0.8 m/s per metre above.
+SAFE_X, SAFE_TILT, SAFE_SPIN = (0.5, W - 0.5), 0.6, 1.5
+SAFE_DESCENT, SAFE_DESCENT_SLOPE = 1.0, 0.8
+
+
+def safe_set():
+    """The lander's safe set ``H x <= h`` for the minimal-intervention gates: inside the
+    screen (x in [0.5, 19.5] m, y <= H), |theta| <= 0.6 rad, |omega| <= 1.5 rad/s, and
+    descending no faster than 1 m/s + 0.8 m/s per metre above the pad (y = H / 4):
+    -vy <= 1 + 0.8 (y - H / 4). Returns (H (8, 6), h (8,))."""
+    rows, h = [], []
+
+    def row(coefs, bound):
+        r = np.zeros(6)
+        for i, a in coefs.items():
+            r[i] = a
+        rows.append(r)
+        h.append(bound)
+
+    row({0: 1.0}, SAFE_X[1])
+    row({0: -1.0}, -SAFE_X[0])
+    row({1: 1.0}, H)
+    row({2: 1.0}, SAFE_TILT)
+    row({2: -1.0}, SAFE_TILT)
+    row({5: 1.0}, SAFE_SPIN)
+    row({5: -1.0}, SAFE_SPIN)
+    # -vy - slope * y <= descent - slope * pad
+    row({4: -1.0, 1: -SAFE_DESCENT_SLOPE}, SAFE_DESCENT - SAFE_DESCENT_SLOPE * H / 4)
+    return np.array(rows), np.array(h)
+
+
 def make_task(goal=GOAL):
     """The paper's task: reach the goal circle and hold, from the top of the screen.
 
@@ -50,4 +82,5 @@ def make_task(goal=GOAL):
         pilot=Pilot(goal),
         state_names=("x", "y", "theta", "vx", "vy", "omega"),
         input_names=("u_main", "u_rot"),
+        safe_set=safe_set(),
     )
