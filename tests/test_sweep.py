@@ -155,3 +155,9 @@ def test_bad_sweep_options_are_one_line_and_exit_2(tmp_path, capsys, args, words
     assert main(["sweep", *args, *SMALL, "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
     assert words in err and len(err.splitlines()) == 1
+
+
+def test_the_models_data_can_be_a_grid_axis():
+    spec = _spec({"observed": [2, 6], "delay": [1]})
+    configs = [cell_config(spec, c) for c in cells(spec)]
+    assert [c.observed for c in configs] == [2, 6] and configs[0].traits == {"delay": 1}

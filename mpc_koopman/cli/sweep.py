@@ -26,11 +26,11 @@ def grid_axis(text):
     from ..pilots import Traits
 
     name, sep, values = text.partition("=")
-    known = Traits.__dataclass_fields__
+    known = [*Traits.__dataclass_fields__, "observed"]
     if not sep or name not in known:
         raise argparse.ArgumentTypeError(
             f"expected TRAIT=V1,V2,... with a trait of {sorted(known)}, got {text!r}")
-    parse = int if name == "delay" else float
+    parse = int if name in ("delay", "observed") else float
     try:
         parsed = [parse(v) for v in values.split(",")]
     except ValueError:
@@ -47,7 +47,8 @@ def register(sub):
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--grid", type=grid_axis, action="append", default=[], metavar="TRAIT=V,..",
-                   help="a grid axis over a trait's values (one or two axes)")
+                   help="a grid axis over a trait's values, or over observed=N1,N2 (the "
+                   "Individual models' data); one or two axes")
     p.add_argument("--population", type=population, action="append", default=[],
                    metavar="NAME|FILE", help="a population; two or more: sweep over them "
                    "(default calibrated)")

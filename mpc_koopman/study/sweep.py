@@ -46,6 +46,7 @@ SHARED = ("individual", "general", "expert")
 PARADIGM_ORDER = ("user", *SHARED)
 BOOTSTRAP = 2000  # resamples of the participants for an effect's confidence interval
 TRAITS = tuple(f.name for f in dataclasses.fields(Traits))
+STUDY_AXES = ("population", "observed")  # grid axes that are study options, not traits
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,8 +57,9 @@ class SweepSpec:
     ----------
     grid : dict
         ``{axis: [values...]}``, one or two axes: trait names (``burst_rate``, ``delay``, any
-        :class:`~mpc_koopman.pilots.Traits` field) with their values, or ``"population"``
-        with population names or files.
+        :class:`~mpc_koopman.pilots.Traits` field) with their values, ``"population"`` with
+        population names or files, or ``"observed"`` with the numbers of observed trials
+        that train the Individual models (the models' data).
     gates, controllers : tuple of str
         Gate specs and controllers (``"lqr"``, ``"mpc"``).
     seeds : int
@@ -76,9 +78,9 @@ class SweepSpec:
         if not 1 <= len(self.grid) <= 2:
             raise ArgumentError(f"a sweep has one or two grid axes, got {list(self.grid)}")
         for axis, values in self.grid.items():
-            if axis != "population" and axis not in TRAITS:
-                raise ArgumentError(f"unknown grid axis {axis!r}; axes: population, "
-                                    + ", ".join(TRAITS))
+            if axis not in STUDY_AXES and axis not in TRAITS:
+                raise ArgumentError(f"unknown grid axis {axis!r}; axes: "
+                                    + ", ".join((*STUDY_AXES, *TRAITS)))
             if not values or len(set(map(str, values))) != len(values):
                 raise ArgumentError(f"grid axis {axis} needs distinct values, got {values}")
         if not self.gates or not self.controllers:
@@ -111,8 +113,9 @@ def cell_config(spec, cell):
     """The StudyConfig of one cell."""
     point = dict(cell["point"])
     population = point.pop("population", spec.base.population)
+    observed = point.pop("observed", spec.base.observed)
     return dataclasses.replace(spec.base, gate=cell["gate"], controller=cell["controller"],
-                               seed=cell["seed"], population=population,
+                               seed=cell["seed"], population=population, observed=observed,
                                traits={**spec.base.traits, **point})
 
 
