@@ -2,9 +2,10 @@
 
 6 states, 2 inputs, horizon 30, input box only; every ratio is measured in this process.
 Targets: fastest back end <= plain qpsolvers+DAQP on the condensed QP, >= 20x faster than a
-CVXPY-DPP re-solve, and one ``SharedController.step`` (clipped LQR, half-plane gate) within
-2x of its arithmetic written bare in numpy (gain, clip, sign test). ``--quick`` uses fewer
-states and back ends. The measured figures are in docs/mpc.md.
+CVXPY-DPP re-solve, one ``SharedController.step`` (clipped LQR, half-plane gate) within
+2x of its arithmetic written bare in numpy (gain, clip, sign test), and the lifted MPC's
+time per step within 1.5x from 10 to 200 basis functions (:mod:`.lifted`). ``--quick`` uses
+fewer states and back ends. The measured figures are in docs/mpc.md.
 """
 
 import time
@@ -58,10 +59,18 @@ def run(args):
     print(f"  {'cvxpy-dpp (osqp)':20s} {res['cvxpy_dpp_us']:9.1f} us  (baseline)")
     print(f"fastest {res['fastest']}: {res['ratio_vs_qpsolvers']:.2f}x qpsolvers+DAQP "
           f"(want <= 1), {res['speedup_vs_dpp']:.0f}x faster than CVXPY-DPP (want >= 20)")
+    from .lifted import lifted_times
+
+    times, spread = lifted_times(sizes=(10, 200), calls=60 if getattr(args, "quick", False)
+                                 else 200)
+    res.update(lifted_us={str(n): t * 1e6 for n, t in times.items()}, lifted_spread=spread)
+    print("lifted MPC (Van der Pol, N = 30, daqp), median per control(): "
+          + ", ".join(f"{n} RBFs {t * 1e6:.0f} us" for n, t in times.items())
+          + f": {spread:.2f}x from the fewest to the most (want <= 1.5)")
     step, bare = step_overhead(calls=5000 if getattr(args, "quick", False) else 20000)
     res.update(step_us=step * 1e6, bare_us=bare * 1e6, step_ratio=step / bare)
     print(f"SharedController.step {res['step_us']:.1f} us, the same arithmetic bare in numpy "
           f"{res['bare_us']:.1f} us: {res['step_ratio']:.2f}x (want <= 2)")
     res["pass"] = (res["ratio_vs_qpsolvers"] <= 1.0 and res["speedup_vs_dpp"] >= 20
-                   and res["step_ratio"] <= 2.0)
+                   and res["step_ratio"] <= 2.0 and spread <= 1.5)
     return res
