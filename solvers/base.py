@@ -9,19 +9,19 @@ The problem, in the one form every back end accepts::
 ``setup`` takes the matrices once; per step ``update`` changes only vectors (``q``, ``l``,
 ``u``, ``lb``, ``ub``), keeping the sparsity and the finite/infinite pattern of the bounds
 fixed; ``warm_start`` gives a primal (and dual) guess; ``solve`` returns a :class:`QPResult`.
-A back end never raises on a solver-side failure in a solve: that is a status. Used wrongly
-it raises :class:`~solvers.errors.SolverUsageError` (a ``ValueError``;
-:class:`~solvers.errors.NonFiniteDataError` for NaN data); :class:`SolverError` only when
-the solver fails at setup. Bounds updated to cross (l > u or lb > ub) are not handed to the
-solver: ``solve`` reports ``Status.INFEASIBLE`` until they uncross. Every back end stops by
-itself: each has an iteration cap by default.
+A failure in a solve is a status, never an exception (the errors: :mod:`solvers.errors`).
+Bounds updated to cross (l > u or lb > ub) are not handed to the solver: ``solve`` reports
+``Status.INFEASIBLE`` until they uncross.
 """
 
 import copy
 import difflib
 import enum
+import functools
+import inspect
 import math
 import numbers
+import re
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -38,6 +38,17 @@ INF = 1e30
 MAX_ITER_LIMIT = 2**31 - 1
 #: The settings every back end takes under these names and translates to its solver's own.
 GENERIC_SETTINGS = ("tol", "max_iter", "time_limit")
+#: solver -> (its settings that ``tol`` sets, its ``max_iter``, its ``time_limit`` or None)
+GENERIC = {
+    "osqp": (("eps_abs", "eps_rel"), "max_iter", "time_limit"),
+    "scs": (("eps_abs", "eps_rel"), "max_iters", "time_limit_secs"),
+    "proxqp": (("eps_abs", "eps_rel"), "max_iter", None),
+    "piqp": (("eps_abs", "eps_rel"), "max_iter", None),
+    "clarabel": (("tol_gap_abs", "tol_gap_rel", "tol_feas"), "max_iter", "time_limit"),
+    "daqp": (("primal_tol",), "iter_limit", "time_limit"),
+    "highs": (("primal_feasibility_tolerance", "dual_feasibility_tolerance"),
+              "qp_iteration_limit", "time_limit"),
+}
 
 
 class Status(enum.StrEnum):
@@ -121,8 +132,11 @@ class QPBackend(ABC):
     n, m : int
         Number of variables and of rows of ``A`` after :meth:`setup`.
     takes_primal_warm_start : bool
+        The solver gains from an explicit primal guess (the MPC then passes the shifted
+        previous plan), not carrying its own warm start between solves.
     holds_dense : bool
-        The matrices are held dense (DAQP, ProxQP, dense qpsolvers solvers).
+        The matrices are held dense (DAQP, ProxQP, dense qpsolvers solvers): memory and time
+        grow with (n + m)^2 and (n + m)^3 even for a sparse problem.
     takes_cvxpy_problems : bool
         The back end also solves a cvxpy problem built elsewhere (the cvxpy back ends'
         ``solve_problem``: what the MPC's cvxpy formulation runs on).
@@ -130,11 +144,7 @@ class QPBackend(ABC):
 
     name = "abstract"
     STATUS_MAP = {}
-    # True when the solver gains from an explicit primal guess (the MPC then passes the
-    # shifted previous plan); False when it carries its own warm start between solves.
     takes_primal_warm_start = False
-    # True when the back end holds the QP's matrices as dense arrays (memory and time grow
-    # with (n + m)^2 and (n + m)^3 even for a sparse problem).
     holds_dense = True
     takes_cvxpy_problems = False
 
@@ -150,7 +160,7 @@ class QPBackend(ABC):
         self._check_values(native)
         self.native = native
         self.n = self.m = None
-        self._pace = 0.0  # the longest seconds per iteration seen (see _sized_cap)
+        self._pace = 0.0  # the longest seconds per iteration seen (see _capped_solve)
 
     @abstractmethod
     def native_settings(self):
@@ -185,7 +195,8 @@ class QPBackend(ABC):
         for name, M in (("P", P), ("A", A)):
             if M is not None and not np.isfinite(M.data if hasattr(M, "tocsc") else M).all():
                 raise NonFiniteDataError(f"{self.name}: {name} must be finite")
-        m = 0 if A is None else A.shape[0]
+        A = np.zeros((0, n)) if A is None else A
+        m = A.shape[0]
         l, u = _bounds(l, m, -INF, "l"), _bounds(u, m, INF, "u")
         lb, ub = _bounds(lb, n, -INF, "lb"), _bounds(ub, n, INF, "ub")
         self._check_vectors(q, l, u, lb, ub)
@@ -199,16 +210,14 @@ class QPBackend(ABC):
     def reset(self):
         """Forget every warm start: the solver is rebuilt as :meth:`setup` left it, with the
         vectors given there (``update`` those that changed before the next solve). After a
-        reset the same sequence of problems gives the same answers, bit for bit, as on a
-        fresh back end.
+        reset the same problems give the same answers, bit for bit, as on a fresh back end.
 
         Raises
         ------
         SolverUsageError
             Before :meth:`setup`.
         """
-        if self.n is None:
-            raise SolverUsageError(f"{self.name}: reset() before setup()")
+        self._require_setup("reset")
         self._setup(*self._problem)
         self._keep_bounds()
 
@@ -222,11 +231,9 @@ class QPBackend(ABC):
         SolverUsageError
             Before :meth:`setup`.
         """
-        if self.n is None:
-            raise SolverUsageError(f"{self.name}: spawn() before setup()")
+        self._require_setup("spawn")
         other = copy.copy(self)
-        other._setup(*self._problem)
-        other._keep_bounds()
+        QPBackend.reset(other)  # (this class's reset, whatever a back end makes of its own)
         return other
 
     def update(self, q=None, l=None, u=None, lb=None, ub=None):
@@ -237,11 +244,9 @@ class QPBackend(ABC):
         SolverUsageError
             Before :meth:`setup`.
         NonFiniteDataError
-            A non-finite ``q`` or a NaN bound (crossed bounds are a problem without a
-            solution, reported by :meth:`solve`, not an error).
+            A non-finite ``q`` or a NaN bound (crossed bounds are no error: see :meth:`solve`).
         """
-        if self.n is None:
-            raise SolverUsageError(f"{self.name}: update() before setup()")
+        self._require_setup("update")
         self._check_vectors(q, l, u, lb, ub)
         if l is u is lb is ub is None and not self._crossed:  # the usual MPC step: q only
             self._update(q, None, None, None, None)
@@ -258,14 +263,18 @@ class QPBackend(ABC):
                 self._pending_q = np.array(q, dtype=float)
             self._crossed = True
         elif self._crossed:  # everything since the last valid update
-            self._update(q if q is not None else self._pending_q, kept["l"], kept["u"],
-                         kept["lb"], kept["ub"])
+            self._update(q if q is not None else self._pending_q, **kept)
             self._crossed, self._pending_q = False, None
         else:
             self._update(q, l, u, lb, ub)
 
+    def _require_setup(self, call):
+        if self.n is None:
+            raise SolverUsageError(f"{self.name}: {call}() before setup()")
+
     def _keep_bounds(self):
-        """Start keeping copies of the bounds, as set up (see :meth:`update`)."""
+        """Start keeping copies of the bounds, as set up, in ``_kept`` (see :meth:`update`):
+        while they do not cross, the bounds of the problem the solver holds."""
         _, _, _, l, u, lb, ub = self._problem
         self._kept = {"l": l.copy(), "u": u.copy(), "lb": lb.copy(), "ub": ub.copy()}
         self._crossed, self._pending_q = False, None
@@ -288,8 +297,7 @@ class QPBackend(ABC):
         SolverUsageError
             Before :meth:`setup`.
         """
-        if self.n is None:
-            raise SolverUsageError(f"{self.name}: solve() before setup()")
+        self._require_setup("solve")
         if self._crossed:
             return QPResult(np.full(self.n, np.nan), Status.INFEASIBLE, 0, 0.0, "crossed bounds")
         t0 = time.perf_counter()
@@ -301,21 +309,59 @@ class QPBackend(ABC):
         return QPResult(x, status, int(iterations), elapsed, raw)
 
     # ---- for subclasses ----------------------------------------------------------------
-    def _sized_cap(self, cap):
-        """The iteration cap for the next solve of a solver without a time limit of its own:
-        ``cap``, or with ``time_limit`` set as many iterations as fit in it at the slowest
-        pace seen so far on this back end (at least 1; ``cap`` before the first solve)."""
-        if self.time_limit is None or not self._pace:
-            return cap
-        return max(1, min(cap, int(self.time_limit / self._pace)))
+    def _translated(self, solver):
+        """The generic settings given, under ``solver``'s names (:data:`GENERIC`; a
+        ``time_limit`` it has no name for is left out), then the native settings."""
+        tols, iter_name, time_name = GENERIC.get(solver, ((), None, None))
+        settings = dict.fromkeys(tols, self.tol) if self.tol is not None else {}
+        if self.max_iter is not None:
+            settings[iter_name] = self.max_iter
+        if self.time_limit is not None and time_name is not None:
+            settings[time_name] = self.time_limit
+        return {**settings, **self.native}
 
-    def _record_pace(self, seconds, iterations):
-        """Note the pace of a solve that took ``seconds`` for ``iterations``."""
-        self._pace = max(self._pace, seconds / max(1, iterations))
+    def _capped_solve(self, settings, run, max_iter_status):
+        """``run()`` -> (x, native status, iterations, iterations the cap counts) of a solver
+        without a time limit, under ``settings.max_iter`` = the plain cap ``_cap`` or, with
+        ``time_limit``, as many iterations as fit in it at the slowest pace seen so far (at
+        least 1; the plain cap before the first solve); a solve stopped by that smaller cap
+        reports ``Status.TIME_LIMIT``."""
+        cap = self._cap
+        if self.time_limit is not None and self._pace:
+            cap = max(1, min(cap, int(self.time_limit / self._pace)))
+        settings.max_iter = cap
+        t0 = time.perf_counter()
+        x, status, iterations, counted = run()
+        self._pace = max(self._pace, (time.perf_counter() - t0) / max(1, counted))
+        if status == max_iter_status and cap < self._cap:
+            status = "time_limit"
+        return x, status, iterations
+
+    def _split_rows(self, A, l, u, lb, ub):
+        """``(A_eq, b, A_in, l_in, u_in, lb, ub)`` for a solver with equality and inequality
+        blocks and infinite absent bounds (PIQP, ProxQP); ``_eq`` keeps the mask ``l == u``."""
+        eq = self._eq = l == u
+        bounds = (with_inf(l[~eq]), with_inf(u[~eq]), with_inf(lb), with_inf(ub))
+        return (A[eq], l[eq], A[~eq], *bounds)
+
+    def _split_update(self, names, q, l, u, lb, ub):
+        """The vectors that are not None of an update of a problem split by :meth:`_split_rows`,
+        under ``names``: the solver's names of (q, b, l_in, u_in, lb, ub)."""
+        eq = self._eq
+        new = (
+            None if q is None else np.asarray(q, dtype=float),
+            None if l is None else l[eq],
+            None if l is None else with_inf(l[~eq]),
+            None if u is None else with_inf(u[~eq]),
+            None if lb is None else with_inf(lb),
+            None if ub is None else with_inf(ub),
+        )
+        return {name: v for name, v in zip(names, new) if v is not None}
 
     @abstractmethod
     def _setup(self, P, q, A, l, u, lb, ub):
-        """Build the solver's workspace; bounds arrive as float arrays with +-INF."""
+        """Build the solver's workspace; ``A`` is (m, n), (0, n) for none, the bounds are
+        float arrays with +-INF."""
 
     @abstractmethod
     def _update(self, q, l, u, lb, ub):
@@ -384,14 +430,54 @@ def try_settings(backend, target, native):
         try:
             setattr(target, key, value)
         except (TypeError, ValueError, AttributeError, OverflowError) as exc:
-            raise SettingError(f"{backend}: setting {key} = {brief(value)} refused by the "
-                               f"solver; its default is {brief(default)} "
-                               f"({type(default).__name__})") from exc
+            raise refused(backend, key, value, default) from exc
+
+
+def refused(backend, key, value, default):
+    """The :class:`SettingError` for a value of the setting ``key`` that the solver refuses."""
+    return SettingError(f"{backend}: setting {key} = {brief(value)} refused by the solver; its "
+                        f"default is {brief(default)} ({type(default).__name__})")
 
 
 def public_attributes(obj):
     """The names of the public, non-callable attributes of a settings object."""
     return {a for a in dir(obj) if not a.startswith("_") and not callable(getattr(obj, a))}
+
+
+@functools.cache
+def setting_names(solver):
+    """The native settings ``solver`` takes through qpsolvers or cvxpy (and their ``verbose``),
+    or None when the solver cannot list them (SCS, and solvers this module does not know)."""
+    if solver == "osqp":
+        from .osqp_backend import osqp_setting_names
+
+        names = osqp_setting_names()
+    elif solver == "daqp":
+        import daqp
+
+        taken = {"H", "f", "A", "bupper", "blower", "sense", "primal_start"}
+        names = set(inspect.signature(daqp.solve).parameters) - taken
+    elif solver == "piqp":
+        from .piqp_backend import piqp_setting_names
+
+        names = piqp_setting_names() | {"backend"}
+    elif solver == "proxqp":
+        import proxsuite
+
+        # the keywords of proxsuite's one-shot solve, as its signature in the docstring says
+        doc = proxsuite.proxqp.dense.solve.__doc__
+        names = set(re.findall(r"(\w+): [^=,]+ = ", doc)) - {"x", "y", "z"} | {"backend"}
+    elif solver == "clarabel":
+        import clarabel
+
+        names = public_attributes(clarabel.DefaultSettings())
+    elif solver == "highs":
+        import highspy
+
+        names = public_attributes(highspy.HighsOptions())
+    else:
+        return None
+    return frozenset(names) | {"verbose"}
 
 
 def _bounds(v, n, default, name):
@@ -405,8 +491,8 @@ def _bounds(v, n, default, name):
 
 def with_inf(v):
     """A float copy of ``v`` with the +-1e30 "no bound" sentinel turned into +-inf, for the
-    solvers (ProxQP, PIQP) that read infinities as absent bounds and would otherwise let the
-    huge finite values into their preconditioning."""
+    solvers (ProxQP, PIQP, qpsolvers) that read infinities as absent bounds and would
+    otherwise let the huge finite values into their preconditioning."""
     v = np.array(v, dtype=float)
     v[np.abs(v) >= 1e30] *= np.inf
     return v

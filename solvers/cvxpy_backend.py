@@ -1,26 +1,21 @@
 """``"cvxpy-osqp"``, ``"cvxpy-clarabel"``: cvxpy with OSQP or Clarabel, and its settings.
 
 One back end solves two kinds of problem, in one way (solver, settings, status map, warm
-start): the generic QP of the interface, written in cvxpy with Parameters (``setup``,
-``update``, ``solve``), and a cvxpy problem built elsewhere (:meth:`CvxpyBackend.solve_problem`:
-the MPC's cvxpy formulation, which ``MPC(..., solver="cvxpy-osqp")`` runs on this very back
-end). In the generic QP the vectors are ``cvxpy.Parameter``s, so the problem is DPP and a
-re-solve only re-applies the cached parameter map instead of canonicalising again; bounds
-that are infinite at setup are left out (the pattern is fixed by the interface).
-
-The settings go to the solver through ``problem.solve``: the back end translates the generic
-ones (``tol``, ``max_iter``, ``time_limit``: OSQP's and Clarabel's own time limits) and checks
-the native ones against the solver's settings.
+start): the generic QP of the interface, and a cvxpy problem built elsewhere
+(:meth:`CvxpyBackend.solve_problem`: the MPC's cvxpy formulation, which
+``MPC(..., solver="cvxpy-osqp")`` runs on this very back end). In the generic QP the vectors
+are ``cvxpy.Parameter``s, so the problem is DPP and a re-solve only re-applies the cached
+parameter map instead of canonicalising again; bounds that are infinite at setup are left
+out. The settings go to the solver through ``problem.solve`` (``time_limit``: its own).
 """
 
 import copy
-import functools
 
 import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from .base import QPBackend, Status, map_status, public_attributes, try_settings
+from .base import QPBackend, Status, map_status, setting_names, try_settings
 
 __all__ = ["CvxpyBackend", "DEFAULT_OPTIONS", "raw_status"]
 
@@ -29,36 +24,6 @@ DEFAULT_OPTIONS = {
     "OSQP": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 100000, "polishing": True},
     "CLARABEL": {},
 }
-# The solver's names of the generic settings: tol (all of these), max_iter, time_limit.
-_GENERIC = {
-    "OSQP": (("eps_abs", "eps_rel"), "max_iter", "time_limit"),
-    "CLARABEL": (("tol_gap_abs", "tol_gap_rel", "tol_feas"), "max_iter", "time_limit"),
-}
-
-
-@functools.cache
-def _setting_names(solver):
-    """The native settings cvxpy passes to ``solver`` ("OSQP" or "CLARABEL"), and
-    ``verbose``."""
-    if solver == "OSQP":
-        from .osqp_backend import osqp_setting_names
-
-        return osqp_setting_names() | {"verbose"}
-    import clarabel
-
-    return frozenset(public_attributes(clarabel.DefaultSettings())) | {"verbose"}
-
-
-def _check_values(name, solver, native):
-    native = {k: v for k, v in native.items() if k != "verbose"}
-    if solver == "OSQP":
-        from .osqp_backend import check_osqp_values
-
-        check_osqp_values(name, native)
-    else:
-        import clarabel
-
-        try_settings(name, clarabel.DefaultSettings(), native)
 
 
 def raw_status(problem, options):
@@ -101,42 +66,40 @@ class CvxpyBackend(QPBackend):
         self.solver = solver
         self.name = f"cvxpy-{solver.lower()}"
         super().__init__(**settings)
-        tols, iter_name, time_name = _GENERIC[solver]
-        self.options = {**DEFAULT_OPTIONS[solver]}
-        if self.tol is not None:
-            self.options.update(dict.fromkeys(tols, self.tol))
-        if self.max_iter is not None:
-            self.options[iter_name] = self.max_iter
-        if self.time_limit is not None:
-            self.options[time_name] = self.time_limit
-        self.options.update(self.native)
+        self.options = {**DEFAULT_OPTIONS[solver], **self._translated(solver.lower())}
         self._cold = False
 
     def native_settings(self):
-        return _setting_names(self.solver)
+        return setting_names(self.solver.lower())
 
     def _check_values(self, native):
-        _check_values(self.name, self.solver, native)
+        native = {k: v for k, v in native.items() if k != "verbose"}
+        if self.solver == "OSQP":
+            from .osqp_backend import check_osqp_values
+
+            check_osqp_values(self.name, native)
+        else:
+            import clarabel
+
+            try_settings(self.name, clarabel.DefaultSettings(), native)
 
     def _setup(self, P, q, A, l, u, lb, ub):
-        n = self.n
-        z = cp.Variable(n)
-        self._q = cp.Parameter(n, value=q)
+        z = cp.Variable(self.n)
+        self._q = cp.Parameter(self.n)
         cons = []
         self._rows = {}
-        A = sp.csr_matrix((0, n)) if A is None else sp.csr_matrix(A)
+        A = sp.csr_matrix(A)
         eq = l == u
         masks = {"eq": eq, "lo": ~eq & (l > -1e30), "up": ~eq & (u < 1e30),
                  "lb": lb > -1e30, "ub": ub < 1e30}
         for key, mask in masks.items():
-            if not mask.any():
-                continue
-            src = {"eq": l, "lo": l, "up": u, "lb": lb, "ub": ub}[key]
-            par = cp.Parameter(int(mask.sum()), value=src[mask])
-            expr = A[mask] @ z if key in ("eq", "lo", "up") else z[np.flatnonzero(mask)]
-            cons.append({"eq": expr == par, "lo": expr >= par, "up": expr <= par,
-                         "lb": expr >= par, "ub": expr <= par}[key])
-            self._rows[key] = (mask, par)
+            if mask.any():
+                par = cp.Parameter(int(mask.sum()))
+                expr = A[mask] @ z if key in ("eq", "lo", "up") else z[np.flatnonzero(mask)]
+                cons.append({"eq": expr == par, "lo": expr >= par, "up": expr <= par,
+                             "lb": expr >= par, "ub": expr <= par}[key])
+                self._rows[key] = (mask, par)
+        self._update(q, l, u, lb, ub)  # the Parameters' values
         objective = 0.5 * cp.quad_form(z, cp.psd_wrap(P)) + self._q @ z
         self._z, self.problem = z, cp.Problem(cp.Minimize(objective), cons)
 
@@ -174,8 +137,7 @@ class CvxpyBackend(QPBackend):
 
     def solve_problem(self, problem):
         """Solve the cvxpy ``problem`` (built elsewhere, DPP for speed) with this back end's
-        solver and settings, warm-started from the last solve unless :meth:`reset` came in
-        between.
+        solver and settings, warm-started from the last solve unless :meth:`reset` came since.
 
         Returns
         -------

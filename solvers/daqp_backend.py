@@ -10,8 +10,7 @@ import functools
 import daqp
 import numpy as np
 
-from .base import QPBackend, Status, brief, dense
-from .errors import SettingError
+from .base import QPBackend, Status, dense, refused
 
 __all__ = ["DAQPBackend"]
 
@@ -37,9 +36,7 @@ class DAQPBackend(QPBackend):
         -3: Status.UNBOUNDED, -4: Status.MAX_ITER, -5: Status.ERROR, -6: Status.ERROR,
         -7: Status.TIME_LIMIT,
     }
-
-    def native_settings(self):
-        return _setting_names()
+    native_settings = staticmethod(_setting_names)
 
     def _check_values(self, native):
         scratch = daqp.Model()  # its settings are a dict, checked as a whole when set
@@ -47,10 +44,7 @@ class DAQPBackend(QPBackend):
             try:
                 scratch.settings = {key: value}
             except (TypeError, ValueError, OverflowError) as exc:
-                default = daqp.Model().settings[key]
-                raise SettingError(f"{self.name}: setting {key} = {brief(value)} refused by the "
-                                   f"solver; its default is {brief(default)} "
-                                   f"({type(default).__name__})") from exc
+                raise refused(self.name, key, value, daqp.Model().settings[key]) from exc
 
     def _setup(self, P, q, A, l, u, lb, ub):
         n, m = self.n, self.m
@@ -60,31 +54,19 @@ class DAQPBackend(QPBackend):
         self._sense[n:][l == u] = _EQUALITY
         self._q = np.array(q, dtype=float)
         self._model = daqp.Model()
-        A = np.zeros((0, n)) if A is None else dense(A)
-        settings = {}
-        if self.tol is not None:
-            settings["primal_tol"] = self.tol
-        if self.max_iter is not None:
-            settings["iter_limit"] = self.max_iter
-        if self.time_limit is not None:
-            settings["time_limit"] = self.time_limit
-        settings.update(self.native)
+        settings = self._translated("daqp")
         if settings:
             self._model.settings = settings
-        flag, _ = self._model.setup(dense(P), self._q, A, self._bu, self._bl, self._sense)
+        flag, _ = self._model.setup(dense(P), self._q, dense(A), self._bu, self._bl, self._sense)
         self._setup_flag = flag
 
     def _update(self, q, l, u, lb, ub):
-        n = self.n
-        if lb is not None:
-            self._bl[:n] = lb
-        if ub is not None:
-            self._bu[:n] = ub
-        if l is not None:
-            self._bl[n:] = l
-        if u is not None:
-            self._bu[n:] = u
-        bounds = {} if l is u is lb is ub is None else {"bupper": self._bu, "blower": self._bl}
+        bounds = {}
+        if not (l is u is lb is ub is None):  # all of them afresh from the kept bounds
+            kept = self._kept
+            np.concatenate([kept["lb"], kept["l"]], out=self._bl)
+            np.concatenate([kept["ub"], kept["u"]], out=self._bu)
+            bounds = {"bupper": self._bu, "blower": self._bl}
         self._model.update(f=q, **bounds)
 
     def warm_start(self, x=None, y=None):

@@ -2,8 +2,7 @@
 
 A back end used wrongly raises a :class:`SolverUsageError` (a ``ValueError``: a programming
 error or bad data, never caught by a failure policy); a solver that fails where it cannot
-report a status raises a :class:`SolverError` (a ``RuntimeError``); a failure in a solve is a
-status, never an exception.
+report a status raises a :class:`SolverError` (a ``RuntimeError``).
 """
 
 __all__ = ["SolverException", "SolverNotFound", "SolverError", "SolverUsageError",
@@ -15,11 +14,8 @@ class SolverException(Exception):
 
 
 class SolverNotFound(SolverException, LookupError):
-    """A back end name is unknown, or its package is not installed.
-
-    The message lists the back ends that are installed and says how to install the one
-    asked for.
-    """
+    """A back end name is unknown, or its package is not installed (the message lists the
+    installed back ends and says how to install the one asked for)."""
 
 
 class SolverError(SolverException, RuntimeError):
@@ -38,8 +34,6 @@ class NonFiniteDataError(SolverUsageError):
 
 
 class SettingError(SolverException, ValueError):
-    """A back end setting is unknown to the solver, or has a value outside its domain.
-
-    Raised when the back end is constructed, before any work; the one-line message names the
-    back end and the setting, and lists the settings the solver knows.
-    """
+    """A back end setting is unknown to the solver, or has a value outside its domain: raised
+    when the back end is constructed, before any work; the one-line message names the back
+    end and the setting, and lists the settings the solver knows."""

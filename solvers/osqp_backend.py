@@ -3,9 +3,7 @@
 Simple bounds become identity rows appended to ``A`` (OSQP has none of its own), only for
 the variables that have a finite bound at setup. A problem OSQP refuses at setup (a ``P``
 that is not positive semi-definite, among others) raises :class:`~solvers.errors.SolverError`
-with OSQP's name of the error. (OSQP refuses crossed bounds on update with
-a printed "Problem data validation" and keeps its old data, without telling its Python
-caller; :class:`~solvers.base.QPBackend` never hands it crossed bounds.)
+with OSQP's name of the error.
 """
 
 import functools
@@ -59,30 +57,20 @@ class OSQPBackend(QPBackend):
         int(_S.OSQP_MAX_ITER_REACHED): Status.MAX_ITER,
         int(_S.OSQP_TIME_LIMIT_REACHED): Status.TIME_LIMIT,
     }
-
-    def native_settings(self):
-        return osqp_setting_names()
+    native_settings = staticmethod(osqp_setting_names)
 
     def _check_values(self, native):
         check_osqp_values(self.name, native)
 
     def _setup(self, P, q, A, l, u, lb, ub):
-        n = self.n
         self._boxed = np.flatnonzero((lb > -1e30) | (ub < 1e30))
-        rows = [sp.csc_matrix(A)] if A is not None else []
-        rows.append(sp.identity(n, format="csc")[self._boxed])
-        self._A = sp.vstack(rows, format="csc")
+        identity = sp.identity(self.n, format="csc")
+        self._A = sp.vstack([sp.csc_matrix(A), identity[self._boxed]], format="csc")
         self._l = np.concatenate([l, lb[self._boxed]])
         self._u = np.concatenate([u, ub[self._boxed]])
         settings = dict(verbose=False, eps_abs=1e-5, eps_rel=1e-5, polishing=True,
                         warm_starting=True, max_iter=20000)
-        if self.tol is not None:
-            settings.update(eps_abs=self.tol, eps_rel=self.tol)
-        if self.max_iter is not None:
-            settings["max_iter"] = self.max_iter
-        if self.time_limit is not None:
-            settings["time_limit"] = self.time_limit
-        settings.update(self.native)
+        settings.update(self._translated("osqp"))
         self._solver = osqp.OSQP()
         try:
             self._solver.setup(sp.triu(sp.csc_matrix(P), format="csc"), q, self._A, self._l,
@@ -93,16 +81,12 @@ class OSQPBackend(QPBackend):
             raise SolverError(f"{self.name}: setup failed, {names.get(code, code)}") from exc
 
     def _update(self, q, l, u, lb, ub):
-        m = self.m
-        if l is not None:
-            self._l[:m] = l
-        if u is not None:
-            self._u[:m] = u
-        if lb is not None:
-            self._l[m:] = lb[self._boxed]
-        if ub is not None:
-            self._u[m:] = ub[self._boxed]
-        bounds = {} if l is u is lb is ub is None else {"l": self._l, "u": self._u}
+        bounds = {}
+        if not (l is u is lb is ub is None):  # all of them afresh from the kept bounds
+            kept, boxed = self._kept, self._boxed
+            np.concatenate([kept["l"], kept["lb"][boxed]], out=self._l)
+            np.concatenate([kept["u"], kept["ub"][boxed]], out=self._u)
+            bounds = {"l": self._l, "u": self._u}
         self._solver.update(**({"q": q} if q is not None else {}), **bounds)
 
     def warm_start(self, x=None, y=None):

@@ -1,27 +1,23 @@
 """``"proxqp"``: ProxQP (proxsuite), dense, with native box constraints.
 
-Rows of ``A`` with ``l == u`` go to ProxQP's equality block, the others to its inequality
-block. Every solve after the first starts from the previous result (the warm start).
+Rows with ``l == u`` go to ProxQP's equality block, the others to its inequality block;
+every solve after the first starts from the previous result (the warm start).
 
 ProxQP has no time limit of its own, and its default caps (10000 outer iterations of up to
 1500 inner ones) let a badly scaled problem run for minutes. The defaults here are 200 outer
 iterations of at most 100 inner ones (the closed-loop MPC problems of the tests take up to
 about 90 outer iterations, and a problem that needs more mostly fails under ProxQP's own
-caps too). With ``time_limit`` the outer cap of each solve is sized from it: the time limit
-over the longest time per outer iteration seen so far (the first solve runs under the plain
-cap); a solve stopped by that smaller cap reports ``Status.TIME_LIMIT``.
+caps too). ``time_limit`` sizes the outer cap (:meth:`~solvers.base.QPBackend._capped_solve`).
 
 A ProxQP back end refuses to be pickled (``TypeError``): proxsuite's workspace crashes the
 process when pickled.
 """
 
 import functools
-import time
 
-import numpy as np
 import proxsuite
 
-from .base import QPBackend, Status, dense, public_attributes, try_settings, with_inf
+from .base import QPBackend, Status, dense, public_attributes, try_settings
 
 __all__ = ["ProxQPBackend"]
 
@@ -52,9 +48,7 @@ class ProxQPBackend(QPBackend):
         _O.PROXQP_DUAL_INFEASIBLE: Status.UNBOUNDED,
         "time_limit": Status.TIME_LIMIT,  # the iteration cap sized from time_limit was hit
     }
-
-    def native_settings(self):
-        return _setting_names()
+    native_settings = staticmethod(_setting_names)
 
     def __reduce__(self):
         raise TypeError("proxqp: a ProxQP back end is not picklable (proxsuite's workspace "
@@ -70,10 +64,8 @@ class ProxQPBackend(QPBackend):
         try_settings(self.name, _scratch_settings(), native)
 
     def _setup(self, P, q, A, l, u, lb, ub):
-        A = np.zeros((0, self.n)) if A is None else dense(A)
-        self._eq = l == u
-        n_eq, n_in = int(self._eq.sum()), int((~self._eq).sum())
-        self._qp = proxsuite.proxqp.dense.QP(self.n, n_eq, n_in, True)
+        A_eq, b, A_in, l_in, u_in, lb, ub = self._split_rows(dense(A), l, u, lb, ub)
+        self._qp = proxsuite.proxqp.dense.QP(self.n, len(b), len(l_in), True)
         st = self._qp.settings
         st.eps_abs, st.eps_rel = (1e-9, 0.0) if self.tol is None else (self.tol, self.tol)
         # a warm-started ProxQP stops early on the residuals alone: check the gap too
@@ -86,35 +78,22 @@ class ProxQPBackend(QPBackend):
             setattr(st, key, value)
         self._cap = st.max_iter
         # ProxQP crashes on empty (0, n) blocks: pass None for an absent block.
-        eq_block = (A[self._eq], l[self._eq]) if n_eq else (None, None)
-        ineq = ~self._eq
-        in_block = (A[ineq], with_inf(l[ineq]), with_inf(u[ineq])) if n_in else (None,) * 3
-        self._qp.init(dense(P), q, *eq_block, *in_block, with_inf(lb), with_inf(ub))
+        eq_block = (A_eq, b) if len(b) else (None, None)
+        in_block = (A_in, l_in, u_in) if len(l_in) else (None,) * 3
+        self._qp.init(dense(P), q, *eq_block, *in_block, lb, ub)
 
     def _update(self, q, l, u, lb, ub):
-        eq, kw = self._eq, {}
-        if q is not None:
-            kw["g"] = q
-        if l is not None and self.m:
-            kw["b"], kw["l"] = l[eq], with_inf(l[~eq])
-        if u is not None and self.m:
-            kw["u"] = with_inf(u[~eq])
-        if lb is not None:
-            kw["l_box"] = with_inf(lb)
-        if ub is not None:
-            kw["u_box"] = with_inf(ub)
-        self._qp.update(**kw)
+        if not self.m:  # no row bounds (ProxQP crashes on empty blocks)
+            l = u = None
+        names = ("g", "b", "l", "u", "l_box", "u_box")
+        self._qp.update(**self._split_update(names, q, l, u, lb, ub))
 
     def _solve(self):
-        st = self._qp.settings
-        st.max_iter = self._sized_cap(self._cap)
-        t0 = time.perf_counter()
-        self._qp.solve()
-        # Only now is there a previous result; asking for it earlier crashes ProxQP 0.8.
-        st.initial_guess = _WARM
-        info = self._qp.results.info
-        self._record_pace(time.perf_counter() - t0, info.iter_ext)
-        status = info.status
-        if status == _O.PROXQP_MAX_ITER_REACHED and st.max_iter < self._cap:
-            status = "time_limit"
-        return self._qp.results.x.copy(), status, info.iter
+        def run():
+            self._qp.solve()
+            # Only now is there a previous result; asking for it earlier crashes ProxQP 0.8.
+            self._qp.settings.initial_guess = _WARM
+            info = self._qp.results.info
+            return self._qp.results.x.copy(), info.status, info.iter, info.iter_ext
+
+        return self._capped_solve(self._qp.settings, run, _O.PROXQP_MAX_ITER_REACHED)

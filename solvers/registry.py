@@ -72,8 +72,7 @@ def get(name, **settings):
     ------
     SolverNotFound
         The name is unknown (the message suggests the closest) or its package is not
-        installed; the message lists the installed back ends and how to install the one
-        asked for.
+        installed (the message lists the installed back ends and says how to install it).
     SettingError
         A setting is unknown to the solver or has a value outside its domain (see
         :class:`~solvers.base.QPBackend`).
