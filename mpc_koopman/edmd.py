@@ -125,16 +125,24 @@ class _RLS:
     def __init__(self, P, W):
         self.P, self.W = P, W
 
-    def update(self, Phi, Y):
+    def update(self, Phi, Y, forgetting=1.0):
         """Add rows ``Phi`` (n, m), targets ``Y`` (n, p); NumericalError if the
-        products leave the float range (nothing is changed then)."""
-        PPhiT = self.P @ Phi.T
-        S = np.eye(Phi.shape[0]) + Phi @ PPhiT
+        products leave the float range (nothing is changed then). With ``forgetting`` < 1
+        every row's weight is multiplied by it for each row added after it: the solution is
+        the weighted least squares on all rows seen so far."""
+        n = Phi.shape[0]
+        if forgetting == 1.0:
+            P, inverse_weights = self.P, np.eye(n)
+        else:  # the old rows' weights times forgetting^n, the new ones forgetting^(n-1-j)
+            P = self.P / forgetting**n
+            inverse_weights = np.diag(forgetting ** -np.arange(n - 1, -1, -1.0))
+        PPhiT = P @ Phi.T
+        S = inverse_weights + Phi @ PPhiT
         if not np.isfinite(S).all():
             raise NumericalError("the recursive least-squares products overflow")
         gain = scipy.linalg.solve(S, PPhiT.T, assume_a="pos").T  # (m, n)
         self.W = self.W + gain @ (Y - Phi @ self.W)
-        self.P = self.P - gain @ PPhiT.T
+        self.P = P - gain @ PPhiT.T
         self.P = 0.5 * (self.P + self.P.T)
 
 
@@ -153,6 +161,10 @@ class EDMD:
         Seconds per step of the data (> 0, finite); carried into the linear model.
     rcond : float
         Relative eigenvalue threshold, in [0, 1), below which G counts as rank deficient.
+    forgetting : float
+        Forgetting factor of :meth:`partial_fit`, in (0, 1]: each transition's weight is
+        multiplied by it for every transition added after it (1: none, every transition
+        counts alike, and the recursion equals the batch fit).
 
     Raises
     ------
@@ -172,11 +184,12 @@ class EDMD:
     4.0
     """
 
-    def __init__(self, basis="linear", ridge=0.0, dt=1.0, rcond=1e-12):
+    def __init__(self, basis="linear", ridge=0.0, dt=1.0, rcond=1e-12, forgetting=1.0):
         self.basis = basis
         self.ridge = ridge
         self.dt = dt
         self.rcond = rcond
+        self.forgetting = forgetting
         self._rls = None
         self._basis()  # refuse bad arguments here, before any data
 
@@ -185,6 +198,7 @@ class EDMD:
         check_scalar(self.ridge, "ridge", low=0.0)
         check_scalar(self.dt, "dt", low=0.0, low_inclusive=False)
         check_scalar(self.rcond, "rcond", low=0.0, high=1.0)
+        check_scalar(self.forgetting, "forgetting", low=0.0, high=1.0, low_inclusive=False)
         if self.rcond == 1.0:
             raise ArgumentError("`rcond == 1.0`, must be < 1")
         basis = get_basis(self.basis) if isinstance(self.basis, str) else self.basis
@@ -385,10 +399,12 @@ class EDMD:
         for k, Psi, Xn, Psin in self._lifted_pairs(episodes, model.basis):
             try:
                 with np.errstate(over="ignore", invalid="ignore"):
+                    lam = float(self.forgetting)
                     for s in range(0, len(Psi), 256):  # keep the Woodbury system small
-                        state_rls.update(Psi[s : s + 256], Xn[s : s + 256])
+                        state_rls.update(Psi[s : s + 256], Xn[s : s + 256], lam)
                         if s < len(Psin):
-                            joint_rls.update(Psi[s : min(s + 256, len(Psin))], Psin[s : s + 256])
+                            joint_rls.update(Psi[s : min(s + 256, len(Psin))], Psin[s : s + 256],
+                                             lam)
                 if not (np.isfinite(state_rls.W).all() and np.isfinite(joint_rls.W).all()):
                     raise NumericalError("the recursive least-squares solution overflows")
             except NumericalError as exc:

@@ -107,6 +107,37 @@ def test_recursive_update_equals_batch(spec, ridge, rng):
     np.testing.assert_allclose(model.z_mean, batch.z_mean, atol=1e-12)
 
 
+def test_forgetting_one_is_the_batch_fit_and_below_one_the_weighted_fit(rng):
+    """RLS with forgetting lam: each transition weighs lam^(transitions added after it), so
+    the state part equals the weighted least squares on all the data (1e-8); lam = 1 is the
+    batch fit."""
+    eps = [(rng.standard_normal((41, 2)), rng.standard_normal((40, 1))) for _ in range(4)]
+    batch = EDMD("linear").fit(eps)
+    plain = EDMD("linear", forgetting=1.0)
+    plain.fit(eps[:1])
+    for ep in eps[1:]:
+        model = plain.partial_fit([ep])
+    np.testing.assert_allclose(model.K, batch.K, atol=1e-8)
+    lam = 0.97
+    online = EDMD("linear", forgetting=lam)
+    online.fit(eps[:1])
+    for ep in eps[1:]:
+        model = online.partial_fit([ep])
+    Phi = np.vstack([np.hstack([np.ones((40, 1)), X[:-1], U]) for X, U in eps])
+    Y = np.vstack([X[1:] for X, _ in eps])
+    # the batch-fitted first episode's 40 transitions, then 120 added one by one
+    w = np.concatenate([np.full(40, lam**120), lam ** np.arange(119, -1, -1.0)])
+    W = np.linalg.solve(Phi.T @ (w[:, None] * Phi), Phi.T @ (w[:, None] * Y))
+    np.testing.assert_allclose(model.K[:, 1:3], W, atol=1e-8)
+    assert not np.allclose(model.K, batch.K, atol=1e-4)
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.5, 1.5, float("nan")])
+def test_a_bad_forgetting_factor_is_refused(bad):
+    with pytest.raises(ValueError, match="forgetting"):
+        EDMD("linear", forgetting=bad)
+
+
 def test_ridge_shrinks(rng):
     eps = [(rng.standard_normal((31, 2)), rng.standard_normal((30, 1)))]
     k0 = np.abs(EDMD("linear").fit(eps).K).sum()
