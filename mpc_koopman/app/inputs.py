@@ -107,19 +107,32 @@ class InputConfig:
     ramp_s: float = RAMP_S
 
     @classmethod
-    def load(cls, path, nu):
+    def load(cls, path, nu, defaults=None):
         """Read a ``.json`` or ``.toml`` config (see the module docstring) for ``nu`` inputs;
         ``path`` None gives the defaults.
+
+        Parameters
+        ----------
+        path : path or None
+        nu : int
+        defaults : list of dict, optional
+            The bindings without a file: one dict of :class:`Binding`'s fields per input (a
+            scenario declares them in its ``Task.extra["bindings"]``, e.g. the cart-pole's
+            Left/Right keys); None: :func:`default_bindings`.
 
         Raises
         ------
         ArgumentError
-            ``nu`` not an integer >= 1; or ``"<path>: ..."``, naming the field: the file cannot
-            be read, is not UTF-8 JSON/TOML, is not an object of the fields above, lists
-            another number of bindings than ``nu``, or holds a value of the wrong kind or
-            outside its range.
+            ``nu`` not an integer >= 1, or ``defaults`` not ``nu`` bindings; or
+            ``"<path>: ..."``, naming the field: the file cannot be read, is not UTF-8
+            JSON/TOML, is not an object of the fields above, lists another number of
+            bindings than ``nu``, or holds a value of the wrong kind or outside its range.
         """
         check_scalar(nu, "nu", low=1, integer=True)
+        if path is None and defaults is not None:
+            if len(defaults) != nu:
+                raise ArgumentError(f"defaults must list {nu} bindings, got {len(defaults)}")
+            return cls([Binding(**b) for b in defaults])
         if path is None:
             return cls(default_bindings(nu))
         path = Path(path)

@@ -1,16 +1,18 @@
 """Every available QP back end in closed loop on the same MPC problems, and the baselines.
 
-Problems (all 2 inputs in [-1, 1]):
+Problems (all inputs in [-1, 1]):
 
 ``lander``
     The lander's linear model learned by EDMD from the heuristic pilot's demonstrations
     (``mpc-koopman solvers compare`` passes it in; a fixed lander-like model with gravity in
     ``c`` otherwise), regulated to the goal from an offset start, input box only: the
-    condensed form.
+    condensed form. Another scenario's model takes its place under the scenario's name, with
+    the start, state box and weights its Task declares (``extra["solver_compare"]``, the
+    fields of :data:`LANDER`).
 ``lander-bounds``
     The same with soft state bounds: the sparse form.
 ``random``
-    Random stabilisable 6-state systems, input box only.
+    Random stabilisable 6-state, 2-input systems, input box only.
 
 For each problem and horizon the reference (the cvxpy formulation on ``cvxpy-clarabel`` at
 a tolerance of 1e-10, so that its own error, about 1e-5 at Clarabel's default, does not
@@ -28,6 +30,7 @@ from ..linear_model import LinearModel
 from ..lqr import check_stabilizable, lqr
 from ..mpc import MPC
 from ..mpc.condensed import prediction_matrices
+from ..validation import as_array, as_vector
 
 __all__ = ["lander_like", "problems", "run_comparison", "baseline_times"]
 
@@ -35,6 +38,16 @@ REFERENCE = "cvxpy-clarabel"
 REFERENCE_OPTIONS = {"tol": 1e-10}
 Q = np.diag([10.0, 10, 5, 1, 1, 1])
 R = 0.1 * np.eye(2)
+#: The scenario problem of the lander: its name, the start and the soft state box as offsets
+#: from the goal (nx,), and the weights Q (nx, nx) and R (nu, nu).
+LANDER = {
+    "name": "lander",
+    "start": [1.5, 2.0, 0.3, 0.0, 0.0, 0.0],
+    "lower": [-2, -0.5, -0.4, -1, -1, -1.0],
+    "upper": [2, 2.5, 0.4, 1, 1, 1.0],
+    "Q": Q,
+    "R": R,
+}
 
 
 def lander_like(dt=0.02, c=None):
@@ -65,26 +78,33 @@ def _random_model(rng):
             continue
 
 
-def problems(rng, n_random=2, lander=None, x_goal=None):
-    """List of (name, model, MPC keyword arguments, initial state, reference).
+def problems(rng, n_random=2, lander=None, x_goal=None, scenario=None):
+    """List of (name, model, MPC keyword arguments, initial state, reference, Q, R).
 
     ``lander`` (a LinearModel learned from the scenario, with its goal ``x_goal``) replaces
     the fixed lander-like model when given; the start and the state box are offsets from
-    the goal either way.
+    the goal either way. ``scenario`` (a dict with the fields of :data:`LANDER`, default
+    that) names the scenario's problems and gives their start, box and weights.
     """
     if lander is None:
         lander, x_goal = lander_like(), np.zeros(6)
-    x_goal = np.asarray(x_goal, dtype=float)
-    x0 = x_goal + np.array([1.5, 2.0, 0.3, 0.0, 0.0, 0.0])
-    bounds = dict(x_min=x_goal + np.array([-2, -0.5, -0.4, -1, -1, -1.0]),
-                  x_max=x_goal + np.array([2, 2.5, 0.4, 1, 1, 1.0]))
-    out = [("lander", lander, {}, x0, x_goal), ("lander-bounds", lander, bounds, x0, x_goal)]
+    spec = LANDER if scenario is None else scenario
+    nx, nu = lander.A.shape[0], lander.B.shape[1]
+    x_goal = as_vector(x_goal, "x_goal", nx)
+    x0 = x_goal + as_vector(spec["start"], "start", nx)
+    bounds = dict(x_min=x_goal + as_vector(spec["lower"], "lower", nx),
+                  x_max=x_goal + as_vector(spec["upper"], "upper", nx))
+    Qs, Rs = as_array(spec["Q"], "Q", shape=(nx, nx)), as_array(spec["R"], "R", shape=(nu, nu))
+    name = spec["name"]
+    out = [(name, lander, {}, x0, x_goal, Qs, Rs),
+           (f"{name}-bounds", lander, bounds, x0, x_goal, Qs, Rs)]
     for k in range(n_random):
-        out.append((f"random{k}", _random_model(rng), {}, rng.standard_normal(6), np.zeros(6)))
+        out.append((f"random{k}", _random_model(rng), {}, rng.standard_normal(6), np.zeros(6),
+                    Q, R))
     return out
 
 
-def _trajectory(model, kwargs, x0, x_ref, horizon, steps):
+def _trajectory(model, kwargs, x0, x_ref, horizon, steps, Q, R):
     ref = MPC(model, Q, R, horizon, -1.0, 1.0, solver=REFERENCE,
               solver_options=REFERENCE_OPTIONS, **kwargs)
     xs, us, x = [], [], x0
@@ -96,8 +116,10 @@ def _trajectory(model, kwargs, x0, x_ref, horizon, steps):
     return np.array(xs), np.array(us)
 
 
-def run_comparison(names, horizons, steps, rng, progress=None, lander=None, x_goal=None):
-    """Time every back end of ``names`` on every problem and horizon.
+def run_comparison(names, horizons, steps, rng, progress=None, lander=None, x_goal=None,
+                   scenario=None):
+    """Time every back end of ``names`` on every problem and horizon (:func:`problems`, with
+    ``lander``, ``x_goal`` and ``scenario``).
 
     Returns
     -------
@@ -106,9 +128,10 @@ def run_comparison(names, horizons, steps, rng, progress=None, lander=None, x_go
         ``median_iter``, ``max_du`` (largest |u0 - u0_ref|), ``failures`` (fallback calls).
     """
     rows = []
-    for pname, model, kwargs, x0, x_ref in problems(rng, lander=lander, x_goal=x_goal):
+    for pname, model, kwargs, x0, x_ref, Q, R in problems(rng, lander=lander, x_goal=x_goal,
+                                                           scenario=scenario):
         for N in horizons:
-            xs, us = _trajectory(model, kwargs, x0, x_ref, N, steps)
+            xs, us = _trajectory(model, kwargs, x0, x_ref, N, steps, Q, R)
             for name in names:
                 mpc = MPC(model, Q, R, N, -1.0, 1.0, solver=name, **kwargs)
                 times, iters, dev = [], [], 0.0

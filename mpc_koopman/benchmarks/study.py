@@ -3,7 +3,8 @@ physics step, measured in the same process, and the wall time of a paper-sized s
 
 Loops timed (seconds per step; reported as loop / raw, the loop's cost in raw physics steps):
 
-* ``raw``: ``env.step`` with a fixed hover input (the baseline);
+* ``raw``: ``env.step`` with a fixed input (the baseline): the scenario's
+  ``Task.extra["steady_input"]``, by default the lander's hover :data:`HOVER`;
 * ``user``: synthetic pilots flying alone (User Control, training, observation);
 * ``lqr``: the pilots under shared control with the clipped LQR and the half-plane gate;
 * ``mpc``: the same with the MPC (DAQP back end, horizon 30).
@@ -30,12 +31,13 @@ from ..study import StudyConfig, run_study
 from ..study.trial import shared_control
 
 LOOPS = ("user", "lqr", "mpc")
+#: The raw loop's input when the scenario declares none: the lander's hover.
+HOVER = (0.57, 0.0)
 
 
-def _raw_seconds(env, n):
-    """Seconds per step of ``n`` raw physics steps (hover input, reset when an episode ends)."""
+def _raw_seconds(env, n, a):
+    """Seconds per step of ``n`` raw physics steps (input ``a``, reset when an episode ends)."""
     env.reset(seed=1)
-    a = np.array([0.57, 0.0])
     t0 = time.perf_counter()
     for _ in range(n):
         _, _, term, trunc, _ = env.step(a)
@@ -70,6 +72,7 @@ def run(args):
     people = make_population(0).individuals[: 4 if args.quick else 16]
     rounds = {"user": 4, "lqr": 4, "mpc": 2} if not args.quick else dict.fromkeys(LOOPS, 1)
     env = task.make_env()
+    steady = np.array(task.extra.get("steady_input", HOVER), dtype=float)
     model = pilot_model(task)
     factories = {"user": None}
     for name in ("lqr", "mpc"):
@@ -82,7 +85,7 @@ def run(args):
         for name, factory in factories.items():
             if r >= rounds[name]:
                 continue
-            raw = _raw_seconds(env, 20_000)
+            raw = _raw_seconds(env, 20_000, steady)
             loop = _stage_seconds(fleet, people, factory, r)
             seconds["raw"].append(raw)
             seconds[name].append(loop)

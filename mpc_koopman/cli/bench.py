@@ -2,19 +2,33 @@
 same process (never absolute pass/fail times)."""
 
 import importlib
+import importlib.util
 import json
 import sys
 
+from ..errors import ArgumentError
 from . import load_scenario
 from .options import add_scenario_option, out_folder
 
 # target name -> (module, function, one-line description). The function takes the parsed
-# arguments and returns a JSON-serialisable dict of results, printing its own table.
+# arguments (with ``task``, the scenario's Task) and returns a JSON-serialisable dict of
+# results, printing its own table. "{scenario}" in a module stands for --scenario: each
+# scenario's simulator benchmark is its ``bench`` module.
 TARGETS = {
     "edmd": (
         "mpc_koopman.benchmarks.edmd",
         "run",
         "EDMD fit on 1e6 samples vs one materialised lstsq (time, peak memory)",
+    ),
+    "filter": (
+        "mpc_koopman.benchmarks.filter",
+        "run",
+        "QP safety filter vs the sampling filter: distance to the user's input, time per step",
+    ),
+    "models": (
+        "mpc_koopman.benchmarks.models",
+        "run",
+        "prediction error and closed-loop success of each model against its training data",
     ),
     "mpc": (
         "mpc_koopman.benchmarks.mpc",
@@ -22,9 +36,9 @@ TARGETS = {
         "MPC time per control() vs qpsolvers+DAQP and CVXPY-DPP",
     ),
     "sim": (
-        "scenarios.lunar_lander.bench",
+        "scenarios.{scenario}.bench",
         "run",
-        "steps/s of the pymunk lander vs Gymnasium's Box2D original",
+        "steps/s of the scenario's simulator vs its original (the lander: Gymnasium's Box2D)",
     ),
     "study": (
         "mpc_koopman.benchmarks.study",
@@ -53,6 +67,11 @@ def register(sub):
 def run(args):
     module, func, _ = TARGETS[args.target]
     args.task = load_scenario(args.scenario)
+    args.load_scenario = load_scenario  # (bench models runs on every scenario)
+    module = module.format(scenario=args.scenario)
+    if importlib.util.find_spec(module) is None:
+        raise ArgumentError(f"scenario {args.scenario!r} has no {args.target} benchmark "
+                            f"(no module {module})")
     result = getattr(importlib.import_module(module), func)(args)
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)

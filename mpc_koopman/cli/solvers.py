@@ -77,7 +77,8 @@ def compare(args):
     with tqdm(total=n_problems * len(horizons) * len(names), desc="solvers", unit="run",
               file=sys.stderr) as bar:
         rows = run_comparison(names, horizons, steps, np.random.default_rng(args.seed), bar,
-                              lander=lander, x_goal=task.x_goal)
+                              lander=lander, x_goal=task.x_goal,
+                              scenario=task.extra.get("solver_compare"))
     ratios = baseline_times(names, n_states=60 if args.quick else 150)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "solvers.json").write_text(json.dumps(
@@ -103,7 +104,23 @@ def _markdown(rows, ratios):
         f"qpsolvers+DAQP {ratios['qpsolvers_daqp_us']:.0f} us (ratio "
         f"{ratios['ratio_vs_qpsolvers']:.2f}, want <= 1); CVXPY-DPP "
         f"{ratios['cvxpy_dpp_us']:.0f} us ({ratios['speedup_vs_dpp']:.0f}x slower, want >= 20).\n")
-    return "# QP back ends in closed loop\n\n" + head + body + speed
+    fastest = "\n## Fastest per problem (median)\n\n| problem | " + " | ".join(
+        f"N = {n}" for n in sorted({r["horizon"] for r in rows})) + " |\n"
+    horizons = sorted({r["horizon"] for r in rows})
+    fastest += "|---|" + "---|" * len(horizons) + "\n"
+    for prob in sorted({r["problem"] for r in rows}):
+        best = dict(_fastest([r for r in rows if r["problem"] == prob]))
+        fastest += f"| {prob} | " + " | ".join(best.get(n, "-") for n in horizons) + " |\n"
+    return "# QP back ends in closed loop\n\n" + head + body + speed + fastest
+
+
+def _fastest(rows):
+    """``[(horizon, back end)]``: the fastest median per horizon of one problem's rows."""
+    best = {}
+    for r in rows:
+        if r["horizon"] not in best or r["median_us"] < best[r["horizon"]]["median_us"]:
+            best[r["horizon"]] = r
+    return [(n, best[n]["solver"]) for n in sorted(best)]
 
 
 def _plot(rows, path):
@@ -113,15 +130,33 @@ def _plot(rows, path):
     import matplotlib.pyplot as plt
 
     problems = sorted({r["problem"] for r in rows})
-    fig, axes = plt.subplots(1, len(problems), figsize=(4 * len(problems), 3.6), sharey=True,
+    names = list(dict.fromkeys(r["solver"] for r in rows))
+    # every back end its own colour (tab20 holds 20) and, by family, its own marker and line:
+    # qpsolvers' back ends dashed, cvxpy's dotted, the reference (cvxpy-clarabel) in black
+    colours = plt.get_cmap("tab20").colors
+    style = {}
+    for i, name in enumerate(names):
+        line = ":" if name.startswith("cvxpy") else "--" if name.startswith("qpsolvers:") else "-"
+        style[name] = dict(color="black" if name == "cvxpy-clarabel" else colours[i % 20],
+                           marker="osD^v<>ph*XP"[i % 12], linestyle=line)
+    fig, axes = plt.subplots(1, len(problems), figsize=(4.6 * len(problems), 4.2), sharey=True,
                              squeeze=False)
     for ax, prob in zip(axes[0], problems, strict=True):
         sub = [r for r in rows if r["problem"] == prob]
-        for name in dict.fromkeys(r["solver"] for r in sub):
-            pts = sorted((r["horizon"], r["median_us"]) for r in sub if r["solver"] == name)
-            ax.plot(*zip(*pts, strict=True), marker="o", label=name)
+        for name in names:
+            pts = sorted((r["horizon"], r["median_us"], r["p95_us"]) for r in sub
+                         if r["solver"] == name)
+            if not pts:
+                continue
+            N, med, p95 = (np.array(v) for v in zip(*pts, strict=True))
+            label = name + (" (reference)" if name == "cvxpy-clarabel" else "")
+            ax.errorbar(N, med, yerr=[np.zeros_like(med), p95 - med], capsize=2, lw=1.2,
+                        ms=4, label=label, **style[name])
         ax.set(title=prob, xlabel="horizon N", yscale="log")
-    axes[0][0].set_ylabel("median time per step (us)")
+        fastest = _fastest(sub)
+        ax.text(0.02, 0.02, "fastest: " + ", ".join(f"N={n}: {s}" for n, s in fastest),
+                transform=ax.transAxes, fontsize=6, va="bottom")
+    axes[0][0].set_ylabel("time per step (us): median, whisker to p95")
     axes[0][-1].legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     fig.tight_layout()
     fig.savefig(path, dpi=120)

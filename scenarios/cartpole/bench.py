@@ -1,0 +1,69 @@
+"""``mpc-koopman bench sim --scenario cartpole``: steps per second of the pymunk cart-pole
+beside Gymnasium's ``CartPole-v1``.
+
+Both run in the same process, alternately, the way an agent drives them: ``env.step`` with
+a fixed action, resetting on termination, no rendering. Ours is the task's environment
+(``args.task.make_env``: balance or swing-up; 10 pymunk substeps a step,
+``constants.SUBSTEPS``), pushed with input 0.2; Gymnasium's integrates its
+equations with one Euler step a step and takes a discrete action (1: push toward +x).
+Ours does more work per step for its accuracy (docs/cartpole.md); the ratio says how much it
+costs. Reported: the median rate of several repeats, and their ratio.
+"""
+
+import time
+
+import numpy as np
+
+__all__ = ["run", "steps_per_second"]
+
+ACTION = (0.2,)
+
+
+def steps_per_second(make, action, n_steps, seed=1):
+    """Rate of ``n_steps`` calls of ``env.step(action)`` on ``make()``, resets included,
+    steps/s."""
+    env = make()
+    env.reset(seed=seed)
+    start = time.perf_counter()
+    for _ in range(n_steps):
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+    rate = n_steps / (time.perf_counter() - start)
+    env.close()
+    return rate
+
+
+def _make_original():
+    import gymnasium as gym
+
+    return gym.make("CartPole-v1")
+
+
+def run(args):
+    """Measure and print the table; ``args.task`` is the scenario's Task, ``args.quick``
+    runs fewer and shorter repeats.
+
+    Returns
+    -------
+    dict
+        ``{"steps": int, "repeats": int, "ours": steps/s, "gymnasium": steps/s,
+        "ratio": ours / gymnasium}`` (medians over the repeats).
+    """
+    quick = bool(getattr(args, "quick", False))
+    n_steps, repeats = (2000, 3) if quick else (20000, 5)
+    ours, theirs = [], []
+    for _ in range(repeats):           # alternate, so both see the same machine load
+        ours.append(steps_per_second(args.task.make_env, np.array(ACTION), n_steps))
+        theirs.append(steps_per_second(_make_original, 1, n_steps))
+    result = {"steps": n_steps, "repeats": repeats, "ours": float(np.median(ours)),
+              "gymnasium": float(np.median(theirs))}
+    result["ratio"] = result["ours"] / result["gymnasium"]
+
+    print(f"{'simulator':<36} {'steps/s':>10}")
+    print(f"{'pymunk cart-pole (ours, ' + args.task.name + ')':<36} {result['ours']:>10.0f}")
+    print(f"{'Gymnasium CartPole-v1':<36} {result['gymnasium']:>10.0f}")
+    print(f"{'ratio ours / Gymnasium':<36} {result['ratio']:>10.2f}x")
+    print(f"(median of {repeats} repeats of {n_steps} steps, action {ACTION} against 1, "
+          "no rendering)")
+    return result
