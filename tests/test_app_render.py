@@ -1,12 +1,15 @@
-"""The participant program draws the scene where the state says, and the inputs panel."""
+"""The participant program draws the scene where the state says, at every scale, and the
+inputs panel with the gate's decision per input."""
 
 import numpy as np
 import pygame
 import pytest
 
+from mpc_koopman import gating
 from mpc_koopman.app.inputs import InputConfig, UserInput
 from mpc_koopman.app.loop import App
-from mpc_koopman.app.overlay import BLOCKED, OPTIMAL, PANEL_H, PASSED
+from mpc_koopman.app.overlay import BLOCKED, OPTIMAL, PASSED, REPLACED, USER, decide
+from mpc_koopman.errors import ArgumentError
 from scenarios.lunar_lander import make_task
 from scenarios.lunar_lander.constants import SCALE
 from scenarios.lunar_lander.render import GOAL_COLOUR, HULL_FILL, SKY, to_pixels
@@ -14,11 +17,16 @@ from scenarios.lunar_lander.render import GOAL_COLOUR, HULL_FILL, SKY, to_pixels
 TASK = make_task()
 
 
-@pytest.fixture
-def app():
+def make_app(scale=1.0):
     pygame.init()
     env = TASK.make_env(render_mode="rgb_array")
-    a = App(env, UserInput(InputConfig.load(None, 2), 50.0), TASK.input_names, pace=None)
+    return App(env, UserInput(InputConfig.load(None, 2), 50.0), TASK.input_names, pace=None,
+               scale=scale)
+
+
+@pytest.fixture
+def app():
+    a = make_app()
     yield a
     a.close()
 
@@ -27,25 +35,42 @@ def pixel(img, x, y):
     return tuple(img.get_at((int(round(x)), int(round(y)))))[:3]
 
 
-def test_frame_png_shows_goal_and_lander(app, tmp_path):
-    state = [4.0, 9.0, 0.0, 0.0, 0.0, 0.0]
-    app.env.reset(seed=2, options={"state": state})
-    app.draw_scene()
-    app.show()
-    app.screenshot(tmp_path / "frame.png")
+@pytest.mark.parametrize("scale", [1.0, 1.5, 2.0])
+def test_frame_png_shows_goal_and_lander(scale, tmp_path):
+    app = make_app(scale)
+    try:
+        state = [4.0, 9.0, 0.0, 0.0, 0.0, 0.0]
+        app.env.reset(seed=2, options={"state": state})
+        app.draw_scene()
+        app.show()
+        app.screenshot(tmp_path / "frame.png")
+        height = app.overlay.height
+    finally:
+        app.close()
     img = pygame.image.load(str(tmp_path / "frame.png"))
-    assert img.get_size() == (600, 400 + PANEL_H)
-    gx, gy = to_pixels(*TASK.x_goal[:2])
-    r = app.env.goal_radius * SCALE
+    assert img.get_size() == (round(600 * scale), round(400 * scale) + height)
+    gx, gy = to_pixels(*TASK.x_goal[:2], scale)
+    r = app.env.goal_radius * SCALE * scale
     ring = [
         pixel(img, gx + dx, gy + dy)
         for dx, dy in ((r - 1, 0), (-(r - 1), 0), (0, r - 1), (0, -(r - 1)))
     ]
     assert ring == [GOAL_COLOUR] * 4  # the circle, where the goal is
     assert pixel(img, gx, gy) == SKY  # ... and hollow
-    hx, hy = to_pixels(state[0], state[1] + 0.1)  # inside the hull, above its origin
+    hx, hy = to_pixels(state[0], state[1] + 0.1, scale)  # inside the hull, above its origin
     assert pixel(img, hx, hy) == HULL_FILL
-    assert pixel(img, hx + 3 * SCALE, hy) == SKY  # nothing 3 m to its right
+    assert pixel(img, hx + 3 * SCALE * scale, hy) == SKY  # nothing 3 m to its right
+
+
+def test_the_scene_is_the_envs_own_drawing(app):
+    """The window shows what env.render() returns: one renderer, drawn onto the window."""
+    assert app.renderer is app.env.unwrapped.renderer
+    app.env.reset(seed=4)
+    for _ in range(15):  # some exhaust in the picture
+        app.env.step(np.array([1.0, 0.8]))
+    app.draw_scene()
+    shown = pygame.surfarray.array3d(app.window)[:600, :400].swapaxes(0, 1)
+    np.testing.assert_array_equal(shown, app.env.render())
 
 
 def test_lander_moves_with_the_state(app):
@@ -56,7 +81,26 @@ def test_lander_moves_with_the_state(app):
     assert pixel(app.window, *to_pixels(4.0, 9.1)) == SKY
 
 
-def test_panel_colours_passed_and_blocked(app):
+def bar_colours(app, i, k):
+    """The colours drawn in bar ``k`` (0 you, 1 u*, 2 sent) of input ``i``."""
+    lay = app.overlay.layout
+    box = lay.bars[i]
+    top = box.top + k * lay.pitch
+    area = pygame.surfarray.array3d(app.window)[box.left:box.right, top:top + lay.bar_h]
+    return {tuple(int(v) for v in c) for c in area.reshape(-1, 3)}
+
+
+def word_colours(app, i):
+    rect = app.overlay.layout.decisions[i]
+    area = pygame.surfarray.array3d(app.window)[rect.left:rect.right, rect.top:rect.bottom]
+    return {tuple(int(v) for v in c) for c in area.reshape(-1, 3)}
+
+
+@pytest.mark.parametrize("decisions, colours", [
+    (("passed", "blocked"), (PASSED, BLOCKED)),
+    (("replaced", "passed"), (REPLACED, PASSED)),
+])
+def test_panel_shows_each_decision(app, decisions, colours):
     app.env.reset(seed=2)
     app.draw_scene()
     app.overlay.panel(
@@ -64,12 +108,47 @@ def test_panel_colours_passed_and_blocked(app):
         u_user=np.array([0.8, -0.9]),
         u_opt=np.array([0.6, 0.7]),
         u_applied=np.array([0.8, 0.0]),
-        passed=np.array([True, False]),
+        decisions=decisions,
         header="shared",
         timer=1.0,
     )
-    panel = pygame.surfarray.array3d(app.window)[:, 400:].reshape(-1, 3)
-    colours = {tuple(c) for c in panel}
-    assert {PASSED, OPTIMAL} <= colours
-    # A blocked input shows red only where the bar has length: applied 0 draws 1 px.
-    assert BLOCKED in colours
+    for i, colour in enumerate(colours):
+        assert USER in bar_colours(app, i, 0)
+        assert OPTIMAL in bar_colours(app, i, 1)
+        assert colour in bar_colours(app, i, 2)  # the sent bar, even at 0 (1 px)
+        others = {PASSED, REPLACED, BLOCKED} - {colour}
+        assert colour in word_colours(app, i) and not others & word_colours(app, i)
+
+
+def test_without_a_gate_no_gray_bar_and_no_word(app):
+    app.overlay.panel(app.window, u_user=np.array([0.5, 0.5]), u_opt=None,
+                      u_applied=np.array([0.5, 0.5]), decisions=None, header="user", timer=0.0)
+    assert OPTIMAL not in bar_colours(app, 0, 1)
+    assert PASSED in bar_colours(app, 0, 2)
+    assert not {PASSED, REPLACED, BLOCKED} & word_colours(app, 0)
+
+
+@pytest.mark.parametrize("spec, want", [
+    ("half-plane", ("passed", "blocked")),
+    ("replace", ("passed", "replaced")),
+    ("magnitude:delta=0.3", ("blocked", "blocked")),
+    ("user-only", ("passed", "passed")),
+    ("autonomy", ("replaced", "replaced")),
+])
+def test_decide_reads_what_each_gate_did(spec, want):
+    u_user, u_opt = np.array([0.9, -0.8]), np.array([0.4, 0.6])
+    assert decide(u_user, u_opt, gating.get(spec)(u_user, u_opt)) == want
+
+
+@pytest.mark.parametrize("scale, match", [
+    (0.5, r"`scale == 0.5`, must be >= 1.0"),
+    (5, r"`scale == 5`, must be <= 4.0"),
+    (float("nan"), "scale"),
+    ("2", "scale must be a real number"),
+    (True, "scale must be a real number"),
+])
+def test_bad_scale_is_refused(scale, match):
+    pygame.init()
+    env = TASK.make_env(render_mode="rgb_array")
+    with pytest.raises(ArgumentError, match=match):
+        App(env, UserInput(InputConfig.load(None, 2), 50.0), TASK.input_names, scale=scale)

@@ -1,13 +1,17 @@
-"""Rendering the lander headless: the frame shows the goal circle and the lander where they are."""
+"""Rendering the lander headless: the frame shows the goal circle and the lander where they are,
+through the renderer hook that draws onto any surface at any scale."""
 
 import os
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
 import numpy as np  # noqa: E402
+import pygame  # noqa: E402
 import pytest  # noqa: E402
+from gymnasium.error import ResetNeeded  # noqa: E402
 
 from scenarios.lunar_lander import LunarLander  # noqa: E402
+from scenarios.lunar_lander.constants import SCALE  # noqa: E402
 from scenarios.lunar_lander.render import (  # noqa: E402
     GOAL_COLOUR,
     GROUND,
@@ -80,3 +84,42 @@ def test_no_render_mode_warns():
     env.reset(seed=0)
     with pytest.warns(UserWarning, match="render_mode"):
         assert env.render() is None
+
+
+# -- the renderer hook: draw(surface, scale) onto any surface --------------------------------
+def test_draw_onto_a_surface_at_scale_2():
+    env, _ = frame()
+    surf = pygame.Surface(env.renderer.size(2.0))
+    assert surf.get_size() == (1200, 800)
+    env.renderer.draw(surf, 2.0)
+    col, row = to_pixels(STATE[0], STATE[1] + 0.1, 2.0)
+    assert tuple(surf.get_at((int(col), int(row))))[:3] == HULL_FILL
+    gx, gy = to_pixels(*env.goal, 2.0)
+    r = env.goal_radius * SCALE * 2.0
+    assert tuple(surf.get_at((int(gx + r - 2), int(gy))))[:3] == GOAL_COLOUR
+    assert tuple(surf.get_at((int(gx), int(gy))))[:3] == SKY
+
+
+def test_fixed_parts_are_drawn_once_per_episode_and_scale():
+    env, _ = frame()
+    r = env.renderer
+    surf = pygame.Surface(r.size(1.0))
+    r.draw(surf)
+    layer = r._static[1]
+    env.step(np.array([1.0, 0.0]))
+    r.draw(surf)
+    assert r._static[1] is layer  # blitted again, not redrawn
+    r.draw(pygame.Surface(r.size(2.0)), 2.0)
+    assert r._static[1] is not layer and r._static[1].get_size() == (1200, 800)
+    env.reset(seed=1)  # a new terrain
+    r.draw(surf)
+    assert r._static[1].get_size() == (600, 400)
+    np.testing.assert_array_equal(  # the new terrain is drawn, not the old one
+        pygame.surfarray.array3d(surf).swapaxes(0, 1), env.render())
+
+
+def test_the_hook_needs_a_render_mode_and_a_reset():
+    assert LunarLander().renderer is None
+    env = LunarLander(render_mode="rgb_array")
+    with pytest.raises(ResetNeeded, match="reset"):
+        env.renderer.draw(pygame.Surface((600, 400)))

@@ -3,10 +3,16 @@ shared control, in real time with pygame, and run the study's protocol with one 
 
 Modules: :mod:`.inputs` (keyboard ramps, hot-plugged joysticks, remappable bindings),
 :mod:`.script` (replay and record input events through the real event queue),
+:mod:`.scene` (the scenario's renderer hook), :mod:`.hud` (the panel's layout),
 :mod:`.overlay` (inputs display, messages, pause screens), :mod:`.loop` (window, frame clock,
 timing, one trial), :mod:`.session` (the protocol), :mod:`.pilot_model` (a cached model from
-the task's heuristic pilot). The scene comes from the scenario's own renderer
-(``task.make_env(render_mode="rgb_array")``), so nothing here knows the scenario.
+the task's heuristic pilot).
+
+The scene is drawn by the scenario itself, straight onto the window, through the renderer
+hook its environment exposes (``env.unwrapped.renderer``: ``size(scale)``, ``draw(surface,
+scale)``; :mod:`.scene` states the protocol, docs/app.md shows how a scenario adopts it), so
+nothing here knows the scenario and no scenario is imported here (only ``mpc_koopman.cli``
+looks one up).
 """
 
 import os

@@ -1,12 +1,27 @@
 """The real-time loop: one physics step per frame, the frame's work timed.
 
 Per frame: read the events (a replayed script's first), the user's input, the shared-control
-step, one environment step, and the drawing (scene from ``env.render()`` in ``"rgb_array"``
-mode, then the inputs panel); then wait for the frame's slot at the pace asked for (50 Hz:
-real time for the lander's 0.02 s step; the paper's 10 Hz: 0.2x). The work is timed with
-``time.perf_counter`` and summarised (median, 99th percentile, frames over budget) in the log.
+step, one environment step, and the drawing: the scenario's renderer draws the scene straight
+onto the window's top (the hook of :mod:`mpc_koopman.app.scene`: ``renderer.draw(surface,
+scale)``, no array on the way), the overlay draws the inputs panel under it, and the window is
+shown; then wait for the frame's slot at the pace asked for (50 Hz: real time for the
+lander's 0.02 s step; the paper's 10 Hz: 0.2x). The work is timed with ``time.perf_counter``
+per stage and summarised (median, 99th percentile, max, frames over budget) in the log.
+
+The window's pixels go to the display the plain way: SDL's default on X11 would route every
+frame through an OpenGL texture (``SDL_FRAMEBUFFER_ACCELERATION``), which under a software GL
+(a virtual or remote display) costs milliseconds per frame; the App asks for SDL's own
+framebuffer unless the environment variable is set. Every frame shown is timed, the
+result and pause screens too (stages ``input`` and ``draw``).
+
+Before the first frame the objects made so far (modules, models, controllers) are moved out
+of the garbage collector's sight (:func:`gc.freeze`), so that a full collection during a
+trial walks only what the trial allocates, not the whole program (a collection of it all
+would take longer than a frame; docs/app.md). :meth:`App.close` gives them back.
 """
 
+import gc
+import os
 import time
 from datetime import datetime
 from pathlib import Path
@@ -16,13 +31,16 @@ import pygame
 
 from ..errors import ArgumentError
 from ..validation import check_scalar
-from .overlay import PANEL_H, Overlay
+from .overlay import Overlay, decide
+from .scene import scene_renderer
 
 __all__ = ["App", "Stop", "FrameTimer", "fly"]
 
 STAGES = ("input", "control", "physics", "draw")
 #: The slowest pace an App keeps, frames per second.
 PACE_MIN = 1.0
+#: The range of ``scale``: the window at 1x to 4x its default size.
+SCALE_RANGE = (1.0, 4.0)
 
 
 class Stop(Exception):
@@ -88,7 +106,9 @@ class App:
     Parameters
     ----------
     env : gymnasium.Env
-        Made with ``render_mode="rgb_array"``; its frames are the scene.
+        Made with a render mode; its scene is drawn through the scenario's renderer hook
+        (:func:`~mpc_koopman.app.scene.scene_renderer`; without one, from ``render()``'s
+        arrays, which needs ``"rgb_array"``).
     user_input : UserInput
     input_names : sequence of str
         Labels of the input dimensions.
@@ -104,11 +124,15 @@ class App:
     log : path, optional
         Text log, appended.
     caption : str
+    scale : float
+        Size of the window (scene and panel) over the default, in :data:`SCALE_RANGE`; the
+        physics is the same at every scale.
 
     Raises
     ------
     ArgumentError
-        ``pace`` or ``frames`` of the wrong type or out of range.
+        ``pace``, ``frames`` or ``scale`` of the wrong type or out of range; an environment
+        the program cannot draw.
     """
 
     def __init__(
@@ -123,26 +147,34 @@ class App:
         recorder=None,
         log=None,
         caption="mpc-koopman",
+        scale=1.0,
     ):
         if pace is not None:
             check_scalar(pace, "pace", low=PACE_MIN)
         if frames is not None:
             check_scalar(frames, "frames", low=0, integer=True)
+        self.scale = float(check_scalar(scale, "scale", low=SCALE_RANGE[0], high=SCALE_RANGE[1]))
         self.env, self.inputs, self.pace = env, user_input, pace
         self.frame_limit, self.script, self.recorder, self.log_path = frames, script, recorder, log
+        self.renderer = scene_renderer(env)
         env.reset(seed=0)
-        h, w = env.render().shape[:2]
+        w, h = self.renderer.size(self.scale)
+        self.overlay = Overlay((w, h), input_names, self.scale)
+        os.environ.setdefault("SDL_FRAMEBUFFER_ACCELERATION", "0")  # see the module docstring
         pygame.display.init()
         pygame.joystick.init()  # connected devices arrive as JOYDEVICEADDED events
-        self.window = pygame.display.set_mode((w, h + PANEL_H))
+        self.window = pygame.display.set_mode((w, h + self.overlay.height))
         pygame.display.set_caption(caption)
-        self.scene = pygame.Surface((w, h))
-        self.overlay = Overlay((w, h), input_names)
+        self.scene = self.window.subsurface((0, 0, w, h))  # the scene draws onto the window
         self.timer = FrameTimer()
         self.frame = 0
         self.budget = 1.0 / (pace or 50.0)
         self._next = None
         self._posted = None
+        self._changed = None  # the renderer's changed rects of the frame drawn, or None
+        self._partial = False  # the screen shows a scene-and-panel frame of draw_scene()
+        gc.collect()
+        gc.freeze()
 
     # -- frames ----------------------------------------------------------------------------
     def events(self, trial_frame=None):
@@ -169,6 +201,8 @@ class App:
         for ev in pygame.event.get():
             if ev.type == pygame.QUIT:
                 raise Stop("quit")
+            if ev.type == pygame.WINDOWEXPOSED:  # the display lost the window's pixels
+                self._partial = False
             if ev.type == pygame.KEYDOWN:
                 if ev.key == pygame.K_ESCAPE:
                     raise Stop("quit")
@@ -182,22 +216,35 @@ class App:
         return commands
 
     def draw_scene(self):
-        """Blit the environment's frame (H, W, 3) onto the window's top."""
-        pygame.surfarray.blit_array(self.scene, self.env.render().swapaxes(0, 1))
-        self.window.blit(self.scene, (0, 0))
+        """Draw the environment's scene onto the window's top, at the App's scale."""
+        self._changed = self.renderer.draw(self.scene, self.scale)
 
-    def flip(self):
-        """Show the frame, then wait for the next frame's slot at ``pace``."""
-        self.show()
-        self.wait()
+    def show(self, partial=False):
+        """Put the frame drawn on the window on the screen.
 
-    def show(self):
-        """Put the frame drawn on the window on the screen."""
-        pygame.display.flip()
+        Parameters
+        ----------
+        partial : bool
+            The frame is the scene (:meth:`draw_scene`) and the panel, nothing else. When the
+            screen shows such a frame already, only the parts of the scene the renderer says
+            changed and the panel are sent to the display; else the whole window.
+        """
+        changed = self._changed if partial and self._partial else None
+        if changed is None:
+            pygame.display.flip()
+        else:
+            pygame.display.update([*changed, self.overlay.layout.panel])
+        self._partial, self._changed = partial, None
         self.frame += 1
 
     def wait(self):
-        """Wait for the next frame's slot at ``pace`` (at once without a pace)."""
+        """Sleep until the next frame's slot at ``pace`` (at once without a pace).
+
+        A plain sleep, no spinning: a process that spins looks busy to the scheduler, which
+        then wakes it late from the display's round trip inside the next frame (docs/app.md
+        has the figures). The sleep ends a fraction of a millisecond late; the slots do not
+        drift.
+        """
         if self.pace is None:
             return
         now = time.perf_counter()
@@ -205,22 +252,25 @@ class App:
             self._next = now  # late by a whole frame (or first frame): do not catch up
         self._next += self.budget
         delay = self._next - time.perf_counter()
-        if delay > 0.002:
-            time.sleep(delay - 0.001)
-        while time.perf_counter() < self._next:  # the last millisecond, precisely
-            pass
+        if delay > 0:
+            time.sleep(delay)
 
     def hold(self, draw, frames=None, until=("continue",)):
         """Repeat ``draw()`` frame after frame until a command in ``until`` (returned) or,
         with ``frames``, after that many frames (returns None)."""
         k = 0
         while frames is None or k < frames:
+            self.timer.start()
             commands = self.events()
             hit = commands.intersection(until)
             if hit:
                 return hit.pop()
+            self.timer.mark("input")
             draw()
-            self.flip()
+            self.show()
+            self.timer.mark("draw")
+            self.timer.stop()
+            self.wait()
             k += 1
         return None
 
@@ -274,7 +324,9 @@ class App:
             raise ArgumentError(f"{path}: cannot write the screenshot: {reason}") from exc
 
     def close(self):
+        self.scene = None  # a subsurface of the window, which goes with the display
         pygame.display.quit()
+        gc.unfreeze()
 
 
 def fly(app, shared, *, seed, dt, header, max_steps, restart=False):
@@ -344,7 +396,7 @@ def fly(app, shared, *, seed, dt, header, max_steps, restart=False):
         u_user = app.inputs.read()
         nonfinite += app.inputs.nonfinite
         timer.mark("input")
-        passed, u_opt = None, None
+        decisions, u_opt = None, None
         if shared is None:
             u = u_user
         else:
@@ -352,7 +404,7 @@ def fly(app, shared, *, seed, dt, header, max_steps, restart=False):
             u_opt = info["u_opt"]
             if u_opt is not None:
                 U[1, t] = u_opt
-                passed = np.isclose(u, np.clip(u_user, shared.u_min, shared.u_max))
+                decisions = decide(np.clip(u_user, shared.u_min, shared.u_max), u_opt, u)
         U[0, t], U[2, t] = u_user, u
         timer.mark("control")
         obs, _, terminated, truncated, info = env.step(u)
@@ -365,11 +417,11 @@ def fly(app, shared, *, seed, dt, header, max_steps, restart=False):
             u_user=u_user,
             u_opt=u_opt,
             u_applied=u,
-            passed=passed,
+            decisions=decisions,
             header=header,
             timer=t * dt,
         )
-        app.show()
+        app.show(partial=True)
         timer.mark("draw")
         timer.stop()
         app.wait()

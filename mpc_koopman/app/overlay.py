@@ -3,24 +3,34 @@ timer, the trial's outcome, and the pause screens between blocks.
 
 Inputs display, one group of three bars per input dimension, each drawn from the centre
 (0) towards -1 (left) or +1 (right): the user's input (white), the optimal input u* (gray;
-absent without shared control), and the applied input (green where the gate passed the
-user's input, red where it blocked it).
+absent without shared control), and the input sent, coloured by the gate's decision, which is
+also written at the row's end: green "passed" (the user's value went through), amber
+"replaced" (u* went instead), red "blocked" (the user's value was held back: set to 0, or
+limited toward u*). Where each part goes is :func:`mpc_koopman.app.hud.layout`'s; everything
+scales with ``scale``. The parts that do not change in a run (background, legend, labels,
+tracks) are drawn once into a cached surface that each frame blits.
 """
 
+import numpy as np
 import pygame
 
-__all__ = ["Overlay", "PANEL_H", "USER", "OPTIMAL", "PASSED", "BLOCKED"]
+from .hud import fit_text, layout
 
-PANEL_H = 112  # px below the scene
+__all__ = ["Overlay", "decide", "USER", "OPTIMAL", "PASSED", "REPLACED", "BLOCKED", "BG"]
+
 BG = (24, 24, 28)
 TEXT = (235, 235, 235)
 DIM = (150, 150, 160)
 USER = (235, 235, 235)
 OPTIMAL = (140, 140, 140)
 PASSED = (40, 200, 60)
+REPLACED = (240, 170, 30)
 BLOCKED = (220, 45, 45)
 TRACK = (60, 60, 70)
-_BAR_H, _ROW, _LABEL_W = 7, 9, 130
+COLOURS = {"user": USER, "optimal": OPTIMAL, "dim": DIM, "passed": PASSED,
+           "replaced": REPLACED, "blocked": BLOCKED}
+#: Font sizes at scale 1, px (pygame's default font).
+SMALL, BIG = 24, 56
 _MESSAGES = {
     "success": ("SUCCESS", PASSED),
     "crash": ("CRASH", BLOCKED),
@@ -28,6 +38,28 @@ _MESSAGES = {
     "timeout": ("TIME OUT", BLOCKED),
     "aborted": ("STOPPED", DIM),
 }
+
+
+def decide(u_user, u_opt, u_applied):
+    """The gate's decision per input (one of :data:`~mpc_koopman.app.hud.DECISIONS`).
+
+    Parameters
+    ----------
+    u_user : ndarray, (nu,)
+        The user's input, clipped to the input box.
+    u_opt, u_applied : ndarray, (nu,)
+        The optimal input and the one the gate sent.
+
+    Returns
+    -------
+    tuple of str, (nu,)
+        ``"passed"`` where the sent value is the user's, else ``"replaced"`` where it is
+        u*'s, else ``"blocked"``.
+    """
+    passed = np.isclose(u_applied, u_user)
+    replaced = np.isclose(u_applied, u_opt)
+    return tuple("passed" if p else "replaced" if r else "blocked"
+                 for p, r in zip(passed.tolist(), replaced.tolist(), strict=True))
 
 
 class Overlay:
@@ -39,15 +71,26 @@ class Overlay:
         (width, height) px of the scene drawn above the panel.
     input_names : sequence of str
         One label per input dimension.
+    scale : float
+        Size of text, bars and margins over the default (> 0).
+
+    Attributes
+    ----------
+    height : int
+        The panel's height, px (the window is the scene's height plus this).
+    layout : Layout
     """
 
-    def __init__(self, scene_size, input_names):
+    def __init__(self, scene_size, input_names, scale=1.0):
         pygame.font.init()
         self.w, self.h = scene_size
         self.names = list(input_names)
-        self.small = pygame.font.Font(None, 20)
-        self.big = pygame.font.Font(None, 56)
+        self.small = pygame.font.Font(None, round(SMALL * scale))
+        self.big = pygame.font.Font(None, round(BIG * scale))
+        self.layout = layout(self.small, self.w, self.h, self.names, scale)
+        self.height = self.layout.panel.height
         self._cache = {}
+        self._background = None
 
     def _text(self, font, text, colour):
         key = (id(font), text, colour)
@@ -58,16 +101,39 @@ class Overlay:
             surf = self._cache[key] = font.render(text, True, colour)
         return surf
 
-    def _bar(self, surf, x0, half, y, value, colour):
-        pygame.draw.rect(surf, TRACK, (x0 - half, y, 2 * half, _BAR_H))
-        if value is None:
-            return
-        v = max(-1.0, min(1.0, float(value)))
-        length = int(round(abs(v) * half))
-        left = x0 - length if v < 0 else x0
-        pygame.draw.rect(surf, colour, (left, y, max(length, 1), _BAR_H))
+    def _panel_background(self):
+        """The panel's fixed parts (background, legend, labels, tracks, centre lines)."""
+        if self._background is not None:
+            return self._background
+        lay = self.layout
+        surf = pygame.Surface(lay.panel.size)
+        surf.fill(BG)
+        dy = -lay.panel.top
+        for swatch, text, word, key in lay.legend:
+            if swatch is not None:
+                pygame.draw.rect(surf, COLOURS[key], swatch.move(0, dy))
+            surf.blit(self._text(self.small, word, DIM if key in ("dim", "user", "optimal")
+                                 else COLOURS[key]), text.move(0, dy))
+        for name, label, box in zip(self.names, lay.labels, lay.bars, strict=True):
+            surf.blit(self._text(self.small, name, TEXT), label.move(0, dy))
+            box = box.move(0, dy)
+            for k in range(3):
+                pygame.draw.rect(surf, TRACK, (box.left, box.top + k * lay.pitch, box.width,
+                                               lay.bar_h))
+            pygame.draw.line(surf, DIM, (box.centerx, box.top), (box.centerx, box.bottom - 1))
+        self._background = surf
+        return surf
 
-    def panel(self, surf, *, u_user, u_opt, u_applied, passed, header, timer):
+    def _bar(self, surf, box, k, value, colour):
+        """Bar ``k`` (0, 1, 2) of ``box``: ``value`` in [-1, 1] drawn from the centre."""
+        v = max(-1.0, min(1.0, float(value)))
+        half = box.width // 2
+        length = round(abs(v) * half)
+        left = box.centerx - length if v < 0 else box.centerx
+        top = box.top + k * self.layout.pitch
+        pygame.draw.rect(surf, colour, (left, top, max(length, 1), self.layout.bar_h))
+
+    def panel(self, surf, *, u_user, u_opt, u_applied, decisions, header, timer):
         """Draw the inputs panel under the scene.
 
         Parameters
@@ -77,49 +143,55 @@ class Overlay:
         u_user, u_applied : array_like, (nu,)
         u_opt : array_like (nu,) or None
             None without shared control (no gray bar).
-        passed : array_like of bool (nu,) or None
-            Per input, whether the gate passed the user's input (None: all passed).
+        decisions : sequence of str (nu,) or None
+            Per input, the gate's decision (:func:`decide`); None without a gate (the sent
+            bar in the "passed" colour, no word).
         header : str
-            Paradigm and trial, left of the first line.
+            Paradigm and trial, the panel's title (cut with "..." if it does not fit).
         timer : float
             Seconds of the trial so far.
         """
-        top = self.h
-        pygame.draw.rect(surf, BG, (0, top, self.w, PANEL_H))
-        surf.blit(self._text(self.small, header, TEXT), (8, top + 5))
-        legend = self._text(
-            self.small, "white: you   gray: u*   green/red: sent (passed/blocked)", DIM
-        )
-        surf.blit(legend, (_LABEL_W + 10, top + 5))
-        clock = self._text(self.small, f"t = {timer:5.1f} s", TEXT)
-        surf.blit(clock, (self.w - clock.get_width() - 8, top + 5))
-        x0 = _LABEL_W + (self.w - _LABEL_W) // 2
-        half = (self.w - _LABEL_W) // 2 - 12
-        pygame.draw.line(surf, DIM, (x0, top + 22), (x0, top + PANEL_H - 4))
-        y = top + 24
-        for i, name in enumerate(self.names):
-            surf.blit(self._text(self.small, name, TEXT), (8, y + _ROW))
-            ok = True if passed is None else bool(passed[i])
-            self._bar(surf, x0, half, y, u_user[i], USER)
-            self._bar(surf, x0, half, y + _ROW, None if u_opt is None else u_opt[i], OPTIMAL)
-            self._bar(surf, x0, half, y + 2 * _ROW, u_applied[i], PASSED if ok else BLOCKED)
-            y += 3 * _ROW + 10
+        lay = self.layout
+        surf.blit(self._panel_background(), lay.panel.topleft)
+        title = fit_text(self.small, header, lay.title.width)
+        surf.blit(self._text(self.small, title, TEXT), lay.title.topleft)
+        clock = self._text(self.small, f"t = {timer:.1f} s", TEXT)
+        w = min(clock.get_width(), lay.clock.width)  # wider than CLOCK_WIDEST: cut at the left
+        surf.blit(clock, (lay.clock.right - w, lay.clock.top),
+                  (clock.get_width() - w, 0, w, clock.get_height()))
+        for i, box in enumerate(lay.bars):
+            self._bar(surf, box, 0, u_user[i], USER)
+            if u_opt is not None:
+                self._bar(surf, box, 1, u_opt[i], OPTIMAL)
+            decision = "passed" if decisions is None else decisions[i]
+            self._bar(surf, box, 2, u_applied[i], COLOURS[decision])
+            if decisions is not None:
+                word = self._text(self.small, decision, COLOURS[decision])
+                surf.blit(word, lay.decisions[i].topleft)
 
     def outcome(self, surf, outcome, hint):
-        """The trial's result in large letters over the scene, with a hint line under it."""
+        """The trial's result in large letters over the scene, with a hint line under it, on a
+        box of the panel's colour (readable over any scene)."""
         text, colour = _MESSAGES.get(outcome, (outcome.upper(), DIM))
         big = self._text(self.big, text, colour)
-        surf.blit(big, ((self.w - big.get_width()) // 2, self.h // 2 - big.get_height()))
         small = self._text(self.small, hint, TEXT)
-        surf.blit(small, ((self.w - small.get_width()) // 2, self.h // 2 + 8))
+        at_big = big.get_rect(midbottom=(self.w // 2, self.h // 2))
+        at_small = small.get_rect(midtop=(self.w // 2, self.h // 2 + small.get_height() // 2))
+        pad = small.get_height() // 2
+        box = at_big.union(at_small).inflate(4 * pad, 2 * pad)
+        pygame.draw.rect(surf, BG, box)
+        pygame.draw.rect(surf, DIM, box, max(1, pad // 4))
+        surf.blit(big, at_big)
+        surf.blit(small, at_small)
 
     def screen(self, surf, title, lines):
         """A full-window text screen (pause between blocks, end of the session)."""
         surf.fill(BG)
+        top = self.h // 6
         big = self._text(self.big, title, TEXT)
-        surf.blit(big, ((self.w - big.get_width()) // 2, 60))
-        y = 60 + big.get_height() + 30
+        surf.blit(big, ((self.w - big.get_width()) // 2, top))
+        y = top + big.get_height() + self.big.get_height() // 2
         for line in lines:
             t = self._text(self.small, line, TEXT)
             surf.blit(t, ((self.w - t.get_width()) // 2, y))
-            y += t.get_height() + 8
+            y += t.get_height() + self.small.get_height() // 3

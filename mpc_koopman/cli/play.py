@@ -17,13 +17,16 @@ from .options import (
 )
 
 HELP = """\
-Fly the task's system in a window: keyboard (Up/W main engine, Left/Right or A/D side engines;
-a held key ramps up over 0.4 s) or any joystick/gamepad (right stick up: main engine, left
-stick sideways: side engines; --input-config remaps). The panel under the scene shows, per
-input, your input (white), the optimal input u* (gray) and the applied one (green when the
-gate passed yours, red when it blocked it). R restarts, Esc quits. Every trial is written
-under --out in the study's trial format (cut-short trials as "aborted"); the frame-time
-figures go to --out/logs/play.log. Without --model the model is learned from the task's
+Fly the task's system in a window: keyboard (the lander: Up/W main engine, Left/Right or A/D
+side engines; the cart-pole: Left/Right or A/D push the cart; a held key ramps up over
+0.4 s) or any joystick/gamepad (the lander: right stick up main engine, left stick sideways
+side engines; the cart-pole: left stick sideways; --input-config remaps). The panel under
+the scene shows, per input, your input (white), the optimal input u* (gray) and the one
+sent, with the gate's decision (green: passed yours, amber: replaced it with u*, red:
+blocked it). --scale 2 draws the window twice as large. R restarts, Esc quits. Every trial
+is written under --out in the study's trial format (cut-short trials as "aborted"); the
+frame-time figures (median, p99, max, frames over the budget, by stage) are printed at exit
+and go to --out/logs/play.log. Without --model the model is learned from the task's
 heuristic pilot and cached ($MPC_KOOPMAN_CACHE, default ~/.cache/mpc-koopman)."""
 
 
@@ -54,6 +57,14 @@ def add_app_options(p):
         type=out_file,
         metavar="FILE",
         help="write this run's input events to FILE, for --input-script",
+    )
+    g.add_argument(
+        "--scale",
+        type=real(1, 4),
+        default=1.0,
+        metavar="X",
+        help="window size over the default (scene and panel drawn X times larger, the "
+        "physics unchanged), 1 to 4 (default %(default)s)",
     )
     g.add_argument("--headless", action="store_true", help="no window (SDL dummy video driver)")
     g.add_argument("--frames", type=integer(1), metavar="N", help="stop after N frames")
@@ -126,7 +137,7 @@ def make_app(args, task, env, log, caption):
 
     pygame.init()  # key names resolve only after it
     pace = args.pace if args.pace is not None else (None if args.headless else 50.0)
-    config = InputConfig.load(args.input_config, task.nu)
+    config = InputConfig.load(args.input_config, task.nu, task.extra.get("bindings"))
     user = UserInput(config, pace or 1.0 / task.dt)
     script = Script.load(args.input_script) if args.input_script else None
     recorder = Recorder() if args.record_script else None
@@ -140,6 +151,7 @@ def make_app(args, task, env, log, caption):
         recorder=recorder,
         log=log,
         caption=caption,
+        scale=args.scale,
     )
 
 

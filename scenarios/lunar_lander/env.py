@@ -406,8 +406,19 @@ class LunarLander(gym.Env):
     def _get_renderer(self):
         if self._renderer is None:
             from .render import Renderer
-            self._renderer = Renderer(self.render_mode, FPS)
+            self._renderer = Renderer(self, self.render_mode, FPS)
         return self._renderer
+
+    @property
+    def renderer(self):
+        """The scene renderer hook (:class:`~scenarios.lunar_lander.render.Renderer`): draws
+        the current scene onto any pygame surface at any scale, ``renderer.draw(surface,
+        scale)``, ``renderer.size(scale) -> (width, height)`` px; what :meth:`render` and the
+        participant program draw with. None without a render mode (the exhaust is then not
+        followed). Drawing before the first :meth:`reset` raises ``ResetNeeded``."""
+        if self.render_mode is None:
+            return None
+        return self._get_renderer()
 
     def render(self):
         """Draw the scene: an ``(400, 600, 3)`` uint8 array in ``"rgb_array"`` mode, a window
@@ -417,7 +428,7 @@ class LunarLander(gym.Env):
             return None
         if self.terrain is None:
             raise ResetNeeded("call reset() before render()")
-        return self._get_renderer().render(self)
+        return self._get_renderer().render()
 
     def close(self):
         """Close the window, if any."""

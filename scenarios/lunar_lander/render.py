@@ -1,14 +1,33 @@
 """Drawing the lander with pygame: terrain, pad, goal circle, lander and legs, engine exhaust.
 
+The scene renderer hook
+-----------------------
+A :class:`Renderer` draws its environment's current scene straight onto any pygame surface,
+at any scale (:meth:`Renderer.draw`); :meth:`Renderer.size` says how big that scene is. The
+environment exposes it as :attr:`LunarLander.renderer <scenarios.lunar_lander.LunarLander.renderer>`
+(made with a render mode), and both its ``render()`` and the participant program draw
+through it: ``render()`` onto its own surface, then to an ``(H, W, 3)`` array or a window;
+the program onto its window, with no copy and no numpy on the way. This is the protocol
+``mpc_koopman.app.scene`` reads (see docs/app.md)::
+
+    renderer = env.unwrapped.renderer        # the env's own; None of it is physics
+    w, h = renderer.size(scale)              # px of the scene at that scale
+    rects = renderer.draw(surface, scale)    # the current state onto surface, top-left (0, 0);
+                                             # where it changed since the last draw, or None
+
+The parts that do not move in an episode (sky, terrain, pad, flags, goal circle) are drawn
+once per episode and scale into a cached surface, and each frame blits it and draws the
+exhaust and the lander over it. The exhaust particles are drawn only: unlike the original's,
+they are not bodies of the physics world, so rendering never changes a trajectory.
+
 Works headless (``SDL_VIDEODRIVER=dummy``) for ``"rgb_array"``; ``"human"`` opens a window.
-The exhaust particles are drawn only: unlike the original's, they are not bodies of the
-physics world, so rendering never changes a trajectory.
 """
 
 import math
 import os
 
 import numpy as np
+from gymnasium.error import ResetNeeded
 
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")  # a library import stays silent
 try:
@@ -45,37 +64,46 @@ EXHAUST_SPEED = 6.0        # m/s, exhaust speed relative to the nozzle at full p
 TTL_PER_STEP = 0.04        # particle life lost per step (a particle starts with its power)
 
 
-def to_pixels(x, y):
-    """Screen pixel ``(column, row)`` of world point ``(x, y)`` m; row 0 is the top."""
-    return x * SCALE, VIEWPORT_H_PX - y * SCALE
+def to_pixels(x, y, scale=1.0):
+    """Screen pixel ``(column, row)`` of world point ``(x, y)`` m at ``scale`` times the
+    original's 30 px/m; row 0 is the top."""
+    px = SCALE * scale
+    return x * px, (VIEWPORT_H_PX - y * SCALE) * scale
 
 
-def _polygon(vertices, x, y, angle):
-    c, s = math.cos(angle), math.sin(angle)
-    return [to_pixels(x + c * vx - s * vy, y + s * vx + c * vy) for vx, vy in vertices]
+def _width(px, scale):
+    """A line width of ``px`` at scale 1, at ``scale`` (at least 1 px)."""
+    return max(1, round(px * scale))
 
 
 class Renderer:
-    """Draws a :class:`~scenarios.lunar_lander.LunarLander` frame by frame.
+    """Draws a :class:`~scenarios.lunar_lander.LunarLander`'s scene frame by frame.
 
     Parameters
     ----------
+    env : LunarLander
+        The environment whose state is drawn (read at each draw, never written).
     mode : {"human", "rgb_array"}
     fps : int
         Frame rate of the ``"human"`` window.
     """
 
-    def __init__(self, mode, fps):
+    def __init__(self, env, mode, fps):
+        self.env = env
         self.mode = mode
         self.fps = fps
         self.window = None
         self.clock = None
-        self.surface = pygame.Surface((VIEWPORT_W_PX, VIEWPORT_H_PX))
+        self.surface = None        # render()'s own, at scale 1
         self.particles = []        # [x, y, vx, vy, ttl]
+        self._static = None        # (scale, Surface) of this episode's fixed parts
+        self._moving = None        # Rect of the exhaust and the lander at the last draw
 
     def clear(self):
-        """Forget the exhaust of the last episode."""
+        """Forget the last episode: its exhaust and its fixed parts (a new terrain)."""
         self.particles = []
+        self._static = None
+        self._moving = None
 
     def emit(self, flames, state):
         """Advance the exhaust by one step and add this step's.
@@ -99,58 +127,114 @@ class Renderer:
             speed = EXHAUST_SPEED * power / norm
             self.particles.append([px, py, state[3] - jx * speed, state[4] - jy * speed, power])
 
-    def render(self, env):
-        """Draw ``env``'s scene: an ``(400, 600, 3)`` uint8 array in ``"rgb_array"`` mode, None
-        in ``"human"`` mode (the frame goes to the window)."""
-        surf = self.surface
-        surf.fill(SKY)
-        xs, ys = env.terrain
-        ground = [to_pixels(x, y) for x, y in zip(xs, ys, strict=False)]
-        pygame.draw.polygon(
-            surf, GROUND, [(0, VIEWPORT_H_PX), *ground, (VIEWPORT_W_PX, VIEWPORT_H_PX)])
-        pad_y = float(np.interp(0.5 * (HELIPAD_X1 + HELIPAD_X2), xs, ys))
-        pygame.draw.line(surf, PAD, to_pixels(HELIPAD_X1, pad_y), to_pixels(HELIPAD_X2, pad_y), 3)
-        for fx in (HELIPAD_X1, HELIPAD_X2):
-            bx, by = to_pixels(fx, pad_y)
-            pygame.draw.line(surf, PAD, (bx, by), (bx, by - 50), 1)
-            pygame.draw.polygon(surf, FLAG, [(bx, by - 50), (bx, by - 40), (bx + 25, by - 45)])
+    # -- the hook ---------------------------------------------------------------------------
+    @staticmethod
+    def size(scale=1.0):
+        """``(width, height)`` px of the scene at ``scale`` (600 x 400 at 1)."""
+        return round(VIEWPORT_W_PX * scale), round(VIEWPORT_H_PX * scale)
 
-        gx, gy = to_pixels(*env.goal)
-        pygame.draw.circle(surf, GOAL_COLOUR, (gx, gy), env.goal_radius * SCALE, 2)
+    def draw(self, surface, scale=1.0):
+        """Draw the environment's current scene onto ``surface``, top-left at (0, 0).
 
+        Parameters
+        ----------
+        surface : pygame.Surface
+            At least :meth:`size` ``(scale)`` px; a window, a subsurface of one, any surface.
+        scale : float
+            Pixels per metre over the original's 30 (> 0).
+
+        Returns
+        -------
+        list of pygame.Rect or None
+            Where this frame can differ from the previous draw at the same scale in the same
+            episode (the exhaust and the lander then and now), px of ``surface``; None when
+            it all can (the first draw of an episode or of a scale).
+
+        Raises
+        ------
+        gymnasium.error.ResetNeeded
+            The environment was never reset (there is no terrain to draw).
+        """
+        if self.env.terrain is None:
+            raise ResetNeeded("call reset() before drawing the scene")
+        fresh = self._static is None or self._static[0] != scale
+        surface.blit(self._static_layer(scale), (0, 0))
+        radius = _width(2, scale)
+        drawn = []
         for x, y, _, _, ttl in self.particles:
             heat = max(0.2, min(1.0, ttl))
             colour = (255, int(255 * heat * 0.8), int(255 * heat * 0.3))
-            pygame.draw.circle(surf, colour, to_pixels(x, y), 2)
+            drawn.append(pygame.draw.circle(surface, colour, to_pixels(x, y, scale), radius))
 
-        phys = env.physics
+        phys, edge = self.env.physics, _width(1, scale)
         # Chipmunk's bodies lag the reported state by one position update (see physics.py).
         for leg in phys.legs:
             (lx, ly), (lvx, lvy) = leg.position, leg.velocity
             points = _polygon(LEG_BOX, lx + lvx * DT, ly + lvy * DT,
-                              leg.angle + leg.angular_velocity * DT)
-            pygame.draw.polygon(surf, LEG_FILL, points)
-            pygame.draw.polygon(surf, HULL_EDGE, points, 1)
+                              leg.angle + leg.angular_velocity * DT, scale)
+            drawn.append(pygame.draw.polygon(surface, LEG_FILL, points))
+            drawn.append(pygame.draw.polygon(surface, HULL_EDGE, points, edge))
         x, y, th = phys.state[:3]
-        hull = _polygon(HULL_POLY, x, y, th)
-        pygame.draw.polygon(surf, HULL_FILL, hull)
-        pygame.draw.polygon(surf, HULL_EDGE, hull, 1)
+        hull = _polygon(HULL_POLY, x, y, th, scale)
+        drawn.append(pygame.draw.polygon(surface, HULL_FILL, hull))
+        drawn.append(pygame.draw.polygon(surface, HULL_EDGE, hull, edge))
 
+        moving, before = drawn[0].unionall(drawn[1:]), self._moving
+        self._moving = moving
+        return None if fresh or before is None else [moving.union(before).clip(surface.get_rect())]
+
+    def _static_layer(self, scale):
+        """The episode's fixed parts at ``scale``: drawn on the first call, then kept."""
+        if self._static is not None and self._static[0] == scale:
+            return self._static[1]
+        env = self.env
+        surf = pygame.Surface(self.size(scale))
+        surf.fill(SKY)
+        xs, ys = env.terrain
+        w, h = surf.get_size()
+        ground = [to_pixels(x, y, scale) for x, y in zip(xs, ys, strict=True)]
+        pygame.draw.polygon(surf, GROUND, [(0, h), *ground, (w, h)])
+        pad_y = float(np.interp(0.5 * (HELIPAD_X1 + HELIPAD_X2), xs, ys))
+        pygame.draw.line(surf, PAD, to_pixels(HELIPAD_X1, pad_y, scale),
+                         to_pixels(HELIPAD_X2, pad_y, scale), _width(3, scale))
+        for fx in (HELIPAD_X1, HELIPAD_X2):
+            bx, by = to_pixels(fx, pad_y, scale)
+            top = by - 50 * scale
+            pygame.draw.line(surf, PAD, (bx, by), (bx, top), _width(1, scale))
+            pygame.draw.polygon(
+                surf, FLAG, [(bx, top), (bx, top + 10 * scale), (bx + 25 * scale, top + 5 * scale)])
+        pygame.draw.circle(surf, GOAL_COLOUR, to_pixels(*env.goal, scale),
+                           env.goal_radius * SCALE * scale, _width(2, scale))
+        self._static = (scale, surf)
+        return surf
+
+    # -- Gymnasium's render() ---------------------------------------------------------------
+    def render(self):
+        """Draw the scene at scale 1: an ``(400, 600, 3)`` uint8 array in ``"rgb_array"``
+        mode, None in ``"human"`` mode (the frame goes to the window)."""
         if self.mode == "human":
             if self.window is None:
                 pygame.display.init()
-                self.window = pygame.display.set_mode((VIEWPORT_W_PX, VIEWPORT_H_PX))
+                self.window = pygame.display.set_mode(self.size())
                 pygame.display.set_caption("mpc-koopman lunar lander")
                 self.clock = pygame.time.Clock()
-            self.window.blit(surf, (0, 0))
+            self.draw(self.window)
             pygame.event.pump()
             pygame.display.flip()
             self.clock.tick(self.fps)
             return None
-        return np.transpose(pygame.surfarray.array3d(surf), (1, 0, 2))
+        if self.surface is None:
+            self.surface = pygame.Surface(self.size())
+        self.draw(self.surface)
+        return np.transpose(pygame.surfarray.array3d(self.surface), (1, 0, 2))
 
     def close(self):
         """Close the window, if one is open."""
         if self.window is not None:
             pygame.display.quit()
             self.window = None
+
+
+def _polygon(vertices, x, y, angle, scale):
+    c, s = math.cos(angle), math.sin(angle)
+    return [to_pixels(x + c * vx - s * vy, y + s * vx + c * vy, scale) for vx, vy in vertices]
