@@ -183,7 +183,8 @@ def test_a_users_gate_is_a_value_through_its_init_parameters():
     assert _Negating() != gating.HalfPlane()  # same parameters, another class
 
 
-GATES = [*(pytest.param(name, id=name) for name in gating.names(needs_state=False)), "negating", "scaled"]
+GATES = [*(pytest.param(name, id=name) for name in gating.names(needs_state=False)),
+         "negating", "scaled"]
 
 
 def _gate(name, zones):
