@@ -17,7 +17,7 @@ interval that excludes every effect of at least :data:`SMALLEST_OF_INTEREST` (Co
 import math
 
 import numpy as np
-from scipy import stats
+from scipy import special  # (not scipy.stats: importing it costs a second at every start)
 
 from .validation import check_scalar
 
@@ -66,8 +66,8 @@ def anova_power(f, k, n_total, alpha=0.05):
     if not math.isfinite(f) or n_total <= k or k < 2:
         return math.nan
     df_b, df_w = k - 1, n_total - k
-    crit = stats.f.isf(alpha, df_b, df_w)
-    return float(stats.ncf.sf(crit, df_b, df_w, f * f * n_total))
+    crit = special.fdtri(df_b, df_w, 1.0 - alpha)
+    return float(1.0 - special.ncfdtr(df_b, df_w, f * f * n_total, crit))
 
 
 def ttest_power(d, n1, n2, alpha=0.05):
@@ -77,8 +77,8 @@ def ttest_power(d, n1, n2, alpha=0.05):
         return math.nan
     df = n1 + n2 - 2
     nc = abs(d) * math.sqrt(n1 * n2 / (n1 + n2))
-    crit = stats.t.isf(alpha / 2, df)
-    return float(stats.nct.sf(crit, df, nc) + stats.nct.cdf(-crit, df, nc))
+    crit = special.stdtrit(df, 1.0 - alpha / 2)
+    return float(1.0 - special.nctdtr(df, nc, crit) + special.nctdtr(df, nc, -crit))
 
 
 def n_for_power(power_of_n, power=TARGET_POWER):
@@ -107,7 +107,7 @@ def mean_difference_ci(x, y, level=0.95):
         return math.nan, math.nan
     df = x.size + y.size - 2
     pooled = ((x.size - 1) * x.var(ddof=1) + (y.size - 1) * y.var(ddof=1)) / df
-    half = stats.t.isf((1 - level) / 2, df) * math.sqrt(pooled * (1 / x.size + 1 / y.size))
+    half = special.stdtrit(df, 1 - (1 - level) / 2) * math.sqrt(pooled * (1 / x.size + 1 / y.size))
     diff = float(x.mean() - y.mean())
     return diff - half, diff + half
 

@@ -14,57 +14,67 @@ import dataclasses
 
 import numpy as np
 
-from ..pilots import Pilot
-from ..rollout import fly
+from ..pilots import Traits
+from ..rollout import Fleet, Flight
 from .trial import shared_control
 
 __all__ = ["model_quality", "autonomous_success", "prediction_error", "HORIZON", "STARTS"]
 
 HORIZON = 50  # steps of an open-loop prediction
-STARTS = 20  # starts flown by each model's controller alone
+STARTS = 10  # starts flown by each model's controller alone
 
 
-def autonomous_success(model, task, config, seeds):
-    """The fraction of ``seeds`` (environment starts) from which the model's controller,
-    alone, succeeds (the study's controller options; the pilot's input is ignored)."""
+def autonomous_success(models, task, config, seeds):
+    """``{name: fraction}``: from how many of ``seeds`` (environment starts) each model's
+    controller, alone, succeeds (the study's controller options; the pilot's input is
+    ignored). Every flight of every model flies in one fleet, in lockstep."""
     alone = dataclasses.replace(config, gate="autonomy", actuator_aware=False)
-    shared, _ = shared_control(model, task, alone)
-    pilot = Pilot(task.pilot, id="autonomy")
+    flights, owners = [], []
+    for name, model in models.items():
+        shared, _ = shared_control(model, task, alone)
+        for seed in seeds:
+            flights.append(Flight(Traits(), int(seed), shared))
+            owners.append(name)
+
+    def program():
+        return (yield flights)
+
     env = task.make_env()
     max_steps = int(getattr(env.unwrapped, "max_steps", 1000))
+    fleet = Fleet(task.pilot, task.make_env, max_steps, envs=[env])
     try:
-        wins = 0
-        for seed in seeds:
-            arrays = fly(env, pilot, shared, seed=int(seed), practice=0, max_steps=max_steps)
-            wins += arrays["outcome"] == "success"
-            if hasattr(shared.controller, "reset"):
-                shared.controller.reset()
+        (results,) = fleet.run([program()])
     finally:
-        env.close()
-    return wins / len(seeds)
+        for e in fleet.envs:
+            e.close()
+    wins = dict.fromkeys(models, 0)
+    for name, arrays in zip(owners, results):
+        wins[name] += arrays["outcome"] == "success"
+    return {name: wins[name] / len(seeds) for name in models}
 
 
 def prediction_error(model, records, horizon=HORIZON):
     """Relative RMS error of ``model``'s ``horizon``-step open-loop predictions over the
     windows of ``records`` (TrialRecords with at least ``horizon`` steps; others skipped);
-    None when there is none."""
-    windows = [(r.X[s], r.U_applied[s:s + horizon], r.X[s + 1:s + horizon + 1])
-               for r in records for s in range(0, len(r.U_applied) - horizon + 1, horizon)]
-    if not windows:
+    None when there is none. Every window is predicted at once."""
+    starts = [(r, s) for r in records for s in range(0, len(r.U_applied) - horizon + 1, horizon)]
+    if not starts:
         return None
-    truth = np.concatenate([w[2] for w in windows])
-    scale = truth.std(axis=0)
+    x = np.array([r.X[s] for r, s in starts])  # (W, nx)
+    U = np.array([r.U_applied[s:s + horizon] for r, s in starts])  # (W, horizon, nu)
+    truth = np.array([r.X[s + 1:s + horizon + 1] for r, s in starts])  # (W, horizon, nx)
+    pred = np.empty_like(truth)
+    with np.errstate(over="ignore", invalid="ignore"):
+        for t in range(horizon):
+            x = x @ model.A.T + U[:, t] @ model.B.T + model.c
+            pred[:, t] = x
+    flat = truth.reshape(-1, truth.shape[-1])
+    scale = flat.std(axis=0)
     scale[scale == 0] = 1.0
-    errors = []
-    for x0, U, X in windows:
-        x, pred = x0, []
-        for u in U:
-            x = model.A @ x + model.B @ u + model.c
-            pred.append(x)
-        errors.append(((np.array(pred) - X) / scale) ** 2)
-    deviation = ((truth - truth.mean(axis=0)) / scale) ** 2
-    return float(np.sqrt(np.concatenate(errors).sum(axis=1).mean()
-                         / deviation.sum(axis=1).mean()))
+    error = (((pred - truth) / scale) ** 2).sum(axis=-1).mean()
+    deviation = (((flat - flat.mean(axis=0)) / scale) ** 2).sum(axis=1).mean()
+    value = float(np.sqrt(error / deviation))
+    return value if np.isfinite(value) else None
 
 
 def model_quality(models, records, task, config):
@@ -72,11 +82,7 @@ def model_quality(models, records, task, config):
     to LinearModel), on the study's User Control trials among ``records``."""
     held_out = [r for r in records if r.phase == "paradigm" and r.paradigm == "user"]
     seeds = sorted({int(r.seed) for r in held_out})[:STARTS]
-    out = {}
-    for name, model in models.items():
-        out[name] = {
-            "autonomous_success": autonomous_success(model, task, config, seeds)
-            if seeds else None,
-            "prediction_error": prediction_error(model, held_out),
-        }
-    return out
+    alone = autonomous_success(models, task, config, seeds) if seeds else {}
+    return {name: {"autonomous_success": alone.get(name),
+                   "prediction_error": prediction_error(model, held_out)}
+            for name, model in models.items()}
