@@ -141,11 +141,9 @@ def executor_for(args):
     elif args.workers > 1:
         from concurrent.futures import ProcessPoolExecutor
 
-        from ..study.workers import die_with_parent
+        from ..study.workers import init_worker
 
-        pool = ProcessPoolExecutor(
-            args.workers, initializer=die_with_parent, initargs=(os.getpid(),)
-        )
+        pool = ProcessPoolExecutor(args.workers, initializer=init_worker, initargs=(os.getpid(),))
         try:
             yield pool
         finally:
