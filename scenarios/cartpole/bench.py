@@ -10,28 +10,13 @@ Ours does more work per step for its accuracy (docs/cartpole.md); the ratio says
 costs. Reported: the median rate of several repeats, and their ratio.
 """
 
-import time
-
 import numpy as np
 
-__all__ = ["run", "steps_per_second"]
+from mpc_koopman.benchmarks.sim import alternating_rates
+
+__all__ = ["run"]
 
 ACTION = (0.2,)
-
-
-def steps_per_second(make, action, n_steps, seed=1):
-    """Rate of ``n_steps`` calls of ``env.step(action)`` on ``make()``, resets included,
-    steps/s."""
-    env = make()
-    env.reset(seed=seed)
-    start = time.perf_counter()
-    for _ in range(n_steps):
-        _, _, terminated, truncated, _ = env.step(action)
-        if terminated or truncated:
-            env.reset()
-    rate = n_steps / (time.perf_counter() - start)
-    env.close()
-    return rate
 
 
 def _make_original():
@@ -52,12 +37,9 @@ def run(args):
     """
     quick = bool(getattr(args, "quick", False))
     n_steps, repeats = (2000, 3) if quick else (20000, 5)
-    ours, theirs = [], []
-    for _ in range(repeats):           # alternate, so both see the same machine load
-        ours.append(steps_per_second(args.task.make_env, np.array(ACTION), n_steps))
-        theirs.append(steps_per_second(_make_original, 1, n_steps))
-    result = {"steps": n_steps, "repeats": repeats, "ours": float(np.median(ours)),
-              "gymnasium": float(np.median(theirs))}
+    ours, theirs = alternating_rates([(args.task.make_env, np.array(ACTION)),
+                                      (_make_original, 1)], n_steps, repeats)
+    result = {"steps": n_steps, "repeats": repeats, "ours": ours, "gymnasium": theirs}
     result["ratio"] = result["ours"] / result["gymnasium"]
 
     print(f"{'simulator':<36} {'steps/s':>10}")

@@ -6,30 +6,15 @@ the class itself; the original is ``gymnasium.make("LunarLanderContinuous-v3")``
 ``box2d`` package). Reported: the median rate of several repeats, and their ratio.
 """
 
-import time
-
 import numpy as np
+
+from mpc_koopman.benchmarks.sim import alternating_rates
 
 from .env import LunarLander
 
-__all__ = ["run", "steps_per_second"]
+__all__ = ["run"]
 
 ACTION = (0.57, 0.0)
-
-
-def steps_per_second(make, n_steps, seed=1):
-    """Rate of ``n_steps`` calls of ``env.step`` on ``make()``, resets included, steps/s."""
-    env = make()
-    env.reset(seed=seed)
-    action = np.array(ACTION)
-    start = time.perf_counter()
-    for _ in range(n_steps):
-        _, _, terminated, truncated, _ = env.step(action)
-        if terminated or truncated:
-            env.reset()
-    rate = n_steps / (time.perf_counter() - start)
-    env.close()
-    return rate
 
 
 def _make_original():
@@ -54,13 +39,11 @@ def run(args):
         have_box2d = True
     except Exception:  # gymnasium raises DependencyNotInstalled without box2d
         have_box2d = False
-    ours, theirs = [], []
-    for _ in range(repeats):           # alternate, so both see the same machine load
-        ours.append(steps_per_second(LunarLander, n_steps))
-        if have_box2d:
-            theirs.append(steps_per_second(_make_original, n_steps))
-    result = {"steps": n_steps, "repeats": repeats, "ours": float(np.median(ours)),
-              "box2d": float(np.median(theirs)) if theirs else None}
+    runs = [(LunarLander, np.array(ACTION))] + ([(_make_original, np.array(ACTION))]
+                                                 if have_box2d else [])
+    ours, *theirs = alternating_rates(runs, n_steps, repeats)
+    result = {"steps": n_steps, "repeats": repeats, "ours": ours,
+              "box2d": theirs[0] if theirs else None}
     result["ratio"] = result["ours"] / result["box2d"] if theirs else None
 
     print(f"{'simulator':<36} {'steps/s':>10}")
