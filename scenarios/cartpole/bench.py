@@ -12,7 +12,7 @@ costs. Reported: the median rate of several repeats, and their ratio.
 
 import numpy as np
 
-from mpc_koopman.benchmarks.sim import alternating_rates
+from ..rates import alternating_rates
 
 __all__ = ["run"]
 

@@ -8,8 +8,7 @@ the class itself; the original is ``gymnasium.make("LunarLanderContinuous-v3")``
 
 import numpy as np
 
-from mpc_koopman.benchmarks.sim import alternating_rates
-
+from ..rates import alternating_rates
 from .env import LunarLander
 
 __all__ = ["run"]

@@ -1,4 +1,5 @@
-"""Steps per second of a simulator, the measure of every scenario's ``bench sim``."""
+"""Steps per second of a simulator: the measure of every scenario's ``bench sim`` module (a
+module, not a scenario package)."""
 
 import time
 
