@@ -121,3 +121,25 @@ def test_the_registry_lists_the_state_gates_apart():
     assert gating.names(needs_state=True) == ["safety-filter", "sampled-filter"]
     assert not set(gating.names(needs_state=True)) & set(gating.names(needs_state=False))
     assert sorted(gating.names()) == sorted(gating.names(True) + gating.names(False))
+
+
+def test_the_study_and_the_participant_program_fly_the_safety_filter(tmp_path):
+    """--gate safety-filter end to end: a small study (the lander's safe set from its task)
+    and the headless participant program; every trial's applied input finite, in the box."""
+    from mpc_koopman.cli import main
+    from mpc_koopman.study.analysis import load_trials
+
+    out = tmp_path / "study"
+    assert main(["study", "--participants", "2", "--trials", "1", "--observed", "2",
+                 "--general", "1", "--max-training", "2", "--gate", "safety-filter",
+                 "--no-progress", "--out", str(out)]) == 0
+    records, bad = load_trials(out)
+    shared = [r for r in records if r.phase == "paradigm" and r.paradigm != "user"]
+    assert shared and not bad
+    for r in shared:
+        assert r.extra["gate"].startswith("safety-filter")
+        assert np.isfinite(r.U_applied).all() and np.abs(r.U_applied).max() <= 1.0
+    assert main(["play", "--headless", "--frames", "60", "--gate", "safety-filter",
+                 "--out", str(tmp_path / "play")]) == 0
+    played, _ = load_trials(tmp_path / "play")
+    assert played and played[0].extra["gate"].startswith("safety-filter")
