@@ -1,0 +1,59 @@
+"""The re-linearised (time-varying) MPC: the standard MPC on a linear model, and a working
+closed loop on a nonlinear one."""
+
+import numpy as np
+import pytest
+
+from mpc_koopman import EDMD, MPC
+from mpc_koopman.benchmarks import van_der_pol
+from mpc_koopman.errors import ArgumentError
+from mpc_koopman.relinearized import RelinearizedMPC
+from tests.tolerances import NAMES, tol
+
+
+def _linear_episodes(rng, A, B, c):
+    episodes = []
+    for _ in range(6):
+        x, U = rng.normal(size=2), rng.uniform(-1, 1, (40, 1))
+        X = [x]
+        for u in U:
+            x = A @ x + B @ u + c
+            X.append(x)
+        episodes.append((np.array(X), U))
+    return episodes
+
+
+@pytest.mark.parametrize("solver", [n for n in NAMES if not n.startswith("cvxpy")])
+def test_on_a_linear_model_it_is_the_condensed_mpc(solver, rng):
+    A, B, c = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]]), np.zeros(2)
+    model = EDMD("linear").fit(_linear_episodes(rng, A, B, c))
+    Q, R = np.eye(2), 0.1 * np.eye(1)
+    ltv = RelinearizedMPC(model, Q, R, 15, -0.5, 0.5, solver=solver)
+    ref = MPC(model.linearize(), Q, R, 15, -0.5, 0.5, terminal=Q, solver="daqp",
+              form="condensed", shortcut=False)
+    x, x_ref = np.array([1.0, -0.5]), np.array([0.0, 0.0])
+    u, u_ref = ltv.control(x, x_ref), ref.control(x, x_ref)
+    assert ltv.status.ok and abs(u_ref[0]) == pytest.approx(0.5)  # the box binds
+    np.testing.assert_allclose(ltv.u_plan, ref.u_plan, atol=tol(solver) + 1e-7)
+    np.testing.assert_allclose(u, u_ref, atol=tol(solver) + 1e-7)
+
+
+def test_on_van_der_pol_the_closed_loop_settles_within_the_box():
+    model = EDMD("poly:degree=3", dt=van_der_pol.DT).fit(
+        van_der_pol.episodes(n=200, T=100, seed=0))
+    ctrl = RelinearizedMPC(model, np.eye(2), 0.01 * np.eye(1), 50, -1.0, 1.0)
+    x = np.array([0.5, 0.5])
+    for _ in range(300):
+        u = ctrl.control(x, np.zeros(2))
+        assert np.isfinite(u).all() and abs(u[0]) <= 1.0
+        x = van_der_pol.step(x, u)
+    assert np.linalg.norm(x) < 0.1
+
+
+def test_bad_options_are_refused():
+    model = EDMD("linear").fit(_linear_episodes(np.random.default_rng(0), np.eye(2),
+                                                np.ones((2, 1)), np.zeros(2)))
+    with pytest.raises(ArgumentError, match="finite input box"):
+        RelinearizedMPC(model, np.eye(2), np.eye(1), 5, -np.inf, 1.0)
+    with pytest.raises(ArgumentError, match="not installed"):
+        RelinearizedMPC(model, np.eye(2), np.eye(1), 5, -1.0, 1.0, solver="nosuch")
