@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .basis import get as get_basis
-from .edmd import check_episodes
+from .edmd import check_episodes, episodes_digest
 from .errors import ArgumentError
 from .linear_model import LinearModel
 from .mpc import MPC
@@ -46,6 +46,8 @@ class LiftedModel:
     nx : int
     dt : float
         Seconds per step.
+    data_digest : str
+        Of the training episodes (:func:`~mpc_koopman.edmd.episodes_digest`).
     """
 
     A: np.ndarray
@@ -54,6 +56,7 @@ class LiftedModel:
     basis: object
     nx: int
     dt: float = 1.0
+    data_digest: str = ""
 
     @property
     def nz(self):
@@ -77,8 +80,14 @@ class LiftedModel:
         return np.array(out)
 
     def linear(self):
-        """The lifted model as a LinearModel on z (what the MPC runs on)."""
-        return LinearModel(self.A, self.B, self.c, dt=self.dt)
+        """The lifted model as a LinearModel on z (what the MPC runs on; its file is the
+        lifted model's, without the lift)."""
+        return LinearModel(self.A, self.B, self.c, dt=self.dt, basis=self.basis.spec,
+                           data_digest=self.data_digest)
+
+    def save(self, path):
+        """Save :meth:`linear` (a LinearModel file of the lifted dynamics)."""
+        self.linear().save(path)
 
 
 def fit_lifted(episodes, basis="rbf:n_centers=50,kind=thinplate", ridge=0.0, dt=1.0):
@@ -106,7 +115,8 @@ def fit_lifted(episodes, basis="rbf:n_centers=50,kind=thinplate", ridge=0.0, dt=
     W = np.linalg.lstsq(G, Phi.T @ Z_next, rcond=None)[0]  # (nz + nu + 1, nz)
     if not np.isfinite(W).all():
         raise ArgumentError("the lifted least squares gave non-finite coefficients")
-    return LiftedModel(W[:nz].T.copy(), W[nz:nz + nu].T.copy(), W[-1].copy(), psi, nx, dt)
+    return LiftedModel(W[:nz].T.copy(), W[nz:nz + nu].T.copy(), W[-1].copy(), psi, nx, dt,
+                       episodes_digest(episodes))
 
 
 class _SteadyInput:

@@ -76,3 +76,25 @@ def test_the_lifted_mpc_refuses_a_model_of_another_kind_and_bad_states():
     ctrl = LiftedMPC(model, np.eye(2), np.eye(1), 5, -1, 1, solver="daqp")
     with pytest.raises(ValueError, match="x must have shape"):
         ctrl.control(np.zeros(3), np.zeros(2))
+
+
+def test_a_study_flies_the_lifted_form_and_refuses_it_without_the_mpc(tmp_path):
+    """--form lifted end to end (enough observed trials for a stable lift), and the options
+    that cannot go together refused before any trial."""
+    from mpc_koopman.cli import main
+    from mpc_koopman.study import StudyConfig
+    from mpc_koopman.study.analysis import load_trials
+
+    out = tmp_path / "lifted"
+    assert main(["study", "--participants", "2", "--trials", "1", "--observed", "10",
+                 "--general", "1", "--max-training", "2", "--controller", "mpc",
+                 "--form", "lifted", "--basis", "rbf:n_centers=10", "--no-progress",
+                 "--out", str(out)]) == 0
+    records, _ = load_trials(out)
+    shared = [r for r in records if r.phase == "paradigm" and r.paradigm != "user"]
+    assert shared and all(np.isfinite(r.U_opt).any() for r in shared)
+    with pytest.raises(ValueError, match="lifted MPC"):
+        StudyConfig(form="lifted")
+    assert StudyConfig(form="joint").digest() == StudyConfig().digest()
+    assert StudyConfig(form="lifted", controller="mpc").digest() != StudyConfig(
+        controller="mpc").digest()

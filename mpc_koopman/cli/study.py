@@ -76,6 +76,13 @@ def add_study_options(p, *, participants, trials, seed):
         help="EDMD basis spec (linear, poly:degree=2, rbf:n_centers=20)",
     )
     p.add_argument(
+        "--form",
+        choices=["joint", "lifted"],
+        default="joint",
+        help="joint: EDMD on [x, u] linearised at the goal (the paper, default); lifted: the "
+        "Korda-Mezic predictor, the basis on x, with --controller mpc",
+    )
+    p.add_argument(
         "--workers",
         type=integer(1, 256),
         default=1,
@@ -117,6 +124,7 @@ def config_from(args):
         general=args.general,
         seed=args.seed,
         basis=args.basis,
+        form=args.form,
         population=args.population,
         **control_kwargs(args),
     )

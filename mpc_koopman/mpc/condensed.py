@@ -17,6 +17,7 @@ import scipy.sparse as sp
 import solvers
 from solvers import Status
 
+from ..errors import NumericalError
 from .formulation import Formulation
 
 __all__ = ["CondensedQP", "prediction_matrices"]
@@ -63,7 +64,14 @@ class CondensedQP(Formulation):
         H.reshape(N, nu, N, nu)[t, :, t, :] += p.R  # + blockdiag(R, .., R)
         self.Hc = H + H.T  # 2 (Su' Q Su + R), exactly symmetric
         self.F, self.G = 2.0 * SuQ @ self.Sx, 2.0 * SuQ @ self.Sd
-        cho = scipy.linalg.cho_factor(self.Hc)
+        try:
+            cho = scipy.linalg.cho_factor(self.Hc)
+        except np.linalg.LinAlgError:
+            raise NumericalError(
+                "the condensed QP's Hessian is not positive definite in floating point: the "
+                f"model's predictions over {N} steps grow to {np.abs(self.Su).max():.3g} (a "
+                "model unstable over the horizon; more data, a ridge or a shorter horizon)"
+            ) from None
         self.Kc, self.Kd = scipy.linalg.cho_solve(cho, self.F), scipy.linalg.cho_solve(cho, self.G)
         self.x_min, self.x_max = p.x_min[self.idx], p.x_max[self.idx]
         self.soft = p.soft and len(self.idx) > 0

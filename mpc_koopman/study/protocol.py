@@ -84,6 +84,10 @@ class StudyConfig:
         MPC horizon in steps.
     basis : str
         EDMD basis spec.
+    form : {"joint", "lifted"}
+        The model: EDMD on the joint state [x, u], linearised at the goal (the paper), or
+        the lifted (Korda-Mezic) predictor with the basis on x, controlled by the lifted MPC
+        (:mod:`~mpc_koopman.lifted`; ``controller`` must then be ``"mpc"``).
     ridge : float
         EDMD ridge.
     scenario : str
@@ -109,6 +113,7 @@ class StudyConfig:
     solver: str = "daqp"
     horizon: int = 30
     basis: str = "linear"
+    form: str = "joint"
     ridge: float = 0.0
     scenario: str = "lunar_lander"
     population: str = "calibrated"
@@ -128,6 +133,11 @@ class StudyConfig:
                 raise ArgumentError(f"{name} must be a string, got {getattr(self, name)!r}")
         if self.controller not in ("lqr", "mpc"):
             raise ArgumentError(f"controller must be 'lqr' or 'mpc', got {self.controller!r}")
+        if self.form not in ("joint", "lifted"):
+            raise ArgumentError(f"form must be 'joint' or 'lifted', got {self.form!r}")
+        if self.form == "lifted" and self.controller != "mpc":
+            raise ArgumentError("the lifted model is controlled by the lifted MPC: use "
+                                "controller 'mpc' with form 'lifted'")
         # Fail before any trial is flown, not when the first shared-control block starts.
         from ..basis import get as get_basis
         from ..gating import get as get_gate
@@ -154,7 +164,7 @@ class StudyConfig:
         from ..mpc import check_size
         from .trial import make_gate
 
-        get_basis(self.basis).check_dimension(task.nx + task.nu)
+        get_basis(self.basis).check_dimension(task.nx + (task.nu if self.form == "joint" else 0))
         make_gate(task, self).check_nu(task.nu)
         if self.controller == "mpc":
             import solvers
@@ -173,6 +183,8 @@ class StudyConfig:
         options = self.to_dict()
         if not self.traits:
             del options["traits"]
+        if self.form == "joint":  # (every study's before the lifted form existed)
+            del options["form"]
         if self.population == "calibrated":
             del options["population"]
         else:

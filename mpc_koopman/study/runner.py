@@ -163,12 +163,17 @@ def fly_programs(task, programs, envs=None):
 
 
 def fit_group_model(trials, task, config):
-    """A LinearModel learned by EDMD from ``trials`` (TrialRecords or their files: states and
-    applied inputs), linearised at the goal with the data's mean input."""
+    """The model learned from ``trials`` (TrialRecords or their files: states and applied
+    inputs): EDMD's, linearised at the goal with the data's mean input (a LinearModel), or
+    with ``config.form == "lifted"`` the lifted predictor (a LiftedModel)."""
     episodes = []
     for rec in trials:
         rec = rec if isinstance(rec, TrialRecord) else TrialRecord.load(rec)
         episodes.append((rec.X, rec.U_applied))
+    if config.form == "lifted":
+        from ..lifted import fit_lifted
+
+        return fit_lifted(episodes, config.basis, ridge=config.ridge, dt=task.dt)
     model = EDMD(config.basis, ridge=config.ridge, dt=task.dt).fit(episodes)
     u0 = model.z_mean[model.nx :]
     return model.linearize(np.asarray(task.x_goal, dtype=float), u0)

@@ -10,12 +10,18 @@ def make_controller(model, task, config):
 
     Parameters
     ----------
-    model : LinearModel
+    model : LinearModel or LiftedModel
+        A LiftedModel gets the lifted MPC.
     task : Task
         Supplies Q, R and the input bounds.
     config : StudyConfig
         ``controller``, ``solver`` and ``horizon``.
     """
+    from ..lifted import LiftedModel, LiftedMPC
+
+    if isinstance(model, LiftedModel):
+        return LiftedMPC(model, task.Q, task.R, config.horizon, task.u_min, task.u_max,
+                         solver=config.solver)
     if config.controller == "lqr":
         from ..lqr import LQRController
 
