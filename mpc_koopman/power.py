@@ -11,7 +11,8 @@ reaches it.
 :func:`judge_null` says of an effect that was not found whether it is absent or the study
 lacked the power to see it, from the confidence interval of the mean difference: an
 interval that excludes every effect of at least :data:`SMALLEST_OF_INTEREST` (Cohen's d, a
-"medium" effect) says absent; one that still holds such effects says underpowered.
+"medium" effect) says absent; one that holds 0 and such effects says underpowered; one that
+excludes 0 (uncorrected) says present, though the ANOVA or Holm's correction did not find it.
 """
 
 import math
@@ -113,10 +114,11 @@ def mean_difference_ci(x, y, level=0.95):
 
 
 def judge_null(x, y, smallest=SMALLEST_OF_INTEREST):
-    """Of a difference ``mean(x) - mean(y)`` that was not found significant: ``"absent"``
-    when its 95 % interval excludes every effect of at least ``smallest`` pooled standard
-    deviations either way, ``"underpowered"`` when it still holds such an effect, ``"-"``
-    without enough data. Returns ``(verdict, (low, high), smallest in the measure's units)``.
+    """Of a difference ``mean(x) - mean(y)`` that the study's tests did not find: ``"present"``
+    when its 95 % interval (uncorrected) excludes 0 all the same, ``"absent"`` when it
+    excludes every effect of at least ``smallest`` pooled standard deviations either way,
+    ``"underpowered"`` when it holds 0 and such an effect, ``"-"`` without enough data.
+    Returns ``(verdict, (low, high), smallest in the measure's units)``.
     """
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     low, high = mean_difference_ci(x, y)
@@ -125,7 +127,10 @@ def judge_null(x, y, smallest=SMALLEST_OF_INTEREST):
     df = x.size + y.size - 2
     sd = math.sqrt(((x.size - 1) * x.var(ddof=1) + (y.size - 1) * y.var(ddof=1)) / df)
     bound = smallest * sd
-    verdict = "absent" if -bound < low and high < bound else "underpowered"
+    if low > 0.0 or high < 0.0:
+        verdict = "present"
+    else:
+        verdict = "absent" if -bound < low and high < bound else "underpowered"
     return verdict, (low, high), bound
 
 

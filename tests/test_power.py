@@ -67,9 +67,12 @@ def test_the_difference_interval_is_students():
 
 def test_a_null_result_is_absent_when_narrow_and_underpowered_when_wide():
     rng = np.random.default_rng(2)
-    big_x, big_y = rng.normal(0.0, 1.0, 2000), rng.normal(0.0, 1.0, 2000)
-    assert judge_null(big_x, big_y)[0] == "absent"  # the interval is about +-0.06 sd
+    big_x = rng.normal(0.0, 1.0, 2000)
+    big_y = rng.permutation(big_x)  # the same values: a difference of 0, +-0.06 sd
+    assert judge_null(big_x, big_y)[0] == "absent"
     small_x, small_y = rng.normal(0.0, 1.0, 5), rng.normal(0.0, 1.0, 5)
     verdict, (low, high), bound = judge_null(small_x, small_y)
     assert verdict == "underpowered" and (high - low) > 2 * bound
     assert judge_null([1.0], [2.0])[0] == "-"
+    shifted = rng.normal(1.0, 1.0, 200)
+    assert judge_null(shifted, rng.normal(0.0, 1.0, 200))[0] == "present"

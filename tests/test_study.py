@@ -377,7 +377,7 @@ def test_results_carry_power_model_quality_and_why_a_finding_failed(small_study)
     for m, s in saved["power"].items():
         assert set(s) == {"cohens_f", "power", "n_per_group_80", "pairs"}, m
         for pair in s["pairs"].values():
-            assert pair["verdict"] in ("absent", "underpowered", "-")
+            assert pair["verdict"] in ("present", "absent", "underpowered", "-")
     for f in saved["findings"]:
         if not f["reproduced"] and "not testable" not in f["detail"]:
             assert "power" in f["detail"] or " - user " in f["detail"], f

@@ -65,8 +65,9 @@ def _power(power):
     out = ["", "## Effect sizes and power", "",
            "Cohen's f of the ANOVA and the power of the F test at that effect; per shared "
            "paradigm, Cohen's d against User Control, its power, the 95 % interval of the "
-           "difference, and whether an effect of 0.5 sd is excluded (absent) or not "
-           "(underpowered). N80: participants (or trials, for ergodicity) per paradigm for "
+           "difference, and whether it excludes 0 (present, uncorrected), every effect of 0.5 sd "
+           "(absent), or neither (underpowered). N80: participants (or trials, for "
+           "ergodicity) per paradigm for "
            "80 % power at the observed effect.", "",
            "| measure | f | power | N80 | pair | d | power | N80 | interval | verdict |",
            "|---|---|---|---|---|---|---|---|---|---|"]
