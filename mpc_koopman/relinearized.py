@@ -9,7 +9,9 @@ condensed QP in the inputs U (N nu) follows, with the input box:
     min  sum_k (x_k - x_ref)' Q (x_k - x_ref) + (u_k - u_ss)' R (u_k - u_ss),  k = 1..N
 
 (the last state's weight ``terminal``, Q by default), solved by a back end of :mod:`solvers`
-(set up anew each call: the matrices change). The first plan is the steady input held.
+(set up anew each call: the matrices change). The first plan is the steady input held. A
+plan along which the model diverges (non-finite matrices) gives the steady input, status
+``Status.NON_FINITE``, and the next call starts again from the steady input.
 """
 
 import numpy as np
@@ -82,20 +84,26 @@ class RelinearizedMPC:
         # the states along the plan, and the model linearised at each of them
         Sx, Su, d = np.zeros((N, nx, nx)), np.zeros((N, nx, N, nu)), np.zeros((N, nx))
         Phi, G, off, xk = np.eye(nx), np.zeros((nx, N, nu)), np.zeros(nx), x
-        for k in range(N):
-            lin = self.model.linearize(xk, plan[k])
-            Phi, G, off = lin.A @ Phi, np.einsum("ij,jkl->ikl", lin.A, G), lin.A @ off + lin.c
-            G[:, k, :] += lin.B
-            Sx[k], Su[k], d[k] = Phi, G, off
-            xk = self.model.predict(xk, plan[k])
+        with np.errstate(over="ignore", invalid="ignore"):
+            for k in range(N):
+                lin = self.model.linearize(xk, plan[k])
+                Phi, G = lin.A @ Phi, np.einsum("ij,jkl->ikl", lin.A, G)
+                off = lin.A @ off + lin.c
+                G[:, k, :] += lin.B
+                Sx[k], Su[k], d[k] = Phi, G, off
+                xk = self.model.predict(xk, plan[k])
         Sx, Su = Sx.reshape(N * nx, nx), Su.reshape(N * nx, N * nu)
         weights = np.zeros((N * nx, N * nx))
         for k in range(N):
             weights[k * nx:(k + 1) * nx, k * nx:(k + 1) * nx] = self.P if k == N - 1 else self.Q
         Rbar = np.kron(np.eye(N), self.R)
         error0 = Sx @ x + d.ravel() - np.tile(x_ref, N)
-        H = 2.0 * (Su.T @ weights @ Su + Rbar)
-        q = 2.0 * (Su.T @ weights @ error0 - Rbar @ np.tile(u_ss, N))
+        with np.errstate(over="ignore", invalid="ignore"):
+            H = 2.0 * (Su.T @ weights @ Su + Rbar)
+            q = 2.0 * (Su.T @ weights @ error0 - Rbar @ np.tile(u_ss, N))
+        if not (np.isfinite(H).all() and np.isfinite(q).all()):  # a plan the model diverges on
+            self.status, self.u_plan = solvers.Status.NON_FINITE, None
+            return u_ss.copy()
         backend = solvers.get(self.solver)
         backend.setup(0.5 * (H + H.T), q, lb=np.tile(self.u_min, N), ub=np.tile(self.u_max, N))
         if backend.takes_primal_warm_start:

@@ -57,3 +57,39 @@ def test_bad_options_are_refused():
         RelinearizedMPC(model, np.eye(2), np.eye(1), 5, -np.inf, 1.0)
     with pytest.raises(ArgumentError, match="not installed"):
         RelinearizedMPC(model, np.eye(2), np.eye(1), 5, -1.0, 1.0, solver="nosuch")
+
+
+def test_a_plan_the_model_diverges_on_gives_the_steady_input():
+    """A model unstable over a long horizon: the condensed matrices overflow, NON_FINITE,
+    the steady input in the box, and the next call starts afresh. A state whose prediction
+    itself overflows raises NumericalError (the shared-control step falls back)."""
+    from mpc_koopman.errors import NumericalError
+    from solvers import Status
+
+    rng = np.random.default_rng(2)
+    A, B = np.array([[1.5, 0.0], [0.0, 1.5]]), np.array([[0.0], [0.1]])
+    model = EDMD("linear").fit(_linear_episodes(rng, A, B, np.zeros(2)))
+    ctrl = RelinearizedMPC(model, np.eye(2), np.eye(1), 1000, -1.0, 1.0)
+    u = ctrl.control(np.array([0.1, 0.1]), np.zeros(2))
+    assert ctrl.status is Status.NON_FINITE and ctrl.u_plan is None
+    assert np.isfinite(u).all() and abs(u[0]) <= 1.0
+    short = RelinearizedMPC(model, np.eye(2), np.eye(1), 5, -1.0, 1.0)
+    short.control(np.array([0.1, 0.0]), np.zeros(2))
+    assert short.status.ok
+    with pytest.raises(NumericalError):
+        short.control(np.array([1.7e308, 1.7e308]), np.zeros(2))
+
+
+def test_a_study_flies_the_relinearised_form(tmp_path):
+    from mpc_koopman.cli import main
+    from mpc_koopman.study.analysis import load_trials
+
+    out = tmp_path / "ltv"
+    assert main(["study", "--participants", "2", "--trials", "1", "--observed", "3",
+                 "--general", "1", "--max-training", "2", "--controller", "mpc", "--form",
+                 "ltv", "--basis", "poly:degree=2", "--horizon", "10", "--no-progress",
+                 "--out", str(out)]) == 0
+    records, _ = load_trials(out)
+    shared = [r for r in records if r.phase == "paradigm" and r.paradigm != "user"]
+    assert shared and all(np.isfinite(r.U_applied).all() for r in shared)
+    assert (out / "models" / "expert.npz").is_file()  # the linearisation at the goal

@@ -77,10 +77,11 @@ def add_study_options(p, *, participants, trials, seed):
     )
     p.add_argument(
         "--form",
-        choices=["joint", "lifted"],
+        choices=["joint", "lifted", "ltv"],
         default="joint",
         help="joint: EDMD on [x, u] linearised at the goal (the paper, default); lifted: the "
-        "Korda-Mezic predictor, the basis on x, with --controller mpc",
+        "Korda-Mezic predictor, the basis on x; ltv: EDMD's nonlinear model re-linearised "
+        "along the plan at every step (both with --controller mpc)",
     )
     p.add_argument(
         "--workers",

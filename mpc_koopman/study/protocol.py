@@ -84,10 +84,12 @@ class StudyConfig:
         MPC horizon in steps.
     basis : str
         EDMD basis spec.
-    form : {"joint", "lifted"}
-        The model: EDMD on the joint state [x, u], linearised at the goal (the paper), or
-        the lifted (Korda-Mezic) predictor with the basis on x, controlled by the lifted MPC
-        (:mod:`~mpc_koopman.lifted`; ``controller`` must then be ``"mpc"``).
+    form : {"joint", "lifted", "ltv"}
+        The model: EDMD on the joint state [x, u], linearised at the goal (the paper); the
+        lifted (Korda-Mezic) predictor with the basis on x, controlled by the lifted MPC
+        (:mod:`~mpc_koopman.lifted`); or EDMD's nonlinear model re-linearised along the plan
+        at every step (:mod:`~mpc_koopman.relinearized`). The last two need ``controller``
+        ``"mpc"``.
     ridge : float
         EDMD ridge.
     scenario : str
@@ -133,11 +135,12 @@ class StudyConfig:
                 raise ArgumentError(f"{name} must be a string, got {getattr(self, name)!r}")
         if self.controller not in ("lqr", "mpc"):
             raise ArgumentError(f"controller must be 'lqr' or 'mpc', got {self.controller!r}")
-        if self.form not in ("joint", "lifted"):
-            raise ArgumentError(f"form must be 'joint' or 'lifted', got {self.form!r}")
-        if self.form == "lifted" and self.controller != "mpc":
-            raise ArgumentError("the lifted model is controlled by the lifted MPC: use "
-                                "controller 'mpc' with form 'lifted'")
+        if self.form not in ("joint", "lifted", "ltv"):
+            raise ArgumentError(f"form must be 'joint', 'lifted' or 'ltv', got {self.form!r}")
+        if self.form != "joint" and self.controller != "mpc":
+            raise ArgumentError(f"the {self.form} form is controlled by an MPC (the lifted MPC, "
+                                f"the re-linearised MPC): use controller 'mpc' with form "
+                                f"'{self.form}'")
         # Fail before any trial is flown, not when the first shared-control block starts.
         from ..basis import get as get_basis
         from ..gating import get as get_gate

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..edmd import EDMD
+from ..edmd import EDMD, KoopmanModel
 from ..errors import ArgumentError, ModelFileError
 from ..io import read_json_object, write_text_atomic
 from ..pilots import make_population
@@ -164,8 +164,9 @@ def fly_programs(task, programs, envs=None):
 
 def fit_group_model(trials, task, config):
     """The model learned from ``trials`` (TrialRecords or their files: states and applied
-    inputs): EDMD's, linearised at the goal with the data's mean input (a LinearModel), or
-    with ``config.form == "lifted"`` the lifted predictor (a LiftedModel)."""
+    inputs): EDMD's, linearised at the goal with the data's mean input (a LinearModel), with
+    ``config.form == "lifted"`` the lifted predictor (a LiftedModel), with ``"ltv"`` EDMD's
+    nonlinear model itself (a KoopmanModel)."""
     episodes = []
     for rec in trials:
         rec = rec if isinstance(rec, TrialRecord) else TrialRecord.load(rec)
@@ -175,6 +176,8 @@ def fit_group_model(trials, task, config):
 
         return fit_lifted(episodes, config.basis, ridge=config.ridge, dt=task.dt)
     model = EDMD(config.basis, ridge=config.ridge, dt=task.dt).fit(episodes)
+    if config.form == "ltv":
+        return model
     u0 = model.z_mean[model.nx :]
     return model.linearize(np.asarray(task.x_goal, dtype=float), u0)
 
@@ -335,7 +338,10 @@ def run_study(config, task, out, executor=None, progress=True):
             models[group] = fit_group_model(data, task, config)
         for p in population.individuals:
             models[p.id] = fit_group_model(_observed(by_id[p.id]), task, config)
+        goal = np.asarray(task.x_goal, dtype=float)
         for name, m in models.items():
+            if isinstance(m, KoopmanModel):  # its file: the linearisation at the goal
+                m = m.linearize(goal, m.z_mean[m.nx:])
             m.save(model_dir / f"{name}.npz")
         blocks, orders = [], {}
         for i, p in enumerate(population.individuals):

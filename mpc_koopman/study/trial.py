@@ -10,18 +10,24 @@ def make_controller(model, task, config):
 
     Parameters
     ----------
-    model : LinearModel or LiftedModel
-        A LiftedModel gets the lifted MPC.
+    model : LinearModel, LiftedModel or KoopmanModel
+        A LiftedModel gets the lifted MPC, a KoopmanModel the re-linearised MPC.
     task : Task
         Supplies Q, R and the input bounds.
     config : StudyConfig
         ``controller``, ``solver`` and ``horizon``.
     """
+    from ..edmd import KoopmanModel
     from ..lifted import LiftedModel, LiftedMPC
 
     if isinstance(model, LiftedModel):
         return LiftedMPC(model, task.Q, task.R, config.horizon, task.u_min, task.u_max,
                          solver=config.solver)
+    if isinstance(model, KoopmanModel):
+        from ..relinearized import RelinearizedMPC
+
+        return RelinearizedMPC(model, task.Q, task.R, config.horizon, task.u_min, task.u_max,
+                               solver=config.solver)
     if config.controller == "lqr":
         from ..lqr import LQRController
 
