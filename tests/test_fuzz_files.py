@@ -89,12 +89,14 @@ def real_model():
 
 
 def same_trial(a, b):
+    """Equal arrays and metadata, NaN equal to NaN (a NaN may sit in ``extra``: JSON's text
+    of the metadata compares it so)."""
     return (
         all(
             np.array_equal(getattr(a, k), getattr(b, k), equal_nan=True)
             for k in ("X", "U_user", "U_opt", "U_applied")
         )
-        and a.meta() == b.meta()
+        and json.dumps(a.meta(), sort_keys=True) == json.dumps(b.meta(), sort_keys=True)
     )
 
 
