@@ -18,7 +18,7 @@ import numpy as np
 
 import solvers
 
-from .errors import ArgumentError
+from .errors import ArgumentError, NumericalError
 from .validation import as_array, check_box, check_scalar, check_symmetric_psd
 
 __all__ = ["RelinearizedMPC"]
@@ -84,14 +84,20 @@ class RelinearizedMPC:
         # the states along the plan, and the model linearised at each of them
         Sx, Su, d = np.zeros((N, nx, nx)), np.zeros((N, nx, N, nu)), np.zeros((N, nx))
         Phi, G, off, xk = np.eye(nx), np.zeros((nx, N, nu)), np.zeros(nx), x
-        with np.errstate(over="ignore", invalid="ignore"):
-            for k in range(N):
-                lin = self.model.linearize(xk, plan[k])
-                Phi, G = lin.A @ Phi, np.einsum("ij,jkl->ikl", lin.A, G)
-                off = lin.A @ off + lin.c
-                G[:, k, :] += lin.B
-                Sx[k], Su[k], d[k] = Phi, G, off
-                xk = self.model.predict(xk, plan[k])
+        try:
+            with np.errstate(over="ignore", invalid="ignore"):
+                for k in range(N):
+                    lin = self.model.linearize(xk, plan[k])
+                    Phi, G = lin.A @ Phi, np.einsum("ij,jkl->ikl", lin.A, G)
+                    off = lin.A @ off + lin.c
+                    G[:, k, :] += lin.B
+                    Sx[k], Su[k], d[k] = Phi, G, off
+                    xk = self.model.predict(xk, plan[k])
+        except NumericalError:
+            if k == 0:  # the state itself: not the plan's fault (the shared step falls back)
+                raise
+            self.status, self.u_plan = solvers.Status.NON_FINITE, None  # diverged on the plan
+            return u_ss.copy()
         Sx, Su = Sx.reshape(N * nx, nx), Su.reshape(N * nx, N * nu)
         weights = np.zeros((N * nx, N * nx))
         for k in range(N):

@@ -80,6 +80,25 @@ def test_a_plan_the_model_diverges_on_gives_the_steady_input():
         short.control(np.array([1.7e308, 1.7e308]), np.zeros(2))
 
 
+def test_a_plan_whose_predictions_leave_the_float_range_gives_the_steady_input():
+    """A quadratic model whose prediction along the plan overflows after the first step
+    (the prediction raises, not the matrices): NON_FINITE and the steady input, no error."""
+    from solvers import Status
+
+    rng = np.random.default_rng(3)
+    episodes = []
+    for _ in range(4):  # x+ = x + x^2 / 2 + u blows up from x > 0 within a few steps
+        X, U = [rng.uniform(-0.5, 0.5, 1)], rng.uniform(-0.1, 0.1, (40, 1))
+        for u in U:
+            X.append(np.clip(X[-1] + 0.5 * X[-1] ** 2 + u, -1, 1))
+        episodes.append((np.array(X), U))
+    model = EDMD("poly:degree=2").fit(episodes)
+    ctrl = RelinearizedMPC(model, np.eye(1), np.eye(1), 30, -1.0, 1.0)
+    u = ctrl.control(np.array([1e100]), np.zeros(1))
+    assert ctrl.status is Status.NON_FINITE and ctrl.u_plan is None
+    assert np.isfinite(u).all() and abs(u[0]) <= 1.0
+
+
 def test_a_study_flies_the_relinearised_form(tmp_path):
     from mpc_koopman.cli import main
     from mpc_koopman.study.analysis import load_trials

@@ -3,6 +3,8 @@
 :func:`mpc_koopman.demonstrations.pilot_model` learns it (EDMD, linearised at the goal); this
 module keeps it under ``$MPC_KOOPMAN_CACHE`` (default ``$XDG_CACHE_HOME/mpc-koopman`` or
 ``~/.cache/mpc-koopman``), named by a digest of the recipe, so a second run loads it.
+:func:`play_model` gives the participant program the model of its options (the lifted and
+re-linearised forms, learning while flying), learned from the same demonstrations.
 """
 
 import hashlib
@@ -14,7 +16,7 @@ from ..demonstrations import pilot_model as learn_pilot_model
 from ..errors import ModelFileError
 from ..linear_model import LinearModel
 
-__all__ = ["cache_dir", "pilot_model"]
+__all__ = ["cache_dir", "pilot_model", "play_model"]
 
 #: Bump when the recipe changes, so old cache files are not reused.
 RECIPE = 2
@@ -28,7 +30,7 @@ def cache_dir():
     return Path(base) / "mpc-koopman"
 
 
-def pilot_model(task, n_episodes=10, seed=0, cache=True):
+def pilot_model(task, n_episodes=10, seed=0, cache=True, basis="linear"):
     """The pilot's :class:`LinearModel` of ``task``, from the cache or learned (and cached).
 
     Parameters
@@ -40,6 +42,8 @@ def pilot_model(task, n_episodes=10, seed=0, cache=True):
         Seed of the first demonstration.
     cache : bool
         Read and write the cache.
+    basis : str
+        EDMD basis spec.
     """
     recipe = {
         "recipe": RECIPE,
@@ -48,6 +52,8 @@ def pilot_model(task, n_episodes=10, seed=0, cache=True):
         "episodes": n_episodes,
         "seed": seed,
     }
+    if basis != "linear":  # (the cache files of the linear basis keep their names)
+        recipe["basis"] = basis
     digest = hashlib.sha256(json.dumps(recipe, sort_keys=True).encode()).hexdigest()[:16]
     path = cache_dir() / f"pilot-{task.name}-{digest}.npz"
     if cache and path.exists():
@@ -55,8 +61,52 @@ def pilot_model(task, n_episodes=10, seed=0, cache=True):
             return LinearModel.load(path)
         except ModelFileError:
             pass  # damaged: learn it again
-    model = learn_pilot_model(task, n_episodes=n_episodes, seed=seed)
+    model = learn_pilot_model(task, basis=basis, n_episodes=n_episodes, seed=seed)
     model.extra = {"source": "heuristic pilot", **recipe}
     if cache:
         model.save(path)
     return model
+
+
+def play_model(task, config, model_file=None):
+    """(model, online) of the participant program's shared control under ``config``
+    (a StudyConfig: ``form``, ``basis``, ``ridge``, ``online``, ``forgetting``).
+
+    ``model_file``, a LinearModel file, is the model itself (the joint form, not learning).
+    Otherwise the heuristic pilot's demonstrations train: the cached LinearModel of
+    :func:`pilot_model` (the joint form), the lifted predictor (``"lifted"``), EDMD's
+    nonlinear model (``"ltv"``), or, with ``online``, an
+    :class:`~mpc_koopman.study.online.OnlineModel` (then the second value; None otherwise)
+    whose ``model`` flies the first trial and learns each trial flown after it.
+
+    Raises
+    ------
+    ArgumentError
+        ``model_file`` with another form or with ``online`` (a model file holds no data
+        to learn from); a bad file (ModelFileError).
+    """
+    from ..demonstrations import pilot_demonstrations
+    from ..errors import ArgumentError
+
+    if model_file is not None:
+        if config.form != "joint" or config.online:
+            what = "--online" if config.online else f"--form {config.form}"
+            raise ArgumentError(f"--model gives a fitted linear model, which {what} cannot "
+                                "use: leave out --model to learn from the pilot's "
+                                "demonstrations")
+        return LinearModel.load(model_file), None
+    if config.form == "joint" and not config.online:
+        return pilot_model(task, basis=config.basis), None
+    episodes = pilot_demonstrations(task, 10, 0)
+    if config.form == "lifted":
+        from ..lifted import fit_lifted
+
+        return fit_lifted(episodes, config.basis, ridge=config.ridge, dt=task.dt), None
+    if config.form == "ltv":
+        from ..edmd import EDMD
+
+        return EDMD(config.basis, ridge=config.ridge, dt=task.dt).fit(episodes), None
+    from ..study.online import OnlineModel, fit_estimator
+
+    online = OnlineModel(fit_estimator(episodes, task, config), task)
+    return online.model, online

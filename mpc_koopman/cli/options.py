@@ -188,6 +188,46 @@ def add_control_options(p):
     add_scenario_option(g)
 
 
+def add_model_options(p):
+    """The model's basis and form, and learning while flying (``study``, ``demo``,
+    ``play``)."""
+    g = p.add_argument_group("model")
+    g.add_argument(
+        "--basis",
+        default="linear",
+        help="EDMD basis spec (linear, poly:degree=2, rbf:n_centers=20)",
+    )
+    g.add_argument(
+        "--form",
+        choices=["joint", "lifted", "ltv"],
+        default="joint",
+        help="joint: EDMD on [x, u] linearised at the goal (the paper, default); lifted: the "
+        "Korda-Mezic predictor, the basis on x; ltv: EDMD's nonlinear model re-linearised "
+        "along the plan at every step (both with --controller mpc)",
+    )
+    g.add_argument(
+        "--online",
+        action="store_true",
+        help="learn while flying: the model is updated (recursive least squares) with every "
+        "shared-control trial flown and the controller rebuilt on it before the next trial "
+        "(joint form only)",
+    )
+    g.add_argument(
+        "--forgetting",
+        type=real(0, 1, low_inclusive=False),
+        default=1.0,
+        metavar="F",
+        help="forgetting factor per transition of --online, in (0, 1] (default %(default)s: "
+        "none; 0.995 halves a transition's weight in about 140 steps)",
+    )
+
+
+def model_kwargs(args):
+    """The StudyConfig fields that :func:`add_model_options` set."""
+    return {"basis": args.basis, "form": args.form, "online": args.online,
+            "forgetting": args.forgetting}
+
+
 def add_scenario_option(p, help="scenario package under scenarios/"):
     """``--scenario NAME``: one of the packages under ``scenarios/``."""
     from . import scenario_names

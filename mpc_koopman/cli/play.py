@@ -3,12 +3,15 @@
 import argparse
 import os
 
+from ..errors import ArgumentError
 from . import load_scenario
 from .options import (
     add_control_options,
+    add_model_options,
     control_kwargs,
     in_file,
     integer,
+    model_kwargs,
     out_file,
     out_folder,
     png_file,
@@ -27,7 +30,10 @@ blocked it). --scale 2 draws the window twice as large. R restarts, Esc quits. E
 is written under --out in the study's trial format (cut-short trials as "aborted"); the
 frame-time figures (median, p99, max, frames over the budget, by stage) are printed at exit
 and go to --out/logs/play.log. Without --model the model is learned from the task's
-heuristic pilot and cached ($MPC_KOOPMAN_CACHE, default ~/.cache/mpc-koopman)."""
+heuristic pilot and cached ($MPC_KOOPMAN_CACHE, default ~/.cache/mpc-koopman); --form
+lifted/ltv fly the nonlinear models (with --controller mpc), and --online learns each trial
+you fly (the controller is rebuilt after every trial; the log says how well the model had
+predicted it)."""
 
 
 def add_app_options(p):
@@ -115,6 +121,7 @@ def register(sub):
         help="seed of the trials' starts (default %(default)s)",
     )
     add_control_options(p)
+    add_model_options(p)
     add_app_options(p)
     p.set_defaults(func=run)
 
@@ -177,19 +184,26 @@ def study_config(args, task, **kw):
     return config
 
 
+def _err(value):
+    return "-" if value is None else f"{value:.3f}"
+
+
 def run(args):
     start_pygame(args)
     from ..app.loop import Stop, fly
-    from ..app.pilot_model import pilot_model
-    from ..linear_model import LinearModel
+    from ..app.pilot_model import play_model
     from ..study import trial_path, trial_seed
     from ..study.trial import record, shared_control
 
     task = load_scenario(args.scenario)
-    config = study_config(args, task)
+    config = study_config(args, task, **model_kwargs(args))
     shared, extra = None, {"gate": "user-only", "controller": None, "model": None}
+    online = None
+    if args.online and args.paradigm != "shared":
+        raise ArgumentError("--online learns the model of shared control: use it with "
+                            "--paradigm shared")
     if args.paradigm == "shared":
-        model = LinearModel.load(args.model) if args.model else pilot_model(task)
+        model, online = play_model(task, config, args.model)
         shared, extra = shared_control(model, task, config)
     paradigm = args.record_as or (
         "user" if shared is None else "general" if args.model else "expert"
@@ -200,10 +214,11 @@ def run(args):
     extra = dict(extra, source="play", pace_hz=app.pace or 1.0 / task.dt)
     k = 0
     written = []
-    app.log(f"play: {args.paradigm} ({extra['gate']}, {extra['controller']}), filed as {paradigm}")
+    app.log(f"play: {args.paradigm} ({extra['gate']}, {extra['controller']}, form {args.form}"
+            f"{', learning while flying' if online else ''}), filed as {paradigm}")
 
     def save(arrays):
-        nonlocal k
+        nonlocal k, shared, extra
         while trial_path(args.out, args.participant, "paradigm", paradigm, k).exists():
             k += 1
         seed = trial_seed(args.seed, args.participant, "paradigm", paradigm, k)
@@ -219,6 +234,15 @@ def run(args):
         )
         written.append(rec.save(trial_path(args.out, args.participant, "paradigm", paradigm, k)))
         app.log(f"{written[-1].name}: {rec.outcome} after {rec.steps} steps")
+        if online is not None:  # learn the trial, rebuild the controller for the next
+            online.learn(rec)
+            shared, described = shared_control(online.model, task, config)
+            extra = dict(extra, **described)
+            e = online.errors[-1]
+            app.log(f"model learnt the trial ({e['n_samples'] + rec.steps} transitions); it "
+                    f"had predicted it with errors {_err(e['error_1'])} (1 step), "
+                    f"{_err(e['error_50'])} (50 steps), the first model "
+                    f"{_err(e['batch_1'])}, {_err(e['batch_50'])}")
         return rec
 
     try:

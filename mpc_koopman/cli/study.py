@@ -7,7 +7,16 @@ import sys
 
 from ..errors import ArgumentError
 from . import load_scenario
-from .options import add_control_options, control_kwargs, integer, out_folder, population, real
+from .options import (
+    add_control_options,
+    add_model_options,
+    control_kwargs,
+    integer,
+    model_kwargs,
+    out_folder,
+    population,
+    real,
+)
 
 HELP = """\
 Run the seed paper's study with synthetic pilots: every participant trains until 3 successes
@@ -70,19 +79,7 @@ def add_study_options(p, *, participants, trials, seed):
         "%(default)s), or a TOML file in their format (docs/pilots.md)",
     )
     add_control_options(p)
-    p.add_argument(
-        "--basis",
-        default="linear",
-        help="EDMD basis spec (linear, poly:degree=2, rbf:n_centers=20)",
-    )
-    p.add_argument(
-        "--form",
-        choices=["joint", "lifted", "ltv"],
-        default="joint",
-        help="joint: EDMD on [x, u] linearised at the goal (the paper, default); lifted: the "
-        "Korda-Mezic predictor, the basis on x; ltv: EDMD's nonlinear model re-linearised "
-        "along the plan at every step (both with --controller mpc)",
-    )
+    add_model_options(p)
     p.add_argument(
         "--workers",
         type=integer(1, 256),
@@ -124,9 +121,8 @@ def config_from(args):
         max_training=args.max_training,
         general=args.general,
         seed=args.seed,
-        basis=args.basis,
-        form=args.form,
         population=args.population,
+        **model_kwargs(args),
         **control_kwargs(args),
     )
 

@@ -62,8 +62,9 @@ def report(folder, task, records=None, within=False):
     folder's TrialRecords already in memory (a study just run), saves reading them back.
     Beside the paper's analysis, the results hold each measure's effect sizes and power
     (:mod:`~mpc_koopman.power`), each model's quality
-    (:mod:`~mpc_koopman.study.model_quality`) and, with ``within``, the within-subject
-    analysis (:mod:`~mpc_koopman.study.within`).
+    (:mod:`~mpc_koopman.study.model_quality`), under learning while flying the models'
+    prediction errors trial by trial (:mod:`~mpc_koopman.study.online`) and, with
+    ``within``, the within-subject analysis (:mod:`~mpc_koopman.study.within`).
     """
     folder = Path(folder)
     records, bad = load_trials(folder, task) if records is None else (list(records), [])
@@ -79,6 +80,12 @@ def report(folder, task, records=None, within=False):
     results = analyse(rows, folder / "models", individuals)
     results["unreadable_files"] = bad
     results["model_quality"] = _model_quality(folder / "models", records, task, config)
+    options = _options(config)
+    if options.online:
+        from .online import online_errors, online_summary
+
+        errors = online_errors(records, task, options, people)
+        results["online"] = online_summary(errors, options)
     if within:
         from .within import within_subject
 
@@ -101,10 +108,6 @@ def _model_quality(models_dir, records, task, config):
     from ..linear_model import LinearModel
     from .model_quality import model_quality
 
-    try:
-        options = StudyConfig(**config) if config else StudyConfig()
-    except (TypeError, ArgumentError):
-        options = StudyConfig()
     models = {}
     for path in sorted(Path(models_dir).glob("*.npz")):
         try:
@@ -113,7 +116,16 @@ def _model_quality(models_dir, records, task, config):
             continue  # listed among the unreadable models by the analysis
         if (model.nx, model.nu) == (task.nx, task.nu):
             models[path.stem] = model
-    return model_quality(models, records, task, options)
+    return model_quality(models, records, task, _options(config))
+
+
+def _options(config):
+    """The StudyConfig of a folder's ``study.json`` config (the defaults without a readable
+    one)."""
+    try:
+        return StudyConfig(**config) if config else StudyConfig()
+    except (TypeError, ArgumentError):
+        return StudyConfig()
 
 
 def _study_meta(path, bad):

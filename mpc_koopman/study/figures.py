@@ -45,8 +45,9 @@ def _bars(ax, comp, measure):
 
 
 def plot_all(results, maps, extent, out, goal=None, goal_radius=1.0):
-    """Write ``measures.png``, ``agreement.png``, ``ergodicity.png``, ``heatmaps.png`` to
-    ``out``; returns their paths. Error bars are standard errors of the mean; ``goal`` (x, y)
+    """Write ``measures.png``, ``agreement.png``, ``ergodicity.png``, ``heatmaps.png`` (and
+    ``online.png`` when the results hold learning while flying) to ``out``; returns their
+    paths. Error bars are standard errors of the mean; ``goal`` (x, y)
     is drawn on the heat maps as a circle of ``goal_radius``."""
     plt = _pyplot()
     out = Path(out)
@@ -94,4 +95,30 @@ def plot_all(results, maps, extent, out, goal=None, goal_radius=1.0):
     fig.suptitle("Time spent in the (x, y) plane, log(1 + seconds)")
     fig.subplots_adjust(left=0.04, right=0.99, top=0.87, bottom=0.06, wspace=0.06, hspace=0.3)
     save(fig, "heatmaps")
+    if results.get("online"):
+        fig = online_figure(results["online"], plt)
+        save(fig, "online")
     return paths
+
+
+def online_figure(online, plt):
+    """Learning while flying: each paradigm's mean prediction errors (one-step and
+    ``horizon``-step) on every trial of its blocks, before the model learnt that trial
+    (solid), and the batch model's on the same trials (dotted)."""
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.8))
+    for ax, key, what in zip(axes, ("error_1", "error_50"), ("1 step", f"{online['horizon']} steps")):
+        for paradigm, curve in online["by_trial"].items():
+            for prefix, style, label in (("error", "o-", paradigm), ("batch", ":", None)):
+                name = prefix + key[5:]  # error_1 -> batch_1
+                points = [(c["trial"] + 1, c[name]) for c in curve if c[name] is not None]
+                if points:
+                    ax.plot(*zip(*points), style, ms=4, color=COLORS[paradigm], label=label)
+        ax.set_xlabel("trial of the block")
+        ax.set_title(f"prediction error over {what}", fontsize=9)
+    axes[0].set_ylabel("RMS error / batch data's spread (mean)")
+    axes[1].plot([], [], "k:", label="batch model")
+    axes[1].legend(fontsize=8)
+    fig.suptitle(f"Learning while flying (refresh {online['schedule']}, forgetting "
+                 f"{online['forgetting']:g})", fontsize=10)
+    fig.subplots_adjust(left=0.09, right=0.98, top=0.84, bottom=0.13, wspace=0.25)
+    return fig

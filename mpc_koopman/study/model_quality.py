@@ -53,10 +53,15 @@ def autonomous_success(models, task, config, seeds):
     return {name: wins[name] / len(seeds) for name in models}
 
 
-def prediction_error(model, records, horizon=HORIZON):
+def prediction_error(model, records, horizon=HORIZON, scale=None):
     """Relative RMS error of ``model``'s ``horizon``-step open-loop predictions over the
     windows of ``records`` (TrialRecords with at least ``horizon`` steps; others skipped);
-    None when there is none. Every window is predicted at once."""
+    None when there is none. Every window is predicted at once.
+
+    ``scale`` (nx,), the states' spread in some reference data, makes errors on different
+    records comparable: the error is then measured in that spread, ``sqrt(mean |(x_hat -
+    x) / scale|^2 / nx)`` (the module's formula when the records' spread is the reference's).
+    """
     starts = [(r, s) for r in records for s in range(0, len(r.U_applied) - horizon + 1, horizon)]
     if not starts:
         return None
@@ -69,10 +74,13 @@ def prediction_error(model, records, horizon=HORIZON):
             x = x @ model.A.T + U[:, t] @ model.B.T + model.c
             pred[:, t] = x
     flat = truth.reshape(-1, truth.shape[-1])
-    scale = flat.std(axis=0)
-    scale[scale == 0] = 1.0
+    if scale is None:
+        scale = flat.std(axis=0)
+        scale[scale == 0] = 1.0
+        deviation = (((flat - flat.mean(axis=0)) / scale) ** 2).sum(axis=1).mean()
+    else:
+        deviation = len(scale)
     error = (((pred - truth) / scale) ** 2).sum(axis=-1).mean()
-    deviation = (((flat - flat.mean(axis=0)) / scale) ** 2).sum(axis=1).mean()
     value = float(np.sqrt(error / deviation))
     return value if np.isfinite(value) else None
 

@@ -100,6 +100,13 @@ class StudyConfig:
     traits : dict
         Trait values fixed for every individual and novice (a sweep's grid point; see
         :func:`~mpc_koopman.pilots.make_population`); empty: as drawn.
+    online : bool
+        Learning while flying (:mod:`~mpc_koopman.study.online`): each shared-control block's
+        model learns every trial flown in it (recursive least squares) and the next trial's
+        controller is built on the updated model. The joint form only.
+    forgetting : float
+        The recursion's forgetting factor per transition, in (0, 1] (1: none); with
+        ``online`` only.
     """
 
     participants: int = 16
@@ -120,6 +127,8 @@ class StudyConfig:
     scenario: str = "lunar_lander"
     population: str = "calibrated"
     traits: dict = field(default_factory=dict)
+    online: bool = False
+    forgetting: float = 1.0
 
     def __post_init__(self):
         for name in ("participants", "trials", "observed", "streak", "max_training", "general"):
@@ -127,7 +136,8 @@ class StudyConfig:
         check_scalar(self.horizon, "horizon", low=1, integer=True)
         check_scalar(self.seed, "seed", low=0, high=2**63 - 1, integer=True)
         check_scalar(self.ridge, "ridge", low=0.0)
-        for name in ("actuator_aware",):
+        check_scalar(self.forgetting, "forgetting", low=0.0, high=1.0, low_inclusive=False)
+        for name in ("actuator_aware", "online"):
             if not isinstance(getattr(self, name), bool):
                 raise ArgumentError(f"{name} must be True or False, got {getattr(self, name)!r}")
         for name in ("gate", "solver", "basis", "scenario", "population"):
@@ -141,6 +151,13 @@ class StudyConfig:
             raise ArgumentError(f"the {self.form} form is controlled by an MPC (the lifted MPC, "
                                 f"the re-linearised MPC): use controller 'mpc' with form "
                                 f"'{self.form}'")
+        if self.forgetting != 1.0 and not self.online:
+            raise ArgumentError(f"forgetting {self.forgetting:g} is the factor of learning "
+                                "while flying: use it with online")
+        if self.online and self.form != "joint":
+            raise ArgumentError(f"learning while flying updates EDMD's model on the joint "
+                                f"state; the {self.form} form has no recursive update: use "
+                                "form 'joint' with online")
         # Fail before any trial is flown, not when the first shared-control block starts.
         from ..basis import get as get_basis
         from ..gating import get as get_gate
@@ -188,6 +205,8 @@ class StudyConfig:
             del options["traits"]
         if self.form == "joint":  # (every study's before the lifted form existed)
             del options["form"]
+        if not self.online:  # (every study's before learning while flying)
+            del options["online"], options["forgetting"]
         if self.population == "calibrated":
             del options["population"]
         else:

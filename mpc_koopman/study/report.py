@@ -100,6 +100,40 @@ def _model_quality(quality):
     return out
 
 
+def _online(online):
+    """Learning while flying: the mean prediction errors trial by trial, learning and batch."""
+    if not online:
+        return []
+    curves = online["by_trial"]
+    out = ["", "## Learning while flying", "",
+           f"Each shared-control block's model learnt every trial flown in it (recursive least "
+           f"squares, forgetting factor {online['forgetting']:g} per transition) and the "
+           f"controller was rebuilt {online['schedule']}. Before learning a trial the model "
+           f"predicted it; each cell is the mean RMS error, in units of the states' spread in "
+           f"the block's batch data, of the learning model / of the batch model (never "
+           f"updated) on the same trials.", ""]
+    for paradigm, m in online.get("later_trials", {}).items():
+        if m["error_50"] is not None and m["batch_50"] is not None:
+            out.append(f"- {paradigm}: over the trials after the first, {m['error_50']:.3f} "
+                       f"against {m['batch_50']:.3f} over {online['horizon']} steps "
+                       f"({m['error_50'] / m['batch_50'] - 1:+.0%}), {_num(m['error_1'], '.3f')} "
+                       f"against {_num(m['batch_1'], '.3f')} over one step.")
+    out.append("")
+    n = max((len(c) for c in curves.values()), default=0)
+    for key, what in (("1", "one step"), (str(online["horizon"]), f"{online['horizon']} steps")):
+        out += [f"Over {what}:", "", "| trial | " + " | ".join(curves) + " |",
+                "|---|" + "---|" * len(curves)]
+        for k in range(n):
+            cells = []
+            for curve in curves.values():
+                c = curve[k] if k < len(curve) else {}
+                cells.append(f"{_num(c.get(f'error_{key}'), '.3f')} / "
+                             f"{_num(c.get(f'batch_{key}'), '.3f')}")
+            out.append(f"| {k + 1} | " + " | ".join(cells) + " |")
+        out.append("")
+    return out[:-1]
+
+
 def _within(within):
     """The within-subject analysis, when it ran."""
     if not within:
@@ -206,6 +240,7 @@ def write_report(results, config, figures, path, people=()):
         out.append("Fewer than two Individual models: no similarity computed.")
     out += _power(results.get("power", {}))
     out += _model_quality(results.get("model_quality", {}))
+    out += _online(results.get("online"))
     out += _within(results.get("within_subject"))
     out += ["", "## Outcomes of the paradigm trials", ""]
     for p, counts in results["outcomes"].items():

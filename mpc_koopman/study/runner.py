@@ -13,14 +13,13 @@ import warnings
 from concurrent.futures import Executor, as_completed
 from pathlib import Path
 
-import numpy as np
-
 from ..edmd import EDMD, KoopmanModel
 from ..errors import ArgumentError, ModelFileError
 from ..io import read_json_object, write_text_atomic
 from ..pilots import make_population
 from ..rollout import Fleet, Flight, TrialRecord, is_trial_of, trial_path
 from .protocol import StudyConfig, paradigm_order, trial_seed
+from .online import OnlineModel, fit_estimator, group_data, linearized
 from .trial import shared_control
 
 __all__ = ["run_study", "fit_group_model", "load_or_fly", "MODEL_GROUPS"]
@@ -118,10 +117,12 @@ def intro_program(task, config, participant, out):
 def block_program(task, config, participant, paradigm, position, model, practice0, out):
     """The ``config.trials`` trials of one participant in one paradigm: a program.
 
-    ``model`` is the LinearModel of the paradigm (None for User Control); ``position`` is the
-    block's place in the participant's order; ``practice0`` the trials flown before it.
+    ``model`` is the model of the paradigm (None for User Control), with ``config.online``
+    the :class:`~mpc_koopman.study.online.Fitted` estimator of its data,
+    which the block learns from trial by trial (:class:`~mpc_koopman.study.online.OnlineModel`;
+    the result's ``online`` holds its errors); ``position`` is the block's place in the
+    participant's order; ``practice0`` the trials flown before it.
     """
-    shared = None
     extra = {
         "position": position,
         "group": participant.group,
@@ -129,17 +130,23 @@ def block_program(task, config, participant, paradigm, position, model, practice
         "controller": None,
         "model": None,
     }
-    if model is not None:
-        shared, described = shared_control(model, task, config)
-        extra.update(described)
     args = (task, config, out, participant, "paradigm", paradigm)
-    records = yield [_flight(*args, k, practice0 + k, shared, extra) for k in range(config.trials)]
-    return {"participant": participant.id, "paradigm": paradigm, "records": records}
-
-
-def _observed(intro):
-    """The observed trials' records of an :func:`intro_program` result."""
-    return [r for r in intro["records"] if r.phase == "observation"]
+    result = {"participant": participant.id, "paradigm": paradigm}
+    if model is None or not config.online:
+        shared = None
+        if model is not None:
+            shared, described = shared_control(model, task, config)
+            extra.update(described)
+        records = yield [_flight(*args, k, practice0 + k, shared, extra)
+                         for k in range(config.trials)]
+        return dict(result, records=records)
+    online, records = OnlineModel(model, task), []
+    for k in range(config.trials):  # one at a time: each trial flies the model of the last
+        shared, described = shared_control(online.model, task, config)
+        (rec,) = yield [_flight(*args, k, practice0 + k, shared, dict(extra, **described))]
+        records.append(rec)
+        online.learn(rec)
+    return dict(result, records=records, online=online.errors)
 
 
 def fly_programs(task, programs, envs=None):
@@ -176,10 +183,7 @@ def fit_group_model(trials, task, config):
 
         return fit_lifted(episodes, config.basis, ridge=config.ridge, dt=task.dt)
     model = EDMD(config.basis, ridge=config.ridge, dt=task.dt).fit(episodes)
-    if config.form == "ltv":
-        return model
-    u0 = model.z_mean[model.nx :]
-    return model.linearize(np.asarray(task.x_goal, dtype=float), u0)
+    return model if config.form == "ltv" else linearized(model, task)
 
 
 class _Inline(Executor):
@@ -289,7 +293,9 @@ def run_study(config, task, out, executor=None, progress=True):
     -------
     dict
         ``population``, ``orders``, ``training`` (trials per person), ``models`` (paths),
-        ``records`` (every trial's TrialRecord, flown or found on disk).
+        ``records`` (every trial's TrialRecord, flown or found on disk), ``online`` (with
+        ``config.online``, each block trial's prediction errors before it was learnt, as
+        :func:`~mpc_koopman.study.online.online_errors` rows; else empty).
     """
     if not isinstance(config, StudyConfig):
         raise TypeError(f"config must be a StudyConfig, got {type(config).__name__}")
@@ -331,18 +337,21 @@ def run_study(config, task, out, executor=None, progress=True):
             lambda r: len(r["observed"]),
         )
         by_id = {r["participant"]: r for r in intros}
-        models = {}
+        intro_records = [r for i in intros for r in i["records"]]
+        models, fitted = {}, {}
         model_dir = out / "models"
-        for group in ("general", "expert"):
-            data = [r for p in population.group(group) for r in _observed(by_id[p.id])]
-            models[group] = fit_group_model(data, task, config)
-        for p in population.individuals:
-            models[p.id] = fit_group_model(_observed(by_id[p.id]), task, config)
-        goal = np.asarray(task.x_goal, dtype=float)
+        for group in ("general", "expert", *(p.id for p in population.individuals)):
+            data = group_data(intro_records, population.ids, group)
+            if config.online:  # the batch model, and the estimator each block learns from
+                fitted[group] = fit_estimator(data, task, config)
+                models[group] = linearized(fitted[group].koopman, task)
+            else:
+                models[group] = fit_group_model(data, task, config)
         for name, m in models.items():
             if isinstance(m, KoopmanModel):  # its file: the linearisation at the goal
-                m = m.linearize(goal, m.z_mean[m.nx:])
+                m = linearized(m, task)
             m.save(model_dir / f"{name}.npz")
+        models.update(fitted)  # (under learning while flying the blocks start from the estimators)
         blocks, orders = [], {}
         for i, p in enumerate(population.individuals):
             orders[p.id] = paradigm_order(i)
@@ -366,4 +375,6 @@ def run_study(config, task, out, executor=None, progress=True):
         "training": {k: v["training"] for k, v in by_id.items()},
         "models": {k: str(model_dir / f"{k}.npz") for k in models},
         "records": [r for job in (*intros, *done) for r in job["records"]],
+        "online": [dict(participant=b["participant"], paradigm=b["paradigm"], trial=k, **e)
+                   for b in done for k, e in enumerate(b.get("online", ()))],
     }
