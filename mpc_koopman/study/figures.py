@@ -106,7 +106,8 @@ def online_figure(online, plt):
     ``horizon``-step) on every trial of its blocks, before the model learnt that trial
     (solid), and the batch model's on the same trials (dotted)."""
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.8))
-    for ax, key, what in zip(axes, ("error_1", "error_50"), ("1 step", f"{online['horizon']} steps")):
+    whats = ("1 step", f"{online['horizon']} steps")
+    for ax, key, what in zip(axes, ("error_1", "error_50"), whats):
         for paradigm, curve in online["by_trial"].items():
             for prefix, style, label in (("error", "o-", paradigm), ("batch", ":", None)):
                 name = prefix + key[5:]  # error_1 -> batch_1

@@ -18,8 +18,8 @@ from ..errors import ArgumentError, ModelFileError
 from ..io import read_json_object, write_text_atomic
 from ..pilots import make_population
 from ..rollout import Fleet, Flight, TrialRecord, is_trial_of, trial_path
-from .protocol import StudyConfig, paradigm_order, trial_seed
 from .online import OnlineModel, fit_estimator, group_data, linearized
+from .protocol import StudyConfig, paradigm_order, trial_seed
 from .trial import shared_control
 
 __all__ = ["run_study", "fit_group_model", "load_or_fly", "MODEL_GROUPS"]
