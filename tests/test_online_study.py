@@ -133,8 +133,10 @@ def test_bad_online_options_are_refused(kwargs, match):
     (["--online", "--forgetting", "0"], "--forgetting"),
     (["--online", "--forgetting", "x"], "--forgetting"),
     (["--online", "--form", "lifted", "--controller", "mpc"], "no recursive update"),
+    (["--ridge", "-1"], "--ridge"),
+    (["--ridge", "nan"], "--ridge"),
 ])
-def test_the_command_line_refuses_bad_online_options(tmp_path, args, message):
+def test_the_command_line_refuses_bad_model_options(tmp_path, args, message):
     proc = subprocess.run([sys.executable, "-m", "mpc_koopman.cli", "study", "--out",
                            str(tmp_path / "o"), *args], capture_output=True, text=True)
     assert proc.returncode == 2, proc.stderr

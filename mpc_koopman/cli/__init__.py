@@ -51,7 +51,7 @@ def build_parser():
     parser = Parser(
         prog="mpc-koopman",
         description="Learned-model shared control: fit Koopman models, control with LQR/MPC, "
-        "gate a user's input, and run the lunar-lander study.",
+        "gate a user's input, and run the paper's study on the lunar lander or the cart-pole.",
     )
     _add_debug(parser)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)

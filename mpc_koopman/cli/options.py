@@ -198,6 +198,13 @@ def add_model_options(p):
         help="EDMD basis spec (linear, poly:degree=2, rbf:n_centers=20)",
     )
     g.add_argument(
+        "--ridge",
+        type=real(0),
+        default=0.0,
+        help="ridge (Tikhonov) weight of the model's least squares, >= 0 (default %(default)s: "
+        "plain least squares)",
+    )
+    g.add_argument(
         "--form",
         choices=["joint", "lifted", "ltv"],
         default="joint",
@@ -224,8 +231,8 @@ def add_model_options(p):
 
 def model_kwargs(args):
     """The StudyConfig fields that :func:`add_model_options` set."""
-    return {"basis": args.basis, "form": args.form, "online": args.online,
-            "forgetting": args.forgetting}
+    return {"basis": args.basis, "ridge": args.ridge, "form": args.form,
+            "online": args.online, "forgetting": args.forgetting}
 
 
 def add_scenario_option(p, help="scenario package under scenarios/"):

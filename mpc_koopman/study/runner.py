@@ -14,7 +14,7 @@ from concurrent.futures import Executor, as_completed
 from pathlib import Path
 
 from ..edmd import EDMD, KoopmanModel
-from ..errors import ArgumentError, ModelFileError
+from ..errors import ArgumentError, ModelFileError, NumericalError
 from ..io import read_json_object, write_text_atomic
 from ..pilots import make_population
 from ..rollout import Fleet, Flight, TrialRecord, is_trial_of, trial_path
@@ -135,18 +135,28 @@ def block_program(task, config, participant, paradigm, position, model, practice
     if model is None or not config.online:
         shared = None
         if model is not None:
-            shared, described = shared_control(model, task, config)
+            shared, described = _shared_control(model, task, config, participant, paradigm)
             extra.update(described)
         records = yield [_flight(*args, k, practice0 + k, shared, extra)
                          for k in range(config.trials)]
         return dict(result, records=records)
     online, records = OnlineModel(model, task), []
     for k in range(config.trials):  # one at a time: each trial flies the model of the last
-        shared, described = shared_control(online.model, task, config)
+        shared, described = _shared_control(online.model, task, config, participant, paradigm)
         (rec,) = yield [_flight(*args, k, practice0 + k, shared, dict(extra, **described))]
         records.append(rec)
         online.learn(rec)
     return dict(result, records=records, online=online.errors)
+
+
+def _shared_control(model, task, config, participant, paradigm):
+    """:func:`~mpc_koopman.study.trial.shared_control`, a model its controller cannot take
+    (a NumericalError) named in the error."""
+    try:
+        return shared_control(model, task, config)
+    except NumericalError as exc:
+        owner = participant.id if paradigm == "individual" else f"the {paradigm} group"
+        raise NumericalError(f"the {paradigm} model (of {owner}): {exc}") from exc
 
 
 def fly_programs(task, programs, envs=None):
