@@ -12,9 +12,11 @@ the first n of the heuristic pilot's demonstrations (n = 1, 2, 5, 10, 20, 50):
   population's participant): the joint models through their linearisation at the goal and
   the clipped LQR, the lifted one through the lifted MPC (DAQP, N = 30).
 
-And Korda and Mezic's Van der Pol set-up: 1,000 random trajectories of 200 steps, 100
-thin-plate RBFs with centres uniform in [-1, 1]^2 plus the state, the relative error of 3 s
-open-loop predictions from random starts under a square wave, against the linear basis.
+And Korda and Mezic's Van der Pol set-up (their ``VanDerPol.m``): 1,000 random trajectories
+of 200 steps, 100 thin-plate RBFs with centres uniform in [-1, 1]^2 plus the state, the
+relative error of 3 s open-loop predictions under their square wave (sign flips every 0.3
+s) from their x0 = (0.5, 0.5) and from 200 random starts, over 10 draws of the centres,
+against the linear basis (:func:`van_der_pol_errors`).
 
 Writes ``bench-models.json`` (with ``--out``), ``models.png`` and a table. ``--quick``: fewer
 trials, sizes and starts.
@@ -114,20 +116,91 @@ def _scenario(task, sizes, n_starts, progress):
     return rows
 
 
-def van_der_pol_errors(n_trajectories=1000, n_tests=20):
-    """Korda and Mezic's set-up: ``{"linear": error, "lifted-tp100": error}``."""
-    train = van_der_pol.episodes(n=n_trajectories, T=200, seed=0)
-    centers = np.random.default_rng(5).uniform(-1.0, 1.0, (100, 2))
-    out = {}
-    for name, basis in (("linear", "linear"), ("lifted-tp100", RBF(centers=centers))):
-        model = fit_lifted(train, basis, dt=van_der_pol.DT)
-        U = van_der_pol.square_wave(300, period=30)
-        errors = []
-        for k in range(n_tests):
-            X = van_der_pol.episodes(n=1, T=300, seed=100 + k, U=U[None])[0][0]
-            errors.append(np.linalg.norm(model.rollout(X[0], U) - X) / np.linalg.norm(X))
-        out[name] = float(np.mean(errors))
+#: Korda and Mezic's set-up (``VanDerPol.m``): trajectories, steps each, RBFs, test steps.
+VDP_TRAJECTORIES, VDP_STEPS, VDP_RBFS, VDP_HORIZON = 1000, 200, 100, 300
+#: Seeds of the RBF centres (uniform in [-1, 1]^2) over which the lifted error is spread.
+VDP_CENTER_SEEDS = tuple(range(10))
+#: Random test starts (uniform in [-1, 1]^2, seed 1), besides Korda and Mezic's x0.
+VDP_STARTS = 1000
+
+
+def _trajectory_errors(model, starts, U, truth):
+    """Relative error ||X_pred - X|| / ||X|| (Frobenius over the 301 states, x0 included:
+    Korda and Mezic's measure as a fraction) of each start's open-loop prediction."""
+    Z = model.lift(starts)
+    pred = [starts]
+    for u in U:  # the predictions from every start at once: z+ = A z + B u + c
+        Z = Z @ model.A.T + u @ model.B.T + model.c
+        pred.append(Z[:, : model.nx])
+    pred = np.stack(pred, axis=1)
+    with np.errstate(over="ignore", invalid="ignore"):
+        err = np.linalg.norm(pred - truth, axis=(1, 2)) / np.linalg.norm(truth, axis=(1, 2))
+    return np.where(np.isfinite(err), err, np.inf)
+
+
+def _summary(errors):
+    """Of per-start errors, the first at Korda and Mezic's x0, the rest random starts."""
+    random = errors[1:]
+    return {"km_x0": float(errors[0]), "random_mean": float(random.mean()),
+            "random_median": float(np.median(random)), "random_std": float(random.std())}
+
+
+def van_der_pol_errors(n_trajectories=VDP_TRAJECTORIES, n_starts=VDP_STARTS,
+                       center_seeds=VDP_CENTER_SEEDS, n_rbf=VDP_RBFS, data_seed=0,
+                       start_seed=1):
+    """Korda and Mezic's set-up: the relative error of 3 s open-loop predictions under their
+    square wave, of the lifted predictor with ``n_rbf`` thin-plate RBFs (centres uniform in
+    [-1, 1]^2, one draw per seed of ``center_seeds``) plus the state, and of the linear basis
+    (the state alone: DMD with control), both fitted by plain least squares (no ridge) on
+    ``n_trajectories`` random trajectories of 200 steps (seed ``data_seed``), tested from
+    x0 = (0.5, 0.5) and from ``n_starts`` starts uniform in [-1, 1]^2 (seed ``start_seed``).
+
+    Returns ``{"linear": summary, "lifted-tp100": summary + "seed_std", "km_x0_std",
+    "per_seed", "setup": ...}``. A summary: ``km_x0``, the error from x0 = (0.5, 0.5) (their
+    figure); ``random_mean``, ``random_median``, ``random_std``, over ``n_starts`` random
+    starts. For the lifted model these are means over the centre seeds, ``seed_std`` and
+    ``km_x0_std`` the standard deviations over them of ``random_mean`` and ``km_x0``, and
+    ``random_std`` that over every start of every seed.
+    """
+    train = van_der_pol.episodes(n=n_trajectories, T=VDP_STEPS, seed=data_seed)
+    U = van_der_pol.square_wave(VDP_HORIZON)
+    random = np.random.default_rng(start_seed).uniform(-1.0, 1.0, (n_starts, 2))
+    starts = np.vstack([van_der_pol.KM_X0, random])
+    truth = van_der_pol.simulate(starts, np.broadcast_to(U, (len(starts), *U.shape)))
+    out = {"linear": _summary(_trajectory_errors(
+        fit_lifted(train, "linear", dt=van_der_pol.DT), starts, U, truth))}
+    per_seed, every = [], []
+    for seed in center_seeds:
+        centers = np.random.default_rng(seed).uniform(-1.0, 1.0, (n_rbf, 2))
+        model = fit_lifted(train, RBF(centers=centers), dt=van_der_pol.DT)
+        errors = _trajectory_errors(model, starts, U, truth)
+        per_seed.append({"seed": int(seed), **_summary(errors)})
+        every.append(errors[1:])
+    lifted = {key: float(np.mean([s[key] for s in per_seed]))
+              for key in ("km_x0", "random_mean", "random_median")}
+    lifted["random_std"] = float(np.concatenate(every).std())
+    lifted["seed_std"] = float(np.std([s["random_mean"] for s in per_seed]))
+    lifted["km_x0_std"] = float(np.std([s["km_x0"] for s in per_seed]))
+    lifted["per_seed"] = per_seed
+    out["lifted-tp100"] = lifted
+    out["setup"] = {"trajectories": n_trajectories, "steps": VDP_STEPS, "rbfs": n_rbf,
+                    "horizon": VDP_HORIZON, "starts": n_starts,
+                    "center_seeds": [int(s) for s in center_seeds], "data_seed": data_seed,
+                    "start_seed": start_seed}
     return out
+
+
+def _print_van_der_pol(vdp):
+    setup, lifted, linear = vdp["setup"], vdp["lifted-tp100"], vdp["linear"]
+    print(f"Van der Pol (Korda-Mezic), 3 s predictions under their square wave, "
+          f"{setup['trajectories']} training trajectories:")
+    print(f"  lifted ({setup['rbfs']} thin-plate RBFs, {len(setup['center_seeds'])} centre "
+          f"seeds): {setup['starts']} random starts {lifted['random_mean']:.3f} "
+          f"(+- {lifted['seed_std']:.3f} over seeds, +- {lifted['random_std']:.3f} over "
+          f"starts; median {lifted['random_median']:.3f}), x0 = (0.5, 0.5) "
+          f"{lifted['km_x0']:.3f} +- {lifted['km_x0_std']:.3f}")
+    print(f"  linear (the state alone): random starts {linear['random_mean']:.3f} "
+          f"(median {linear['random_median']:.3f}), x0 = (0.5, 0.5) {linear['km_x0']:.3f}")
 
 
 def _plot(results, path):
@@ -174,16 +247,15 @@ def run(args):
     for name in SCENARIOS:
         results["scenarios"][name] = _scenario(args.load_scenario(name), sizes, n_starts,
                                                progress)
-    results["van_der_pol"] = van_der_pol_errors(200 if quick else 1000, 5 if quick else 20)
+    results["van_der_pol"] = (van_der_pol_errors(200, 50, VDP_CENTER_SEEDS[:3]) if quick
+                              else van_der_pol_errors())
     print(f"{'scenario':18s} {'model':14s} {'trials':>6s} {'error':>9s} {'autonomy':>9s} "
           f"{'shared':>7s}")
     for scenario, rows in results["scenarios"].items():
         for r in rows:
             print(f"{scenario:18s} {r['model']:14s} {r['trials']:6d} "
                   f"{r['prediction_error']:9.3g} {r['autonomy']:9.2f} {r['shared']:7.2f}")
-    vdp = results["van_der_pol"]
-    print(f"Van der Pol, 3 s predictions: lifted (100 thin-plate RBFs) {vdp['lifted-tp100']:.3f}"
-          f", linear {vdp['linear']:.3f}")
+    _print_van_der_pol(results["van_der_pol"])
     out = getattr(args, "out", None)
     if out:
         out.mkdir(parents=True, exist_ok=True)

@@ -1,12 +1,21 @@
 """Korda and Mezic's forced Van der Pol oscillator (Automatica 2018), the analytic test
 system of the lifted predictor: dx1 = 2 x2, dx2 = -0.8 x1 + 2 x2 - 10 x1^2 x2 + u, 0.01 s
-steps (RK4), inputs in [-1, 1]."""
+steps (RK4 with the input held over the step), inputs in [-1, 1].
+
+Their script (``VanDerPol.m`` of github.com/MilanKorda/KoopmanMPC) also fixes the test: a
+3 s open-loop prediction from x0 = (0.5, 0.5) (:data:`KM_X0`) under the square wave
+u_i = (-1)^round(i / 30) (:func:`square_wave`). Its RK4 takes the fourth stage from the
+first (``k4 = f(x + dt k1)``, a slip of theirs); :func:`step` is the classical RK4, which
+differs from theirs by under 1e-3 on the training trajectories.
+"""
 
 import numpy as np
 
-__all__ = ["DT", "step", "episodes", "square_wave"]
+__all__ = ["DT", "KM_X0", "step", "simulate", "episodes", "square_wave"]
 
 DT = 0.01
+#: The initial state of Korda and Mezic's prediction figure.
+KM_X0 = (0.5, 0.5)
 
 
 def _f(X, U):
@@ -23,20 +32,29 @@ def step(X, U):
     return X + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
+def simulate(x0, U):
+    """States (n, T+1, 2) from starts x0 (n, 2) under inputs U (n, T, 1), together."""
+    x, U = np.asarray(x0, dtype=float), np.asarray(U, dtype=float)
+    X = [x]
+    for t in range(U.shape[1]):
+        x = step(x, U[:, t])
+        X.append(x)
+    return np.stack(X, axis=1)
+
+
 def episodes(n=1000, T=200, seed=0, U=None):
     """``n`` episodes [(X (T+1, 2), U (T, 1))] from starts uniform in [-1, 1]^2 under random
     inputs uniform in [-1, 1] (or the given U (n, T, 1)), simulated together."""
     rng = np.random.default_rng(seed)
     x = rng.uniform(-1.0, 1.0, (n, 2))
     U = rng.uniform(-1.0, 1.0, (n, T, 1)) if U is None else np.asarray(U, dtype=float)
-    X = [x]
-    for t in range(U.shape[1]):
-        x = step(x, U[:, t])
-        X.append(x)
-    X = np.stack(X, axis=1)
+    X = simulate(x, U)
     return [(X[i], U[i]) for i in range(n)]
 
 
-def square_wave(T, period=30, amplitude=1.0):
-    """Inputs (T, 1) of a square wave of ``period`` steps."""
-    return amplitude * np.where((np.arange(T) // (period // 2)) % 2 == 0, 1.0, -1.0)[:, None]
+def square_wave(T, half_period=30, amplitude=1.0):
+    """Korda and Mezic's test input (T, 1): u_i = amplitude (-1)^round(i / half_period),
+    with MATLAB's round (halves away from zero). At the default, +amplitude for steps 0-14,
+    then the sign flips every 30 steps (0.3 s): a period of 0.6 s."""
+    i = np.arange(T)
+    return amplitude * np.where(np.floor(i / half_period + 0.5) % 2 == 0, 1.0, -1.0)[:, None]
