@@ -257,7 +257,8 @@ def run(args):
                     seed=seed,
                     dt=task.dt,
                     max_steps=max_steps,
-                    header=f"{args.paradigm} control, trial {k + 1}",
+                    header=f"{args.paradigm} control, trial {k + 1}" + (
+                        f", model learnt {len(online.errors)} trials" if online else ""),
                     restart=True,
                 )
             except Stop as stop:
