@@ -23,6 +23,12 @@ class Task:
         Scenario name (``"lunar_lander"``).
     make_env : callable
         ``make_env(**kwargs) -> gymnasium.Env`` whose observation is the physical state.
+    make_vector_env : callable or None
+        ``make_vector_env(num_envs, **kwargs) -> gymnasium.vector.VectorEnv`` of
+        ``make_env()``'s environments, each flying as it does alone, to the bit; the study
+        flies the trials of its larger stages in one (:class:`~mpc_koopman.rollout.Fleet`'s
+        ``make_vector``). None: the scenario has none, and each trial steps its own
+        environment.
     x_goal : ndarray, (nx,)
         Reference state of the task.
     Q : ndarray, (nx, nx)
@@ -69,6 +75,7 @@ class Task:
     input_names: tuple = ()
     safe_set: tuple | None = None
     extra: dict = field(default_factory=dict)
+    make_vector_env: Callable | None = None
 
     @property
     def nx(self):

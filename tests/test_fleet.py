@@ -1,6 +1,8 @@
 """The study's lockstep flying (mpc_koopman.rollout): a trial flies the same alone as in
 company, whatever its controller; programs, files and waiting controllers."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -9,10 +11,13 @@ from mpc_koopman.demonstrations import pilot_model
 from mpc_koopman.errors import ArgumentError
 from mpc_koopman.pilots import make_population
 from mpc_koopman.rollout import Fleet, Flight, TrialRecord, fly
+from mpc_koopman.rollout import fleet as fleet_module
 from mpc_koopman.shared import SharedController
 from mpc_koopman.study import StudyConfig
 from mpc_koopman.study.trial import shared_control
+from scenarios.lunar_lander import LunarLanderVector
 from scenarios.lunar_lander.task import make_task
+from tests import test_golden as golden
 
 TASK = make_task()
 PEOPLE = make_population(2, n=6).individuals
@@ -195,3 +200,82 @@ def test_a_reused_environment_flies_the_crash_step_as_a_fresh_one(seed):
     fresh = fly(TASK.make_env(), pilot, None, seed=seed, practice=seed % 30, max_steps=1000)
     assert fresh["outcome"] == "crash"
     assert_same(again, fresh)
+
+
+@pytest.fixture
+def any_size(monkeypatch):
+    """A vector environment however few trials wait (VECTOR_MIN = 1)."""
+    monkeypatch.setattr(fleet_module, "VECTOR_MIN", 1)
+
+
+@pytest.mark.parametrize("controller", ["user", "lqr", "mpc"])
+def test_a_vector_environment_flies_the_trials_of_environments_of_their_own(
+        controller, model, any_size):
+    """``make_vector``: every slot in a sub-lander of one LunarLanderVector, all stepped in
+    one call; with fewer slots than trials, so that slots are reused and packed (trials of
+    different lengths land in turn): the same trials, to the bit, as an environment each."""
+
+    def fleet_run(make_vector, envs=None):
+        def program():
+            return (yield flights(make_shared(controller, model), n=6))
+
+        fleet = Fleet(TASK.pilot, TASK.make_env, 1000, capacity=4, envs=envs,
+                      make_vector=make_vector)
+        return fleet, fleet.run([program()])[0]
+
+    _, each = fleet_run(None)
+    fleet, together = fleet_run(TASK.make_vector_env)
+    (vector,) = fleet.envs
+    assert isinstance(vector, LunarLanderVector) and vector.num_envs == 4
+    assert len({len(r["U_applied"]) for r in each}) > 1  # the slots landed at other steps
+    for a, b in zip(each, together):
+        assert_same(a, b)
+    again, reused = fleet_run(TASK.make_vector_env, envs=fleet.envs)  # lent: used again
+    assert again.envs == [vector]
+    for a, b in zip(each, reused):
+        assert_same(a, b)
+
+
+def test_the_fleets_step_bound_ends_trials_in_a_vector_too(any_size):
+    def program():
+        return (yield flights(n=3))
+
+    fleet = Fleet(TASK.pilot, TASK.make_env, max_steps=20, capacity=2,
+                  make_vector=TASK.make_vector_env)
+    results = fleet.run([program()])[0]
+    assert [len(r["U_applied"]) for r in results] == [20, 20, 20]
+    assert {r["outcome"] for r in results} == {"timeout"}
+
+
+def test_few_trials_fly_in_environments_of_their_own():
+    """Fewer than VECTOR_MIN trials at the start of a run: no vector is made (its fixed
+    cost per step would exceed what it saves)."""
+
+    def program():
+        return (yield flights(n=2))
+
+    fleet = Fleet(TASK.pilot, TASK.make_env, 1000, make_vector=TASK.make_vector_env)
+    fleet.run([program()])
+    assert len(fleet.envs) == 2 and not any(isinstance(e, LunarLanderVector) for e in fleet.envs)
+
+
+def test_the_golden_study_flies_the_same_in_a_vector(tmp_path, any_size):
+    """The golden study (tests/test_golden.py), every stage flown in LunarLanderVectors (it is
+    smaller than VECTOR_MIN): the same trials.csv as the file, cell for cell."""
+    spec = json.loads((golden.DATA / "golden_study.json").read_text())
+    made = []
+    real = LunarLanderVector.__init__
+
+    def counting(self, *args, **kwargs):
+        made.append(self)
+        real(self, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(LunarLanderVector, "__init__", counting)
+        got = golden._cells(golden.MAKER.study_csv(tmp_path, spec))
+    assert made, "no vector environment flew the study"
+    want = golden._cells((golden.DATA / "golden_study_trials.csv").read_bytes())
+    assert len(got) == len(want)
+    for g_row, w_row in zip(got, want):
+        assert len(g_row) == len(w_row)
+        assert all(g == w or golden._close(g, w) for g, w in zip(g_row, w_row)), (g_row, w_row)

@@ -78,7 +78,8 @@ def run(args):
     for name in ("lqr", "mpc"):
         config = StudyConfig(controller=name, solver="daqp")
         factories[name] = lambda c=config: shared_control(model, task, c)[0]
-    fleet = Fleet(task.pilot, task.make_env, int(getattr(env.unwrapped, "max_steps", 1000)))
+    fleet = Fleet(task.pilot, task.make_env, int(getattr(env.unwrapped, "max_steps", 1000)),
+                  make_vector=task.make_vector_env)
     seconds = {"raw": [], **{k: [] for k in factories}}
     ratios = {k: [] for k in factories}
     for r in range(max(rounds.values())):

@@ -4,14 +4,17 @@ Every step, the pilots of all trials in flight act in one vectorised call
 (:class:`~mpc_koopman.pilots.Squad`); the trials whose controller offers a clipped affine law
 (``affine_law(x_ref)``, the LQR) get u* from their laws stacked into one product and one
 arbitration per distinct gate (:func:`~mpc_koopman.shared.propose`,
-:func:`~mpc_koopman.shared.arbitrate`); then each trial's environment steps. Any other
+:func:`~mpc_koopman.shared.arbitrate`); then the trials' environments step: each in turn, or,
+when the fleet has a vector environment (``make_vector``, the lander's
+:class:`~scenarios.lunar_lander.vector.LunarLanderVector`), all in one call. Any other
 controller may have memory (the MPC's warm starts): it steps one trial at a time through
 :meth:`SharedController.step <mpc_koopman.shared.SharedController.step>`, reset at the start of
 each (``controller.reset()``); the other trials of its block get copies with a controller of
 their own (``controller.spawn()``), or wait. A trial flies the same whichever trials share its
 steps: the arithmetic is elementwise per trial, each trial has its own generator (seeded from
-its seed) and its own environment reset with its seed. ``docs/rollout.md`` has the measured
-costs and which back ends reproduce to the bit.
+its seed) and its own environment (or sub-environment of the vector) reset with its seed, and
+a sub-environment flies as its environment alone. ``docs/rollout.md`` has the measured costs
+and which back ends reproduce to the bit.
 
 Who decides what to fly is a *program*: a generator that yields a list of :class:`Flight`
 and receives, in the same order, their results (:class:`~mpc_koopman.rollout.records.TrialRecord`
@@ -28,6 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
 
 from ..errors import ArgumentError, ModelFileError
 from ..lqr import AffineLaw
@@ -35,13 +39,20 @@ from ..pilots import Squad, Traits
 from ..shared import arbitrate, propose
 from .records import TrialRecord
 
-__all__ = ["Flight", "Fleet", "fly", "is_trial_of", "CAPACITY"]
+__all__ = ["Flight", "Fleet", "fly", "is_trial_of", "CAPACITY", "VECTOR_MIN"]
 
 USER, LAW, STEP = 0, 1, 2  # a slot's shared control: none, a stacked affine law, its own step
 
 #: Trials in flight at once at most, by default: more trials share a step's work better, but
 #: each has its own environment, which takes memory and time to make (``docs/rollout.md``).
 CAPACITY = 128
+
+#: Trials waiting at the start of a run from which the fleet flies them in a vector
+#: environment (given ``make_vector``). A vector's step costs a fixed part (its array
+#: operations) plus a part per trial in flight, and costs less than an environment each from
+#: about 24 trials in flight on (the lander's); a run's last steps fly its longest trials
+#: with few others, so a run needs more to gain (``docs/rollout.md``).
+VECTOR_MIN = 64
 
 
 #: Keys of a record's ``extra`` that the flight itself wrote (what happened, not what was
@@ -144,11 +155,25 @@ class Fleet:
         Trials in flight at once, at most.
     envs : list, optional
         Environments to use first; the fleet adds those it makes to this list (the caller
-        closes them). Default: a list of the fleet's own.
+        closes them). Default: a list of the fleet's own. With ``make_vector``, the first
+        vector environment in it that fits (``autoreset_mode`` DISABLED, at least
+        ``capacity`` sub-environments) is used, if any.
+    make_vector : callable, optional
+        ``make_vector(num_envs, autoreset_mode=AutoresetMode.DISABLED) -> VectorEnv`` of
+        ``make_env()``'s environments (a scenario's ``Task.make_vector_env``): the fleet then
+        flies every trial in a sub-environment of one such vector (made once, with
+        ``capacity`` sub-environments, and added to ``envs``) and steps them all in one
+        call, in each run (:meth:`run`) that starts with at least :data:`VECTOR_MIN` trials
+        to fly. The vector must reset a sub-environment with ``reset(seed=[...],
+        options={"reset_mask": mask})`` as Gymnasium's do, and leave a sub-environment whose
+        episode has ended as it is (not stepped) until reset, as LunarLanderVector does in
+        that mode. None (the default): an environment per slot, stepped in turn.
     """
 
-    def __init__(self, policy, make_env, max_steps, capacity=CAPACITY, envs=None):
+    def __init__(self, policy, make_env, max_steps, capacity=CAPACITY, envs=None,
+                 make_vector=None):
         self.make_env, self.max_steps, self.capacity = make_env, int(max_steps), int(capacity)
+        self.make_vector = make_vector
         self.squad = Squad(policy, self.capacity)
         self.envs = [] if envs is None else envs
         self._shape = None  # (nx, nu)
@@ -199,10 +224,11 @@ class Fleet:
 
     def _fly(self, deliver):
         """Fly the queue (which ``deliver`` may grow) until it and the slots are empty."""
-        # per slot: [program, position, flight, env, driver(, outcome once ended)]; the
-        # driver is the SharedController that steps the trial (for a stateful controller,
-        # the flight's own or a spawned copy of it: one trial per controller at a time)
+        # per slot: [program, position, flight, driver(, outcome once ended)]; the driver is
+        # the SharedController that steps the trial (for a stateful controller, the flight's
+        # own or a spawned copy of it: one trial per controller at a time)
         self._slots = []
+        self._hangar = self._open_hangar(len(self._queue))
         self._busy = set()  # ids of the flights' stateful SharedControllers in use
         self._spares = {}  # id of a flight's SharedController -> idle spawned copies
         while self._queue or self._slots:
@@ -249,14 +275,23 @@ class Fleet:
         else:
             self._spares[id(flight.shared)].append(driver)
 
+    def _open_hangar(self, waiting):
+        """Where the slots' trials fly: an environment each, or one vector environment when
+        there is a ``make_vector`` and at least :data:`VECTOR_MIN` trials are ``waiting``."""
+        if self.make_vector is None or waiting < VECTOR_MIN:
+            return _Envs(self.envs, self.make_env)
+        for env in self.envs:
+            if (isinstance(env, VectorEnv) and env.num_envs >= self.capacity
+                    and env.metadata.get("autoreset_mode") == AutoresetMode.DISABLED):
+                return _Vector(env)
+        vector = self.make_vector(self.capacity, autoreset_mode=AutoresetMode.DISABLED)
+        self.envs.append(vector)
+        return _Vector(vector)
+
     def _start(self, s, i, j, flight, driver):
-        if s == len(self.envs):
-            self.envs.append(self.make_env())
-        env = self.envs[s]
-        obs, _ = env.reset(seed=flight.seed)
-        obs = np.asarray(obs, dtype=float)
+        obs = np.asarray(self._hangar.start(s, flight.seed), dtype=float)
         if self._shape is None:
-            self._allocate(len(obs), env.action_space.shape[0])
+            self._allocate(len(obs), self._hangar.nu)
         self.squad.start(s, flight.traits, np.random.default_rng([flight.seed, 1]))
         kind = USER
         if driver is not None:
@@ -272,7 +307,7 @@ class Fleet:
                 self._blo[s], self._bhi[s] = driver.u_min, driver.u_max
                 self._gid[s] = self._gate_group(driver.gate)
                 self._zero[s] = driver.on_failure == "zero"
-        self._slots.append([i, j, flight, env, driver])
+        self._slots.append([i, j, flight, driver])
         self._kind[s], self._t[s] = kind, 0
         self._X[s] = obs
         self._logX[s, 0] = obs
@@ -312,22 +347,17 @@ class Fleet:
                        X, u_user, u_opt, u)
         if n_law < k:
             for s in np.flatnonzero(kind == STEP).tolist():  # (a state of its own, fresh)
-                u[s], info = self._slots[s][4].step(X[s].copy(), u_user[s])
+                u[s], info = self._slots[s][3].step(X[s].copy(), u_user[s])
                 if info["u_opt"] is not None:
                     u_opt[s] = info["u_opt"]
         rows = np.arange(k)
         self._logU[rows, t] = np.stack((u_user, u_opt, u), axis=1)
         t += 1
-        ended, states = [], []
-        # (self.envs[s] is slot s's environment; the rows of u as a list of views at once)
-        for s, (env, action) in enumerate(zip(self.envs, list(u))):
-            obs, _, terminated, truncated, info = env.step(action)
-            states.append(obs)
-            if terminated or truncated:
-                outcome = info.get("outcome") or ("timeout" if truncated else "crash")
-                self._slots[s].append(outcome)
-                ended.append(s)
-        X[:] = states  # one copy of all rows (cheaper than a row assignment each)
+        X[:], outcomes = self._hangar.step(u)
+        ended = []
+        for s, outcome in outcomes:
+            self._slots[s].append(outcome)
+            ended.append(s)
         self._logX[rows, t] = X
         if t.max() >= self.max_steps:  # the fleet's own bound (the env's normally comes first)
             for s in np.flatnonzero(t >= self.max_steps).tolist():
@@ -354,7 +384,7 @@ class Fleet:
     def _land(self, s):
         """End the trial in slot ``s``: its result, and the slot freed (the last slot's trial
         moves into it, keeping the slots in flight packed at 0..k-1)."""
-        i, j, flight, env, driver, outcome = self._slots[s]
+        i, j, flight, driver, outcome = self._slots[s]
         T = int(self._t[s])
         arrays = {
             "X": self._logX[s, : T + 1].copy(),
@@ -368,7 +398,7 @@ class Fleet:
         last = len(self._slots) - 1
         if s != last:
             self._slots[s] = self._slots[last]
-            self.envs[s], self.envs[last] = self.envs[last], self.envs[s]
+            self._hangar.move(last, s)
             self.squad.move(last, s)
             for a in (self._X, self._logX, self._logU, self._u0, self._K, self._lo, self._hi):
                 a[s] = a[last]
@@ -376,6 +406,78 @@ class Fleet:
                 a[s] = a[last]
         self._slots.pop()
         return i, j, flight.finish(arrays)
+
+
+class _Envs:
+    """Slot ``s`` flies in environment ``envs[s]`` (made when first needed); a step steps
+    them in turn."""
+
+    def __init__(self, envs, make_env):
+        self.envs, self.make_env = envs, make_env
+
+    @property
+    def nu(self):
+        return self.envs[0].action_space.shape[0]
+
+    def start(self, s, seed):
+        """Reset slot ``s``'s environment with ``seed``; returns the observation."""
+        if s == len(self.envs):
+            self.envs.append(self.make_env())
+        return self.envs[s].reset(seed=seed)[0]
+
+    def step(self, u):
+        """Step slot ``s``'s environment with ``u[s]`` for each of the ``len(u)`` slots in
+        flight; returns their observations (a list) and ``(slot, outcome)`` of those ended."""
+        states, ended = [], []
+        # (self.envs[s] is slot s's environment; the rows of u as a list of views at once)
+        for s, (env, action) in enumerate(zip(self.envs, list(u))):
+            obs, _, terminated, truncated, info = env.step(action)
+            states.append(obs)
+            if terminated or truncated:
+                ended.append((s, info.get("outcome") or ("timeout" if truncated else "crash")))
+        return states, ended
+
+    def move(self, last, s):
+        """Slot ``last``'s trial moves to slot ``s`` (whose trial has landed)."""
+        self.envs[s], self.envs[last] = self.envs[last], self.envs[s]
+
+
+class _Vector:
+    """Slot ``s`` flies in sub-environment ``sub[s]`` of one vector environment (autoreset
+    DISABLED); a step steps them all in one call. ``sub`` is a permutation of the
+    sub-environments: the slots in flight first, then the free ones."""
+
+    def __init__(self, vector):
+        self.vector = vector
+        self.sub = np.arange(vector.num_envs)
+        self.actions = np.zeros(vector.action_space.shape)  # a free one's row is ignored
+
+    @property
+    def nu(self):
+        return self.vector.single_action_space.shape[0]
+
+    def start(self, s, seed):
+        """Reset slot ``s``'s sub-environment alone, with ``seed``; its observation."""
+        i = int(self.sub[s])
+        seeds = [None] * self.vector.num_envs
+        seeds[i] = seed
+        mask = np.zeros(self.vector.num_envs, dtype=bool)
+        mask[i] = True
+        return self.vector.reset(seed=seeds, options={"reset_mask": mask})[0][i]
+
+    def step(self, u):
+        """As :meth:`_Envs.step`: the observations as an array (len(u), nx)."""
+        sub = self.sub[: len(u)]
+        self.actions[sub] = u
+        obs, _, terminated, truncated, info = self.vector.step(self.actions)
+        ended = []
+        for s in np.flatnonzero(terminated[sub] | truncated[sub]).tolist():
+            i = sub[s]
+            ended.append((s, info["outcome"][i] or ("timeout" if truncated[i] else "crash")))
+        return obs[sub], ended
+
+    def move(self, last, s):
+        self.sub[[s, last]] = self.sub[[last, s]]
 
 
 def _affine_law(shared):

@@ -41,7 +41,8 @@ def autonomous_success(models, task, config, seeds):
 
     env = task.make_env()
     max_steps = int(getattr(env.unwrapped, "max_steps", 1000))
-    fleet = Fleet(task.pilot, task.make_env, max_steps, envs=[env])
+    fleet = Fleet(task.pilot, task.make_env, max_steps, envs=[env],
+                  make_vector=task.make_vector_env)
     try:
         (results,) = fleet.run([program()])
     finally:

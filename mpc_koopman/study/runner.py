@@ -171,7 +171,9 @@ def fly_programs(task, programs, envs=None):
     if not envs:
         envs.append(task.make_env())
     max_steps = int(getattr(envs[0].unwrapped, "max_steps", 1000))
-    fleet = Fleet(task.pilot, task.make_env, max_steps, envs=envs)
+    fleet = Fleet(
+        task.pilot, task.make_env, max_steps, envs=envs, make_vector=task.make_vector_env
+    )
     results = fleet.run([make(*args) for make, args in programs])
     if own:
         for e in envs:

@@ -5,9 +5,11 @@ only for ``|u_rot| > 0.5``, on the side ``sign(u_rot)``, at 50 % to 100 % power.
 clipped to [-1, 1] first, as the original does.
 """
 
+import numpy as np
+
 from .constants import MAIN_DEAD_HIGH, SIDE_DEAD
 
-__all__ = ["main_power", "side_power"]
+__all__ = ["engine_powers", "main_power", "side_power"]
 
 
 def main_power(u_main):
@@ -48,3 +50,30 @@ def side_power(u_rot):
     if u_rot < -SIDE_DEAD:
         return max(u_rot, -1.0)
     return 0.0
+
+
+
+def engine_powers(actions):
+    """:func:`main_power` and :func:`side_power` of rows of actions, the same values to the
+    bit.
+
+    Parameters
+    ----------
+    actions : ndarray, (n, 2)
+        ``[u_main, u_rot]`` per row, finite.
+
+    Returns
+    -------
+    ndarray, (2, n)
+        Main powers (row 0) and signed side powers (row 1).
+    """
+    u = actions.T
+    # (min(u, 1) + 1) / 2 = min(u, 1) / 2 + 1 / 2 to the bit (halving is exact), and the
+    # side power is its clipped input
+    on = (u > _DEAD_HIGH) | (u < _DEAD_LOW)
+    return np.where(on, np.minimum(np.maximum(u, -1.0), 1.0) * _SLOPE + _OFFSET, 0.0)
+
+
+_DEAD_HIGH = np.array([[MAIN_DEAD_HIGH], [SIDE_DEAD]])     # on above ...
+_DEAD_LOW = np.array([[-np.inf], [-SIDE_DEAD]])            # ... or below
+_SLOPE, _OFFSET = np.array([[0.5], [1.0]]), np.array([[0.5], [0.0]])

@@ -44,7 +44,7 @@ from .physics import LanderPhysics, outline
 from .success import SuccessTest
 from .terrain import clearance, terrain
 
-__all__ = ["EpisodeEnded", "LunarLander"]
+__all__ = ["EpisodeEnded", "LunarLander", "gust"]
 
 CONTACTS = ("hull", "legs")
 OUTCOMES = ("success", "crash", "out_of_bounds", "timeout")
@@ -52,6 +52,12 @@ _DISPERSION_BLOCK = 1024         # dispersion uniforms drawn at a time (two per 
 SUCCESS_REWARD = 100.0
 FAILURE_REWARD = -100.0
 _STATE_NAMES = ("x", "y", "theta", "vx", "vy", "omega")
+
+
+def gust(k):
+    """The original's wind (and turbulence) profile at step index ``k`` (int): in (-1, 1),
+    ``tanh(sin(2 c k) + sin(pi c k))`` with ``c = 0.01``, never periodic in ``k``."""
+    return math.tanh(math.sin(0.02 * k) + math.sin(0.01 * math.pi * k))
 
 
 class EpisodeEnded(ResetNeeded, RuntimeError):
@@ -362,12 +368,9 @@ class LunarLander(gym.Env):
         phys = self.physics
         force = torque = 0.0
         if (self.wind or self.turbulence) and not (phys.leg_contacts[0] or phys.leg_contacts[1]):
-            # tanh(sin(2 c k) + sin(pi c k)), c = 0.01: never periodic in k
             k, j = self._wind_idx, self._torque_idx
-            force = self.wind * WIND_POWER * math.tanh(
-                math.sin(0.02 * k) + math.sin(0.01 * math.pi * k))
-            torque = self.turbulence * TURBULENCE_POWER * math.tanh(
-                math.sin(0.02 * j) + math.sin(0.01 * math.pi * j))
+            force = self.wind * WIND_POWER * gust(k)
+            torque = self.turbulence * TURBULENCE_POWER * gust(j)
             self._wind_idx, self._torque_idx = k + 1, j + 1
 
         state = phys.step(main, side, d0, d1, force, torque)

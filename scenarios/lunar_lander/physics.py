@@ -130,6 +130,11 @@ class LanderPhysics:
         The hull has touched the ground since the last reset.
     leg_contacts : list of int
         Per leg, the number of ground segments it touches now.
+    on_contact : callable or None
+        Called (without arguments) whenever a ground contact begins or ends: inside
+        ``space.step``, or as a reset takes the shapes out of the space (its clearing of the
+        counters calls nothing). None, the default, calls nothing; the vector environment
+        reads the contacts of only the landers it names.
     flames : list
         The engine impulses of the last step as ``(px, py, jx, jy, power)`` tuples: world
         point (m), impulse on the hull (N s) and power in (0.5, 1]; used by the renderer.
@@ -186,6 +191,7 @@ class LanderPhysics:
         self.cog = float(hull.center_of_gravity.y)  # m above the origin (x is 0 by symmetry)
         self.hull_contact = False
         self.leg_contacts = [0, 0]
+        self.on_contact = None
         self.flames = []
         self.state = (0.0,) * 6
 
@@ -210,13 +216,19 @@ class LanderPhysics:
     # Contact callbacks: pymunk calls them from inside space.step.
     def _hull_begin(self, arbiter, space, data):
         self.hull_contact = True
+        if self.on_contact is not None:
+            self.on_contact()
 
     def _leg_begin(self, arbiter, space, k):
         self.leg_contacts[k] += 1
+        if self.on_contact is not None:
+            self.on_contact()
 
     def _leg_separate(self, arbiter, space, k):
         if self.leg_contacts[k]:
             self.leg_contacts[k] -= 1
+            if self.on_contact is not None:
+                self.on_contact()
 
     def reset(self, xs, ys, state):
         """Lay the terrain and put the lander at a state, its legs at rest.
@@ -348,3 +360,4 @@ class LanderPhysics:
         self.state = state = (px + vx * DT + (math.sin(th) - math.sin(a)) * c,
                               py + vy * DT - (math.cos(th) - math.cos(a)) * c, th, vx, vy, w)
         return state
+

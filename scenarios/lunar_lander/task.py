@@ -10,6 +10,7 @@ from .constants import DT, GOAL, MAIN_DEAD_HIGH, SIDE_DEAD, H, W
 from .env import LunarLander
 from .pilot import Pilot
 from .success import SuccessTest
+from .vector import LunarLanderVector
 
 __all__ = ["make_task"]
 
@@ -61,7 +62,9 @@ def make_task(goal=GOAL):
         [-1, 1] with the engines' dead zones (main: ``u <= 0`` off; side: ``|u| <= 0.5`` off),
         ``dt = 0.02`` s, the (x, y) plane box ``[[0, 20], [0, 13.333]]``, the paper's success
         test and a PD :class:`~scenarios.lunar_lander.Pilot` to the goal. ``make_env(**kw)``
-        makes a :class:`~scenarios.lunar_lander.LunarLander` with that goal.
+        makes a :class:`~scenarios.lunar_lander.LunarLander` with that goal,
+        ``make_vector_env(num_envs, **kw)`` a
+        :class:`~scenarios.lunar_lander.LunarLanderVector` of them.
     """
     goal = (float(goal[0]), float(goal[1]))
     return Task(
@@ -83,4 +86,5 @@ def make_task(goal=GOAL):
         state_names=("x", "y", "theta", "vx", "vy", "omega"),
         input_names=("u_main", "u_rot"),
         safe_set=safe_set(),
+        make_vector_env=functools.partial(LunarLanderVector, goal=goal),
     )
