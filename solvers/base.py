@@ -6,6 +6,8 @@ The problem, in the one form every back end accepts::
     subject to  l <= A z <= u          (rows with l == u are equalities)
                 lb <= z <= ub          (simple bounds, optional)
 
+with, on a back end that ``takes_soft_rows`` (DAQP), rows that may leave [l, u] at a cost
+(``setup(..., soft=...)``: linear plus quadratic in the distance, an exact penalty).
 ``setup`` takes the matrices once; per step ``update`` changes only vectors (``q``, ``l``,
 ``u``, ``lb``, ``ub``), keeping the sparsity and the finite/infinite pattern of the bounds
 fixed; ``warm_start`` gives a primal (and dual) guess; ``solve`` returns a :class:`QPResult`.
@@ -140,6 +142,12 @@ class QPBackend(ABC):
     takes_cvxpy_problems : bool
         The back end also solves a cvxpy problem built elsewhere (the cvxpy back ends'
         ``solve_problem``: what the MPC's cvxpy formulation runs on).
+    takes_soft_rows : bool
+        :meth:`setup` takes ``soft``: rows that may leave their bounds at a cost, which the
+        solver handles itself (DAQP), so that a caller need not add slack variables.
+    prefers_dense_form : bool
+        The back end is best given a small dense problem rather than a larger sparse one
+        (the MPC's condensed form with state bounds): by default when it ``holds_dense``.
     """
 
     name = "abstract"
@@ -147,6 +155,11 @@ class QPBackend(ABC):
     takes_primal_warm_start = False
     holds_dense = True
     takes_cvxpy_problems = False
+    takes_soft_rows = False
+
+    @property
+    def prefers_dense_form(self):
+        return self.holds_dense
 
     def __init__(self, *, tol=None, max_iter=None, time_limit=None, **native):
         self.tol = _positive_real(tol, "tol", self.name)
@@ -173,13 +186,19 @@ class QPBackend(ABC):
         setup, as far as the solver can tell without a problem."""
 
     # ---- the interface ---------------------------------------------------------------
-    def setup(self, P, q, A=None, l=None, u=None, lb=None, ub=None):
+    def setup(self, P, q, A=None, l=None, u=None, lb=None, ub=None, soft=None):
         """Take the problem once. ``P`` (n, n) dense or sparse, ``A`` (m, n) or None.
+
+        ``soft`` (only where :attr:`takes_soft_rows`): ``(rows, linear, quadratic)``, the
+        indices (k,) of rows of ``A`` that may leave [l, u], at the cost ``linear * s +
+        quadratic * s**2`` for a distance s outside (each weight a float or (k,); linear
+        >= 0, quadratic > 0): the problem with a slack s >= 0 per row, l - s <= A z <= u + s.
 
         Raises
         ------
         SolverUsageError
-            Shapes that disagree, bounds that cross (l > u or lb > ub).
+            Shapes that disagree, bounds that cross (l > u or lb > ub), ``soft`` on a back
+            end that does not take soft rows or with weights out of their domain.
         NonFiniteDataError
             A non-finite entry of ``P``, ``A`` or ``q``, a NaN bound (``-inf``/``inf`` and
             beyond +-:data:`INF` mean none).
@@ -202,10 +221,27 @@ class QPBackend(ABC):
         self._check_vectors(q, l, u, lb, ub)
         if np.any(l > u) or np.any(lb > ub):
             raise SolverUsageError(f"{self.name}: crossed bounds at setup (l > u or lb > ub)")
+        self._soft = None if soft is None else self._checked_soft(soft, m)
         self.n, self.m = n, m
         self._problem = (P, q.copy(), A, l, u, lb, ub)  # (callers may reuse their q buffer)
         self._setup(P, q, A, l, u, lb, ub)
         self._keep_bounds()
+
+    def _checked_soft(self, soft, m):
+        """``soft`` of :meth:`setup` checked: (rows (k,) int, linear (k,), quadratic (k,))."""
+        if not self.takes_soft_rows:
+            raise SolverUsageError(f"{self.name}: takes no soft rows (add slack variables)")
+        rows, linear, quadratic = soft
+        rows = np.asarray(rows, dtype=int).ravel()
+        linear = np.broadcast_to(np.asarray(linear, dtype=float), rows.shape).copy()
+        quadratic = np.broadcast_to(np.asarray(quadratic, dtype=float), rows.shape).copy()
+        if rows.size and (rows.min() < 0 or rows.max() >= m):
+            raise SolverUsageError(f"{self.name}: soft rows must be indices of rows of A")
+        if not (np.isfinite(linear).all() and np.isfinite(quadratic).all()
+                and (linear >= 0).all() and (quadratic > 0).all()):
+            raise SolverUsageError(f"{self.name}: soft weights must be finite, linear >= 0 "
+                                   "and quadratic > 0")
+        return rows, linear, quadratic
 
     def reset(self):
         """Forget every warm start: the solver is rebuilt as :meth:`setup` left it, with the

@@ -40,6 +40,10 @@ class ProxQPBackend(QPBackend):
     overrides; ``max_iter`` caps the outer iterations (see the module docstring)."""
 
     name = "proxqp"
+    # Dense, but the condensed MPC with soft state bounds (the exact penalty's slacks in a
+    # dense Hessian) runs into the iteration cap more often: 17 fallback calls against 6 in
+    # the sparse form on `solvers compare`'s lander-bounds, N = 10, 30, 50, 300 steps each.
+    prefers_dense_form = False
     STATUS_MAP = {
         _O.PROXQP_SOLVED: Status.SOLVED,
         _O.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE: Status.INFEASIBLE,

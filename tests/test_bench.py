@@ -23,7 +23,15 @@ def _positive(value):
             lambda r: (
                 _positive(r["ratio_vs_qpsolvers"])
                 and _positive(r["speedup_vs_dpp"])
+                and _positive(r["floor_ratio"])
                 and all(map(_positive, r["per_solver_us"].values()))
+                and 0 <= r["bounded"]["active_states"] <= r["bounded"]["states"]
+                and {(row["solver"], row["form"]) for row in r["bounded"]["rows"]}
+                >= {("daqp", "condensed"), ("daqp", "sparse")}
+                and all(_positive(row["warm_median_us"]) and _positive(row["cold_p95_us"])
+                        for row in r["bounded"]["rows"])
+                and sum(row["auto"] for row in r["bounded"]["rows"])
+                == len({row["solver"] for row in r["bounded"]["rows"]})
             ),
         ),
         (

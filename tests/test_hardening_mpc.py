@@ -444,8 +444,10 @@ def test_check_size_states_the_limit_and_the_horizon_that_fits():
     check_size(6, 2, fits)
     with pytest.raises(ArgumentError, match="no horizon fits"):
         check_size(100_000, 2, 1)
-    # the sparse form on a dense back end is the larger: it is the default estimate
+    # a dense back end (the default estimate, the condensed form) needs more than a sparse
+    # one (the sparse form), and the sparse form on a dense back end more still
     assert qp_bytes(6, 2, 50, 6, True) > qp_bytes(6, 2, 50, 6, True, dense=False)
+    assert qp_bytes(6, 2, 50, 6, True, sparse=True) > qp_bytes(6, 2, 50, 6, True)
 
 
 @pytest.mark.parametrize(
@@ -523,3 +525,33 @@ def test_any_state_within_the_limit_gives_a_finite_input_in_the_box(name, config
     if (name, config) not in _MPCS:  # one controller per back end, as in a closed loop
         _MPCS[name, config] = build(name, config)
     control(_MPCS[name, config], x)
+
+
+@pytest.mark.parametrize("horizon, grow", [(60, "grow to"), (1000, "leave the float range")])
+def test_a_model_unstable_over_the_horizon_is_a_numerical_error(horizon, grow):
+    """Predictions that grow past what a Cholesky factor takes, or past the float range
+    (the condensed matrices overflow), are one NumericalError saying so, no warning."""
+    from mpc_koopman.errors import NumericalError
+
+    model = LinearModel(A=np.diag([1.5, 2.5]) * 4, B=[[1.0], [1.0]], dt=0.1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(NumericalError, match=f"not positive definite.*{grow}.*ridge"):
+            MPC(model, np.eye(2), np.eye(1), horizon, -1, 1, solver="daqp", terminal=None)
+
+
+def test_the_study_names_the_model_its_controller_cannot_take():
+    from mpc_koopman.errors import NumericalError
+    from mpc_koopman.pilots import make_population
+    from mpc_koopman.study import StudyConfig
+    from mpc_koopman.study.runner import _shared_control
+    from scenarios.lunar_lander import make_task
+
+    task = make_task()
+    rng = np.random.default_rng(0)
+    model = LinearModel(A=np.diag([1.5, 1.7, 1.9, 2.1, 2.3, 2.5]),
+                        B=rng.standard_normal((6, 2)), dt=task.dt)
+    person = make_population(0, n=2, n_general=1, dt=task.dt).individuals[0]
+    config = StudyConfig(controller="mpc", horizon=1000)
+    with pytest.raises(NumericalError, match=f"individual model \\(of {person.id}\\)"):
+        _shared_control(model, task, config, person, "individual")

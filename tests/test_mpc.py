@@ -144,19 +144,45 @@ def test_a_spawned_controller_answers_as_a_fresh_one(name, bounds):
         same(used.control(y, np.zeros(nx)), twin.control(y, np.zeros(nx)))
 
 
+def auto_form(name, bounded):
+    """The form ``MPC(..., form="auto")`` picks for back end ``name``."""
+    if name in CVXPY:
+        return "cvxpy"
+    return "condensed" if solvers.get(name).prefers_dense_form or not bounded else "sparse"
+
+
 @pytest.mark.parametrize("name", BACKENDS)
 @pytest.mark.parametrize("du", [False, True], ids=["no-rate", "rate"])
-def test_agrees_with_the_reference_state_bounds_and_rate(name, du):
+@pytest.mark.parametrize("form", ["auto", "condensed", "sparse"])
+def test_agrees_with_the_reference_state_bounds_and_rate(name, du, form):
     ref = reference("lander", 15, True, du)
     kw = dict(x_min=-0.5 * np.ones(nx), x_max=0.5 * np.ones(nx), du_max=0.3 if du else None)
-    mpc = MPC(lander_like(), Q, R, 15, U_MIN, U_MAX, solver=name, **kw)
-    assert mpc.form == ("cvxpy" if name.startswith("cvxpy-") else "sparse")
+    mpc = MPC(lander_like(), Q, R, 15, U_MIN, U_MAX, solver=name, form=form, **kw)
+    assert mpc.form == (auto_form(name, True) if form == "auto" else form)
     ref.reset()
     x_ref = np.zeros(nx)
     for x in states(0.3):  # successive calls, so the rate limit binds against the last input
         u, u_ref = mpc.control(x, x_ref), ref.control(x, x_ref)
         np.testing.assert_allclose(u, u_ref, atol=tol(name, reference=True))
         assert mpc.x_plan.shape == (16, nx) and mpc.u_plan.shape == (15, nu)
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+@pytest.mark.parametrize("form", ["condensed", "sparse"])
+def test_the_shortcut_holds_with_state_bounds(name, form):
+    """Where the unconstrained optimum keeps every state in the box (and the inputs in
+    theirs) it is the answer, without a solver call; a state further out calls it."""
+    kw = dict(x_min=-0.5 * np.ones(nx), x_max=0.5 * np.ones(nx))
+    ref = reference("lander", 15, True, False)
+    mpc = MPC(lander_like(), Q, R, 15, U_MIN, U_MAX, solver=name, form=form, **kw)
+    for x in states(0.02):
+        np.testing.assert_allclose(mpc.control(x, np.zeros(nx)), ref.control(x, np.zeros(nx)),
+                                   atol=tol("daqp", reference=True))
+        assert mpc.status is Status.SOLVED and mpc.iterations == 0
+    x = np.array([0.45, 0.0, 0.0, 0.3, 0.0, 0.0])  # heading out of the box
+    np.testing.assert_allclose(mpc.control(x, np.zeros(nx)), ref.control(x, np.zeros(nx)),
+                               atol=tol(name, reference=True))
+    assert mpc.iterations != 0 and ref.max_slack + np.abs(ref.x_plan).max() >= 0.5 - 1e-6
 
 
 @pytest.mark.parametrize("name", BACKENDS)
@@ -345,7 +371,6 @@ def test_an_infinite_answer_on_an_open_box_is_a_non_finite_status():
         (dict(form="dense"), ArgumentError, "form must be one of 'auto', 'condensed', "),
         (dict(form=None), ArgumentError, "form must be one of .*, got None"),
         (dict(form="cvxpy"), ArgumentError, "form 'cvxpy' needs a cvxpy back end"),
-        (dict(form="condensed", x_max=1.0), ArgumentError, "the condensed form takes no state"),
     ],
 )
 def test_bad_arguments_raise(kwargs, exc, match):
@@ -375,12 +400,29 @@ def test_bad_states_raise(x, x_ref, exc, match):
 # ---- the formulation and the back end ----------------------------------------------------
 @pytest.mark.parametrize("name", BACKENDS)
 @pytest.mark.parametrize("bounds", [False, True], ids=["box", "state-bounds"])
-def test_auto_picks_cvxpy_for_cvxpy_back_ends_else_by_the_bounds(name, bounds):
+def test_auto_picks_cvxpy_then_the_condensed_form_for_a_dense_back_end(name, bounds):
+    """"auto": the cvxpy form on a cvxpy back end; else the condensed QP without state
+    bounds or on a back end that prefers a dense problem, the sparse QP on another; every
+    QP form can be asked for."""
     kw = dict(x_max=0.5) if bounds else {}
     mpc = MPC(lander_like(), Q, R, 5, U_MIN, U_MAX, solver=name, **kw)
-    expected = "cvxpy" if name in CVXPY else ("sparse" if bounds else "condensed")
-    assert mpc.form == mpc.formulation.name == expected
-    assert MPC(lander_like(), Q, R, 5, U_MIN, U_MAX, solver=name, form="sparse").form == "sparse"
+    assert mpc.form == mpc.formulation.name == auto_form(name, bounds)
+    for form in ("condensed", "sparse"):
+        assert MPC(lander_like(), Q, R, 5, U_MIN, U_MAX, solver=name, form=form,
+                   **kw).form == form
+
+
+def test_the_back_ends_that_prefer_a_dense_problem_get_the_condensed_form():
+    """DAQP and qpsolvers' dense solvers (those that hold their matrices dense), not ProxQP
+    (dense, but more robust on the sparse form's soft state bounds)."""
+    prefer = {n for n in NAMES if solvers.get(n).prefers_dense_form}
+    assert prefer == {n for n in NAMES if solvers.get(n).holds_dense} - {"proxqp"}
+    assert "daqp" in prefer and not {"osqp", "piqp", "proxqp", "cvxpy-osqp"} & prefer
+    for name in {"daqp", "osqp", "piqp", "proxqp"} & set(NAMES):
+        mpc = MPC(lander_like(), Q, R, 5, U_MIN, U_MAX, solver=name, x_max=0.5)
+        assert mpc.form == ("condensed" if name == "daqp" else "sparse"), name
+    daqp = MPC(lander_like(), Q, R, 5, U_MIN, U_MAX, solver="daqp", x_max=0.5).formulation
+    assert daqp.n_slack == 0 and daqp.n == 5 * nu  # (DAQP's own soft rows: no slacks)
 
 
 @pytest.mark.parametrize("name", CVXPY)

@@ -1,6 +1,8 @@
 """The QP back ends of :mod:`solvers` on problems with analytic answers (tolerances:
 tests/tolerances.py)."""
 
+import warnings
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -212,3 +214,100 @@ def test_reset_brings_back_the_vectors_of_setup(name, rng):
     qp.solve()
     qp.reset()
     np.testing.assert_allclose(qp.solve().x, first, atol=tol(name))
+
+
+# ---- soft rows and infeasible updates ---------------------------------------------------
+SOFT = [pytest.param(n, id=n) for n in NAMES if solvers.get(n).takes_soft_rows]
+
+
+@pytest.mark.parametrize("name", SOFT)
+@pytest.mark.parametrize("q, z_star", [
+    (-0.5, 0.5),                       # the unconstrained optimum inside: the row is slack
+    (-2.0, 1.0),                       # -q - 1 within the linear weight 3: at the bound
+    (-10.0, (2 * 2 * 1 + 10 - 3) / 5),  # beyond it: z = (2 r u - q - w) / (1 + 2 r)
+], ids=["inside", "at-bound", "beyond"])
+def test_a_soft_row_costs_its_linear_and_quadratic_weight(name, q, z_star):
+    """min 0.5 z^2 + q z + 3 s + 2 s^2, z <= 1 + s, s >= 0 (one soft row)."""
+    qp = solvers.get(name)
+    qp.setup(np.eye(1), np.array([q]), np.ones((1, 1)), np.array([-np.inf]), np.array([1.0]),
+             soft=([0], 3.0, 2.0))
+    res = qp.solve()
+    assert res.status is Status.SOLVED
+    np.testing.assert_allclose(res.x, [z_star], atol=tol(name))
+
+
+@pytest.mark.parametrize("name", SOFT)
+def test_soft_rows_are_the_problem_with_slack_variables(name, rng):
+    """Random two-sided soft rows against the same problem with explicit slacks s >= 0
+    (l - s <= A z, A z - s <= u), solved by the same back end, across updates."""
+    n, m, w = 5, 8, 2.0
+    M = rng.standard_normal((n, n))
+    P, A = M @ M.T + np.eye(n), rng.standard_normal((m, n))
+    soft = solvers.get(name)
+    slack = solvers.get(name)
+    lifted_A = np.block([[A, np.eye(m)], [A, -np.eye(m)]])
+    for k in range(3):
+        q, l = 4 * rng.standard_normal(n), -rng.uniform(0.1, 1.0, m)
+        u = -l
+        lifted = dict(P=np.block([[P, np.zeros((n, m))], [np.zeros((m, n)), 2 * np.eye(m)]]),
+                      q=np.concatenate([q, np.full(m, w)]), A=lifted_A,
+                      l=np.concatenate([l, np.full(m, -np.inf)]),
+                      u=np.concatenate([np.full(m, np.inf), u]),
+                      lb=np.concatenate([np.full(n, -1.0), np.zeros(m)]),
+                      ub=np.concatenate([np.ones(n), np.full(m, np.inf)]))
+        if k == 0:
+            soft.setup(P, q, A, l, u, -np.ones(n), np.ones(n), soft=(np.arange(m), w, 1.0))
+            slack.setup(**lifted)
+        else:
+            soft.update(q=q, l=l, u=u)
+            slack.update(q=lifted["q"], l=lifted["l"], u=lifted["u"])
+        a, b = soft.solve(), slack.solve()
+        assert a.status.ok and b.status.ok
+        np.testing.assert_allclose(a.x, b.x[:n], atol=tol(name))
+
+
+@pytest.mark.parametrize("name", [n for n in NAMES if not solvers.get(n).takes_soft_rows])
+def test_soft_rows_are_refused_by_a_back_end_without_them(name):
+    with pytest.raises(solvers.SolverUsageError, match=f"{name}: takes no soft rows"):
+        solvers.get(name).setup(np.eye(1), np.zeros(1), np.ones((1, 1)), -np.ones(1),
+                                np.ones(1), soft=([0], 1.0, 1.0))
+
+
+@pytest.mark.parametrize("soft, match", [
+    (([1], 1.0, 1.0), "soft rows must be indices of rows of A"),
+    (([0], -1.0, 1.0), "soft weights must be finite, linear >= 0 and quadratic > 0"),
+    (([0], 1.0, 0.0), "soft weights must be finite"),
+    (([0], np.nan, 1.0), "soft weights must be finite"),
+])
+@pytest.mark.parametrize("name", SOFT)
+def test_bad_soft_rows_are_refused(name, soft, match):
+    with pytest.raises(solvers.SolverUsageError, match=match):
+        solvers.get(name).setup(np.eye(1), np.zeros(1), np.ones((1, 1)), -np.ones(1),
+                                np.ones(1), soft=soft)
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_bounds_that_exclude_a_zero_row_are_infeasible_then_recover(name):
+    """A row of A that is zero (a state the inputs cannot move in one step) with bounds that
+    exclude 0: not solved, at setup and after an update; solved again when they include 0."""
+    P, q, A = np.eye(2), np.array([1.0, -1.0]), np.array([[0.0, 0.0], [1.0, 1.0]])
+    lo, hi = np.array([0.5, -5.0]), np.array([1.0, 5.0])  # the zero row: 0 in [0.5, 1]?
+    fine = np.array([-1.0, -5.0])
+    for first, then in ((lo, fine), (fine, lo)):
+        qp = solvers.get(name)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            qp.setup(P, q, A, first, hi, -np.ones(2), np.ones(2))
+            results = [qp.solve()]
+            qp.update(l=then)
+            results.append(qp.solve())
+            qp.update(l=first)
+            results.append(qp.solve())
+        for res, l in zip(results, (first, then, first)):
+            if l is lo:
+                assert not res.status.ok
+                if name in REPORTS_INFEASIBLE:
+                    assert res.status is Status.INFEASIBLE
+            else:
+                assert res.status.ok
+                np.testing.assert_allclose(res.x, [-1.0, 1.0], atol=tol(name))

@@ -1,11 +1,16 @@
-"""``mpc-koopman bench mpc``: MPC time per ``control()`` against qpsolvers+DAQP and CVXPY-DPP.
+"""``mpc-koopman bench mpc``: MPC time per ``control()`` against qpsolvers+DAQP, CVXPY-DPP and
+the bare numpy floor, with and without state bounds.
 
-6 states, 2 inputs, horizon 30, input box only; every ratio is measured in this process.
-Targets: fastest back end <= plain qpsolvers+DAQP on the condensed QP, >= 20x faster than a
-CVXPY-DPP re-solve, one ``SharedController.step`` (clipped LQR, half-plane gate) within
-2x of its arithmetic written bare in numpy (gain, clip, sign test), and the lifted MPC's
-time per step within 1.5x from 10 to 200 basis functions (:mod:`.lifted`). ``--quick`` uses
-fewer states and back ends. The measured figures are in docs/mpc.md.
+Input box only (6 states, 2 inputs, horizon 30): targets: fastest back end <= plain
+qpsolvers+DAQP on the condensed QP, >= 20x faster than a CVXPY-DPP re-solve, within 3x of
+the bare numpy floor (the arithmetic of a clipped-LQR shared-control step: gain, clip, sign
+test; :func:`layer_times` says where the rest goes), one ``SharedController.step``
+(clipped LQR, half-plane gate) within 2x of that floor, and the lifted MPC's time per step
+within 1.5x from 10 to 200 basis functions (:mod:`.lifted`). State bounds (the scenario's
+model learned from its pilot's demonstrations, soft state box, horizon 30,
+:func:`.solver_compare.bounded_times`): every back end in every form from random states in
+the box, cold and warm; target: the fastest warm median <= 150 us. ``--quick`` uses fewer
+states and back ends. The measured figures are in docs/mpc.md.
 """
 
 import time
@@ -14,11 +19,14 @@ import numpy as np
 
 import solvers
 
+from ..demonstrations import pilot_model
 from ..gating import HalfPlane
 from ..linear_model import LinearModel
 from ..lqr import LQRController
+from ..mpc import MPC
 from ..shared import SharedController
-from .solver_compare import baseline_times
+from ..validation import as_vector
+from .solver_compare import LANDER, LANDER_BOX, Q, R, baseline_times, bounded_times, lander_like
 
 
 def step_overhead(rounds=5, calls=20000):
@@ -48,29 +56,136 @@ def step_overhead(rounds=5, calls=20000):
     return best[step], best[bare]
 
 
+def layer_times(n_states=150, rounds=5):
+    """Median microseconds per call of the input-box step on ``daqp`` (the states of
+    :func:`.solver_compare.baseline_times`), through each layer in turn, best of ``rounds``:
+    ``daqp.Model`` itself on the condensed QP (``update(f=q)``, ``solve()``), the back end
+    (``update(q=q)``, ``solve()``), the formulation (``update(x)``, ``solve()``: the shortcut
+    tried, the vectors formed) and ``MPC.control``; and DAQP's median iterations."""
+    import daqp
+
+    rng = np.random.default_rng(5)
+    model = LinearModel(A=lander_like().A, B=lander_like().B, dt=0.02)
+    xs = [np.array([1.5, 2.0, 0.3, 0, 0, 0]) + 0.2 * rng.standard_normal(6)
+          for _ in range(n_states)]
+    x_ref = np.zeros(6)
+
+    def fresh():
+        mpc = MPC(model, Q, R, 30, -1.0, 1.0, solver="daqp")
+        return mpc, mpc.formulation
+
+    mpc, form = fresh()
+    qs, iterations = [], []
+    for x in xs:
+        form.update(x)
+        qs.append(form.vectors()["q"].copy())
+        mpc.control(x, x_ref)
+        iterations.append(mpc.iterations)
+    raw = daqp.Model()
+    raw.setup(form.H, qs[0], np.zeros((0, form.n)), form.ub.copy(), form.lb.copy(),
+              np.zeros(form.n, dtype=np.int32))
+    backend = fresh()[1].backend
+    mpc, form = fresh()
+    calls = {"daqp.Model": (lambda q: (raw.update(f=q), raw.solve()), qs),
+             "back end": (lambda q: (backend.update(q=q), backend.solve()), qs),
+             "formulation": (lambda x: (form.update(x), form.solve()), xs),
+             "MPC.control": (lambda x: mpc.control(x, x_ref), xs)}
+    out = {}
+    for name, (call, items) in calls.items():
+        best = np.inf
+        for _ in range(rounds):
+            times = []
+            for item in items:
+                t0 = time.perf_counter()
+                call(item)
+                times.append(time.perf_counter() - t0)
+            best = min(best, float(np.median(times[20:])))
+        out[name] = best * 1e6
+    return out, float(np.median(iterations))
+
+
+def bounded_case(task, names, quick=False):
+    """:func:`.solver_compare.bounded_times` on ``task``'s model learned from its pilot
+    (:func:`~mpc_koopman.demonstrations.pilot_model`, seed 0), towards its goal: the lander
+    in :data:`.solver_compare.LANDER_BOX` with the comparison's weights, another scenario in
+    its ``solver_compare`` box about the goal. The qpsolvers back ends, which hand the whole
+    problem over at every call, on a sixth of the states."""
+    spec = task.extra.get("solver_compare", LANDER)
+    goal = np.asarray(task.x_goal, dtype=float)
+    if task.name == "lunar_lander":
+        box = LANDER_BOX
+    else:
+        box = (goal + as_vector(spec["lower"], "lower", len(goal)),
+               goal + as_vector(spec["upper"], "upper", len(goal)))
+    model = pilot_model(task, seed=0)
+    n_states, steps = (6, 2) if quick else (60, 5)
+    direct = [n for n in names if not n.startswith("qpsolvers:")]
+    wrapped = [n for n in names if n.startswith("qpsolvers:")]
+    res = bounded_times(model, box, goal, spec["Q"], spec["R"], direct, n_states, steps)
+    if wrapped:
+        few = bounded_times(model, box, goal, spec["Q"], spec["R"], wrapped,
+                            max(1, n_states // 6), steps)
+        res["rows"] += [r | {"states": few["states"]} for r in few["rows"]]
+    res["box"] = [list(map(float, b)) for b in box]
+    return res
+
+
+def _print_bounded(res):
+    print(f"state bounds: {res['states']} random states in the soft box, {res['calls']} calls "
+          f"({res['calls'] // res['states']} per state); a bound active at the first call "
+          f"from {res['active_states']} states, in {res['active_calls']} calls")
+    print(f"  {'back end':20s} {'form':9s}   cold median / p95 us   warm median / p95 us"
+          "   max |du0|")
+    for r in sorted(res["rows"], key=lambda r: r["warm_median_us"]):
+        mark = "*" if r["auto"] else " "
+        few = f"  ({r['states']} states)" if "states" in r else ""
+        print(f"  {r['solver']:20s} {r['form']:9s}{mark} {r['cold_median_us']:9.0f} / "
+              f"{r['cold_p95_us']:7.0f}      {r['warm_median_us']:9.0f} / "
+              f"{r['warm_p95_us']:7.0f}     {r['max_du']:.1e}{few}")
+    print("  (* the form that form='auto' picks)")
+
+
 def run(args):
+    quick = getattr(args, "quick", False)
     names = solvers.available()
-    if getattr(args, "quick", False):
+    if quick:
         names = [n for n in names if not n.startswith("qpsolvers:")]
-    res = baseline_times(names, n_states=60 if getattr(args, "quick", False) else 150)
+    res = baseline_times(names, n_states=60 if quick else 150)
+    step, bare = step_overhead(calls=5000 if quick else 20000)
+    res.update(step_us=step * 1e6, bare_us=bare * 1e6, step_ratio=step / bare,
+               floor_ratio=res["fastest_us"] / (bare * 1e6))
     for name, t in sorted(res["per_solver_us"].items(), key=lambda kv: kv[1]):
         print(f"  {name:20s} {t:9.1f} us")
     print(f"  {'qpsolvers+daqp':20s} {res['qpsolvers_daqp_us']:9.1f} us  (baseline)")
     print(f"  {'cvxpy-dpp (osqp)':20s} {res['cvxpy_dpp_us']:9.1f} us  (baseline)")
+    print(f"  {'bare numpy floor':20s} {res['bare_us']:9.1f} us  (gain, clip, sign test)")
     print(f"fastest {res['fastest']}: {res['ratio_vs_qpsolvers']:.2f}x qpsolvers+DAQP "
-          f"(want <= 1), {res['speedup_vs_dpp']:.0f}x faster than CVXPY-DPP (want >= 20)")
+          f"(want <= 1), {res['speedup_vs_dpp']:.0f}x faster than CVXPY-DPP (want >= 20), "
+          f"{res['floor_ratio']:.1f}x the bare numpy floor (want <= 3)")
+    layers, iterations = layer_times(n_states=60 if quick else 150, rounds=2 if quick else 5)
+    res.update(layers_us=layers, daqp_iterations=iterations)
+    print(f"the daqp step layer by layer (median us, x the floor; DAQP's median iterations "
+          f"{iterations:.0f}): " + ", ".join(f"{name} {t:.1f} ({t / res['bare_us']:.1f}x)"
+                                             for name, t in layers.items()))
     from .lifted import lifted_times
 
-    times, spread = lifted_times(sizes=(10, 200), calls=60 if getattr(args, "quick", False)
-                                 else 200)
+    times, spread = lifted_times(sizes=(10, 200), calls=60 if quick else 200)
     res.update(lifted_us={str(n): t * 1e6 for n, t in times.items()}, lifted_spread=spread)
     print("lifted MPC (Van der Pol, N = 30, daqp), median per control(): "
           + ", ".join(f"{n} RBFs {t * 1e6:.0f} us" for n, t in times.items())
           + f": {spread:.2f}x from the fewest to the most (want <= 1.5)")
-    step, bare = step_overhead(calls=5000 if getattr(args, "quick", False) else 20000)
-    res.update(step_us=step * 1e6, bare_us=bare * 1e6, step_ratio=step / bare)
     print(f"SharedController.step {res['step_us']:.1f} us, the same arithmetic bare in numpy "
           f"{res['bare_us']:.1f} us: {res['step_ratio']:.2f}x (want <= 2)")
+    bounded = bounded_case(args.task, names, quick)
+    _print_bounded(bounded)
+    best = min(bounded["rows"], key=lambda r: r["warm_median_us"])
+    bounded.update(fastest=f"{best['solver']} ({best['form']})",
+                   fastest_warm_us=best["warm_median_us"])
+    print(f"state bounds: fastest {bounded['fastest']}: warm median "
+          f"{best['warm_median_us']:.0f} us (want <= 150), p95 {best['warm_p95_us']:.0f} us; "
+          f"cold median {best['cold_median_us']:.0f} us")
+    res["bounded"] = bounded
     res["pass"] = (res["ratio_vs_qpsolvers"] <= 1.0 and res["speedup_vs_dpp"] >= 20
-                   and res["step_ratio"] <= 2.0 and spread <= 1.5)
+                   and res["floor_ratio"] <= 3.0 and res["step_ratio"] <= 2.0
+                   and spread <= 1.5 and best["warm_median_us"] <= 150)
     return res

@@ -10,9 +10,13 @@ Problems (all inputs in [-1, 1]):
     the start, state box and weights its Task declares (``extra["solver_compare"]``, the
     fields of :data:`LANDER`).
 ``lander-bounds``
-    The same with soft state bounds: the sparse form.
+    The same with soft state bounds: the condensed form with state rows on a back end that
+    holds its matrices dense, the sparse form on the others (``form="auto"``).
 ``random``
     Random stabilisable 6-state, 2-input systems, input box only.
+
+:func:`bounded_times` is the state-bounded case of ``mpc-koopman bench mpc``: the learned
+model from random states in a soft state box, every back end in every form, cold and warm.
 
 For each problem and horizon the reference (the cvxpy formulation on ``cvxpy-clarabel`` at
 a tolerance of 1e-10, so that its own error, about 1e-5 at Clarabel's default, does not
@@ -32,10 +36,14 @@ from ..mpc import MPC
 from ..mpc.condensed import prediction_matrices
 from ..validation import as_array, as_vector
 
-__all__ = ["lander_like", "problems", "run_comparison", "baseline_times"]
+__all__ = ["lander_like", "problems", "run_comparison", "baseline_times", "bounded_times",
+           "LANDER_BOX"]
 
 REFERENCE = "cvxpy-clarabel"
 REFERENCE_OPTIONS = {"tol": 1e-10}
+#: The reference's settings in the state-bounded case (at 1e-10 its first inputs there are
+#: 3e-6 from the exact ones; at 1e-12, 3e-8).
+BOUNDED_REFERENCE_OPTIONS = {"tol": 1e-12}
 Q = np.diag([10.0, 10, 5, 1, 1, 1])
 R = 0.1 * np.eye(2)
 #: The scenario problem of the lander: its name, the start and the soft state box as offsets
@@ -48,6 +56,12 @@ LANDER = {
     "Q": Q,
     "R": R,
 }
+
+
+#: The lander's soft state box of the state-bounded case (absolute, lower and upper, (6,)):
+#: inside the screen with a margin, from 1.5 m below the goal to the top, |theta| <= 0.4 rad,
+#: |vx| <= 3 m/s, |vy| <= 2 m/s, |omega| <= 1.5 rad/s.
+LANDER_BOX = ((0.5, 4.5, -0.4, -3.0, -2.0, -1.5), (19.5, 13.3, 0.4, 3.0, 2.0, 1.5))
 
 
 def lander_like(dt=0.02, c=None):
@@ -207,3 +221,74 @@ def baseline_times(names, n_states=150, horizon=30, seed=5):
     return dict(qpsolvers_daqp_us=t_qps, cvxpy_dpp_us=t_dpp, per_solver_us=per,
                 fastest=fastest, fastest_us=per[fastest],
                 ratio_vs_qpsolvers=per[fastest] / t_qps, speedup_vs_dpp=t_dpp / per[fastest])
+
+
+def bounded_times(model, box, x_ref, Q, R, names, n_states=60, steps=5, horizon=30, seed=0,
+                  progress=None):
+    """The state-bounded case: ``n_states`` states drawn uniformly in the soft state ``box``
+    ((lower, upper), each (nx,)), from each a closed loop of ``steps`` calls towards
+    ``x_ref`` on ``model`` (inputs in [-1, 1], weights Q, R), driven by the reference (the
+    cvxpy form on Clarabel at 1e-12); every back end of ``names`` in each of its forms is
+    called on the same states, the first call from each state cold (the controller reset,
+    not timed), the later ones warm.
+
+    Returns
+    -------
+    dict
+        ``states``, ``calls``; ``active_states`` (states whose reference plan at the first
+        call has a bounded state at a bound or beyond it), ``active_calls``; ``rows``, one
+        per (back end, form): ``solver``, ``form``, ``auto`` (the form ``"auto"`` picks),
+        ``cold_median_us``, ``cold_p95_us``, ``warm_median_us``, ``warm_p95_us`` (per
+        ``control()``), ``max_du`` (largest |u0 - u0_ref|), ``failures`` (fallback calls).
+    """
+    lower, upper = (np.asarray(b, dtype=float) for b in box)
+    starts = np.random.default_rng(seed).uniform(lower, upper, (n_states, len(lower)))
+    kw = dict(x_min=lower, x_max=upper)
+    ref = MPC(model, Q, R, horizon, -1.0, 1.0, solver=REFERENCE,
+              solver_options=BOUNDED_REFERENCE_OPTIONS, **kw)
+    loops, active = [], []
+    for x in starts:
+        ref.reset()
+        loop = []
+        for _ in range(steps):
+            u = ref.control(x, x_ref)
+            X = ref.x_plan[1:]
+            at = np.isclose(X, lower, atol=1e-6) | np.isclose(X, upper, atol=1e-6)
+            active.append(bool(at.any() or ref.max_slack > 1e-9))
+            loop.append((x, u))
+            x = model.step(x, u)
+        loops.append(loop)
+    rows = []
+    for name in names:
+        auto = MPC(model, Q, R, 2, -1.0, 1.0, solver=name, **kw).form
+        for form in _forms(name):
+            rows.append(_bounded_row(model, Q, R, horizon, kw, name, form, loops, x_ref)
+                        | {"auto": form == auto})
+            if progress is not None:
+                progress.update(1)
+    return dict(states=n_states, calls=n_states * steps,
+                active_states=int(sum(active[::steps])), active_calls=int(sum(active)),
+                rows=rows)
+
+
+def _forms(name):
+    """The forms a back end runs: the condensed and the sparse QP, and the cvxpy form."""
+    return ("condensed", "sparse") + (("cvxpy",) if name.startswith("cvxpy-") else ())
+
+
+def _bounded_row(model, Q, R, horizon, kw, name, form, loops, x_ref):
+    """One row of :func:`bounded_times`: back end ``name`` in ``form`` on the ``loops``."""
+    mpc = MPC(model, Q, R, horizon, -1.0, 1.0, solver=name, form=form, **kw)
+    cold, warm, dev, failures = [], [], 0.0, 0
+    for loop in loops:
+        mpc.reset()
+        for k, (x, u_ref) in enumerate(loop):
+            u = mpc.control(x, x_ref)
+            (warm if k else cold).append(mpc.solve_time * 1e6)
+            dev = max(dev, float(np.abs(u - u_ref).max()))
+        failures += sum(mpc.fallback_counts.values())
+    row = dict(solver=name, form=form, max_du=dev, failures=failures)
+    for key, t in (("cold", cold), ("warm", warm)):
+        row[f"{key}_median_us"] = float(np.median(t)) if t else float("nan")
+        row[f"{key}_p95_us"] = float(np.percentile(t, 95)) if t else float("nan")
+    return row

@@ -33,7 +33,8 @@ TARGETS = {
     "mpc": (
         "mpc_koopman.benchmarks.mpc",
         "run",
-        "MPC time per control() vs qpsolvers+DAQP and CVXPY-DPP",
+        "MPC time per control() vs qpsolvers+DAQP, CVXPY-DPP and the bare numpy floor; "
+        "with state bounds, every back end in every form",
     ),
     "sim": (
         "scenarios.{scenario}.bench",

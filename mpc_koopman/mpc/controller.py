@@ -77,7 +77,8 @@ class MPC:
         what the solver knows (see :class:`solvers.base.QPBackend`).
     form : {"auto", "condensed", "sparse", "cvxpy"}
         The formulation (docs/mpc.md); ``"auto"``: ``"cvxpy"`` on a cvxpy back end, else
-        ``"sparse"`` with state bounds, ``"condensed"`` without.
+        ``"condensed"`` without state bounds or on a back end that prefers a dense problem
+        (``prefers_dense_form``: DAQP, qpsolvers' dense solvers), ``"sparse"`` otherwise.
 
     Attributes
     ----------
@@ -109,7 +110,7 @@ class MPC:
         A weight not symmetric (semi)definite, ``horizon`` < 1, a bound NaN or crossed,
         ``du_max`` <= 0, ``terminal`` not understood, a setting the solver refuses, a
         problem too large (:func:`~mpc_koopman.mpc.check_size`), an unknown or impossible
-        ``form`` (state bounds in ``"condensed"``, ``"cvxpy"`` on another back end).
+        ``form`` (``"cvxpy"`` on a back end that is not cvxpy's).
     UnknownSolverError
         ``solver`` is not installed (the message lists those that are).
 
@@ -132,7 +133,7 @@ class MPC:
         if not isinstance(model, LinearModel):
             raise TypeError(f"model must be a LinearModel, got {type(model).__name__}")
         nx, nu = model.nx, model.nu
-        self.model = model
+        self.model, self._x_shape = model, (nx,)
         self.N = N = check_scalar(horizon, "horizon", low=1, integer=True)
         self.u_min, self.u_max = check_box(u_min, u_max, "u", nu)
         x_lo, x_hi = check_box(-np.inf if x_min is None else x_min,
@@ -158,7 +159,8 @@ class MPC:
         self.form = form.name
         check_size(nx, nu, N, n_bounded=n_bounded, rate_limit=self.du_max is not None,
                    soft=self.soft_state, dense=backend.holds_dense,
-                   sparse=True if self.form == "sparse" else None)  # None: by the bounds
+                   sparse=None if self.form == "cvxpy" else self.form == "sparse",
+                   soft_rows=backend.takes_soft_rows)  # None: by the bounds
         self.Q = check_symmetric_psd(as_array(Q, "Q", shape=(nx, nx)), "Q")
         self.R = check_symmetric_psd(as_array(R, "R", shape=(nu, nu)), "R", definite=True)
         self.P = self._terminal(terminal)
@@ -234,7 +236,8 @@ class MPC:
             the limit.
         """
         t0 = time.perf_counter()
-        x = as_array(x, "x", shape=(self.model.nx,), finite=False)  # finite: checked below
+        if not (type(x) is np.ndarray and x.dtype == np.float64 and x.shape == self._x_shape):
+            x = as_array(x, "x", shape=self._x_shape, finite=False)  # finite: checked below
         self._set_reference(x_ref)
         in_range = all(-STATE_LIMIT <= v <= STATE_LIMIT for v in x.tolist())  # False for NaN
         if not in_range and not np.isfinite(x).all():
@@ -243,7 +246,10 @@ class MPC:
         self._plan = u = None
         if in_range:
             form = self.formulation
-            form.update(x, *self._first_rate())
+            if self.du_max is None:
+                form.update(x)
+            else:
+                form.update(x, *self._first_rate())
             status, iterations = form.solve()
             if status.ok:
                 status, u = self._in_box(status, form.first_input())
@@ -288,15 +294,18 @@ class MPC:
         return (Status.ERROR if np.isfinite(u).all() else Status.NON_FINITE), None
 
     def _set_reference(self, x_ref):
-        """Recompute what depends on the reference, when it changed."""
-        if self._x_ref is not None and np.array_equal(self._x_ref, x_ref):
+        """Recompute what depends on the reference, when it changed (compared as a list
+        first: the cheap test of an unchanged reference)."""
+        if self._x_ref is not None and (
+                (x_ref.tolist() if isinstance(x_ref, np.ndarray) else x_ref) == self._ref_list
+                or np.array_equal(self._x_ref, x_ref)):
             return
         m = self.model
         x_ref = as_array(x_ref, "x_ref", shape=(m.nx,))
         if np.abs(x_ref).max() > STATE_LIMIT:
             raise ArgumentError(f"x_ref must have entries within +-{STATE_LIMIT:g} "
                                 f"(mpc_koopman.mpc.STATE_LIMIT), got {x_ref}")
-        self._x_ref = x_ref.copy()
+        self._x_ref, self._ref_list = x_ref.copy(), x_ref.tolist()
         self._u_ss = m.steady_input(self._x_ref)
         self.formulation.set_reference(self._x_ref, self._u_ss)
 
@@ -371,15 +380,15 @@ def _backend(solver, solver_options, time_budget):
 
 
 def _form_class(form, backend, n_bounded):
-    """The class of the formulation ``form`` ("auto" resolved), its conditions checked."""
+    """The class of the formulation ``form`` ("auto" resolved: the condensed QP, whose
+    Hessian is dense, when no state is bounded or for a back end that prefers a dense
+    problem, else the sparse one), its conditions checked."""
     if not isinstance(form, str) or form not in FORMS:
         raise ArgumentError(f"form must be one of {', '.join(map(repr, FORMS))}, got "
                             f"{form!r:.40}")
     if form == "auto":
-        form = "cvxpy" if backend.takes_cvxpy_problems else "sparse" if n_bounded else "condensed"
-    if form == "condensed" and n_bounded:
-        raise ArgumentError(f"the condensed form takes no state bounds ({n_bounded} states "
-                            "are bounded): use form='sparse' or 'auto'")
+        form = ("cvxpy" if backend.takes_cvxpy_problems
+                else "sparse" if n_bounded and not backend.prefers_dense_form else "condensed")
     if form != "cvxpy":
         return {"condensed": CondensedQP, "sparse": SparseQP}[form]
     if not backend.takes_cvxpy_problems:

@@ -91,40 +91,48 @@ class Formulation(ABC):
 MAX_QP_BYTES = 2**30
 
 
-def qp_sizes(nx, nu, N, n_bounded=0, rate_limit=False, soft=True, sparse=None):
+def qp_sizes(nx, nu, N, n_bounded=0, rate_limit=False, soft=True, sparse=None,
+             soft_rows=False):
     """(n, m): variables and constraint rows of the QP of the condensed or sparse form.
 
-    Condensed: n = N nu, m = N nu rate rows (or none). Sparse (``sparse``, by default when
-    ``n_bounded`` > 0): n = N (nx + nu) (+ N n_bounded slacks when soft), m = N nx dynamics
-    rows + 2 N n_bounded (soft; hard: N n_bounded) state rows + the rate rows."""
+    Condensed: n = N nu (+ N n_bounded slacks when soft, unless the back end takes
+    ``soft_rows``), m = N n_bounded state rows (2 N n_bounded with slacks) + N nu rate rows
+    (or none). Sparse (``sparse``, by default when ``n_bounded`` > 0): n = N (nx + nu) (+ N
+    n_bounded slacks when soft), m = N nx dynamics rows + 2 N n_bounded (soft; hard: N
+    n_bounded) state rows + the rate rows."""
     rate = N * nu if rate_limit else 0
+    slacks = N * n_bounded if soft else 0
     if not (bool(n_bounded) if sparse is None else sparse):
-        return N * nu, rate
-    n = N * (nx + nu) + (N * n_bounded if soft else 0)
-    return n, N * nx + (2 if soft else 1) * N * n_bounded + rate
+        slacks = 0 if soft_rows else slacks
+        return N * nu + slacks, (2 if slacks else 1) * N * n_bounded + rate
+    return N * (nx + nu) + slacks, N * nx + (2 if soft else 1) * N * n_bounded + rate
 
 
-def qp_bytes(nx, nu, N, n_bounded=0, rate_limit=False, soft=True, dense=True, sparse=None):
+def qp_bytes(nx, nu, N, n_bounded=0, rate_limit=False, soft=True, dense=True, sparse=None,
+             soft_rows=False):
     """Upper estimate of the memory, in bytes, that building and solving the QP takes.
 
     8 bytes times the sum of what every form builds: 3 N^2 nx nu (Su, Su' Q and a product
     of that size), 3 (N nu)^2 (the condensed Hessian, its Cholesky factor, a temporary),
     8 N nx^2 (the powers of A, Sx, Sd, the stacked weights; the sparse form's block
-    diagonals), 4 N nx nu (F, G and the unconstrained law); and of what the back end holds:
-    3 (2n + m)^2 for one that holds the QP ``dense`` (DAQP, ProxQP: the matrices, the bounds
-    as rows, the KKT system and its factorisation), for a sparse one 3 (n + m)^2 in the
-    condensed form (whose Hessian is dense) and nothing more in the sparse form; (n, m) and
-    ``sparse`` as :func:`qp_sizes`. Vectors, O(N (nx + nu)), are left out.
+    diagonals), 4 N nx nu (F, G and the unconstrained law), the condensed form's dense rows
+    m n; and of what the back end holds: 3 (2n + m)^2 for one that holds the QP ``dense``
+    (DAQP, ProxQP: the matrices, the bounds as rows, the KKT system and its factorisation),
+    for a sparse one 3 (n + m)^2 in the condensed form (whose Hessian is dense) and nothing
+    more in the sparse form; (n, m) as :func:`qp_sizes`, the sparse form by default when
+    ``n_bounded`` > 0 and the back end is not ``dense`` (as ``MPC(..., form="auto")`` for
+    all but ProxQP, which prefers the sparse form).
+    Vectors, O(N (nx + nu)), are left out.
     """
-    sparse = bool(n_bounded) if sparse is None else sparse
-    n, m = qp_sizes(nx, nu, N, n_bounded, rate_limit, soft, sparse)
+    sparse = (bool(n_bounded) and not dense) if sparse is None else sparse
+    n, m = qp_sizes(nx, nu, N, n_bounded, rate_limit, soft, sparse, soft_rows)
     solver = 3 * (2 * n + m) ** 2 if dense else 0 if sparse else 3 * (n + m) ** 2
     built = 3 * N * N * nx * nu + 3 * (N * nu) ** 2 + 8 * N * nx * nx + 4 * N * nx * nu
-    return 8 * (built + solver)
+    return 8 * (built + (0 if sparse else m * n) + solver)
 
 
 def check_size(nx, nu, horizon, *, n_bounded=0, rate_limit=False, soft=True, dense=True,
-               sparse=None):
+               sparse=None, soft_rows=False):
     """Refuse an MPC problem whose QP would need more than :data:`MAX_QP_BYTES`: the MPC's
     check before it builds anything, for a program that builds one late to call first.
 
@@ -140,7 +148,11 @@ def check_size(nx, nu, horizon, *, n_bounded=0, rate_limit=False, soft=True, den
         The back end holds the QP dense (``solvers.get(name).holds_dense``; the default, the
         larger estimate).
     sparse : bool, optional
-        The sparse form; by default when ``n_bounded`` > 0 (as ``MPC(..., form="auto")``).
+        The sparse form; by default when ``n_bounded`` > 0 and not ``dense`` (as
+        ``MPC(..., form="auto")``).
+    soft_rows : bool
+        The back end takes soft rows (``solvers.get(name).takes_soft_rows``): the condensed
+        form's soft bounds need no slack variables.
 
     Returns
     -------
@@ -165,7 +177,7 @@ def check_size(nx, nu, horizon, *, n_bounded=0, rate_limit=False, soft=True, den
     for value, name in ((nx, "nx"), (nu, "nu"), (horizon, "horizon")):
         check_scalar(value, name, low=1, integer=True)
     check_scalar(n_bounded, "n_bounded", low=0, high=nx, integer=True)
-    form = (n_bounded, bool(rate_limit), bool(soft), bool(dense), sparse)
+    form = (n_bounded, bool(rate_limit), bool(soft), bool(dense), sparse, bool(soft_rows))
     need = qp_bytes(nx, nu, horizon, *form)
     if need <= MAX_QP_BYTES:
         return need

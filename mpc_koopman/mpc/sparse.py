@@ -5,7 +5,8 @@
     x_min - x_ref - s <= e_t[idx] <= x_max - x_ref + s,  s >= 0   (soft; s = 0 hard)
 
 and the cost + w1 sum(s) + sum(s**2). H and A are sparse; per step only the first equality
-block (and the first rate rows) change. The form of an MPC with state bounds.
+block (and the first rate rows) change. The form of an MPC with state bounds on a back end
+that holds its matrices sparse (OSQP, PIQP, Clarabel, ...).
 """
 
 import numpy as np
@@ -21,6 +22,9 @@ class SparseQP(CondensedQP):
     state bounds); without state bounds it has the dynamics rows only."""
 
     name = "sparse"
+
+    def _soft_rows(self):
+        return False  # (the slacks are variables here, whatever the back end)
 
     def _build(self):
         p, N, nx, nu, nb, ns = self.problem, self.N, self.nx, self.nu, len(self.idx), self.n_slack
