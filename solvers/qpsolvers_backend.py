@@ -1,7 +1,7 @@
 """``"qpsolvers:<name>"``: any solver that qpsolvers finds, through ``qpsolvers.solve_problem``.
 
 qpsolvers has no persistent workspace, so every solve hands the whole problem over again;
-the previous solution is passed as ``initvals`` (not to ProxQP, HiGHS, Clarabel and other
+the previous solution is passed as ``initvals`` (not to ProxQP, SCS, HiGHS, Clarabel and other
 solvers that cannot use it). qpsolvers reports only found / not found, so a failure maps to
 ``Status.ERROR`` (infeasibility is not told apart) and the iteration count is -1 (unknown).
 
@@ -34,9 +34,10 @@ _DEFAULTS = {
     "highs": {"output_flag": False, "qp_iteration_limit": 10000},
 }
 # Solvers given no initvals: those that warn when given initvals they cannot use, and
-# ProxQP, whose answer moves within its tolerance when warm-started (a solve would then
-# depend on the one before it, and a reset or a second instance answer otherwise).
-_NO_WARM_START = {"highs", "clarabel", "cvxopt", "ecos", "quadprog", "proxqp"}
+# ProxQP and SCS (3.4 with qpsolvers 4.13 takes them: 1e-10 apart), whose answers move
+# within their tolerance when warm-started (a solve would then depend on the one before it,
+# and a reset or a second instance answer otherwise).
+_NO_WARM_START = {"highs", "clarabel", "cvxopt", "ecos", "quadprog", "proxqp", "scs"}
 
 
 class QpsolversBackend(QPBackend):
