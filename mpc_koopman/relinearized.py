@@ -84,15 +84,20 @@ class RelinearizedMPC:
         # the states along the plan, and the model linearised at each of them
         Sx, Su, d = np.zeros((N, nx, nx)), np.zeros((N, nx, N, nu)), np.zeros((N, nx))
         Phi, G, off, xk = np.eye(nx), np.zeros((nx, N, nu)), np.zeros(nx), x
+        Kx, jacobian = self.model.K_state.T, self.model.basis.jacobian
         try:
             with np.errstate(over="ignore", invalid="ignore"):
                 for k in range(N):
-                    lin = self.model.linearize(xk, plan[k])
-                    Phi, G = lin.A @ Phi, np.einsum("ij,jkl->ikl", lin.A, G)
-                    off = lin.A @ off + lin.c
-                    G[:, k, :] += lin.B
+                    # KoopmanModel.linearize at (xk, u_k), its arithmetic without the
+                    # LinearModel it builds, and the prediction reused for the next state
+                    J = Kx @ jacobian(np.concatenate([xk, plan[k]]))
+                    A, B = J[:, :nx], J[:, nx:]
+                    x_next = self.model.predict(xk, plan[k])
+                    Phi, G = A @ Phi, np.einsum("ij,jkl->ikl", A, G)
+                    off = A @ off + (x_next - A @ xk - B @ plan[k])
+                    G[:, k, :] += B
                     Sx[k], Su[k], d[k] = Phi, G, off
-                    xk = self.model.predict(xk, plan[k])
+                    xk = x_next
         except NumericalError:
             if k == 0:  # the state itself: not the plan's fault (the shared step falls back)
                 raise
