@@ -142,3 +142,19 @@ def test_the_command_line_refuses_bad_model_options(tmp_path, args, message):
     assert proc.returncode == 2, proc.stderr
     assert message in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_an_online_study_on_worker_processes_flies_the_same(task, tmp_path, online_study):
+    """The blocks' estimators travel to the workers: the same trials, the same errors."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    out, config, ran = online_study
+    if config.controller != "lqr":
+        pytest.skip("one controller is enough")
+    with ProcessPoolExecutor(2) as pool:
+        again = run_study(config, task, tmp_path, executor=pool, progress=False)
+    key = lambda row: (row["participant"], row["paradigm"], row["trial"])  # noqa: E731
+    assert sorted(again["online"], key=key) == sorted(ran["online"], key=key)
+    for f in sorted((out / "trials").rglob("*.npz")):
+        a, b = TrialRecord.load(f), TrialRecord.load(tmp_path / f.relative_to(out))
+        assert np.array_equal(a.X, b.X) and a.extra == b.extra
