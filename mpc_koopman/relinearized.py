@@ -108,8 +108,8 @@ class RelinearizedMPC:
         for k in range(N):
             weights[k * nx:(k + 1) * nx, k * nx:(k + 1) * nx] = self.P if k == N - 1 else self.Q
         Rbar = np.kron(np.eye(N), self.R)
-        error0 = Sx @ x + d.ravel() - np.tile(x_ref, N)
         with np.errstate(over="ignore", invalid="ignore"):
+            error0 = Sx @ x + d.ravel() - np.tile(x_ref, N)
             H = 2.0 * (Su.T @ weights @ Su + Rbar)
             q = 2.0 * (Su.T @ weights @ error0 - Rbar @ np.tile(u_ss, N))
         if not (np.isfinite(H).all() and np.isfinite(q).all()):  # a plan the model diverges on

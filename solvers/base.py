@@ -409,9 +409,9 @@ class QPBackend(ABC):
 
 
 def _finite(v):
-    """Whether every entry of the vector ``v`` is finite (v @ v is finite for every finite v
-    below 1e154 per entry: one cheap test first)."""
-    return math.isfinite(np.dot(v, v)) or bool(np.isfinite(v).all())
+    """Whether every entry of the vector ``v`` is finite. (Not by one product, v . v or v . 0:
+    that warns for a huge or a non-finite entry, which a solver's input may well have.)"""
+    return bool(np.isfinite(v).all())
 
 
 def _positive_real(value, name, backend):

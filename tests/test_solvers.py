@@ -311,3 +311,17 @@ def test_bounds_that_exclude_a_zero_row_are_infeasible_then_recover(name):
             else:
                 assert res.status.ok
                 np.testing.assert_allclose(res.x, [-1.0, 1.0], atol=tol(name))
+
+
+@pytest.mark.parametrize("name", ["daqp", "osqp", "piqp"])
+def test_huge_finite_vectors_are_checked_without_a_warning(name):
+    """The finiteness test of the vectors handed over must not warn for entries whose
+    squares overflow (1e200): a model that diverges gives such vectors, and the warning
+    reached the command line's output."""
+    qp = solvers.get(name)
+    qp.setup(np.eye(2), np.zeros(2), lb=-np.ones(2), ub=np.ones(2))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        qp.update(q=np.array([1e200, -1e200]))
+        with pytest.raises(solvers.NonFiniteDataError):
+            qp.update(q=np.array([np.inf, 0.0]))
