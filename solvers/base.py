@@ -70,7 +70,12 @@ class Status(enum.StrEnum):
     @property
     def ok(self):
         """True when the solution can be used."""
-        return self in (Status.SOLVED, Status.SOLVED_INACCURATE)
+        # (by identity with module constants: a member looked up on the class and an enum's
+        # hash run in Python, about 1 us per test in the MPC's step, which makes three)
+        return self is _SOLVED or self is _SOLVED_INACCURATE
+
+
+_SOLVED, _SOLVED_INACCURATE = Status.SOLVED, Status.SOLVED_INACCURATE
 
 
 @dataclass(slots=True)
@@ -282,11 +287,14 @@ class QPBackend(ABC):
         NonFiniteDataError
             A non-finite ``q`` or a NaN bound (crossed bounds are no error: see :meth:`solve`).
         """
-        self._require_setup("update")
-        self._check_vectors(q, l, u, lb, ub)
-        if l is u is lb is ub is None and not self._crossed:  # the usual MPC step: q only
+        if l is u is lb is ub is None and self.n is not None and not self._crossed:
+            # the usual MPC step, q only: its checks inline (a call costs here)
+            if q is not None and not np.isfinite(q).all():
+                raise NonFiniteDataError(f"{self.name}: q must be finite")
             self._update(q, None, None, None, None)
             return
+        self._require_setup("update")
+        self._check_vectors(q, l, u, lb, ub)
         # Bounds change: keep them and test for a crossing. Crossed bounds never reach the
         # solver (OSQP refuses them silently, DAQP and ProxQP report "solved", DAQP's
         # workspace is broken afterwards); it keeps the last valid problem until they uncross.
@@ -294,7 +302,11 @@ class QPBackend(ABC):
         for key, v in (("l", l), ("u", u), ("lb", lb), ("ub", ub)):
             if v is not None:
                 kept[key][:] = v
-        if np.any(kept["l"] > kept["u"]) or np.any(kept["lb"] > kept["ub"]):
+        if l is not None or u is not None:  # (a pair not given has not changed)
+            self._rows_cross = bool((kept["l"] > kept["u"]).any())
+        if lb is not None or ub is not None:
+            self._box_cross = bool((kept["lb"] > kept["ub"]).any())
+        if self._rows_cross or self._box_cross:
             if q is not None:
                 self._pending_q = np.array(q, dtype=float)
             self._crossed = True
@@ -314,12 +326,15 @@ class QPBackend(ABC):
         _, _, _, l, u, lb, ub = self._problem
         self._kept = {"l": l.copy(), "u": u.copy(), "lb": lb.copy(), "ub": ub.copy()}
         self._crossed, self._pending_q = False, None
+        self._rows_cross = self._box_cross = False
 
     def _check_vectors(self, q, l, u, lb, ub):
         if q is not None and not _finite(q):
             raise NonFiniteDataError(f"{self.name}: q must be finite")
         for name, v in (("l", l), ("u", u), ("lb", lb), ("ub", ub)):
-            if v is not None and np.isnan(v).any():
+            # (the minimum is NaN with a NaN entry: one call, no temporary array)
+            if v is not None and math.isnan(np.minimum.reduce(np.asarray(v, dtype=float),
+                                                              axis=None, initial=math.inf)):
                 raise NonFiniteDataError(f"{self.name}: {name} must not hold NaN")
 
     def warm_start(self, x=None, y=None):  # noqa: B027 - a no-op unless a back end uses it
@@ -333,14 +348,14 @@ class QPBackend(ABC):
         SolverUsageError
             Before :meth:`setup`.
         """
-        self._require_setup("solve")
-        if self._crossed:
+        if self.n is None or self._crossed:
+            self._require_setup("solve")
             return QPResult(np.full(self.n, np.nan), Status.INFEASIBLE, 0, 0.0, "crossed bounds")
         t0 = time.perf_counter()
         x, raw, iterations = self._solve()
         elapsed = time.perf_counter() - t0
-        status = map_status(self.STATUS_MAP, raw)
-        if x is None or (status.ok and not _finite(x)):
+        status = self.STATUS_MAP.get(raw, Status.ERROR)  # (map_status, inline)
+        if x is None or (status.ok and not np.isfinite(x).all()):
             x, status = np.full(self.n, np.nan), Status.ERROR if status.ok else status
         return QPResult(x, status, int(iterations), elapsed, raw)
 

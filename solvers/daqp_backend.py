@@ -118,24 +118,25 @@ class DAQPBackend(QPBackend):
         bu[(hi < bu - self._margin) & free] = INF
 
     def _update(self, q, l, u, lb, ub):
-        bounds = {}
         if q is not None:
             self._q[:] = q
+        bounds = {}
         if not (l is u is lb is ub is None):  # all of them afresh from the kept bounds
-            kept = self._kept
+            kept, n = self._kept, self.n
             if lb is not None or ub is not None:
                 self._range = row_range(self._A, self._absA, kept["lb"], kept["ub"])
-            np.concatenate([kept["lb"], kept["l"]], out=self._bl)
-            np.concatenate([kept["ub"], kept["u"]], out=self._bu)
-            np.maximum(self._bl, -INF, out=self._bl)  # (DAQP answers NaN to an infinity)
-            np.minimum(self._bu, INF, out=self._bu)
+            # (clamped: DAQP answers NaN to an infinity)
+            np.maximum(kept["lb"], -INF, out=self._bl[:n])
+            np.maximum(kept["l"], -INF, out=self._bl[n:])
+            np.minimum(kept["ub"], INF, out=self._bu[:n])
+            np.minimum(kept["u"], INF, out=self._bu[n:])
             self._relax_rows()
             bounds = {"bupper": self._bu, "blower": self._bl}
         if not self._installed:
             self._install()
             return
         # a negative flag: DAQP found the bounds infeasible and did not take the update
-        self._flag = min(self._model.update(f=q, **bounds), 0)
+        self._flag = min(self._model.update(f=self._q, **bounds), 0)
 
     def warm_start(self, x=None, y=None):
         if x is None:

@@ -195,6 +195,7 @@ class CondensedQP(Formulation):
         self._row_lo = np.tile(self.x_min - x_ref[self.idx], N) - Sdb_d
         self._row_hi = np.tile(self.x_max - x_ref[self.idx], N) - Sdb_d
         self._reference_vectors(np.tile(p.u_min - u_ss, N), np.tile(p.u_max - u_ss, N))
+        self._box0 = list(zip((p.u_min - u_ss).tolist(), (p.u_max - u_ss).tolist()))  # of v_0
         self.z, self._f = None, np.zeros(len(self._row_lo))
         self._step_vectors(np.zeros(self.nx))
         vectors = dict(q=self.q, l=self.l, u=self.u, lb=self.lb, ub=self.ub)
@@ -276,6 +277,11 @@ class CondensedQP(Formulation):
     def _feasible(self, v):
         """Whether the inputs ``v`` (N*nu,) meet the input box, the rate rows and the state
         box from the state of the last :meth:`update`."""
+        # The first input first, as floats: where an unconstrained plan, largest at its
+        # start, most often leaves the box (every state of ``bench mpc``), at a third of
+        # the cost of the whole test
+        if not all(lo <= v0 <= hi for v0, (lo, hi) in zip(v[: self.nu].tolist(), self._box0)):
+            return False
         lo, hi = self.lb[self._v], self.ub[self._v]
         if not ((v >= lo).all() and (v <= hi).all()):
             return False

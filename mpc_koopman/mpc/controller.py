@@ -174,6 +174,8 @@ class MPC:
         big = np.finfo(float).max
         self._lo_tol = np.maximum(self.u_min - slack[:nu], -big).tolist()
         self._hi_tol = np.minimum(self.u_max + slack[nu:], big).tolist()
+        self._box = list(zip(np.maximum(self.u_min, -big).tolist(),
+                             np.minimum(self.u_max, big).tolist()))
         problem = MPCProblem(model.A, model.B, model.c, self.Q, self.R, self.P, N,
                              self.u_min, self.u_max, x_lo, x_hi, self.du_max, self.soft_state,
                              slack_weight)
@@ -289,7 +291,10 @@ class MPC:
     def _in_box(self, status, u):
         """(status, u clipped onto the box) for a solver's first input ``u`` (nu,) within
         :data:`BOX_TOL` of the box; (``NON_FINITE`` or ``ERROR``, None) otherwise."""
-        if all(lo <= v <= hi for v, lo, hi in zip(u.tolist(), self._lo_tol, self._hi_tol)):
+        values = u.tolist()
+        if all(lo <= v <= hi for v, (lo, hi) in zip(values, self._box)):  # (the usual case)
+            return status, u
+        if all(lo <= v <= hi for v, lo, hi in zip(values, self._lo_tol, self._hi_tol)):
             return status, np.minimum(np.maximum(u, self.u_min, out=u), self.u_max, out=u)
         return (Status.ERROR if np.isfinite(u).all() else Status.NON_FINITE), None
 
