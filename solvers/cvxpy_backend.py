@@ -10,6 +10,7 @@ out. The settings go to the solver through ``problem.solve`` (``time_limit``: it
 """
 
 import copy
+import warnings
 
 import cvxpy as cp
 import numpy as np
@@ -151,7 +152,9 @@ class CvxpyBackend(QPBackend):
         """(native status, iterations) of solving ``problem``."""
         warm, self._cold = not self._cold, False
         try:
-            problem.solve(solver=self.solver, warm_start=warm, **self.options)
+            with warnings.catch_warnings():  # (cvxpy's "may be inaccurate": the status says so)
+                warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+                problem.solve(solver=self.solver, warm_start=warm, **self.options)
         except cp.error.SolverError:
             return cp.SOLVER_ERROR, 0
         return raw_status(problem, self.options), int(problem.solver_stats.num_iters or 0)

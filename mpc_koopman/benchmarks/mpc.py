@@ -150,7 +150,7 @@ def run(args):
     names = solvers.available()
     if quick:
         names = [n for n in names if not n.startswith("qpsolvers:")]
-    res = baseline_times(names, n_states=60 if quick else 150)
+    res = baseline_times(names, n_states=60 if quick else 150, rounds=1 if quick else 3)
     step, bare = step_overhead(calls=5000 if quick else 20000)
     res.update(step_us=step * 1e6, bare_us=bare * 1e6, step_ratio=step / bare,
                floor_ratio=res["fastest_us"] / (bare * 1e6))

@@ -164,10 +164,11 @@ def run_comparison(names, horizons, steps, rng, progress=None, lander=None, x_go
     return rows
 
 
-def baseline_times(names, n_states=150, horizon=30, seed=5):
+def baseline_times(names, n_states=150, horizon=30, seed=5, rounds=3):
     """The issue's speed ratios, measured in this process on the 6-state, 2-input model.
 
-    Medians over the same states (near [1.5, 2, 0.3, 0, 0, 0], inputs saturating) of: a plain
+    Medians over the same states (near [1.5, 2, 0.3, 0, 0, 0], inputs saturating), the best
+    of ``rounds`` passes (a busy machine slows some passes, never speeds one up), of: a plain
     ``qpsolvers.solve_qp(H, F x, lb, ub, solver="daqp")`` on a precomputed condensed QP, a
     CVXPY-DPP re-solve (OSQP), and ``MPC.control`` for every back end in ``names``.
 
@@ -189,12 +190,15 @@ def baseline_times(names, n_states=150, horizon=30, seed=5):
           for _ in range(n_states)]
 
     def median(f):
-        ts = []
-        for x in xs:
-            t0 = time.perf_counter()
-            f(x)
-            ts.append(time.perf_counter() - t0)
-        return float(np.median(ts[20:])) * 1e6
+        best = np.inf
+        for _ in range(rounds):
+            ts = []
+            for x in xs:
+                t0 = time.perf_counter()
+                f(x)
+                ts.append(time.perf_counter() - t0)
+            best = min(best, float(np.median(ts[20:])))
+        return best * 1e6
 
     Sx, Su, _ = prediction_matrices(A, B, N)
     Qb = scipy.linalg.block_diag(*([Q] * (N - 1) + [P]))
@@ -276,19 +280,30 @@ def _forms(name):
     return ("condensed", "sparse") + (("cvxpy",) if name.startswith("cvxpy-") else ())
 
 
-def _bounded_row(model, Q, R, horizon, kw, name, form, loops, x_ref):
-    """One row of :func:`bounded_times`: back end ``name`` in ``form`` on the ``loops``."""
+def _bounded_row(model, Q, R, horizon, kw, name, form, loops, x_ref, rounds=3, budget=1.0):
+    """One row of :func:`bounded_times`: back end ``name`` in ``form`` on the ``loops``,
+    passed over ``rounds`` times while the passes so far took less than ``budget`` seconds;
+    each time statistic the best of the passes (the calls, and so the answers and the
+    failures, are the same in each: a busy machine slows a pass, never speeds one up)."""
     mpc = MPC(model, Q, R, horizon, -1.0, 1.0, solver=name, form=form, **kw)
-    cold, warm, dev, failures = [], [], 0.0, 0
-    for loop in loops:
-        mpc.reset()
-        for k, (x, u_ref) in enumerate(loop):
-            u = mpc.control(x, x_ref)
-            (warm if k else cold).append(mpc.solve_time * 1e6)
-            dev = max(dev, float(np.abs(u - u_ref).max()))
-        failures += sum(mpc.fallback_counts.values())
-    row = dict(solver=name, form=form, max_du=dev, failures=failures)
-    for key, t in (("cold", cold), ("warm", warm)):
-        row[f"{key}_median_us"] = float(np.median(t)) if t else float("nan")
-        row[f"{key}_p95_us"] = float(np.percentile(t, 95)) if t else float("nan")
+    row, spent = dict(solver=name, form=form), 0.0
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        cold, warm, dev, failures = [], [], 0.0, 0
+        for loop in loops:
+            mpc.reset()
+            for k, (x, u_ref) in enumerate(loop):
+                u = mpc.control(x, x_ref)
+                (warm if k else cold).append(mpc.solve_time * 1e6)
+                dev = max(dev, float(np.abs(u - u_ref).max()))
+            failures += sum(mpc.fallback_counts.values())
+        row.update(max_du=dev, failures=failures)
+        for key, t in (("cold", cold), ("warm", warm)):
+            for stat, value in (("median", np.median(t) if t else np.nan),
+                                ("p95", np.percentile(t, 95) if t else np.nan)):
+                field = f"{key}_{stat}_us"
+                row[field] = float(min(row[field], value) if field in row else value)
+        spent += time.perf_counter() - t0
+        if spent > budget:
+            break
     return row

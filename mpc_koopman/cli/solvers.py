@@ -79,7 +79,8 @@ def compare(args):
         rows = run_comparison(names, horizons, steps, np.random.default_rng(args.seed), bar,
                               lander=lander, x_goal=task.x_goal,
                               scenario=task.extra.get("solver_compare"))
-    ratios = baseline_times(names, n_states=60 if args.quick else 150)
+    ratios = baseline_times(names, n_states=60 if args.quick else 150,
+                            rounds=1 if args.quick else 3)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "solvers.json").write_text(json.dumps(
         dict(horizons=horizons, steps=steps, rows=rows, speed=ratios), indent=2))
