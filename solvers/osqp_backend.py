@@ -18,6 +18,7 @@ from .errors import SolverError
 __all__ = ["OSQPBackend", "osqp_setting_names"]
 
 _S = osqp.SolverStatus
+_SOLVED = int(_S.OSQP_SOLVED)
 _ERRORS = osqp.ext_builtin.osqp_error_type  # OSQP's setup error codes
 # Settings OSQP's Python interface takes besides the attributes of its settings struct.
 _EXTRA = {"solver_type", "cg_preconditioner"}
@@ -71,6 +72,7 @@ class OSQPBackend(QPBackend):
         settings = dict(verbose=False, eps_abs=1e-5, eps_rel=1e-5, polishing=True,
                         warm_starting=True, max_iter=20000)
         settings.update(self._translated("osqp"))
+        self._polishing = bool(settings["polishing"])
         self._solver = osqp.OSQP()
         try:
             self._solver.setup(sp.triu(sp.csc_matrix(P), format="csc"), q, self._A, self._l,
@@ -96,4 +98,10 @@ class OSQPBackend(QPBackend):
 
     def _solve(self):
         res = self._solver.solve(raise_error=False)
-        return res.x, int(res.info.status_val), res.info.iter
+        status = int(res.info.status_val)
+        if status == _SOLVED and res.info.status_polish < 0 and self._polishing:
+            # a failed polish leaves the ADMM iterate, "solved" only at OSQP's tolerance
+            # relative to the largest of |P x|, |q|, |A'y|: 0.1 off on the lander's soft
+            # state box (exact penalty, weight 1e3), from a cold start
+            status = int(_S.OSQP_SOLVED_INACCURATE)
+        return res.x, status, res.info.iter

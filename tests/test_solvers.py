@@ -57,6 +57,31 @@ def test_equality_row(name, sparse, rng):
     np.testing.assert_allclose(res.x, z_star, atol=tol(name))
 
 
+def drift_qp(N=10, d=1e-5):
+    """z = (x_1..x_N, v_0..v_{N-1}), min sum x_t^2 + 0.1 v_t^2 s.t. x_{t+1} = x_t + v_t + d
+    (x_0 = 0) as equality rows, 0 <= v_t <= 1: a drift that any input only adds to, so
+    v* = 0, x*_t = t d. (The sparse MPC's dynamics rows carry such small offsets d.)"""
+    P = sp.diags(np.r_[np.full(N, 2.0), np.full(N, 0.2)], format="csc")
+    A = sp.hstack([sp.eye(N) - sp.eye(N, k=-1), -sp.eye(N)], format="csc")
+    lb, ub = np.r_[np.full(N, -np.inf), np.zeros(N)], np.r_[np.full(N, np.inf), np.ones(N)]
+    return P, np.zeros(2 * N), A, np.full(N, d), lb, ub, np.r_[d * np.arange(1, N + 1), np.zeros(N)]
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+@pytest.mark.parametrize("sparse", [False, True], ids=["dense", "sparse"])
+def test_equality_rows_with_tiny_right_hand_sides(name, sparse):
+    # (HiGHS's QP solver rounds its starting point's entries below 1e-4 to zero: without
+    # the user scaling of qpsolvers_backend it ended in a solve error here)
+    P, q, A, b, lb, ub, z_star = drift_qp()
+    if not sparse:
+        P, A = P.toarray(), A.toarray()
+    qp = solvers.get(name)
+    qp.setup(P, q, A, b, b, lb, ub)
+    res = qp.solve()
+    assert res.status is Status.SOLVED
+    np.testing.assert_allclose(res.x, z_star, atol=tol(name))
+
+
 @pytest.mark.parametrize("name", BACKENDS)
 def test_update_equals_a_fresh_setup_and_warm_equals_cold(name, rng):
     P, q, lb, ub = box_qp(rng)
@@ -325,3 +350,17 @@ def test_huge_finite_vectors_are_checked_without_a_warning(name):
         qp.update(q=np.array([1e200, -1e200]))
         with pytest.raises(solvers.NonFiniteDataError):
             qp.update(q=np.array([np.inf, 0.0]))
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_an_iteration_cap_is_a_status_not_a_warning(name, rng):
+    # cvxpy warned "Solution may be inaccurate" at a capped solve; the status says it
+    M = rng.standard_normal((20, 20))
+    qp = solvers.get(name, max_iter=2)
+    qp.setup(sp.csc_matrix(M @ M.T + np.eye(20)), rng.standard_normal(20),
+             sp.csc_matrix(rng.standard_normal((30, 20))), -np.ones(30), np.ones(30))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        res = qp.solve()
+    assert res.status.ok or res.status in (Status.MAX_ITER, Status.SOLVED_INACCURATE,
+                                           Status.ERROR)
