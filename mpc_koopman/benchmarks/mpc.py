@@ -61,7 +61,9 @@ def layer_times(n_states=150, rounds=5):
     :func:`.solver_compare.baseline_times`), through each layer in turn, best of ``rounds``:
     ``daqp.Model`` itself on the condensed QP (``update(f=q)``, ``solve()``), the back end
     (``update(q=q)``, ``solve()``), the formulation (``update(x)``, ``solve()``: the shortcut
-    tried, the vectors formed) and ``MPC.control``; and DAQP's median iterations."""
+    tried, the vectors formed) and ``MPC.control``; between the first two, the step's
+    arithmetic alone on ``daqp.Model`` (the shortcut's test, the vectors, the solve, u_0:
+    the least any layering could cost); and DAQP's median iterations."""
     import daqp
 
     rng = np.random.default_rng(5)
@@ -81,12 +83,40 @@ def layer_times(n_states=150, rounds=5):
         qs.append(form.vectors()["q"].copy())
         mpc.control(x, x_ref)
         iterations.append(mpc.iterations)
-    raw = daqp.Model()
-    raw.setup(form.H, qs[0], np.zeros((0, form.n)), form.ub.copy(), form.lb.copy(),
-              np.zeros(form.n, dtype=np.int32))
+
+    def daqp_model():
+        m = daqp.Model()
+        m.setup(form.H, qs[0], np.zeros((0, form.n)), form.ub.copy(), form.lb.copy(),
+                np.zeros(form.n, dtype=np.int32))
+        return m
+
+    raw, bare = daqp_model(), daqp_model()
+    minus_Kc, kd, F, gd, u_ss, nu = -form.Kc, form.kd, form.F, form.gd, form.u_ss, 2
+    lb, ub = form.lb.copy(), form.ub.copy()
+    box0 = list(zip(lb[:nu].tolist(), ub[:nu].tolist()))
+    q_buffer = np.empty(form.n)
+
+    def arithmetic(x):
+        """The step's arithmetic alone on ``daqp.Model``: no check, no layer."""
+        e0 = x - x_ref
+        v = np.dot(minus_Kc, e0)
+        v -= kd
+        if all(lo <= a <= hi for a, (lo, hi) in zip(v[:nu].tolist(), box0)):
+            if (v >= lb).all() and (v <= ub).all():
+                return u_ss + v[:nu]
+        np.dot(F, e0, out=q_buffer)
+        np.add(q_buffer, gd, out=q_buffer)
+        bare.update(f=q_buffer)
+        return u_ss + bare.solve()[0][:nu]
+
+    checked, _ = fresh()
+    for x in xs:  # (the arithmetic is the step's: the same answers)
+        if not np.allclose(arithmetic(x), checked.control(x, x_ref), rtol=0.0, atol=1e-8):
+            raise AssertionError(f"layer_times: the bare arithmetic answers otherwise at {x}")
     backend = fresh()[1].backend
     mpc, form = fresh()
     calls = {"daqp.Model": (lambda q: (raw.update(f=q), raw.solve()), qs),
+             "arithmetic": (arithmetic, xs),
              "back end": (lambda q: (backend.update(q=q), backend.solve()), qs),
              "formulation": (lambda x: (form.update(x), form.solve()), xs),
              "MPC.control": (lambda x: mpc.control(x, x_ref), xs)}
