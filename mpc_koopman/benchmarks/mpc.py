@@ -26,7 +26,16 @@ from ..lqr import LQRController
 from ..mpc import MPC
 from ..shared import SharedController
 from ..validation import as_vector
-from .solver_compare import LANDER, LANDER_BOX, Q, R, baseline_times, bounded_times, lander_like
+from .solver_compare import (
+    LANDER,
+    LANDER_BOX,
+    Q,
+    R,
+    baseline_times,
+    best_median_us,
+    bounded_times,
+    lander_like,
+)
 
 
 def step_overhead(rounds=5, calls=20000):
@@ -120,17 +129,7 @@ def layer_times(n_states=150, rounds=5):
              "back end": (lambda q: (backend.update(q=q), backend.solve()), qs),
              "formulation": (lambda x: (form.update(x), form.solve()), xs),
              "MPC.control": (lambda x: mpc.control(x, x_ref), xs)}
-    out = {}
-    for name, (call, items) in calls.items():
-        best = np.inf
-        for _ in range(rounds):
-            times = []
-            for item in items:
-                t0 = time.perf_counter()
-                call(item)
-                times.append(time.perf_counter() - t0)
-            best = min(best, float(np.median(times[20:])))
-        out[name] = best * 1e6
+    out = {name: best_median_us(call, items, rounds) for name, (call, items) in calls.items()}
     return out, float(np.median(iterations))
 
 

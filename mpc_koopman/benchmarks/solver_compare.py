@@ -37,7 +37,7 @@ from ..mpc.condensed import prediction_matrices
 from ..validation import as_array, as_vector
 
 __all__ = ["lander_like", "problems", "run_comparison", "baseline_times", "bounded_times",
-           "LANDER_BOX"]
+           "best_median_us", "LANDER_BOX"]
 
 REFERENCE = "cvxpy-clarabel"
 REFERENCE_OPTIONS = {"tol": 1e-10}
@@ -164,6 +164,20 @@ def run_comparison(names, horizons, steps, rng, progress=None, lander=None, x_go
     return rows
 
 
+def best_median_us(call, items, rounds):
+    """Microseconds per ``call(item)``: the median over ``items`` (the first 20 left out, a
+    warm-up), the best of ``rounds`` passes."""
+    best = np.inf
+    for _ in range(rounds):
+        times = []
+        for item in items:
+            t0 = time.perf_counter()
+            call(item)
+            times.append(time.perf_counter() - t0)
+        best = min(best, float(np.median(times[20:])))
+    return best * 1e6
+
+
 def baseline_times(names, n_states=150, horizon=30, seed=5, rounds=3):
     """The issue's speed ratios, measured in this process on the 6-state, 2-input model.
 
@@ -190,15 +204,7 @@ def baseline_times(names, n_states=150, horizon=30, seed=5, rounds=3):
           for _ in range(n_states)]
 
     def median(f):
-        best = np.inf
-        for _ in range(rounds):
-            ts = []
-            for x in xs:
-                t0 = time.perf_counter()
-                f(x)
-                ts.append(time.perf_counter() - t0)
-            best = min(best, float(np.median(ts[20:])))
-        return best * 1e6
+        return best_median_us(f, xs, rounds)
 
     Sx, Su, _ = prediction_matrices(A, B, N)
     Qb = scipy.linalg.block_diag(*([Q] * (N - 1) + [P]))
