@@ -283,7 +283,8 @@ class QPBackend(ABC):
         Raises
         ------
         SolverUsageError
-            Before :meth:`setup`.
+            Before :meth:`setup`; a bound of another shape than at setup (nothing is
+            changed then).
         NonFiniteDataError
             A non-finite ``q`` or a NaN bound (crossed bounds are no error: see :meth:`solve`).
         """
@@ -299,9 +300,14 @@ class QPBackend(ABC):
         # solver (OSQP refuses them silently, DAQP and ProxQP report "solved", DAQP's
         # workspace is broken afterwards); it keeps the last valid problem until they uncross.
         kept = self._kept
-        for key, v in (("l", l), ("u", u), ("lb", lb), ("ub", ub)):
-            if v is not None:
-                kept[key][:] = v
+        given = {key: np.asarray(v, dtype=float)
+                 for key, v in (("l", l), ("u", u), ("lb", lb), ("ub", ub)) if v is not None}
+        for key, v in given.items():  # (all checked before any is kept)
+            if v.shape != kept[key].shape:
+                raise SolverUsageError(f"{self.name}: {key} must have shape "
+                                       f"{kept[key].shape}, got {v.shape}")
+        for key, v in given.items():
+            kept[key][:] = v
         if l is not None or u is not None:  # (a pair not given has not changed)
             self._rows_cross = bool((kept["l"] > kept["u"]).any())
         if lb is not None or ub is not None:

@@ -36,10 +36,11 @@ Three solvers need more than their settings on hard problems (the state-bounded 
   does not pass is ``SOLVED_INACCURATE``.
 
 The check (:func:`_kkt_errors`, about 0.1 ms at 420 variables): the largest violation of a
-constraint relative to 1 + the largest of |x|, |G x|, |h|, |A x|, |b|, and the dual residual
-|P x + q + G'z + A'y + z_box|, the multipliers of the wrong sign and the complementarity
-(multiplier times slack) relative to 1 + the largest term of the dual residual (times the
-primal scale for the complementarity), of the answer and the multipliers qpsolvers returns;
+constraint, each relative to 1 + the larger of its bound and its row's value, and the dual
+residual |P x + q + G'z + A'y + z_box|, the multipliers of the wrong sign and the
+complementarity (multiplier times slack) relative to 1 + the largest term of the dual
+residual (times 1 + the largest of |x|, |G x|, |h|, |A x|, |b| for the complementarity), of
+the answer and the multipliers qpsolvers returns;
 both within :data:`_CHECKED` is a verified solution. (A polished OSQP answer is at 1e-12
 there, an ADMM iterate at 1e-7 to 1e-5.)
 """
@@ -170,8 +171,10 @@ class QpsolversBackend(QPBackend):
         )
         t0 = time.perf_counter()
         try:
-            sol = qpsolvers.solve_problem(problem, self.solver, initvals=self._x0,
-                                          **self._kwargs)
+            with warnings.catch_warnings():  # (qpsolvers' "... exited with status": a status)
+                warnings.simplefilter("ignore")
+                sol = qpsolvers.solve_problem(problem, self.solver, initvals=self._x0,
+                                              **self._kwargs)
         except Exception:  # a third-party solver may raise anything; that is a status
             return None, False, -1
         raw = bool(sol.found) and sol.x is not None
@@ -215,9 +218,13 @@ def _kkt_errors(backend, sol, h, b, lb, ub):
     Px, Gx, Ax = backend._P @ x, backend._G @ x, backend._A_eq @ x
     fl, fu = backend._finite_lb, backend._finite_ub
     slack, x_lb, ub_x = h - Gx, x[fl] - lb[fl], ub[fu] - x[fu]
+    # each row's violation relative to its own size (a large bound of another row, inactive,
+    # must not hide it: one relative to the largest entry called an infeasible problem solved)
     violation = np.concatenate([-slack, np.abs(Ax - b), -x_lb, -ub_x])
+    size = 1.0 + np.maximum(np.abs(np.concatenate([h, b, lb[fl], ub[fu]])),
+                            np.abs(np.concatenate([Gx, Ax, x[fl], x[fu]])))
+    primal = float(max(0.0, (violation / size).max(initial=0.0)))
     scale_p = 1.0 + np.abs(np.concatenate([x, Gx, h, Ax, b])).max()
-    primal = float(max(0.0, violation.max(initial=0.0)) / scale_p)
     z, y, z_box = sol.z, sol.y, sol.z_box
     if any(v is None for v in (z, y, z_box)) or (len(z), len(y), len(z_box)) != (
             len(h), len(b), len(x)):

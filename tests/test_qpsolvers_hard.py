@@ -140,3 +140,14 @@ def test_proxqp_tells_an_infeasible_problem_apart():
     res = qp.solve()
     assert res.status is Status.SOLVED
     np.testing.assert_allclose(res.x, [-1.0, 1.0], atol=tol("qpsolvers:proxqp"))
+
+
+@pytest.mark.skipif("qpsolvers:proxqp" not in NAMES, reason="ProxQP is not installed")
+@pytest.mark.parametrize("big", [1e3, 1e6, 1e10])
+def test_a_large_bound_elsewhere_does_not_hide_infeasibility(big):
+    """z_0 >= 1 and z_0 <= -1, and a row z_1 <= ``big`` that is never active: the violation
+    of 1 is measured against its own rows, not against ``big`` (which called it solved)."""
+    qp = solvers.get("qpsolvers:proxqp")
+    qp.setup(np.eye(2), np.zeros(2), np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0]]),
+             np.array([1.0, -np.inf, -np.inf]), np.array([np.inf, -1.0, big]))
+    assert qp.solve().status is Status.INFEASIBLE

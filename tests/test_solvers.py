@@ -354,13 +354,31 @@ def test_huge_finite_vectors_are_checked_without_a_warning(name):
 
 @pytest.mark.parametrize("name", BACKENDS)
 def test_an_iteration_cap_is_a_status_not_a_warning(name, rng):
-    # cvxpy warned "Solution may be inaccurate" at a capped solve; the status says it
+    # cvxpy ("Solution may be inaccurate") and qpsolvers ("OSQP exited with status ...")
+    # warned at a capped solve; the status says it
     M = rng.standard_normal((20, 20))
     qp = solvers.get(name, max_iter=2)
     qp.setup(sp.csc_matrix(M @ M.T + np.eye(20)), rng.standard_normal(20),
              sp.csc_matrix(rng.standard_normal((30, 20))), -np.ones(30), np.ones(30))
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         res = qp.solve()
-    assert res.status.ok or res.status in (Status.MAX_ITER, Status.SOLVED_INACCURATE,
-                                           Status.ERROR)
+    assert not caught, [str(w.message) for w in caught]
+    allowed = {Status.MAX_ITER, Status.SOLVED_INACCURATE}
+    if name.startswith("qpsolvers:"):  # (qpsolvers says found or not: ERROR when not)
+        allowed.add(Status.ERROR)
+    assert res.status.ok or res.status in allowed
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_an_update_of_the_wrong_shape_changes_nothing(name):
+    # l written before u's shape was found wrong once left crossed bounds unseen
+    qp = solvers.get(name)
+    qp.setup(np.eye(2), np.array([1.0, -1.0]), np.ones((1, 2)), np.array([-1.0]),
+             np.array([1.0]), -np.ones(2), np.ones(2))
+    with pytest.raises(solvers.SolverUsageError, match="u must have shape"):
+        qp.update(l=np.array([5.0]), u=np.array([1.0, 2.0]))
+    qp.update(lb=-2.0 * np.ones(2))
+    res = qp.solve()
+    assert res.status.ok
+    np.testing.assert_allclose(res.x, [-1.0, 1.0], atol=tol(name))
