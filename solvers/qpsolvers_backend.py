@@ -13,7 +13,7 @@ a solve); a solver outside that table refuses ``tol`` and ``max_iter`` and ignor
 built (HiGHS, which refuses a value only by a status that qpsolvers ignores, on its options
 first), so a value the solver refuses is a :class:`~solvers.errors.SettingError` then.
 
-Three solvers need more than their settings on hard problems (the state-bounded MPC of
+Four solvers need more than their defaults on hard problems (the state-bounded MPC of
 ``mpc-koopman bench mpc``: soft state bounds, an exact penalty of weight 1e3):
 
 * ProxQP's test of primal infeasibility (its ``eps_primal_inf``, 1e-4, which qpsolvers'
@@ -30,6 +30,16 @@ Three solvers need more than their settings on hard problems (the state-bounded 
   objective, by 2**:data:`_HIGHS_SCALE` both (the Hessian unchanged), moves that threshold
   to 1e-4 / 2**14 = 6e-9 in the problem's units; the feasibility tolerances (HiGHS's
   defaults, ``tol`` or native values) are scaled with it so that they keep their meaning.
+* SCS stops on residuals relative to the problem's data: the dual one to eps_rel times the
+  largest of |P x|, |A'y| and |c| (1e3 there, the slack weight), the gap to eps_rel times
+  |objective| (1e4). With eps_rel = 1e-7 it reported "solved" (its own status, which
+  qpsolvers passes on as found) with a dual residual of 1e-4, which on the late inputs
+  (cost curvature 2 R = 0.2, little effect on the states) is an error of up to 4e-3; no
+  threshold on its residuals, or on the check below, told those answers from the right ones
+  (the error follows the problem's conditioning, not the residual). So SCS runs here with
+  an absolute tolerance, eps_abs = 1e-8 and eps_rel = 1e-10 (on 204 such problems, all
+  within 8e-5 of the reference, and about 15 % more iterations). An answer that stops at
+  the iteration cap is SCS's "solved (inaccurate)", not found: an error.
 * OSQP stops on a dual residual relative to the largest of |P x|, |q| and |A'y| (there
   1e3 and more): up to 1e-2. When its polishing then fails OSQP reports the ADMM iterate
   as solved, up to 0.2 from the solution. Its answers are checked (below) and one that
@@ -63,7 +73,9 @@ _HIGHS_SCALE = 14
 # iteration caps where the solver's own let a solve run for minutes.
 _DEFAULTS = {
     "osqp": {"eps_abs": 1e-5, "eps_rel": 1e-5, "polishing": True, "max_iter": 20000},
-    "scs": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 20000},
+    # SCS: see the module docstring (a relative 1e-7 let 14 % of the hard problems' answers,
+    # reported solved, lie up to 4e-3 off)
+    "scs": {"eps_abs": 1e-8, "eps_rel": 1e-10, "max_iters": 20000},
     "proxqp": {"eps_abs": 1e-9, "eps_rel": 0.0, "max_iter": 100,
                "primal_infeasibility_solving": True},
     "highs": {"output_flag": False, "qp_iteration_limit": 10000,

@@ -64,7 +64,9 @@ STARTS = {
     "all-three": [17.953864752605497, 8.572475401390006, 0.3415146131590043,
                   0.9798682052117059, -1.8614383937534527, 0.5441195274479645],
 }
-HARD = ["qpsolvers:proxqp", "qpsolvers:highs", "qpsolvers:osqp", "osqp"]
+# (SCS reported answers up to 1e-3 off solved on two of these states at eps_rel = 1e-7,
+# relative to the slack weight 1e3: solvers/qpsolvers_backend.py)
+HARD = ["qpsolvers:proxqp", "qpsolvers:highs", "qpsolvers:osqp", "osqp", "qpsolvers:scs"]
 #: those that must solve the problems (OSQP may answer SOLVED_INACCURATE: ADMM's accuracy)
 MUST_SOLVE = {"qpsolvers:proxqp", "qpsolvers:highs"}
 

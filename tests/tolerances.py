@@ -10,7 +10,8 @@ up to a power of ten:
   through qpsolvers (100 iterations) 1e-4;
 * interior point (Clarabel, PIQP) at 1e-8: a degenerate optimum (a rate limit and the input
   box binding together) costs them about the square root of their tolerance: 1e-3;
-* ADMM: OSQP at 1e-5 1e-3 (where polishing fails), SCS and cvxpy's OSQP (1e-7) 1e-4.
+* ADMM: OSQP at 1e-5 1e-3 (where polishing fails), SCS (1e-8 absolute) and cvxpy's OSQP
+  (1e-7) 1e-4.
 
 The reference of the agreement tests is the cvxpy formulation solved by Clarabel at 1e-12
 (:data:`REFERENCE`), within :data:`REFERENCE_TOL` of the exact answer; :func:`tol` adds that.

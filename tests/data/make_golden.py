@@ -179,7 +179,9 @@ def reference_plan(p):
     return u.value
 
 
-def make_mpc():
+def make_mpc(only=None):
+    """The MPC golden file; with ``only`` (back-end names), those back ends' entries remade
+    and every other entry kept as it is (a change of one back end's settings)."""
     import warnings
 
     import clarabel
@@ -191,10 +193,14 @@ def make_mpc():
     out = {"versions": {"numpy": np.__version__, "scipy": scipy.__version__,
                         "cvxpy": cvxpy.__version__, "clarabel": clarabel.__version__},
            "horizon": HORIZON, "problems": {}}
+    kept = json.loads((HERE / "golden_mpc.json").read_text()) if only else None
+    if kept:
+        out["versions"], out["horizon"] = kept["versions"], kept["horizon"]
     for name, p in mpc_problems().items():
         ref = reference_plan(p)
-        entry = {"reference_u_plan": ref.tolist(), "backends": {}}
-        for solver in solvers.available():
+        entry = kept["problems"][name] if kept else {"reference_u_plan": ref.tolist(),
+                                                     "backends": {}}
+        for solver in only or solvers.available():
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 u, plan, status, form = mpc_plan(p, solver)
@@ -210,6 +216,11 @@ def make_mpc():
 MAKERS = {"study": make_study, "edmd": make_edmd, "mpc": make_mpc}
 
 if __name__ == "__main__":
-    for what in sys.argv[1:] or MAKERS:
-        MAKERS[what]()
-        print(f"wrote the {what} golden files under {HERE}")
+    args = sys.argv[1:]
+    if args[:1] == ["mpc"] and len(args) > 1:  # make_golden.py mpc NAME [NAME ...]
+        make_mpc(only=args[1:])
+        print(f"wrote the mpc golden entries of {', '.join(args[1:])} under {HERE}")
+    else:
+        for what in args or MAKERS:
+            MAKERS[what]()
+            print(f"wrote the {what} golden files under {HERE}")
