@@ -11,8 +11,8 @@ See :mod:`solvers.base` for the problem form and the interface, :mod:`solvers.re
 for the names.
 """
 
-from .base import INF, QPBackend, QPResult, Status
-from .errors import (
+from solvers.base import INF, QPBackend, QPResult, Status
+from solvers.errors import (
     NonFiniteDataError,
     SettingError,
     SolverError,
@@ -20,7 +20,7 @@ from .errors import (
     SolverNotFound,
     SolverUsageError,
 )
-from .registry import available, get
+from solvers.registry import available, get
 
 __all__ = ["available", "get", "QPBackend", "QPResult", "Status", "INF", "SolverException",
            "SolverNotFound", "SolverError", "SolverUsageError", "NonFiniteDataError",

@@ -19,18 +19,15 @@ Bounds updated to cross (l > u or lb > ub) are not handed to the solver: ``solve
 import copy
 import difflib
 import enum
-import functools
-import inspect
 import math
 import numbers
-import re
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import NonFiniteDataError, SettingError, SolverUsageError
+from solvers.errors import NonFiniteDataError, SettingError, SolverUsageError
 
 __all__ = ["Status", "QPResult", "QPBackend", "INF", "MAX_ITER_LIMIT", "GENERIC_SETTINGS"]
 
@@ -499,42 +496,6 @@ def refused(backend, key, value, default):
 def public_attributes(obj):
     """The names of the public, non-callable attributes of a settings object."""
     return {a for a in dir(obj) if not a.startswith("_") and not callable(getattr(obj, a))}
-
-
-@functools.cache
-def setting_names(solver):
-    """The native settings ``solver`` takes through qpsolvers or cvxpy (and their ``verbose``),
-    or None when the solver cannot list them (SCS, and solvers this module does not know)."""
-    if solver == "osqp":
-        from .osqp_backend import osqp_setting_names
-
-        names = osqp_setting_names()
-    elif solver == "daqp":
-        import daqp
-
-        taken = {"H", "f", "A", "bupper", "blower", "sense", "primal_start"}
-        names = set(inspect.signature(daqp.solve).parameters) - taken
-    elif solver == "piqp":
-        from .piqp_backend import piqp_setting_names
-
-        names = piqp_setting_names() | {"backend"}
-    elif solver == "proxqp":
-        import proxsuite
-
-        # the keywords of proxsuite's one-shot solve, as its signature in the docstring says
-        doc = proxsuite.proxqp.dense.solve.__doc__
-        names = set(re.findall(r"(\w+): [^=,]+ = ", doc)) - {"x", "y", "z"} | {"backend"}
-    elif solver == "clarabel":
-        import clarabel
-
-        names = public_attributes(clarabel.DefaultSettings())
-    elif solver == "highs":
-        import highspy
-
-        names = public_attributes(highspy.HighsOptions())
-    else:
-        return None
-    return frozenset(names) | {"verbose"}
 
 
 def _bounds(v, n, default, name):

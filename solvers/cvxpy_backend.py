@@ -16,7 +16,8 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from .base import QPBackend, Status, map_status, setting_names, try_settings
+from solvers.base import QPBackend, Status, map_status, try_settings
+from solvers.wrapped import setting_names
 
 __all__ = ["CvxpyBackend", "DEFAULT_OPTIONS", "raw_status"]
 
@@ -76,7 +77,7 @@ class CvxpyBackend(QPBackend):
     def _check_values(self, native):
         native = {k: v for k, v in native.items() if k != "verbose"}
         if self.solver == "OSQP":
-            from .osqp_backend import check_osqp_values
+            from solvers.osqp_backend import check_osqp_values
 
             check_osqp_values(self.name, native)
         else:

@@ -19,7 +19,7 @@ import functools
 import daqp
 import numpy as np
 
-from .base import INF, QPBackend, Status, dense, refused
+from solvers.base import INF, QPBackend, Status, dense, refused
 
 __all__ = ["DAQPBackend"]
 

@@ -12,8 +12,8 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from .base import QPBackend, Status, try_settings
-from .errors import SolverError
+from solvers.base import QPBackend, Status, try_settings
+from solvers.errors import SolverError
 
 __all__ = ["OSQPBackend", "osqp_setting_names"]
 

@@ -6,7 +6,7 @@ import numpy as np
 import piqp
 import scipy.sparse as sp
 
-from .base import QPBackend, Status, dense, public_attributes, try_settings
+from solvers.base import QPBackend, Status, dense, public_attributes, try_settings
 
 __all__ = ["PIQPBackend"]
 

@@ -17,7 +17,7 @@ import functools
 
 import proxsuite
 
-from .base import QPBackend, Status, dense, public_attributes, try_settings
+from solvers.base import QPBackend, Status, dense, public_attributes, try_settings
 
 __all__ = ["ProxQPBackend"]
 

@@ -62,8 +62,9 @@ import numpy as np
 import qpsolvers
 import scipy.sparse as sp
 
-from .base import GENERIC, QPBackend, Status, brief, dense, setting_names, with_inf
-from .errors import SettingError
+from solvers.base import GENERIC, QPBackend, Status, brief, dense, with_inf
+from solvers.errors import SettingError
+from solvers.wrapped import setting_names
 
 __all__ = ["QpsolversBackend", "GENERIC"]
 

@@ -10,7 +10,7 @@ import difflib
 import importlib
 import importlib.util
 
-from .errors import SolverNotFound
+from solvers.errors import SolverNotFound
 
 __all__ = ["available", "get", "BACKENDS"]
 
@@ -92,7 +92,7 @@ def get(name, **settings):
         raise SolverNotFound(f"QP back end {name[:60]!r} is not available{hint}. "
                              f"Installed: {', '.join(names) or 'none'}")
     if name.startswith(QPSOLVERS_PREFIX):
-        from .qpsolvers_backend import QpsolversBackend
+        from solvers.qpsolvers_backend import QpsolversBackend
 
         return QpsolversBackend(name[len(QPSOLVERS_PREFIX):], **settings)
     module, cls, _, args, _ = BACKENDS[name]

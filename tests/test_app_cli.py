@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from mpc_koopman.cli import build_parser, main
-from mpc_koopman.demonstrations import pilot_demonstrations
-from mpc_koopman.linear_model import LinearModel
+from mpc_koopman.models.linear import LinearModel
+from mpc_koopman.rollout.demonstrations import pilot_demonstrations
 from mpc_koopman.study import StudyConfig, TrialRecord, trial_path
 from mpc_koopman.study.runner import fit_group_model
 from scenarios.lunar_lander import make_task

@@ -9,8 +9,8 @@ import pytest
 from mpc_koopman.app.inputs import InputConfig, Joysticks, Keyboard, UserInput
 from mpc_koopman.app.loop import App, Stop, fly
 from mpc_koopman.cli import main
-from mpc_koopman.errors import ArgumentError
-from mpc_koopman.gating import get as get_gate
+from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.shared.gates import get as get_gate
 from mpc_koopman.study import TrialRecord
 from scenarios.lunar_lander import make_task
 

@@ -9,7 +9,7 @@ from mpc_koopman import gating
 from mpc_koopman.app.inputs import InputConfig, UserInput
 from mpc_koopman.app.loop import App
 from mpc_koopman.app.overlay import BLOCKED, OPTIMAL, PASSED, REPLACED, USER, decide
-from mpc_koopman.errors import ArgumentError
+from mpc_koopman.core.errors import ArgumentError
 from scenarios.lunar_lander import make_task
 from scenarios.lunar_lander.constants import SCALE
 from scenarios.lunar_lander.render import GOAL_COLOUR, HULL_FILL, SKY, to_pixels

@@ -13,7 +13,7 @@ from mpc_koopman.app.inputs import InputConfig, UserInput
 from mpc_koopman.app.loop import App
 from mpc_koopman.app.scene import ArrayScene, scene_renderer
 from mpc_koopman.cli import load_scenario, main, scenario_names
-from mpc_koopman.errors import ArgumentError
+from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.study import TrialRecord
 
 SENTINEL = (1, 2, 3)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mpc_koopman.cli import main
-from mpc_koopman.linear_model import LinearModel
+from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.study import TrialRecord, paradigm_order
 from mpc_koopman.study.analysis import load_trials, trial_rows
 from scenarios.lunar_lander import make_task

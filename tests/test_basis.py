@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from mpc_koopman import basis
-from mpc_koopman.errors import DimensionError, NotFittedError, UnknownNameError
+from mpc_koopman.core.errors import DimensionError, NotFittedError, UnknownNameError
 
 D = 4
 

@@ -10,7 +10,7 @@ import pytest
 
 from mpc_koopman.app.inputs import InputConfig
 from mpc_koopman.cli import build_parser, main, scenario_names
-from mpc_koopman.errors import ArgumentError
+from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.study import TrialRecord
 from scenarios.cartpole import make_task
 

@@ -11,7 +11,7 @@ import pytest
 from gymnasium.error import ResetNeeded
 from gymnasium.utils.env_checker import check_env, data_equivalence
 
-from mpc_koopman.errors import ArgumentError, DimensionError
+from mpc_koopman.core.errors import ArgumentError, DimensionError
 from scenarios.cartpole import ENV_ID, SWING_UP_ENV_ID, CartPole, EpisodeEnded
 from scenarios.cartpole.constants import DT, GOAL_X, STOP_X, THETA_LIMIT, X_LIMIT
 

@@ -19,7 +19,7 @@ import math
 import numpy as np
 import pytest
 
-from mpc_koopman.errors import ArgumentError
+from mpc_koopman.core.errors import ArgumentError
 from scenarios.cartpole import CartPole
 from scenarios.cartpole.constants import DT, FORCE_MAG, POLE_HALF_LENGTH, STOP_X
 from scenarios.cartpole.physics import CartPolePhysics

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import scenarios.cartpole_swingup
-from mpc_koopman.errors import ArgumentError
+from mpc_koopman.core.errors import ArgumentError
 from scenarios.cartpole import BalancePilot, SuccessTest, SwingUpPilot, make_task
 from scenarios.cartpole.constants import GOAL_X, TASKS
 from scenarios.cartpole.pilot import linearised

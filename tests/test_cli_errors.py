@@ -18,7 +18,7 @@ from mpc_koopman.cli import build_parser, main
 from mpc_koopman.cli import options as opt
 from mpc_koopman.cli.session import model_spec
 from mpc_koopman.cli.solvers import horizon_list
-from mpc_koopman.errors import MPCKoopmanError
+from mpc_koopman.core.errors import MPCKoopmanError
 from tests import tally
 
 #: Arguments each command needs besides the one under test ({out}: the output folder,

@@ -4,9 +4,9 @@ generates them from its estimators.
 Every registered name gets the same battery; a new gate, basis, back end or scenario is covered
 by registering it (nothing here lists names):
 
-- gates: every name of :func:`mpc_koopman.gating.names`, built with its defaults, raw and
+- gates: every name of :func:`mpc_koopman.shared.gates.names`, built with its defaults, raw and
   through the lander's dead zones;
-- bases: every name of :func:`mpc_koopman.basis.names`, built by :func:`mpc_koopman.basis.get`;
+- bases: every name of :func:`mpc_koopman.models.basis.names`, built by :func:`mpc_koopman.models.basis.get`;
 - QP back ends: every name of :func:`solvers.available`;
 - controllers: :class:`~mpc_koopman.LQRController` and :class:`~mpc_koopman.MPC` on every back
   end of :func:`solvers.available`;
@@ -41,8 +41,8 @@ from gymnasium.utils.env_checker import check_env, data_equivalence
 import scenarios
 import solvers
 from mpc_koopman import EDMD, MPC, LinearModel, LQRController, Status, basis, gating
-from mpc_koopman.errors import NotFittedError
-from mpc_koopman.task import Task
+from mpc_koopman.core.errors import NotFittedError
+from mpc_koopman.core.task import Task
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -234,7 +234,7 @@ GATE_CHECKS = [
     check_gate_agreement_compares_effective_signs,
     check_gate_rule_promise,
 ]
-# The state gates (mpc_koopman.safety) need a model and a state: their battery is in
+# The state gates (mpc_koopman.shared.safety) need a model and a state: their battery is in
 # tests/test_safety.py, generated from the same registry.
 GATE_CASES = [f"{name}@{variant}" for name in gating.names(needs_state=False)
               for variant in GATE_VARIANTS]

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from mpc_koopman import LinearModel, lqr
-from mpc_koopman.demonstrations import pilot_demonstrations, pilot_model
+from mpc_koopman.rollout.demonstrations import pilot_demonstrations, pilot_model
 from scenarios.lunar_lander import make_task
 
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from mpc_koopman import EDMD, RankDeficiencyWarning, basis
-from mpc_koopman.errors import DimensionError
+from mpc_koopman.core.errors import DimensionError
 
 from .conftest import random_affine_system, simulate_episodes
 
@@ -73,7 +73,7 @@ def test_polynomial_recovers_polynomial_system(rng):
 
 @pytest.mark.parametrize("spec", ["linear", "poly:degree=2", "rbf:n_centers=8,kind=gauss"])
 def test_chunked_accumulation_equals_one_lstsq(spec, rng, monkeypatch):
-    from mpc_koopman import edmd
+    from mpc_koopman.models import edmd
 
     monkeypatch.setattr(edmd, "CHUNK_ROWS", 7)  # force many chunks and chunk boundaries
     eps = [(rng.standard_normal((41, 3)), rng.standard_normal((40, 1))) for _ in range(3)]

@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 from mpc_koopman import LQRController, gating
-from mpc_koopman.demonstrations import pilot_model
-from mpc_koopman.errors import ArgumentError
+from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.pilots import make_population
 from mpc_koopman.rollout import Fleet, Flight, TrialRecord, fly
 from mpc_koopman.rollout import fleet as fleet_module
-from mpc_koopman.shared import SharedController
+from mpc_koopman.rollout.demonstrations import pilot_model
+from mpc_koopman.shared.controller import SharedController
 from mpc_koopman.study import StudyConfig
 from mpc_koopman.study.trial import shared_control
 from scenarios.lunar_lander import LunarLanderVector

@@ -22,9 +22,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mpc_koopman.demonstrations import pilot_demonstrations
-from mpc_koopman.errors import ModelFileError
-from mpc_koopman.linear_model import LinearModel
+from mpc_koopman.core.errors import ModelFileError
+from mpc_koopman.models.linear import LinearModel
+from mpc_koopman.rollout.demonstrations import pilot_demonstrations
 from mpc_koopman.rollout.records import TrialRecord, trial_path
 from scenarios.lunar_lander import make_task
 from tests import tally

@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from mpc_koopman import gating
-from mpc_koopman.errors import ArgumentError, DimensionError, UnknownNameError
+from mpc_koopman.core.errors import ArgumentError, DimensionError, UnknownNameError
 
 vec = arrays(float, 2, elements=st.floats(-1, 1, allow_nan=False))
 LANDER_DEAD = {"dead_low": [-np.inf, -0.5], "dead_high": [0.0, 0.5]}

@@ -20,15 +20,15 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mpc_koopman import EDMD, LinearModel, LQRController, SharedController, basis, gating
-from mpc_koopman.errors import (
+from mpc_koopman.core.errors import (
     ArgumentError,
     DimensionError,
     NumericalError,
     RankDeficiencyWarning,
     UnknownNameError,
 )
-from mpc_koopman.registry import MAX_SPEC_LENGTH, Registry, parse_spec
-from mpc_koopman.validation import check_dead_zones, check_scalar
+from mpc_koopman.core.registry import MAX_SPEC_LENGTH, Registry, parse_spec
+from mpc_koopman.core.validation import check_dead_zones, check_scalar
 from tests import tally
 
 CLEAN = (ArgumentError, DimensionError, UnknownNameError)

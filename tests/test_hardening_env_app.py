@@ -22,10 +22,10 @@ from hypothesis import strategies as st
 
 from mpc_koopman.app.inputs import InputConfig, Joysticks, UserInput
 from mpc_koopman.app.loop import App, Stop, fly
-from mpc_koopman.app.pilot_model import pilot_model
 from mpc_koopman.app.script import Recorder, Script
 from mpc_koopman.app.session import Session
-from mpc_koopman.errors import ArgumentError, DimensionError
+from mpc_koopman.core.errors import ArgumentError, DimensionError
+from mpc_koopman.session.models import pilot_model
 from mpc_koopman.study import StudyConfig, TrialRecord, trial_path
 from mpc_koopman.study.analysis import load_trials, trial_rows
 from mpc_koopman.study.trial import record, shared_control

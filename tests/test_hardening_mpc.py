@@ -23,12 +23,19 @@ from hypothesis import strategies as st
 
 import solvers
 from mpc_koopman import LinearModel, lqr
-from mpc_koopman.errors import ArgumentError, DimensionError
-from mpc_koopman.lqr import LQRController
-from mpc_koopman.mpc import BOX_TOL, MAX_QP_BYTES, MPC, STATE_LIMIT, UnknownSolverError, check_size
-from mpc_koopman.mpc.condensed import CondensedQP
-from mpc_koopman.mpc.formulation import MPCProblem, qp_bytes
-from mpc_koopman.mpc.sparse import SparseQP
+from mpc_koopman.control.lqr import LQRController
+from mpc_koopman.control.mpc import (
+    BOX_TOL,
+    MAX_QP_BYTES,
+    MPC,
+    STATE_LIMIT,
+    UnknownSolverError,
+    check_size,
+)
+from mpc_koopman.control.mpc.condensed import CondensedQP
+from mpc_koopman.control.mpc.formulation import MPCProblem, qp_bytes
+from mpc_koopman.control.mpc.sparse import SparseQP
+from mpc_koopman.core.errors import ArgumentError, DimensionError
 from solvers import Status
 from tests import tally
 
@@ -531,7 +538,7 @@ def test_any_state_within_the_limit_gives_a_finite_input_in_the_box(name, config
 def test_a_model_unstable_over_the_horizon_is_a_numerical_error(horizon, grow):
     """Predictions that grow past what a Cholesky factor takes, or past the float range
     (the condensed matrices overflow), are one NumericalError saying so, no warning."""
-    from mpc_koopman.errors import NumericalError
+    from mpc_koopman.core.errors import NumericalError
 
     model = LinearModel(A=np.diag([1.5, 2.5]) * 4, B=[[1.0], [1.0]], dt=0.1)
     with warnings.catch_warnings():
@@ -541,7 +548,7 @@ def test_a_model_unstable_over_the_horizon_is_a_numerical_error(horizon, grow):
 
 
 def test_the_study_names_the_model_its_controller_cannot_take():
-    from mpc_koopman.errors import NumericalError
+    from mpc_koopman.core.errors import NumericalError
     from mpc_koopman.pilots import make_population
     from mpc_koopman.study import StudyConfig
     from mpc_koopman.study.runner import _shared_control

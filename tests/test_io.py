@@ -1,4 +1,4 @@
-"""mpc_koopman.io: atomic writes with the usual file mode, and the checked JSON reader."""
+"""mpc_koopman.core.io: atomic writes with the usual file mode, and the checked JSON reader."""
 
 import json
 import os
@@ -9,8 +9,8 @@ import sys
 import numpy as np
 import pytest
 
-from mpc_koopman.errors import ArgumentError, ModelFileError
-from mpc_koopman.io import (
+from mpc_koopman.core.errors import ArgumentError, ModelFileError
+from mpc_koopman.core.io import (
     atomic_path,
     json_text,
     read_archive,
@@ -23,8 +23,8 @@ MODES = r"""
 import os, stat, sys
 from pathlib import Path
 import numpy as np
-from mpc_koopman.io import atomic_path, write_bytes_atomic, write_text_atomic
-from mpc_koopman.linear_model import LinearModel
+from mpc_koopman.core.io import atomic_path, write_bytes_atomic, write_text_atomic
+from mpc_koopman.models.linear import LinearModel
 
 out = Path(sys.argv[1])
 for umask in (0o022, 0o027, 0o077, 0o002):

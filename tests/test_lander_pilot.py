@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mpc_koopman.task import Task
+from mpc_koopman.core.task import Task
 from scenarios.lunar_lander import LunarLander, Pilot, SuccessTest, make_task, pilot
 
 

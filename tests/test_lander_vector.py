@@ -8,7 +8,7 @@ from gymnasium.error import ClosedEnvironmentError, ResetNeeded
 from gymnasium.spaces import Box
 from gymnasium.vector import AutoresetMode
 
-from mpc_koopman.errors import ArgumentError, DimensionError
+from mpc_koopman.core.errors import ArgumentError, DimensionError
 from scenarios.lunar_lander import ENV_ID, LunarLander, LunarLanderVector
 from scenarios.lunar_lander.constants import DT
 from scenarios.lunar_lander.engines import engine_powers, main_power, side_power

@@ -2,15 +2,19 @@
 
 ::
 
-    mpc_koopman/cli/                                    the composition root
-       |
-    mpc_koopman/app/, mpc_koopman/study/, mpc_koopman/benchmarks/     programs
-       |
-    scenarios/          physical systems; only the CLI imports them; public names only
-       |
-    mpc_koopman/        core: mpc_koopman/*.py, pilots/, rollout/ (any other subpackage too)
-       |
-    solvers/            QP back ends; import nothing of ours
+    mpc_koopman/cli/                        10  parsing and printing; the composition root
+    mpc_koopman/app/, benchmarks/            9  the pygame front end; the bench programs
+    mpc_koopman/session/                     8  a participant's session, for any front end
+    mpc_koopman/study/                       7  protocol, runner, sweeps, measures, statistics
+    mpc_koopman/rollout/                     6  the flying engine, records, demonstrations
+    mpc_koopman/pilots/                      5  synthetic pilots
+    scenarios/                             4.7  physical systems; core and public names only
+    mpc_koopman (its __init__, _compat)    4.5  the public names
+    mpc_koopman/shared/                      4  gates, the safety filter, SharedController
+    mpc_koopman/control/                     3  LQR, the MPC engine
+    mpc_koopman/models/                      2  bases, EDMD, linear and lifted models
+    mpc_koopman/core/                        1  errors, validation, registry, io, task
+    solvers/                                 0  QP back ends; import nothing of ours
 
 Rules, each reported as ``file:line``:
 
@@ -20,15 +24,16 @@ Rules, each reported as ``file:line``:
 - ``scenarios-private-name``: a file of ``scenarios/`` uses a module or a name of
   ``mpc_koopman`` that starts with ``_`` (``__dunder__`` names are public), in an import or
   as an attribute of a name an import bound;
-- ``upward``: an import that points up the layers (core -> programs or CLI, programs -> CLI,
-  scenarios -> programs or CLI).
+- ``upward``: an import that points up the layers (a lower number imports a higher one);
+  imports within one layer are free, and ``app`` and ``benchmarks`` share a layer;
+- ``circle``: modules that import each other, directly or through others (any import counts,
+  so a lazy import inside a function does not hide a circle).
 
 Every import counts: at module level or inside a function (lazy), absolute or relative
 (``from ..study import x`` resolved against the file's package), and
 ``importlib.import_module("...")`` / ``__import__("...")`` with a literal name or an f-string
 whose leading part is literal (``f"scenarios.{name}"`` imports ``scenarios``;
-``{__package__}`` and ``{__name__}`` are resolved). Imports from programs to programs
-(``app`` -> ``study``) are not restricted by the design.
+``{__package__}`` and ``{__name__}`` are resolved).
 """
 
 import ast
@@ -40,8 +45,11 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("mpc_koopman", "solvers", "scenarios")
-PROGRAMS = ("app", "study", "benchmarks")
-RANK = {"solvers": 0, "core": 1, "scenarios": 2, "programs": 3, "cli": 4}
+RANK = {"solvers": 0, "core": 1, "models": 2, "control": 3, "shared": 4, "api": 4.5,
+        "scenarios": 4.7, "pilots": 5, "rollout": 6, "study": 7, "session": 8, "app": 9,
+        "benchmarks": 9, "cli": 10}
+#: the subpackages of mpc_koopman that are layers (the rest of it is the "api" layer)
+SUBPACKAGES = tuple(k for k in RANK if k not in ("solvers", "api", "scenarios"))
 
 
 @dataclass(frozen=True, order=True)
@@ -67,17 +75,13 @@ def module_name(root, path):
 def layer(module):
     """The layer of a dotted module (or module.name) of ours, or None when not ours."""
     parts = module.split(".")
-    if parts[0] == "solvers":
-        return "solvers"
-    if parts[0] == "scenarios":
-        return "scenarios"
+    if parts[0] in ("solvers", "scenarios"):
+        return parts[0]
     if parts[0] != "mpc_koopman":
         return None
-    if len(parts) > 1 and parts[1] == "cli":
-        return "cli"
-    if len(parts) > 1 and parts[1] in PROGRAMS:
-        return "programs"
-    return "core"
+    if len(parts) > 1 and parts[1] in SUBPACKAGES:
+        return parts[1]
+    return "api"
 
 
 def is_private(part):
@@ -114,6 +118,10 @@ def _literal_module(node, module, package):
     return text
 
 
+def _is_literal(node):
+    return isinstance(node.args[0], ast.Constant)
+
+
 def _is_dynamic_import(node):
     f = node.func
     return (isinstance(f, ast.Name) and f.id in ("__import__", "import_module")) or (
@@ -144,7 +152,9 @@ def imports(tree, module, package, path):
         elif isinstance(node, ast.Call) and _is_dynamic_import(node):
             target = _literal_module(node, module, package)
             if target and not target.startswith("."):
-                out.append((node.lineno, target, None))
+                # bound False: only the head of the name is known (an f-string), so the
+                # import counts for the layers but is no edge of the module graph
+                out.append((node.lineno, target, None if _is_literal(node) else False))
     return out
 
 
@@ -155,7 +165,65 @@ def check_tree(root):
     for top in PACKAGES:
         for path in sorted((root / top).rglob("*.py")):
             found += check_file(root, path)
-    return sorted(found)
+    return sorted(found + circles(root))
+
+
+def import_graph(root):
+    """``{module: {module it imports: first line}}`` over our files; an import of
+    ``a.b.name`` is an edge to the longest prefix that is one of our modules."""
+    files = {module_name(root, p)[0]: p for top in PACKAGES for p in (root / top).rglob("*.py")}
+    graph = {}
+    for module, path in files.items():
+        package = module_name(root, path)[1]
+        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+        edges = graph.setdefault(module, {})
+        for line, target, bound in imports(tree, module, package, path):
+            if bound is False:
+                continue
+            parts = target.split(".")
+            for k in range(len(parts), 0, -1):
+                name = ".".join(parts[:k])
+                if name in files:
+                    if name != module:
+                        edges.setdefault(name, line)
+                    break
+    return files, graph
+
+
+def circles(root):
+    """One ``circle`` violation per strongly connected set of modules (Tarjan's algorithm)."""
+    files, graph = import_graph(root)
+    index, low, stack, on_stack, found = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            group = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                group.append(w)
+                if w == v:
+                    break
+            if len(group) > 1:
+                first = min(group)
+                rel = files[first].relative_to(root).as_posix()
+                line = min(graph[first][w] for w in group if w in graph[first])
+                found.append(Violation(rel, line, "circle",
+                                       "modules import each other: " + " -> ".join(sorted(group))))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
 
 
 def check_file(root, path):
@@ -251,7 +319,7 @@ CLEAN = {
     "mpc_koopman/study/runner.py": "from ..rollout import fleet\nfrom . import protocol\n",
     "mpc_koopman/study/protocol.py": "import solvers\n",
     "mpc_koopman/app/session.py": "from ..study import runner\n",  # programs -> programs
-    "mpc_koopman/benchmarks/edmd.py": "from mpc_koopman.basis import as_array\n",
+    "mpc_koopman/benchmarks/edmd.py": "from mpc_koopman.models.basis import as_array\n",
     "mpc_koopman/cli/__init__.py": """\
         import importlib
         from ..study import runner
@@ -260,8 +328,8 @@ CLEAN = {
             return importlib.import_module(f"scenarios.{name}")
         """,
     "scenarios/moon/task.py": """\
-        import mpc_koopman.validation as v
-        from mpc_koopman.validation import as_array
+        import mpc_koopman.core.validation as v
+        from mpc_koopman.core.validation import as_array
         from mpc_koopman import __version__
         x = v.as_array
         """,
@@ -271,7 +339,7 @@ BROKEN = {
     "solvers/osqp_backend.py": """\
         import numpy
         def f():
-            from mpc_koopman.errors import ArgumentError
+            from mpc_koopman.core.errors import ArgumentError
         """,
     "solvers/cvxpy_backend.py": "import scenarios.moon\n",
     "mpc_koopman/mpc.py": """\
@@ -290,10 +358,12 @@ BROKEN = {
     "mpc_koopman/study/figures.py": "from ..cli import load\n",
     "mpc_koopman/study/report.py": "import scenarios\n",
     "mpc_koopman/gating.py": "def f():\n    import scenarios.moon.task as t\n",
+    "mpc_koopman/models/edmd.py": "from ..control import lqr\n",
+    "mpc_koopman/shared/gates.py": "import mpc_koopman\n",  # the public names sit above
     "scenarios/moon/env.py": """\
         from mpc_koopman._private import thing
-        from mpc_koopman.validation import _show
-        import mpc_koopman.validation as v
+        from mpc_koopman.core.validation import _show
+        import mpc_koopman.core.validation as v
         y = v._show
         from mpc_koopman.study import runner
         """,
@@ -318,6 +388,8 @@ def test_the_checker_reports_every_broken_rule(tmp_path):
         ("mpc_koopman/study/figures.py", 1, "upward"),
         ("mpc_koopman/study/report.py", 1, "scenarios-outside-cli"),
         ("mpc_koopman/gating.py", 2, "scenarios-outside-cli"),
+        ("mpc_koopman/models/edmd.py", 1, "upward"),
+        ("mpc_koopman/shared/gates.py", 1, "upward"),
         ("scenarios/moon/env.py", 1, "scenarios-private-name"),
         ("scenarios/moon/env.py", 2, "scenarios-private-name"),
         ("scenarios/moon/env.py", 4, "scenarios-private-name"),
@@ -328,20 +400,35 @@ def test_the_checker_reports_every_broken_rule(tmp_path):
 @pytest.mark.parametrize("name, expected", [
     ("solvers.base", "solvers"),
     ("scenarios.lunar_lander.env", "scenarios"),
-    ("mpc_koopman", "core"),
-    ("mpc_koopman.basis", "core"),
-    ("mpc_koopman.MPC", "core"),
-    ("mpc_koopman.rollout.fleet", "core"),
-    ("mpc_koopman.pilots", "core"),
-    ("mpc_koopman.study.runner", "programs"),
-    ("mpc_koopman.app", "programs"),
-    ("mpc_koopman.benchmarks.edmd", "programs"),
+    ("mpc_koopman", "api"),
+    ("mpc_koopman.MPC", "api"),
+    ("mpc_koopman._compat", "api"),
+    ("mpc_koopman.core.errors", "core"),
+    ("mpc_koopman.models.basis", "models"),
+    ("mpc_koopman.control.mpc.ltv", "control"),
+    ("mpc_koopman.shared.gates", "shared"),
+    ("mpc_koopman.pilots", "pilots"),
+    ("mpc_koopman.rollout.fleet", "rollout"),
+    ("mpc_koopman.study.runner", "study"),
+    ("mpc_koopman.session", "session"),
+    ("mpc_koopman.app", "app"),
+    ("mpc_koopman.benchmarks.edmd", "benchmarks"),
     ("mpc_koopman.cli.study", "cli"),
     ("numpy.linalg", None),
     ("mpc_koopmanx", None),
 ])
 def test_layer_of_a_module(name, expected):
     assert layer(name) == expected
+
+
+def test_the_checker_finds_circles_lazy_ones_too(tmp_path):
+    write_tree(tmp_path, {**CLEAN,
+                          "mpc_koopman/study/a.py": "from . import b\n",
+                          "mpc_koopman/study/b.py": "def f():\n    from .c import x\n",
+                          "mpc_koopman/study/c.py": "from mpc_koopman.study.a import y\n"})
+    got = [(v.path, v.rule, v.message) for v in check_tree(tmp_path)]
+    assert got == [("mpc_koopman/study/a.py", "circle", "modules import each other: "
+                    "mpc_koopman.study.a -> mpc_koopman.study.b -> mpc_koopman.study.c")]
 
 
 def test_relative_imports_resolve_against_the_files_package(tmp_path):

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from mpc_koopman.benchmarks import van_der_pol
-from mpc_koopman.lifted import LiftedMPC, fit_lifted
+from mpc_koopman.control.mpc.lifted import LiftedMPC
+from mpc_koopman.models.lifted import fit_lifted
 from tests.tolerances import NAMES, REFERENCE, REFERENCE_OPTIONS, tol
 
 
@@ -68,7 +69,7 @@ def test_the_lifted_mpc_agrees_with_a_cvxpy_formulation_of_the_same_problem(
 
 
 def test_the_lifted_mpc_refuses_a_model_of_another_kind_and_bad_states():
-    from mpc_koopman.linear_model import LinearModel
+    from mpc_koopman.models.linear import LinearModel
 
     with pytest.raises(TypeError, match="LiftedModel"):
         LiftedMPC(LinearModel(np.eye(2), np.ones((2, 1))), np.eye(2), np.eye(1), 5, -1, 1)

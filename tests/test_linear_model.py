@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from mpc_koopman import LinearModel, ModelFileError
-from mpc_koopman.errors import DimensionError
+from mpc_koopman.core.errors import DimensionError
 
 
 @pytest.fixture

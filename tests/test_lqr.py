@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from mpc_koopman import LinearModel, LQRController, NotStabilizableError, Status, lqr
-from mpc_koopman.errors import ArgumentError, DimensionError
+from mpc_koopman.core.errors import ArgumentError, DimensionError
 
 
 def random_stabilizable(seed, nx, nu):

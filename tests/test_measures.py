@@ -10,8 +10,8 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.special import erf
 
-from mpc_koopman.errors import ArgumentError, DimensionError
-from mpc_koopman.measures import (
+from mpc_koopman.core.errors import ArgumentError, DimensionError
+from mpc_koopman.study.measures import (
     Ergodicity,
     TrialMeasures,
     actuated,

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mpc_koopman.linear_model import LinearModel
+from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.rollout import TrialRecord
 from mpc_koopman.study.model_quality import prediction_error
 

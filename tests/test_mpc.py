@@ -12,8 +12,8 @@ import pytest
 import solvers
 from mpc_koopman import LinearModel, LQRController, lqr
 from mpc_koopman.benchmarks import solver_compare
-from mpc_koopman.errors import ArgumentError, DimensionError, UnknownNameError
-from mpc_koopman.mpc import MPC, UnknownSolverError
+from mpc_koopman.control.mpc import MPC, UnknownSolverError
+from mpc_koopman.core.errors import ArgumentError, DimensionError, UnknownNameError
 from solvers import Status
 
 from .conftest import random_affine_system

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from mpc_koopman import EDMD
-from mpc_koopman.errors import ArgumentError
-from mpc_koopman.linear_model import LinearModel
+from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.rollout import TrialRecord
 from mpc_koopman.study import StudyConfig, report, run, run_study
 from mpc_koopman.study.online import OnlineModel, fit_estimator, online_errors

@@ -12,9 +12,9 @@ import pytest
 
 from mpc_koopman.app.session import participant_row
 from mpc_koopman.cli import main
-from mpc_koopman.errors import ArgumentError
+from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.validation import check_name
 from mpc_koopman.study import trial_path
-from mpc_koopman.validation import check_name
 
 UNSAFE = [
     "../evil",

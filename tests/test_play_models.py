@@ -70,7 +70,7 @@ def test_play_flies_the_nonlinear_forms(tmp_path, form):
     (["--online", "--forgetting", "2"], "--forgetting"),
 ])
 def test_play_refuses_impossible_model_options(tmp_path, capsys, args, message):
-    from mpc_koopman.demonstrations import pilot_model
+    from mpc_koopman.rollout.demonstrations import pilot_model
     from scenarios.lunar_lander import make_task
 
     model = tmp_path / "m.npz"

@@ -6,7 +6,7 @@ import shutil
 import numpy as np
 import pytest
 
-from mpc_koopman.errors import ArgumentError
+from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.pilots import (
     JITTER,
     RANGE_KEYS,

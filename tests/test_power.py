@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from statsmodels.stats.power import FTestAnovaPower, TTestIndPower
 
-from mpc_koopman.power import (
+from mpc_koopman.study.power import (
     anova_power,
     cohens_d,
     cohens_f,

@@ -9,12 +9,12 @@ import pytest
 
 import solvers
 from mpc_koopman import LinearModel
-from mpc_koopman.lqr import lqr
-from mpc_koopman.mpc import MPC
-from mpc_koopman.mpc.condensed import CondensedQP, prediction_matrices
-from mpc_koopman.mpc.cvxpy_form import CvxpyFormulation
-from mpc_koopman.mpc.formulation import MPCProblem, qp_sizes
-from mpc_koopman.mpc.sparse import SparseQP
+from mpc_koopman.control.lqr import lqr
+from mpc_koopman.control.mpc import MPC
+from mpc_koopman.control.mpc.condensed import CondensedQP, prediction_matrices
+from mpc_koopman.control.mpc.cvxpy_form import CvxpyFormulation
+from mpc_koopman.control.mpc.formulation import MPCProblem, qp_sizes
+from mpc_koopman.control.mpc.sparse import SparseQP
 from solvers import Status
 
 from .conftest import random_affine_system

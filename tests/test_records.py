@@ -6,8 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from mpc_koopman.errors import ArgumentError, DimensionError, ModelFileError
-from mpc_koopman.linear_model import LinearModel
+from mpc_koopman.core.errors import ArgumentError, DimensionError, ModelFileError
+from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.rollout.records import OUTCOMES, TrialRecord, trial_path
 from mpc_koopman.study.analysis import analyse, load_trials
 from scenarios.lunar_lander import make_task

@@ -6,8 +6,8 @@ import pytest
 
 from mpc_koopman import EDMD, MPC
 from mpc_koopman.benchmarks import van_der_pol
-from mpc_koopman.errors import ArgumentError
-from mpc_koopman.relinearized import RelinearizedMPC
+from mpc_koopman.control.mpc.ltv import RelinearizedMPC
+from mpc_koopman.core.errors import ArgumentError
 from tests.tolerances import NAMES, tol
 
 
@@ -63,7 +63,7 @@ def test_a_plan_the_model_diverges_on_gives_the_steady_input():
     """A model unstable over a long horizon: the condensed matrices overflow, NON_FINITE,
     the steady input in the box, and the next call starts afresh. A state whose prediction
     itself overflows raises NumericalError (the shared-control step falls back)."""
-    from mpc_koopman.errors import NumericalError
+    from mpc_koopman.core.errors import NumericalError
     from solvers import Status
 
     rng = np.random.default_rng(2)

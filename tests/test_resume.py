@@ -14,7 +14,7 @@ import warnings
 import pytest
 
 from mpc_koopman.cli import main
-from mpc_koopman.errors import ArgumentError
+from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.rollout import is_trial_of
 from mpc_koopman.study import StudyConfig, TrialRecord, run
 from mpc_koopman.study.runner import load_or_fly

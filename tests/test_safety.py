@@ -9,10 +9,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mpc_koopman import SharedController, gating
-from mpc_koopman.errors import ArgumentError, DimensionError
-from mpc_koopman.linear_model import LinearModel
-from mpc_koopman.lqr import LQRController
-from mpc_koopman.safety import hold_violation
+from mpc_koopman.control.lqr import LQRController
+from mpc_koopman.core.errors import ArgumentError, DimensionError
+from mpc_koopman.models.linear import LinearModel
+from mpc_koopman.shared.safety import hold_violation
 
 STATE_GATES = gating.names(needs_state=True)
 DT = 0.1

@@ -11,9 +11,9 @@ from mpc_koopman import (
     Status,
     gating,
 )
-from mpc_koopman.errors import DimensionError
-from mpc_koopman.lqr import AffineLaw
-from mpc_koopman.shared import arbitrate, control_batch, propose
+from mpc_koopman.control.lqr import AffineLaw
+from mpc_koopman.core.errors import DimensionError
+from mpc_koopman.shared.controller import arbitrate, control_batch, propose
 
 DEAD = {"dead_low": [-np.inf, -0.5], "dead_high": [0.0, 0.5]}
 

@@ -8,8 +8,8 @@ import pytest
 from scipy import stats as sps
 from statsmodels.stats.multitest import multipletests
 
-from mpc_koopman.errors import ArgumentError
-from mpc_koopman.stats import anova, compare, compare_all, holm, pairwise_ttests, summarize
+from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.study.stats import anova, compare, compare_all, holm, pairwise_ttests, summarize
 
 GROUPS = {"User": [1, 2, 3], "Individual": [4, 5, 6], "General": [7, 8, 9]}
 

@@ -11,7 +11,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 import pytest
 
-from mpc_koopman.errors import ModelFileError
+from mpc_koopman.core.errors import ModelFileError
 from mpc_koopman.study import (
     StudyConfig,
     TrialRecord,

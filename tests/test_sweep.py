@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from mpc_koopman.cli import main
-from mpc_koopman.errors import ArgumentError
+from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.study import StudyConfig
 from mpc_koopman.study.sweep import (
     BOOTSTRAP,

@@ -1,7 +1,7 @@
 """Reading the participant program's input files (input scripts, input configs).
 
 Whatever is wrong with such a file, it is refused with one
-:class:`~mpc_koopman.errors.ArgumentError` line that starts with the file's path, names the
+:class:`~mpc_koopman.core.errors.ArgumentError` line that starts with the file's path, names the
 field (``per_trial[3].value``) and says what was expected.
 """
 
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pygame
 
-from ..errors import ArgumentError
+from mpc_koopman.core.errors import ArgumentError
 
 __all__ = ["read_document", "Fields"]
 

@@ -35,9 +35,9 @@ from pathlib import Path
 import numpy as np
 import pygame
 
-from ..errors import ArgumentError
-from ..validation import check_scalar
-from ._files import Fields, read_document
+from mpc_koopman.app._files import Fields, read_document
+from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.validation import check_scalar
 
 __all__ = ["Binding", "InputConfig", "Keyboard", "Joysticks", "UserInput", "default_bindings"]
 

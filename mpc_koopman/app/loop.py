@@ -29,10 +29,10 @@ from pathlib import Path
 import numpy as np
 import pygame
 
-from ..errors import ArgumentError
-from ..validation import check_scalar
-from .overlay import Overlay, decide
-from .scene import scene_renderer
+from mpc_koopman.app.overlay import Overlay, decide
+from mpc_koopman.app.scene import scene_renderer
+from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.validation import check_scalar
 
 __all__ = ["App", "Stop", "FrameTimer", "fly"]
 

@@ -14,7 +14,7 @@ tracks) are drawn once into a cached surface that each frame blits.
 import numpy as np
 import pygame
 
-from .hud import fit_text, layout
+from mpc_koopman.app.hud import fit_text, layout
 
 __all__ = ["Overlay", "decide", "USER", "OPTIMAL", "PASSED", "REPLACED", "BLOCKED", "BG"]
 

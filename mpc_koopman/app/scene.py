@@ -28,7 +28,7 @@ blitted, which costs a numpy round trip and a scaling per frame.
 
 import pygame
 
-from ..errors import ArgumentError
+from mpc_koopman.core.errors import ArgumentError
 
 __all__ = ["ArrayScene", "scene_renderer"]
 

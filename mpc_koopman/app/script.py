@@ -21,8 +21,8 @@ import math
 
 import pygame
 
-from ..io import write_text_atomic
-from ._files import Fields, read_document
+from mpc_koopman.app._files import Fields, read_document
+from mpc_koopman.core.io import write_text_atomic
 
 __all__ = ["Script", "Recorder"]
 

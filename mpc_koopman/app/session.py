@@ -13,12 +13,19 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import ArgumentError
-from ..linear_model import LinearModel
-from ..rollout import trial_path
-from ..study import fit_group_model, load_or_fly, paradigm_order, record, shared_control, trial_seed
-from ..validation import check_name, check_scalar
-from .loop import fly
+from mpc_koopman.app.loop import fly
+from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.validation import check_name, check_scalar
+from mpc_koopman.models.linear import LinearModel
+from mpc_koopman.rollout import trial_path
+from mpc_koopman.study import (
+    fit_group_model,
+    load_or_fly,
+    paradigm_order,
+    record,
+    shared_control,
+    trial_seed,
+)
 
 __all__ = ["Session", "participant_row"]
 

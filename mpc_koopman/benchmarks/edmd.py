@@ -14,8 +14,8 @@ import tracemalloc
 
 import numpy as np
 
-from ..basis import get as get_basis
-from ..edmd import EDMD
+from mpc_koopman.models.basis import get as get_basis
+from mpc_koopman.models.edmd import EDMD
 
 
 def make_data(n_samples, n_episodes, seed=0, nx=6, nu=2):

@@ -12,14 +12,14 @@ import time
 
 import numpy as np
 
-from ..demonstrations import pilot_demonstrations, pilot_model
-from ..gating import get as get_gate
+from mpc_koopman.rollout.demonstrations import pilot_demonstrations, pilot_model
+from mpc_koopman.shared.gates import get as get_gate
 
 
 def run(args):
     task, quick = args.task, getattr(args, "quick", False)
     if task.safe_set is None:
-        from ..errors import ArgumentError
+        from mpc_koopman.core.errors import ArgumentError
 
         raise ArgumentError(f"scenario {task.name!r} defines no safe set (Task.safe_set)")
     model = pilot_model(task)

@@ -7,8 +7,9 @@ import time
 
 import numpy as np
 
-from ..lifted import LiftedMPC, fit_lifted
-from . import van_der_pol
+from mpc_koopman.benchmarks import van_der_pol
+from mpc_koopman.control.mpc.lifted import LiftedMPC
+from mpc_koopman.models.lifted import fit_lifted
 
 __all__ = ["lifted_times", "SIZES"]
 

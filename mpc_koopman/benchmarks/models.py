@@ -24,16 +24,17 @@ trials, sizes and starts.
 
 import numpy as np
 
-from ..basis import RBF
-from ..demonstrations import pilot_demonstrations
-from ..edmd import EDMD
-from ..gating import get as get_gate
-from ..lifted import LiftedMPC, fit_lifted
-from ..lqr import LQRController
-from ..pilots import make_population
-from ..rollout import fly
-from ..shared import SharedController
-from . import van_der_pol
+from mpc_koopman.benchmarks import van_der_pol
+from mpc_koopman.control.lqr import LQRController
+from mpc_koopman.control.mpc.lifted import LiftedMPC
+from mpc_koopman.models.basis import RBF
+from mpc_koopman.models.edmd import EDMD
+from mpc_koopman.models.lifted import fit_lifted
+from mpc_koopman.pilots import make_population
+from mpc_koopman.rollout import fly
+from mpc_koopman.rollout.demonstrations import pilot_demonstrations
+from mpc_koopman.shared.controller import SharedController
+from mpc_koopman.shared.gates import get as get_gate
 
 __all__ = ["run", "SIZES", "MODELS", "SCENARIOS"]
 

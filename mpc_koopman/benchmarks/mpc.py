@@ -18,15 +18,7 @@ import time
 import numpy as np
 
 import solvers
-
-from ..demonstrations import pilot_model
-from ..gating import HalfPlane
-from ..linear_model import LinearModel
-from ..lqr import LQRController
-from ..mpc import MPC
-from ..shared import SharedController
-from ..validation import as_vector
-from .solver_compare import (
+from mpc_koopman.benchmarks.solver_compare import (
     LANDER,
     LANDER_BOX,
     Q,
@@ -36,6 +28,13 @@ from .solver_compare import (
     bounded_times,
     lander_like,
 )
+from mpc_koopman.control.lqr import LQRController
+from mpc_koopman.control.mpc import MPC
+from mpc_koopman.core.validation import as_vector
+from mpc_koopman.models.linear import LinearModel
+from mpc_koopman.rollout.demonstrations import pilot_model
+from mpc_koopman.shared.controller import SharedController
+from mpc_koopman.shared.gates import HalfPlane
 
 
 def step_overhead(rounds=5, calls=20000):
@@ -135,7 +134,7 @@ def layer_times(n_states=150, rounds=5):
 
 def bounded_case(task, names, quick=False):
     """:func:`.solver_compare.bounded_times` on ``task``'s model learned from its pilot
-    (:func:`~mpc_koopman.demonstrations.pilot_model`, seed 0), towards its goal: the lander
+    (:func:`~mpc_koopman.rollout.demonstrations.pilot_model`, seed 0), towards its goal: the lander
     in :data:`.solver_compare.LANDER_BOX` with the comparison's weights, another scenario in
     its ``solver_compare`` box about the goal. The qpsolvers back ends, which hand the whole
     problem over at every call, on a sixth of the states."""
@@ -196,7 +195,7 @@ def run(args):
     print(f"the daqp step layer by layer (median us, x the floor; DAQP's median iterations "
           f"{iterations:.0f}): " + ", ".join(f"{name} {t:.1f} ({t / res['bare_us']:.1f}x)"
                                              for name, t in layers.items()))
-    from .lifted import lifted_times
+    from mpc_koopman.benchmarks.lifted import lifted_times
 
     times, spread = lifted_times(sizes=(10, 200), calls=60 if quick else 200)
     res.update(lifted_us={str(n): t * 1e6 for n, t in times.items()}, lifted_spread=spread)

@@ -30,11 +30,11 @@ import time
 import numpy as np
 import scipy.linalg
 
-from ..linear_model import LinearModel
-from ..lqr import check_stabilizable, lqr
-from ..mpc import MPC
-from ..mpc.condensed import prediction_matrices
-from ..validation import as_array, as_vector
+from mpc_koopman.control.lqr import check_stabilizable, lqr
+from mpc_koopman.control.mpc import MPC
+from mpc_koopman.control.mpc.condensed import prediction_matrices
+from mpc_koopman.core.validation import as_array, as_vector
+from mpc_koopman.models.linear import LinearModel
 
 __all__ = ["lander_like", "problems", "run_comparison", "baseline_times", "bounded_times",
            "best_median_us", "LANDER_BOX"]

@@ -24,11 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..demonstrations import pilot_model
-from ..pilots import make_population
-from ..rollout import Fleet, Flight, TrialRecord
-from ..study import StudyConfig, run_study
-from ..study.trial import shared_control
+from mpc_koopman.pilots import make_population
+from mpc_koopman.rollout import Fleet, Flight, TrialRecord
+from mpc_koopman.rollout.demonstrations import pilot_model
+from mpc_koopman.study import StudyConfig, run_study
+from mpc_koopman.study.trial import shared_control
 
 LOOPS = ("user", "lqr", "mpc")
 #: The raw loop's input when the scenario declares none: the lander's hover.

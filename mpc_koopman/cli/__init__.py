@@ -16,16 +16,15 @@ import pkgutil
 import sys
 import warnings
 
-from solvers.errors import SolverNotFound
-
-from ..errors import (
+from mpc_koopman.core.errors import (
     ArgumentError,
     DimensionError,
     ModelFileError,
     MPCKoopmanError,
     UnknownNameError,
 )
-from ..validation import NAME_PATTERN
+from mpc_koopman.core.validation import NAME_PATTERN
+from solvers.errors import SolverNotFound
 
 # Sub-command modules, in the order ``--help`` lists them.
 COMMANDS = ["demo", "study", "sweep", "report", "solvers", "bench", "play", "session", "fit"]
@@ -134,7 +133,7 @@ def scenario_names():
 
 
 def load_scenario(name):
-    """Import ``scenarios.<name>`` and return its :class:`~mpc_koopman.task.Task`.
+    """Import ``scenarios.<name>`` and return its :class:`~mpc_koopman.core.task.Task`.
 
     Raises
     ------

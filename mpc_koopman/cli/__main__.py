@@ -2,6 +2,6 @@
 
 import sys
 
-from . import main
+from mpc_koopman.cli import main
 
 sys.exit(main())

@@ -6,9 +6,9 @@ import importlib.util
 import json
 import sys
 
-from ..errors import ArgumentError
-from . import load_scenario
-from .options import add_scenario_option, out_folder
+from mpc_koopman.cli import load_scenario
+from mpc_koopman.cli.options import add_scenario_option, out_folder
+from mpc_koopman.core.errors import ArgumentError
 
 # target name -> (module, function, one-line description). The function takes the parsed
 # arguments (with ``task``, the scenario's Task) and returns a JSON-serialisable dict of

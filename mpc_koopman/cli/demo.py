@@ -2,8 +2,8 @@
 
 import argparse
 
-from .options import out_folder
-from .study import add_study_options, run
+from mpc_koopman.cli.options import out_folder
+from mpc_koopman.cli.study import add_study_options, run
 
 HELP = """\
 The main job on the embedded defaults: synthetic pilots fly the pymunk lunar lander, their

@@ -2,8 +2,8 @@
 
 import argparse
 
-from . import load_scenario
-from .options import add_scenario_option, in_path, out_file, real
+from mpc_koopman.cli import load_scenario
+from mpc_koopman.cli.options import add_scenario_option, in_path, out_file, real
 
 HELP = """\
 Learn a model from trial files (a person's, a group's or synthetic pilots'): EDMD on the
@@ -58,10 +58,10 @@ def trial_files(data):
 def run(args):
     import numpy as np
 
-    from ..basis import get as get_basis
-    from ..edmd import EDMD
-    from ..errors import ArgumentError
-    from ..study import TrialRecord
+    from mpc_koopman.core.errors import ArgumentError
+    from mpc_koopman.models.basis import get as get_basis
+    from mpc_koopman.models.edmd import EDMD
+    from mpc_koopman.study import TrialRecord
 
     task = load_scenario(args.scenario)
     get_basis(args.basis).check_dimension(task.nx + task.nu)  # before any file is read

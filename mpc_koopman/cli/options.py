@@ -7,8 +7,8 @@ import os
 import tempfile
 from pathlib import Path
 
-from ..errors import ArgumentError
-from ..validation import check_name
+from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.validation import check_name
 
 #: Largest integer an option takes (a seed, a count): beyond it numpy and the seeding refuse.
 MAX_INT = 2**63 - 1
@@ -142,7 +142,7 @@ def in_folder(text):
 def population(text):
     """argparse ``type`` of ``--population``: a population's name, or a TOML file (returned
     as its absolute path, so that a resume from another folder is the same study)."""
-    from ..pilots import population_names, population_spec
+    from mpc_koopman.pilots import population_names, population_spec
 
     try:
         population_spec(text)
@@ -153,7 +153,7 @@ def population(text):
 
 def safe_name(value):
     """argparse ``type`` of an option that becomes part of a path (``--participant``): a name
-    that cannot leave ``--out`` (see :func:`~mpc_koopman.validation.check_name`)."""
+    that cannot leave ``--out`` (see :func:`~mpc_koopman.core.validation.check_name`)."""
     try:
         return check_name(value, "name")
     except ArgumentError as exc:
@@ -237,7 +237,7 @@ def model_kwargs(args):
 
 def add_scenario_option(p, help="scenario package under scenarios/"):
     """``--scenario NAME``: one of the packages under ``scenarios/``."""
-    from . import scenario_names
+    from mpc_koopman.cli import scenario_names
 
     p.add_argument(
         "--scenario",

@@ -3,9 +3,8 @@
 import argparse
 import os
 
-from ..errors import ArgumentError
-from . import load_scenario
-from .options import (
+from mpc_koopman.cli import load_scenario
+from mpc_koopman.cli.options import (
     add_control_options,
     add_model_options,
     control_kwargs,
@@ -18,6 +17,7 @@ from .options import (
     real,
     safe_name,
 )
+from mpc_koopman.core.errors import ArgumentError
 
 HELP = """\
 Fly the task's system in a window: keyboard (the lander: Up/W main engine, Left/Right or A/D
@@ -138,9 +138,9 @@ def make_app(args, task, env, log, caption):
     """The App of a run from the shared options."""
     import pygame
 
-    from ..app.inputs import InputConfig, UserInput
-    from ..app.loop import App
-    from ..app.script import Recorder, Script
+    from mpc_koopman.app.inputs import InputConfig, UserInput
+    from mpc_koopman.app.loop import App
+    from mpc_koopman.app.script import Recorder, Script
 
     pygame.init()  # key names resolve only after it
     pace = args.pace if args.pace is not None else (None if args.headless else 50.0)
@@ -177,7 +177,7 @@ def finish(app, args):
 
 def study_config(args, task, **kw):
     """The StudyConfig of the options, checked against ``task`` before any window opens."""
-    from ..study import StudyConfig
+    from mpc_koopman.study import StudyConfig
 
     config = StudyConfig(**control_kwargs(args), seed=args.seed, **kw)
     config.check_task(task)
@@ -190,10 +190,10 @@ def _err(value):
 
 def run(args):
     start_pygame(args)
-    from ..app.loop import Stop, fly
-    from ..app.pilot_model import play_model
-    from ..study import trial_path, trial_seed
-    from ..study.trial import record, shared_control
+    from mpc_koopman.app.loop import Stop, fly
+    from mpc_koopman.session.models import play_model
+    from mpc_koopman.study import trial_path, trial_seed
+    from mpc_koopman.study.trial import record, shared_control
 
     task = load_scenario(args.scenario)
     config = study_config(args, task, **model_kwargs(args))

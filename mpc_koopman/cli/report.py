@@ -1,7 +1,7 @@
 """``mpc-koopman report DIR``: re-analyse a folder of trial files (synthetic or real)."""
 
-from . import load_scenario
-from .options import add_scenario_option, in_folder
+from mpc_koopman.cli import load_scenario
+from mpc_koopman.cli.options import add_scenario_option, in_folder
 
 
 def register(sub):
@@ -19,7 +19,7 @@ def register(sub):
 
 
 def run(args):
-    from ..study import report, summary_table
+    from mpc_koopman.study import report, summary_table
 
     results = report(args.folder, load_scenario(args.scenario), within=args.within_subject)
     print(summary_table(results))

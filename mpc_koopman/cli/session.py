@@ -4,9 +4,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from . import load_scenario
-from .options import add_control_options, integer, out_folder, real, safe_name
-from .play import add_app_options, finish, make_app, start_pygame, study_config
+from mpc_koopman.cli import load_scenario
+from mpc_koopman.cli.options import add_control_options, integer, out_folder, real, safe_name
+from mpc_koopman.cli.play import add_app_options, finish, make_app, start_pygame, study_config
 
 HELP = """\
 Run the seed paper's protocol with one participant (a person at the keyboard or gamepad):
@@ -134,16 +134,16 @@ def model_spec(text):
 
 
 def _model(spec, task):
-    from ..app.pilot_model import pilot_model
-    from ..linear_model import LinearModel
+    from mpc_koopman.models.linear import LinearModel
+    from mpc_koopman.session.models import pilot_model
 
     return pilot_model(task) if spec == "pilot" else LinearModel.load(spec)
 
 
 def run(args):
     start_pygame(args)
-    from ..app.loop import Stop
-    from ..app.session import Session, participant_row
+    from mpc_koopman.app.loop import Stop
+    from mpc_koopman.app.session import Session, participant_row
 
     participant_row(args.participant)  # fail before any window if the ID has no number
     task = load_scenario(args.scenario)

@@ -10,7 +10,7 @@ import sys
 
 import numpy as np
 
-from .options import add_scenario_option, integer, out_folder
+from mpc_koopman.cli.options import add_scenario_option, integer, out_folder
 
 
 def horizon_list(text):
@@ -53,9 +53,8 @@ def compare(args):
     from tqdm import tqdm
 
     import solvers
-
-    from ..benchmarks.solver_compare import baseline_times, problems, run_comparison
-    from ..errors import ArgumentError
+    from mpc_koopman.benchmarks.solver_compare import baseline_times, problems, run_comparison
+    from mpc_koopman.core.errors import ArgumentError
 
     horizons, steps = args.horizons, args.steps
     if args.quick:
@@ -68,8 +67,8 @@ def compare(args):
             raise ArgumentError(f"--solvers: unknown back ends {unknown}; installed: "
                                 + ", ".join(names))
         names = wanted
-    from ..demonstrations import pilot_model
-    from . import load_scenario
+    from mpc_koopman.cli import load_scenario
+    from mpc_koopman.rollout.demonstrations import pilot_model
 
     task = load_scenario(args.scenario)
     lander = pilot_model(task, seed=args.seed)  # the scenario's model, learned from data

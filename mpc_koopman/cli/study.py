@@ -5,9 +5,8 @@ import contextlib
 import os
 import sys
 
-from ..errors import ArgumentError
-from . import load_scenario
-from .options import (
+from mpc_koopman.cli import load_scenario
+from mpc_koopman.cli.options import (
     add_control_options,
     add_model_options,
     control_kwargs,
@@ -17,6 +16,7 @@ from .options import (
     population,
     real,
 )
+from mpc_koopman.core.errors import ArgumentError
 
 HELP = """\
 Run the seed paper's study with synthetic pilots: every participant trains until 3 successes
@@ -32,7 +32,7 @@ MAX_PEOPLE, MAX_TRIALS = 1000, 1000
 
 def add_study_options(p, *, participants, trials, seed):
     """The options shared by ``study`` and ``demo``."""
-    from ..pilots import population_names
+    from mpc_koopman.pilots import population_names
 
     p.add_argument(
         "--participants",
@@ -112,7 +112,7 @@ def register(sub):
 
 
 def config_from(args):
-    from ..study import StudyConfig
+    from mpc_koopman.study import StudyConfig
 
     return StudyConfig(
         participants=args.participants,
@@ -146,7 +146,7 @@ def executor_for(args):
     elif args.workers > 1:
         from concurrent.futures import ProcessPoolExecutor
 
-        from ..study.workers import init_worker
+        from mpc_koopman.study.workers import init_worker
 
         pool = ProcessPoolExecutor(args.workers, initializer=init_worker, initargs=(os.getpid(),))
         try:
@@ -158,8 +158,8 @@ def executor_for(args):
 
 
 def run(args):
-    from ..study import run as run_study
-    from ..study import summary_table
+    from mpc_koopman.study import run as run_study
+    from mpc_koopman.study import summary_table
 
     config = config_from(args)
     task = load_scenario(config.scenario)

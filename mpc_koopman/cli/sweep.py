@@ -3,10 +3,10 @@ controllers."""
 
 import argparse
 
-from ..errors import ArgumentError
-from . import load_scenario
-from .options import add_scenario_option, integer, out_folder, population, real
-from .study import MAX_PEOPLE, MAX_TRIALS, executor_for
+from mpc_koopman.cli import load_scenario
+from mpc_koopman.cli.options import add_scenario_option, integer, out_folder, population, real
+from mpc_koopman.cli.study import MAX_PEOPLE, MAX_TRIALS, executor_for
+from mpc_koopman.core.errors import ArgumentError
 
 HELP = """\
 Run the study at every point of a grid of pilot deficits (trait values fixed for every
@@ -23,7 +23,7 @@ Example:
 
 def grid_axis(text):
     """argparse ``type`` of ``--grid TRAIT=V1,V2,...``: ``(trait, [values])``."""
-    from ..pilots import Traits
+    from mpc_koopman.pilots import Traits
 
     name, sep, values = text.partition("=")
     known = [*Traits.__dataclass_fields__, "observed"]
@@ -82,8 +82,8 @@ def register(sub):
 
 
 def spec_from(args):
-    from ..study import StudyConfig
-    from ..study.sweep import SweepSpec
+    from mpc_koopman.study import StudyConfig
+    from mpc_koopman.study.sweep import SweepSpec
 
     grid = dict(args.grid)
     if len(grid) != len(args.grid):
@@ -102,8 +102,8 @@ def spec_from(args):
 
 
 def run(args):
-    from ..study.sweep import effects, run_sweep, sweep_rows, write_table
-    from ..study.sweep_report import plot_effects, write_sweep_md
+    from mpc_koopman.study.sweep import effects, run_sweep, sweep_rows, write_table
+    from mpc_koopman.study.sweep_report import plot_effects, write_sweep_md
 
     spec = spec_from(args)
     task = load_scenario(spec.base.scenario)

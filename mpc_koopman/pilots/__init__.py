@@ -51,7 +51,7 @@ vectorised call), :mod:`~mpc_koopman.pilots.spec` (populations as data),
 :mod:`~mpc_koopman.pilots.population` (:func:`make_population`).
 """
 
-from .population import (
+from mpc_koopman.pilots.population import (
     DEAD_ZONE,
     GROUPS,
     Participant,
@@ -59,9 +59,15 @@ from .population import (
     fix_traits,
     make_population,
 )
-from .spec import JITTER, RANGE_KEYS, PopulationSpec, population_names, population_spec
-from .squad import Pilot, Squad
-from .traits import PAPER_DT, PAPER_SPEED, Traits, delay_steps
+from mpc_koopman.pilots.spec import (
+    JITTER,
+    RANGE_KEYS,
+    PopulationSpec,
+    population_names,
+    population_spec,
+)
+from mpc_koopman.pilots.squad import Pilot, Squad
+from mpc_koopman.pilots.traits import PAPER_DT, PAPER_SPEED, Traits, delay_steps
 
 __all__ = [
     "Traits",

@@ -5,11 +5,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import ArgumentError
-from ..validation import check_scalar
-from .spec import population_spec
-from .squad import Pilot
-from .traits import PAPER_DT, PAPER_SPEED, Traits, delay_steps
+from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.validation import check_scalar
+from mpc_koopman.pilots.spec import population_spec
+from mpc_koopman.pilots.squad import Pilot
+from mpc_koopman.pilots.traits import PAPER_DT, PAPER_SPEED, Traits, delay_steps
 
 GROUPS = ("individual", "general", "expert")
 

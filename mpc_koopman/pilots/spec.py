@@ -29,9 +29,9 @@ import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
-from ..errors import ArgumentError
-from ..validation import check_scalar
-from .traits import Traits
+from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.validation import check_scalar
+from mpc_koopman.pilots.traits import Traits
 
 __all__ = ["PopulationSpec", "population_spec", "population_names", "RANGE_KEYS", "JITTER"]
 

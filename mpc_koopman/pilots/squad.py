@@ -6,9 +6,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import ArgumentError
-from ..validation import check_scalar
-from .traits import Traits
+from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.validation import check_scalar
+from mpc_koopman.pilots.traits import Traits
 
 _CHUNK = 256  # steps of random numbers drawn at once (per-call overhead dominates otherwise)
 

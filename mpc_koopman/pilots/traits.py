@@ -3,8 +3,8 @@
 import math
 from dataclasses import asdict, dataclass, fields
 
-from ..errors import ArgumentError
-from ..validation import check_scalar
+from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.validation import check_scalar
 
 PAPER_DT = 0.02  # seconds of simulated time per environment step
 PAPER_SPEED = 0.2  # simulated seconds per wall-clock second (0.02 s steps at 10 Hz)

@@ -11,8 +11,8 @@ The synthetic pilots the engine flies are :mod:`mpc_koopman.pilots`; the study
 demonstrations and the benchmarks all fly through these names.
 """
 
-from .fleet import CAPACITY, Fleet, Flight, fly, is_trial_of
-from .records import OUTCOMES, PARADIGMS, PHASES, TrialRecord, trial_path
+from mpc_koopman.rollout.fleet import CAPACITY, Fleet, Flight, fly, is_trial_of
+from mpc_koopman.rollout.records import OUTCOMES, PARADIGMS, PHASES, TrialRecord, trial_path
 
 __all__ = [
     "Fleet",

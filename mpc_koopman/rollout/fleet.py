@@ -3,12 +3,12 @@
 Every step, the pilots of all trials in flight act in one vectorised call
 (:class:`~mpc_koopman.pilots.Squad`); the trials whose controller offers a clipped affine law
 (``affine_law(x_ref)``, the LQR) get u* from their laws stacked into one product and one
-arbitration per distinct gate (:func:`~mpc_koopman.shared.propose`,
-:func:`~mpc_koopman.shared.arbitrate`); then the trials' environments step: each in turn, or,
+arbitration per distinct gate (:func:`~mpc_koopman.shared.controller.propose`,
+:func:`~mpc_koopman.shared.controller.arbitrate`); then the trials' environments step: each in turn, or,
 when the fleet has a vector environment (``make_vector``, the lander's
 :class:`~scenarios.lunar_lander.vector.LunarLanderVector`), all in one call. Any other
 controller may have memory (the MPC's warm starts): it steps one trial at a time through
-:meth:`SharedController.step <mpc_koopman.shared.SharedController.step>`, reset at the start of
+:meth:`SharedController.step <mpc_koopman.shared.controller.SharedController.step>`, reset at the start of
 each (``controller.reset()``); the other trials of its block get copies with a controller of
 their own (``controller.spawn()``), or wait. A trial flies the same whichever trials share its
 steps: the arithmetic is elementwise per trial, each trial has its own generator (seeded from
@@ -33,11 +33,11 @@ from pathlib import Path
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from ..errors import ArgumentError, ModelFileError
-from ..lqr import AffineLaw
-from ..pilots import Squad, Traits
-from ..shared import arbitrate, propose
-from .records import TrialRecord
+from mpc_koopman.control.lqr import AffineLaw
+from mpc_koopman.core.errors import ArgumentError, ModelFileError
+from mpc_koopman.pilots import Squad, Traits
+from mpc_koopman.rollout.records import TrialRecord
+from mpc_koopman.shared.controller import arbitrate, propose
 
 __all__ = ["Flight", "Fleet", "fly", "is_trial_of", "CAPACITY", "VECTOR_MIN"]
 

@@ -7,7 +7,7 @@ Float arrays ``X`` (T+1, nx) states, finite; ``U_user`` (T, nu) the user's input
 Control), never inf; ``U_applied`` (T, nu) the inputs sent to the system, finite. ``meta``, a
 0-d string holding a JSON object with these keys and no others: ``format``
 (``"mpc-koopman/trial"``), ``version`` (the integer 1), ``participant`` (a safe name,
-:func:`~mpc_koopman.validation.check_name`), ``paradigm`` (one of :data:`PARADIGMS`, or
+:func:`~mpc_koopman.core.validation.check_name`), ``paradigm`` (one of :data:`PARADIGMS`, or
 ``"none"`` in training and observation), ``phase`` (one of :data:`PHASES`), ``trial`` (index
 within its block, an integer >= 0), ``seed`` (an integer in [0, 2**32)), ``outcome`` (one of
 :data:`OUTCOMES`), ``dt`` (seconds per step, > 0) and, optional on reading, ``extra``: a JSON
@@ -16,7 +16,7 @@ types: ``position`` and ``practice`` integers >= 0, ``group`` a string, ``actuat
 boolean, ``pace_hz`` a number > 0. Integers beyond 64 bits are refused anywhere in ``meta``.
 
 Files are written atomically (whole or not at all). :meth:`TrialRecord.load` refuses anything
-else with a :class:`~mpc_koopman.errors.ModelFileError` whose message starts with the file's
+else with a :class:`~mpc_koopman.core.errors.ModelFileError` whose message starts with the file's
 path and names the field.
 """
 
@@ -26,9 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ArgumentError, DimensionError, ModelFileError
-from ..io import json_text, read_archive, write_bytes_atomic
-from ..validation import as_array, check_name, check_scalar
+from mpc_koopman.core.errors import ArgumentError, DimensionError, ModelFileError
+from mpc_koopman.core.io import json_text, read_archive, write_bytes_atomic
+from mpc_koopman.core.validation import as_array, check_name, check_scalar
 
 __all__ = [
     "TrialRecord",
@@ -80,9 +80,9 @@ def trial_path(out, participant, phase, paradigm, trial):
     """Where a trial's file lives: ``out/trials/<participant>/<phase>-<paradigm>-<trial>.npz``.
 
     Always inside ``out``: ``participant`` must be a safe name
-    (:func:`~mpc_koopman.validation.check_name`), ``phase`` one of :data:`PHASES`,
+    (:func:`~mpc_koopman.core.validation.check_name`), ``phase`` one of :data:`PHASES`,
     ``paradigm`` one of :data:`PARADIGMS` or ``"none"``, ``trial`` an integer >= 0; anything
-    else raises :class:`~mpc_koopman.errors.ArgumentError`.
+    else raises :class:`~mpc_koopman.core.errors.ArgumentError`.
     """
     check_name(participant, "participant")
     _check_choice(phase, "phase", PHASES)
@@ -179,7 +179,7 @@ class TrialRecord:
         """Write the record atomically to ``path``; returns the path.
 
         ``extra`` is checked again (it may have changed since construction): an
-        :class:`~mpc_koopman.errors.ArgumentError` and nothing written if a file cannot hold
+        :class:`~mpc_koopman.core.errors.ArgumentError` and nothing written if a file cannot hold
         it. Not fsynced: a file lost to a power cut is flown again on resume (a damaged one is
         detected on load), and a study writes hundreds of them.
         """

@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ArgumentError, ModelFileError
-from ..io import read_json_object
-from ..rollout import PARADIGMS, PHASES, TrialRecord, trial_path
-from ..validation import check_name
-from .analysis import (
+from mpc_koopman.core.errors import ArgumentError, ModelFileError
+from mpc_koopman.core.io import read_json_object
+from mpc_koopman.core.validation import check_name
+from mpc_koopman.rollout import PARADIGMS, PHASES, TrialRecord, trial_path
+from mpc_koopman.study.analysis import (
     MEASURES,
     analyse,
     heatmaps,
@@ -26,10 +26,10 @@ from .analysis import (
     write_csv,
     write_results,
 )
-from .protocol import StudyConfig, latin_square, paradigm_order, trial_seed
-from .report import summary_table, write_report
-from .runner import fit_group_model, load_or_fly, run_study
-from .trial import make_controller, make_gate, record, shared_control
+from mpc_koopman.study.protocol import StudyConfig, latin_square, paradigm_order, trial_seed
+from mpc_koopman.study.report import summary_table, write_report
+from mpc_koopman.study.runner import fit_group_model, load_or_fly, run_study
+from mpc_koopman.study.trial import make_controller, make_gate, record, shared_control
 
 __all__ = [
     "StudyConfig",
@@ -61,7 +61,7 @@ def report(folder, task, records=None, within=False):
     ``study.json`` for the participant order and config when present. ``records``, the
     folder's TrialRecords already in memory (a study just run), saves reading them back.
     Beside the paper's analysis, the results hold each measure's effect sizes and power
-    (:mod:`~mpc_koopman.power`), each model's quality
+    (:mod:`~mpc_koopman.study.power`), each model's quality
     (:mod:`~mpc_koopman.study.model_quality`), under learning while flying the models'
     prediction errors trial by trial (:mod:`~mpc_koopman.study.online`) and, with
     ``within``, the within-subject analysis (:mod:`~mpc_koopman.study.within`).
@@ -82,16 +82,16 @@ def report(folder, task, records=None, within=False):
     results["model_quality"] = _model_quality(folder / "models", records, task, config)
     options = _options(config)
     if options.online:
-        from .online import online_errors, online_summary
+        from mpc_koopman.study.online import online_errors, online_summary
 
         errors = online_errors(records, task, options, people)
         results["online"] = online_summary(errors, options)
     if within:
-        from .within import within_subject
+        from mpc_koopman.study.within import within_subject
 
         results["within_subject"] = within_subject(rows, MEASURES)
     write_results(results, folder / "results.json")
-    from .figures import plot_all
+    from mpc_koopman.study.figures import plot_all
 
     maps, extent = heatmaps(records, task)
     goal = np.asarray(task.x_goal, dtype=float)[list(task.plane)]
@@ -105,8 +105,8 @@ def report(folder, task, records=None, within=False):
 def _model_quality(models_dir, records, task, config):
     """:func:`~mpc_koopman.study.model_quality.model_quality` of the readable models of the
     folder (the study's controller options, or the defaults without a readable config)."""
-    from ..linear_model import LinearModel
-    from .model_quality import model_quality
+    from mpc_koopman.models.linear import LinearModel
+    from mpc_koopman.study.model_quality import model_quality
 
     models = {}
     for path in sorted(Path(models_dir).glob("*.npz")):

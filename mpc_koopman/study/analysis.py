@@ -9,7 +9,7 @@ Units of analysis, as in the paper:
 * ergodicity -- per trial.
 
 Each measure gets a one-way ANOVA over the paradigms and, when significant, Holm-corrected
-pairwise t-tests (:mod:`mpc_koopman.stats`).
+pairwise t-tests (:mod:`mpc_koopman.study.stats`).
 """
 
 import csv
@@ -21,11 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ModelFileError
-from ..io import write_text_atomic
-from ..linear_model import LinearModel
-from ..measures import Ergodicity, heatmap, measure_trial, model_similarity
-from ..rollout import PARADIGMS, PHASES, TrialRecord
+from mpc_koopman.core.errors import ModelFileError
+from mpc_koopman.core.io import write_text_atomic
+from mpc_koopman.models.linear import LinearModel
+from mpc_koopman.rollout import PARADIGMS, PHASES, TrialRecord
+from mpc_koopman.study.measures import Ergodicity, heatmap, measure_trial, model_similarity
 
 __all__ = ["COLUMNS", "load_trials", "trial_rows", "write_csv", "analyse", "heatmaps", "FINDINGS"]
 
@@ -254,8 +254,8 @@ def analyse(rows, models_dir=None, individuals=None):
     individuals : list of str, optional
         The participants whose models count as Individual models.
     """
-    from ..power import null_verdict, power_summary
-    from ..stats import compare
+    from mpc_koopman.study.power import null_verdict, power_summary
+    from mpc_koopman.study.stats import compare
 
     groups = {m: _groups(rows, m) for m in MEASURES}
     comparisons = {m: compare(groups[m], measure=m).to_dict() for m in MEASURES}

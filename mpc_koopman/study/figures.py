@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..rollout import PARADIGMS
+from mpc_koopman.rollout import PARADIGMS
 
 __all__ = ["plot_all"]
 

@@ -14,9 +14,9 @@ import dataclasses
 
 import numpy as np
 
-from ..pilots import Traits
-from ..rollout import Fleet, Flight
-from .trial import shared_control
+from mpc_koopman.pilots import Traits
+from mpc_koopman.rollout import Fleet, Flight
+from mpc_koopman.study.trial import shared_control
 
 __all__ = ["model_quality", "autonomous_success", "prediction_error", "HORIZON", "STARTS"]
 

@@ -1,6 +1,6 @@
 """Learning while flying (``StudyConfig.online``): the model of each shared-control block is
 updated by the recursive least squares of :meth:`EDMD.partial_fit
-<mpc_koopman.edmd.EDMD.partial_fit>` with every trial the participant flies in it.
+<mpc_koopman.models.edmd.EDMD.partial_fit>` with every trial the participant flies in it.
 
 **Schedule.** A block starts from the batch model of its paradigm (the participant's own
 observed trials, the novices' or the expert's), as without ``online``. After each of its
@@ -24,9 +24,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..edmd import EDMD
-from ..rollout import TrialRecord
-from .model_quality import HORIZON, prediction_error
+from mpc_koopman.models.edmd import EDMD
+from mpc_koopman.rollout import TrialRecord
+from mpc_koopman.study.model_quality import HORIZON, prediction_error
+from mpc_koopman.study.protocol import MODEL_GROUPS
 
 __all__ = ["Fitted", "OnlineModel", "fit_estimator", "online_errors", "online_summary", "HORIZON"]
 
@@ -137,8 +138,6 @@ def online_errors(records, task, config, people):
         Per trial of a shared-control block: ``participant``, ``paradigm``, ``trial`` and
         the errors of :attr:`OnlineModel.errors`.
     """
-    from .runner import MODEL_GROUPS
-
     blocks = {}
     for r in records:
         if r.phase == "paradigm" and r.paradigm in MODEL_GROUPS:
@@ -166,8 +165,6 @@ def online_summary(rows, config):
     """``results["online"]``: the schedule, per paradigm and trial index the mean errors of
     the learning and of the batch models over the blocks (``<key>_n`` blocks with a value),
     and per paradigm their means over every trial after the first (``later_trials``)."""
-    from .runner import MODEL_GROUPS
-
     by = {}
     for row in rows:
         by.setdefault(row["paradigm"], {}).setdefault(row["trial"], []).append(row)

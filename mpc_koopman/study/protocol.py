@@ -14,12 +14,15 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ..errors import ArgumentError
-from ..pilots import Traits, fix_traits, population_spec
-from ..rollout import PARADIGMS
-from ..validation import check_scalar
+from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.validation import check_scalar
+from mpc_koopman.pilots import Traits, fix_traits, population_spec
+from mpc_koopman.rollout import PARADIGMS
 
-__all__ = ["StudyConfig", "latin_square", "paradigm_order", "trial_seed", "MAX_COUNT"]
+__all__ = ["MODEL_GROUPS", "StudyConfig", "latin_square", "paradigm_order", "trial_seed", "MAX_COUNT"]
+
+#: Paradigm -> whose observed trials train its model (None: the participant's own).
+MODEL_GROUPS = {"individual": None, "general": "general", "expert": "expert"}
 
 #: Largest count a study takes (participants, trials per block, training trials, ...).
 MAX_COUNT = 1000
@@ -87,8 +90,8 @@ class StudyConfig:
     form : {"joint", "lifted", "ltv"}
         The model: EDMD on the joint state [x, u], linearised at the goal (the paper); the
         lifted (Korda-Mezic) predictor with the basis on x, controlled by the lifted MPC
-        (:mod:`~mpc_koopman.lifted`); or EDMD's nonlinear model re-linearised along the plan
-        at every step (:mod:`~mpc_koopman.relinearized`). The last two need ``controller``
+        (:mod:`~mpc_koopman.models.lifted`); or EDMD's nonlinear model re-linearised along the plan
+        at every step (:mod:`~mpc_koopman.control.mpc.ltv`). The last two need ``controller``
         ``"mpc"``.
     ridge : float
         EDMD ridge.
@@ -159,8 +162,8 @@ class StudyConfig:
                                 f"state; the {self.form} form has no recursive update: use "
                                 "form 'joint' with online")
         # Fail before any trial is flown, not when the first shared-control block starts.
-        from ..basis import get as get_basis
-        from ..gating import get as get_gate
+        from mpc_koopman.models.basis import get as get_basis
+        from mpc_koopman.shared.gates import get as get_gate
 
         get_gate(self.gate)
         get_basis(self.basis)
@@ -180,9 +183,9 @@ class StudyConfig:
         """Refuse, before any trial is flown, options that the task's sizes make impossible:
         a basis too large for the joint state, a gate whose dead zones do not fit the
         inputs, an MPC whose QP would not fit in memory."""
-        from ..basis import get as get_basis
-        from ..mpc import check_size
-        from .trial import make_gate
+        from mpc_koopman.control.mpc import check_size
+        from mpc_koopman.models.basis import get as get_basis
+        from mpc_koopman.study.trial import make_gate
 
         get_basis(self.basis).check_dimension(task.nx + (task.nu if self.form == "joint" else 0))
         make_gate(task, self).check_nu(task.nu)

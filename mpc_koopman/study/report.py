@@ -1,9 +1,9 @@
 """``report.md``: the study's numbers, tests and figures on one page."""
 
-from ..io import write_text_atomic
-from ..rollout import PARADIGMS
-from .analysis import MEASURES
-from .figures import LABELS
+from mpc_koopman.core.io import write_text_atomic
+from mpc_koopman.rollout import PARADIGMS
+from mpc_koopman.study.analysis import MEASURES
+from mpc_koopman.study.figures import LABELS
 
 __all__ = ["write_report", "summary_table"]
 
@@ -34,8 +34,8 @@ def summary_table(results):
 
 def _population(name, people):
     """The report's lines on the pilot population: its name, description and traits."""
-    from ..errors import ArgumentError
-    from ..pilots import population_spec
+    from mpc_koopman.core.errors import ArgumentError
+    from mpc_koopman.pilots import population_spec
 
     try:
         spec = population_spec(name)

@@ -13,14 +13,14 @@ import warnings
 from concurrent.futures import Executor, as_completed
 from pathlib import Path
 
-from ..edmd import EDMD, KoopmanModel
-from ..errors import ArgumentError, ModelFileError, NumericalError
-from ..io import read_json_object, write_text_atomic
-from ..pilots import make_population
-from ..rollout import Fleet, Flight, TrialRecord, is_trial_of, trial_path
-from .online import OnlineModel, fit_estimator, group_data, linearized
-from .protocol import StudyConfig, paradigm_order, trial_seed
-from .trial import shared_control
+from mpc_koopman.core.errors import ArgumentError, ModelFileError, NumericalError
+from mpc_koopman.core.io import read_json_object, write_text_atomic
+from mpc_koopman.models.edmd import EDMD, KoopmanModel
+from mpc_koopman.pilots import make_population
+from mpc_koopman.rollout import Fleet, Flight, TrialRecord, is_trial_of, trial_path
+from mpc_koopman.study.online import OnlineModel, fit_estimator, group_data, linearized
+from mpc_koopman.study.protocol import MODEL_GROUPS, StudyConfig, paradigm_order, trial_seed
+from mpc_koopman.study.trial import shared_control
 
 __all__ = ["run_study", "fit_group_model", "load_or_fly", "MODEL_GROUPS"]
 
@@ -28,9 +28,6 @@ __all__ = ["run_study", "fit_group_model", "load_or_fly", "MODEL_GROUPS"]
 #: resumed (its trials on disk would not match the ones flown now).
 STUDY_VERSION = 2
 _VERSIONS = "2: a lander episode no longer inherits the last one's contact state"
-
-#: Paradigm -> whose observed trials train its model (None: the participant's own).
-MODEL_GROUPS = {"individual": None, "general": "general", "expert": "expert"}
 
 
 def load_or_fly(path, fly_trial, seed, meta):
@@ -191,7 +188,7 @@ def fit_group_model(trials, task, config):
         rec = rec if isinstance(rec, TrialRecord) else TrialRecord.load(rec)
         episodes.append((rec.X, rec.U_applied))
     if config.form == "lifted":
-        from ..lifted import fit_lifted
+        from mpc_koopman.models.lifted import fit_lifted
 
         return fit_lifted(episodes, config.basis, ridge=config.ridge, dt=task.dt)
     model = EDMD(config.basis, ridge=config.ridge, dt=task.dt).fit(episodes)

@@ -33,12 +33,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ArgumentError
-from ..io import read_json_object, write_text_atomic
-from ..pilots import Traits
-from .analysis import MEASURES, trial_rows, write_csv
-from .protocol import StudyConfig
-from .runner import run_study
+from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.io import read_json_object, write_text_atomic
+from mpc_koopman.pilots import Traits
+from mpc_koopman.study.analysis import MEASURES, trial_rows, write_csv
+from mpc_koopman.study.protocol import StudyConfig
+from mpc_koopman.study.runner import run_study
 
 __all__ = ["SweepSpec", "cells", "run_sweep", "effects", "SHARED", "BOOTSTRAP"]
 

@@ -1,6 +1,6 @@
 """A sweep's effect maps and ``sweep.md``: which deficits each gate rescues."""
 
-from ..io import write_text_atomic
+from mpc_koopman.core.io import write_text_atomic
 
 __all__ = ["plot_effects", "write_sweep_md", "MAPPED"]
 

@@ -1,6 +1,6 @@
 """The controllers, gate and shared control of a study's trials, and their records."""
 
-from ..rollout import TrialRecord
+from mpc_koopman.rollout import TrialRecord
 
 __all__ = ["make_controller", "make_gate", "shared_control", "record"]
 
@@ -17,22 +17,23 @@ def make_controller(model, task, config):
     config : StudyConfig
         ``controller``, ``solver`` and ``horizon``.
     """
-    from ..edmd import KoopmanModel
-    from ..lifted import LiftedModel, LiftedMPC
+    from mpc_koopman.control.mpc.lifted import LiftedMPC
+    from mpc_koopman.models.edmd import KoopmanModel
+    from mpc_koopman.models.lifted import LiftedModel
 
     if isinstance(model, LiftedModel):
         return LiftedMPC(model, task.Q, task.R, config.horizon, task.u_min, task.u_max,
                          solver=config.solver)
     if isinstance(model, KoopmanModel):
-        from ..relinearized import RelinearizedMPC
+        from mpc_koopman.control.mpc.ltv import RelinearizedMPC
 
         return RelinearizedMPC(model, task.Q, task.R, config.horizon, task.u_min, task.u_max,
                                solver=config.solver)
     if config.controller == "lqr":
-        from ..lqr import LQRController
+        from mpc_koopman.control.lqr import LQRController
 
         return LQRController(model, task.Q, task.R, task.u_min, task.u_max)
-    from ..mpc import MPC
+    from mpc_koopman.control.mpc import MPC
 
     return MPC(model, task.Q, task.R, config.horizon, task.u_min, task.u_max, solver=config.solver)
 
@@ -40,7 +41,7 @@ def make_controller(model, task, config):
 def make_gate(task, config):
     """The gate of a study's shared control: ``config.gate``, through the task's dead zones
     when ``config.actuator_aware``."""
-    from ..gating import get as get_gate
+    from mpc_koopman.shared.gates import get as get_gate
 
     dead = {"dead_low": task.dead_low, "dead_high": task.dead_high} if config.actuator_aware else {}
     return get_gate(config.gate, **dead)
@@ -50,7 +51,7 @@ def shared_control(model, task, config):
     """The SharedController of a shared-control block on ``model`` (the config's controller
     and gate, through the dead zones when ``config.actuator_aware``), and the ``extra``
     fields of a trial record that describe it."""
-    from ..shared import SharedController
+    from mpc_koopman.shared.controller import SharedController
 
     gate = make_gate(task, config)
     shared = SharedController(make_controller(model, task, config), gate, task.x_goal,

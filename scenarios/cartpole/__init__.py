@@ -9,10 +9,10 @@
 
 import gymnasium
 
-from .env import CartPole, EpisodeEnded
-from .pilot import BalancePilot, SwingUpPilot
-from .success import SuccessTest
-from .task import make_task
+from scenarios.cartpole.env import CartPole, EpisodeEnded
+from scenarios.cartpole.pilot import BalancePilot, SwingUpPilot
+from scenarios.cartpole.success import SuccessTest
+from scenarios.cartpole.task import make_task
 
 __all__ = ["ENV_ID", "SWING_UP_ENV_ID", "BalancePilot", "CartPole", "EpisodeEnded",
            "SuccessTest", "SwingUpPilot", "make_task"]

@@ -12,7 +12,7 @@ costs. Reported: the median rate of several repeats, and their ratio.
 
 import numpy as np
 
-from ..rates import alternating_rates
+from scenarios.rates import alternating_rates
 
 __all__ = ["run"]
 

@@ -7,10 +7,9 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
-from mpc_koopman.errors import ArgumentError
-from mpc_koopman.validation import as_array, check_scalar
-
-from .constants import (
+from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.validation import as_array, check_scalar
+from scenarios.cartpole.constants import (
     DT,
     FORCE_MAG,
     FPS,
@@ -22,8 +21,8 @@ from .constants import (
     TASKS,
     X_LIMIT,
 )
-from .physics import CartPolePhysics
-from .success import SuccessTest
+from scenarios.cartpole.physics import CartPolePhysics
+from scenarios.cartpole.success import SuccessTest
 
 __all__ = ["EpisodeEnded", "CartPole", "MAX_EPISODE_STEPS", "MAX_START_ANGLE"]
 
@@ -79,7 +78,7 @@ class CartPole(gym.Env):
     ``|x| <= 2.6`` m, the end stops, without a bound), ``|x_dot| <= 10`` m/s,
     ``|theta| <= 2 pi``, ``|theta_dot| <= 20`` rad/s (``constants.MAX_START_SPEED``,
     ``MAX_START_RATE``, ``env.MAX_START_ANGLE``); otherwise ``reset`` raises
-    :class:`~mpc_koopman.errors.ArgumentError` naming the entry, and no episode is running.
+    :class:`~mpc_koopman.core.errors.ArgumentError` naming the entry, and no episode is running.
 
     An episode ends (``terminated``) at the first step where the cart's centre leaves
     ``|x| < x_limit`` (``"out_of_bounds"``, Gymnasium's 2.4 m by default), the pole leans
@@ -301,7 +300,7 @@ class CartPole(gym.Env):
     # -- rendering -------------------------------------------------------------------------
     def _get_renderer(self):
         if self._renderer is None:
-            from .render import Renderer
+            from scenarios.cartpole.render import Renderer
             self._renderer = Renderer(self, self.render_mode, FPS)
         return self._renderer
 

@@ -50,9 +50,8 @@ import math
 
 import pymunk
 
-from mpc_koopman.validation import check_scalar
-
-from .constants import (
+from mpc_koopman.core.validation import check_scalar
+from scenarios.cartpole.constants import (
     CART_MASS,
     DT,
     GRAVITY,

@@ -10,8 +10,7 @@ import numpy as np
 import scipy.linalg
 
 from mpc_koopman import lqr
-
-from .constants import (
+from scenarios.cartpole.constants import (
     CART_MASS,
     DT,
     FORCE_MAG,
@@ -20,7 +19,7 @@ from .constants import (
     POLE_HALF_LENGTH,
     POLE_MASS,
 )
-from .success import wrap
+from scenarios.cartpole.success import wrap
 
 __all__ = ["BalancePilot", "SwingUpPilot", "linearised"]
 

@@ -21,7 +21,13 @@ except ImportError as exc:  # pragma: no cover - pygame is a dependency
 
     raise DependencyNotInstalled("rendering needs pygame: pip install pygame") from exc
 
-from .constants import CART_HEIGHT, CART_WIDTH, POLE_HALF_LENGTH, POLE_WIDTH, STOP_X
+from scenarios.cartpole.constants import (
+    CART_HEIGHT,
+    CART_WIDTH,
+    POLE_HALF_LENGTH,
+    POLE_WIDTH,
+    STOP_X,
+)
 
 __all__ = ["Renderer", "draw", "to_pixels", "SCALE", "VIEWPORT_W_PX", "VIEWPORT_H_PX"]
 

@@ -3,7 +3,7 @@
 import math
 from dataclasses import dataclass
 
-from .constants import TASKS
+from scenarios.cartpole.constants import TASKS
 
 __all__ = ["SuccessTest", "wrap"]
 

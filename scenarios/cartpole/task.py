@@ -1,17 +1,16 @@
-"""The cart-pole's two tasks as the toolkit's :class:`mpc_koopman.task.Task`."""
+"""The cart-pole's two tasks as the toolkit's :class:`mpc_koopman.core.task.Task`."""
 
 import functools
 import math
 
 import numpy as np
 
-from mpc_koopman.errors import ArgumentError
-from mpc_koopman.task import Task
-
-from .constants import DT, TASKS, THETA_LIMIT, X_LIMIT
-from .env import CartPole
-from .pilot import BalancePilot, SwingUpPilot
-from .success import SuccessTest
+from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.task import Task
+from scenarios.cartpole.constants import DT, TASKS, THETA_LIMIT, X_LIMIT
+from scenarios.cartpole.env import CartPole
+from scenarios.cartpole.pilot import BalancePilot, SwingUpPilot
+from scenarios.cartpole.success import SuccessTest
 
 __all__ = ["NAMES", "make_task"]
 
@@ -44,7 +43,7 @@ def make_task(kind="balance", goal=None):
 
     Returns
     -------
-    mpc_koopman.task.Task
+    mpc_koopman.core.task.Task
         Named ``"cartpole"`` (balance) or ``"cartpole_swingup"``; ``x_goal = [goal, 0, 0,
         0]``, ``Q = I4``, ``R = [[10]]`` (the pilots' LQR weights), the input in [-1, 1]
         with no dead zone, ``dt = 0.02`` s, the (x, theta) plane in the box

@@ -17,11 +17,11 @@ Many landers stepped in one call, each flying as it does alone (a Gymnasium vect
 
 import gymnasium
 
-from .env import EpisodeEnded, LunarLander
-from .pilot import Pilot, pilot
-from .success import SuccessTest
-from .task import make_task
-from .vector import LunarLanderVector
+from scenarios.lunar_lander.env import EpisodeEnded, LunarLander
+from scenarios.lunar_lander.pilot import Pilot, pilot
+from scenarios.lunar_lander.success import SuccessTest
+from scenarios.lunar_lander.task import make_task
+from scenarios.lunar_lander.vector import LunarLanderVector
 
 __all__ = ["ENV_ID", "EpisodeEnded", "LunarLander", "LunarLanderVector", "Pilot", "SuccessTest",
            "make_task", "pilot"]

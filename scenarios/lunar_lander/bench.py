@@ -15,9 +15,9 @@ import functools
 
 import numpy as np
 
-from ..rates import steps_per_second
-from .env import LunarLander
-from .vector import LunarLanderVector
+from scenarios.lunar_lander.env import LunarLander
+from scenarios.lunar_lander.vector import LunarLanderVector
+from scenarios.rates import steps_per_second
 
 __all__ = ["run", "VECTOR_SIZES", "VECTOR_STEPS"]
 

@@ -7,7 +7,7 @@ clipped to [-1, 1] first, as the original does.
 
 import numpy as np
 
-from .constants import MAIN_DEAD_HIGH, SIDE_DEAD
+from scenarios.lunar_lander.constants import MAIN_DEAD_HIGH, SIDE_DEAD
 
 __all__ = ["engine_powers", "main_power", "side_power"]
 

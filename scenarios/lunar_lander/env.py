@@ -8,10 +8,9 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
-from mpc_koopman.errors import ArgumentError
-from mpc_koopman.validation import as_array, check_scalar
-
-from .constants import (
+from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.validation import as_array, check_scalar
+from scenarios.lunar_lander.constants import (
     DT,
     FPS,
     GOAL,
@@ -39,10 +38,10 @@ from .constants import (
     H,
     W,
 )
-from .engines import main_power, side_power
-from .physics import LanderPhysics, outline
-from .success import SuccessTest
-from .terrain import clearance, terrain
+from scenarios.lunar_lander.engines import main_power, side_power
+from scenarios.lunar_lander.physics import LanderPhysics, outline
+from scenarios.lunar_lander.success import SuccessTest
+from scenarios.lunar_lander.terrain import clearance, terrain
 
 __all__ = ["EpisodeEnded", "LunarLander", "gust"]
 
@@ -100,7 +99,7 @@ class LunarLander(gym.Env):
     point of the hull may lie below the line (touching it is allowed) and no leg wholly below
     it (all four corners). A leg that crosses the line starts in contact, as on landing:
     Chipmunk pushes it out in the first step, a leg contact (a crash under the paper's rule).
-    Otherwise ``reset`` raises :class:`~mpc_koopman.errors.ArgumentError` naming the entry;
+    Otherwise ``reset`` raises :class:`~mpc_koopman.core.errors.ArgumentError` naming the entry;
     a refused reset leaves no episode running. The drawn start always lies in that box, high
     above any terrain.
 
@@ -408,7 +407,7 @@ class LunarLander(gym.Env):
     # -- rendering -------------------------------------------------------------------------
     def _get_renderer(self):
         if self._renderer is None:
-            from .render import Renderer
+            from scenarios.lunar_lander.render import Renderer
             self._renderer = Renderer(self, self.render_mode, FPS)
         return self._renderer
 

@@ -17,7 +17,7 @@ import numpy as np
 import pymunk
 from pymunk._chipmunk_cffi import ffi, lib
 
-from .constants import (
+from scenarios.lunar_lander.constants import (
     DT,
     FPS,
     MAIN_ENGINE_POWER,

@@ -39,7 +39,7 @@ import math
 import numpy as np
 import pymunk
 
-from .constants import (
+from scenarios.lunar_lander.constants import (
     DT,
     FPS,
     GRAVITY,

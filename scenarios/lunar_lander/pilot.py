@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from .constants import GOAL, GRAVITY, MAIN_ENGINE_POWER, MAIN_ENGINE_Y
+from scenarios.lunar_lander.constants import GOAL, GRAVITY, MAIN_ENGINE_POWER, MAIN_ENGINE_Y
 
 __all__ = ["Pilot", "pilot"]
 

@@ -37,7 +37,7 @@ except ImportError as exc:  # pragma: no cover - pygame is a dependency
 
     raise DependencyNotInstalled("rendering needs pygame: pip install pygame") from exc
 
-from .constants import (
+from scenarios.lunar_lander.constants import (
     DT,
     GRAVITY,
     HELIPAD_X1,
@@ -47,7 +47,7 @@ from .constants import (
     VIEWPORT_H_PX,
     VIEWPORT_W_PX,
 )
-from .physics import LEG_BOX
+from scenarios.lunar_lander.physics import LEG_BOX
 
 __all__ = ["Renderer", "to_pixels", "SKY", "GROUND", "GOAL_COLOUR", "HULL_FILL", "LEG_FILL"]
 

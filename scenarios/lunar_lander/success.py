@@ -3,7 +3,13 @@
 import math
 from dataclasses import dataclass
 
-from .constants import GOAL, SUCCESS_DIST, SUCCESS_OMEGA, SUCCESS_VX, SUCCESS_VY
+from scenarios.lunar_lander.constants import (
+    GOAL,
+    SUCCESS_DIST,
+    SUCCESS_OMEGA,
+    SUCCESS_VX,
+    SUCCESS_VY,
+)
 
 __all__ = ["SuccessTest"]
 

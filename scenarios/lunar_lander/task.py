@@ -1,16 +1,15 @@
-"""The paper's task on the lander, as the toolkit's :class:`mpc_koopman.task.Task`."""
+"""The paper's task on the lander, as the toolkit's :class:`mpc_koopman.core.task.Task`."""
 
 import functools
 
 import numpy as np
 
-from mpc_koopman.task import Task
-
-from .constants import DT, GOAL, MAIN_DEAD_HIGH, SIDE_DEAD, H, W
-from .env import LunarLander
-from .pilot import Pilot
-from .success import SuccessTest
-from .vector import LunarLanderVector
+from mpc_koopman.core.task import Task
+from scenarios.lunar_lander.constants import DT, GOAL, MAIN_DEAD_HIGH, SIDE_DEAD, H, W
+from scenarios.lunar_lander.env import LunarLander
+from scenarios.lunar_lander.pilot import Pilot
+from scenarios.lunar_lander.success import SuccessTest
+from scenarios.lunar_lander.vector import LunarLanderVector
 
 __all__ = ["make_task"]
 
@@ -57,7 +56,7 @@ def make_task(goal=GOAL):
 
     Returns
     -------
-    mpc_koopman.task.Task
+    mpc_koopman.core.task.Task
         ``x_goal = [gx, gy, 0, 0, 0, 0]``, ``Q = I6`` and ``R = I2`` (the paper), inputs in
         [-1, 1] with the engines' dead zones (main: ``u <= 0`` off; side: ``|u| <= 0.5`` off),
         ``dt = 0.02`` s, the (x, y) plane box ``[[0, 20], [0, 13.333]]``, the paper's success

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from .constants import CHUNKS, HELIPAD_Y, H, W
+from scenarios.lunar_lander.constants import CHUNKS, HELIPAD_Y, H, W
 
 __all__ = ["clearance", "terrain"]
 

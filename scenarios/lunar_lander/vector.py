@@ -28,13 +28,18 @@ from gymnasium.error import ClosedEnvironmentError, ResetNeeded
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from mpc_koopman.errors import ArgumentError
-from mpc_koopman.validation import all_finite, as_array, check_scalar
-
-from .constants import DT, SCALE, TURBULENCE_POWER, WIND_POWER, W
-from .engines import engine_powers
-from .env import _DISPERSION_BLOCK, FAILURE_REWARD, SUCCESS_REWARD, LunarLander, gust
-from .kernel import Spaces, engine_forces, libm, states_ahead
+from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.validation import all_finite, as_array, check_scalar
+from scenarios.lunar_lander.constants import DT, SCALE, TURBULENCE_POWER, WIND_POWER, W
+from scenarios.lunar_lander.engines import engine_powers
+from scenarios.lunar_lander.env import (
+    _DISPERSION_BLOCK,
+    FAILURE_REWARD,
+    SUCCESS_REWARD,
+    LunarLander,
+    gust,
+)
+from scenarios.lunar_lander.kernel import Spaces, engine_forces, libm, states_ahead
 
 __all__ = ["LunarLanderVector", "MAX_NUM_ENVS"]
 

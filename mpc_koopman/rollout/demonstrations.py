@@ -6,9 +6,9 @@ program's default model, the solver comparison's lander problem, the study bench
 
 import numpy as np
 
-from .edmd import EDMD
-from .pilots import Pilot, Traits
-from .rollout import fly
+from mpc_koopman.models.edmd import EDMD
+from mpc_koopman.pilots import Pilot, Traits
+from mpc_koopman.rollout import fly
 
 __all__ = ["pilot_demonstrations", "pilot_model"]
 

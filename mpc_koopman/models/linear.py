@@ -16,16 +16,16 @@ A NumPy ``.npz`` archive (no pickles) holding
 The file is written atomically. :meth:`LinearModel.load` refuses anything else (another format
 or version, a damaged or truncated archive, missing or extra entries, non-float or non-finite
 arrays, shapes that disagree with ``nx``/``nu``, fields of the wrong type) with a
-:class:`~mpc_koopman.errors.ModelFileError` whose message starts with the file's path.
+:class:`~mpc_koopman.core.errors.ModelFileError` whose message starts with the file's path.
 """
 
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import ArgumentError, DimensionError, ModelFileError
-from .io import atomic_path, json_text, read_archive
-from .validation import as_array, check_scalar
+from mpc_koopman.core.errors import ArgumentError, DimensionError, ModelFileError
+from mpc_koopman.core.io import atomic_path, json_text, read_archive
+from mpc_koopman.core.validation import as_array, check_scalar
 
 __all__ = ["LinearModel", "FORMAT", "FORMAT_VERSION"]
 

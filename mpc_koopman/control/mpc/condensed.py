@@ -28,10 +28,9 @@ import scipy.linalg
 import scipy.sparse as sp
 
 import solvers
+from mpc_koopman.control.mpc.formulation import Formulation
+from mpc_koopman.core.errors import NumericalError
 from solvers import Status
-
-from ..errors import NumericalError
-from .formulation import Formulation
 
 __all__ = ["CondensedQP", "prediction_matrices"]
 

@@ -33,8 +33,8 @@ from itertools import combinations
 import numpy as np
 from scipy import special
 
-from .errors import ArgumentError
-from .validation import check_scalar
+from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.validation import check_scalar
 
 __all__ = [
     "GroupSummary",

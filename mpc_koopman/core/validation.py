@@ -10,7 +10,7 @@ import re
 
 import numpy as np
 
-from .errors import ArgumentError, DimensionError
+from mpc_koopman.core.errors import ArgumentError, DimensionError
 
 __all__ = [
     "all_finite",
@@ -94,7 +94,7 @@ def check_scalar(value, name, *, low=None, high=None, low_inclusive=True, intege
     Python and numpy numbers are accepted, ``bool`` is not. A real number must be finite as
     a float (so ``10**400`` is refused); an integer must fit in numpy's int64
     (``-2**63 <= value < 2**63``), so that arrays and ranges can hold it. Bounds are
-    compared exactly. Every refusal is an :class:`~mpc_koopman.errors.ArgumentError` whose
+    compared exactly. Every refusal is an :class:`~mpc_koopman.core.errors.ArgumentError` whose
     one line names ``name``.
     """
     kind = numbers.Integral if integer else numbers.Real

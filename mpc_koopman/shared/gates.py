@@ -35,9 +35,9 @@ from functools import cache
 
 import numpy as np
 
-from .errors import ArgumentError, DimensionError
-from .registry import Registry
-from .validation import as_array, check_dead_zones, check_scalar
+from mpc_koopman.core.errors import ArgumentError, DimensionError
+from mpc_koopman.core.registry import Registry
+from mpc_koopman.core.validation import as_array, check_dead_zones, check_scalar
 
 __all__ = [
     "DeadZone",
@@ -62,7 +62,7 @@ class DeadZone:
     one-sided zone, no NaN, ``low <= high``; ``nu``, optional, the number of inputs.
 
     Raises ArgumentError or DimensionError as
-    :func:`~mpc_koopman.validation.check_dead_zones`, and for a bound that is None.
+    :func:`~mpc_koopman.core.validation.check_dead_zones`, and for a bound that is None.
     """
 
     __slots__ = ("low", "high", "_rows")
@@ -114,12 +114,12 @@ class Gate(ABC):
     Raises
     ------
     ArgumentError, DimensionError
-        Bad dead zones (:func:`~mpc_koopman.validation.check_dead_zones`) or ``nu``.
+        Bad dead zones (:func:`~mpc_koopman.core.validation.check_dead_zones`) or ``nu``.
     """
 
     name = ""
     #: Whether the rule needs the systems' states and a model (a
-    #: :class:`~mpc_koopman.safety.StateGate`); the rule of every other gate is on the inputs.
+    #: :class:`~mpc_koopman.shared.safety.StateGate`); the rule of every other gate is on the inputs.
     needs_state = False
 
     def __init__(self, dead_low=None, dead_high=None, nu=None):
@@ -320,10 +320,8 @@ def get(spec, **overrides):
 
 def names(needs_state=None):
     """Registered gate names, sorted; ``needs_state`` True or False: only the gates that do
-    (the state gates of :mod:`~mpc_koopman.safety`) or do not need the systems' states."""
+    (the state gates of :mod:`~mpc_koopman.shared.safety`) or do not need the systems' states."""
     factories = dict(REGISTRY.items())
     return [n for n in REGISTRY.names()
             if needs_state is None or factories[n].needs_state == needs_state]
 
-
-from . import safety  # noqa: E402, F401  (registers the state gates: safety-filter, sampled-filter)

@@ -13,8 +13,8 @@ At each call, for state x and reference x_ref (u_ss: the model's steady input at
 how it was found. docs/mpc.md: the forms, the protocol, statuses, errors, timings.
 """
 
-from .controller import BOX_TOL, FORMS, MPC, STATE_LIMIT, UnknownSolverError
-from .formulation import MAX_QP_BYTES, check_size
+from mpc_koopman.control.mpc.controller import BOX_TOL, FORMS, MPC, STATE_LIMIT, UnknownSolverError
+from mpc_koopman.control.mpc.formulation import MAX_QP_BYTES, check_size
 
 __all__ = ["MPC", "check_size", "STATE_LIMIT", "MAX_QP_BYTES", "BOX_TOL", "FORMS",
            "UnknownSolverError"]

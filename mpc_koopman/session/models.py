@@ -1,6 +1,6 @@
 """A model that works on a fresh machine: the task's heuristic pilot's, cached on disk.
 
-:func:`mpc_koopman.demonstrations.pilot_model` learns it (EDMD, linearised at the goal); this
+:func:`mpc_koopman.rollout.demonstrations.pilot_model` learns it (EDMD, linearised at the goal); this
 module keeps it under ``$MPC_KOOPMAN_CACHE`` (default ``$XDG_CACHE_HOME/mpc-koopman`` or
 ``~/.cache/mpc-koopman``), named by a digest of the recipe, so a second run loads it.
 :func:`play_model` gives the participant program the model of its options (the lifted and
@@ -12,9 +12,9 @@ import json
 import os
 from pathlib import Path
 
-from ..demonstrations import pilot_model as learn_pilot_model
-from ..errors import ModelFileError
-from ..linear_model import LinearModel
+from mpc_koopman.core.errors import ModelFileError
+from mpc_koopman.models.linear import LinearModel
+from mpc_koopman.rollout.demonstrations import pilot_model as learn_pilot_model
 
 __all__ = ["cache_dir", "pilot_model", "play_model"]
 
@@ -85,8 +85,8 @@ def play_model(task, config, model_file=None):
         ``model_file`` with another form or with ``online`` (a model file holds no data
         to learn from); a bad file (ModelFileError).
     """
-    from ..demonstrations import pilot_demonstrations
-    from ..errors import ArgumentError
+    from mpc_koopman.core.errors import ArgumentError
+    from mpc_koopman.rollout.demonstrations import pilot_demonstrations
 
     if model_file is not None:
         if config.form != "joint" or config.online:
@@ -99,14 +99,14 @@ def play_model(task, config, model_file=None):
         return pilot_model(task, basis=config.basis), None
     episodes = pilot_demonstrations(task, 10, 0)
     if config.form == "lifted":
-        from ..lifted import fit_lifted
+        from mpc_koopman.models.lifted import fit_lifted
 
         return fit_lifted(episodes, config.basis, ridge=config.ridge, dt=task.dt), None
     if config.form == "ltv":
-        from ..edmd import EDMD
+        from mpc_koopman.models.edmd import EDMD
 
         return EDMD(config.basis, ridge=config.ridge, dt=task.dt).fit(episodes), None
-    from ..study.online import OnlineModel, fit_estimator
+    from mpc_koopman.study.online import OnlineModel, fit_estimator
 
     online = OnlineModel(fit_estimator(episodes, task, config), task)
     return online.model, online

@@ -1,5 +1,5 @@
 """The sparse QP: z = (e_1 .. e_N, v_0 .. v_{N-1}, s_1 .. s_N), the variables of
-:mod:`~mpc_koopman.mpc.condensed`, the dynamics as equality rows
+:mod:`~mpc_koopman.control.mpc.condensed`, the dynamics as equality rows
 
     e_{t+1} - A e_t - B v_t = d   (t = 0: the right side is A e_0 + d)
     x_min - x_ref - s <= e_t[idx] <= x_max - x_ref + s,  s >= 0   (soft; s = 0 hard)
@@ -12,13 +12,13 @@ that holds its matrices sparse (OSQP, PIQP, Clarabel, ...).
 import numpy as np
 import scipy.sparse as sp
 
-from .condensed import CondensedQP
+from mpc_koopman.control.mpc.condensed import CondensedQP
 
 __all__ = ["SparseQP"]
 
 
 class SparseQP(CondensedQP):
-    """The sparse form (parameters as :class:`~mpc_koopman.mpc.condensed.CondensedQP`, any
+    """The sparse form (parameters as :class:`~mpc_koopman.control.mpc.condensed.CondensedQP`, any
     state bounds); without state bounds it has the dynamics rows only."""
 
     name = "sparse"

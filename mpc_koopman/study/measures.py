@@ -2,7 +2,7 @@
 
 Every function works on plain arrays, so it serves synthetic and real trials alike and needs
 no scenario: what it must know of the task (goal, weights, dead zones, step, plane, box) comes
-from a :class:`~mpc_koopman.task.Task` or any object with the same attributes.
+from a :class:`~mpc_koopman.core.task.Task` or any object with the same attributes.
 
 Ergodicity (Mathew & Mezic 2011)
 --------------------------------
@@ -47,9 +47,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .errors import ArgumentError, DimensionError
-from .gating import DeadZone
-from .validation import as_array, as_vector, check_scalar
+from mpc_koopman.core.errors import ArgumentError, DimensionError
+from mpc_koopman.core.validation import as_array, as_vector, check_scalar
+from mpc_koopman.shared.gates import DeadZone
 
 __all__ = [
     "path_length",
@@ -99,7 +99,7 @@ def actuated(U, dead_low, dead_high):
     U : array_like, (T, nu)
         Inputs.
     dead_low, dead_high : array_like, (nu,)
-        The actuators' dead zones, as a gate's (:class:`~mpc_koopman.gating.DeadZone`).
+        The actuators' dead zones, as a gate's (:class:`~mpc_koopman.shared.gates.DeadZone`).
 
     Returns
     -------
@@ -115,7 +115,7 @@ def agreement(U_user, U_opt, dead_low=None, dead_high=None):
 
     Signs are compared with ``np.sign``, so a 0 agrees only with a 0: a user at rest while
     the controller asks for thrust disagrees. With dead zones, the effective signs
-    (:meth:`DeadZone.signs <mpc_koopman.gating.DeadZone.signs>`, as an actuator-aware gate).
+    (:meth:`DeadZone.signs <mpc_koopman.shared.gates.DeadZone.signs>`, as an actuator-aware gate).
 
     Parameters
     ----------

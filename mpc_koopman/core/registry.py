@@ -6,8 +6,8 @@ are read as floats) and kept as strings otherwise.
 
 Every bad spec is refused before anything is built, with one line: a non-string or empty
 spec, one longer than :data:`MAX_SPEC_LENGTH`, an option without ``=``, an option name that
-is not an identifier or is given twice (:class:`~mpc_koopman.errors.ArgumentError`), an
-unknown name (:class:`~mpc_koopman.errors.UnknownNameError`), an option the factory does not
+is not an identifier or is given twice (:class:`~mpc_koopman.core.errors.ArgumentError`), an
+unknown name (:class:`~mpc_koopman.core.errors.UnknownNameError`), an option the factory does not
 take (``ArgumentError``, listing those it takes); a bad value is refused by the factory.
 """
 
@@ -16,7 +16,7 @@ import difflib
 import inspect
 import math
 
-from .errors import ArgumentError, UnknownNameError
+from mpc_koopman.core.errors import ArgumentError, UnknownNameError
 
 __all__ = ["MAX_SPEC_LENGTH", "Registry", "parse_spec"]
 

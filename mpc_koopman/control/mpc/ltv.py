@@ -17,9 +17,8 @@ plan along which the model diverges (non-finite matrices) gives the steady input
 import numpy as np
 
 import solvers
-
-from .errors import ArgumentError, NumericalError
-from .validation import as_array, check_box, check_scalar, check_symmetric_psd
+from mpc_koopman.core.errors import ArgumentError, NumericalError
+from mpc_koopman.core.validation import as_array, check_box, check_scalar, check_symmetric_psd
 
 __all__ = ["RelinearizedMPC"]
 

@@ -54,7 +54,7 @@ class Task:
     state_names, input_names : tuple of str
     safe_set : (H, h) or None
         The safe set ``H x <= h`` (H (m, nx), h (m,)) of the minimal-intervention gates
-        (:mod:`~mpc_koopman.safety`); None: the task has none.
+        (:mod:`~mpc_koopman.shared.safety`); None: the task has none.
     """
 
     name: str

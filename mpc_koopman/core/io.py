@@ -6,8 +6,8 @@ Writes are atomic (a file is written whole or not at all) and the file gets the 
 Reads go through one checked reader per format: :func:`read_archive` for the ``.npz``
 archives (models, trial records), :func:`read_json_object` for JSON files. Any damage to a
 file (truncation, flipped bits, another format, wrong types) raises
-:class:`~mpc_koopman.errors.ModelFileError` whose one-line message starts with the file's path;
-the caller's schema (:class:`~mpc_koopman.linear_model.LinearModel`,
+:class:`~mpc_koopman.core.errors.ModelFileError` whose one-line message starts with the file's path;
+the caller's schema (:class:`~mpc_koopman.models.linear.LinearModel`,
 :class:`~mpc_koopman.rollout.TrialRecord`) then checks the fields.
 """
 
@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ArgumentError, ModelFileError
+from mpc_koopman.core.errors import ArgumentError, ModelFileError
 
 __all__ = [
     "atomic_path",

@@ -29,9 +29,9 @@ import math
 
 import numpy as np
 
-from .errors import ArgumentError, DimensionError, NotFittedError
-from .registry import Registry
-from .validation import as_array, check_scalar
+from mpc_koopman.core.errors import ArgumentError, DimensionError, NotFittedError
+from mpc_koopman.core.registry import Registry
+from mpc_koopman.core.validation import as_array, check_scalar
 
 __all__ = [
     "Basis",

@@ -15,11 +15,15 @@ try:  # np.einsum without its Python wrapper (which adds a third of a one-system
 except ImportError:  # numpy < 2
     _einsum = np.einsum
 
+from mpc_koopman.core.errors import (
+    ArgumentError,
+    DimensionError,
+    NotStabilizableError,
+    RiccatiError,
+)
+from mpc_koopman.core.validation import all_finite, as_array, check_box, check_symmetric_psd
+from mpc_koopman.models.linear import LinearModel
 from solvers import Status
-
-from .errors import ArgumentError, DimensionError, NotStabilizableError, RiccatiError
-from .linear_model import LinearModel
-from .validation import all_finite, as_array, check_box, check_symmetric_psd
 
 __all__ = ["lqr", "check_stabilizable", "AffineLaw", "law_status", "LQRController"]
 
@@ -177,7 +181,7 @@ class LQRController:
     TypeError
         ``model`` is not a LinearModel.
     DimensionError, ArgumentError
-        As :func:`lqr`, and bounds refused by :func:`~mpc_koopman.validation.check_box`.
+        As :func:`lqr`, and bounds refused by :func:`~mpc_koopman.core.validation.check_box`.
     """
 
     def __init__(self, model, Q, R, u_min=-np.inf, u_max=np.inf):

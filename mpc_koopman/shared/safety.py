@@ -25,11 +25,10 @@ otherwise
 import numpy as np
 
 import solvers
-
-from .errors import ArgumentError, DimensionError
-from .gating import REGISTRY, Gate
-from .mpc.condensed import prediction_matrices
-from .validation import as_array, check_scalar
+from mpc_koopman.control.mpc.condensed import prediction_matrices
+from mpc_koopman.core.errors import ArgumentError, DimensionError
+from mpc_koopman.core.validation import as_array, check_scalar
+from mpc_koopman.shared.gates import REGISTRY, Gate
 
 __all__ = ["StateGate", "SafetyFilter", "SampledFilter", "check_safe_set", "hold_violation"]
 
@@ -97,7 +96,7 @@ class StateGate(Gate):
 
     def rule(self, u_user, u_opt, agree):
         raise ArgumentError(f"the {self.name} gate needs the states: it is applied through "
-                            "apply(u_user, u_opt, X) once bound (see mpc_koopman.safety)")
+                            "apply(u_user, u_opt, X) once bound (see mpc_koopman.shared.safety)")
 
     def __call__(self, u_user, u_opt):
         return self.rule(u_user, u_opt, None)
@@ -143,7 +142,7 @@ class SafetyFilter(StateGate):
     solver : str
         A back end of :func:`solvers.available`.
     dead_low, dead_high, nu :
-        As for :class:`~mpc_koopman.gating.Gate` (the agreement's signs).
+        As for :class:`~mpc_koopman.shared.gates.Gate` (the agreement's signs).
     """
 
     name = "safety-filter"
@@ -215,7 +214,7 @@ class SampledFilter(StateGate):
     seed : int
         Seed of the samples (drawn once, at binding).
     dead_low, dead_high, nu :
-        As for :class:`~mpc_koopman.gating.Gate`.
+        As for :class:`~mpc_koopman.shared.gates.Gate`.
     """
 
     name = "sampled-filter"

@@ -23,16 +23,16 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
-from .basis import Basis
-from .basis import get as get_basis
-from .errors import (
+from mpc_koopman.core.errors import (
     ArgumentError,
     DimensionError,
     NumericalError,
     RankDeficiencyWarning,
 )
-from .linear_model import LinearModel
-from .validation import as_array, check_scalar
+from mpc_koopman.core.validation import as_array, check_scalar
+from mpc_koopman.models.basis import Basis
+from mpc_koopman.models.basis import get as get_basis
+from mpc_koopman.models.linear import LinearModel
 
 __all__ = ["EDMD", "KoopmanModel", "check_episodes", "episodes_digest"]
 
@@ -156,7 +156,7 @@ class EDMD:
     ridge : float
         Tikhonov weight (>= 0, finite) added to G. 0 gives the plain least-squares solution;
         when the data are rank deficient it is the minimum-norm one and a
-        :class:`~mpc_koopman.errors.RankDeficiencyWarning` is issued.
+        :class:`~mpc_koopman.core.errors.RankDeficiencyWarning` is issued.
     dt : float
         Seconds per step of the data (> 0, finite); carried into the linear model.
     rcond : float
@@ -172,7 +172,7 @@ class EDMD:
         A bad ``ridge``, ``dt``, ``rcond`` or basis spec (at construction, and again at fit
         if an attribute was changed since).
     TypeError
-        ``basis`` neither a :class:`~mpc_koopman.basis.Basis` nor a spec string.
+        ``basis`` neither a :class:`~mpc_koopman.models.basis.Basis` nor a spec string.
 
     Examples
     --------
@@ -254,7 +254,7 @@ class EDMD:
         ValueError (ArgumentError, DimensionError)
             Bad data (names the episode, the argument and the row: non-finite, beyond
             :data:`DATA_LIMIT`, or lifting or summing to values beyond the float range), a
-            bad parameter, a basis above :data:`~mpc_koopman.basis.MAX_FEATURES` features on
+            bad parameter, a basis above :data:`~mpc_koopman.models.basis.MAX_FEATURES` features on
             these data, fewer transitions than lifted features, or data so ill-conditioned
             that the solution is not finite. Nothing half-fitted is kept.
         """

@@ -8,14 +8,14 @@ states) and :func:`arbitrate` (the gate and the failure policy on k rows).
 A controller has ``control(x, x_ref) -> u (nu,)``; it may offer ``control_batch(X, x_ref) ->
 U (k, nu)`` (:func:`control_batch` loops over the rows of one that does not) and, when u* is
 a clipped affine function of the state, ``affine_law(x_ref)`` (an
-:class:`~mpc_koopman.lqr.AffineLaw`). Such a controller's u* is its law's, in one step as in
+:class:`~mpc_koopman.control.lqr.AffineLaw`). Such a controller's u* is its law's, in one step as in
 the rollout engine, which stacks the laws of many trials; its status is the law's
-(:func:`~mpc_koopman.lqr.law_status`). Any other controller's ``status``, if any, is reported.
+(:func:`~mpc_koopman.control.lqr.law_status`). Any other controller's ``status``, if any, is reported.
 
 Failure policy (never a NaN to an actuator)
 -------------------------------------------
 * A non-finite state, a numerical error of the controller (one of
-  :data:`~mpc_koopman.errors.NUMERICAL_ERRORS`; in a batch it fails every row), a non-finite
+  :data:`~mpc_koopman.core.errors.NUMERICAL_ERRORS`; in a batch it fails every row), a non-finite
   u*, or a non-finite gate output: the ``on_failure`` input is applied, ``"user"`` (the
   user's input) or ``"zero"`` (all actuators off), and ``info["fallback"]`` names the reason.
   Any other exception of the controller is a programming error and propagates.
@@ -28,12 +28,11 @@ from numbers import Integral
 
 import numpy as np
 
+from mpc_koopman.control.lqr import law_status
+from mpc_koopman.core.errors import NUMERICAL_ERRORS, ArgumentError, DimensionError
+from mpc_koopman.core.validation import all_finite, as_array, as_vector
+from mpc_koopman.shared.gates import Gate
 from solvers import Status
-
-from .errors import NUMERICAL_ERRORS, ArgumentError, DimensionError
-from .gating import Gate
-from .lqr import law_status
-from .validation import all_finite, as_array, as_vector
 
 __all__ = ["SharedController", "control_batch", "propose", "arbitrate"]
 
@@ -59,7 +58,7 @@ class SharedController:
         What to apply when u* is unavailable.
     safe_set : (H, h), optional
         The safe set ``H x <= h`` of a gate that needs one (a
-        :class:`~mpc_koopman.safety.StateGate` not yet bound): the gate is bound to it, to
+        :class:`~mpc_koopman.shared.safety.StateGate` not yet bound): the gate is bound to it, to
         the controller's ``model`` and to the bounds of the applied input.
 
     Raises
@@ -241,7 +240,7 @@ def propose(control, X, nu, *, finite_only=True):
 
     ``control(X) -> U (j, nu)`` is called once, with the rows of finite states (not at all
     when there are none), or with every row when ``finite_only`` is False (a stack of
-    :class:`~mpc_koopman.lqr.AffineLaw` rows, which takes any state).
+    :class:`~mpc_koopman.control.lqr.AffineLaw` rows, which takes any state).
 
     Returns
     -------
@@ -284,7 +283,7 @@ def arbitrate(gate, U_user, U_opt, ok, zero, low, high, X=None):
     returns them (the gate gets 0 for a missing u*; its output there is not used). ``zero``,
     bool or (k,): where the fallback is all actuators off (else the user's input). ``low``,
     ``high`` (nu,) or (k, nu): the bounds of the applied input. ``X`` (k, nx): the states,
-    for a gate that needs them (``gate.needs_state``, a :class:`~mpc_koopman.safety.StateGate`;
+    for a gate that needs them (``gate.needs_state``, a :class:`~mpc_koopman.shared.safety.StateGate`;
     a missing state's row is 0 for it, and its output there is not used).
 
     Returns

@@ -6,15 +6,20 @@ import time
 import numpy as np
 
 import solvers
+from mpc_koopman.control.lqr import LQRController, lqr
+from mpc_koopman.control.mpc.condensed import CondensedQP
+from mpc_koopman.control.mpc.formulation import MPCProblem, check_size
+from mpc_koopman.control.mpc.sparse import SparseQP
+from mpc_koopman.core.errors import ArgumentError, UnknownNameError
+from mpc_koopman.core.validation import (
+    as_array,
+    as_vector,
+    check_box,
+    check_scalar,
+    check_symmetric_psd,
+)
+from mpc_koopman.models.linear import LinearModel
 from solvers import Status
-
-from ..errors import ArgumentError, UnknownNameError
-from ..linear_model import LinearModel
-from ..lqr import LQRController, lqr
-from ..validation import as_array, as_vector, check_box, check_scalar, check_symmetric_psd
-from .condensed import CondensedQP
-from .formulation import MPCProblem, check_size
-from .sparse import SparseQP
 
 __all__ = ["MPC", "UnknownSolverError", "STATE_LIMIT", "BOX_TOL", "FORMS"]
 
@@ -45,7 +50,7 @@ class MPC:
     R : array_like, (nu, nu)
         Input weight, symmetric PD.
     horizon : int
-        N >= 1 steps; with the sizes, within :func:`~mpc_koopman.mpc.check_size`'s limit.
+        N >= 1 steps; with the sizes, within :func:`~mpc_koopman.control.mpc.check_size`'s limit.
     u_min, u_max : array_like, (nu,) or float
         Input box (always on): ``-inf`` in ``u_min`` / ``inf`` in ``u_max`` for an open
         side; NaN (and ``inf`` in ``u_min``, ``-inf`` in ``u_max``) refused.
@@ -95,7 +100,7 @@ class MPC:
     fallback_counts : dict
         Status -> number of fallback calls since construction or ``reset``.
     n_calls : int
-    form, formulation : str, :class:`~mpc_koopman.mpc.formulation.Formulation`
+    form, formulation : str, :class:`~mpc_koopman.control.mpc.formulation.Formulation`
     copies : list of MPC
         The spawned copies that :meth:`control_batch` runs, one per row.
 
@@ -109,7 +114,7 @@ class MPC:
     ArgumentError
         A weight not symmetric (semi)definite, ``horizon`` < 1, a bound NaN or crossed,
         ``du_max`` <= 0, ``terminal`` not understood, a setting the solver refuses, a
-        problem too large (:func:`~mpc_koopman.mpc.check_size`), an unknown or impossible
+        problem too large (:func:`~mpc_koopman.control.mpc.check_size`), an unknown or impossible
         ``form`` (``"cvxpy"`` on a back end that is not cvxpy's).
     UnknownSolverError
         ``solver`` is not installed (the message lists those that are).
@@ -309,7 +314,7 @@ class MPC:
         x_ref = as_array(x_ref, "x_ref", shape=(m.nx,))
         if np.abs(x_ref).max() > STATE_LIMIT:
             raise ArgumentError(f"x_ref must have entries within +-{STATE_LIMIT:g} "
-                                f"(mpc_koopman.mpc.STATE_LIMIT), got {x_ref}")
+                                f"(mpc_koopman.control.mpc.STATE_LIMIT), got {x_ref}")
         self._x_ref, self._ref_list = x_ref.copy(), x_ref.tolist()
         self._u_ss = m.steady_input(self._x_ref)
         self.formulation.set_reference(self._x_ref, self._u_ss)
@@ -399,6 +404,8 @@ def _form_class(form, backend, n_bounded):
     if not backend.takes_cvxpy_problems:
         raise ArgumentError(f"form 'cvxpy' needs a cvxpy back end (cvxpy-osqp, "
                             f"cvxpy-clarabel), got solver {backend.name!r}")
-    from .cvxpy_form import CvxpyFormulation  # cvxpy is slow to import: only when asked
+    from mpc_koopman.control.mpc.cvxpy_form import (
+        CvxpyFormulation,  # cvxpy is slow to import: only when asked
+    )
 
     return CvxpyFormulation

@@ -20,7 +20,7 @@ import math
 import numpy as np
 from scipy import special  # (not scipy.stats: importing it costs a second at every start)
 
-from .validation import check_scalar
+from mpc_koopman.core.validation import check_scalar
 
 __all__ = [
     "cohens_f",
@@ -151,7 +151,7 @@ def power_summary(groups, anova, against="user", alpha=0.05):
     groups : mapping of str to array_like
         The values per paradigm the ANOVA was run on.
     anova : dict
-        Its :class:`~mpc_koopman.stats.AnovaResult` as a dict (``eta_squared``, ``groups``,
+        Its :class:`~mpc_koopman.study.stats.AnovaResult` as a dict (``eta_squared``, ``groups``,
         ``df_within``).
     against : str
         The group each other one is compared with (User Control).

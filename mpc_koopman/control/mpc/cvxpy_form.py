@@ -6,7 +6,7 @@ map). It shares no code with the QP forms, an independent check of them.
 import cvxpy as cp
 import numpy as np
 
-from .formulation import Formulation
+from mpc_koopman.control.mpc.formulation import Formulation
 
 __all__ = ["CvxpyFormulation"]
 

@@ -1,5 +1,5 @@
 """The problem every MPC formulation is built from, the size of its QP, and the protocol
-:class:`~mpc_koopman.mpc.MPC` calls (docs/mpc.md: the forms, when each method is called, how
+:class:`~mpc_koopman.control.mpc.MPC` calls (docs/mpc.md: the forms, when each method is called, how
 a lifted and a time-varying form would fit)."""
 
 from abc import ABC, abstractmethod
@@ -7,15 +7,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ArgumentError
-from ..validation import check_scalar
+from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.validation import check_scalar
 
 __all__ = ["MPCProblem", "Formulation", "MAX_QP_BYTES", "check_size", "qp_sizes", "qp_bytes"]
 
 
 @dataclass(frozen=True, eq=False)
 class MPCProblem:
-    """One MPC problem on x(t+1) = A x + B u + c, as :class:`~mpc_koopman.mpc.MPC` checked it:
+    """One MPC problem on x(t+1) = A x + B u + c, as :class:`~mpc_koopman.control.mpc.MPC` checked it:
     A (nx, nx), B (nx, nu), c (nx,); weights Q (nx, nx), R (nu, nu), terminal P (nx, nx);
     horizon N; boxes u_min, u_max (nu,) and x_min, x_max (nx,) on x_1..x_N (+-inf where
     open); rate limit du_max (nu,) or None; soft state bounds (slacks of linear weight
@@ -172,7 +172,7 @@ def check_size(nx, nu, horizon, *, n_bounded=0, rate_limit=False, soft=True, den
     >>> check_size(6, 2, 100_000)  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    mpc_koopman.errors.ArgumentError: horizon 100000 with nx = 6, nu = 2 needs about ...
+    mpc_koopman.core.errors.ArgumentError: horizon 100000 with nx = 6, nu = 2 needs about ...
     """
     for value, name in ((nx, "nx"), (nu, "nu"), (horizon, "horizon")):
         check_scalar(value, name, low=1, integer=True)
@@ -189,5 +189,5 @@ def check_size(nx, nu, horizon, *, n_bounded=0, rate_limit=False, soft=True, den
     raise ArgumentError(
         f"horizon {horizon} with nx = {nx}, nu = {nu} needs about {need / 2**30:.3g} GiB for "
         f"the QP, above the limit of {MAX_QP_BYTES / 2**30:.3g} GiB "
-        f"(mpc_koopman.mpc.MAX_QP_BYTES); {fits}"
+        f"(mpc_koopman.control.mpc.MAX_QP_BYTES); {fits}"
     )

@@ -1,0 +1,112 @@
+"""The lifted (Korda-Mezic) predictor: a nonlinear lift of the state with the input entering
+linearly (its MPC: :mod:`mpc_koopman.control.mpc.lifted`).
+
+EDMD with control (Korda and Mezic, Automatica 2018): lift the state alone, z = psi(x) (a
+basis of :mod:`~mpc_koopman.models.basis` on x, without its constant, so z = [x, phi(x)] and x is
+read back as its first nx entries), and fit by least squares
+
+    z_{t+1} = A z_t + B u_t + c          A (nz, nz), B (nz, nu), c (nz,)
+
+on every transition of the episodes, z_{t+1} = psi(x_{t+1}) (+ ridge on [A B c]). The paper's
+joint basis on [x, u] (:class:`~mpc_koopman.EDMD`) stays the default of the toolkit; this is
+the other option.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.validation import check_scalar
+from mpc_koopman.models.basis import get as get_basis
+from mpc_koopman.models.edmd import check_episodes, episodes_digest
+from mpc_koopman.models.linear import LinearModel
+
+__all__ = ["LiftedModel", "fit_lifted"]
+
+
+@dataclass(frozen=True, eq=False)
+class LiftedModel:
+    """z+ = A z + B u + c on z = psi(x) (module docstring).
+
+    Attributes
+    ----------
+    A : ndarray, (nz, nz)
+    B : ndarray, (nz, nu)
+    c : ndarray, (nz,)
+    basis : Basis
+        Fitted to the nx states; its features are [1, x, phi(x)] and z drops the 1.
+    nx : int
+    dt : float
+        Seconds per step.
+    data_digest : str
+        Of the training episodes (:func:`~mpc_koopman.models.edmd.episodes_digest`).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    c: np.ndarray
+    basis: object
+    nx: int
+    dt: float = 1.0
+    data_digest: str = ""
+
+    @property
+    def nz(self):
+        return len(self.c)
+
+    @property
+    def nu(self):
+        return self.B.shape[1]
+
+    def lift(self, X):
+        """z (nz,) of a state x (nx,), or Z (k, nz) of states X (k, nx)."""
+        X = np.asarray(X, dtype=float)
+        return self.basis.transform(np.atleast_2d(X))[:, 1:].reshape(*X.shape[:-1], self.nz)
+
+    def rollout(self, x0, U):
+        """States X (T+1, nx) from x0 (nx,) under the inputs U (T, nu), open loop in z."""
+        z, out = self.lift(x0), [np.asarray(x0, dtype=float)]
+        for u in np.asarray(U, dtype=float):
+            z = self.A @ z + self.B @ u + self.c
+            out.append(z[: self.nx].copy())
+        return np.array(out)
+
+    def linear(self):
+        """The lifted model as a LinearModel on z (what the MPC runs on; its file is the
+        lifted model's, without the lift)."""
+        return LinearModel(self.A, self.B, self.c, dt=self.dt, basis=self.basis.spec,
+                           data_digest=self.data_digest)
+
+    def save(self, path):
+        """Save :meth:`linear` (a LinearModel file of the lifted dynamics)."""
+        self.linear().save(path)
+
+
+def fit_lifted(episodes, basis="rbf:n_centers=50,kind=thinplate", ridge=0.0, dt=1.0):
+    """Fit a :class:`LiftedModel` on ``episodes`` [(X (T+1, nx), U (T, nu)), ...].
+
+    ``basis``: a spec of :mod:`~mpc_koopman.models.basis` (or a Basis), fitted to the states of the
+    episodes; ``ridge`` >= 0 on [A B c]. Raises as :func:`~mpc_koopman.models.edmd.check_episodes`
+    for bad episodes, ArgumentError for a bad basis or ridge.
+    """
+    episodes, nx, nu = check_episodes(episodes)
+    ridge = float(check_scalar(ridge, "ridge", low=0.0))
+    psi = get_basis(basis) if isinstance(basis, str) else basis
+    X_all = np.concatenate([X for X, _ in episodes])
+    psi.fit(X_all)
+    Z_now, Z_next, U = [], [], []
+    for X, Ue in episodes:
+        F = psi.transform(X)[:, 1:]
+        Z_now.append(F[:-1])
+        Z_next.append(F[1:])
+        U.append(Ue)
+    Z_now, Z_next, U = (np.concatenate(a) for a in (Z_now, Z_next, U))
+    nz = Z_now.shape[1]
+    Phi = np.hstack([Z_now, U, np.ones((len(U), 1))])
+    G = Phi.T @ Phi + ridge * np.eye(Phi.shape[1])
+    W = np.linalg.lstsq(G, Phi.T @ Z_next, rcond=None)[0]  # (nz + nu + 1, nz)
+    if not np.isfinite(W).all():
+        raise ArgumentError("the lifted least squares gave non-finite coefficients")
+    return LiftedModel(W[:nz].T.copy(), W[nz:nz + nu].T.copy(), W[-1].copy(), psi, nx, dt,
+                       episodes_digest(episodes))
