@@ -68,5 +68,5 @@ class ModelFileError(MPCKoopmanError, ValueError):
 class UnknownNameError(MPCKoopmanError, KeyError):
     """A registry lookup (basis, gate, ...) used a name that is not registered."""
 
-    def __str__(self):  # KeyError quotes its argument; show the message as written
+    def __str__(self) -> str:  # KeyError quotes its argument; show the message as written
         return str(self.args[0]) if self.args else ""

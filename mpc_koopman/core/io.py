@@ -11,6 +11,8 @@ the caller's schema (:class:`~mpc_koopman.models.linear.LinearModel`,
 :class:`~mpc_koopman.rollout.TrialRecord`) then checks the fields.
 """
 
+from __future__ import annotations
+
 import io
 import json
 import math
@@ -20,8 +22,10 @@ import struct
 import tokenize
 import zipfile
 import zlib
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -35,6 +39,9 @@ __all__ = [
     "read_json_object",
     "json_text",
 ]
+
+# A file path: a string or a path object.
+_StrPath = str | os.PathLike[str]
 
 #: What zipfile and numpy's ``.npy`` header parser raise on damaged bytes: a bad directory or
 #: CRC, a truncated entry (EOFError), an encryption flag (RuntimeError), an unknown
@@ -58,7 +65,7 @@ _DAMAGE = (
 _INT_MIN, _INT_MAX = -(2**63), 2**63 - 1
 
 
-def _parse_int(text):
+def _parse_int(text: str) -> int:
     value = int(text)
     if not _INT_MIN <= value <= _INT_MAX:
         raise ValueError(f"integer {text[:30]}{'...' if len(text) > 30 else ''} exceeds 64 bits")
@@ -68,7 +75,7 @@ def _parse_int(text):
 _DECODER = json.JSONDecoder(parse_int=_parse_int)
 
 
-def json_text(value, name):
+def json_text(value: object, name: str) -> str:
     """``value`` as JSON text, checked to be what this module's readers accept.
 
     Raises
@@ -85,7 +92,7 @@ def json_text(value, name):
     return text
 
 
-def _reason(exc):
+def _reason(exc: BaseException) -> str:
     """``exc`` as a short single-line text, for a message."""
     text = " ".join(str(exc).split())
     if len(text) > 200:
@@ -93,7 +100,7 @@ def _reason(exc):
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def _create_beside(path):
+def _create_beside(path: Path) -> tuple[int, Path]:
     """Create a new, empty temporary file beside ``path``; returns (descriptor, its path).
 
     Not ``tempfile.mkstemp``: that creates mode 0o600, so the renamed file would be private.
@@ -107,7 +114,7 @@ def _create_beside(path):
 
 
 @contextmanager
-def atomic_path(path, durable=True):
+def atomic_path(path: _StrPath, durable: bool = True) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success it replaces ``path`` atomically.
 
     The temporary file lives in the same folder, so ``os.replace`` is a rename on one file
@@ -128,13 +135,15 @@ def atomic_path(path, durable=True):
         raise
 
 
-def write_text_atomic(path, text):
+def write_text_atomic(path: _StrPath, text: str) -> None:
     """Write ``text`` to ``path`` atomically (UTF-8)."""
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
 
 
-def write_bytes_atomic(path, data, durable=True):
+def write_bytes_atomic(
+    path: _StrPath, data: bytes | bytearray | memoryview, durable: bool = True
+) -> None:
     """Write ``data`` (bytes-like) to ``path`` atomically, as :func:`atomic_path` does but
     through the temporary file's own descriptor (one open fewer: a study writes hundreds)."""
     fd, tmp = _create_beside(Path(path))
@@ -150,7 +159,7 @@ def write_bytes_atomic(path, data, durable=True):
         raise
 
 
-def _read_file(path, what):
+def _read_file(path: _StrPath, what: str) -> bytes:
     """The bytes of ``path``; a directory or an unreadable file is a ModelFileError."""
     try:
         return Path(path).read_bytes()
@@ -162,7 +171,7 @@ def _read_file(path, what):
         raise ModelFileError(f"{path}: cannot read the {what} ({_reason(exc)})") from exc
 
 
-def _npy(data):
+def _npy(data: bytes) -> np.ndarray:
     """The array in the bytes of one ``.npy`` entry (a writable copy).
 
     Checks that the data's length is exactly what the header declares before allocating, so a
@@ -188,7 +197,15 @@ def _npy(data):
     return flat.reshape(shape, order="F" if fortran else "C").copy()
 
 
-def read_archive(path, fmt, version, arrays, meta_keys, what, optional=()):
+def read_archive(
+    path: _StrPath,
+    fmt: str,
+    version: int,
+    arrays: Iterable[str],
+    meta_keys: Iterable[str],
+    what: str,
+    optional: Iterable[str] = (),
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Read an ``.npz`` archive of float arrays plus a JSON ``meta`` entry, and check it.
 
     The archive must hold exactly the entries ``arrays`` and ``meta``, each a ``.npy`` whose
@@ -247,15 +264,16 @@ def read_archive(path, fmt, version, arrays, meta_keys, what, optional=()):
             raise ModelFileError(
                 f"{path}: not a readable {what} (entry {name!r}: {_reason(exc)})"
             ) from exc
-    meta = found.pop("meta")
-    if meta.dtype.kind != "U" or meta.ndim != 0:
+    meta_entry = found.pop("meta")
+    if meta_entry.dtype.kind != "U" or meta_entry.ndim != 0:
         raise ModelFileError(
-            f"{path}: meta must be a 0-d string holding JSON, got {meta.dtype} {meta.shape}"
+            f"{path}: meta must be a 0-d string holding JSON, got {meta_entry.dtype} "
+            f"{meta_entry.shape}"
         )
     for name, arr in found.items():
         if arr.dtype.kind != "f":
             raise ModelFileError(f"{path}: {name} must be a float array, got dtype {arr.dtype}")
-    meta = _json_object(str(meta), path, "metadata")
+    meta = _json_object(str(meta_entry), path, "metadata")
     if meta.get("format") != fmt:
         raise ModelFileError(f"{path}: format {meta.get('format')!r}, expected {fmt!r}")
     if type(meta.get("version")) is not int or meta["version"] != version:  # True == 1
@@ -271,7 +289,7 @@ def read_archive(path, fmt, version, arrays, meta_keys, what, optional=()):
     return found, meta
 
 
-def _json_object(text, path, what):
+def _json_object(text: str, path: _StrPath, what: str) -> dict[str, Any]:
     """``text`` parsed as a JSON object (dict), else a ModelFileError naming ``path``."""
     try:
         obj = _DECODER.decode(text)
@@ -282,7 +300,7 @@ def _json_object(text, path, what):
     return obj
 
 
-def read_json_object(path, what):
+def read_json_object(path: _StrPath, what: str) -> dict[str, Any]:
     """Read a UTF-8 JSON file that holds one object (``study.json``, configs).
 
     Parameters

@@ -11,10 +11,14 @@ unknown name (:class:`~mpc_koopman.core.errors.UnknownNameError`), an option the
 take (``ArgumentError``, listing those it takes); a bad value is refused by the factory.
 """
 
+from __future__ import annotations
+
 import ast
 import difflib
 import inspect
 import math
+from collections.abc import Callable
+from typing import Any, TypeVar, overload
 
 from mpc_koopman.core.errors import ArgumentError, UnknownNameError
 
@@ -22,6 +26,8 @@ __all__ = ["MAX_SPEC_LENGTH", "Registry", "parse_spec"]
 
 #: Longest spec string accepted, in characters (a spec is a name and a few options).
 MAX_SPEC_LENGTH = 1000
+
+_F = TypeVar("_F", bound=Callable[..., Any])
 
 # Bare names a spec value may use, case-insensitively.
 _NAMES = {
@@ -34,7 +40,7 @@ _NAMES = {
 }
 
 
-def parse_spec(spec, what="spec"):
+def parse_spec(spec: str, what: str = "spec") -> tuple[str, dict[str, Any]]:
     """Split ``"name:key=value,..."`` into ``(name, kwargs)``.
 
     >>> parse_spec("magnitude:delta=0.3")
@@ -60,7 +66,7 @@ def parse_spec(spec, what="spec"):
     name, _, rest = spec.strip().partition(":")
     if not name.strip():
         raise ArgumentError(f"{what} {spec!r} has no name before ':'")
-    kwargs = {}
+    kwargs: dict[str, Any] = {}
     for item in filter(None, (s.strip() for s in _split_top_level(rest))):
         key, eq, raw = item.partition("=")
         key = key.strip()
@@ -74,12 +80,12 @@ def parse_spec(spec, what="spec"):
     return name.strip().lower(), kwargs
 
 
-def _short(value):
+def _short(value: object) -> str:
     text = repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def _split_top_level(text):
+def _split_top_level(text: str) -> list[str]:
     """Split on commas that are not inside brackets, so ``center=(1,2)`` stays whole."""
     depth, start, out = 0, 0, []
     for i, ch in enumerate(text):
@@ -94,7 +100,7 @@ def _split_top_level(text):
     return out
 
 
-def _literal(raw):
+def _literal(raw: str) -> Any:
     """A spec value: a number, string, bool, None, or a list/tuple of them; else ``raw``."""
     try:
         return _evaluate(ast.parse(raw, mode="eval").body)
@@ -102,7 +108,7 @@ def _literal(raw):
         return raw
 
 
-def _evaluate(node):
+def _evaluate(node: ast.expr) -> Any:
     # ast.literal_eval, plus the bare names of _NAMES (so "[-inf, 0.5]" is a list of floats)
     # and without its sums of numbers (nothing a spec needs)
     if isinstance(node, ast.Constant):
@@ -129,28 +135,34 @@ class Registry:
         What the registry holds ("basis", "gate"), used in error messages.
     """
 
-    def __init__(self, kind):
+    def __init__(self, kind: str) -> None:
         self.kind = kind
-        self._factories = {}
+        self._factories: dict[str, Callable[..., Any]] = {}
 
-    def register(self, name, factory=None):
+    @overload
+    def register(self, name: str, factory: None = None) -> Callable[[_F], _F]: ...
+
+    @overload
+    def register(self, name: str, factory: _F) -> _F: ...
+
+    def register(self, name: str, factory: _F | None = None) -> _F | Callable[[_F], _F]:
         """Register ``factory`` under ``name``; usable as a decorator."""
 
-        def add(f):
+        def add(f: _F) -> _F:
             self._factories[name] = f
             return f
 
         return add if factory is None else add(factory)
 
-    def names(self):
+    def names(self) -> list[str]:
         """The registered names, sorted."""
         return sorted(self._factories)
 
-    def items(self):
+    def items(self) -> list[tuple[str, Callable[..., Any]]]:
         """``(name, factory)`` pairs, sorted by name."""
         return sorted(self._factories.items())
 
-    def get(self, spec, **overrides):
+    def get(self, spec: str, **overrides: Any) -> Any:
         """Build an object from a spec string; keyword ``overrides`` win over the spec's.
 
         Raises
@@ -173,7 +185,9 @@ class Registry:
         self._check_options(name, factory, kwargs)
         return factory(**kwargs)
 
-    def _check_options(self, name, factory, kwargs):
+    def _check_options(
+        self, name: str, factory: Callable[..., Any], kwargs: dict[str, Any]
+    ) -> None:
         """Refuse options ``factory`` does not take, before calling it."""
         try:
             signature = inspect.signature(factory)

@@ -5,8 +5,11 @@ environment, the goal, default weights and input limits, the actuators' dead zon
 success test, the plane box for heat maps and ergodicity, and a heuristic pilot policy.
 """
 
+from __future__ import annotations
+
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -58,7 +61,7 @@ class Task:
     """
 
     name: str
-    make_env: Callable
+    make_env: Callable[..., Any]
     x_goal: np.ndarray
     Q: np.ndarray
     R: np.ndarray
@@ -67,20 +70,22 @@ class Task:
     dead_low: np.ndarray
     dead_high: np.ndarray
     dt: float
-    plane: tuple
+    plane: tuple[int, int]
     box: np.ndarray
-    success: Callable
-    pilot: Callable
-    state_names: tuple = ()
-    input_names: tuple = ()
-    safe_set: tuple | None = None
-    extra: dict = field(default_factory=dict)
-    make_vector_env: Callable | None = None
+    success: Callable[[np.ndarray], bool]
+    pilot: Callable[[np.ndarray], np.ndarray]
+    state_names: tuple[str, ...] = ()
+    input_names: tuple[str, ...] = ()
+    safe_set: tuple[np.ndarray, np.ndarray] | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+    make_vector_env: Callable[..., Any] | None = None
 
     @property
-    def nx(self):
+    def nx(self) -> int:
+        """The number of states."""
         return len(self.x_goal)
 
     @property
-    def nu(self):
+    def nu(self) -> int:
+        """The number of inputs."""
         return len(self.u_min)

@@ -4,11 +4,15 @@ Messages name the argument and say what was expected and what was found, e.g.
 ``A must have shape (6, 6), got (6, 5)``.
 """
 
+from __future__ import annotations
+
 import math
 import numbers
 import re
+from typing import Any, TypeVar
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mpc_koopman.core.errors import ArgumentError, DimensionError
 
@@ -24,15 +28,24 @@ __all__ = [
     "NAME_PATTERN",
 ]
 
+_T = TypeVar("_T")
 
-def all_finite(A):
+
+def all_finite(A: np.ndarray) -> bool:
     """True when every entry of the float array ``A`` is finite; False when one is not, or
     their sum overflows (callers then test each entry). A small array (one system's) is
     summed as Python floats, which costs less than a numpy call."""
     return math.isfinite(sum(A.ravel().tolist()) if A.size <= 16 else np.vdot(A, A))
 
 
-def as_array(value, name, *, ndim=None, shape=None, finite=True):
+def as_array(
+    value: ArrayLike,
+    name: str,
+    *,
+    ndim: int | None = None,
+    shape: tuple[int | None, ...] | None = None,
+    finite: bool = True,
+) -> np.ndarray:
     """Return ``value`` as a float array after checking its dimension, shape and finiteness.
 
     Parameters
@@ -68,7 +81,9 @@ def as_array(value, name, *, ndim=None, shape=None, finite=True):
     return arr
 
 
-def as_vector(value, name, n=None, *, finite=True):
+def as_vector(
+    value: ArrayLike, name: str, n: int | None = None, *, finite: bool = True
+) -> np.ndarray:
     """Return a 1-D float array of length ``n``; a scalar is broadcast when ``n`` is given."""
     arr = as_array(value, name, finite=False)
     if arr.ndim == 0 and n is not None:
@@ -76,7 +91,7 @@ def as_vector(value, name, n=None, *, finite=True):
     return as_array(arr, name, shape=(n,), finite=finite)
 
 
-def _show(value):
+def _show(value: object) -> str:
     """``value`` for a message, kept short: a huge integer by its size in bits, anything
     else cut to 40 characters (``str`` of an int of over 4300 digits raises in Python 3.11)."""
     if isinstance(value, numbers.Integral) and abs(int(value)) >= 10**20:
@@ -88,7 +103,15 @@ def _show(value):
     return text if len(text) <= 40 else text[:37] + "..."
 
 
-def check_scalar(value, name, *, low=None, high=None, low_inclusive=True, integer=False):
+def check_scalar(
+    value: _T,
+    name: str,
+    *,
+    low: float | None = None,
+    high: float | None = None,
+    low_inclusive: bool = True,
+    integer: bool = False,
+) -> _T:
     """Check a real (or integer) scalar against optional bounds and return it unchanged.
 
     Python and numpy numbers are accepted, ``bool`` is not. A real number must be finite as
@@ -98,30 +121,33 @@ def check_scalar(value, name, *, low=None, high=None, low_inclusive=True, intege
     one line names ``name``.
     """
     kind = numbers.Integral if integer else numbers.Real
+    number: Any = value  # a number once the next test passes; compared as one below
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, kind):
         raise ArgumentError(
             f"{name} must be {'an integer' if integer else 'a real number'}, "
             f"got {type(value).__name__}"
         )
     if integer:
-        if not -(2**63) <= value < 2**63:
+        if not -(2**63) <= number < 2**63:
             raise ArgumentError(f"`{name} == {_show(value)}`, must fit in 64 bits (< 2**63)")
     else:
         try:
-            finite = math.isfinite(value)
+            finite = math.isfinite(number)
         except (OverflowError, TypeError, ValueError):  # an int or Fraction beyond the floats
             finite = False
         if not finite:
             raise ArgumentError(f"`{name} == {_show(value)}`, must be finite")
-    if low is not None and (value < low or (not low_inclusive and value == low)):
+    if low is not None and (number < low or (not low_inclusive and number == low)):
         op = ">=" if low_inclusive else ">"
         raise ArgumentError(f"`{name} == {_show(value)}`, must be {op} {low}")
-    if high is not None and value > high:
+    if high is not None and number > high:
         raise ArgumentError(f"`{name} == {_show(value)}`, must be <= {high}")
     return value
 
 
-def check_dead_zones(dead_low, dead_high, nu=None):
+def check_dead_zones(
+    dead_low: ArrayLike | None, dead_high: ArrayLike | None, nu: int | None = None
+) -> tuple[np.ndarray, np.ndarray] | tuple[None, None]:
     """Return the actuator dead zones as float vectors (nu,), or ``(None, None)``.
 
     Parameters
@@ -143,7 +169,7 @@ def check_dead_zones(dead_low, dead_high, nu=None):
     """
     if (dead_low is None) != (dead_high is None):
         raise ArgumentError("give both dead_low and dead_high, or neither")
-    if dead_low is None:
+    if dead_low is None or dead_high is None:  # both None, by the test above
         return None, None
     out = []
     for name, value in (("dead_low", dead_low), ("dead_high", dead_high)):
@@ -165,7 +191,9 @@ def check_dead_zones(dead_low, dead_high, nu=None):
     return low, high
 
 
-def check_symmetric_psd(M, name, *, definite=False, tol=1e-10):
+def check_symmetric_psd(
+    M: np.ndarray, name: str, *, definite: bool = False, tol: float = 1e-10
+) -> np.ndarray:
     """Check that square ``M`` is symmetric positive semi-definite (definite on request)."""
     if not np.allclose(M, M.T, atol=tol * max(1.0, np.abs(M).max())):
         raise ArgumentError(f"{name} must be symmetric")
@@ -186,7 +214,7 @@ def check_symmetric_psd(M, name, *, definite=False, tol=1e-10):
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
 
 
-def check_name(value, name):
+def check_name(value: object, name: str) -> str:
     """Return ``value`` if it is a string that is safe as one path component, else raise.
 
     A name that becomes part of a file path (a participant ID in ``trials/<ID>/``, a log file
@@ -203,7 +231,9 @@ def check_name(value, name):
     return value
 
 
-def check_box(low, high, name, n):
+def check_box(
+    low: ArrayLike, high: ArrayLike, name: str, n: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Lower and upper bounds ``{name}_min``, ``{name}_max`` as float vectors (n,) each.
 
     A scalar is broadcast. ``-inf`` in the lower and ``inf`` in the upper bound mean "no
