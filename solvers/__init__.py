@@ -20,8 +20,8 @@ from solvers.errors import (
     SolverNotFound,
     SolverUsageError,
 )
-from solvers.registry import available, get
+from solvers.registry import available, get, require
 
-__all__ = ["available", "get", "QPBackend", "QPResult", "Status", "INF", "SolverException",
+__all__ = ["available", "get", "require", "QPBackend", "QPResult", "Status", "INF", "SolverException",
            "SolverNotFound", "SolverError", "SolverUsageError", "NonFiniteDataError",
            "SettingError"]

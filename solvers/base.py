@@ -35,19 +35,9 @@ __all__ = ["Status", "QPResult", "QPBackend", "INF", "MAX_ITER_LIMIT", "GENERIC_
 INF = 1e30
 #: Largest ``max_iter`` a back end takes: the solvers hold it in a C ``int``.
 MAX_ITER_LIMIT = 2**31 - 1
-#: The settings every back end takes under these names and translates to its solver's own.
+#: The settings every back end takes under these names and translates to its solver's own
+#: (each back end names its solver's: :attr:`QPBackend.generic_names`).
 GENERIC_SETTINGS = ("tol", "max_iter", "time_limit")
-#: solver -> (its settings that ``tol`` sets, its ``max_iter``, its ``time_limit`` or None)
-GENERIC = {
-    "osqp": (("eps_abs", "eps_rel"), "max_iter", "time_limit"),
-    "scs": (("eps_abs", "eps_rel"), "max_iters", "time_limit_secs"),
-    "proxqp": (("eps_abs", "eps_rel"), "max_iter", None),
-    "piqp": (("eps_abs", "eps_rel"), "max_iter", None),
-    "clarabel": (("tol_gap_abs", "tol_gap_rel", "tol_feas"), "max_iter", "time_limit"),
-    "daqp": (("primal_tol",), "iter_limit", "time_limit"),
-    "highs": (("primal_feasibility_tolerance", "dual_feasibility_tolerance"),
-              "qp_iteration_limit", "time_limit"),
-}
 
 
 class Status(enum.StrEnum):
@@ -150,10 +140,17 @@ class QPBackend(ABC):
     prefers_dense_form : bool
         The back end is best given a small dense problem rather than a larger sparse one
         (the MPC's condensed form with state bounds): by default when it ``holds_dense``.
+    generic_names : tuple
+        ``(tols, max_iter, time_limit)``: the solver's own names of the generic settings,
+        the settings that ``tol`` sets (a tuple), the iteration cap and the time limit (a
+        name, or None when the solver has none). Each back end declares its solver's; a
+        back end that passes settings through a wrapper (cvxpy, qpsolvers) sets them per
+        wrapped solver (:func:`solvers.wrapped.generic_names`).
     """
 
     name = "abstract"
     STATUS_MAP = {}
+    generic_names = ((), None, None)
     takes_primal_warm_start = False
     holds_dense = True
     takes_cvxpy_problems = False
@@ -363,10 +360,10 @@ class QPBackend(ABC):
         return QPResult(x, status, int(iterations), elapsed, raw)
 
     # ---- for subclasses ----------------------------------------------------------------
-    def _translated(self, solver):
-        """The generic settings given, under ``solver``'s names (:data:`GENERIC`; a
+    def _translated(self):
+        """The generic settings given, under the solver's names (:attr:`generic_names`; a
         ``time_limit`` it has no name for is left out), then the native settings."""
-        tols, iter_name, time_name = GENERIC.get(solver, ((), None, None))
+        tols, iter_name, time_name = self.generic_names
         settings = dict.fromkeys(tols, self.tol) if self.tol is not None else {}
         if self.max_iter is not None:
             settings[iter_name] = self.max_iter

@@ -17,7 +17,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from solvers.base import QPBackend, Status, map_status, try_settings
-from solvers.wrapped import setting_names
+from solvers.wrapped import generic_names, setting_names
 
 __all__ = ["CvxpyBackend", "DEFAULT_OPTIONS", "raw_status"]
 
@@ -67,8 +67,9 @@ class CvxpyBackend(QPBackend):
     def __init__(self, solver, **settings):
         self.solver = solver
         self.name = f"cvxpy-{solver.lower()}"
+        self.generic_names = generic_names(solver.lower())
         super().__init__(**settings)
-        self.options = {**DEFAULT_OPTIONS[solver], **self._translated(solver.lower())}
+        self.options = {**DEFAULT_OPTIONS[solver], **self._translated()}
         self._cold = False
 
     def native_settings(self):

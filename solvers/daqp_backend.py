@@ -57,6 +57,7 @@ class DAQPBackend(QPBackend):
         -3: Status.UNBOUNDED, -4: Status.MAX_ITER, -5: Status.ERROR, -6: Status.ERROR,
         -7: Status.TIME_LIMIT,
     }
+    generic_names = (("primal_tol",), "iter_limit", "time_limit")
     native_settings = staticmethod(_setting_names)
 
     def _check_values(self, native):
@@ -87,7 +88,7 @@ class DAQPBackend(QPBackend):
         finds infeasible (a zero row of A whose bounds exclude 0): ``_flag`` keeps DAQP's
         flag then, which the solves report, and the next update installs it again."""
         self._model = daqp.Model()
-        settings = self._translated("daqp")
+        settings = self._translated()
         if settings:
             self._model.settings = settings
         tol = max(self._model.settings["primal_tol"], 1e-6)

@@ -58,6 +58,7 @@ class OSQPBackend(QPBackend):
         int(_S.OSQP_MAX_ITER_REACHED): Status.MAX_ITER,
         int(_S.OSQP_TIME_LIMIT_REACHED): Status.TIME_LIMIT,
     }
+    generic_names = (("eps_abs", "eps_rel"), "max_iter", "time_limit")
     native_settings = staticmethod(osqp_setting_names)
 
     def _check_values(self, native):
@@ -71,7 +72,7 @@ class OSQPBackend(QPBackend):
         self._u = np.concatenate([u, ub[self._boxed]])
         settings = dict(verbose=False, eps_abs=1e-5, eps_rel=1e-5, polishing=True,
                         warm_starting=True, max_iter=20000)
-        settings.update(self._translated("osqp"))
+        settings.update(self._translated())
         self._polishing = bool(settings["polishing"])
         self._solver = osqp.OSQP()
         try:

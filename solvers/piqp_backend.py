@@ -38,6 +38,8 @@ class PIQPBackend(QPBackend):
         _S.PIQP_INVALID_SETTINGS: Status.ERROR,
         "time_limit": Status.TIME_LIMIT,  # the iteration cap sized from time_limit was hit
     }
+    # (its names, for the wrappers that reach PIQP; _setup sets them itself: no time limit)
+    generic_names = (("eps_abs", "eps_rel"), "max_iter", None)
     native_settings = staticmethod(piqp_setting_names)
 
     def _check_values(self, native):

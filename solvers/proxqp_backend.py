@@ -52,6 +52,8 @@ class ProxQPBackend(QPBackend):
         _O.PROXQP_DUAL_INFEASIBLE: Status.UNBOUNDED,
         "time_limit": Status.TIME_LIMIT,  # the iteration cap sized from time_limit was hit
     }
+    # (its names, for the wrappers that reach ProxQP; _setup sets them itself: no time limit)
+    generic_names = (("eps_abs", "eps_rel"), "max_iter", None)
     native_settings = staticmethod(_setting_names)
 
     def __reduce__(self):

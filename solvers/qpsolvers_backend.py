@@ -6,10 +6,10 @@ solvers that cannot use it). qpsolvers reports only found / not found, so a fail
 ``Status.ERROR`` (infeasibility is not told apart, but for ProxQP's closest feasible answers,
 below) and the iteration count is -1 (unknown).
 
-Settings. The generic ones are translated for the solvers of :data:`GENERIC` (PIQP and
-ProxQP have no ``time_limit``: their iteration caps, 250 and 100 outer iterations here, bound
-a solve); a solver outside that table refuses ``tol`` and ``max_iter`` and ignores
-``time_limit``. The native settings are tried on a one-variable problem when the back end is
+Settings. The generic ones are translated for the solvers whose names of them
+:func:`~solvers.wrapped.generic_names` knows (PIQP and ProxQP have no ``time_limit``: their
+iteration caps, 250 and 100 outer iterations here, bound a solve); any other solver refuses
+``tol`` and ``max_iter`` and ignores ``time_limit``. The native settings are tried on a one-variable problem when the back end is
 built (HiGHS, which refuses a value only by a status that qpsolvers ignores, on its options
 first), so a value the solver refuses is a :class:`~solvers.errors.SettingError` then.
 
@@ -62,11 +62,11 @@ import numpy as np
 import qpsolvers
 import scipy.sparse as sp
 
-from solvers.base import GENERIC, QPBackend, Status, brief, dense, with_inf
+from solvers.base import QPBackend, Status, brief, dense, with_inf
 from solvers.errors import SettingError
-from solvers.wrapped import setting_names
+from solvers.wrapped import generic_names, setting_names
 
-__all__ = ["QpsolversBackend", "GENERIC"]
+__all__ = ["QpsolversBackend"]
 
 #: HiGHS's user scaling exponent of the bounds and of the objective (see the module docstring).
 _HIGHS_SCALE = 14
@@ -109,12 +109,13 @@ class QpsolversBackend(QPBackend):
         self.name = f"qpsolvers:{solver}"
         self.holds_dense = solver not in qpsolvers.sparse_solvers
         self._to = dense if self.holds_dense else sp.csc_matrix  # the matrices' form
+        self.generic_names = generic_names(solver) or ((), None, None)
         super().__init__(**settings)
-        tols, iter_name, time_name = GENERIC.get(solver, ((), None, None))
+        tols, iter_name, time_name = self.generic_names
         if (self.tol is not None and not tols) or (self.max_iter is not None and not iter_name):
             raise SettingError(f"{self.name}: no translation of tol or max_iter is known for "
                                "this solver; pass its own setting instead")
-        self._kwargs = {**_DEFAULTS.get(solver, {}), **self._translated(solver)}
+        self._kwargs = {**_DEFAULTS.get(solver, {}), **self._translated()}
         if solver == "highs":
             self._kwargs = _highs_scaled_tolerances(self._kwargs)
         self._timed = self.time_limit is not None and time_name is not None

@@ -1,18 +1,58 @@
-"""The native settings a solver takes when it is reached through a wrapper (cvxpy or
-qpsolvers) rather than through its own back end: the wrappers pass them on by keyword, so
-their names come from the solver package (its signature or settings object), asked once."""
+"""What a solver reached through a wrapper (cvxpy or qpsolvers) rather than through its own
+back end calls its settings: the wrappers pass them on by keyword, so their names come from
+the solver package (its signature or settings object), asked once, and, for the generic
+settings, from the solver's back end where it has one (:attr:`~solvers.base.QPBackend.
+generic_names`)."""
+
+from __future__ import annotations
 
 import functools
+import importlib
 import inspect
 import re
 
 from solvers.base import public_attributes
 
-__all__ = ["setting_names"]
+__all__ = ["generic_names", "setting_names"]
+
+# The solvers a wrapper reaches that have a back end of their own here: the back end's
+# module and class, which name the solver's generic settings (imported only when asked: the
+# module imports its solver, which the wrapper then runs anyway).
+_OWN_BACKEND = {
+    "osqp": ("solvers.osqp_backend", "OSQPBackend"),
+    "daqp": ("solvers.daqp_backend", "DAQPBackend"),
+    "proxqp": ("solvers.proxqp_backend", "ProxQPBackend"),
+    "piqp": ("solvers.piqp_backend", "PIQPBackend"),
+}
+# The names of the generic settings of the wrapped solvers with no back end of their own:
+# (the settings ``tol`` sets, the iteration cap, the time limit or None).
+_WRAPPED_ONLY = {
+    "scs": (("eps_abs", "eps_rel"), "max_iters", "time_limit_secs"),
+    "clarabel": (("tol_gap_abs", "tol_gap_rel", "tol_feas"), "max_iter", "time_limit"),
+    "highs": (("primal_feasibility_tolerance", "dual_feasibility_tolerance"),
+              "qp_iteration_limit", "time_limit"),
+}
 
 
 @functools.cache
-def setting_names(solver):
+def generic_names(solver: str) -> tuple[tuple[str, ...], str | None, str | None] | None:
+    """``solver``'s own names of ``tol``, ``max_iter`` and ``time_limit`` (as
+    :attr:`~solvers.base.QPBackend.generic_names`: the settings ``tol`` sets, the iteration
+    cap, the time limit or None), or None when no translation is known for it.
+
+    Parameters
+    ----------
+    solver : str
+        The wrapped solver's name in lower case (``"osqp"``, ``"scs"``, ...).
+    """
+    if solver in _OWN_BACKEND:
+        module, cls = _OWN_BACKEND[solver]
+        return getattr(importlib.import_module(module), cls).generic_names
+    return _WRAPPED_ONLY.get(solver)
+
+
+@functools.cache
+def setting_names(solver: str) -> frozenset[str] | None:
     """The native settings ``solver`` takes through qpsolvers or cvxpy (and their ``verbose``),
     or None when the solver cannot list them (SCS, and solvers this module does not know)."""
     if solver == "osqp":

@@ -389,9 +389,10 @@ def test_unknown_and_mistyped_native_settings_are_refused(name):
 
 def test_a_qpsolvers_solver_without_translations_refuses_the_generic_tolerances():
     # (built directly: the check comes before the solver is ever called, installed or not)
-    from solvers.qpsolvers_backend import GENERIC, QpsolversBackend
+    from solvers.qpsolvers_backend import QpsolversBackend
+    from solvers.wrapped import generic_names
 
-    assert "quadprog" not in GENERIC
+    assert generic_names("quadprog") is None
     for setting in (dict(tol=1e-6), dict(max_iter=50)):
         refused(solvers.SettingError, "qpsolvers:quadprog: no translation of tol or max_iter",
                 QpsolversBackend, "quadprog", **setting)
