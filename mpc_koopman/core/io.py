@@ -38,10 +38,11 @@ __all__ = [
     "read_archive",
     "read_json_object",
     "json_text",
+    "StrPath",
 ]
 
-# A file path: a string or a path object.
-_StrPath = str | os.PathLike[str]
+#: A file path: a string or a path object (the type of the ``path`` arguments).
+StrPath = str | os.PathLike[str]
 
 #: What zipfile and numpy's ``.npy`` header parser raise on damaged bytes: a bad directory or
 #: CRC, a truncated entry (EOFError), an encryption flag (RuntimeError), an unknown
@@ -114,7 +115,7 @@ def _create_beside(path: Path) -> tuple[int, Path]:
 
 
 @contextmanager
-def atomic_path(path: _StrPath, durable: bool = True) -> Iterator[Path]:
+def atomic_path(path: StrPath, durable: bool = True) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success it replaces ``path`` atomically.
 
     The temporary file lives in the same folder, so ``os.replace`` is a rename on one file
@@ -135,14 +136,14 @@ def atomic_path(path: _StrPath, durable: bool = True) -> Iterator[Path]:
         raise
 
 
-def write_text_atomic(path: _StrPath, text: str) -> None:
+def write_text_atomic(path: StrPath, text: str) -> None:
     """Write ``text`` to ``path`` atomically (UTF-8)."""
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
 
 
 def write_bytes_atomic(
-    path: _StrPath, data: bytes | bytearray | memoryview, durable: bool = True
+    path: StrPath, data: bytes | bytearray | memoryview, durable: bool = True
 ) -> None:
     """Write ``data`` (bytes-like) to ``path`` atomically, as :func:`atomic_path` does but
     through the temporary file's own descriptor (one open fewer: a study writes hundreds)."""
@@ -159,7 +160,7 @@ def write_bytes_atomic(
         raise
 
 
-def _read_file(path: _StrPath, what: str) -> bytes:
+def _read_file(path: StrPath, what: str) -> bytes:
     """The bytes of ``path``; a directory or an unreadable file is a ModelFileError."""
     try:
         return Path(path).read_bytes()
@@ -198,7 +199,7 @@ def _npy(data: bytes) -> np.ndarray:
 
 
 def read_archive(
-    path: _StrPath,
+    path: StrPath,
     fmt: str,
     version: int,
     arrays: Iterable[str],
@@ -289,7 +290,7 @@ def read_archive(
     return found, meta
 
 
-def _json_object(text: str, path: _StrPath, what: str) -> dict[str, Any]:
+def _json_object(text: str, path: StrPath, what: str) -> dict[str, Any]:
     """``text`` parsed as a JSON object (dict), else a ModelFileError naming ``path``."""
     try:
         obj = _DECODER.decode(text)
@@ -300,7 +301,7 @@ def _json_object(text: str, path: _StrPath, what: str) -> dict[str, Any]:
     return obj
 
 
-def read_json_object(path: _StrPath, what: str) -> dict[str, Any]:
+def read_json_object(path: StrPath, what: str) -> dict[str, Any]:
     """Read a UTF-8 JSON file that holds one object (``study.json``, configs).
 
     Parameters

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import numbers
 import re
-from typing import Any, TypeVar
+from typing import Any, TypeVar, overload
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -28,7 +28,9 @@ __all__ = [
     "NAME_PATTERN",
 ]
 
-_T = TypeVar("_T")
+# A number whose type check_scalar hands back; any other value comes back as Any (a number
+# once the check passes, of whatever numeric type it was given).
+_Num = TypeVar("_Num", bound=float)
 
 
 def all_finite(A: np.ndarray) -> bool:
@@ -103,15 +105,39 @@ def _show(value: object) -> str:
     return text if len(text) <= 40 else text[:37] + "..."
 
 
+@overload
 def check_scalar(
-    value: _T,
+    value: _Num,
     name: str,
     *,
     low: float | None = None,
     high: float | None = None,
     low_inclusive: bool = True,
     integer: bool = False,
-) -> _T:
+) -> _Num: ...
+
+
+@overload
+def check_scalar(
+    value: object,
+    name: str,
+    *,
+    low: float | None = None,
+    high: float | None = None,
+    low_inclusive: bool = True,
+    integer: bool = False,
+) -> Any: ...
+
+
+def check_scalar(
+    value: object,
+    name: str,
+    *,
+    low: float | None = None,
+    high: float | None = None,
+    low_inclusive: bool = True,
+    integer: bool = False,
+) -> Any:
     """Check a real (or integer) scalar against optional bounds and return it unchanged.
 
     Python and numpy numbers are accepted, ``bool`` is not. A real number must be finite as

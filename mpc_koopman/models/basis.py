@@ -24,10 +24,15 @@ so a program can refuse ``poly:degree=50`` on an 8-dimensional z (1.7e9 features
     basis.get("poly:degree=50").check_dimension(8)   # ArgumentError, one line
 """
 
+from __future__ import annotations
+
 import itertools
 import math
+from collections.abc import Iterable
+from typing import Any, Self
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mpc_koopman.core.errors import ArgumentError, DimensionError, NotFittedError
 from mpc_koopman.core.registry import Registry
@@ -60,13 +65,13 @@ class Basis:
     #: Registry name of the class; ``spec`` adds the options.
     name = ""
 
-    def __init__(self, dim=None):
-        self.dim = None
+    def __init__(self, dim: int | None = None) -> None:
+        self.dim: int | None = None
         if dim is not None:
             self._set_dim(check_scalar(dim, "dim", low=1, integer=True))
 
     # -- size ----------------------------------------------------------------------------
-    def n_features_for(self, d):
+    def n_features_for(self, d: int) -> int:
         """Number of features this basis has on ``d`` coordinates (formula, no enumeration).
 
         Parameters
@@ -77,7 +82,7 @@ class Basis:
         d = check_scalar(d, "d", low=1, integer=True)
         return self._count(int(d))
 
-    def check_dimension(self, d):
+    def check_dimension(self, d: int) -> int:
         """Check that this basis fits ``d`` coordinates within :data:`MAX_FEATURES`; returns
         the number of features. Cheap (a formula), so call it before any data exist.
 
@@ -98,7 +103,7 @@ class Basis:
         return m
 
     # -- fitting -------------------------------------------------------------------------
-    def fit(self, Z):
+    def fit(self, Z: ArrayLike) -> Self:
         """Fit the basis to samples ``Z`` (n, d) of the joint state; returns ``self``.
 
         Raises
@@ -106,26 +111,39 @@ class Basis:
         ArgumentError, DimensionError
             ``Z`` not a finite 2-D array, or a basis too large for d (:meth:`check_dimension`).
         """
-        Z = as_array(Z, "Z", ndim=2)
-        self._set_dim(Z.shape[1])
+        self._set_dim(as_array(Z, "Z", ndim=2).shape[1])
         return self
 
-    def _set_dim(self, d):
+    def _set_dim(self, d: int) -> None:
         self.check_dimension(d)
         self.dim = int(d)
 
-    def _check_fitted(self):
+    def _check_fitted(self) -> int:
+        """The dimension d of z; NotFittedError before :meth:`fit` (or ``dim=``)."""
         if self.dim is None:
             raise NotFittedError(f"{type(self).__name__} is not fitted: call fit(Z) or pass dim=")
+        return self.dim
+
+    # -- what a basis defines: its count, batch lift, Jacobian and feature names ----------
+    def _count(self, d: int) -> int:
+        raise NotImplementedError
+
+    def _transform(self, Z: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def _jacobian(self, z: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def _feature_names(self, names: list[str]) -> list[str]:
+        raise NotImplementedError
 
     # -- interface -----------------------------------------------------------------------
     @property
-    def n_features(self):
+    def n_features(self) -> int:
         """Number m of lifted features."""
-        self._check_fitted()
-        return self._count(self.dim)
+        return self._count(self._check_fitted())
 
-    def transform(self, Z):
+    def transform(self, Z: ArrayLike) -> np.ndarray:
         """Lift a batch: ``Z`` (n, d) -> ``Psi`` (n, m).
 
         Raises
@@ -135,10 +153,10 @@ class Basis:
         ArgumentError, DimensionError
             ``Z`` not numeric, with NaN or inf, or not of shape (n, d).
         """
-        self._check_fitted()
-        return self._transform(as_array(Z, "Z", shape=(None, self.dim)))
+        d = self._check_fitted()
+        return self._transform(as_array(Z, "Z", shape=(None, d)))
 
-    def jacobian(self, z):
+    def jacobian(self, z: ArrayLike) -> np.ndarray:
         """Analytic Jacobian d psi / d z at one point ``z`` (d,) -> (m, d).
 
         Raises
@@ -146,29 +164,29 @@ class Basis:
         NotFittedError, ArgumentError, DimensionError
             As :meth:`transform`, for ``z`` of shape (d,).
         """
-        self._check_fitted()
-        return self._jacobian(as_array(z, "z", shape=(self.dim,)))
+        d = self._check_fitted()
+        return self._jacobian(as_array(z, "z", shape=(d,)))
 
-    def feature_names(self, input_names=None):
+    def feature_names(self, input_names: Iterable[str] | None = None) -> list[str]:
         """Readable names of the m features, from the names of the d coordinates."""
-        self._check_fitted()
-        names = list(input_names) if input_names is not None else [f"z{i}" for i in range(self.dim)]
-        if len(names) != self.dim:
-            raise DimensionError(f"input_names must have {self.dim} names, got {len(names)}")
+        d = self._check_fitted()
+        names = list(input_names) if input_names is not None else [f"z{i}" for i in range(d)]
+        if len(names) != d:
+            raise DimensionError(f"input_names must have {d} names, got {len(names)}")
         return self._feature_names(names)
 
     @property
-    def spec(self):
+    def spec(self) -> str:
         """The registry spec of this basis, e.g. ``"poly:degree=3"``. For an RBF basis it
         holds the options, not the centres: centres drawn from data come back by fitting the
         spec to the same data (the draw is seeded); explicit centres are not in it."""
         opts = self._spec_options()
         return self.name + (":" + ",".join(f"{k}={v}" for k, v in opts.items()) if opts else "")
 
-    def _spec_options(self):
+    def _spec_options(self) -> dict[str, Any]:
         return {}
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         opts = ", ".join(f"{k}={v!r}" for k, v in self._spec_options().items())
         return f"{type(self).__name__}({opts})"
 
@@ -212,7 +230,7 @@ class Polynomial(Basis):
 
     name = "poly"
 
-    def __init__(self, degree=2, dim=None):
+    def __init__(self, degree: int = 2, dim: int | None = None) -> None:
         degree = check_scalar(degree, "degree", low=1, high=MAX_FEATURES - 1, integer=True)
         self.degree = int(degree)
         super().__init__(dim)
@@ -290,7 +308,15 @@ class RBF(Basis):
     name = "rbf"
     KINDS = ("thinplate", "gauss")
 
-    def __init__(self, centers=None, kind="thinplate", width=1.0, n_centers=20, seed=0, dim=None):
+    def __init__(
+        self,
+        centers: ArrayLike | None = None,
+        kind: str = "thinplate",
+        width: float = 1.0,
+        n_centers: int = 20,
+        seed: int = 0,
+        dim: int | None = None,
+    ) -> None:
         if not isinstance(kind, str) or kind not in self.KINDS:
             raise ArgumentError(f"kind must be one of {self.KINDS}, got {kind!r}")
         self.kind = kind
@@ -299,22 +325,20 @@ class RBF(Basis):
             check_scalar(n_centers, "n_centers", low=1, high=MAX_FEATURES - 2, integer=True)
         )
         self.seed = int(check_scalar(seed, "seed", low=0, integer=True))
-        self.centers = None
+        self.centers: np.ndarray | None = None
         if centers is not None:
-            centers = as_array(centers, "centers", ndim=2)
-            if centers.shape[0] < 1 or centers.shape[1] < 1:
-                raise DimensionError(
-                    f"centers must have shape (k, d), k, d >= 1, got {centers.shape}"
-                )
-            self.centers = centers
-            self.n_centers = centers.shape[0]
-            dim = centers.shape[1] if dim is None else dim
+            C = as_array(centers, "centers", ndim=2)
+            if C.shape[0] < 1 or C.shape[1] < 1:
+                raise DimensionError(f"centers must have shape (k, d), k, d >= 1, got {C.shape}")
+            self.centers = C
+            self.n_centers = C.shape[0]
+            dim = C.shape[1] if dim is None else dim
         super().__init__(dim)
 
     def _count(self, d):
         return 1 + d + self.n_centers
 
-    def check_dimension(self, d):
+    def check_dimension(self, d: int) -> int:
         m = super().check_dimension(d)
         if self.centers is not None and self.centers.shape[1] != d:
             raise DimensionError(f"centers must have shape (k, {d}), got {self.centers.shape}")
@@ -322,25 +346,26 @@ class RBF(Basis):
 
     check_dimension.__doc__ = Basis.check_dimension.__doc__
 
-    def fit(self, Z):
+    def fit(self, Z: ArrayLike) -> Self:
         """Fit to ``Z`` (n, d); draw ``n_centers`` distinct rows of Z as centres if none given."""
-        Z = as_array(Z, "Z", ndim=2)
-        self.check_dimension(Z.shape[1])  # before drawing centres
+        data = as_array(Z, "Z", ndim=2)
+        self.check_dimension(data.shape[1])  # before drawing centres
         if self.centers is None:
-            if Z.shape[0] < self.n_centers:
+            if data.shape[0] < self.n_centers:
                 raise ArgumentError(
                     f"need at least n_centers={self.n_centers} samples to draw centres, "
-                    f"got {Z.shape[0]}"
+                    f"got {data.shape[0]}"
                 )
             rng = np.random.default_rng(self.seed)
-            self.centers = Z[rng.choice(Z.shape[0], self.n_centers, replace=False)].copy()
-        self._set_dim(Z.shape[1])
+            self.centers = data[rng.choice(data.shape[0], self.n_centers, replace=False)].copy()
+        self._set_dim(data.shape[1])
         return self
 
-    def _check_fitted(self):
-        super()._check_fitted()
+    def _check_fitted(self) -> int:
+        d = super()._check_fitted()
         if self.centers is None:
             raise NotFittedError("RBF has no centres: pass centers= or call fit(Z)")
+        return d
 
     def _radial(self, r2):
         if self.kind == "gauss":
@@ -379,17 +404,17 @@ class RBF(Basis):
         return opts
 
 
-def get(spec, **overrides):
+def get(spec: str, **overrides: Any) -> Basis:
     """Build a basis from a spec string, e.g. ``get("poly:degree=3")``."""
     return REGISTRY.get(spec, **overrides)
 
 
-def names():
+def names() -> list[str]:
     """Registered basis names."""
     return REGISTRY.names()
 
 
-def n_monomials(d, degree):
+def n_monomials(d: int, degree: int) -> int:
     """Number of monomials of total degree <= ``degree`` in ``d`` variables: C(d+deg, deg)."""
     return math.comb(d + degree, degree)
 

@@ -14,14 +14,19 @@ unknown for the last step, so they use the T-1 pairs that have one. Column by co
 the least-squares solution on all the data there is.
 """
 
+from __future__ import annotations
+
 import copy
 import hashlib
 import math
 import warnings
+from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import Any, cast
 
 import numpy as np
 import scipy.linalg
+from numpy.typing import ArrayLike
 
 from mpc_koopman.core.errors import (
     ArgumentError,
@@ -34,7 +39,7 @@ from mpc_koopman.models.basis import Basis
 from mpc_koopman.models.basis import get as get_basis
 from mpc_koopman.models.linear import LinearModel
 
-__all__ = ["EDMD", "KoopmanModel", "check_episodes", "episodes_digest"]
+__all__ = ["EDMD", "KoopmanModel", "Episodes", "check_episodes", "episodes_digest"]
 
 #: Rows lifted at a time: 4096 rows of 165 features is 5 MB.
 CHUNK_ROWS = 4096
@@ -46,8 +51,11 @@ FIT_SAMPLE_ROWS = 20000
 #: below it. Richer bases are checked on their lifted features and sums as they are formed.
 DATA_LIMIT = 1e100
 
+#: Episodes as the estimators take them: (X (T+1, nx), U (T, nu)) pairs.
+Episodes = Iterable[tuple[ArrayLike, ArrayLike]]
 
-def check_episodes(episodes):
+
+def check_episodes(episodes: Episodes) -> tuple[list[tuple[np.ndarray, np.ndarray]], int, int]:
     """Validate a list of (X, U) episodes; return them as float arrays and (nx, nu).
 
     Raises
@@ -56,16 +64,18 @@ def check_episodes(episodes):
         With the episode index, the argument and, for non-finite data or a value beyond
         :data:`DATA_LIMIT` in magnitude, the row and column.
     """
-    if isinstance(episodes, tuple) and len(episodes) == 2 and np.ndim(episodes[0]) == 2:
+    # a single (X, U) passed by mistake: a tuple whose first item is the matrix X
+    if isinstance(episodes, tuple) and len(episodes) == 2 and np.ndim(cast(Any, episodes)[0]) == 2:
         raise ArgumentError("episodes must be a list of (X, U) pairs; wrap a single one in [..]")
     try:
-        episodes = list(episodes)
+        pairs = list(episodes)
     except TypeError as exc:
         raise ArgumentError("episodes must be a list of (X, U) pairs") from exc
-    if not episodes:
+    if not pairs:
         raise ArgumentError("episodes is empty")
-    out, nx, nu = [], None, None
-    for k, ep in enumerate(episodes):
+    out: list[tuple[np.ndarray, np.ndarray]] = []
+    nx = nu = 0
+    for k, ep in enumerate(pairs):
         try:
             X, U = ep
         except (TypeError, ValueError) as exc:
@@ -82,7 +92,7 @@ def check_episodes(episodes):
             )
         if U.shape[0] < 1:
             raise DimensionError(f"episodes[{k}]: needs at least one transition, U has 0 rows")
-        if nx is None:
+        if k == 0:
             nx, nu = X.shape[1], U.shape[1]
         elif (X.shape[1], U.shape[1]) != (nx, nu):
             raise DimensionError(
@@ -104,14 +114,14 @@ def check_episodes(episodes):
     return out, nx, nu
 
 
-def episodes_digest(episodes):
+def episodes_digest(episodes: Episodes) -> str:
     """SHA-256 of the episodes' shapes and bytes (a fingerprint of the training data)."""
     h = hashlib.sha256()
     for X, U in episodes:
         for M in (X, U):
-            M = np.ascontiguousarray(M, dtype=float)
-            h.update(str(M.shape).encode())
-            h.update(M.tobytes())
+            arr = np.ascontiguousarray(M, dtype=float)
+            h.update(str(arr.shape).encode())
+            h.update(arr.tobytes())
     return h.hexdigest()
 
 
@@ -184,13 +194,20 @@ class EDMD:
     4.0
     """
 
-    def __init__(self, basis="linear", ridge=0.0, dt=1.0, rcond=1e-12, forgetting=1.0):
+    def __init__(
+        self,
+        basis: Basis | str = "linear",
+        ridge: float = 0.0,
+        dt: float = 1.0,
+        rcond: float = 1e-12,
+        forgetting: float = 1.0,
+    ) -> None:
         self.basis = basis
         self.ridge = ridge
         self.dt = dt
         self.rcond = rcond
         self.forgetting = forgetting
-        self._rls = None
+        self._rls: tuple[_RLS, _RLS] | None = None
         self._basis()  # refuse bad arguments here, before any data
 
     def _basis(self):
@@ -234,14 +251,16 @@ class EDMD:
                     )
                 yield k, Psi[: e - s], X[s + 1 : e + 1], Psi[1:]
 
-    def _prepare(self, episodes):
+    def _prepare(
+        self, episodes: Episodes
+    ) -> tuple[list[tuple[np.ndarray, np.ndarray]], int, int, Basis]:
         basis = self._basis()
         episodes, nx, nu = check_episodes(episodes)
         # the basis' size from its formula, before a sample is drawn or anything is lifted
         basis.check_dimension(nx + nu)
         return episodes, nx, nu, basis
 
-    def fit(self, episodes):
+    def fit(self, episodes: Episodes) -> KoopmanModel:
         """Fit the operator on a list of episodes ``[(X, U), ...]``; returns a KoopmanModel.
 
         Parameters
@@ -258,10 +277,10 @@ class EDMD:
             these data, fewer transitions than lifted features, or data so ill-conditioned
             that the solution is not finite. Nothing half-fitted is kept.
         """
-        episodes, nx, nu, basis = self._prepare(episodes)
-        basis = copy.deepcopy(basis).fit(_sample_rows(episodes, FIT_SAMPLE_ROWS))
+        data, nx, nu, basis = self._prepare(episodes)
+        basis = copy.deepcopy(basis).fit(_sample_rows(data, FIT_SAMPLE_ROWS))
         m = basis.n_features
-        n_pairs = sum(U.shape[0] for _, U in episodes)
+        n_pairs = sum(U.shape[0] for _, U in data)
         if n_pairs < m:
             raise ArgumentError(
                 f"episodes hold {n_pairs} transitions, fewer than the basis' {m} features; "
@@ -272,7 +291,7 @@ class EDMD:
         G_state, G_joint = np.zeros((m, m)), np.zeros((m, m))
         C_state, C_joint = np.zeros((m, nx)), np.zeros((m, m))
         n_joint, z_sum = 0, np.zeros(nx + nu)
-        for k, Psi, Xn, Psin in self._lifted_pairs(episodes, basis):
+        for k, Psi, Xn, Psin in self._lifted_pairs(data, basis):
             with np.errstate(over="ignore", invalid="ignore"):
                 gram = Psi.T @ Psi
                 G_state += gram
@@ -304,7 +323,7 @@ class EDMD:
             dt=float(self.dt),
             z_mean=z_sum / n_pairs,
             n_samples=n_pairs,
-            data_digest=episodes_digest(episodes),
+            data_digest=episodes_digest(data),
         )
         return self._model
 
@@ -328,7 +347,7 @@ class EDMD:
         )
         return _finite(scipy.linalg.lstsq(G, C, cond=self.rcond)[0], what)
 
-    def partial_fit(self, episodes):
+    def partial_fit(self, episodes: Episodes) -> KoopmanModel:
         """Add episodes by recursive least squares; returns the updated KoopmanModel.
 
         After ``fit(a)`` then ``partial_fit(b)`` the operator equals ``fit(a + b)`` (up to
@@ -492,14 +511,14 @@ class KoopmanModel:
     z_mean: np.ndarray
     n_samples: int
     data_digest: str | None = None
-    extra: dict = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)
 
     @property
-    def K_state(self):
+    def K_state(self) -> np.ndarray:
         """(m, nx): x_{t+1} = K_state^T psi(x_t, u_t)."""
         return self.K[:, 1 : 1 + self.nx]
 
-    def predict(self, x, u):
+    def predict(self, x: ArrayLike, u: ArrayLike) -> np.ndarray:
         """Next state from ``x`` (nx,) or (n, nx) and ``u`` (nu,) or (n, nu).
 
         Raises
@@ -511,16 +530,16 @@ class KoopmanModel:
         NumericalError
             The prediction leaves the float range (a model evaluated far outside its data).
         """
-        x = as_array(x, "x")
-        u = as_array(u, "u")
-        single = x.ndim == 1
-        x, u = np.atleast_2d(x), np.atleast_2d(u)
-        if x.ndim != 2 or x.shape[1] != self.nx or u.shape != (len(x), self.nu):
+        xs = as_array(x, "x")
+        us = as_array(u, "u")
+        single = xs.ndim == 1
+        xs, us = np.atleast_2d(xs), np.atleast_2d(us)
+        if xs.ndim != 2 or xs.shape[1] != self.nx or us.shape != (len(xs), self.nu):
             raise DimensionError(
-                f"x must be (n, {self.nx}) and u (n, {self.nu}), got {x.shape} and {u.shape}"
+                f"x must be (n, {self.nx}) and u (n, {self.nu}), got {xs.shape} and {us.shape}"
             )
         with np.errstate(over="ignore", invalid="ignore"):
-            out = self.basis.transform(np.hstack([x, u])) @ self.K_state
+            out = self.basis.transform(np.hstack([xs, us])) @ self.K_state
         if not np.isfinite(out).all():
             row = int(np.argwhere(~np.isfinite(out))[0][0])
             raise NumericalError(
@@ -529,7 +548,7 @@ class KoopmanModel:
             )
         return out[0] if single else out
 
-    def rollout(self, x0, U):
+    def rollout(self, x0: ArrayLike, U: ArrayLike) -> np.ndarray:
         """Simulate from ``x0`` (nx,) under inputs ``U`` (T, nu); returns X (T+1, nx).
 
         Raises
@@ -542,40 +561,40 @@ class KoopmanModel:
             The simulated state leaves the float range (the model diverges under ``U``); the
             message gives the step.
         """
-        x0 = as_array(x0, "x0", shape=(self.nx,))
-        U = as_array(U, "U", finite=False)
-        if U.ndim != 2 or U.shape[1] != self.nu:
-            raise DimensionError(f"U must have shape (T, {self.nu}), got {U.shape}")
-        U = as_array(U, "U")
-        X = np.empty((len(U) + 1, self.nx))
-        X[0] = x0
-        for t, u in enumerate(U):
+        start = as_array(x0, "x0", shape=(self.nx,))
+        inputs = as_array(U, "U", finite=False)
+        if inputs.ndim != 2 or inputs.shape[1] != self.nu:
+            raise DimensionError(f"U must have shape (T, {self.nu}), got {inputs.shape}")
+        inputs = as_array(inputs, "U")
+        X = np.empty((len(inputs) + 1, self.nx))
+        X[0] = start
+        for t, u in enumerate(inputs):
             try:
                 X[t + 1] = self.predict(X[t], u)
             except NumericalError as exc:
                 raise NumericalError(
-                    f"rollout: the state leaves the float range at step {t + 1} of {len(U)} "
+                    f"rollout: the state leaves the float range at step {t + 1} of {len(inputs)} "
                     "(the model diverges under U)"
                 ) from exc
         return X
 
-    def linearize(self, x0=None, u0=None):
+    def linearize(self, x0: ArrayLike | None = None, u0: ArrayLike | None = None) -> LinearModel:
         """Affine model x+ = A x + B u + c, exact for the linear basis, tangent otherwise.
 
         A = K_x^T dpsi/dx, B = K_x^T dpsi/du at (x0, u0); c makes the model agree with the
         learned map at that point (it carries gravity in the lander). The point defaults to
         the mean of the training data.
         """
-        x0 = self.z_mean[: self.nx] if x0 is None else as_array(x0, "x0")
-        u0 = self.z_mean[self.nx :] if u0 is None else as_array(u0, "u0")
-        if x0.shape != (self.nx,) or u0.shape != (self.nu,):
+        xa = self.z_mean[: self.nx] if x0 is None else as_array(x0, "x0")
+        ua = self.z_mean[self.nx :] if u0 is None else as_array(u0, "u0")
+        if xa.shape != (self.nx,) or ua.shape != (self.nu,):
             raise DimensionError(
-                f"x0 must be ({self.nx},) and u0 ({self.nu},), got {x0.shape} and {u0.shape}"
+                f"x0 must be ({self.nx},) and u0 ({self.nu},), got {xa.shape} and {ua.shape}"
             )
-        z0 = np.concatenate([x0, u0])
+        z0 = np.concatenate([xa, ua])
         J = self.K_state.T @ self.basis.jacobian(z0)  # (nx, nx + nu)
         A, B = J[:, : self.nx], J[:, self.nx :]
-        c = self.predict(x0, u0) - A @ x0 - B @ u0
+        c = self.predict(xa, ua) - A @ xa - B @ ua
         return LinearModel(
             A=A,
             B=B,

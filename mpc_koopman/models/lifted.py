@@ -12,14 +12,19 @@ joint basis on [x, u] (:class:`~mpc_koopman.EDMD`) stays the default of the tool
 the other option.
 """
 
+from __future__ import annotations
+
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.io import StrPath
 from mpc_koopman.core.validation import check_scalar
+from mpc_koopman.models.basis import Basis
 from mpc_koopman.models.basis import get as get_basis
-from mpc_koopman.models.edmd import check_episodes, episodes_digest
+from mpc_koopman.models.edmd import Episodes, check_episodes, episodes_digest
 from mpc_koopman.models.linear import LinearModel
 
 __all__ = ["LiftedModel", "fit_lifted"]
@@ -46,25 +51,29 @@ class LiftedModel:
     A: np.ndarray
     B: np.ndarray
     c: np.ndarray
-    basis: object
+    basis: Basis
     nx: int
     dt: float = 1.0
     data_digest: str = ""
 
     @property
-    def nz(self):
+    def nz(self) -> int:
+        """The number of lifted states."""
         return len(self.c)
 
     @property
-    def nu(self):
+    def nu(self) -> int:
+        """The number of inputs."""
         return self.B.shape[1]
 
-    def lift(self, X):
+    def lift(self, X: ArrayLike) -> np.ndarray:
         """z (nz,) of a state x (nx,), or Z (k, nz) of states X (k, nx)."""
-        X = np.asarray(X, dtype=float)
-        return self.basis.transform(np.atleast_2d(X))[:, 1:].reshape(*X.shape[:-1], self.nz)
+        states = np.asarray(X, dtype=float)
+        return self.basis.transform(np.atleast_2d(states))[:, 1:].reshape(
+            *states.shape[:-1], self.nz
+        )
 
-    def rollout(self, x0, U):
+    def rollout(self, x0: ArrayLike, U: ArrayLike) -> np.ndarray:
         """States X (T+1, nx) from x0 (nx,) under the inputs U (T, nu), open loop in z."""
         z, out = self.lift(x0), [np.asarray(x0, dtype=float)]
         for u in np.asarray(U, dtype=float):
@@ -72,36 +81,43 @@ class LiftedModel:
             out.append(z[: self.nx].copy())
         return np.array(out)
 
-    def linear(self):
+    def linear(self) -> LinearModel:
         """The lifted model as a LinearModel on z (what the MPC runs on; its file is the
         lifted model's, without the lift)."""
         return LinearModel(self.A, self.B, self.c, dt=self.dt, basis=self.basis.spec,
                            data_digest=self.data_digest)
 
-    def save(self, path):
+    def save(self, path: StrPath) -> None:
         """Save :meth:`linear` (a LinearModel file of the lifted dynamics)."""
         self.linear().save(path)
 
 
-def fit_lifted(episodes, basis="rbf:n_centers=50,kind=thinplate", ridge=0.0, dt=1.0):
+def fit_lifted(
+    episodes: Episodes,
+    basis: Basis | str = "rbf:n_centers=50,kind=thinplate",
+    ridge: float = 0.0,
+    dt: float = 1.0,
+) -> LiftedModel:
     """Fit a :class:`LiftedModel` on ``episodes`` [(X (T+1, nx), U (T, nu)), ...].
 
     ``basis``: a spec of :mod:`~mpc_koopman.models.basis` (or a Basis), fitted to the states of the
     episodes; ``ridge`` >= 0 on [A B c]. Raises as :func:`~mpc_koopman.models.edmd.check_episodes`
     for bad episodes, ArgumentError for a bad basis or ridge.
     """
-    episodes, nx, nu = check_episodes(episodes)
+    pairs, nx, nu = check_episodes(episodes)
     ridge = float(check_scalar(ridge, "ridge", low=0.0))
     psi = get_basis(basis) if isinstance(basis, str) else basis
-    X_all = np.concatenate([X for X, _ in episodes])
+    X_all = np.concatenate([X for X, _ in pairs])
     psi.fit(X_all)
-    Z_now, Z_next, U = [], [], []
-    for X, Ue in episodes:
+    now: list[np.ndarray] = []
+    after: list[np.ndarray] = []
+    inputs: list[np.ndarray] = []
+    for X, Ue in pairs:
         F = psi.transform(X)[:, 1:]
-        Z_now.append(F[:-1])
-        Z_next.append(F[1:])
-        U.append(Ue)
-    Z_now, Z_next, U = (np.concatenate(a) for a in (Z_now, Z_next, U))
+        now.append(F[:-1])
+        after.append(F[1:])
+        inputs.append(Ue)
+    Z_now, Z_next, U = (np.concatenate(a) for a in (now, after, inputs))
     nz = Z_now.shape[1]
     Phi = np.hstack([Z_now, U, np.ones((len(U), 1))])
     G = Phi.T @ Phi + ridge * np.eye(Phi.shape[1])
@@ -109,4 +125,4 @@ def fit_lifted(episodes, basis="rbf:n_centers=50,kind=thinplate", ridge=0.0, dt=
     if not np.isfinite(W).all():
         raise ArgumentError("the lifted least squares gave non-finite coefficients")
     return LiftedModel(W[:nz].T.copy(), W[nz:nz + nu].T.copy(), W[-1].copy(), psi, nx, dt,
-                       episodes_digest(episodes))
+                       episodes_digest(pairs))

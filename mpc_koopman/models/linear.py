@@ -19,12 +19,16 @@ arrays, shapes that disagree with ``nx``/``nu``, fields of the wrong type) with 
 :class:`~mpc_koopman.core.errors.ModelFileError` whose message starts with the file's path.
 """
 
-from dataclasses import dataclass, field
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mpc_koopman.core.errors import ArgumentError, DimensionError, ModelFileError
-from mpc_koopman.core.io import atomic_path, json_text, read_archive
+from mpc_koopman.core.io import StrPath, atomic_path, json_text, read_archive
 from mpc_koopman.core.validation import as_array, check_scalar
 
 __all__ = ["LinearModel", "FORMAT", "FORMAT_VERSION"]
@@ -34,8 +38,12 @@ FORMAT_VERSION = 1
 #: The metadata keys besides ``format`` and ``version``: required, and optional on reading.
 _META, _OPTIONAL = ("nx", "nu", "dt"), ("basis", "data_digest", "extra")
 
+# The default of ``extra``, told apart from an explicit ``None`` (refused): each model then
+# gets a fresh empty dict of its own.
+_NO_EXTRA: Any = object()
 
-@dataclass(eq=False)
+
+@dataclass(init=False, eq=False)
 class LinearModel:
     """x(t+1) = A x(t) + B u(t) + c with a sample time ``dt``.
 
@@ -63,44 +71,55 @@ class LinearModel:
 
     A: np.ndarray
     B: np.ndarray
-    c: np.ndarray = None
-    dt: float = 1.0
-    basis: str | None = None
-    data_digest: str | None = None
-    extra: dict = field(default_factory=dict)
+    c: np.ndarray
+    dt: float
+    basis: str | None
+    data_digest: str | None
+    extra: dict[str, Any]
 
-    def __post_init__(self):
-        self.A = as_array(self.A, "A", ndim=2)
-        nx = self.A.shape[0]
-        self.A = as_array(self.A, "A", shape=(nx, nx))
-        self.B = as_array(self.B, "B", ndim=2)
+    def __init__(
+        self,
+        A: ArrayLike,
+        B: ArrayLike,
+        c: ArrayLike | None = None,
+        dt: float = 1.0,
+        basis: str | None = None,
+        data_digest: str | None = None,
+        extra: dict[str, Any] = _NO_EXTRA,
+    ) -> None:
+        A = as_array(A, "A", ndim=2)
+        nx = A.shape[0]
+        self.A = as_array(A, "A", shape=(nx, nx))
+        self.B = as_array(B, "B", ndim=2)
         if self.B.shape[0] != nx:
             raise DimensionError(f"B must have shape ({nx}, nu), got {self.B.shape}")
-        self.c = np.zeros(nx) if self.c is None else as_array(np.ravel(self.c), "c", shape=(nx,))
-        self.dt = float(check_scalar(self.dt, "dt", low=0.0, low_inclusive=False))
-        for name in ("basis", "data_digest"):
-            value = getattr(self, name)
+        self.c = np.zeros(nx) if c is None else as_array(np.ravel(c), "c", shape=(nx,))
+        self.dt = float(check_scalar(dt, "dt", low=0.0, low_inclusive=False))
+        for name, value in (("basis", basis), ("data_digest", data_digest)):
             if value is not None and not isinstance(value, str):
                 raise ArgumentError(f"{name} must be a string or None, got {type(value).__name__}")
-        if not isinstance(self.extra, dict):
-            raise ArgumentError(f"extra must be a dict, got {type(self.extra).__name__}")
-        json_text(self.extra, "extra")
+        self.basis, self.data_digest = basis, data_digest
+        extra = {} if extra is _NO_EXTRA else extra
+        if not isinstance(extra, dict):
+            raise ArgumentError(f"extra must be a dict, got {type(extra).__name__}")
+        json_text(extra, "extra")
+        self.extra = extra
 
     @property
-    def nx(self):
+    def nx(self) -> int:
         """Number of states."""
         return self.A.shape[0]
 
     @property
-    def nu(self):
+    def nu(self) -> int:
         """Number of inputs."""
         return self.B.shape[1]
 
-    def step(self, x, u):
+    def step(self, x: ArrayLike, u: ArrayLike) -> np.ndarray:
         """One step: A x + B u + c. ``x`` (nx,) or (n, nx); ``u`` (nu,) or (n, nu)."""
         return np.asarray(x) @ self.A.T + np.asarray(u) @ self.B.T + self.c
 
-    def steady_input(self, x_ref):
+    def steady_input(self, x_ref: ArrayLike) -> np.ndarray:
         """The input that holds ``x_ref`` still, in the least-squares sense.
 
         Solves B u = (I - A) x_ref - c. For the lander the velocity rows ask for the thrust
@@ -115,12 +134,12 @@ class LinearModel:
         -------
         u_ss : ndarray, (nu,)
         """
-        x_ref = as_array(x_ref, "x_ref", shape=(self.nx,))
-        rhs = x_ref - self.A @ x_ref - self.c
+        x = as_array(x_ref, "x_ref", shape=(self.nx,))
+        rhs = x - self.A @ x - self.c
         return np.linalg.lstsq(self.B, rhs, rcond=None)[0]
 
     # ---- file format -------------------------------------------------------------------
-    def save(self, path):
+    def save(self, path: StrPath) -> StrPath:
         """Write the model to ``path`` (``.npz``, format version 1) atomically.
 
         Raises
@@ -129,7 +148,7 @@ class LinearModel:
             ``extra`` (which may have changed since construction) is not JSON-serialisable;
             nothing is written.
         """
-        meta = {"format": FORMAT, "version": FORMAT_VERSION}
+        meta: dict[str, Any] = {"format": FORMAT, "version": FORMAT_VERSION}
         meta.update({k: getattr(self, k) for k in (*_META, *_OPTIONAL)})
         text = json_text(meta, "the model's metadata")
         with atomic_path(path) as tmp:
@@ -138,7 +157,7 @@ class LinearModel:
         return path
 
     @classmethod
-    def load(cls, path):
+    def load(cls, path: StrPath) -> LinearModel:
         """Read a model written by :meth:`save`.
 
         Raises
@@ -161,6 +180,7 @@ class LinearModel:
                     f"{path}: {name} has shape {arrays[name].shape}, metadata says {want}"
                 )
         try:  # an optional key not in the file takes the field's default
-            return cls(**arrays, **{k: v for k, v in meta.items() if k in ("dt", *_OPTIONAL)})
+            return cls(arrays["A"], arrays["B"], arrays["c"],
+                       **{k: v for k, v in meta.items() if k in ("dt", *_OPTIONAL)})
         except (ArgumentError, DimensionError) as exc:
             raise ModelFileError(f"{path}: {exc}") from exc
