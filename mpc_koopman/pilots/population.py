@@ -1,14 +1,19 @@
 """A study population: individuals stratified by skill, novices and an expert."""
 
+from __future__ import annotations
+
 import dataclasses
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Self
 
 import numpy as np
 
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.validation import check_scalar
-from mpc_koopman.pilots.spec import population_spec
-from mpc_koopman.pilots.squad import Pilot
+from mpc_koopman.pilots.spec import PopulationSpec, population_spec
+from mpc_koopman.pilots.squad import Pilot, Policy
 from mpc_koopman.pilots.traits import PAPER_DT, PAPER_SPEED, Traits, delay_steps
 
 GROUPS = ("individual", "general", "expert")
@@ -35,15 +40,15 @@ class Participant:
     skill: float
     traits: Traits
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.group not in GROUPS:
             raise ArgumentError(f"group must be one of {GROUPS}, got {self.group!r}")
 
-    def pilot(self, policy):
+    def pilot(self, policy: Policy) -> Pilot:
         """A :class:`Pilot` with this participant's traits flying ``policy``."""
         return Pilot(policy, self.traits, self.id)
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict."""
         return {
             "id": self.id,
@@ -53,7 +58,7 @@ class Participant:
         }
 
     @classmethod
-    def from_dict(cls, d):
+    def from_dict(cls, d: Mapping[str, Any]) -> Self:
         """Inverse of :meth:`to_dict`."""
         return cls(str(d["id"]), str(d["group"]), float(d["skill"]), Traits.from_dict(d["traits"]))
 
@@ -74,53 +79,55 @@ class Population:
         The population it was drawn from (``"calibrated"``...).
     """
 
-    participants: list
+    participants: list[Participant]
     seed: int | None = None
-    pacing: dict = field(default_factory=lambda: {"dt": PAPER_DT, "speed": PAPER_SPEED})
+    pacing: dict[str, float] = field(default_factory=lambda: {"dt": PAPER_DT, "speed": PAPER_SPEED})
     name: str = "calibrated"
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         ids = [p.id for p in self.participants]
         if len(set(ids)) != len(ids):
             raise ArgumentError(f"participant ids must be unique, got {ids}")
 
-    def __len__(self):
+    def __len__(self) -> int:
         return len(self.participants)
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[Participant]:
         return iter(self.participants)
 
-    def __getitem__(self, pid):
+    def __getitem__(self, pid: str) -> Participant:
         for p in self.participants:
             if p.id == pid:
                 return p
         raise KeyError(f"no participant {pid!r}; ids: {self.ids}")
 
     @property
-    def ids(self):
+    def ids(self) -> list[str]:
         """All participant ids, in order."""
         return [p.id for p in self.participants]
 
-    def group(self, name):
+    def group(self, name: str) -> list[Participant]:
         """The participants of one group (``"individual"``, ``"general"``, ``"expert"``)."""
         if name not in GROUPS:
             raise ArgumentError(f"group must be one of {GROUPS}, got {name!r}")
         return [p for p in self.participants if p.group == name]
 
     @property
-    def individuals(self):
+    def individuals(self) -> list[Participant]:
+        """The study's participants (group ``"individual"``)."""
         return self.group("individual")
 
     @property
-    def general(self):
+    def general(self) -> list[Participant]:
+        """The novices whose data train the General model."""
         return self.group("general")
 
     @property
-    def expert(self):
+    def expert(self) -> Participant:
         """The (first) expert."""
         return self.group("expert")[0]
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict."""
         return {
             "name": self.name,
@@ -130,7 +137,7 @@ class Population:
         }
 
     @classmethod
-    def from_dict(cls, d):
+    def from_dict(cls, d: Mapping[str, Any]) -> Self:
         """Inverse of :meth:`to_dict`."""
         return cls(
             [Participant.from_dict(p) for p in d["participants"]],
@@ -173,7 +180,7 @@ def _expert_traits(spec, dt, speed):
     return Traits(delay=delay, dead_zone=spec.dead_zone, **values)
 
 
-def fix_traits(traits, values):
+def fix_traits(traits: Traits, values: Mapping[str, Any]) -> Traits:
     """``traits`` with the fields of ``values`` replaced; an ArgumentError names an unknown
     trait or a bad value."""
     known = Traits.__dataclass_fields__
@@ -183,8 +190,16 @@ def fix_traits(traits, values):
     return dataclasses.replace(traits, **values)
 
 
-def make_population(seed, n=16, n_general=3, *, population="calibrated", traits=None,
-                    dt=PAPER_DT, speed=PAPER_SPEED):
+def make_population(
+    seed: int,
+    n: int = 16,
+    n_general: int = 3,
+    *,
+    population: str | Path | PopulationSpec = "calibrated",
+    traits: Mapping[str, Any] | None = None,
+    dt: float = PAPER_DT,
+    speed: float = PAPER_SPEED,
+) -> Population:
     """Draw a study population from one seed.
 
     ``n`` individuals ``P01``... with skills stratified over [0.15, 0.85] (one per stratum of

@@ -23,11 +23,14 @@ name or a path; unknown keys, bad values and malformed files are an ArgumentErro
 file and the key.
 """
 
+from __future__ import annotations
+
 import hashlib
 import json
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import Any
 
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.validation import check_scalar
@@ -77,32 +80,32 @@ class PopulationSpec:
 
     name: str
     description: str
-    novice: dict
-    skilled: dict
-    expert: dict
+    novice: dict[str, float]
+    skilled: dict[str, float]
+    expert: dict[str, float]
     dead_zone: float = 0.05
-    jitter: dict = field(default_factory=lambda: dict(JITTER))
+    jitter: dict[str, Any] = field(default_factory=lambda: dict(JITTER))
     source: str = ""
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (without ``source``: two files saying the same are the same)."""
         d = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "source"}
         d["jitter"] = {k: list(v) if isinstance(v, tuple) else v for k, v in self.jitter.items()}
         return d
 
-    def digest(self):
+    def digest(self) -> str:
         """A short hash of :meth:`to_dict`: a study's trials carry it (a changed file is a
         changed study)."""
         text = json.dumps(self.to_dict(), sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def population_names():
+def population_names() -> list[str]:
     """The names of the package's populations."""
     return sorted(p.stem for p in FOLDER.glob("*.toml"))
 
 
-def population_spec(population=DEFAULT):
+def population_spec(population: str | Path | PopulationSpec = DEFAULT) -> PopulationSpec:
     """The :class:`PopulationSpec` of a package population's name or of a TOML file's path.
 
     Raises ArgumentError for an unknown name, a file that does not exist or cannot be read

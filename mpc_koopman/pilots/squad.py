@@ -1,16 +1,22 @@
 """A pilot, and a squad of pilots stepped together in one vectorised call."""
 
+from __future__ import annotations
+
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.validation import check_scalar
 from mpc_koopman.pilots.traits import Traits
 
 _CHUNK = 256  # steps of random numbers drawn at once (per-call overhead dominates otherwise)
+
+#: A base policy: ``policy(x) -> u``, x (nx,), u (nu,).
+Policy = Callable[[np.ndarray], ArrayLike]
 
 
 @dataclass(eq=False)
@@ -35,13 +41,13 @@ class Pilot:
     >>> u = pilot.act(np.ones(4))   # (2,); zeros plus noise until the delay has passed
     """
 
-    policy: Callable
+    policy: Policy
     traits: Traits = field(default_factory=Traits)
     id: str = "P00"
-    _eff: Traits = field(default=None, init=False, repr=False)
-    _squad: "Squad" = field(default=None, init=False, repr=False)
+    _eff: Traits | None = field(default=None, init=False, repr=False)
+    _squad: Squad | None = field(default=None, init=False, repr=False)
 
-    def start_trial(self, rng, trial_index=0):
+    def start_trial(self, rng: np.random.Generator, trial_index: int = 0) -> None:
         """Begin a trial: reset the pilot's memory and set the traits for this much practice.
 
         Parameters
@@ -59,11 +65,11 @@ class Pilot:
     reset = start_trial
 
     @property
-    def effective(self):
+    def effective(self) -> Traits | None:
         """The traits in force in the current trial (None before :meth:`start_trial`)."""
         return self._eff
 
-    def act(self, x):
+    def act(self, x: ArrayLike) -> np.ndarray:
         """The pilot's input for the current state.
 
         Parameters
@@ -75,7 +81,7 @@ class Pilot:
         -------
         ndarray, (nu,)
         """
-        if self._eff is None:
+        if self._eff is None or self._squad is None:  # both set by start_trial
             raise RuntimeError("call start_trial(rng, trial_index) before act(x)")
         return self._squad.act(np.asarray(x, dtype=float)[None])[0].copy()
 
@@ -106,14 +112,27 @@ class Squad:
 
     _SCALARS = ("gain", "noise", "sticky", "rate", "dead_zone", "saturation", "log_q", "corrupt")
     _COUNTERS = ("delay", "t", "burst_left", "burst_dim")
+    # per slot (capacity,), made in __init__ from the two lists above
+    _gain: np.ndarray
+    _noise: np.ndarray
+    _sticky: np.ndarray
+    _rate: np.ndarray
+    _dead_zone: np.ndarray
+    _saturation: np.ndarray
+    _log_q: np.ndarray
+    _corrupt: np.ndarray
+    _delay: np.ndarray
+    _t: np.ndarray
+    _burst_left: np.ndarray
+    _burst_dim: np.ndarray
 
-    def __init__(self, policy, capacity):
+    def __init__(self, policy: Policy, capacity: int) -> None:
         self.policy = policy
         self._batch = getattr(policy, "batch", None) or _Rowwise(policy)
         self.capacity = int(check_scalar(capacity, "capacity", low=1, integer=True))
-        self._shape = None  # (nx, nu), known at the first act
+        self._shape: tuple[int, int] | None = None  # (nx, nu), known at the first act
         cap = self.capacity
-        self._rng = [None] * cap
+        self._rng: list[np.random.Generator | None] = [None] * cap
         self._until_draw = 0  # acts until a slot needs its next chunk of draws
         self._k_drawn = 0  # the slots 0..k-1 that count covers
         self._corrupting = False  # whether any trial started so far corrupts its inputs
@@ -122,7 +141,7 @@ class Squad:
         for name in self._COUNTERS:
             setattr(self, "_" + name, np.zeros(cap, dtype=np.int64))
 
-    def start(self, slot, traits, rng):
+    def start(self, slot: int, traits: Traits, rng: np.random.Generator) -> None:
         """Begin a trial in ``slot`` with the effective ``traits`` (see
         :meth:`Traits.at_trial`) and the generator ``rng`` of its every random draw."""
         if not isinstance(rng, np.random.Generator):
@@ -152,7 +171,7 @@ class Squad:
         if self._shape is not None and traits.delay >= self._depth:
             self._grow_history(traits.delay + 1)
 
-    def move(self, src, dst):
+    def move(self, src: int, dst: int) -> None:
         """Move the trial in slot ``src`` to slot ``dst`` (keeps the flying slots packed)."""
         self._rng[dst] = self._rng[src]
         for name in self._SCALARS + self._COUNTERS:
@@ -163,7 +182,8 @@ class Squad:
             for a, n in ((self._hist, self._depth), (self._draws, _CHUNK)):
                 a[dst * n : (dst + 1) * n] = a[src * n : (src + 1) * n]
 
-    def _allocate(self, X):
+    def _allocate(self, X: np.ndarray) -> tuple[int, int]:
+        """Make the per-slot buffers for states X (k, nx); returns (nx, nu)."""
         nx = X.shape[1]
         nu = np.shape(self._batch(X[:1]))[-1]
         cap = self.capacity
@@ -176,6 +196,7 @@ class Squad:
         self._last = np.zeros((cap, nu))
         self._slot_chunk = np.arange(cap) * _CHUNK
         self._ring = np.arange(cap) * self._depth
+        return self._shape
 
     def _grow_history(self, depth):
         # a longer ring: re-place each slot's seen states at their indices in the new one
@@ -226,7 +247,7 @@ class Squad:
         if early > 0:
             rows[:early, :nu] = 0.0
 
-    def act(self, X):
+    def act(self, X: ArrayLike) -> np.ndarray:
         """Inputs of slots ``0..k-1`` for their current states ``X`` (k, nx): ndarray (k, nu).
 
         Each slot's trial acts on the state it saw ``delay`` steps ago (zeros before it has
@@ -235,9 +256,7 @@ class Squad:
         """
         X = np.asarray(X, dtype=float)
         k = len(X)
-        if self._shape is None:
-            self._allocate(X)
-        nu = self._shape[1]
+        nu = (self._shape if self._shape is not None else self._allocate(X))[1]
         t = self._t[:k]
         self._until_draw -= 1
         if self._until_draw <= 0 or k > self._k_drawn:  # a slot may be at a chunk's end

@@ -1,7 +1,11 @@
 """The traits of a synthetic participant, and the pacing their delays assume."""
 
+from __future__ import annotations
+
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
+from typing import Any, Self
 
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.validation import check_scalar
@@ -10,7 +14,7 @@ PAPER_DT = 0.02  # seconds of simulated time per environment step
 PAPER_SPEED = 0.2  # simulated seconds per wall-clock second (0.02 s steps at 10 Hz)
 
 
-def delay_steps(delay_s, dt=PAPER_DT, speed=PAPER_SPEED):
+def delay_steps(delay_s: float, dt: float = PAPER_DT, speed: float = PAPER_SPEED) -> int:
     """Steps of a human delay of ``delay_s`` wall-clock seconds at the given pacing.
 
     Parameters
@@ -76,7 +80,7 @@ class Traits:
     plateau: float = 1.0
     corrupt: float = 0.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         check_scalar(self.delay, "delay", low=0, integer=True)
         check_scalar(self.noise, "noise", low=0.0)
         check_scalar(self.sticky, "sticky", low=0.0, high=1.0)
@@ -91,12 +95,12 @@ class Traits:
         check_scalar(self.plateau, "plateau", low=0.0, high=1.0)
         check_scalar(self.corrupt, "corrupt", low=0.0, high=1.0)
 
-    def residual(self, trial_index):
+    def residual(self, trial_index: int) -> float:
         """r(n): the fraction of the initial deficit left before trial ``trial_index``."""
         check_scalar(trial_index, "trial_index", low=0, integer=True)
         return self.plateau + (1.0 - self.plateau) * math.exp(-trial_index / self.learning_trials)
 
-    def at_trial(self, trial_index):
+    def at_trial(self, trial_index: int) -> Traits:
         """The effective traits before trial ``trial_index`` (0-based) of practice.
 
         Returns
@@ -120,12 +124,12 @@ class Traits:
             corrupt=self.corrupt * r,
         )
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict of the traits."""
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d):
+    def from_dict(cls, d: Mapping[str, Any]) -> Self:
         """Inverse of :meth:`to_dict`; unknown keys are an error."""
         known = {f.name for f in fields(cls)}
         unknown = set(d) - known
