@@ -29,12 +29,13 @@ from pathlib import Path
 import numpy as np
 import pygame
 
-from mpc_koopman.app.overlay import Overlay, decide
+from mpc_koopman.app.overlay import Overlay
 from mpc_koopman.app.scene import scene_renderer
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.validation import check_scalar
+from mpc_koopman.session.trial import Trial
 
-__all__ = ["App", "Stop", "FrameTimer", "fly"]
+__all__ = ["App", "Stop", "FrameTimer", "fly", "run_trial"]
 
 STAGES = ("input", "control", "physics", "draw")
 #: The slowest pace an App keeps, frames per second.
@@ -50,11 +51,14 @@ class Stop(Exception):
     ----------
     reason : str
         ``"quit"`` or ``"frames"``.
+    partial : dict or None
+        Raised in a trial: the arrays of the steps flown (:func:`run_trial`).
     """
 
     def __init__(self, reason):
         super().__init__(reason)
         self.reason = reason
+        self.partial = None
 
 
 class FrameTimer:
@@ -329,8 +333,66 @@ class App:
         gc.unfreeze()
 
 
+def _decisions(trial):
+    """The gate's decision per input for the panel, as the gate gave it in the trial's last
+    step (:attr:`SharedController.decision
+    <mpc_koopman.shared.controller.SharedController.decision>`); None without one."""
+    return None if trial.shared is None else trial.shared.decision
+
+
+def run_trial(app: App, trial: Trial) -> str | None:
+    """Fly ``trial`` in real time with the person at the controls, one frame per step.
+
+    Each frame reads the events and the user's input, steps the trial
+    (:meth:`Trial.step <mpc_koopman.session.trial.Trial.step>`: the shared-control step and
+    the physics), draws the scene and the panel and waits for the next frame's slot.
+
+    Returns
+    -------
+    str or None
+        ``"restart"`` when R cut a restartable trial short, None when it ended.
+
+    Raises
+    ------
+    Stop
+        The run is to stop; ``.partial`` holds the arrays of the steps flown (outcome
+        ``"aborted"``).
+    """
+    timer = app.timer
+    app.inputs.reset()
+    while not trial.done:
+        timer.start()
+        try:
+            commands = app.events(trial_frame=trial.t)
+        except Stop as stop:
+            stop.partial = trial.arrays("aborted")
+            raise
+        if trial.restartable and "restart" in commands:
+            return "restart"
+        u_user = app.inputs.read()
+        nonfinite = app.inputs.nonfinite
+        timer.mark("input")
+        frame = trial.step(u_user, nonfinite=nonfinite, mark=timer.mark)
+        app.draw_scene()
+        app.overlay.panel(
+            app.window,
+            u_user=frame.u_user,
+            u_opt=frame.u_opt,
+            u_applied=frame.u_applied,
+            decisions=_decisions(trial),
+            header=trial.header,
+            timer=frame.t * trial.dt,
+        )
+        app.show(partial=True)
+        timer.mark("draw")
+        timer.stop()
+        app.wait()
+    return None
+
+
 def fly(app, shared, *, seed, dt, header, max_steps, restart=False):
-    """Fly one trial in real time with the person at the controls.
+    """Fly one trial in real time with the person at the controls (:func:`run_trial` of a
+    new :class:`~mpc_koopman.session.trial.Trial`).
 
     Parameters
     ----------
@@ -344,88 +406,25 @@ def fly(app, shared, *, seed, dt, header, max_steps, restart=False):
     header : str
         Paradigm and trial label for the panel.
     max_steps : int
-        Room to allocate (the environment ends its own episodes).
+        Longest trial, steps.
     restart : bool
         R ends the trial early with outcome ``"restart"``.
 
     Returns
     -------
     dict
-        ``X`` (T+1, nx), ``U_user``, ``U_opt`` (NaN without shared control), ``U_applied``
-        (T, nu), ``outcome``; the arrays cover the steps flown. ``device_nonfinite_steps``:
-        the number of steps whose user input held a stick reading that was not finite (read
-        as 0, :attr:`UserInput.nonfinite <mpc_koopman.app.inputs.UserInput.nonfinite>`);
-        :func:`mpc_koopman.study.trial.record` files it in the record's ``extra``.
+        :meth:`Trial.arrays <mpc_koopman.session.trial.Trial.arrays>`: ``X`` (T+1, nx),
+        ``U_user``, ``U_opt`` (NaN without shared control), ``U_applied`` (T, nu),
+        ``outcome``, ``device_nonfinite_steps`` (steps whose user input held a stick reading
+        that was not finite, read as 0).
 
     Raises
     ------
     Stop
-        The run is to stop; ``.partial`` holds the arrays of the steps flown
-        (outcome ``"aborted"``).
+        As :func:`run_trial`.
     """
-    env, timer = app.env, app.timer
-    obs, _ = env.reset(seed=seed)
-    app.inputs.reset()
-    if shared is not None and hasattr(shared.controller, "reset"):
-        shared.controller.reset()
-    nx, nu = len(obs), env.action_space.shape[0]
-    X = np.empty((max_steps + 1, nx))
-    U = np.full((3, max_steps, nu), np.nan)  # user, optimal, applied
-    X[0] = obs
-    t, outcome, nonfinite = 0, None, 0
-
-    def arrays(outcome):
-        return {
-            "X": X[: t + 1].copy(),
-            "U_user": U[0, :t].copy(),
-            "U_opt": U[1, :t].copy(),
-            "U_applied": U[2, :t].copy(),
-            "outcome": outcome,
-            "device_nonfinite_steps": nonfinite,
-        }
-
-    while t < max_steps:
-        timer.start()
-        try:
-            commands = app.events(trial_frame=t)
-        except Stop as stop:
-            stop.partial = arrays("aborted")
-            raise
-        if restart and "restart" in commands:
-            return arrays("restart")
-        u_user = app.inputs.read()
-        nonfinite += app.inputs.nonfinite
-        timer.mark("input")
-        decisions, u_opt = None, None
-        if shared is None:
-            u = u_user
-        else:
-            u, info = shared.step(obs, u_user)
-            u_opt = info["u_opt"]
-            if u_opt is not None:
-                U[1, t] = u_opt
-                decisions = decide(np.clip(u_user, shared.u_min, shared.u_max), u_opt, u)
-        U[0, t], U[2, t] = u_user, u
-        timer.mark("control")
-        obs, _, terminated, truncated, info = env.step(u)
-        t += 1
-        X[t] = obs
-        timer.mark("physics")
-        app.draw_scene()
-        app.overlay.panel(
-            app.window,
-            u_user=u_user,
-            u_opt=u_opt,
-            u_applied=u,
-            decisions=decisions,
-            header=header,
-            timer=t * dt,
-        )
-        app.show(partial=True)
-        timer.mark("draw")
-        timer.stop()
-        app.wait()
-        if terminated or truncated:
-            outcome = info.get("outcome") or ("timeout" if truncated else "crash")
-            break
-    return arrays(outcome or "timeout")
+    trial = Trial(app.env, shared, seed=seed, dt=dt, max_steps=max_steps, header=header,
+                  restartable=restart)
+    if run_trial(app, trial) == "restart":
+        return trial.arrays("restart")
+    return trial.arrays()

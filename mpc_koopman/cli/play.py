@@ -17,7 +17,6 @@ from mpc_koopman.cli.options import (
     real,
     safe_name,
 )
-from mpc_koopman.core.errors import ArgumentError
 
 HELP = """\
 Fly the task's system in a window: keyboard (the lander: Up/W main engine, Left/Right or A/D
@@ -134,6 +133,12 @@ def start_pygame(args):
         os.environ["SDL_AUDIODRIVER"] = "dummy"
 
 
+def frame_rate(args):
+    """The frames per second of the options: ``--pace``, else 50 with a window and unpaced
+    (None) with ``--headless``."""
+    return args.pace if args.pace is not None else (None if args.headless else 50.0)
+
+
 def make_app(args, task, env, log, caption):
     """The App of a run from the shared options."""
     import pygame
@@ -143,7 +148,7 @@ def make_app(args, task, env, log, caption):
     from mpc_koopman.app.script import Recorder, Script
 
     pygame.init()  # key names resolve only after it
-    pace = args.pace if args.pace is not None else (None if args.headless else 50.0)
+    pace = frame_rate(args)
     config = InputConfig.load(args.input_config, task.nu, task.extra.get("bindings"))
     user = UserInput(config, pace or 1.0 / task.dt)
     script = Script.load(args.input_script) if args.input_script else None
@@ -184,104 +189,36 @@ def study_config(args, task, **kw):
     return config
 
 
-def _err(value):
-    return "-" if value is None else f"{value:.3f}"
-
-
 def run(args):
     start_pygame(args)
-    from mpc_koopman.app.loop import Stop, fly
-    from mpc_koopman.session.models import play_model
-    from mpc_koopman.study import trial_path, trial_seed
-    from mpc_koopman.study.trial import record, shared_control
+    from mpc_koopman.app.loop import Stop
+    from mpc_koopman.app.session import drive
+    from mpc_koopman.session.play import PlaySession
 
     task = load_scenario(args.scenario)
     config = study_config(args, task, **model_kwargs(args))
-    shared, extra = None, {"gate": "user-only", "controller": None, "model": None}
-    online = None
-    if args.online and args.paradigm != "shared":
-        raise ArgumentError("--online learns the model of shared control: use it with "
-                            "--paradigm shared")
-    if args.paradigm == "shared":
-        model, online = play_model(task, config, args.model)
-        shared, extra = shared_control(model, task, config)
-    paradigm = args.record_as or (
-        "user" if shared is None else "general" if args.model else "expert"
-    )
     env = task.make_env(render_mode="rgb_array")
-    max_steps = int(getattr(env.unwrapped, "max_steps", 1000))
+    app = None
+    engine = PlaySession(  # the model is learnt before the window opens
+        task,
+        config,
+        args.out,
+        paradigm=args.paradigm,
+        model_file=args.model,
+        participant=args.participant,
+        record_as=args.record_as,
+        env=env,
+        pace=frame_rate(args) or 1.0 / task.dt,
+        log=lambda line: app.log(line),  # the window's log, from its first stage on
+    )
     app = make_app(args, task, env, args.out / "logs" / "play.log", "mpc-koopman play")
-    extra = dict(extra, source="play", pace_hz=app.pace or 1.0 / task.dt)
-    k = 0
-    written = []
-    app.log(f"play: {args.paradigm} ({extra['gate']}, {extra['controller']}, form {args.form}"
-            f"{', learning while flying' if online else ''}), filed as {paradigm}")
-
-    def save(arrays):
-        nonlocal k, shared, extra
-        while trial_path(args.out, args.participant, "paradigm", paradigm, k).exists():
-            k += 1
-        seed = trial_seed(args.seed, args.participant, "paradigm", paradigm, k)
-        rec = record(
-            arrays,
-            participant=args.participant,
-            paradigm=paradigm,
-            phase="paradigm",
-            trial=k,
-            seed=seed,
-            dt=task.dt,
-            extra=extra,
-        )
-        written.append(rec.save(trial_path(args.out, args.participant, "paradigm", paradigm, k)))
-        app.log(f"{written[-1].name}: {rec.outcome} after {rec.steps} steps")
-        if online is not None:  # learn the trial, rebuild the controller for the next
-            online.learn(rec)
-            shared, described = shared_control(online.model, task, config)
-            extra = dict(extra, **described)
-            e = online.errors[-1]
-            app.log(f"model learnt the trial ({e['n_samples'] + rec.steps} transitions); it "
-                    f"had predicted it with errors {_err(e['error_1'])} (1 step), "
-                    f"{_err(e['error_50'])} (50 steps), the first model "
-                    f"{_err(e['batch_1'])}, {_err(e['batch_50'])}")
-        return rec
-
     try:
-        while True:
-            while trial_path(args.out, args.participant, "paradigm", paradigm, k).exists():
-                k += 1
-            seed = trial_seed(args.seed, args.participant, "paradigm", paradigm, k)
-            try:
-                arrays = fly(
-                    app,
-                    shared,
-                    seed=seed,
-                    dt=task.dt,
-                    max_steps=max_steps,
-                    header=f"{args.paradigm} control, trial {k + 1}" + (
-                        f", model learnt {len(online.errors)} trials" if online else ""),
-                    restart=True,
-                )
-            except Stop as stop:
-                if len(stop.partial["U_applied"]):
-                    save(stop.partial)
-                raise
-            if arrays["outcome"] == "restart":
-                arrays["outcome"] = "aborted"
-                if len(arrays["U_applied"]):
-                    save(arrays)
-                continue
-            outcome = save(arrays).outcome
-
-            def result(outcome=outcome):
-                app.draw_scene()
-                app.overlay.outcome(app.window, outcome, "R: fly again   Esc: quit")
-
-            app.hold(result, until=("restart",))
+        drive(app, engine)
     except Stop:
         pass
     finally:
         line = finish(app, args)
-    print(f"{len(written)} trial(s) under {args.out / 'trials' / args.participant}")
+    print(f"{len(engine.written)} trial(s) under {args.out / 'trials' / args.participant}")
     if line:
         print(line)
     return 0

@@ -6,7 +6,14 @@ from pathlib import Path
 
 from mpc_koopman.cli import load_scenario
 from mpc_koopman.cli.options import add_control_options, integer, out_folder, real, safe_name
-from mpc_koopman.cli.play import add_app_options, finish, make_app, start_pygame, study_config
+from mpc_koopman.cli.play import (
+    add_app_options,
+    finish,
+    frame_rate,
+    make_app,
+    start_pygame,
+    study_config,
+)
 
 HELP = """\
 Run the seed paper's protocol with one participant (a person at the keyboard or gamepad):
@@ -143,7 +150,8 @@ def _model(spec, task):
 def run(args):
     start_pygame(args)
     from mpc_koopman.app.loop import Stop
-    from mpc_koopman.app.session import Session, participant_row
+    from mpc_koopman.app.session import drive
+    from mpc_koopman.session.engine import StudySession, participant_row
 
     participant_row(args.participant)  # fail before any window if the ID has no number
     task = load_scenario(args.scenario)
@@ -156,6 +164,21 @@ def run(args):
     }
     kw = {} if args.max_steps is None else {"max_steps": args.max_steps}
     env = task.make_env(render_mode="rgb_array", **kw)
+    app = None
+    session = StudySession(
+        task,
+        config,
+        args.participant,
+        args.out,
+        models,
+        env=env,
+        training_minutes=args.training_minutes,
+        pause_frames=args.pause_frames,
+        result_frames=args.result_frames,
+        max_steps=int(getattr(env.unwrapped, "max_steps", 1000)),
+        pace=frame_rate(args) or 1.0 / task.dt,
+        log=lambda line: app.log(line),  # the window's log, from its first stage on
+    )
     app = make_app(
         args,
         task,
@@ -163,22 +186,9 @@ def run(args):
         args.out / "logs" / f"{args.participant}.log",
         f"mpc-koopman session {args.participant}",
     )
-    session = Session(
-        app,
-        task,
-        config,
-        args.participant,
-        args.out,
-        models,
-        training_minutes=args.training_minutes,
-        pause_frames=args.pause_frames,
-        result_frames=args.result_frames,
-        max_steps=int(getattr(env.unwrapped, "max_steps", 1000)),
-        pace=app.pace or 1.0 / task.dt,
-    )
     summary, status = None, 0
     try:
-        summary = session.run()
+        summary = drive(app, session)
     except Stop as stop:
         session.log(f"stopped ({stop.reason}); run the same command to resume")
         status = 3

@@ -1,0 +1,204 @@
+"""One trial with a person at the controls, one step per call, apart from any clock or window.
+
+A :class:`Trial` resets the environment (and the controller) when it is made, then
+:meth:`Trial.step` takes the user's input of one frame, asks the shared controller, steps the
+environment once and returns a :class:`Frame` to draw. Nothing here reads a device, keeps a
+pace or draws: a front end (the pygame window of :mod:`mpc_koopman.app`, a script, a network
+server stepping many trials on its own clock with each client's latest input) calls
+:meth:`~Trial.step` once per frame and shows the frame it returns. The arrays a trial
+collects (:meth:`Trial.arrays`) are what :func:`mpc_koopman.study.trial.record` files.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.validation import check_scalar
+
+__all__ = ["Frame", "Trial"]
+
+
+@dataclass(frozen=True)
+class Frame:
+    """What one step of a trial did, for the front end to show.
+
+    Attributes
+    ----------
+    t : int
+        Steps flown, this one included (the trial clock reads ``t * dt`` seconds).
+    x : np.ndarray, (nx,)
+        The state after the step.
+    u_user : np.ndarray, (nu,)
+        The user's input as given.
+    u_opt : np.ndarray (nu,) or None
+        The controller's optimal input; None without shared control or when it had none.
+    u_applied : np.ndarray, (nu,)
+        The input sent to the system.
+    info : dict or None
+        :meth:`SharedController.step <mpc_koopman.shared.controller.SharedController.step>`'s
+        ``info`` (the gate's verdict, the controller's status, any fallback); None without
+        shared control.
+    done : bool
+        The trial has ended with this step.
+    outcome : str or None
+        When ``done``: the environment's outcome (``"success"``, ``"crash"``, ...), or
+        ``"timeout"``; None before.
+    """
+
+    t: int
+    x: np.ndarray
+    u_user: np.ndarray
+    u_opt: np.ndarray | None
+    u_applied: np.ndarray
+    info: dict[str, Any] | None
+    done: bool
+    outcome: str | None
+
+
+class Trial:
+    """A trial flown one step per :meth:`step` call.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        The system; reset here with ``seed``.
+    shared : SharedController or None
+        None: the user's input goes to the system unchanged (User Control, training).
+    seed : int
+        Environment reset seed.
+    dt : float
+        Seconds per step (the trial clock), > 0.
+    max_steps : int
+        Longest trial, steps (>= 1); a trial that reaches it ends as ``"timeout"``.
+    header : str
+        Paradigm and trial label for the front end's panel.
+    restartable : bool
+        The front end may cut the trial short (``mpc-koopman play``'s R key).
+
+    Raises
+    ------
+    ArgumentError
+        ``dt`` or ``max_steps`` of the wrong type or out of range.
+    """
+
+    def __init__(
+        self,
+        env: Any,
+        shared: Any,
+        *,
+        seed: int,
+        dt: float,
+        max_steps: int,
+        header: str = "",
+        restartable: bool = False,
+    ) -> None:
+        check_scalar(dt, "dt", low=0.0, low_inclusive=False)
+        check_scalar(max_steps, "max_steps", low=1, integer=True)
+        self.env, self.shared, self.seed, self.dt = env, shared, seed, float(dt)
+        self.max_steps, self.header, self.restartable = int(max_steps), header, restartable
+        obs, _ = env.reset(seed=seed)
+        if shared is not None and hasattr(shared.controller, "reset"):
+            shared.controller.reset()
+        nx, nu = len(obs), env.action_space.shape[0]
+        self._X = np.empty((self.max_steps + 1, nx))
+        self._U = np.full((3, self.max_steps, nu), np.nan)  # user, optimal, applied
+        self._X[0] = obs
+        self._obs = obs
+        self.t = 0
+        self.done = False
+        self.outcome: str | None = None
+        self.nonfinite_steps = 0
+
+    def step(
+        self,
+        u_user: np.ndarray,
+        *,
+        nonfinite: bool = False,
+        mark: Callable[[str], None] | None = None,
+    ) -> Frame:
+        """Fly one step with the user's input ``u_user`` (nu,).
+
+        Parameters
+        ----------
+        u_user : np.ndarray, (nu,)
+            The user's input this frame (a front end passes the latest it has).
+        nonfinite : bool
+            The device gave a reading that was not finite this frame (read as 0); counted
+            into the record's ``device_nonfinite_steps``.
+        mark : callable, optional
+            ``mark(stage)`` is called after the controller (``"control"``) and after the
+            physics (``"physics"``): a front end's frame timer.
+
+        Returns
+        -------
+        Frame
+
+        Raises
+        ------
+        ArgumentError
+            The trial has ended already.
+        """
+        if self.done:
+            raise ArgumentError(f"the trial has ended ({self.outcome}); start the next one")
+        t, U = self.t, self._U
+        self.nonfinite_steps += bool(nonfinite)
+        info, u_opt = None, None
+        if self.shared is None:
+            u = u_user
+        else:
+            u, info = self.shared.step(self._obs, u_user)
+            u_opt = info["u_opt"]
+            if u_opt is not None:
+                U[1, t] = u_opt
+        U[0, t], U[2, t] = u_user, u
+        if mark is not None:
+            mark("control")
+        obs, _, terminated, truncated, env_info = self.env.step(u)
+        self.t = t = t + 1
+        self._X[t] = self._obs = obs
+        if mark is not None:
+            mark("physics")
+        if terminated or truncated:
+            self.done = True
+            self.outcome = env_info.get("outcome") or ("timeout" if truncated else "crash")
+        elif t >= self.max_steps:
+            self.done, self.outcome = True, "timeout"
+        return Frame(
+            t=t,
+            x=self._X[t].copy(),
+            u_user=U[0, t - 1].copy(),
+            u_opt=None if u_opt is None else U[1, t - 1].copy(),
+            u_applied=U[2, t - 1].copy(),
+            info=info,
+            done=self.done,
+            outcome=self.outcome,
+        )
+
+    def arrays(self, outcome: str | None = None) -> dict[str, Any]:
+        """The steps flown so far, as :func:`mpc_koopman.study.trial.record` takes them.
+
+        Parameters
+        ----------
+        outcome : str, optional
+            The outcome to file; default the trial's own, or ``"aborted"`` before it ended.
+
+        Returns
+        -------
+        dict
+            ``X`` (T+1, nx), ``U_user``, ``U_opt`` (NaN without u*), ``U_applied`` (T, nu),
+            ``outcome``, ``device_nonfinite_steps``.
+        """
+        t, U = self.t, self._U
+        return {
+            "X": self._X[: t + 1].copy(),
+            "U_user": U[0, :t].copy(),
+            "U_opt": U[1, :t].copy(),
+            "U_applied": U[2, :t].copy(),
+            "outcome": outcome or self.outcome or "aborted",
+            "device_nonfinite_steps": self.nonfinite_steps,
+        }
