@@ -20,14 +20,17 @@ else with a :class:`~mpc_koopman.core.errors.ModelFileError` whose message start
 path and names the field.
 """
 
+from __future__ import annotations
+
 import io
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Self
 
 import numpy as np
 
 from mpc_koopman.core.errors import ArgumentError, DimensionError, ModelFileError
-from mpc_koopman.core.io import json_text, read_archive, write_bytes_atomic
+from mpc_koopman.core.io import StrPath, json_text, read_archive, write_bytes_atomic
 from mpc_koopman.core.validation import as_array, check_name, check_scalar
 
 __all__ = [
@@ -76,7 +79,7 @@ def _check_extra(extra):
     json_text(extra, "extra")
 
 
-def trial_path(out, participant, phase, paradigm, trial):
+def trial_path(out: StrPath, participant: str, phase: str, paradigm: str, trial: int) -> Path:
     """Where a trial's file lives: ``out/trials/<participant>/<phase>-<paradigm>-<trial>.npz``.
 
     Always inside ``out``: ``participant`` must be a safe name
@@ -134,9 +137,9 @@ class TrialRecord:
     U_applied: np.ndarray
     outcome: str
     dt: float
-    extra: dict = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         check_name(self.participant, "participant")
         _check_choice(self.paradigm, "paradigm", (*PARADIGMS, "none"))
         _check_choice(self.phase, "phase", PHASES)
@@ -164,18 +167,21 @@ class TrialRecord:
             )
 
     @property
-    def steps(self):
+    def steps(self) -> int:
+        """The number of steps T."""
         return len(self.U_applied)
 
     @property
-    def success(self):
+    def success(self) -> bool:
+        """Whether the trial ended in success."""
         return self.outcome == "success"
 
-    def meta(self):
+    def meta(self) -> dict[str, Any]:
+        """The file's metadata: ``format``, ``version`` and the fields of the same names."""
         values = {k: getattr(self, k) for k in (*_META, "extra")}
         return {"format": FORMAT, "version": FORMAT_VERSION, **values}
 
-    def save(self, path):
+    def save(self, path: StrPath) -> Path:
         """Write the record atomically to ``path``; returns the path.
 
         ``extra`` is checked again (it may have changed since construction): an
@@ -190,7 +196,7 @@ class TrialRecord:
         return Path(path)
 
     @classmethod
-    def load(cls, path):
+    def load(cls, path: StrPath) -> Self:
         """Read a trial file.
 
         Raises
@@ -205,6 +211,7 @@ class TrialRecord:
             path, FORMAT, FORMAT_VERSION, _ARRAYS, _META, "trial file", optional=("extra",)
         )
         try:
-            return cls(**{k: meta[k] for k in _META}, extra=meta.get("extra", {}), **arrays)
+            values: dict[str, Any] = {**{k: meta[k] for k in _META}, **arrays}
+            return cls(**values, extra=meta.get("extra", {}))
         except (ArgumentError, DimensionError) as exc:
             raise ModelFileError(f"{path}: {exc}") from exc
