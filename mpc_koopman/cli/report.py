@@ -1,7 +1,7 @@
 """``mpc-koopman report DIR``: re-analyse a folder of trial files (synthetic or real)."""
 
-from mpc_koopman.cli import load_scenario
-from mpc_koopman.cli.options import add_scenario_option, in_folder
+from mpc_koopman.cli import load_scenario, scenario_names
+from mpc_koopman.cli.options import in_folder
 
 
 def register(sub):
@@ -14,14 +14,21 @@ def register(sub):
     p.add_argument("folder", type=in_folder, metavar="DIR")
     p.add_argument("--within-subject", action="store_true",
                    help="add the repeated-measures ANOVA and a mixed model of success")
-    add_scenario_option(p, "scenario whose task defines the measures")
+    p.add_argument(
+        "--scenario",
+        choices=scenario_names(),
+        help="scenario whose task defines the measures (default: the one DIR/study.json "
+        "names; a folder without one, a session's or an older study's, the study's default)",
+    )
     p.set_defaults(func=run)
 
 
 def run(args):
     from mpc_koopman.study import report, summary_table
+    from mpc_koopman.study.report import study_scenario
 
-    results = report(args.folder, load_scenario(args.scenario), within=args.within_subject)
+    task = load_scenario(study_scenario(args.folder, args.scenario))
+    results = report(args.folder, task, within=args.within_subject)
     print(summary_table(results))
     for kind in ("files", "models"):
         skipped = results.get(f"unreadable_{kind}") or []

@@ -1,11 +1,59 @@
-"""``report.md``: the study's numbers, tests and figures on one page."""
+"""``report.md``: the study's numbers, tests and figures on one page; which scenario a
+folder's trials were flown in."""
 
-from mpc_koopman.core.io import write_text_atomic
+from __future__ import annotations
+
+from pathlib import Path
+
+from mpc_koopman.core.errors import ArgumentError, ModelFileError
+from mpc_koopman.core.io import read_json_object, write_text_atomic
 from mpc_koopman.rollout import PARADIGMS
 from mpc_koopman.study.analysis import MEASURES
 from mpc_koopman.study.figures import LABELS
+from mpc_koopman.study.protocol import StudyConfig
 
-__all__ = ["write_report", "summary_table"]
+__all__ = ["write_report", "summary_table", "study_scenario"]
+
+
+def study_scenario(folder: str | Path, given: str | None = None) -> str:
+    """The scenario whose task measures the trials under ``folder``.
+
+    A study folder says it in ``study.json`` (``config.scenario``); a folder without one (a
+    participant's session, a study older than the field) or with a damaged one (the report
+    goes on without it) takes ``given``, else the study's default scenario.
+
+    Parameters
+    ----------
+    folder : path
+        The folder to report on.
+    given : str, optional
+        The scenario asked for (``mpc-koopman report --scenario``).
+
+    Returns
+    -------
+    str
+        The scenario's package name under ``scenarios``.
+
+    Raises
+    ------
+    ArgumentError
+        ``given`` is not the scenario ``study.json`` names (the message names both).
+    """
+    path = Path(folder) / "study.json"
+    named = None
+    if path.is_file():
+        try:
+            config = read_json_object(path, "study file").get("config")
+        except ModelFileError:
+            config = None  # the report warns about it and goes on without it
+        if isinstance(config, dict) and isinstance(config.get("scenario"), str):
+            named = config["scenario"]
+    if named is not None and given is not None and given != named:
+        raise ArgumentError(
+            f"{path} says the study flew scenario {named!r}, but --scenario {given!r} was "
+            f"given; leave --scenario out (or pass {named!r})"
+        )
+    return named or given or StudyConfig.scenario
 
 
 def _num(v, fmt=".3g"):
