@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-import scenarios.cartpole_swingup
+import scenarios
 from mpc_koopman.core.errors import ArgumentError
 from scenarios.cartpole import BalancePilot, SuccessTest, SwingUpPilot, make_task
 from scenarios.cartpole.constants import GOAL_X, TASKS
@@ -33,7 +33,7 @@ def test_the_two_tasks():
     other = make_task(goal=-0.5)
     assert other.make_env().goal == -0.5 and other.success.goal == -0.5
     assert other.pilot.goal == -0.5
-    assert scenarios.cartpole_swingup.make_task().name == "cartpole_swingup"
+    assert scenarios.get("cartpole_swingup").name == "cartpole_swingup"
     with pytest.raises(ArgumentError, match="kind must be one of"):
         make_task("juggle")
     with pytest.raises(ArgumentError, match="goal"):

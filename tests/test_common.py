@@ -10,7 +10,7 @@ by registering it (nothing here lists names):
 - QP back ends: every name of :func:`solvers.available`;
 - controllers: :class:`~mpc_koopman.LQRController` and :class:`~mpc_koopman.MPC` on every back
   end of :func:`solvers.available`;
-- scenarios: every package under ``scenarios/`` (``pkgutil`` over ``scenarios.__path__``),
+- scenarios: every registered scenario (``scenarios.names()``), built by ``scenarios.get``
   through its ``make_task()``.
 
 The battery: bad input (non-finite, mis-shaped) refused with a ``ValueError`` subclass (the
@@ -25,7 +25,6 @@ the test run with it.
 import functools
 import json
 import pickle
-import pkgutil
 import subprocess
 import sys
 import warnings
@@ -685,12 +684,12 @@ def pickle_outcomes():
 # Scenarios
 # ============================================================================================
 
-SCENARIOS = sorted(m.name for m in pkgutil.iter_modules(scenarios.__path__) if m.ispkg)
+SCENARIOS = scenarios.names()
 
 
 @functools.cache
 def task_of(name):
-    return import_module(f"scenarios.{name}").make_task()
+    return scenarios.get(name)
 
 
 def rollout(env, task, seed, steps=60):
@@ -796,4 +795,4 @@ def test_scenario(name, check):
 def test_every_registry_generates_cases():
     assert gating.names() and basis.names() and solvers.available() and SCENARIOS
     for name in SCENARIOS:
-        assert callable(import_module(f"scenarios.{name}").make_task)
+        assert callable(import_module(scenarios.entry(name).package).make_task)

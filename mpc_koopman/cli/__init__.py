@@ -12,10 +12,10 @@ unless ``--debug`` is given.
 
 import argparse
 import importlib
-import pkgutil
 import sys
 import warnings
 
+import scenarios
 from mpc_koopman.core.errors import (
     ArgumentError,
     DimensionError,
@@ -23,7 +23,6 @@ from mpc_koopman.core.errors import (
     MPCKoopmanError,
     UnknownNameError,
 )
-from mpc_koopman.core.validation import NAME_PATTERN
 from solvers.errors import SolverNotFound
 
 # Sub-command modules, in the order ``--help`` lists them.
@@ -126,21 +125,17 @@ def main(argv=None):
 
 
 def scenario_names():
-    """The scenario packages under ``scenarios/`` (each defines ``make_task()``)."""
-    import scenarios
-
-    return sorted(m.name for m in pkgutil.iter_modules(scenarios.__path__) if m.ispkg)
+    """The registered scenario names (:func:`scenarios.names`)."""
+    return scenarios.names()
 
 
 def load_scenario(name):
-    """Import ``scenarios.<name>`` and return its :class:`~mpc_koopman.core.task.Task`.
+    """The :class:`~mpc_koopman.core.task.Task` of the scenario registered as ``name``
+    (:func:`scenarios.get`).
 
     Raises
     ------
     UnknownNameError
         ``name`` is not one of :func:`scenario_names`.
     """
-    names = scenario_names()
-    if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name) or name not in names:
-        raise UnknownNameError(f"unknown scenario {name!r}; available: {', '.join(names)}")
-    return importlib.import_module(f"scenarios.{name}").make_task()
+    return scenarios.get(name)

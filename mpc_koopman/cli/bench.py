@@ -6,14 +6,15 @@ import importlib.util
 import json
 import sys
 
+import scenarios
 from mpc_koopman.cli import load_scenario
 from mpc_koopman.cli.options import add_scenario_option, out_folder
 from mpc_koopman.core.errors import ArgumentError
 
 # target name -> (module, function, one-line description). The function takes the parsed
 # arguments (with ``task``, the scenario's Task) and returns a JSON-serialisable dict of
-# results, printing its own table. "{scenario}" in a module stands for --scenario: each
-# scenario's simulator benchmark is its ``bench`` module.
+# results, printing its own table. "{scenario}" in a module stands for --scenario's bench
+# module (scenarios.Scenario.bench: each scenario's simulator benchmark).
 TARGETS = {
     "edmd": (
         "mpc_koopman.benchmarks.edmd",
@@ -37,7 +38,7 @@ TARGETS = {
         "with state bounds, every back end in every form",
     ),
     "sim": (
-        "scenarios.{scenario}.bench",
+        "{scenario}",
         "run",
         "steps/s of the scenario's simulator vs its original (the lander: Gymnasium's Box2D)",
     ),
@@ -69,7 +70,7 @@ def run(args):
     module, func, _ = TARGETS[args.target]
     args.task = load_scenario(args.scenario)
     args.load_scenario = load_scenario  # (bench models runs on every scenario)
-    module = module.format(scenario=args.scenario)
+    module = module.format(scenario=scenarios.entry(args.scenario).bench)
     if importlib.util.find_spec(module) is None:
         raise ArgumentError(f"scenario {args.scenario!r} has no {args.target} benchmark "
                             f"(no module {module})")

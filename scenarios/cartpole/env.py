@@ -2,13 +2,12 @@
 
 import math
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from gymnasium.error import ResetNeeded
 
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.validation import as_array, check_scalar
+from scenarios.base import FAILURE_REWARD, SUCCESS_REWARD, EpisodeEnded, EpisodeEnv
 from scenarios.cartpole.constants import (
     DT,
     FORCE_MAG,
@@ -26,8 +25,6 @@ from scenarios.cartpole.success import SuccessTest
 
 __all__ = ["EpisodeEnded", "CartPole", "MAX_EPISODE_STEPS", "MAX_START_ANGLE"]
 
-SUCCESS_REWARD = 100.0
-FAILURE_REWARD = -100.0
 #: The longest episode a CartPole accepts (max_steps): 33 minutes at 50 Hz.
 MAX_EPISODE_STEPS = 100_000
 #: Largest |theta| of a start state given to reset: a turn either way, so that the hanging
@@ -38,16 +35,7 @@ _MAX_DRAWN_X = MAX_SCALE * START_NOISE
 _STATE_NAMES = ("x", "x_dot", "theta", "theta_dot")
 
 
-class EpisodeEnded(ResetNeeded, RuntimeError):
-    """``step()`` after the episode ended (terminated or truncated): call ``reset()`` first.
-
-    Gymnasium leaves a step after the end undefined; :class:`CartPole` refuses it, so that a
-    log can never run on past its outcome. A :class:`gymnasium.error.ResetNeeded` (as a step
-    before the first reset raises) and a ``RuntimeError``.
-    """
-
-
-class CartPole(gym.Env):
+class CartPole(EpisodeEnv):
     """A cart on a rail with end stops and a pole on a pin joint, on pymunk, with
     Gymnasium's constants and conventions.
 
@@ -156,13 +144,8 @@ class CartPole(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float64)
         self.observation_space = spaces.Box(-np.inf, np.inf, (4,), np.float64)
         self.physics = CartPolePhysics()
-        self.steps = 0
         self.held = 0
-        self.outcome = None
         self.force = 0.0
-        self._running = False            # an episode was started and has not ended
-        self._started = False            # reset() has succeeded at least once (render)
-        self._renderer = None
 
     # -- episode ---------------------------------------------------------------------------
     def reset(self, *, seed=None, options=None):
@@ -200,9 +183,9 @@ class CartPole(gym.Env):
         if start is None:
             start = np.array(self._start) + noise
         self.physics.reset(start)
-        self.steps = self.held = 0
+        self.held = 0
         self.force = 0.0
-        self._running = self._started = True
+        self._begin()
         if self.render_mode == "human":
             self.render()
         return np.array(self.physics.state), {"outcome": None, "force": 0.0, "held": 0,
@@ -257,10 +240,7 @@ class CartPole(gym.Env):
             No episode was started (or the last reset was refused).
         """
         if not self._running:
-            if self.outcome is not None:
-                raise EpisodeEnded(f"the episode ended ({self.outcome}) after {self.steps} "
-                                   "steps; call reset() before step()")
-            raise ResetNeeded("call reset() before step()")
+            self._refuse_step()
         if type(action) is np.ndarray and action.shape == (1,):
             u = float(action[0])
             if not math.isfinite(u):
@@ -284,50 +264,16 @@ class CartPole(gym.Env):
             outcome, reward = "crash", reward + FAILURE_REWARD
         elif self.held >= test.hold_steps:
             outcome, reward = "success", reward + SUCCESS_REWARD
-        terminated = outcome is not None
-        truncated = not terminated and self.steps >= self.max_steps
-        if truncated:
-            outcome = "timeout"
-        self.outcome = outcome
-        if outcome is not None:
-            self._running = False
+        terminated, truncated, outcome = self._end(outcome)
 
         if self.render_mode == "human":
             self.render()
         return (np.array(state), reward, terminated, truncated,
                 {"outcome": outcome, "force": force, "held": self.held, "at_stop": phys.at_stop})
 
-    # -- rendering -------------------------------------------------------------------------
-    def _get_renderer(self):
-        if self._renderer is None:
-            from scenarios.cartpole.render import Renderer
-            self._renderer = Renderer(self, self.render_mode, FPS)
-        return self._renderer
+    # -- rendering (the hook, render, close and pickling: scenarios.base.EpisodeEnv) -------
+    def _make_renderer(self):
+        # (imported here: pygame loads only when a scene is drawn)
+        from scenarios.cartpole.render import Renderer
 
-    @property
-    def renderer(self):
-        """The scene renderer hook (:class:`~scenarios.cartpole.render.Renderer`, docs/app.md),
-        None without a render mode."""
-        return None if self.render_mode is None else self._get_renderer()
-
-    def render(self):
-        """Draw the scene: a ``(400, 600, 3)`` uint8 array in ``"rgb_array"`` mode, a window
-        frame in ``"human"`` mode, nothing (with a warning) without a render mode."""
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
-            return None
-        if not self._started:
-            raise ResetNeeded("call reset() before render()")
-        return self._get_renderer().render(self)
-
-    def close(self):
-        """Close the window, if any."""
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-
-    # -- pickling: the pygame surfaces stay behind; a renderer is made again on demand ----
-    def __getstate__(self):
-        state = self.__dict__.copy()
-        state["_renderer"] = None
-        return state
+        return Renderer(self, self.render_mode, FPS)

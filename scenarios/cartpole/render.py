@@ -4,23 +4,14 @@ and the pole.
 :func:`draw` paints a frame on any pygame Surface at any scale; :class:`Renderer` is the
 scene renderer hook the participant program draws through (``env.unwrapped.renderer``:
 ``size(scale)`` and ``draw(surface, scale)``, docs/app.md) and serves ``env.render()`` with
-the same drawing. Works headless (``SDL_VIDEODRIVER=dummy``) for ``"rgb_array"``;
-``"human"`` opens a window.
+the same drawing, through the shared skeleton (:class:`scenarios.render.Renderer`: the
+window, the frame rate and the frame). Works headless (``SDL_VIDEODRIVER=dummy``) for
+``"rgb_array"``; ``"human"`` opens a window.
 """
 
 import math
-import os
 
-import numpy as np
-
-os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")  # a library import stays silent
-try:
-    import pygame
-except ImportError as exc:  # pragma: no cover - pygame is a dependency
-    from gymnasium.error import DependencyNotInstalled
-
-    raise DependencyNotInstalled("rendering needs pygame: pip install pygame") from exc
-
+from scenarios import render
 from scenarios.cartpole.constants import (
     CART_HEIGHT,
     CART_WIDTH,
@@ -28,6 +19,7 @@ from scenarios.cartpole.constants import (
     POLE_WIDTH,
     STOP_X,
 )
+from scenarios.render import pygame
 
 __all__ = ["Renderer", "draw", "to_pixels", "SCALE", "VIEWPORT_W_PX", "VIEWPORT_H_PX"]
 
@@ -99,8 +91,9 @@ def draw(surface, env, scale=1.0):
     pygame.draw.circle(surface, AXLE, to_pixels(x, 0.0, scale), half_w * SCALE * scale)
 
 
-class Renderer:
-    """Draws a :class:`~scenarios.cartpole.CartPole` frame by frame for ``env.render()``.
+class Renderer(render.Renderer):
+    """Draws a :class:`~scenarios.cartpole.CartPole` frame by frame (:func:`draw`), for
+    ``env.render()`` and the participant program.
 
     Parameters
     ----------
@@ -111,43 +104,10 @@ class Renderer:
         Frame rate of the ``"human"`` window.
     """
 
-    def __init__(self, env, mode, fps):
-        self.env = env
-        self.mode = mode
-        self.fps = fps
-        self.window = None
-        self.clock = None
-        self.surface = pygame.Surface((VIEWPORT_W_PX, VIEWPORT_H_PX))
-
-    @staticmethod
-    def size(scale=1.0):
-        """``(width, height)`` px of the scene at ``scale``."""
-        return round(VIEWPORT_W_PX * scale), round(VIEWPORT_H_PX * scale)
+    VIEWPORT = (VIEWPORT_W_PX, VIEWPORT_H_PX)
+    CAPTION = "mpc-koopman cart-pole"
 
     def draw(self, surface, scale=1.0):
         """The hook: paint the current scene on ``surface`` at ``scale``; None (the whole
         scene may have changed)."""
         draw(surface, self.env, scale)
-
-    def render(self, env):
-        """Draw ``env``'s scene: an ``(400, 600, 3)`` uint8 array in ``"rgb_array"`` mode, None
-        in ``"human"`` mode (the frame goes to the window)."""
-        draw(self.surface, env)
-        if self.mode == "human":
-            if self.window is None:
-                pygame.display.init()
-                self.window = pygame.display.set_mode((VIEWPORT_W_PX, VIEWPORT_H_PX))
-                pygame.display.set_caption("mpc-koopman cart-pole")
-                self.clock = pygame.time.Clock()
-            self.window.blit(self.surface, (0, 0))
-            pygame.event.pump()
-            pygame.display.flip()
-            self.clock.tick(self.fps)
-            return None
-        return np.transpose(pygame.surfarray.array3d(self.surface), (1, 0, 2))
-
-    def close(self):
-        """Close the window, if one is open."""
-        if self.window is not None:
-            pygame.display.quit()
-            self.window = None

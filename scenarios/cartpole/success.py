@@ -1,14 +1,19 @@
-"""The cart-pole's success test: the cart near its goal and slow, the pole up and slow."""
+"""The cart-pole's success test: the cart near its goal and slow, the pole up and slow; the
+one place the environment and the task read it (:meth:`SuccessTest.holds` is the rule, a
+function of floats that is the same function of arrays)."""
+
+from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from scenarios.cartpole.constants import TASKS
 
 __all__ = ["SuccessTest", "wrap"]
 
 
-def wrap(theta):
+def wrap(theta: Any) -> Any:
     """An angle (rad; float or ndarray) brought into [-pi, pi): the pole is upright at
     ``wrap(theta) == 0`` however many turns it has made."""
     return (theta + math.pi) % (2.0 * math.pi) - math.pi
@@ -42,15 +47,21 @@ class SuccessTest:
     hold_steps: int = TASKS["balance"]["hold_steps"]
 
     @classmethod
-    def of(cls, kind, goal=None):
+    def of(cls, kind: str, goal: float | None = None) -> SuccessTest:
         """The test of task ``kind`` (``"balance"`` or ``"swing-up"``, see
         ``constants.TASKS``), at its goal or at ``goal`` (m)."""
         spec = TASKS[kind]
         return cls(spec["goal"] if goal is None else float(goal), **spec["success"],
                    hold_steps=spec["hold_steps"])
 
-    def __call__(self, x):
+    def holds(self, x: Any, x_dot: Any, theta: Any, theta_dot: Any) -> Any:
+        """The rule on the cart's position ``x`` (m) and speed ``x_dot`` (m/s) and the pole's
+        angle ``theta`` (rad, any number of turns) and rate ``theta_dot`` (rad/s): floats, or
+        ndarrays (k,) alike. Returns a bool, or a bool ndarray (k,)."""
+        return ((abs(x - self.goal) < self.x) & (abs(x_dot) < self.x_dot)
+                & (abs(wrap(theta)) < self.theta) & (abs(theta_dot) < self.theta_dot))
+
+    def __call__(self, x: Any) -> bool:
         """Whether state ``x`` = [x, x_dot, theta, theta_dot] (array_like, (4,)) passes."""
         px, v, theta, w = (float(e) for e in x)
-        return bool(abs(px - self.goal) < self.x and abs(v) < self.x_dot
-                    and abs(wrap(theta)) < self.theta and abs(w) < self.theta_dot)
+        return bool(self.holds(px, v, theta, w))

@@ -3,13 +3,12 @@ task."""
 
 import math
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from gymnasium.error import ResetNeeded
 
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.validation import as_array, check_scalar
+from scenarios.base import FAILURE_REWARD, SUCCESS_REWARD, EpisodeEnded, EpisodeEnv
 from scenarios.lunar_lander.constants import (
     DT,
     FPS,
@@ -40,16 +39,13 @@ from scenarios.lunar_lander.constants import (
 )
 from scenarios.lunar_lander.engines import main_power, side_power
 from scenarios.lunar_lander.physics import LanderPhysics, outline
-from scenarios.lunar_lander.success import SuccessTest
+from scenarios.lunar_lander.success import SuccessTest, out_of_bounds
 from scenarios.lunar_lander.terrain import clearance, terrain
 
 __all__ = ["EpisodeEnded", "LunarLander", "gust"]
 
 CONTACTS = ("hull", "legs")
-OUTCOMES = ("success", "crash", "out_of_bounds", "timeout")
 _DISPERSION_BLOCK = 1024         # dispersion uniforms drawn at a time (two per step)
-SUCCESS_REWARD = 100.0
-FAILURE_REWARD = -100.0
 _STATE_NAMES = ("x", "y", "theta", "vx", "vy", "omega")
 
 
@@ -59,16 +55,7 @@ def gust(k):
     return math.tanh(math.sin(0.02 * k) + math.sin(0.01 * math.pi * k))
 
 
-class EpisodeEnded(ResetNeeded, RuntimeError):
-    """``step()`` after the episode ended (terminated or truncated): call ``reset()`` first.
-
-    Gymnasium leaves a step after the end undefined; :class:`LunarLander` refuses it, so that a
-    log can never run on past its outcome. A :class:`gymnasium.error.ResetNeeded` (as a step
-    before the first reset raises) and a ``RuntimeError``.
-    """
-
-
-class LunarLander(gym.Env):
+class LunarLander(EpisodeEnv):
     """The Box2D lunar lander rebuilt on pymunk, flying the paper's task.
 
     ## Action space
@@ -208,10 +195,6 @@ class LunarLander(gym.Env):
         self.observation_space = spaces.Box(-np.inf, np.inf, (6,), np.float64)
         self.physics = LanderPhysics(iterations)
         self.terrain = None
-        self.steps = 0
-        self.outcome = None
-        self._running = False            # an episode was started and has not ended
-        self._renderer = None
         self._dispersion = []
         self._wind_idx = self._torque_idx = 0
 
@@ -266,9 +249,7 @@ class LunarLander(gym.Env):
                      START_NOISE_ANGLE * noise[2], vx, vy, 0.0)
         self.terrain = (xs, ys)
         self.physics.reset(xs, ys, state)
-        self.steps = 0
-        self.outcome = None
-        self._running = True
+        self._begin()
         if self._renderer is not None:
             self._renderer.clear()
         if self.render_mode == "human":
@@ -343,10 +324,7 @@ class LunarLander(gym.Env):
             No episode was started (or the last reset was refused).
         """
         if not self._running:
-            if self.outcome is not None:
-                raise EpisodeEnded(f"the episode ended ({self.outcome}) after {self.steps} "
-                                   "steps; call reset() before step()")
-            raise ResetNeeded("call reset() before step()")
+            self._refuse_step()
         if type(action) is np.ndarray and action.shape == (2,):
             u_main, u_rot = action.tolist()
             if not (math.isfinite(u_main) and math.isfinite(u_rot)):
@@ -385,17 +363,11 @@ class LunarLander(gym.Env):
         if ((phys.hull_contact and "hull" in crash_on)
                 or ((legs[0] or legs[1]) and "legs" in crash_on)):
             outcome, reward = "crash", reward + FAILURE_REWARD
-        elif x <= 0.0 or x >= W:
+        elif out_of_bounds(x):
             outcome, reward = "out_of_bounds", reward + FAILURE_REWARD
-        elif dist < test.dist and abs(vx) < test.vx and abs(vy) < test.vy and abs(w) < test.omega:
+        elif test.holds(dist, vx, vy, w):
             outcome, reward = "success", reward + SUCCESS_REWARD
-        terminated = outcome is not None
-        truncated = not terminated and self.steps >= self.max_steps
-        if truncated:
-            outcome = "timeout"
-        self.outcome = outcome
-        if outcome is not None:
-            self._running = False
+        terminated, truncated, outcome = self._end(outcome)
 
         if self.render_mode is not None:
             self._get_renderer().emit(phys.flames, phys.state)
@@ -404,42 +376,9 @@ class LunarLander(gym.Env):
         return (np.array(state), reward, terminated, truncated,
                 {"legs": legs, "outcome": outcome, "engine": (main, side)})
 
-    # -- rendering -------------------------------------------------------------------------
-    def _get_renderer(self):
-        if self._renderer is None:
-            from scenarios.lunar_lander.render import Renderer
-            self._renderer = Renderer(self, self.render_mode, FPS)
-        return self._renderer
+    # -- rendering (the hook, render, close and pickling: scenarios.base.EpisodeEnv) -------
+    def _make_renderer(self):
+        # (imported here: pygame loads only when a scene is drawn)
+        from scenarios.lunar_lander.render import Renderer
 
-    @property
-    def renderer(self):
-        """The scene renderer hook (:class:`~scenarios.lunar_lander.render.Renderer`): draws
-        the current scene onto any pygame surface at any scale, ``renderer.draw(surface,
-        scale)``, ``renderer.size(scale) -> (width, height)`` px; what :meth:`render` and the
-        participant program draw with. None without a render mode (the exhaust is then not
-        followed). Drawing before the first :meth:`reset` raises ``ResetNeeded``."""
-        if self.render_mode is None:
-            return None
-        return self._get_renderer()
-
-    def render(self):
-        """Draw the scene: an ``(400, 600, 3)`` uint8 array in ``"rgb_array"`` mode, a window
-        frame in ``"human"`` mode, nothing (with a warning) without a render mode."""
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
-            return None
-        if self.terrain is None:
-            raise ResetNeeded("call reset() before render()")
-        return self._get_renderer().render()
-
-    def close(self):
-        """Close the window, if any."""
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-
-    # -- pickling: the pygame surfaces stay behind; a renderer is made again on demand ----
-    def __getstate__(self):
-        state = self.__dict__.copy()
-        state["_renderer"] = None
-        return state
+        return Renderer(self, self.render_mode, FPS)

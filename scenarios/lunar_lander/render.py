@@ -20,23 +20,17 @@ once per episode and scale into a cached surface, and each frame blits it and dr
 exhaust and the lander over it. The exhaust particles are drawn only: unlike the original's,
 they are not bodies of the physics world, so rendering never changes a trajectory.
 
-Works headless (``SDL_VIDEODRIVER=dummy``) for ``"rgb_array"``; ``"human"`` opens a window.
+The window, the frame rate and ``render()``'s frame are the shared skeleton's
+(:class:`scenarios.render.Renderer`). Works headless (``SDL_VIDEODRIVER=dummy``) for
+``"rgb_array"``; ``"human"`` opens a window.
 """
 
 import math
-import os
 
 import numpy as np
 from gymnasium.error import ResetNeeded
 
-os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")  # a library import stays silent
-try:
-    import pygame
-except ImportError as exc:  # pragma: no cover - pygame is a dependency
-    from gymnasium.error import DependencyNotInstalled
-
-    raise DependencyNotInstalled("rendering needs pygame: pip install pygame") from exc
-
+from scenarios import render
 from scenarios.lunar_lander.constants import (
     DT,
     GRAVITY,
@@ -48,6 +42,7 @@ from scenarios.lunar_lander.constants import (
     VIEWPORT_W_PX,
 )
 from scenarios.lunar_lander.physics import LEG_BOX
+from scenarios.render import pygame
 
 __all__ = ["Renderer", "to_pixels", "SKY", "GROUND", "GOAL_COLOUR", "HULL_FILL", "LEG_FILL"]
 
@@ -76,7 +71,7 @@ def _width(px, scale):
     return max(1, round(px * scale))
 
 
-class Renderer:
+class Renderer(render.Renderer):
     """Draws a :class:`~scenarios.lunar_lander.LunarLander`'s scene frame by frame.
 
     Parameters
@@ -88,13 +83,11 @@ class Renderer:
         Frame rate of the ``"human"`` window.
     """
 
+    VIEWPORT = (VIEWPORT_W_PX, VIEWPORT_H_PX)
+    CAPTION = "mpc-koopman lunar lander"
+
     def __init__(self, env, mode, fps):
-        self.env = env
-        self.mode = mode
-        self.fps = fps
-        self.window = None
-        self.clock = None
-        self.surface = None        # render()'s own, at scale 1
+        super().__init__(env, mode, fps)
         self.particles = []        # [x, y, vx, vy, ttl]
         self._static = None        # (scale, Surface) of this episode's fixed parts
         self._moving = None        # Rect of the exhaust and the lander at the last draw
@@ -127,12 +120,7 @@ class Renderer:
             speed = EXHAUST_SPEED * power / norm
             self.particles.append([px, py, state[3] - jx * speed, state[4] - jy * speed, power])
 
-    # -- the hook ---------------------------------------------------------------------------
-    @staticmethod
-    def size(scale=1.0):
-        """``(width, height)`` px of the scene at ``scale`` (600 x 400 at 1)."""
-        return round(VIEWPORT_W_PX * scale), round(VIEWPORT_H_PX * scale)
-
+    # -- the hook (size: the skeleton's, 600 x 400 px at scale 1) ---------------------------
     def draw(self, surface, scale=1.0):
         """Draw the environment's current scene onto ``surface``, top-left at (0, 0).
 
@@ -207,32 +195,6 @@ class Renderer:
                            env.goal_radius * SCALE * scale, _width(2, scale))
         self._static = (scale, surf)
         return surf
-
-    # -- Gymnasium's render() ---------------------------------------------------------------
-    def render(self):
-        """Draw the scene at scale 1: an ``(400, 600, 3)`` uint8 array in ``"rgb_array"``
-        mode, None in ``"human"`` mode (the frame goes to the window)."""
-        if self.mode == "human":
-            if self.window is None:
-                pygame.display.init()
-                self.window = pygame.display.set_mode(self.size())
-                pygame.display.set_caption("mpc-koopman lunar lander")
-                self.clock = pygame.time.Clock()
-            self.draw(self.window)
-            pygame.event.pump()
-            pygame.display.flip()
-            self.clock.tick(self.fps)
-            return None
-        if self.surface is None:
-            self.surface = pygame.Surface(self.size())
-        self.draw(self.surface)
-        return np.transpose(pygame.surfarray.array3d(self.surface), (1, 0, 2))
-
-    def close(self):
-        """Close the window, if one is open."""
-        if self.window is not None:
-            pygame.display.quit()
-            self.window = None
 
 
 def _polygon(vertices, x, y, angle, scale):

@@ -1,7 +1,17 @@
-"""The paper's success test: the lander is in the goal circle, slow, and not spinning."""
+"""The lander's rules, in the one place the single environment, the vector environment and
+the task read them: the paper's success test (the lander in the goal circle, slow, and not
+spinning) and the world's side bounds.
+
+Each rule is one function of floats that is the same function of arrays (one entry per
+lander): the single environment calls it on a lander's floats, the vector environment on
+its landers' arrays, and the comparisons give the same answers to the bit either way.
+"""
+
+from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from scenarios.lunar_lander.constants import (
     GOAL,
@@ -9,9 +19,16 @@ from scenarios.lunar_lander.constants import (
     SUCCESS_OMEGA,
     SUCCESS_VX,
     SUCCESS_VY,
+    W,
 )
 
-__all__ = ["SuccessTest"]
+__all__ = ["SuccessTest", "out_of_bounds"]
+
+
+def out_of_bounds(x: Any) -> Any:
+    """Whether the hull origin's ``x`` (m; a float or an ndarray (k,)) has left the world,
+    ``0 < x < 20``: a bool, or a bool ndarray (k,)."""
+    return (x <= 0.0) | (x >= W)
 
 
 @dataclass(frozen=True)
@@ -33,16 +50,20 @@ class SuccessTest:
         Largest rotation rate, rad/s.
     """
 
-    goal: tuple = GOAL
+    goal: tuple[float, float] = GOAL
     dist: float = SUCCESS_DIST
     vx: float = SUCCESS_VX
     vy: float = SUCCESS_VY
     omega: float = SUCCESS_OMEGA
 
-    def __call__(self, x):
+    def holds(self, dist: Any, vx: Any, vy: Any, omega: Any) -> Any:
+        """The rule, on a lander's distance from the goal ``dist`` (m, ``math.hypot`` of the
+        hull origin's offset) and its speeds ``vx``, ``vy`` (m/s) and rate ``omega`` (rad/s):
+        floats, or ndarrays (k,) alike. Returns a bool, or a bool ndarray (k,)."""
+        return ((dist < self.dist) & (abs(vx) < self.vx) & (abs(vy) < self.vy)
+                & (abs(omega) < self.omega))
+
+    def __call__(self, x: Any) -> bool:
         """Whether state ``x`` = [x, y, theta, vx, vy, omega] (array_like, (6,)) succeeds."""
         px, py, _, vx, vy, w = (float(v) for v in x)
-        return bool(
-            math.hypot(px - self.goal[0], py - self.goal[1]) < self.dist
-            and abs(vx) < self.vx and abs(vy) < self.vy and abs(w) < self.omega
-        )
+        return bool(self.holds(math.hypot(px - self.goal[0], py - self.goal[1]), vx, vy, w))

@@ -30,16 +30,12 @@ from gymnasium.vector.utils import batch_space
 
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.validation import all_finite, as_array, check_scalar
-from scenarios.lunar_lander.constants import DT, SCALE, TURBULENCE_POWER, WIND_POWER, W
+from scenarios.base import FAILURE_REWARD, SUCCESS_REWARD
+from scenarios.lunar_lander.constants import DT, SCALE, TURBULENCE_POWER, WIND_POWER
 from scenarios.lunar_lander.engines import engine_powers
-from scenarios.lunar_lander.env import (
-    _DISPERSION_BLOCK,
-    FAILURE_REWARD,
-    SUCCESS_REWARD,
-    LunarLander,
-    gust,
-)
+from scenarios.lunar_lander.env import _DISPERSION_BLOCK, LunarLander, gust
 from scenarios.lunar_lander.kernel import Spaces, engine_forces, libm, states_ahead
+from scenarios.lunar_lander.success import out_of_bounds
 
 __all__ = ["LunarLanderVector", "MAX_NUM_ENVS"]
 
@@ -147,9 +143,7 @@ class LunarLanderVector(VectorEnv):
         self._cog = first.physics.cog
         self._scale = first.dispersion / SCALE     # nozzle dispersion, m per unit draw
         self._wind = (first.wind * WIND_POWER, first.turbulence * TURBULENCE_POWER)
-        test = first.success_test
-        self._goal, self._dist = test.goal, test.dist
-        self._slow = np.array([[test.vx], [test.vy], [test.omega]])   # |vx|, |vy|, |omega| <
+        self._test = first.success_test            # the landers' rule, on arrays
         self._crash_on = np.array([c in first.crash_on for c in ("hull", "legs", "legs")])
 
         # Per lander (column): x, y, theta, vx, vy, omega after its last step or reset (its
@@ -358,15 +352,16 @@ class LunarLanderVector(VectorEnv):
 
     def _outcomes(self, states, crash, steps):
         """Rewards and outcome codes ((k,) each) of states (6, k) after a step, with whether
-        a ground contact ends the episode (k,) and the steps flown (k,): LunarLander's rules,
-        the first that holds of crash, out of bounds, success, timeout (the codes rank them
-        so: the largest code that holds)."""
+        a ground contact ends the episode (k,) and the steps flown (k,): LunarLander's rules
+        (:mod:`~scenarios.lunar_lander.success`, on arrays), the first that holds of crash,
+        out of bounds, success, timeout (the codes rank them so: the largest code that
+        holds)."""
         x, y = states[:2]
-        dist = libm(math.hypot, x - self._goal[0], y - self._goal[1])
+        test = self._test
+        dist = libm(math.hypot, x - test.goal[0], y - test.goal[1])
         rewards = -dist * DT
-        out = (x <= 0.0) | (x >= W)
-        slow = np.abs(states[3:]) < self._slow
-        success = (dist < self._dist) & slow[0] & slow[1] & slow[2]
+        out = out_of_bounds(x)
+        success = test.holds(dist, states[3], states[4], states[5])
         timeout = steps >= self.max_steps
         if not (crash | out | success | timeout).any():     # (most steps)
             return rewards, np.zeros(len(x), np.int8)

@@ -57,7 +57,10 @@ def test_each_entry_loads_a_back_end_class_that_names_its_generic_settings(name)
     assert time_name is None or isinstance(time_name, str)
 
 
-@pytest.mark.parametrize("solver", [n for n in ("osqp", "daqp", "proxqp", "piqp") if n in INSTALLED])
+OWN_BACKENDS = [n for n in ("osqp", "daqp", "proxqp", "piqp") if n in INSTALLED]
+
+
+@pytest.mark.parametrize("solver", OWN_BACKENDS)
 def test_a_wrapped_solver_with_a_back_end_takes_its_back_ends_names(solver):
     assert generic_names(solver) == type(solvers.get(solver)).generic_names
 
@@ -77,7 +80,8 @@ def _docstrings(tree):
     bodies = [tree, *(n for n in ast.walk(tree)
                       if isinstance(n, (ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)))]
     return {id(b.body[0].value) for b in bodies
-            if b.body and isinstance(b.body[0], ast.Expr) and isinstance(b.body[0].value, ast.Constant)}
+            if b.body and isinstance(b.body[0], ast.Expr)
+            and isinstance(b.body[0].value, ast.Constant)}
 
 
 def test_base_names_no_back_end():
