@@ -22,10 +22,15 @@ For each problem and horizon the reference (the cvxpy formulation on ``cvxpy-cla
 a tolerance of 1e-10, so that its own error, about 1e-5 at Clarabel's default, does not
 mask the others') drives the closed loop; every back end is then called on the same sequence
 of states, so its first input can be compared with the reference's and its warm start sees
-a realistic sequence. The measured tables: docs/mpc.md.
+a realistic sequence. :func:`compare` runs it all for ``mpc-koopman solvers compare`` and
+writes ``solvers.md`` (:func:`markdown_table`), ``solvers.json`` and ``solvers.png``
+(:func:`plot_times`). The measured tables: docs/mpc.md.
 """
 
+import json
 import time
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import scipy.linalg
@@ -35,9 +40,11 @@ from mpc_koopman.control.mpc import MPC
 from mpc_koopman.control.mpc.condensed import prediction_matrices
 from mpc_koopman.core.validation import as_array, as_vector
 from mpc_koopman.models.linear import LinearModel
+from mpc_koopman.rollout.demonstrations import pilot_model
 
 __all__ = ["lander_like", "problems", "run_comparison", "baseline_times", "bounded_times",
-           "best_median_us", "LANDER_BOX"]
+           "best_median_us", "LANDER_BOX", "compare", "markdown_table", "fastest",
+           "plot_times"]
 
 REFERENCE = "cvxpy-clarabel"
 REFERENCE_OPTIONS = {"tol": 1e-10}
@@ -313,3 +320,129 @@ def _bounded_row(model, Q, R, horizon, kw, name, form, loops, x_ref, rounds=3, b
         if spent > budget:
             break
     return row
+
+
+def compare(task: Any, names: list[str], horizons: list[int], steps: int, out: str | Path, *,
+            seed: int = 0, quick: bool = False, progress: Any = None) -> str:
+    """Compare the back ends ``names`` in closed loop and write the results under ``out``.
+
+    The scenario's problem is ``task``'s model learned from its heuristic pilot's
+    demonstrations (:func:`~mpc_koopman.rollout.demonstrations.pilot_model`), regulated to
+    its goal, beside the random problems (:func:`problems`).
+
+    Parameters
+    ----------
+    task : Task
+    names : list of str
+        Back ends (:func:`solvers.available` names).
+    horizons : list of int
+        Horizons, steps (>= 1).
+    steps : int
+        Closed-loop steps per problem (>= 1).
+    out : path
+        Folder of ``solvers.md``, ``solvers.json`` (rows, speed ratios) and ``solvers.png``;
+        made if missing.
+    seed : int
+        Seed of the demonstrations and the random problems.
+    quick : bool
+        Horizons up to 30 and at most 40 steps, a short baseline.
+    progress : tqdm-like, optional
+        ``update(1)`` per (problem, horizon, back end) run; its ``total`` is set here.
+
+    Returns
+    -------
+    str
+        The Markdown table written to ``solvers.md``.
+    """
+    if quick:
+        horizons, steps = [h for h in horizons if h <= 30] or horizons[:1], min(steps, 40)
+    lander = pilot_model(task, seed=seed)  # the scenario's model, learned from data
+    if progress is not None:
+        progress.total = len(problems(np.random.default_rng(seed))) * len(horizons) * len(names)
+    rows = run_comparison(names, horizons, steps, np.random.default_rng(seed), progress,
+                          lander=lander, x_goal=task.x_goal,
+                          scenario=task.extra.get("solver_compare"))
+    ratios = baseline_times(names, n_states=60 if quick else 150, rounds=1 if quick else 3)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "solvers.json").write_text(json.dumps(
+        dict(horizons=horizons, steps=steps, rows=rows, speed=ratios), indent=2))
+    table = markdown_table(rows, ratios)
+    (out / "solvers.md").write_text(table)
+    plot_times(rows, out / "solvers.png")
+    return table
+
+
+def markdown_table(rows: list[dict[str, Any]], ratios: dict[str, Any]) -> str:
+    """``solvers.md``: every row of :func:`run_comparison`, the speed ratios of
+    :func:`baseline_times` and the fastest back end per problem and horizon."""
+    head = ("| problem | N | back end | form | median us | p95 us | iters | max dev u0 | "
+            "failures |\n|---|---|---|---|---|---|---|---|---|\n")
+    body = "".join(
+        f"| {r['problem']} | {r['horizon']} | {r['solver']} | {r['form']} | "
+        f"{r['median_us']:.0f} | {r['p95_us']:.0f} | {r['median_iter']:.0f} | "
+        f"{r['max_du']:.1e} | {r['failures']} |\n" for r in rows)
+    speed = (
+        f"\nSpeed (6 states, 2 inputs, N = 30, input box only, same process): fastest "
+        f"{ratios['fastest']} {ratios['fastest_us']:.0f} us per control(); plain "
+        f"qpsolvers+DAQP {ratios['qpsolvers_daqp_us']:.0f} us (ratio "
+        f"{ratios['ratio_vs_qpsolvers']:.2f}, want <= 1); CVXPY-DPP "
+        f"{ratios['cvxpy_dpp_us']:.0f} us ({ratios['speedup_vs_dpp']:.0f}x slower, want >= 20).\n")
+    fastest_md = "\n## Fastest per problem (median)\n\n| problem | " + " | ".join(
+        f"N = {n}" for n in sorted({r["horizon"] for r in rows})) + " |\n"
+    horizons = sorted({r["horizon"] for r in rows})
+    fastest_md += "|---|" + "---|" * len(horizons) + "\n"
+    for prob in sorted({r["problem"] for r in rows}):
+        best = dict(fastest([r for r in rows if r["problem"] == prob]))
+        fastest_md += f"| {prob} | " + " | ".join(best.get(n, "-") for n in horizons) + " |\n"
+    return "# QP back ends in closed loop\n\n" + head + body + speed + fastest_md
+
+
+def fastest(rows: list[dict[str, Any]]) -> list[tuple[int, str]]:
+    """``[(horizon, back end)]``: the fastest median per horizon of one problem's rows."""
+    best: dict[int, dict[str, Any]] = {}
+    for r in rows:
+        if r["horizon"] not in best or r["median_us"] < best[r["horizon"]]["median_us"]:
+            best[r["horizon"]] = r
+    return [(n, best[n]["solver"]) for n in sorted(best)]
+
+
+def plot_times(rows: list[dict[str, Any]], path: str | Path) -> None:
+    """``solvers.png``: median time per step (whisker to p95) against the horizon, one panel
+    per problem, one line per back end."""
+    import matplotlib  # (a heavy optional dependency, only for the figure)
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names_of_problems = sorted({r["problem"] for r in rows})
+    names = list(dict.fromkeys(r["solver"] for r in rows))
+    # every back end its own colour (tab20 holds 20) and, by family, its own marker and line:
+    # qpsolvers' back ends dashed, cvxpy's dotted, the reference (cvxpy-clarabel) in black
+    colours = plt.get_cmap("tab20").colors  # type: ignore[attr-defined]  # a ListedColormap
+    style = {}
+    for i, name in enumerate(names):
+        line = ":" if name.startswith("cvxpy") else "--" if name.startswith("qpsolvers:") else "-"
+        style[name] = dict(color="black" if name == REFERENCE else colours[i % 20],
+                           marker="osD^v<>ph*XP"[i % 12], linestyle=line)
+    fig, axes = plt.subplots(1, len(names_of_problems), figsize=(4.6 * len(names_of_problems),
+                                                                 4.2), sharey=True, squeeze=False)
+    for ax, prob in zip(axes[0], names_of_problems, strict=True):
+        sub = [r for r in rows if r["problem"] == prob]
+        for name in names:
+            pts = sorted((r["horizon"], r["median_us"], r["p95_us"]) for r in sub
+                         if r["solver"] == name)
+            if not pts:
+                continue
+            N, med, p95 = (np.array(v) for v in zip(*pts, strict=True))
+            label = name + (" (reference)" if name == REFERENCE else "")
+            ax.errorbar(N, med, yerr=[np.zeros_like(med), p95 - med], capsize=2, lw=1.2,
+                        ms=4, label=label, **style[name])
+        ax.set(title=prob, xlabel="horizon N", yscale="log")
+        ax.text(0.02, 0.02, "fastest: " + ", ".join(f"N={n}: {s}" for n, s in fastest(sub)),
+                transform=ax.transAxes, fontsize=6, va="bottom")
+    axes[0][0].set_ylabel("time per step (us): median, whisker to p95")
+    axes[0][-1].legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
