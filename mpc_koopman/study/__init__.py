@@ -8,13 +8,19 @@ Outputs under the study's folder: ``trials/<participant>/*.npz`` (one file per t
 population), ``trials.csv``, ``results.json``, figures (PNG) and ``report.md``.
 """
 
+from __future__ import annotations
+
 import warnings
+from collections.abc import Iterable
+from concurrent.futures import Executor
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from mpc_koopman.core.errors import ArgumentError, ModelFileError
-from mpc_koopman.core.io import read_json_object
+from mpc_koopman.core.io import StrPath, read_json_object
+from mpc_koopman.core.task import Task
 from mpc_koopman.core.validation import check_name
 from mpc_koopman.rollout import PARADIGMS, PHASES, TrialRecord, trial_path
 from mpc_koopman.study.analysis import (
@@ -53,7 +59,12 @@ __all__ = [
 ]
 
 
-def report(folder, task, records=None, within=False):
+def report(
+    folder: StrPath,
+    task: Task,
+    records: Iterable[TrialRecord] | None = None,
+    within: bool = False,
+) -> dict[str, Any]:
     """(Re-)analyse the trial files under ``folder``: write ``trials.csv``, ``results.json``,
     the figures and ``report.md`` there; returns the results dict.
 
@@ -152,7 +163,14 @@ def _study_meta(path, bad):
         return None, []
 
 
-def run(config, task, out, executor=None, progress=True, within=False):
+def run(
+    config: StudyConfig,
+    task: Task,
+    out: StrPath,
+    executor: Executor | None = None,
+    progress: bool = True,
+    within: bool = False,
+) -> dict[str, Any]:
     """Run or resume a study, then :func:`report` on it; returns the results dict."""
     ran = run_study(config, task, out, executor=executor, progress=progress)
     return report(out, task, records=ran["records"], within=within)

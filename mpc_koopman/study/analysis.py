@@ -12,17 +12,22 @@ Each measure gets a one-way ANOVA over the paradigms and, when significant, Holm
 pairwise t-tests (:mod:`mpc_koopman.study.stats`).
 """
 
+from __future__ import annotations
+
 import csv
 import io
 import json
 import math
 from collections import Counter
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from mpc_koopman.core.errors import ModelFileError
-from mpc_koopman.core.io import write_text_atomic
+from mpc_koopman.core.io import StrPath, write_text_atomic
+from mpc_koopman.core.task import Task
 from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.rollout import PARADIGMS, PHASES, TrialRecord
 from mpc_koopman.study.measures import Ergodicity, heatmap, measure_trial, model_similarity
@@ -80,7 +85,9 @@ FINDINGS = {
 }
 
 
-def load_trials(folder, task=None):
+def load_trials(
+    folder: StrPath, task: Task | None = None
+) -> tuple[list[TrialRecord], list[str]]:
     """Every valid trial file under ``folder/trials`` (or ``folder`` itself), sorted by path.
 
     Parameters
@@ -99,7 +106,8 @@ def load_trials(folder, task=None):
     """
     folder = Path(folder)
     root = folder / "trials" if (folder / "trials").is_dir() else folder
-    records, bad = [], []
+    records: list[TrialRecord] = []
+    bad: list[str] = []
     for path in sorted(root.rglob("*.npz")):
         try:
             rec = TrialRecord.load(path)
@@ -129,7 +137,9 @@ def _order_key(rec, participant_order):
     )
 
 
-def trial_rows(records, task, participant_order=None):
+def trial_rows(
+    records: Iterable[TrialRecord], task: Task, participant_order: Iterable[str] | None = None
+) -> list[dict[str, Any]]:
     """One dict of :data:`COLUMNS` per trial, in a canonical order."""
     order = {p: i for i, p in enumerate(participant_order or [])}
     metric = Ergodicity(task.box, np.asarray(task.x_goal)[list(task.plane)])
@@ -176,7 +186,7 @@ def _fmt(v):
     return str(v)
 
 
-def write_csv(rows, path):
+def write_csv(rows: Iterable[Mapping[str, Any]], path: StrPath) -> None:
     """Write ``rows`` to ``path`` (atomically), floats in round-trip precision."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -239,7 +249,11 @@ def _judge(measure, comp):
     return ok, f"{shared} better than User; {len(among)} model pairs differ"
 
 
-def analyse(rows, models_dir=None, individuals=None):
+def analyse(
+    rows: Sequence[Mapping[str, Any]],
+    models_dir: StrPath | None = None,
+    individuals: Iterable[str] | None = None,
+) -> dict[str, Any]:
     """The study's results (JSON-ready): per-paradigm summaries, ANOVA + Holm post-hoc per
     measure, model similarity, and the paper's findings judged.
 
@@ -260,7 +274,7 @@ def analyse(rows, models_dir=None, individuals=None):
     groups = {m: _groups(rows, m) for m in MEASURES}
     comparisons = {m: compare(groups[m], measure=m).to_dict() for m in MEASURES}
     power = {m: power_summary(groups[m], comparisons[m]["anova"]) for m in MEASURES}
-    findings = []
+    findings: list[dict[str, Any]] = []
     for m in MEASURES:
         ok, detail = _judge(m, comparisons[m])
         if not ok and comparisons[m]["anova"]["p"] is not None:
@@ -283,24 +297,27 @@ def analyse(rows, models_dir=None, individuals=None):
                 "detail": detail,
             }
         )
-    similarity, models, unreadable = None, [], []
+    similarity: dict[str, Any] | None = None
+    loaded: list[tuple[Path, LinearModel]] = []
+    models: list[LinearModel] = []
+    unreadable: list[str] = []
     if models_dir is not None and individuals:
         for path in (Path(models_dir) / f"{p}.npz" for p in individuals):
             try:
-                models.append((path, LinearModel.load(path)))
+                loaded.append((path, LinearModel.load(path)))
             except FileNotFoundError:
                 pass  # no model of this participant (yet)
             except ModelFileError as exc:
                 unreadable.append(str(exc))
-        if models:  # a model of other dimensions than most is from elsewhere: left out
-            shape = Counter((m.nx, m.nu) for _, m in models).most_common(1)[0][0]
+        if loaded:  # a model of other dimensions than most is from elsewhere: left out
+            shape = Counter((m.nx, m.nu) for _, m in loaded).most_common(1)[0][0]
             unreadable += [
                 f"{path}: a model of {m.nx} states and {m.nu} inputs, the others have "
                 f"{shape[0]} and {shape[1]}"
-                for path, m in models
+                for path, m in loaded
                 if (m.nx, m.nu) != shape
             ]
-            models = [m for _, m in models if (m.nx, m.nu) == shape]
+            models = [m for _, m in loaded if (m.nx, m.nu) == shape]
         if len(models) >= 2:
             similarity = model_similarity(models)
     paradigm_trials = [r for r in rows if r["phase"] == "paradigm"]
@@ -323,7 +340,9 @@ def analyse(rows, models_dir=None, individuals=None):
     }
 
 
-def heatmaps(records, task, bins=(40, 27)):
+def heatmaps(
+    records: Iterable[TrialRecord], task: Task, bins: tuple[int, int] = (40, 27)
+) -> tuple[dict[tuple[str, str], np.ndarray], list[float]]:
     """Seconds spent per cell of the task's plane box, summed by (paradigm, outcome class).
 
     Returns
@@ -343,5 +362,6 @@ def heatmaps(records, task, bins=(40, 27)):
     return out, list(np.asarray(task.box, dtype=float).ravel())  # [x_lo, x_hi, y_lo, y_hi]
 
 
-def write_results(results, path):
+def write_results(results: Mapping[str, Any], path: StrPath) -> None:
+    """Write ``results`` to ``path`` as JSON (atomically; NaN and inf refused)."""
     write_text_atomic(path, json.dumps(results, indent=1, allow_nan=False))

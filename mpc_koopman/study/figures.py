@@ -1,11 +1,21 @@
 """The study's figures (PNG, matplotlib's Agg back end): measures by paradigm with error bars,
 agreement, ergodicity, and the heat-map grid of paradigm by outcome."""
 
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from mpc_koopman.core.io import StrPath
 from mpc_koopman.rollout import PARADIGMS
+
+if TYPE_CHECKING:  # matplotlib is imported when a figure is drawn, not with the module
+    from matplotlib.figure import Figure
 
 __all__ = ["plot_all"]
 
@@ -23,7 +33,7 @@ LABELS = {
 # Fixed margins rather than tight_layout: the layout solver took a third of the report's time.
 
 
-def _pyplot():
+def _pyplot() -> ModuleType:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -44,18 +54,25 @@ def _bars(ax, comp, measure):
     ax.tick_params(axis="x", labelsize=8)
 
 
-def plot_all(results, maps, extent, out, goal=None, goal_radius=1.0):
+def plot_all(
+    results: Mapping[str, Any],
+    maps: Mapping[tuple[str, str], np.ndarray],
+    extent: Sequence[float],
+    out: StrPath,
+    goal: ArrayLike | None = None,
+    goal_radius: float = 1.0,
+) -> list[Path]:
     """Write ``measures.png``, ``agreement.png``, ``ergodicity.png``, ``heatmaps.png`` (and
     ``online.png`` when the results hold learning while flying) to ``out``; returns their
     paths. Error bars are standard errors of the mean; ``goal`` (x, y)
     is drawn on the heat maps as a circle of ``goal_radius``."""
     plt = _pyplot()
-    out = Path(out)
+    folder = Path(out)
     comps = results["comparisons"]
-    paths = []
+    paths: list[Path] = []
 
     def save(fig, name):
-        paths.append(out / f"{name}.png")
+        paths.append(folder / f"{name}.png")
         fig.savefig(paths[-1], dpi=110)
         plt.close(fig)
 
@@ -101,7 +118,7 @@ def plot_all(results, maps, extent, out, goal=None, goal_radius=1.0):
     return paths
 
 
-def online_figure(online, plt):
+def online_figure(online: Mapping[str, Any], plt: ModuleType) -> Figure:
     """Learning while flying: each paradigm's mean prediction errors (one-step and
     ``horizon``-step) on every trial of its blocks, before the model learnt that trial
     (solid), and the batch model's on the same trials (dotted)."""

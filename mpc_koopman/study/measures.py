@@ -43,12 +43,19 @@ number (``"pct"``), the reading of the paper's "2.5 % of the mean for A, 1.6 % f
 does not let A's near-identity diagonal swamp the dynamics terms.
 """
 
+from __future__ import annotations
+
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mpc_koopman.core.errors import ArgumentError, DimensionError
+from mpc_koopman.core.task import Task
 from mpc_koopman.core.validation import as_array, as_vector, check_scalar
+from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.shared.gates import DeadZone
 
 __all__ = [
@@ -74,7 +81,7 @@ _PANELS = 32
 _NODES, _WEIGHTS = np.polynomial.legendre.leggauss(32)
 
 
-def path_length(P):
+def path_length(P: ArrayLike) -> float:
     """Length of the polyline through the positions.
 
     Parameters
@@ -91,7 +98,7 @@ def path_length(P):
     return float(np.sqrt((np.diff(P, axis=0) ** 2).sum(axis=1)).sum())
 
 
-def actuated(U, dead_low, dead_high):
+def actuated(U: ArrayLike, dead_low: ArrayLike, dead_high: ArrayLike) -> np.ndarray:
     """Inputs as the actuators act on them: values inside a dead zone become 0.
 
     Parameters
@@ -110,7 +117,12 @@ def actuated(U, dead_low, dead_high):
     return DeadZone(dead_low, dead_high, U.shape[1]).actuated(U)
 
 
-def agreement(U_user, U_opt, dead_low=None, dead_high=None):
+def agreement(
+    U_user: ArrayLike,
+    U_opt: ArrayLike,
+    dead_low: ArrayLike | None = None,
+    dead_high: ArrayLike | None = None,
+) -> float:
     """Fraction of (step, input) entries where the user's input has the sign of u*.
 
     Signs are compared with ``np.sign``, so a 0 agrees only with a 0: a user at rest while
@@ -139,7 +151,14 @@ def agreement(U_user, U_opt, dead_low=None, dead_high=None):
     return float(np.mean(signs(U_user) == signs(U_opt)))
 
 
-def running_cost(X, U, x_ref, u_ref=None, Q=None, R=None):
+def running_cost(
+    X: ArrayLike,
+    U: ArrayLike,
+    x_ref: ArrayLike,
+    u_ref: ArrayLike | None = None,
+    Q: ArrayLike | None = None,
+    R: ArrayLike | None = None,
+) -> float:
     """Total quadratic running cost along a trial.
 
     ``sum_t (x_t - x_ref)' Q (x_t - x_ref) + sum_t (u_t - u_ref)' R (u_t - u_ref)``, the state
@@ -177,7 +196,7 @@ def running_cost(X, U, x_ref, u_ref=None, Q=None, R=None):
     return float(np.einsum("ti,ij,tj->", E, Q, E) + np.einsum("ti,ij,tj->", V, R, V))
 
 
-def _check_box(box):
+def _check_box(box: ArrayLike) -> np.ndarray:
     box = as_array(box, "box", shape=(2, 2))
     if np.any(box[:, 1] <= box[:, 0]):
         raise ArgumentError(f"box must be [[x_lo, x_hi], [y_lo, y_hi]] with lo < hi, got {box}")
@@ -214,7 +233,13 @@ class Ergodicity:
         Weights Lambda_k.
     """
 
-    def __init__(self, box, goal, sigma=DEFAULT_SIGMA, n_coeffs=DEFAULT_N_COEFFS):
+    def __init__(
+        self,
+        box: ArrayLike,
+        goal: ArrayLike,
+        sigma: ArrayLike = DEFAULT_SIGMA,
+        n_coeffs: int = DEFAULT_N_COEFFS,
+    ) -> None:
         self.box = _check_box(box)
         self.goal = as_vector(goal, "goal", 2)
         if np.any(self.goal < self.box[:, 0]) or np.any(self.goal > self.box[:, 1]):
@@ -243,7 +268,7 @@ class Ergodicity:
         dens /= dens.sum()
         return np.cos(np.outer(self._omega[i], s)) @ dens
 
-    def coefficients(self, P):
+    def coefficients(self, P: ArrayLike) -> np.ndarray:
         """Trajectory coefficients c_k.
 
         Parameters
@@ -263,7 +288,7 @@ class Ergodicity:
         Cy = np.cos(S[:, 1:] * self._omega[1])
         return (Cx.T @ Cy) / (len(S) * self.h)
 
-    def metric(self, P):
+    def metric(self, P: ArrayLike) -> float:
         """Ergodic metric (a float >= 0; 0 when the coefficients match the target's) of the
         plane positions ``P`` (T, 2) in metres, T >= 1, as :meth:`coefficients` takes them."""
         return float(np.sum(self.lam * (self.coefficients(P) - self.phi) ** 2))
@@ -271,12 +296,20 @@ class Ergodicity:
     __call__ = metric
 
 
-def ergodicity(P, box, goal, sigma=DEFAULT_SIGMA, n_coeffs=DEFAULT_N_COEFFS):
+def ergodicity(
+    P: ArrayLike,
+    box: ArrayLike,
+    goal: ArrayLike,
+    sigma: ArrayLike = DEFAULT_SIGMA,
+    n_coeffs: int = DEFAULT_N_COEFFS,
+) -> float:
     """One-off :meth:`Ergodicity.metric`; build an :class:`Ergodicity` to evaluate many."""
     return Ergodicity(box, goal, sigma, n_coeffs).metric(P)
 
 
-def heatmap(P, box, bins=20, dt=1.0):
+def heatmap(
+    P: ArrayLike, box: ArrayLike, bins: int | tuple[int, int] = 20, dt: float = 1.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Time spent in each cell of the plane box.
 
     Parameters
@@ -301,7 +334,8 @@ def heatmap(P, box, bins=20, dt=1.0):
     P = as_array(P, "P", shape=(None, 2))
     box = _check_box(box)
     dt = check_scalar(dt, "dt", low=0.0, low_inclusive=False)
-    nb = [bins, bins] if np.ndim(bins) == 0 else list(bins)
+    given: Any = bins  # an int or a pair, of any integer type: checked below
+    nb = [given, given] if np.ndim(given) == 0 else list(given)
     if len(nb) != 2:
         raise ArgumentError(f"bins must be an int or a pair of ints, got {bins!r}")
     nb = [int(check_scalar(n, "bins", low=1, integer=True)) for n in nb]
@@ -342,12 +376,21 @@ class TrialMeasures:
     agreement_actuated: float
     ergodicity: float
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """Plain-Python dict (bool, int, float)."""
         return asdict(self)
 
 
-def measure_trial(X, U_user, U_opt, U_applied, task, *, success=None, metric=None):
+def measure_trial(
+    X: ArrayLike,
+    U_user: ArrayLike,
+    U_opt: ArrayLike | None,
+    U_applied: ArrayLike,
+    task: Task,
+    *,
+    success: bool | None = None,
+    metric: Ergodicity | None = None,
+) -> TrialMeasures:
     """All measures of one trial.
 
     Parameters
@@ -423,7 +466,7 @@ def _spread(M, rel_tol):
     }
 
 
-def model_similarity(models, rel_tol=0.01):
+def model_similarity(models: Iterable[LinearModel], rel_tol: float = 0.01) -> dict[str, Any]:
     """Across-model spread of A and B as a percentage of the mean (see the module docstring).
 
     Parameters
@@ -440,13 +483,13 @@ def model_similarity(models, rel_tol=0.01):
         element-wise std/|mean|, percent, sample std with ddof = 1), ``max_pct``,
         ``norm_pct`` (``||std||_F / ||mean||_F``, percent) and ``n_entries`` (entries kept).
     """
-    models = list(models)
-    if len(models) < 2:
-        raise ArgumentError(f"model_similarity needs at least 2 models, got {len(models)}")
+    fitted = list(models)
+    if len(fitted) < 2:
+        raise ArgumentError(f"model_similarity needs at least 2 models, got {len(fitted)}")
     check_scalar(rel_tol, "rel_tol", low=0.0)
-    out = {"n_models": len(models)}
+    out: dict[str, Any] = {"n_models": len(fitted)}
     for name in ("A", "B"):
-        mats = [np.asarray(getattr(m, name), dtype=float) for m in models]
+        mats = [np.asarray(getattr(m, name), dtype=float) for m in fitted]
         if any(M.shape != mats[0].shape for M in mats):
             raise DimensionError(
                 f"every model's {name} must have shape {mats[0].shape}, got "

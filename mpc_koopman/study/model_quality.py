@@ -10,12 +10,19 @@ effect can then be traced to the model or to the gate.
   spread over the held-out data (so that no one unit dominates).
 """
 
+from __future__ import annotations
+
 import dataclasses
+from collections.abc import Generator, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
+from mpc_koopman.core.task import Task
+from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.pilots import Traits
-from mpc_koopman.rollout import Fleet, Flight
+from mpc_koopman.rollout import Fleet, Flight, TrialRecord
+from mpc_koopman.study.protocol import StudyConfig
 from mpc_koopman.study.trial import shared_control
 
 __all__ = ["model_quality", "autonomous_success", "prediction_error", "HORIZON", "STARTS"]
@@ -24,19 +31,22 @@ HORIZON = 50  # steps of an open-loop prediction
 STARTS = 10  # starts flown by each model's controller alone
 
 
-def autonomous_success(models, task, config, seeds):
+def autonomous_success(
+    models: Mapping[str, LinearModel], task: Task, config: StudyConfig, seeds: Sequence[int]
+) -> dict[str, float]:
     """``{name: fraction}``: from how many of ``seeds`` (environment starts) each model's
     controller, alone, succeeds (the study's controller options; the pilot's input is
     ignored). Every flight of every model flies in one fleet, in lockstep."""
     alone = dataclasses.replace(config, gate="autonomy", actuator_aware=False)
-    flights, owners = [], []
+    flights: list[Flight] = []
+    owners: list[str] = []
     for name, model in models.items():
         shared, _ = shared_control(model, task, alone)
         for seed in seeds:
             flights.append(Flight(Traits(), int(seed), shared))
             owners.append(name)
 
-    def program():
+    def program() -> Generator[list[Flight], Any, Any]:
         return (yield flights)
 
     env = task.make_env()
@@ -54,7 +64,12 @@ def autonomous_success(models, task, config, seeds):
     return {name: wins[name] / len(seeds) for name in models}
 
 
-def prediction_error(model, records, horizon=HORIZON, scale=None):
+def prediction_error(
+    model: LinearModel,
+    records: Iterable[TrialRecord],
+    horizon: int = HORIZON,
+    scale: np.ndarray | None = None,
+) -> float | None:
     """Relative RMS error of ``model``'s ``horizon``-step open-loop predictions over the
     windows of ``records`` (TrialRecords with at least ``horizon`` steps; others skipped);
     None when there is none. Every window is predicted at once.
@@ -86,7 +101,12 @@ def prediction_error(model, records, horizon=HORIZON, scale=None):
     return value if np.isfinite(value) else None
 
 
-def model_quality(models, records, task, config):
+def model_quality(
+    models: Mapping[str, LinearModel],
+    records: Iterable[TrialRecord],
+    task: Task,
+    config: StudyConfig,
+) -> dict[str, dict[str, Any]]:
     """``{name: {"autonomous_success", "prediction_error"}}`` of every model (a dict of name
     to LinearModel), on the study's User Control trials among ``records``."""
     held_out = [r for r in records if r.phase == "paradigm" and r.paradigm == "user"]

@@ -19,15 +19,21 @@ recomputes them from the trial files alone (the updates are deterministic), so `
 needs nothing but the folder.
 """
 
+from __future__ import annotations
+
 import copy
-from typing import NamedTuple
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from mpc_koopman.models.edmd import EDMD
+from mpc_koopman.core.io import StrPath
+from mpc_koopman.core.task import Task
+from mpc_koopman.models.edmd import EDMD, KoopmanModel
+from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.rollout import TrialRecord
 from mpc_koopman.study.model_quality import HORIZON, prediction_error
-from mpc_koopman.study.protocol import MODEL_GROUPS
+from mpc_koopman.study.protocol import MODEL_GROUPS, StudyConfig
 
 __all__ = ["Fitted", "OnlineModel", "fit_estimator", "online_errors", "online_summary", "HORIZON"]
 
@@ -38,20 +44,24 @@ class Fitted(NamedTuple):
     (the unit of :class:`OnlineModel`'s errors)."""
 
     estimator: EDMD
-    koopman: object
+    koopman: KoopmanModel
     scale: np.ndarray
 
 
-def fit_estimator(trials, task, config):
+def fit_estimator(
+    trials: Iterable[TrialRecord | StrPath | tuple[np.ndarray, np.ndarray]],
+    task: Task,
+    config: StudyConfig,
+) -> Fitted:
     """The :class:`Fitted` EDMD estimator of ``trials`` (TrialRecords or their files: states
     and applied inputs; or episodes (X, U)) with the config's basis, ridge and forgetting
     factor."""
-    episodes = []
-    for rec in trials:
-        if isinstance(rec, tuple):
-            episodes.append(rec)
+    episodes: list[tuple[np.ndarray, np.ndarray]] = []
+    for item in trials:
+        if isinstance(item, tuple):
+            episodes.append(item)
             continue
-        rec = rec if isinstance(rec, TrialRecord) else TrialRecord.load(rec)
+        rec = item if isinstance(item, TrialRecord) else TrialRecord.load(item)
         episodes.append((rec.X, rec.U_applied))
     estimator = EDMD(config.basis, ridge=config.ridge, dt=task.dt, forgetting=config.forgetting)
     koopman = estimator.fit(episodes)
@@ -60,7 +70,7 @@ def fit_estimator(trials, task, config):
     return Fitted(estimator, koopman, scale)
 
 
-def linearized(koopman, task):
+def linearized(koopman: KoopmanModel, task: Task) -> LinearModel:
     """The LinearModel of a KoopmanModel at the task's goal with the data's mean input."""
     return koopman.linearize(np.asarray(task.x_goal, dtype=float), koopman.z_mean[koopman.nx:])
 
@@ -88,15 +98,15 @@ class OnlineModel:
         model had seen).
     """
 
-    def __init__(self, fitted, task):
+    def __init__(self, fitted: Fitted, task: Task) -> None:
         self.estimator, self.task = copy.deepcopy(fitted.estimator), task
         self.koopman, self.scale = fitted.koopman, fitted.scale
         self.model = self.batch = linearized(self.koopman, task)
-        self.errors = []
+        self.errors: list[dict[str, Any]] = []
 
-    def learn(self, rec):
+    def learn(self, rec: TrialRecord) -> None:
         """Measure the model on the TrialRecord ``rec``, then add ``rec`` to it."""
-        errors = {"n_samples": int(self.koopman.n_samples)}
+        errors: dict[str, Any] = {"n_samples": int(self.koopman.n_samples)}
         for prefix, model in (("error", self.model), ("batch", self.batch)):
             for horizon in (1, HORIZON):
                 errors[f"{prefix}_{horizon}"] = prediction_error(model, [rec], horizon,
@@ -106,7 +116,9 @@ class OnlineModel:
         self.model = linearized(self.koopman, self.task)
 
 
-def group_data(records, people, group):
+def group_data(
+    records: Iterable[TrialRecord], people: Sequence[str], group: str
+) -> list[TrialRecord]:
     """The observed trials that train the model of ``group`` (``"general"`` or
     ``"expert"``; else a participant id: that one's own), in the study's order: by
     participant in ``people`` (ids), then by trial."""
@@ -119,7 +131,9 @@ def group_data(records, people, group):
     return sorted(chosen, key=lambda r: (order.get(r.participant, len(order)), r.trial))
 
 
-def online_errors(records, task, config, people):
+def online_errors(
+    records: Sequence[TrialRecord], task: Task, config: StudyConfig, people: Sequence[str]
+) -> list[dict[str, Any]]:
     """Each online block's prediction errors, recomputed from its trial files.
 
     Parameters
@@ -138,19 +152,21 @@ def online_errors(records, task, config, people):
         Per trial of a shared-control block: ``participant``, ``paradigm``, ``trial`` and
         the errors of :attr:`OnlineModel.errors`.
     """
-    blocks = {}
+    blocks: dict[tuple[str, str], list[TrialRecord]] = {}
     for r in records:
         if r.phase == "paradigm" and r.paradigm in MODEL_GROUPS:
             blocks.setdefault((r.participant, r.paradigm), []).append(r)
-    estimators, rows = {}, []
+    estimators: dict[str, Fitted | None] = {}
+    rows: list[dict[str, Any]] = []
     for (participant, paradigm), trials in sorted(blocks.items()):
         group = MODEL_GROUPS[paradigm] or participant
         if group not in estimators:
             data = group_data(records, people, group)
             estimators[group] = fit_estimator(data, task, config) if data else None
-        if estimators[group] is None:
+        fitted = estimators[group]
+        if fitted is None:
             continue  # (a folder without the observed trials: nothing to start from)
-        online = OnlineModel(estimators[group], task)
+        online = OnlineModel(fitted, task)
         trials = sorted(trials, key=lambda r: r.trial)
         for k, rec in enumerate(trials):
             if rec.trial != k:
@@ -161,24 +177,25 @@ def online_errors(records, task, config, people):
     return rows
 
 
-def online_summary(rows, config):
+def online_summary(rows: Sequence[Mapping[str, Any]], config: StudyConfig) -> dict[str, Any]:
     """``results["online"]``: the schedule, per paradigm and trial index the mean errors of
     the learning and of the batch models over the blocks (``<key>_n`` blocks with a value),
     and per paradigm their means over every trial after the first (``later_trials``)."""
-    by = {}
+    by: dict[str, dict[int, list[Mapping[str, Any]]]] = {}
     for row in rows:
         by.setdefault(row["paradigm"], {}).setdefault(row["trial"], []).append(row)
-    curves = {}
+    curves: dict[str, list[dict[str, Any]]] = {}
     for paradigm in (p for p in MODEL_GROUPS if p in by):
         curves[paradigm] = []
         for k, group in sorted(by[paradigm].items()):
-            entry = {"trial": k, "n": len(group)}
+            entry: dict[str, Any] = {"trial": k, "n": len(group)}
             for key in ("error_1", "error_50", "batch_1", "batch_50"):
                 values = [g[key] for g in group if g[key] is not None]
                 entry[key] = float(np.mean(values)) if values else None
                 entry[f"{key}_n"] = len(values)
             curves[paradigm].append(entry)
-    later = {}  # the mean over every trial after a block's first (the models differ there)
+    # the mean over every trial after a block's first (the models differ there)
+    later: dict[str, dict[str, float | None]] = {}
     for paradigm in curves:
         rows_after = [r for r in rows if r["paradigm"] == paradigm and r["trial"] > 0]
         later[paradigm] = {}

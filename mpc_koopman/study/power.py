@@ -15,9 +15,15 @@ interval that excludes every effect of at least :data:`SMALLEST_OF_INTEREST` (Co
 excludes 0 (uncorrected) says present, though the ANOVA or Holm's correction did not find it.
 """
 
+from __future__ import annotations
+
 import math
+from collections.abc import Callable, Mapping
+from functools import partial
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import special  # (not scipy.stats: importing it costs a second at every start)
 
 from mpc_koopman.core.validation import check_scalar
@@ -41,7 +47,7 @@ TARGET_POWER = 0.8
 MAX_N = 100_000  # the search for a group size stops here (None: not reachable)
 
 
-def cohens_f(eta_squared):
+def cohens_f(eta_squared: float) -> float:
     """Cohen's f of an ANOVA's eta^2 (in [0, 1]): inf for eta^2 = 1, NaN for NaN."""
     if not math.isfinite(eta_squared):
         return math.nan
@@ -49,7 +55,7 @@ def cohens_f(eta_squared):
     return math.inf if eta_squared == 1.0 else math.sqrt(eta_squared / (1.0 - eta_squared))
 
 
-def cohens_d(x, y):
+def cohens_d(x: ArrayLike, y: ArrayLike) -> float:
     """Cohen's d of ``mean(x) - mean(y)`` over the pooled standard deviation (ddof 1); NaN
     with fewer than 2 values in a group or no spread at all."""
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
@@ -61,7 +67,7 @@ def cohens_d(x, y):
     return float((x.mean() - y.mean()) / math.sqrt(pooled))
 
 
-def anova_power(f, k, n_total, alpha=0.05):
+def anova_power(f: float, k: int, n_total: int, alpha: float = 0.05) -> float:
     """Power of the one-way ANOVA F test at effect ``f`` for ``k`` groups and ``n_total``
     observations (NaN when f is not finite or n_total <= k)."""
     if not math.isfinite(f) or n_total <= k or k < 2:
@@ -71,7 +77,7 @@ def anova_power(f, k, n_total, alpha=0.05):
     return float(1.0 - special.ncfdtr(df_b, df_w, f * f * n_total, crit))
 
 
-def ttest_power(d, n1, n2, alpha=0.05):
+def ttest_power(d: float, n1: int, n2: int, alpha: float = 0.05) -> float:
     """Power of the two-sided two-sample Student t-test at effect ``d`` (NaN when d is not
     finite or a group has fewer than 2)."""
     if not math.isfinite(d) or n1 < 2 or n2 < 2:
@@ -82,7 +88,7 @@ def ttest_power(d, n1, n2, alpha=0.05):
     return float(1.0 - special.nctdtr(df, nc, crit) + special.nctdtr(df, nc, -crit))
 
 
-def n_for_power(power_of_n, power=TARGET_POWER):
+def n_for_power(power_of_n: Callable[[int], float], power: float = TARGET_POWER) -> int | None:
     """The smallest group size n >= 2 with ``power_of_n(n) >= power`` (power grows with n),
     or None when none up to :data:`MAX_N` does (or the effect is 0 or not finite)."""
     high = 2
@@ -100,7 +106,7 @@ def n_for_power(power_of_n, power=TARGET_POWER):
     return low
 
 
-def mean_difference_ci(x, y, level=0.95):
+def mean_difference_ci(x: ArrayLike, y: ArrayLike, level: float = 0.95) -> tuple[float, float]:
     """The Student confidence interval of ``mean(x) - mean(y)`` (pooled variance):
     ``(low, high)``, NaN each with fewer than 2 values in a group."""
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
@@ -113,7 +119,9 @@ def mean_difference_ci(x, y, level=0.95):
     return diff - half, diff + half
 
 
-def judge_null(x, y, smallest=SMALLEST_OF_INTEREST):
+def judge_null(
+    x: ArrayLike, y: ArrayLike, smallest: float = SMALLEST_OF_INTEREST
+) -> tuple[str, tuple[float, float], float]:
     """Of a difference ``mean(x) - mean(y)`` that the study's tests did not find: ``"present"``
     when its 95 % interval (uncorrected) excludes 0 all the same, ``"absent"`` when it
     excludes every effect of at least ``smallest`` pooled standard deviations either way,
@@ -139,11 +147,21 @@ def _finite(values):
     return arr[np.isfinite(arr)]
 
 
+def _equal_groups_power(d: float, alpha: float, n: int) -> float:
+    """:func:`ttest_power` at effect ``d`` with ``n`` in each of the two groups."""
+    return ttest_power(d, n, n, alpha)
+
+
 def _none(value):
     return value if value is None or math.isfinite(value) else None
 
 
-def power_summary(groups, anova, against="user", alpha=0.05):
+def power_summary(
+    groups: Mapping[str, ArrayLike],
+    anova: Mapping[str, Any],
+    against: str = "user",
+    alpha: float = 0.05,
+) -> dict[str, Any]:
     """Effect sizes and power of one measure (JSON-ready; NaN and inf as None).
 
     Parameters
@@ -168,7 +186,7 @@ def power_summary(groups, anova, against="user", alpha=0.05):
     eta2 = anova.get("eta_squared")
     f = cohens_f(eta2) if eta2 is not None else math.nan
     n_total = (anova.get("df_within") or 0) + k
-    out = {
+    out: dict[str, Any] = {
         "cohens_f": _none(f),
         "power": _none(anova_power(f, k, n_total, alpha)),
         "n_per_group_80": n_for_power(lambda n: anova_power(f, k, k * n, alpha)),
@@ -186,14 +204,14 @@ def power_summary(groups, anova, against="user", alpha=0.05):
         out["pairs"][name] = {
             "d": _none(d),
             "power": _none(ttest_power(d, x.size, y.size, alpha)),
-            "n_per_group_80": n_for_power(lambda n, d=d: ttest_power(d, n, n, alpha)),
+            "n_per_group_80": n_for_power(partial(_equal_groups_power, d, alpha)),
             "ci": [_none(low), _none(high)],
             "verdict": verdict,
         }
     return out
 
 
-def null_verdict(summary):
+def null_verdict(summary: Mapping[str, Any]) -> str:
     """A line on a non-significant result: the ANOVA's power at the observed effect, the
     participants per group 80 % power would need, and per pair whether the effect is absent
     or the study underpowered (its interval)."""

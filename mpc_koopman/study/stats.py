@@ -25,12 +25,17 @@ Data rules and degenerate inputs (a result, never an exception):
 written as ``None`` (the ``reason`` says why a value is missing).
 """
 
+from __future__ import annotations
+
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from functools import partial
 from itertools import combinations
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import special
 
 from mpc_koopman.core.errors import ArgumentError
@@ -70,7 +75,7 @@ def _json(value):
 
 
 class _Result:
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (see the module docstring)."""
         return _json(self)
 
@@ -125,8 +130,8 @@ class AnovaResult(_Result):
     eta_squared: float
     significant: bool
     alpha: float
-    groups: list
-    excluded: dict = field(default_factory=dict)
+    groups: list[str]
+    excluded: dict[str, str] = field(default_factory=dict)
     reason: str = ""
 
 
@@ -178,18 +183,19 @@ class Comparison(_Result):
     """
 
     measure: str
-    summary: dict
+    summary: dict[str, GroupSummary]
     anova: AnovaResult
-    posthoc: list
+    posthoc: list[PairwiseResult]
 
 
-def _clean(groups):
+def _clean(groups: Mapping[str, ArrayLike]) -> tuple[dict[str, np.ndarray], dict[str, int]]:
     """Finite float arrays per group, in the given order, and the number dropped per group."""
     if not hasattr(groups, "items"):
         raise ArgumentError(
             f"groups must be a mapping of group name to values, got {type(groups).__name__}"
         )
-    out, dropped = {}, {}
+    out: dict[str, np.ndarray] = {}
+    dropped: dict[str, int] = {}
     for name, values in groups.items():
         arr = np.asarray(values, dtype=float).ravel()
         finite = arr[np.isfinite(arr)]
@@ -198,7 +204,7 @@ def _clean(groups):
     return out, dropped
 
 
-def summarize(groups):
+def summarize(groups: Mapping[str, ArrayLike]) -> dict[str, GroupSummary]:
     """Per-group n, mean, sd and sem of the finite values.
 
     Parameters
@@ -211,7 +217,7 @@ def summarize(groups):
     dict of str to GroupSummary
     """
     data, dropped = _clean(groups)
-    out = {}
+    out: dict[str, GroupSummary] = {}
     for name, x in data.items():
         n = x.size
         mean = float(x.mean()) if n else float("nan")
@@ -220,11 +226,11 @@ def summarize(groups):
     return out
 
 
-def _check_alpha(alpha):
+def _check_alpha(alpha: float) -> float:
     return float(check_scalar(alpha, "alpha", low=0.0, high=1.0, low_inclusive=False))
 
 
-def anova(groups, alpha=ALPHA):
+def anova(groups: Mapping[str, ArrayLike], alpha: float = ALPHA) -> AnovaResult:
     """One-way ANOVA over the groups (``scipy.stats.f_oneway``).
 
     Parameters
@@ -289,7 +295,7 @@ def _ttest(x, y):
     return t, float(2.0 * special.stdtr(df, -abs(t))), ""  # two-sided, Student's t
 
 
-def holm(p, alpha=ALPHA):
+def holm(p: ArrayLike, alpha: float = ALPHA) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Holm-Bonferroni step-down over a family of p-values.
 
     The i-th smallest of m p-values is compared with ``alpha / (m - i)`` (i from 0), and the
@@ -311,10 +317,10 @@ def holm(p, alpha=ALPHA):
     thresholds : ndarray, (m,)
         The level each p-value was compared with, ``alpha / (m - rank)``.
     """
-    p = np.asarray(p, dtype=float)
-    m = p.size
-    order = np.argsort(p, kind="stable")
-    ranked = p[order]
+    values = np.asarray(p, dtype=float)
+    m = values.size
+    order = np.argsort(values, kind="stable")
+    ranked = values[order]
     steps = m - np.arange(m)
     adjusted = np.minimum(np.maximum.accumulate(ranked * steps), 1.0)
     passed = ranked <= alpha / steps
@@ -325,7 +331,7 @@ def holm(p, alpha=ALPHA):
     return out_p, reject, thresholds
 
 
-def pairwise_ttests(groups, alpha=ALPHA):
+def pairwise_ttests(groups: Mapping[str, ArrayLike], alpha: float = ALPHA) -> list[PairwiseResult]:
     """Student t-tests between every pair of groups, Holm-Bonferroni adjusted.
 
     Parameters
@@ -358,7 +364,7 @@ def pairwise_ttests(groups, alpha=ALPHA):
     return rows
 
 
-def compare(groups, measure="", alpha=ALPHA):
+def compare(groups: Mapping[str, ArrayLike], measure: str = "", alpha: float = ALPHA) -> Comparison:
     """The paper's analysis of one measure: summary, ANOVA, and post-hoc tests if significant.
 
     Parameters
@@ -378,7 +384,9 @@ def compare(groups, measure="", alpha=ALPHA):
     return Comparison(str(measure), summarize(groups), result, posthoc)
 
 
-def compare_all(table, alpha=ALPHA):
+def compare_all(
+    table: Mapping[str, Mapping[str, ArrayLike]], alpha: float = ALPHA
+) -> dict[str, Comparison]:
     """:func:`compare` for several measures: ``table`` ``{measure: {group: values}}`` (mappings
     of str to mappings of str to array_like) gives ``{measure: Comparison}``."""
     return {str(m): compare(groups, m, alpha) for m, groups in table.items()}

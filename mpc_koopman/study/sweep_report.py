@@ -1,6 +1,13 @@
 """A sweep's effect maps and ``sweep.md``: which deficits each gate rescues."""
 
-from mpc_koopman.core.io import write_text_atomic
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from mpc_koopman.core.io import StrPath, write_text_atomic
+from mpc_koopman.study.sweep import SweepSpec
 
 __all__ = ["plot_effects", "write_sweep_md", "MAPPED"]
 
@@ -13,7 +20,9 @@ def _shared(rows, measure, controller):
             and r["controller"] == controller]
 
 
-def plot_effects(spec, effect_rows, folder):
+def plot_effects(
+    spec: SweepSpec, effect_rows: Sequence[Mapping[str, Any]], folder: Path
+) -> list[Path]:
     """One PNG per mapped measure and controller, a panel per gate: the effect of shared
     control (the mean of the three shared paradigms) against User Control over the grid, a
     heat map for two axes, a line with its confidence band for one. Returns the paths."""
@@ -23,7 +32,7 @@ def plot_effects(spec, effect_rows, folder):
     import matplotlib.pyplot as plt
 
     axes = list(spec.grid)
-    paths = []
+    paths: list[Path] = []
     for controller in spec.controllers:
         for measure in MAPPED:
             rows = _shared(effect_rows, measure, controller)
@@ -85,7 +94,12 @@ def _point(r, axes):
     return ", ".join(f"{a} = {r[a]}" for a in axes)
 
 
-def write_sweep_md(spec, effect_rows, figures, path):
+def write_sweep_md(
+    spec: SweepSpec,
+    effect_rows: Sequence[Mapping[str, Any]],
+    figures: Iterable[Path],
+    path: StrPath,
+) -> None:
     """``sweep.md``: per controller and gate, the grid points where shared control's
     success effect is significantly positive (rescued), negative (hurt) or neither, then the
     table of effects and the figures."""

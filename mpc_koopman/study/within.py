@@ -13,8 +13,12 @@ the measures) and use only the paradigm trials; each returns a JSON-ready dict, 
 ``reason`` saying why a result is missing (too few participants, no variance).
 """
 
+from __future__ import annotations
+
 import math
 import warnings
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -25,14 +29,16 @@ __all__ = ["repeated_measures_anova", "mixed_success", "within_subject"]
 ON_SUCCESS = ("time_s", "path_length", "cost")
 
 
-def _paradigm_rows(rows, measure):
+def _paradigm_rows(
+    rows: Iterable[Mapping[str, Any]], measure: str
+) -> list[tuple[str, str, float]]:
     return [(r["participant"], r["paradigm"], float(r[measure])) for r in rows
             if r["phase"] == "paradigm" and r.get(measure) is not None
             and math.isfinite(float(r[measure]))
             and (measure not in ON_SUCCESS or r.get("success"))]
 
 
-def repeated_measures_anova(rows, measure):
+def repeated_measures_anova(rows: Iterable[Mapping[str, Any]], measure: str) -> dict[str, Any]:
     """``{"F", "df_num", "df_den", "p", "participants", "reason"}`` of the repeated-measures
     ANOVA of ``measure``'s per-participant means over the paradigms it has values in (time,
     path length and cost on successful trials)."""
@@ -45,7 +51,8 @@ def repeated_measures_anova(rows, measure):
     complete = means.groupby("participant")["paradigm"].transform("nunique") == present
     means = means[complete]
     n = means["participant"].nunique()
-    out = {"F": None, "df_num": None, "df_den": None, "p": None, "participants": int(n),
+    out: dict[str, Any] = {"F": None, "df_num": None, "df_den": None, "p": None,
+                           "participants": int(n),
            "reason": ""}
     if n < 2 or present < 2:
         out["reason"] = "fewer than 2 participants with a value in every paradigm"
@@ -67,7 +74,7 @@ def repeated_measures_anova(rows, measure):
     return out
 
 
-def mixed_success(rows):
+def mixed_success(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     """``{"effects": {paradigm: {"coef", "p", "ci_low", "ci_high"}}, "participants",
     "trials", "reason"}``: the fixed effects of the Individual, General and Expert paradigms on
     per-trial success against User Control, with a random intercept per participant."""
@@ -76,7 +83,7 @@ def mixed_success(rows):
 
     data = pd.DataFrame(_paradigm_rows(rows, "success"),
                         columns=["participant", "paradigm", "success"])
-    out = {"effects": {}, "participants": int(data["participant"].nunique()),
+    out: dict[str, Any] = {"effects": {}, "participants": int(data["participant"].nunique()),
            "trials": len(data), "reason": ""}
     if out["participants"] < 2 or data["paradigm"].nunique() < 2 or data["success"].std() == 0:
         out["reason"] = "too few participants or paradigms, or success never varies"
@@ -95,7 +102,9 @@ def mixed_success(rows):
     return out
 
 
-def within_subject(rows, measures):
+def within_subject(
+    rows: Sequence[Mapping[str, Any]], measures: Iterable[str]
+) -> dict[str, Any]:
     """Both analyses: ``{"anova_rm": {measure: ...}, "mixed_success": ...}``."""
     return {"anova_rm": {m: repeated_measures_anova(rows, m) for m in measures},
             "mixed_success": mixed_success(rows)}

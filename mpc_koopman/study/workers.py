@@ -20,7 +20,7 @@ __all__ = ["die_with_parent", "init_worker"]
 _PR_SET_PDEATHSIG = 1  # prctl(2) option: signal this process when its parent thread exits
 
 
-def die_with_parent(parent_pid, poll=0.5):
+def die_with_parent(parent_pid: int, poll: float = 0.5) -> None:
     """Make this (worker) process exit when process ``parent_pid`` is no longer its parent.
 
     On Linux the kernel delivers SIGKILL at the parent's death (``prctl(PR_SET_PDEATHSIG)``);
@@ -36,7 +36,7 @@ def die_with_parent(parent_pid, poll=0.5):
     if os.getppid() != parent_pid:  # the parent died before the line above took effect
         os._exit(1)
 
-    def watch():
+    def watch() -> None:
         while os.getppid() == parent_pid:
             threading.Event().wait(poll)
         os._exit(1)
@@ -44,7 +44,7 @@ def die_with_parent(parent_pid, poll=0.5):
     threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
 
 
-def init_worker(parent_pid):
+def init_worker(parent_pid: int) -> None:
     """The ``initializer`` of the toolkit's process pools: :func:`die_with_parent`, and one
     BLAS thread per worker (a pool of n workers on n cores with BLAS's own threads on top
     oversubscribes them: a 2-worker sweep ran 1.6x faster than 1 worker, 1.9x with this)."""
