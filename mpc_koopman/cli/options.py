@@ -9,6 +9,7 @@ from pathlib import Path
 
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.validation import check_name
+from mpc_koopman.shared.gates import HalfPlane
 
 #: Largest integer an option takes (a seed, a count): beyond it numpy and the seeding refuse.
 MAX_INT = 2**63 - 1
@@ -164,7 +165,7 @@ def add_control_options(p):
     """The gate, the controller and the scenario (``study``, ``demo``, ``play``, ``session``)."""
     g = p.add_argument_group("shared control")
     g.add_argument(
-        "--gate", default="half-plane", help="gate spec (default %(default)s: the paper's)"
+        "--gate", default=HalfPlane.name, help="gate spec (default %(default)s: the paper's)"
     )
     g.add_argument(
         "--actuator-aware",

@@ -7,6 +7,7 @@ from mpc_koopman.cli import load_scenario
 from mpc_koopman.cli.options import add_scenario_option, integer, out_folder, population, real
 from mpc_koopman.cli.study import MAX_PEOPLE, MAX_TRIALS, executor_for
 from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.shared.gates import HalfPlane
 
 HELP = """\
 Run the study at every point of a grid of pilot deficits (trait values fixed for every
@@ -97,7 +98,7 @@ def spec_from(args):
                        observed=args.observed or args.trials, seed=args.seed,
                        solver=args.solver, horizon=args.horizon, basis=args.basis,
                        scenario=args.scenario, population=populations[0])
-    return SweepSpec(grid, tuple(args.gate or ["half-plane"]),
+    return SweepSpec(grid, tuple(args.gate or [HalfPlane.name]),
                      tuple(args.controller or ["lqr"]), args.seeds, base)
 
 

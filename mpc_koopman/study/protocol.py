@@ -18,6 +18,7 @@ from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.validation import check_scalar
 from mpc_koopman.pilots import Traits, fix_traits, population_spec
 from mpc_koopman.rollout import PARADIGMS
+from mpc_koopman.shared.gates import HalfPlane
 
 __all__ = ["MODEL_GROUPS", "StudyConfig", "latin_square", "paradigm_order", "trial_seed", "MAX_COUNT"]
 
@@ -119,7 +120,7 @@ class StudyConfig:
     streak: int = 3
     max_training: int = 15
     seed: int = 0
-    gate: str = "half-plane"
+    gate: str = HalfPlane.name
     actuator_aware: bool = False
     controller: str = "lqr"
     solver: str = "daqp"
