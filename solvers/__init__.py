@@ -22,6 +22,6 @@ from solvers.errors import (
 )
 from solvers.registry import available, get, require
 
-__all__ = ["available", "get", "require", "QPBackend", "QPResult", "Status", "INF", "SolverException",
-           "SolverNotFound", "SolverError", "SolverUsageError", "NonFiniteDataError",
-           "SettingError"]
+__all__ = ["available", "get", "require", "QPBackend", "QPResult", "Status", "INF",
+           "SolverException", "SolverNotFound", "SolverError", "SolverUsageError",
+           "NonFiniteDataError", "SettingError"]

@@ -38,6 +38,9 @@ MAX_ITER_LIMIT = 2**31 - 1
 #: The settings every back end takes under these names and translates to its solver's own
 #: (each back end names its solver's: :attr:`QPBackend.generic_names`).
 GENERIC_SETTINGS = ("tol", "max_iter", "time_limit")
+#: A solver's own names of the generic settings: (the settings ``tol`` sets, the iteration
+#: cap, the time limit or None).
+GenericNames = tuple[tuple[str, ...], str | None, str | None]
 
 
 class Status(enum.StrEnum):
@@ -149,8 +152,8 @@ class QPBackend(ABC):
     """
 
     name = "abstract"
-    STATUS_MAP = {}
-    generic_names = ((), None, None)
+    STATUS_MAP: dict[object, Status] = {}
+    generic_names: GenericNames = ((), None, None)
     takes_primal_warm_start = False
     holds_dense = True
     takes_cvxpy_problems = False

@@ -9,9 +9,10 @@ below) and the iteration count is -1 (unknown).
 Settings. The generic ones are translated for the solvers whose names of them
 :func:`~solvers.wrapped.generic_names` knows (PIQP and ProxQP have no ``time_limit``: their
 iteration caps, 250 and 100 outer iterations here, bound a solve); any other solver refuses
-``tol`` and ``max_iter`` and ignores ``time_limit``. The native settings are tried on a one-variable problem when the back end is
-built (HiGHS, which refuses a value only by a status that qpsolvers ignores, on its options
-first), so a value the solver refuses is a :class:`~solvers.errors.SettingError` then.
+``tol`` and ``max_iter`` and ignores ``time_limit``. The native settings are tried on a
+one-variable problem when the back end is built (HiGHS, which refuses a value only by a
+status that qpsolvers ignores, on its options first), so a value the solver refuses is a
+:class:`~solvers.errors.SettingError` then.
 
 Four solvers need more than their defaults on hard problems (the state-bounded MPC of
 ``mpc-koopman bench mpc``: soft state bounds, an exact penalty of weight 1e3):

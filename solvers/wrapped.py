@@ -11,7 +11,7 @@ import importlib
 import inspect
 import re
 
-from solvers.base import public_attributes
+from solvers.base import GenericNames, public_attributes
 
 __all__ = ["generic_names", "setting_names"]
 
@@ -26,7 +26,7 @@ _OWN_BACKEND = {
 }
 # The names of the generic settings of the wrapped solvers with no back end of their own:
 # (the settings ``tol`` sets, the iteration cap, the time limit or None).
-_WRAPPED_ONLY = {
+_WRAPPED_ONLY: dict[str, GenericNames] = {
     "scs": (("eps_abs", "eps_rel"), "max_iters", "time_limit_secs"),
     "clarabel": (("tol_gap_abs", "tol_gap_rel", "tol_feas"), "max_iter", "time_limit"),
     "highs": (("primal_feasibility_tolerance", "dual_feasibility_tolerance"),
@@ -35,7 +35,7 @@ _WRAPPED_ONLY = {
 
 
 @functools.cache
-def generic_names(solver: str) -> tuple[tuple[str, ...], str | None, str | None] | None:
+def generic_names(solver: str) -> GenericNames | None:
     """``solver``'s own names of ``tol``, ``max_iter`` and ``time_limit`` (as
     :attr:`~solvers.base.QPBackend.generic_names`: the settings ``tol`` sets, the iteration
     cap, the time limit or None), or None when no translation is known for it.
@@ -47,7 +47,8 @@ def generic_names(solver: str) -> tuple[tuple[str, ...], str | None, str | None]
     """
     if solver in _OWN_BACKEND:
         module, cls = _OWN_BACKEND[solver]
-        return getattr(importlib.import_module(module), cls).generic_names
+        names: GenericNames = getattr(importlib.import_module(module), cls).generic_names
+        return names
     return _WRAPPED_ONLY.get(solver)
 
 

@@ -9,6 +9,7 @@ Gymnasium integrates, with their factor 4/3) describe.
 """
 
 import math
+from typing import Any
 
 __all__ = [
     "GRAVITY", "CART_MASS", "POLE_MASS", "POLE_HALF_LENGTH", "POLE_MOMENT", "FORCE_MAG",
@@ -60,7 +61,7 @@ GOAL_X = 1.0                       # m, the balance task's goal position of the 
 # goal position (m); theta_limit: |theta| beyond it ends the episode (None: never);
 # max_steps: steps before a timeout; success: thresholds of SuccessTest (m, m/s, rad, rad/s)
 # that must hold for hold_steps steps in a row.
-TASKS = {
+TASKS: dict[str, dict[str, Any]] = {
     "balance": dict(start="upright", goal=GOAL_X, theta_limit=THETA_LIMIT, max_steps=500,
                     success=dict(x=0.1, x_dot=0.2, theta=0.05, theta_dot=0.3), hold_steps=25),
     "swing-up": dict(start="hanging", goal=0.0, theta_limit=None, max_steps=1000,
