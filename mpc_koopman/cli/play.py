@@ -24,8 +24,9 @@ side engines; the cart-pole: Left/Right or A/D push the cart; a held key ramps u
 0.4 s) or any joystick/gamepad (the lander: right stick up main engine, left stick sideways
 side engines; the cart-pole: left stick sideways; --input-config remaps). The panel under
 the scene shows, per input, your input (white), the optimal input u* (gray) and the one
-sent, with the gate's decision (green: passed yours, amber: replaced it with u*, red:
-blocked it). --scale 2 draws the window twice as large. R restarts, Esc quits. Every trial
+sent, coloured by the gate's own decision (green: passed yours, amber: replaced it with u*,
+blue: blended the two, violet: limited it, red: blocked it, cyan: a safety filter's input,
+pink: changed otherwise). --scale 2 draws the window twice as large. R restarts, Esc quits. Every trial
 is written under --out in the study's trial format (cut-short trials as "aborted"); the
 frame-time figures (median, p99, max, frames over the budget, by stage) are printed at exit
 and go to --out/logs/play.log. Without --model the model is learned from the task's
@@ -128,6 +129,7 @@ def register(sub):
 def start_pygame(args):
     """Environment settings that must precede pygame's import and display start."""
     os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+    os.environ.setdefault("SDL_AUDIODRIVER", "dummy")  # no sound: no audio device probed
     if args.headless:
         os.environ["SDL_VIDEODRIVER"] = "dummy"
         os.environ["SDL_AUDIODRIVER"] = "dummy"
