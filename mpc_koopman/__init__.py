@@ -25,7 +25,9 @@ imports them.
 from typing import Any
 
 from mpc_koopman import _compat
+from mpc_koopman.control.factory import make_controller
 from mpc_koopman.control.lqr import LQRController, lqr
+from mpc_koopman.control.protocol import Controller
 from mpc_koopman.core.errors import (
     ArgumentError,
     DimensionError,
@@ -41,6 +43,7 @@ from mpc_koopman.core.errors import (
 from mpc_koopman.core.task import Task
 from mpc_koopman.models import basis
 from mpc_koopman.models.edmd import EDMD, KoopmanModel
+from mpc_koopman.models.fit import fit_model
 from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.shared import gates as gating
 from mpc_koopman.shared.controller import SharedController
@@ -59,6 +62,9 @@ __all__ = [
     "lqr",
     "LQRController",
     "MPC",
+    "Controller",
+    "make_controller",
+    "fit_model",
     "SharedController",
     "Task",
     "Status",

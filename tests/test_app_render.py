@@ -5,10 +5,20 @@ import numpy as np
 import pygame
 import pytest
 
-from mpc_koopman import gating
+from mpc_koopman import SharedController, gating
+from mpc_koopman.app.hud import DECISIONS
 from mpc_koopman.app.inputs import InputConfig, UserInput
 from mpc_koopman.app.loop import App
-from mpc_koopman.app.overlay import BLOCKED, OPTIMAL, PASSED, REPLACED, USER, decide
+from mpc_koopman.app.overlay import (
+    BLENDED,
+    BLOCKED,
+    DECISION_COLOURS,
+    FILTERED,
+    OPTIMAL,
+    PASSED,
+    REPLACED,
+    USER,
+)
 from mpc_koopman.core.errors import ArgumentError
 from scenarios.lunar_lander import make_task
 from scenarios.lunar_lander.constants import SCALE
@@ -99,6 +109,7 @@ def word_colours(app, i):
 @pytest.mark.parametrize("decisions, colours", [
     (("passed", "blocked"), (PASSED, BLOCKED)),
     (("replaced", "passed"), (REPLACED, PASSED)),
+    (("blended", "filtered"), (BLENDED, FILTERED)),
 ])
 def test_panel_shows_each_decision(app, decisions, colours):
     app.env.reset(seed=2)
@@ -116,7 +127,7 @@ def test_panel_shows_each_decision(app, decisions, colours):
         assert USER in bar_colours(app, i, 0)
         assert OPTIMAL in bar_colours(app, i, 1)
         assert colour in bar_colours(app, i, 2)  # the sent bar, even at 0 (1 px)
-        others = {PASSED, REPLACED, BLOCKED} - {colour}
+        others = set(DECISION_COLOURS.values()) - {colour}
         assert colour in word_colours(app, i) and not others & word_colours(app, i)
 
 
@@ -125,19 +136,46 @@ def test_without_a_gate_no_gray_bar_and_no_word(app):
                       u_applied=np.array([0.5, 0.5]), decisions=None, header="user", timer=0.0)
     assert OPTIMAL not in bar_colours(app, 0, 1)
     assert PASSED in bar_colours(app, 0, 2)
-    assert not {PASSED, REPLACED, BLOCKED} & word_colours(app, 0)
+    assert not set(DECISION_COLOURS.values()) & word_colours(app, 0)
+
+
+def test_every_decision_has_a_colour_of_its_own():
+    """The panel lists the gates' words (:data:`mpc_koopman.shared.gates.DECISIONS`), each
+    in a colour of its own."""
+    assert DECISIONS is gating.DECISIONS
+    assert list(DECISION_COLOURS) == list(DECISIONS)
+    colours = set(DECISION_COLOURS.values())
+    assert len(colours) == len(DECISIONS) and not colours & {USER, OPTIMAL}
+
+
+class _Fixed:
+    """A controller whose u* is fixed."""
+
+    u_min, u_max = np.array([-1.0, -1.0]), np.array([1.0, 1.0])
+
+    def control(self, x, x_ref):
+        return np.array([0.4, 0.6])
 
 
 @pytest.mark.parametrize("spec, want", [
     ("half-plane", ("passed", "blocked")),
     ("replace", ("passed", "replaced")),
-    ("magnitude:delta=0.3", ("blocked", "blocked")),
+    ("magnitude:delta=0.3", ("limited", "limited")),
+    ("blend:alpha=0.5", ("blended", "blended")),
     ("user-only", ("passed", "passed")),
     ("autonomy", ("replaced", "replaced")),
 ])
-def test_decide_reads_what_each_gate_did(spec, want):
-    u_user, u_opt = np.array([0.9, -0.8]), np.array([0.4, 0.6])
-    assert decide(u_user, u_opt, gating.get(spec)(u_user, u_opt)) == want
+def test_the_panel_shows_what_the_gate_said(app, spec, want):
+    """The panel gets the SharedController's decision, the gate's own words, and colours
+    each input's word by it."""
+    shared = SharedController(_Fixed(), gating.get(spec), np.zeros(2))
+    u_user = np.array([0.9, -0.8])
+    u, info = shared.step(np.zeros(2), u_user)
+    assert shared.decision == want
+    app.overlay.panel(app.window, u_user=u_user, u_opt=info["u_opt"], u_applied=u,
+                      decisions=shared.decision, header="shared", timer=1.0)
+    for i, word in enumerate(want):
+        assert DECISION_COLOURS[word] in word_colours(app, i)
 
 
 @pytest.mark.parametrize("scale, match", [

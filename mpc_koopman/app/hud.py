@@ -3,7 +3,7 @@
 The panel under the scene, from the top::
 
     title (paradigm, trial)                                        t =   12.3 s
-    [] you  [] u*  sent: [] passed  [] replaced  [] blocked          (wraps onto more lines)
+    [] you  [] u*  sent: [] passed  [] replaced  [] blended ...       (wraps onto more lines)
     u_main   |=====|=====|   (you / u* / sent, from the centre)    passed
     u_rot    |=====|=====|                                          blocked
 
@@ -19,11 +19,12 @@ from dataclasses import dataclass
 
 import pygame
 
+from mpc_koopman.shared.gates import DECISIONS
+
 __all__ = ["DECISIONS", "Layout", "layout", "CLOCK_WIDEST", "fit_text"]
 
-#: What the gate did with each input: passed the user's value, sent u* instead, or held the
-#: user's value back (set to 0, or limited toward u*).
-DECISIONS = ("passed", "replaced", "blocked")
+# DECISIONS: what a gate may do with each input, the gates' own words
+# (:data:`mpc_koopman.shared.gates.DECISIONS`); the legend lists them in that order.
 #: The widest clock text the panel reserves room for (trials up to 9999.9 s).
 CLOCK_WIDEST = "t = 0000.0 s"
 #: px at scale 1: margin, gap between parts, bar height, bar pitch, legend swatch side.

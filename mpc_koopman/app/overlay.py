@@ -5,18 +5,21 @@ Inputs display, one group of three bars per input dimension, each drawn from the
 (0) towards -1 (left) or +1 (right): the user's input (white), the optimal input u* (gray;
 absent without shared control), and the input sent, coloured by the gate's decision, which is
 also written at the row's end: green "passed" (the user's value went through), amber
-"replaced" (u* went instead), red "blocked" (the user's value was held back: set to 0, or
-limited toward u*). Where each part goes is :func:`mpc_koopman.app.hud.layout`'s; everything
+"replaced" (u* went instead), blue "blended" (a mix of the two), violet "limited" (moved to
+the edge of a box about u*), red "blocked" (set to 0), cyan "filtered" (a safety filter's
+safe input), pink "changed" (anything else a user's gate did). The decision is the gate's own
+(:attr:`SharedController.decision <mpc_koopman.shared.controller.SharedController.decision>`);
+the panel only shows it. Where each part goes is :func:`mpc_koopman.app.hud.layout`'s; everything
 scales with ``scale``. The parts that do not change in a run (background, legend, labels,
 tracks) are drawn once into a cached surface that each frame blits.
 """
 
-import numpy as np
 import pygame
 
 from mpc_koopman.app.hud import fit_text, layout
 
-__all__ = ["Overlay", "decide", "USER", "OPTIMAL", "PASSED", "REPLACED", "BLOCKED", "BG"]
+__all__ = ["Overlay", "USER", "OPTIMAL", "PASSED", "REPLACED", "BLENDED", "LIMITED", "BLOCKED",
+           "FILTERED", "CHANGED", "DECISION_COLOURS", "BG"]
 
 BG = (24, 24, 28)
 TEXT = (235, 235, 235)
@@ -25,10 +28,17 @@ USER = (235, 235, 235)
 OPTIMAL = (140, 140, 140)
 PASSED = (40, 200, 60)
 REPLACED = (240, 170, 30)
+BLENDED = (70, 140, 240)
+LIMITED = (170, 100, 230)
 BLOCKED = (220, 45, 45)
+FILTERED = (40, 200, 210)
+CHANGED = (240, 110, 180)
 TRACK = (60, 60, 70)
-COLOURS = {"user": USER, "optimal": OPTIMAL, "dim": DIM, "passed": PASSED,
-           "replaced": REPLACED, "blocked": BLOCKED}
+#: The colour of each gate decision (:data:`~mpc_koopman.app.hud.DECISIONS`).
+DECISION_COLOURS = {"passed": PASSED, "replaced": REPLACED, "blended": BLENDED,
+                    "limited": LIMITED, "blocked": BLOCKED, "filtered": FILTERED,
+                    "changed": CHANGED}
+COLOURS = {"user": USER, "optimal": OPTIMAL, "dim": DIM, **DECISION_COLOURS}
 #: Font sizes at scale 1, px (pygame's default font).
 SMALL, BIG = 24, 56
 _MESSAGES = {
@@ -38,28 +48,6 @@ _MESSAGES = {
     "timeout": ("TIME OUT", BLOCKED),
     "aborted": ("STOPPED", DIM),
 }
-
-
-def decide(u_user, u_opt, u_applied):
-    """The gate's decision per input (one of :data:`~mpc_koopman.app.hud.DECISIONS`).
-
-    Parameters
-    ----------
-    u_user : ndarray, (nu,)
-        The user's input, clipped to the input box.
-    u_opt, u_applied : ndarray, (nu,)
-        The optimal input and the one the gate sent.
-
-    Returns
-    -------
-    tuple of str, (nu,)
-        ``"passed"`` where the sent value is the user's, else ``"replaced"`` where it is
-        u*'s, else ``"blocked"``.
-    """
-    passed = np.isclose(u_applied, u_user)
-    replaced = np.isclose(u_applied, u_opt)
-    return tuple("passed" if p else "replaced" if r else "blocked"
-                 for p, r in zip(passed.tolist(), replaced.tolist(), strict=True))
 
 
 class Overlay:
@@ -144,8 +132,11 @@ class Overlay:
         u_opt : array_like (nu,) or None
             None without shared control (no gray bar).
         decisions : sequence of str (nu,) or None
-            Per input, the gate's decision (:func:`decide`); None without a gate (the sent
-            bar in the "passed" colour, no word).
+            Per input, the gate's decision (one of
+            :data:`~mpc_koopman.app.hud.DECISIONS`, as
+            :attr:`SharedController.decision
+            <mpc_koopman.shared.controller.SharedController.decision>` gives it); None
+            without one (the sent bar in the "passed" colour, no word).
         header : str
             Paradigm and trial, the panel's title (cut with "..." if it does not fit).
         timer : float

@@ -5,6 +5,9 @@ the reference (see :meth:`LinearModel.steady_input`); the paper's controller wit
 affine term is the special case c = 0.
 """
 
+from __future__ import annotations
+
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -258,3 +261,10 @@ class LQRController:
     def reset(self):
         """Forget the last input (LQR has no other per-episode state)."""
         self.status = None
+
+    def spawn(self) -> LQRController:
+        """A controller of the same law (the gain and the cached law shared: both are only
+        read) with its own status, as :meth:`reset` leaves one."""
+        other = copy.copy(self)
+        other.reset()
+        return other

@@ -4,9 +4,13 @@ Used wherever a learned model of a scenario is needed without a study: the parti
 program's default model, the solver comparison's lander problem, the study benchmark.
 """
 
-import numpy as np
+from __future__ import annotations
 
-from mpc_koopman.models.edmd import EDMD
+from typing import Any
+
+from mpc_koopman.core.task import Task
+from mpc_koopman.models.fit import fit_model
+from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.pilots import Pilot, Traits
 from mpc_koopman.rollout import fly
 
@@ -29,9 +33,9 @@ def pilot_demonstrations(task, n_episodes=10, seed=0, noise=0.1):
     return episodes
 
 
-def pilot_model(task, basis="linear", n_episodes=10, seed=0):
+def pilot_model(task: Task, basis: Any = "linear", n_episodes: int = 10, seed: int = 0
+                ) -> LinearModel:
     """A LinearModel learned by EDMD from :func:`pilot_demonstrations`, linearised at the
     task's goal with the demonstrations' mean input."""
-    model = EDMD(basis, dt=task.dt).fit(pilot_demonstrations(task, n_episodes, seed))
-    x_goal = np.asarray(task.x_goal, dtype=float)
-    return model.linearize(x_goal, model.z_mean[model.nx :])
+    return fit_model(pilot_demonstrations(task, n_episodes, seed), "joint", basis=basis,
+                     task=task)

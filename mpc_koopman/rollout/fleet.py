@@ -4,23 +4,24 @@ Every step, the pilots of all trials in flight act in one vectorised call
 (:class:`~mpc_koopman.pilots.Squad`); the trials whose controller offers a clipped affine law
 (``affine_law(x_ref)``, the LQR) get u* from their laws stacked into one product and one
 arbitration per distinct gate (:func:`~mpc_koopman.shared.controller.propose`,
-:func:`~mpc_koopman.shared.controller.arbitrate`); then the trials' environments step: each in turn, or,
-when the fleet has a vector environment (``make_vector``, the lander's
+:func:`~mpc_koopman.shared.controller.arbitrate`); then the trials' environments step: each in
+turn, or, when the fleet has a vector environment (``make_vector``, the lander's
 :class:`~scenarios.lunar_lander.vector.LunarLanderVector`), all in one call. Any other
 controller may have memory (the MPC's warm starts): it steps one trial at a time through
-:meth:`SharedController.step <mpc_koopman.shared.controller.SharedController.step>`, reset at the start of
-each (``controller.reset()``); the other trials of its block get copies with a controller of
-their own (``controller.spawn()``), or wait. A trial flies the same whichever trials share its
-steps: the arithmetic is elementwise per trial, each trial has its own generator (seeded from
-its seed) and its own environment (or sub-environment of the vector) reset with its seed, and
-a sub-environment flies as its environment alone. ``docs/rollout.md`` has the measured costs
-and which back ends reproduce to the bit.
+:meth:`SharedController.step <mpc_koopman.shared.controller.SharedController.step>`, reset at
+the start of each (``controller.reset()``, a :class:`~mpc_koopman.control.protocol.Resettable`);
+the other trials of its block get copies with a controller of their own (``controller.spawn()``,
+a :class:`~mpc_koopman.control.protocol.Spawnable`), or wait. A trial flies the same whichever
+trials share its steps: the arithmetic is elementwise per trial, each trial has its own
+generator (seeded from its seed) and its own environment (or sub-environment of the vector)
+reset with its seed, and a sub-environment flies as its environment alone. ``docs/rollout.md``
+has the measured costs and which back ends reproduce to the bit.
 
-Who decides what to fly is a *program*: a generator that yields a list of :class:`Flight`
-and receives, in the same order, their results (:class:`~mpc_koopman.rollout.records.TrialRecord`
-when the flight names a file, else :func:`fly`'s arrays); its return
-value is the program's result. A training loop that needs each outcome before it goes on
-yields one flight at a time; a block of independent trials yields them together.
+Who decides what to fly is a *program*: a generator that yields a list of :class:`Flight` and
+receives, in the same order, their results (:class:`~mpc_koopman.rollout.records.TrialRecord`
+when the flight names a file, else :func:`fly`'s arrays); its return value is the program's
+result. A training loop that needs each outcome before it goes on yields one flight at a time; a
+block of independent trials yields them together.
 """
 
 import copy
@@ -34,6 +35,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from mpc_koopman.control.lqr import AffineLaw
+from mpc_koopman.control.protocol import AffineController, Resettable, Spawnable
 from mpc_koopman.core.errors import ArgumentError, ModelFileError
 from mpc_koopman.pilots import Squad, Traits
 from mpc_koopman.rollout.records import TrialRecord
@@ -261,10 +263,9 @@ class Fleet:
         spares = self._spares.setdefault(id(shared), [])
         if spares:
             return spares.pop()
-        spawn = getattr(shared.controller, "spawn", None)
-        controller = spawn() if callable(spawn) else None
-        if controller is None:
+        if not isinstance(shared.controller, Spawnable):
             return None
+        controller = shared.controller.spawn()
         driver = copy.copy(shared)
         driver.controller = controller
         return driver
@@ -298,7 +299,7 @@ class Fleet:
             law = _affine_law(driver)
             if law is None:
                 kind = STEP
-                if callable(getattr(driver.controller, "reset", None)):
+                if isinstance(driver.controller, Resettable):
                     driver.controller.reset()
             else:
                 kind = LAW
@@ -482,8 +483,9 @@ class _Vector:
 
 def _affine_law(shared):
     """The affine law of ``shared``'s controller at its reference, or None if it has none."""
-    law = getattr(shared.controller, "affine_law", None)
-    return None if law is None else law(shared.x_ref)
+    if not isinstance(shared.controller, AffineController):
+        return None
+    return shared.controller.affine_law(shared.x_ref)
 
 
 def fly(env, pilot, shared, *, seed, practice, max_steps):

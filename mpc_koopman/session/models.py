@@ -1,20 +1,30 @@
 """A model that works on a fresh machine: the task's heuristic pilot's, cached on disk.
 
-:func:`mpc_koopman.rollout.demonstrations.pilot_model` learns it (EDMD, linearised at the goal); this
-module keeps it under ``$MPC_KOOPMAN_CACHE`` (default ``$XDG_CACHE_HOME/mpc-koopman`` or
-``~/.cache/mpc-koopman``), named by a digest of the recipe, so a second run loads it.
-:func:`play_model` gives the participant program the model of its options (the lifted and
-re-linearised forms, learning while flying), learned from the same demonstrations.
+:func:`mpc_koopman.rollout.demonstrations.pilot_model` learns it (the joint form of
+:func:`~mpc_koopman.models.fit_model`: EDMD, linearised at the goal); this module keeps it under
+``$MPC_KOOPMAN_CACHE`` (default ``$XDG_CACHE_HOME/mpc-koopman`` or ``~/.cache/mpc-koopman``),
+named by a digest of the recipe, so a second run loads it. :func:`play_model` gives the
+participant program the model of its options (the lifted and re-linearised forms through
+:func:`~mpc_koopman.models.fit_model`, learning while flying), learned from the same
+demonstrations.
 """
+
+from __future__ import annotations
 
 import hashlib
 import json
 import os
 from pathlib import Path
+from typing import Any
 
-from mpc_koopman.core.errors import ModelFileError
+from mpc_koopman.core.errors import ArgumentError, ModelFileError
+from mpc_koopman.core.task import Task
+from mpc_koopman.models.fit import fit_model
 from mpc_koopman.models.linear import LinearModel
+from mpc_koopman.rollout.demonstrations import pilot_demonstrations
 from mpc_koopman.rollout.demonstrations import pilot_model as learn_pilot_model
+from mpc_koopman.study.online import OnlineModel, fit_estimator
+from mpc_koopman.study.protocol import StudyConfig
 
 __all__ = ["cache_dir", "pilot_model", "play_model"]
 
@@ -68,7 +78,8 @@ def pilot_model(task, n_episodes=10, seed=0, cache=True, basis="linear"):
     return model
 
 
-def play_model(task, config, model_file=None):
+def play_model(task: Task, config: StudyConfig, model_file: str | Path | None = None
+               ) -> tuple[Any, OnlineModel | None]:
     """(model, online) of the participant program's shared control under ``config``
     (a StudyConfig: ``form``, ``basis``, ``ridge``, ``online``, ``forgetting``).
 
@@ -85,9 +96,6 @@ def play_model(task, config, model_file=None):
         ``model_file`` with another form or with ``online`` (a model file holds no data
         to learn from); a bad file (ModelFileError).
     """
-    from mpc_koopman.core.errors import ArgumentError
-    from mpc_koopman.rollout.demonstrations import pilot_demonstrations
-
     if model_file is not None:
         if config.form != "joint" or config.online:
             what = "--online" if config.online else f"--form {config.form}"
@@ -98,15 +106,8 @@ def play_model(task, config, model_file=None):
     if config.form == "joint" and not config.online:
         return pilot_model(task, basis=config.basis), None
     episodes = pilot_demonstrations(task, 10, 0)
-    if config.form == "lifted":
-        from mpc_koopman.models.lifted import fit_lifted
-
-        return fit_lifted(episodes, config.basis, ridge=config.ridge, dt=task.dt), None
-    if config.form == "ltv":
-        from mpc_koopman.models.edmd import EDMD
-
-        return EDMD(config.basis, ridge=config.ridge, dt=task.dt).fit(episodes), None
-    from mpc_koopman.study.online import OnlineModel, fit_estimator
-
+    if not config.online:  # the lifted or the nonlinear form
+        return fit_model(episodes, config.form, basis=config.basis, ridge=config.ridge,
+                         task=task), None
     online = OnlineModel(fit_estimator(episodes, task, config), task)
     return online.model, online

@@ -5,12 +5,19 @@
 the rollout engine also applies to the trials it flies at once: :func:`propose` (u* for k
 states) and :func:`arbitrate` (the gate and the failure policy on k rows).
 
-A controller has ``control(x, x_ref) -> u (nu,)``; it may offer ``control_batch(X, x_ref) ->
-U (k, nu)`` (:func:`control_batch` loops over the rows of one that does not) and, when u* is
-a clipped affine function of the state, ``affine_law(x_ref)`` (an
-:class:`~mpc_koopman.control.lqr.AffineLaw`). Such a controller's u* is its law's, in one step as in
-the rollout engine, which stacks the laws of many trials; its status is the law's
-(:func:`~mpc_koopman.control.lqr.law_status`). Any other controller's ``status``, if any, is reported.
+A controller follows :mod:`~mpc_koopman.control.protocol`: it needs only ``control(x, x_ref)
+-> u (nu,)`` (a :class:`~mpc_koopman.control.protocol.Controls`); each further part it offers
+is used, checked once against the part's protocol. A
+:class:`~mpc_koopman.control.protocol.BatchController` answers a batch in one call
+(:func:`control_batch` loops over the rows of one that does not); an
+:class:`~mpc_koopman.control.protocol.AffineController` (u* a clipped affine function of the
+state, ``affine_law(x_ref)``, an :class:`~mpc_koopman.control.lqr.AffineLaw`) gives u* by its
+law, in one step as in the rollout engine, which stacks the laws of many trials; its status
+is the law's (:func:`~mpc_koopman.control.lqr.law_status`). Any other controller's
+``status`` is reported when it has one (:class:`~mpc_koopman.control.protocol.HasStatus`).
+The gate's decision of the last :meth:`SharedController.step` is
+:attr:`SharedController.decision`, the gate's own (:meth:`Gate.explain
+<mpc_koopman.shared.gates.Gate.explain>`).
 
 Failure policy (never a NaN to an actuator)
 -------------------------------------------
@@ -23,15 +30,27 @@ Failure policy (never a NaN to an actuator)
 * The applied input is clipped to ``[u_min, u_max]``: always finite and inside the box.
 """
 
+from __future__ import annotations
+
 from functools import partial
 from numbers import Integral
+from typing import Any
 
 import numpy as np
 
 from mpc_koopman.control.lqr import law_status
+from mpc_koopman.control.protocol import (
+    AffineController,
+    BatchController,
+    Boxed,
+    Controls,
+    HasModel,
+    HasStatus,
+)
 from mpc_koopman.core.errors import NUMERICAL_ERRORS, ArgumentError, DimensionError
 from mpc_koopman.core.validation import all_finite, as_array, as_vector
-from mpc_koopman.shared.gates import Gate
+from mpc_koopman.shared.gates import Gate, explain_by_value
+from mpc_koopman.shared.safety import StateGate
 from solvers import Status
 
 __all__ = ["SharedController", "control_batch", "propose", "arbitrate"]
@@ -44,9 +63,9 @@ class SharedController:
 
     Parameters
     ----------
-    controller : object
-        With ``control(x, x_ref) -> u (nu,)`` (``LQRController``, ``MPC``; see the module
-        docstring).
+    controller : Controller or object
+        A :class:`~mpc_koopman.control.protocol.Controller` (``LQRController``, ``MPC``, ...),
+        or any object with ``control(x, x_ref) -> u (nu,)`` (see the module docstring).
     gate : Gate or callable
         A :class:`Gate`, or a plain ``gate(u_user, u_opt) -> u_applied`` on vectors (nu,),
         called once per system (its agreement: that of the raw signs).
@@ -71,17 +90,26 @@ class SharedController:
         Bounds, the gate's dead zones or ``x_ref`` of another length than the controller's
         nu and nx (its ``model``'s, else the length of its bounds; when nothing tells nu, the
         checks run on the first step).
+
+    Attributes
+    ----------
+    decision : tuple of str (nu,) or None
+        What the gate did with each input in the last :meth:`step` (one of
+        :data:`~mpc_koopman.shared.gates.DECISIONS`); None before the first step, after a
+        :meth:`step_batch`, or when the gate's output was not applied (a fallback).
     """
 
-    def __init__(self, controller, gate, x_ref, u_min=None, u_max=None, on_failure="user",
-                 safe_set=None):
-        if not callable(getattr(controller, "control", None)):
+    def __init__(self, controller: Controls, gate: Any, x_ref: Any,
+                 u_min: Any = None, u_max: Any = None, on_failure: str = "user",
+                 safe_set: tuple[Any, Any] | None = None) -> None:
+        if not isinstance(controller, Controls):
             raise TypeError("controller must have a control(x, x_ref) method")
         if not callable(gate):
             raise TypeError("gate must be callable as gate(u_user, u_opt)")
         if on_failure not in ("user", "zero"):
             raise ArgumentError(f"on_failure must be 'user' or 'zero', got {on_failure!r}")
         self.controller, self.gate, self.on_failure = controller, gate, on_failure
+        self._decide = self._decision = None
         self._zero = on_failure == "zero"
         self.x_ref = as_vector(x_ref, "x_ref")
         self.x_ref.flags.writeable = False  # lets controllers cache what depends on it
@@ -91,10 +119,10 @@ class SharedController:
                 f"x_ref must have shape ({nx},), the controller's state, got {self.x_ref.shape}"
             )
         bounds = []
-        for name, given in (("u_min", u_min), ("u_max", u_max)):
-            default = -np.inf if name == "u_min" else np.inf
-            b = getattr(controller, name, default) if given is None else given
-            b = as_array(b, name, finite=False)
+        box = ((controller.u_min, controller.u_max) if isinstance(controller, Boxed)
+               else (-np.inf, np.inf))
+        for name, given, default in (("u_min", u_min, box[0]), ("u_max", u_max, box[1])):
+            b = as_array(default if given is None else given, name, finite=False)
             if b.ndim > 1:
                 raise DimensionError(f"{name} must be a vector (nu,) or a scalar, got {b.shape}")
             if nu is None and b.ndim == 1:
@@ -106,11 +134,32 @@ class SharedController:
             self._set_nu(nu)
         else:  # scalar bounds; nu comes with the first step
             _check_box(self.u_min, self.u_max)
-        if getattr(gate, "needs_state", False) and not gate.bound:
-            if safe_set is None or getattr(controller, "model", None) is None or nu is None:
+        if isinstance(gate, StateGate) and not gate.bound:
+            if safe_set is None or not isinstance(controller, HasModel) or nu is None:
                 raise ArgumentError(f"the {gate.name} gate needs a safe_set and a controller "
                                     "with a model")
             self.gate = gate.bind(controller.model, safe_set, self.u_min, self.u_max)
+
+    @property
+    def controller(self) -> Any:
+        """The controller (settable: its optional parts are checked again)."""
+        return self._controller
+
+    @controller.setter
+    def controller(self, controller: Any) -> None:
+        self._controller = controller
+        self._affine = isinstance(controller, AffineController)
+        self._reports = isinstance(controller, HasStatus)
+
+    @property
+    def decision(self) -> tuple[str, ...] | None:
+        """What the gate did with each input in the last :meth:`step` (class docstring)."""
+        if self._decide is not None:
+            decisions, used = self._decide()
+            self._decide = None
+            if used is None or used[0]:
+                self._decision = tuple(decisions[0].tolist())
+        return self._decision
 
     def _set_nu(self, nu):
         """Check the bounds and the gate against ``nu`` inputs; keep the bounds as (nu,)."""
@@ -120,9 +169,10 @@ class SharedController:
         if isinstance(self.gate, Gate):
             self.gate.check_nu(nu)
         self._nu = nu
-        self._box = self.u_min[None], self.u_max[None]  # rows: one system's, unbroadcast
+        # rows: one system's, unbroadcast
+        self._box: tuple[np.ndarray, np.ndarray] = (self.u_min[None], self.u_max[None])
 
-    def step(self, x, u_user):
+    def step(self, x: Any, u_user: Any) -> tuple[np.ndarray, dict[str, Any]]:
         """One step of one system, ``x`` (nx,), ``u_user`` (nu,): ``(u_applied, info)``.
 
         ``u_applied`` (nu,) is finite and within the bounds. ``info``: ``u_opt`` (nu,) or
@@ -136,19 +186,19 @@ class SharedController:
         """
         x, u = self._inputs(x, u_user, ("x", "u_user"), 1)
         X, U_user = x[None], u[None]
-        law = getattr(self.controller, "affine_law", None)
-        if law is None:
+        if not self._affine:
             U_opt, ok, error = propose(self._control_one, X, self._nu)
-            status = getattr(self.controller, "status", None)
+            status = self._controller.status if self._reports else None
         else:  # the fleet's path: the law, which takes any state
-            law = law(self.x_ref)
+            law = self._controller.affine_law(self.x_ref)
             U_opt, raw, finite = law.apply(X)
             ok = error = None
             if not finite:  # (raw is finite iff the state is and nothing overflowed)
                 U_opt, ok, error = propose(law, X, self._nu, finite_only=False)
             status = law_status(U_opt, raw)
-        U, agree, used, fault = arbitrate(self.gate, U_user, U_opt, ok, self._zero, *self._box,
-                                          X=X)
+        U, agree, used, fault, self._decide = arbitrate(self.gate, U_user, U_opt, ok, self._zero,
+                                                        *self._box, X=X, explain=True)
+        self._decision = None
         u_opt, agree, reason = U_opt[0], agree[0], None
         if used is not None:
             ((reason, status),) = _failures(X, U_opt, used, error, status)
@@ -156,7 +206,7 @@ class SharedController:
         return U[0], {"u_opt": u_opt, "agree": agree, "status": status, "fallback": reason,
                       "user_fault": fault is not None}
 
-    def step_batch(self, X, U_user):
+    def step_batch(self, X: Any, U_user: Any) -> tuple[np.ndarray, dict[str, Any]]:
         """The step of k systems, ``X`` (k, nx), ``U_user`` (k, nu): row i as :meth:`step`
         steps system i, through the controller's :func:`control_batch`.
 
@@ -170,7 +220,8 @@ class SharedController:
         U_opt, ok, error = propose(control, X, self._nu)
         U, agree, used, fault = arbitrate(self.gate, U_user, U_opt, ok, self._zero, *self._box,
                                           X=X)
-        status = getattr(self.controller, "status", None)
+        self._decide = self._decision = None
+        status = self._controller.status if self._reports else None
         if used is None:
             failures = [(None, status)] * len(X)
         else:
@@ -226,12 +277,12 @@ def _failures(X, U_opt, used, error, status):
     ]
 
 
-def control_batch(controller, X, x_ref):
+def control_batch(controller: Controls, X: np.ndarray, x_ref: np.ndarray) -> np.ndarray:
     """u* (k, nu) of ``controller`` for the k >= 1 states ``X`` (k, nx): its own
-    ``control_batch(X, x_ref)`` if it offers one, else its ``control`` on each row."""
-    batch = getattr(controller, "control_batch", None)
-    if callable(batch):
-        return batch(X, x_ref)
+    ``control_batch(X, x_ref)`` if it offers one (a
+    :class:`~mpc_koopman.control.protocol.BatchController`), else its ``control`` on each row."""
+    if isinstance(controller, BatchController):
+        return controller.control_batch(X, x_ref)
     return np.stack([np.asarray(controller.control(x, x_ref), dtype=float) for x in np.array(X)])
 
 
@@ -274,7 +325,8 @@ def propose(control, X, nu, *, finite_only=True):
     return np.where(ok[:, None], U_opt, np.nan), ok, None
 
 
-def arbitrate(gate, U_user, U_opt, ok, zero, low, high, X=None):
+def arbitrate(gate: Any, U_user: Any, U_opt: Any, ok: Any, zero: Any, low: Any, high: Any,
+              X: Any = None, *, explain: bool = False) -> tuple[Any, ...]:
     """The gate and the failure policy on k rows: the second half.
 
     ``gate`` is a :class:`Gate` (one :meth:`~Gate.apply` for all rows) or a plain
@@ -283,8 +335,10 @@ def arbitrate(gate, U_user, U_opt, ok, zero, low, high, X=None):
     returns them (the gate gets 0 for a missing u*; its output there is not used). ``zero``,
     bool or (k,): where the fallback is all actuators off (else the user's input). ``low``,
     ``high`` (nu,) or (k, nu): the bounds of the applied input. ``X`` (k, nx): the states,
-    for a gate that needs them (``gate.needs_state``, a :class:`~mpc_koopman.shared.safety.StateGate`;
-    a missing state's row is 0 for it, and its output there is not used).
+    for a gate that needs them (``gate.needs_state``, a
+    :class:`~mpc_koopman.shared.safety.StateGate`; a missing state's row is 0 for it, and its
+    output there is not used). ``explain``: also
+    return the gate's decisions, worked out only when asked for (see below).
 
     Returns
     -------
@@ -295,6 +349,10 @@ def arbitrate(gate, U_user, U_opt, ok, zero, low, high, X=None):
     used, fault : ndarray of bool, (k,), or None
         The rows where the gate's output was applied (None: all), the rows with a non-finite
         user input (None: none).
+    decide : callable, with ``explain`` only
+        ``decide() -> (decisions, used)``: the gate's decisions, str (k, nu) (its
+        :meth:`~mpc_koopman.shared.gates.Gate.explain`; a plain gate's read from its output),
+        and ``used`` as above (where a row's decisions were not applied).
 
     Raises
     ------
@@ -309,17 +367,22 @@ def arbitrate(gate, U_user, U_opt, ok, zero, low, high, X=None):
             U_user = np.where(finite, U_user, 0.0)
     if ok is not None:
         U_opt = np.where(ok[:, None], U_opt, 0.0)
-    if getattr(gate, "needs_state", False):
+    is_gate = Gate in type(gate).__mro__
+    if is_gate and gate.needs_state:
         U, agree = gate.apply(U_user, U_opt, np.where(np.isfinite(X), X, 0.0))
     else:
-        apply = gate.apply if Gate in type(gate).__mro__ else partial(_apply_each, gate)
+        apply = gate.apply if is_gate else partial(_apply_each, gate)
         U, agree = apply(U_user, U_opt)
     if type(U) is not np.ndarray or U.dtype != float or U.shape != U_user.shape:
-        U = _checked(U, *U_user.shape, _BAD_GATE)
-    used = ok
+        U = _checked(U, U_user.shape[0], U_user.shape[1], _BAD_GATE)
+    gated, gate_agree, used = U, agree, ok
     if all_finite(U):
         if ok is None:  # (the common case: nothing falls back)
-            return np.minimum(np.maximum(U, low), high), agree, None, fault
+            U = np.minimum(np.maximum(U, low), high)
+            if not explain:
+                return U, agree, None, fault
+            return U, agree, None, fault, partial(
+                _decisions, gate, is_gate, U_user.copy(), U_opt, gate_agree, gated, None)
     else:
         used = np.isfinite(U).all(axis=1) & (True if ok is None else ok)
     if not used.all():
@@ -327,7 +390,21 @@ def arbitrate(gate, U_user, U_opt, ok, zero, low, high, X=None):
         agree = agree & used[:, None]
     else:
         used = None
-    return np.minimum(np.maximum(U, low), high), agree, used, fault
+    U = np.minimum(np.maximum(U, low), high)
+    if not explain:
+        return U, agree, used, fault
+    return U, agree, used, fault, partial(_decisions, gate, is_gate, U_user.copy(), U_opt,
+                                          gate_agree, gated, used)
+
+
+def _decisions(gate: Any, is_gate: bool, U_user: np.ndarray, U_opt: np.ndarray,
+               agree: np.ndarray, U: np.ndarray, used: np.ndarray | None
+               ) -> tuple[np.ndarray, np.ndarray | None]:
+    """``(decisions (k, nu), used)`` of :func:`arbitrate`'s ``decide``: the gate's own
+    (:meth:`Gate.explain`), a plain gate's read from its output."""
+    if is_gate:
+        return gate.explain(U_user, U_opt, agree, U), used
+    return explain_by_value(U_user, U_opt, U), used
 
 
 def _checked(U, k, nu, what):
@@ -356,7 +433,7 @@ def _apply_each(gate, U_user, U_opt):
 
 def _controller_shape(controller):
     """(nx, nu) of a controller as far as it tells them (its ``model``), else None each."""
-    model = getattr(controller, "model", None)
+    model = controller.model if isinstance(controller, HasModel) else None
     nx, nu = getattr(model, "nx", None), getattr(model, "nu", None)
     return tuple(int(n) if isinstance(n, Integral) else None for n in (nx, nu))
 

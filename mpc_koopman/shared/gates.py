@@ -20,6 +20,15 @@ actuator does nothing, e.g. the lander's main engine ``(-inf, 0]``, its side eng
 ``[-0.5, 0.5]``) the signs compare what the actuators will *do*: a value in the zone counts
 as 0. Without, the raw signs are compared, as the paper did.
 
+A gate says what it did: :meth:`Gate.explain` gives, per input, one of :data:`DECISIONS`
+(``"passed"``, the user's value went through; ``"replaced"``, u* went instead; ``"blended"``,
+a mix of the two; ``"limited"``, the user's value moved to the edge of a box about u*;
+``"blocked"``, set to 0; ``"filtered"``, a state gate's safe input instead; ``"changed"``,
+anything else a user's rule did), from the rule's own terms (its agreement, its box, its
+weight), so a display only reads it (:attr:`SharedController.decision
+<mpc_koopman.shared.controller.SharedController.decision>`); :meth:`Gate.decide` applies and
+explains at once.
+
 A gate is a value: its parameters are its ``__init__``'s arguments, kept under their names;
 gates of one class with equal parameters are equal and hash alike, and ``get(gate.spec) ==
 gate`` (the spec names every parameter set, dead zones included:
@@ -50,10 +59,24 @@ __all__ = [
     "Autonomy",
     "get",
     "names",
+    "explain_by_value",
     "REGISTRY",
+    "DECISIONS",
 ]
 
 REGISTRY = Registry("gate")
+
+#: What a gate may do with one input (module docstring), in the order a display lists them.
+DECISIONS = ("passed", "replaced", "blended", "limited", "blocked", "filtered", "changed")
+
+
+def explain_by_value(u_user: np.ndarray, u_opt: np.ndarray, u_applied: np.ndarray) -> np.ndarray:
+    """The decisions (k, nu) of a rule that does not explain itself, read from its output
+    ``u_applied`` (k, nu), exactly: ``"passed"`` where it is the user's value, else
+    ``"replaced"`` where it is u*'s, else ``"blocked"`` where it is 0, else ``"changed"``."""
+    return np.where(u_applied == u_user, "passed",
+                    np.where(u_applied == u_opt, "replaced",
+                             np.where(u_applied == 0.0, "blocked", "changed")))
 
 
 class DeadZone:
@@ -119,7 +142,8 @@ class Gate(ABC):
 
     name = ""
     #: Whether the rule needs the systems' states and a model (a
-    #: :class:`~mpc_koopman.shared.safety.StateGate`); the rule of every other gate is on the inputs.
+    #: :class:`~mpc_koopman.shared.safety.StateGate`); every other gate's rule is on the
+    #: inputs alone.
     needs_state = False
 
     def __init__(self, dead_low=None, dead_high=None, nu=None):
@@ -141,6 +165,22 @@ class Gate(ABC):
         signs = np.sign if self.dead_zone is None else self.dead_zone.signs
         agree = signs(u_user) == signs(u_opt)
         return self.rule(u_user, u_opt, agree), agree
+
+    def explain(self, u_user: np.ndarray, u_opt: np.ndarray, agree: np.ndarray,
+                u_applied: np.ndarray) -> np.ndarray:
+        """The gate's decision per input, str (k, nu), one of :data:`DECISIONS`, for the rows
+        :meth:`apply` gave ``(u_applied, agree)`` on ``u_user``, ``u_opt`` (k, nu) each.
+
+        A subclass whose rule has its own terms says so here (the built-in gates do); this
+        default reads the output (:func:`explain_by_value`).
+        """
+        return explain_by_value(u_user, u_opt, u_applied)
+
+    def decide(self, u_user: np.ndarray, u_opt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(u_applied, decision)``, (k, nu) each, for the finite float arrays ``u_user``,
+        ``u_opt`` (k, nu): :meth:`apply`'s inputs and :meth:`explain`'s decisions."""
+        u, agree = self.apply(u_user, u_opt)
+        return u, self.explain(u_user, u_opt, agree, u)
 
     def __call__(self, u_user, u_opt):
         """The applied input (nu,) for one system, from finite vectors ``u_user``, ``u_opt``.
@@ -233,6 +273,10 @@ class HalfPlane(Gate):
     def rule(self, u_user, u_opt, agree):
         return np.where(agree, u_user, 0.0)
 
+    def explain(self, u_user: np.ndarray, u_opt: np.ndarray, agree: np.ndarray,
+                u_applied: np.ndarray) -> np.ndarray:
+        return np.where(agree, "passed", "blocked")
+
 
 @REGISTRY.register("magnitude")
 class Magnitude(Gate):
@@ -256,6 +300,11 @@ class Magnitude(Gate):
     def rule(self, u_user, u_opt, agree):
         return np.minimum(np.maximum(u_user, u_opt - self.delta), u_opt + self.delta)
 
+    def explain(self, u_user: np.ndarray, u_opt: np.ndarray, agree: np.ndarray,
+                u_applied: np.ndarray) -> np.ndarray:
+        inside = (u_user >= u_opt - self.delta) & (u_user <= u_opt + self.delta)
+        return np.where(inside, "passed", "limited")
+
 
 @REGISTRY.register("replace")
 class Replace(Gate):
@@ -265,6 +314,10 @@ class Replace(Gate):
 
     def rule(self, u_user, u_opt, agree):
         return np.where(agree, u_user, u_opt)
+
+    def explain(self, u_user: np.ndarray, u_opt: np.ndarray, agree: np.ndarray,
+                u_applied: np.ndarray) -> np.ndarray:
+        return np.where(agree, "passed", "replaced")
 
 
 @REGISTRY.register("blend")
@@ -292,6 +345,13 @@ class Blend(Gate):
         v = self.alpha * u_opt + (1.0 - self.alpha) * u_user
         return np.minimum(np.maximum(v, np.minimum(u_user, u_opt)), np.maximum(u_user, u_opt))
 
+    def explain(self, u_user: np.ndarray, u_opt: np.ndarray, agree: np.ndarray,
+                u_applied: np.ndarray) -> np.ndarray:
+        if self.alpha == 0.0:
+            return np.full(np.shape(u_user), "passed")
+        word = "replaced" if self.alpha == 1.0 else "blended"
+        return np.where(u_user == u_opt, "passed", word)  # (equal inputs: the user's value)
+
 
 @REGISTRY.register("user-only")
 class UserOnly(Gate):
@@ -302,6 +362,10 @@ class UserOnly(Gate):
     def rule(self, u_user, u_opt, agree):
         return u_user.copy()
 
+    def explain(self, u_user: np.ndarray, u_opt: np.ndarray, agree: np.ndarray,
+                u_applied: np.ndarray) -> np.ndarray:
+        return np.full(np.shape(u_user), "passed")
+
 
 @REGISTRY.register("autonomy")
 class Autonomy(Gate):
@@ -311,6 +375,10 @@ class Autonomy(Gate):
 
     def rule(self, u_user, u_opt, agree):
         return u_opt.copy()
+
+    def explain(self, u_user: np.ndarray, u_opt: np.ndarray, agree: np.ndarray,
+                u_applied: np.ndarray) -> np.ndarray:
+        return np.full(np.shape(u_user), "replaced")
 
 
 def get(spec, **overrides):

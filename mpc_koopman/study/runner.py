@@ -8,14 +8,21 @@ derive from the trial's identity (:func:`~mpc_koopman.study.protocol.trial_seed`
 results do not depend on the executor or the number of workers.
 """
 
+from __future__ import annotations
+
 import json
 import warnings
+from collections.abc import Iterable
 from concurrent.futures import Executor, as_completed
 from pathlib import Path
 
 from mpc_koopman.core.errors import ArgumentError, ModelFileError, NumericalError
 from mpc_koopman.core.io import read_json_object, write_text_atomic
-from mpc_koopman.models.edmd import EDMD, KoopmanModel
+from mpc_koopman.core.task import Task
+from mpc_koopman.models.edmd import KoopmanModel
+from mpc_koopman.models.fit import fit_model
+from mpc_koopman.models.lifted import LiftedModel
+from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.pilots import make_population
 from mpc_koopman.rollout import Fleet, Flight, TrialRecord, is_trial_of, trial_path
 from mpc_koopman.study.online import OnlineModel, fit_estimator, group_data, linearized
@@ -178,21 +185,17 @@ def fly_programs(task, programs, envs=None):
     return results
 
 
-def fit_group_model(trials, task, config):
-    """The model learned from ``trials`` (TrialRecords or their files: states and applied
-    inputs): EDMD's, linearised at the goal with the data's mean input (a LinearModel), with
-    ``config.form == "lifted"`` the lifted predictor (a LiftedModel), with ``"ltv"`` EDMD's
-    nonlinear model itself (a KoopmanModel)."""
+def fit_group_model(trials: Iterable[TrialRecord | str | Path], task: Task,
+                    config: StudyConfig) -> LinearModel | LiftedModel | KoopmanModel:
+    """The model of ``config.form`` (:func:`~mpc_koopman.models.fit_model`) learned from
+    ``trials`` (TrialRecords or their files: states and applied inputs) with the config's
+    basis and ridge: a LinearModel (``"joint"``, linearised at the task's goal), a
+    LiftedModel (``"lifted"``) or a KoopmanModel (``"ltv"``)."""
     episodes = []
     for rec in trials:
         rec = rec if isinstance(rec, TrialRecord) else TrialRecord.load(rec)
         episodes.append((rec.X, rec.U_applied))
-    if config.form == "lifted":
-        from mpc_koopman.models.lifted import fit_lifted
-
-        return fit_lifted(episodes, config.basis, ridge=config.ridge, dt=task.dt)
-    model = EDMD(config.basis, ridge=config.ridge, dt=task.dt).fit(episodes)
-    return model if config.form == "ltv" else linearized(model, task)
+    return fit_model(episodes, config.form, basis=config.basis, ridge=config.ridge, task=task)
 
 
 class _Inline(Executor):

@@ -1,48 +1,31 @@
 """The controllers, gate and shared control of a study's trials, and their records."""
 
+from __future__ import annotations
+
+from typing import Any
+
+from mpc_koopman.control.factory import make_controller as build_controller
+from mpc_koopman.control.protocol import Controller
+from mpc_koopman.core.task import Task
 from mpc_koopman.rollout import TrialRecord
+from mpc_koopman.shared.controller import SharedController
+from mpc_koopman.shared.gates import get as get_gate
 
 __all__ = ["make_controller", "make_gate", "shared_control", "record"]
 
 
-def make_controller(model, task, config):
-    """The optimal controller of a study on ``model``: clipped LQR (the paper) or MPC.
-
-    Parameters
-    ----------
-    model : LinearModel, LiftedModel or KoopmanModel
-        A LiftedModel gets the lifted MPC, a KoopmanModel the re-linearised MPC.
-    task : Task
-        Supplies Q, R and the input bounds.
-    config : StudyConfig
-        ``controller``, ``solver`` and ``horizon``.
-    """
-    from mpc_koopman.control.mpc.lifted import LiftedMPC
-    from mpc_koopman.models.edmd import KoopmanModel
-    from mpc_koopman.models.lifted import LiftedModel
-
-    if isinstance(model, LiftedModel):
-        return LiftedMPC(model, task.Q, task.R, config.horizon, task.u_min, task.u_max,
-                         solver=config.solver)
-    if isinstance(model, KoopmanModel):
-        from mpc_koopman.control.mpc.ltv import RelinearizedMPC
-
-        return RelinearizedMPC(model, task.Q, task.R, config.horizon, task.u_min, task.u_max,
-                               solver=config.solver)
-    if config.controller == "lqr":
-        from mpc_koopman.control.lqr import LQRController
-
-        return LQRController(model, task.Q, task.R, task.u_min, task.u_max)
-    from mpc_koopman.control.mpc import MPC
-
-    return MPC(model, task.Q, task.R, config.horizon, task.u_min, task.u_max, solver=config.solver)
+def make_controller(model: Any, task: Task, config: Any) -> Controller:
+    """The optimal controller of a study on ``model``:
+    :func:`~mpc_koopman.control.make_controller` of ``config.controller`` (clipped LQR, the
+    paper, or MPC; a LiftedModel gets the lifted MPC, a KoopmanModel the re-linearised one)
+    with the config's ``horizon`` and ``solver``; ``config`` a StudyConfig."""
+    return build_controller(model, task, config.controller, horizon=config.horizon,
+                            solver=config.solver)
 
 
 def make_gate(task, config):
     """The gate of a study's shared control: ``config.gate``, through the task's dead zones
     when ``config.actuator_aware``."""
-    from mpc_koopman.shared.gates import get as get_gate
-
     dead = {"dead_low": task.dead_low, "dead_high": task.dead_high} if config.actuator_aware else {}
     return get_gate(config.gate, **dead)
 
@@ -51,8 +34,6 @@ def shared_control(model, task, config):
     """The SharedController of a shared-control block on ``model`` (the config's controller
     and gate, through the dead zones when ``config.actuator_aware``), and the ``extra``
     fields of a trial record that describe it."""
-    from mpc_koopman.shared.controller import SharedController
-
     gate = make_gate(task, config)
     shared = SharedController(make_controller(model, task, config), gate, task.x_goal,
                               safe_set=task.safe_set)
