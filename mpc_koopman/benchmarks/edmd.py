@@ -7,18 +7,26 @@ measured in the same run: lift every pair once and call one ``numpy.linalg.lstsq
 whole operator. Reported as ratios (time: fit / floor, memory: fit / floor).
 """
 
+from __future__ import annotations
+
+import argparse
 import functools
 import gc
 import time
 import tracemalloc
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
+from mpc_koopman.models.basis import Basis
 from mpc_koopman.models.basis import get as get_basis
 from mpc_koopman.models.edmd import EDMD
 
 
-def make_data(n_samples, n_episodes, seed=0, nx=6, nu=2):
+def make_data(
+    n_samples: int, n_episodes: int, seed: int = 0, nx: int = 6, nu: int = 2
+) -> list[tuple[np.ndarray, np.ndarray]]:
     """Episodes of a stable random linear system with process noise, simulated in a batch."""
     rng = np.random.default_rng(seed)
     A = np.eye(nx) + 0.05 * rng.standard_normal((nx, nx))
@@ -33,7 +41,7 @@ def make_data(n_samples, n_episodes, seed=0, nx=6, nu=2):
     return [(X[k], U[k]) for k in range(n_episodes)]
 
 
-def floor_fit(episodes, basis):
+def floor_fit(episodes: Sequence[tuple[np.ndarray, np.ndarray]], basis: Basis) -> np.ndarray:
     """The floor: materialise every lifted pair, one lstsq for the whole operator."""
     basis = basis.fit(np.hstack([episodes[0][0][:-1], episodes[0][1]]))
     Psi = np.vstack([basis.transform(np.hstack([X[:-2], U[:-1]])) for X, U in episodes])
@@ -57,11 +65,13 @@ def _measure(fn, repeats):
     return float(np.median(times)), peak
 
 
-def run(args):
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """``bench edmd``: EDMD's fit time and peak memory against the floor (one lstsq on every
+    lifted pair), for the linear and the cubic basis; ``args.quick`` makes it smaller."""
     n = 100_000 if args.quick else 1_000_000
     episodes = make_data(n, n // 1000)
     repeats = 1 if args.quick else 3
-    rows = []
+    rows: list[dict[str, Any]] = []
     for spec in ("linear", "poly:degree=3"):
         t_fit, m_fit = _measure(functools.partial(EDMD(spec).fit, episodes), repeats)
         floor = functools.partial(floor_fit, episodes, get_basis(spec))

@@ -8,7 +8,11 @@ intervened, and the time per filtered step, best of rounds in this process (the 
 at least 100x smaller). ``--quick``: fewer states and samples.
 """
 
+from __future__ import annotations
+
+import argparse
 import time
+from typing import Any
 
 import numpy as np
 
@@ -16,7 +20,9 @@ from mpc_koopman.rollout.demonstrations import pilot_demonstrations, pilot_model
 from mpc_koopman.shared.gates import get as get_gate
 
 
-def run(args):
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """``bench filter`` on ``args.task`` (see the module docstring); the filters' distances,
+    shares intervened and times, the speed-up and whether the targets are met."""
     task, quick = args.task, getattr(args, "quick", False)
     if task.safe_set is None:
         from mpc_koopman.core.errors import ArgumentError
@@ -34,7 +40,7 @@ def run(args):
         "safety-filter": get_gate("safety-filter:horizon=30"),
         f"sampled-filter (n={n})": get_gate(f"sampled-filter:n={n},horizon=30"),
     }
-    res = {}
+    res: dict[str, dict[str, float]] = {}
     for name, gate in gates.items():
         bound = gate.bind(model, task.safe_set, task.u_min, task.u_max)
         out, _ = bound.apply(U, np.zeros_like(U), X)  # also the warm-up

@@ -22,6 +22,12 @@ Writes ``bench-models.json`` (with ``--out``), ``models.png`` and a table. ``--q
 trials, sizes and starts.
 """
 
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 
 from mpc_koopman.benchmarks import van_der_pol
@@ -146,9 +152,14 @@ def _summary(errors):
             "random_median": float(np.median(random)), "random_std": float(random.std())}
 
 
-def van_der_pol_errors(n_trajectories=VDP_TRAJECTORIES, n_starts=VDP_STARTS,
-                       center_seeds=VDP_CENTER_SEEDS, n_rbf=VDP_RBFS, data_seed=0,
-                       start_seed=1):
+def van_der_pol_errors(
+    n_trajectories: int = VDP_TRAJECTORIES,
+    n_starts: int = VDP_STARTS,
+    center_seeds: Sequence[int] = VDP_CENTER_SEEDS,
+    n_rbf: int = VDP_RBFS,
+    data_seed: int = 0,
+    start_seed: int = 1,
+) -> dict[str, Any]:
     """Korda and Mezic's set-up: the relative error of 3 s open-loop predictions under their
     square wave, of the lifted predictor with ``n_rbf`` thin-plate RBFs (centres uniform in
     [-1, 1]^2, one draw per seed of ``center_seeds``) plus the state, and of the linear basis
@@ -168,16 +179,17 @@ def van_der_pol_errors(n_trajectories=VDP_TRAJECTORIES, n_starts=VDP_STARTS,
     random = np.random.default_rng(start_seed).uniform(-1.0, 1.0, (n_starts, 2))
     starts = np.vstack([van_der_pol.KM_X0, random])
     truth = van_der_pol.simulate(starts, np.broadcast_to(U, (len(starts), *U.shape)))
-    out = {"linear": _summary(_trajectory_errors(
+    out: dict[str, Any] = {"linear": _summary(_trajectory_errors(
         fit_lifted(train, "linear", dt=van_der_pol.DT), starts, U, truth))}
-    per_seed, every = [], []
+    per_seed: list[dict[str, Any]] = []
+    every: list[np.ndarray] = []
     for seed in center_seeds:
         centers = np.random.default_rng(seed).uniform(-1.0, 1.0, (n_rbf, 2))
         model = fit_lifted(train, RBF(centers=centers), dt=van_der_pol.DT)
         errors = _trajectory_errors(model, starts, U, truth)
         per_seed.append({"seed": int(seed), **_summary(errors)})
         every.append(errors[1:])
-    lifted = {key: float(np.mean([s[key] for s in per_seed]))
+    lifted: dict[str, Any] = {key: float(np.mean([s[key] for s in per_seed]))
               for key in ("km_x0", "random_mean", "random_median")}
     lifted["random_std"] = float(np.concatenate(every).std())
     lifted["seed_std"] = float(np.std([s["random_mean"] for s in per_seed]))
@@ -235,7 +247,10 @@ def _plot(results, path):
     plt.close(fig)
 
 
-def run(args):
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """``bench models`` (see the module docstring): per scenario, model and training size the
+    prediction error and the success alone and shared, and the Van der Pol errors; a figure
+    when ``args.out`` is given."""
     quick = getattr(args, "quick", False)
     sizes = (1, 2, 5) if quick else SIZES
     n_starts = 3 if quick else 10
@@ -244,7 +259,7 @@ def run(args):
     def progress(line):
         print(line, file=sys.stderr)
 
-    results = {"scenarios": {}, "sizes": list(sizes)}
+    results: dict[str, Any] = {"scenarios": {}, "sizes": list(sizes)}
     for name in SCENARIOS:
         results["scenarios"][name] = _scenario(args.load_scenario(name), sizes, n_starts,
                                                progress)

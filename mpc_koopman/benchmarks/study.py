@@ -18,15 +18,24 @@ the ratio reported is that of the fastest sample of each (as ``timeit`` advises:
 is the run least disturbed); the median of the per-round ratios is reported beside it.
 """
 
+from __future__ import annotations
+
+import argparse
+import functools
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from mpc_koopman.core.task import Task
+from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.pilots import make_population
 from mpc_koopman.rollout import Fleet, Flight, TrialRecord
 from mpc_koopman.rollout.demonstrations import pilot_model
+from mpc_koopman.shared.controller import SharedController
 from mpc_koopman.study import StudyConfig, run_study
 from mpc_koopman.study.trial import shared_control
 
@@ -44,6 +53,11 @@ def _raw_seconds(env, n, a):
         if term or trunc:
             env.reset()
     return (time.perf_counter() - t0) / n
+
+
+def _shared_controller(model: LinearModel, task: Task, config: StudyConfig) -> SharedController:
+    """A new SharedController of ``config`` on ``model`` (one per block)."""
+    return shared_control(model, task, config)[0]
 
 
 def _stage_seconds(fleet, people, factory, round_):
@@ -67,21 +81,23 @@ def _stage_seconds(fleet, people, factory, round_):
     return (time.perf_counter() - t0) / steps
 
 
-def run(args):
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """``bench study`` on ``args.task`` (see the module docstring); the loops' costs per step
+    and the whole studies' wall times, each against the raw step."""
     task = args.task
     people = make_population(0).individuals[: 4 if args.quick else 16]
     rounds = {"user": 4, "lqr": 4, "mpc": 2} if not args.quick else dict.fromkeys(LOOPS, 1)
     env = task.make_env()
     steady = np.array(task.extra.get("steady_input", HOVER), dtype=float)
     model = pilot_model(task)
-    factories = {"user": None}
+    factories: dict[str, Callable[[], SharedController] | None] = {"user": None}
     for name in ("lqr", "mpc"):
         config = StudyConfig(controller=name, solver="daqp")
-        factories[name] = lambda c=config: shared_control(model, task, c)[0]
+        factories[name] = functools.partial(_shared_controller, model, task, config)
     fleet = Fleet(task.pilot, task.make_env, int(getattr(env.unwrapped, "max_steps", 1000)),
                   make_vector=task.make_vector_env)
-    seconds = {"raw": [], **{k: [] for k in factories}}
-    ratios = {k: [] for k in factories}
+    seconds: dict[str, list[float]] = {"raw": [], **{k: [] for k in factories}}
+    ratios: dict[str, list[float]] = {k: [] for k in factories}
     for r in range(max(rounds.values())):
         for name, factory in factories.items():
             if r >= rounds[name]:
@@ -100,7 +116,7 @@ def run(args):
     for k, v in best.items():
         median = np.median(ratios[k]) if k in ratios else 1.0
         print(f"{k:6s} {v * 1e6:8.2f} {v / best['raw']:13.2f} {median:15.2f}")
-    result = {
+    result: dict[str, Any] = {
         "us_per_step_best": {k: v * 1e6 for k, v in best.items()},
         "cost_in_raw_steps": {k: v / best["raw"] for k, v in best.items()},
         "cost_in_raw_steps_median": {k: float(np.median(v)) for k, v in ratios.items()},
