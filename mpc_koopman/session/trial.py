@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from mpc_koopman.control.protocol import Resettable
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.validation import check_scalar
 
@@ -102,7 +103,7 @@ class Trial:
         self.env, self.shared, self.seed, self.dt = env, shared, seed, float(dt)
         self.max_steps, self.header, self.restartable = int(max_steps), header, restartable
         obs, _ = env.reset(seed=seed)
-        if shared is not None and hasattr(shared.controller, "reset"):
+        if shared is not None and isinstance(shared.controller, Resettable):
             shared.controller.reset()
         nx, nu = len(obs), env.action_space.shape[0]
         self._X = np.empty((self.max_steps + 1, nx))
