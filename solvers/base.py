@@ -16,6 +16,8 @@ Bounds updated to cross (l > u or lb > ub) are not handed to the solver: ``solve
 ``Status.INFEASIBLE`` until they uncross.
 """
 
+from __future__ import annotations
+
 import copy
 import difflib
 import enum
@@ -24,6 +26,7 @@ import numbers
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -58,7 +61,7 @@ class Status(enum.StrEnum):
     ERROR = "error"
 
     @property
-    def ok(self):
+    def ok(self) -> bool:
         """True when the solution can be used."""
         # (by identity with module constants: a member looked up on the class and an enum's
         # hash run in Python, about 1 us per test in the MPC's step, which makes three)
@@ -91,7 +94,7 @@ class QPResult:
     raw_status: object = None
 
 
-def map_status(table, raw):
+def map_status(table: dict[Any, Status], raw: Any) -> Status:
     """Look ``raw`` up in a back end's ``STATUS_MAP``; unknown codes become ``ERROR``."""
     return table.get(raw, Status.ERROR)
 
@@ -154,16 +157,19 @@ class QPBackend(ABC):
     name = "abstract"
     STATUS_MAP: dict[object, Status] = {}
     generic_names: GenericNames = ((), None, None)
+    _crossed: bool
+    _pending_q: np.ndarray | None
     takes_primal_warm_start = False
     holds_dense = True
     takes_cvxpy_problems = False
     takes_soft_rows = False
 
     @property
-    def prefers_dense_form(self):
+    def prefers_dense_form(self) -> bool:
         return self.holds_dense
 
-    def __init__(self, *, tol=None, max_iter=None, time_limit=None, **native):
+    def __init__(self, *, tol: float | None = None, max_iter: int | None = None,
+                 time_limit: float | None = None, **native: Any) -> None:
         self.tol = _positive_real(tol, "tol", self.name)
         self.max_iter = _iteration_cap(max_iter, self.name)
         self.time_limit = _positive_real(time_limit, "time_limit", self.name)
@@ -174,11 +180,12 @@ class QPBackend(ABC):
                     raise SettingError(_unknown(self.name, key, known))
         self._check_values(native)
         self.native = native
-        self.n = self.m = None
+        self.n: Any = None  # (int after setup)
+        self.m: Any = None
         self._pace = 0.0  # the longest seconds per iteration seen (see _capped_solve)
 
     @abstractmethod
-    def native_settings(self):
+    def native_settings(self) -> frozenset[str] | None:
         """The names of the solver's own settings this back end passes through (a set), or
         None when the solver cannot list them (it then checks them itself, at setup)."""
 
@@ -188,7 +195,8 @@ class QPBackend(ABC):
         setup, as far as the solver can tell without a problem."""
 
     # ---- the interface ---------------------------------------------------------------
-    def setup(self, P, q, A=None, l=None, u=None, lb=None, ub=None, soft=None):
+    def setup(self, P: Any, q: Any, A: Any = None, l: Any = None, u: Any = None,
+              lb: Any = None, ub: Any = None, soft: Any = None) -> None:
         """Take the problem once. ``P`` (n, n) dense or sparse, ``A`` (m, n) or None.
 
         ``soft`` (only where :attr:`takes_soft_rows`): ``(rows, linear, quadratic)``, the
@@ -245,7 +253,7 @@ class QPBackend(ABC):
                                    "and quadratic > 0")
         return rows, linear, quadratic
 
-    def reset(self):
+    def reset(self) -> None:
         """Forget every warm start: the solver is rebuilt as :meth:`setup` left it, with the
         vectors given there (``update`` those that changed before the next solve). After a
         reset the same problems give the same answers, bit for bit, as on a fresh back end.
@@ -259,7 +267,7 @@ class QPBackend(ABC):
         self._setup(*self._problem)
         self._keep_bounds()
 
-    def spawn(self):
+    def spawn(self) -> QPBackend:
         """Another back end of this problem with these settings, as :meth:`reset` leaves this
         one: for an independent second user of the same problem (the matrices are shared,
         read-only; the solver's own state is new).
@@ -274,7 +282,8 @@ class QPBackend(ABC):
         QPBackend.reset(other)  # (this class's reset, whatever a back end makes of its own)
         return other
 
-    def update(self, q=None, l=None, u=None, lb=None, ub=None):
+    def update(self, q: Any = None, l: Any = None, u: Any = None, lb: Any = None,
+               ub: Any = None) -> None:
         """Change the vectors of the problem; the matrices stay as set up.
 
         Raises
@@ -340,10 +349,11 @@ class QPBackend(ABC):
                                                               axis=None, initial=math.inf)):
                 raise NonFiniteDataError(f"{self.name}: {name} must not hold NaN")
 
-    def warm_start(self, x=None, y=None):  # noqa: B027 - a no-op unless a back end uses it
+    def warm_start(self, x: np.ndarray | None = None,  # noqa: B027 - a no-op unless a
+                   y: np.ndarray | None = None) -> None:  # back end uses it
         """Start the next solve from primal ``x`` (n,) and, if given, dual ``y`` (m,)."""
 
-    def solve(self):
+    def solve(self) -> QPResult:
         """Solve the current problem and return a :class:`QPResult`.
 
         Raises
@@ -458,7 +468,7 @@ def _iteration_cap(value, backend):
     return int(value)
 
 
-def brief(value):
+def brief(value: Any) -> str:
     """``value`` for a one-line message: a huge integer by its size, else cut to 40."""
     if isinstance(value, numbers.Integral) and abs(int(value)) >= 10**20:
         return f"an integer of {int(value).bit_length()} bits"
@@ -475,7 +485,7 @@ def _unknown(backend, key, known):
             f"{', '.join(GENERIC_SETTINGS)} and the solver's {', '.join(names)}")
 
 
-def try_settings(backend, target, native):
+def try_settings(backend: str, target: Any, native: dict[str, Any]) -> None:
     """Set each of ``native`` on the solver's settings object ``target`` (a scratch one),
     so that a value of the wrong type is refused at construction with a one-line
     :class:`SettingError` rather than at setup with the binding's own message."""
@@ -487,13 +497,13 @@ def try_settings(backend, target, native):
             raise refused(backend, key, value, default) from exc
 
 
-def refused(backend, key, value, default):
+def refused(backend: str, key: str, value: Any, default: Any) -> SettingError:
     """The :class:`SettingError` for a value of the setting ``key`` that the solver refuses."""
     return SettingError(f"{backend}: setting {key} = {brief(value)} refused by the solver; its "
                         f"default is {brief(default)} ({type(default).__name__})")
 
 
-def public_attributes(obj):
+def public_attributes(obj: Any) -> set[str]:
     """The names of the public, non-callable attributes of a settings object."""
     return {a for a in dir(obj) if not a.startswith("_") and not callable(getattr(obj, a))}
 
@@ -507,7 +517,7 @@ def _bounds(v, n, default, name):
     return v
 
 
-def with_inf(v):
+def with_inf(v: Any) -> np.ndarray:
     """A float copy of ``v`` with the +-1e30 "no bound" sentinel turned into +-inf, for the
     solvers (ProxQP, PIQP, qpsolvers) that read infinities as absent bounds and would
     otherwise let the huge finite values into their preconditioning."""
@@ -516,7 +526,7 @@ def with_inf(v):
     return v
 
 
-def dense(M):
+def dense(M: Any) -> np.ndarray:
     """``M`` as a C-contiguous float ndarray (sparse matrices are densified)."""
     if hasattr(M, "toarray"):
         M = M.toarray()

@@ -9,8 +9,11 @@ parameter map instead of canonicalising again; bounds that are infinite at setup
 out. The settings go to the solver through ``problem.solve`` (``time_limit``: its own).
 """
 
+from __future__ import annotations
+
 import copy
 import warnings
+from typing import Any
 
 import cvxpy as cp
 import numpy as np
@@ -28,7 +31,7 @@ DEFAULT_OPTIONS = {
 }
 
 
-def raw_status(problem, options):
+def raw_status(problem: Any, options: dict[str, Any]) -> Any:
     """cvxpy's status of the solved ``problem``, its "user_limit" (iterations and time alike)
     told apart: "time_limit" when ``options`` set a time limit and the solver's own solve
     time reached it."""
@@ -64,15 +67,15 @@ class CvxpyBackend(QPBackend):
         "time_limit": Status.TIME_LIMIT,  # see raw_status
     }
 
-    def __init__(self, solver, **settings):
+    def __init__(self, solver: str, **settings: Any) -> None:
         self.solver = solver
         self.name = f"cvxpy-{solver.lower()}"
-        self.generic_names = generic_names(solver.lower())
+        self.generic_names = generic_names(solver.lower()) or ((), None, None)
         super().__init__(**settings)
         self.options = {**DEFAULT_OPTIONS[solver], **self._translated()}
         self._cold = False
 
-    def native_settings(self):
+    def native_settings(self) -> frozenset[str] | None:
         return setting_names(self.solver.lower())
 
     def _check_values(self, native):
@@ -114,11 +117,11 @@ class CvxpyBackend(QPBackend):
                 mask, par = self._rows[key]
                 par.value = np.asarray(src, dtype=float)[mask]
 
-    def warm_start(self, x=None, y=None):
+    def warm_start(self, x: np.ndarray | None = None, y: np.ndarray | None = None) -> None:
         if x is not None:
             self._z.value = np.asarray(x, dtype=float)
 
-    def reset(self):
+    def reset(self) -> None:
         """The next solve starts cold, the generic QP's Parameters back at the vectors of
         :meth:`setup` (rebuilding the cvxpy problem would re-canonicalise); a back end that
         only solves others' problems (never set up) just starts cold."""
@@ -128,7 +131,7 @@ class CvxpyBackend(QPBackend):
             self._update(q, l, u, lb, ub)
             self._keep_bounds()
 
-    def spawn(self):
+    def spawn(self) -> QPBackend:
         """Another back end with these settings, as :meth:`reset` leaves this one: of the
         same generic QP after :meth:`setup`, else (a back end of others' problems) a copy
         whose next solve starts cold."""
@@ -138,7 +141,7 @@ class CvxpyBackend(QPBackend):
         other._cold = True
         return other
 
-    def solve_problem(self, problem):
+    def solve_problem(self, problem: Any) -> tuple[Status, int]:
         """Solve the cvxpy ``problem`` (built elsewhere, DPP for speed) with this back end's
         solver and settings, warm-started from the last solve unless :meth:`reset` came since.
 

@@ -14,6 +14,8 @@ start: 61 iterations instead of 108, 0.67 instead of 0.88 ms). From a working se
 from the last solve the rows go as they are (there the test costs more than it saves).
 """
 
+from __future__ import annotations
+
 import functools
 
 import daqp
@@ -32,7 +34,8 @@ def _setting_names():
     return frozenset(daqp.Model().settings)
 
 
-def row_range(A, absA, lb, ub):
+def row_range(A: np.ndarray, absA: np.ndarray, lb: np.ndarray,
+              ub: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(lo, hi) (m,): the smallest and largest value of the rows of ``A`` (m, n) over the box
     lb <= z <= ub (n,) (``absA`` = |A|); -inf / inf for a row that has a nonzero entry on a
     variable with an open side."""
@@ -139,7 +142,7 @@ class DAQPBackend(QPBackend):
         # a negative flag: DAQP found the bounds infeasible and did not take the update
         self._flag = min(self._model.update(f=self._q, **bounds), 0)
 
-    def warm_start(self, x=None, y=None):
+    def warm_start(self, x: np.ndarray | None = None, y: np.ndarray | None = None) -> None:
         if x is None:
             return
         n = self.n

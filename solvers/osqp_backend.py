@@ -6,7 +6,10 @@ that is not positive semi-definite, among others) raises :class:`~solvers.errors
 with OSQP's name of the error.
 """
 
+from __future__ import annotations
+
 import functools
+from typing import Any
 
 import numpy as np
 import osqp
@@ -25,14 +28,14 @@ _EXTRA = {"solver_type", "cg_preconditioner"}
 
 
 @functools.cache
-def osqp_setting_names():
+def osqp_setting_names() -> frozenset[str]:
     """The names of OSQP's settings (those of its settings struct, and ``solver_type``,
     ``cg_preconditioner``), for the back ends that pass settings through to OSQP."""
     fields = osqp.OSQP().ext.OSQPSettings.__dict__
     return frozenset(k for k in fields if not k.startswith("_")) | _EXTRA
 
 
-def check_osqp_values(backend, native):
+def check_osqp_values(backend: str, native: dict[str, Any]) -> None:
     """Try the values of ``native`` on a scratch OSQP settings struct (see
     :func:`~solvers.base.try_settings`); the two non-struct settings are left to OSQP."""
     ext = osqp.OSQP().ext
@@ -92,7 +95,7 @@ class OSQPBackend(QPBackend):
             bounds = {"l": self._l, "u": self._u}
         self._solver.update(**({"q": q} if q is not None else {}), **bounds)
 
-    def warm_start(self, x=None, y=None):
+    def warm_start(self, x: np.ndarray | None = None, y: np.ndarray | None = None) -> None:
         if y is not None and len(y) == self.m:  # duals of the simple bounds are unknown: zero
             y = np.concatenate([y, np.zeros(len(self._boxed))])
         self._solver.warm_start(x=x, y=y)

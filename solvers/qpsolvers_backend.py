@@ -56,8 +56,11 @@ both within :data:`_CHECKED` is a verified solution. (A polished OSQP answer is 
 there, an ADMM iterate at 1e-7 to 1e-5.)
 """
 
+from __future__ import annotations
+
 import time
 import warnings
+from typing import Any
 
 import numpy as np
 import qpsolvers
@@ -73,7 +76,7 @@ __all__ = ["QpsolversBackend"]
 _HIGHS_SCALE = 14
 # Tighter than the solvers' defaults so that every back end agrees with the reference; and
 # iteration caps where the solver's own let a solve run for minutes.
-_DEFAULTS = {
+_DEFAULTS: dict[str, dict[str, Any]] = {
     "osqp": {"eps_abs": 1e-5, "eps_rel": 1e-5, "polishing": True, "max_iter": 20000},
     # SCS: see the module docstring (a relative 1e-7 let 14 % of the hard problems' answers,
     # reported solved, lie up to 4e-3 off)
@@ -105,7 +108,7 @@ class QpsolversBackend(QPBackend):
                   "inaccurate": Status.SOLVED_INACCURATE, "infeasible": Status.INFEASIBLE}
     takes_primal_warm_start = True
 
-    def __init__(self, solver, **settings):
+    def __init__(self, solver: str, **settings: Any) -> None:
         self.solver = solver
         self.name = f"qpsolvers:{solver}"
         self.holds_dense = solver not in qpsolvers.sparse_solvers
@@ -126,7 +129,7 @@ class QpsolversBackend(QPBackend):
 
             self._closest = proxqp.QPSolverOutput.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE
 
-    def native_settings(self):
+    def native_settings(self) -> frozenset[str] | None:
         return setting_names(self.solver)
 
     def _check_values(self, native):
@@ -169,7 +172,7 @@ class QpsolversBackend(QPBackend):
         if q is not None:
             self._q = np.array(q, dtype=float)
 
-    def warm_start(self, x=None, y=None):
+    def warm_start(self, x: np.ndarray | None = None, y: np.ndarray | None = None) -> None:
         if self.solver not in _NO_WARM_START:
             self._x0 = None if x is None else np.array(x, dtype=float)
 

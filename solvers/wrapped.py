@@ -59,7 +59,7 @@ def setting_names(solver: str) -> frozenset[str] | None:
     if solver == "osqp":
         from solvers.osqp_backend import osqp_setting_names
 
-        names = osqp_setting_names()
+        names: set[str] | frozenset[str] = osqp_setting_names()
     elif solver == "daqp":
         import daqp
 
