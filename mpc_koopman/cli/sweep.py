@@ -103,8 +103,8 @@ def spec_from(args):
 
 
 def run(args):
-    from mpc_koopman.study.sweep import effects, run_sweep, sweep_rows, write_table
-    from mpc_koopman.study.sweep_report import plot_effects, write_sweep_md
+    from mpc_koopman.study.sweep import run_sweep
+    from mpc_koopman.study.sweep_report import write_sweep
 
     spec = spec_from(args)
     task = load_scenario(spec.base.scenario)
@@ -112,10 +112,5 @@ def run(args):
     with executor_for(args) as executor:
         todo, means = run_sweep(spec, task, args.out, executor=executor,
                                 progress=not args.no_progress)
-    write_table(sweep_rows(spec, todo, means), args.out / "sweep.csv")
-    effect_rows = effects(spec, todo, means)
-    write_table(effect_rows, args.out / "effects.csv")
-    figures = plot_effects(spec, effect_rows, args.out)
-    write_sweep_md(spec, effect_rows, figures, args.out / "sweep.md")
-    print((args.out / "sweep.md").read_text().split("## Figures")[0].rstrip())
+    print(write_sweep(spec, todo, means, args.out))
     return 0

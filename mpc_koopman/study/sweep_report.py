@@ -1,4 +1,4 @@
-"""A sweep's effect maps and ``sweep.md``: which deficits each gate rescues."""
+"""A sweep's tables, effect maps and ``sweep.md``: which deficits each gate rescues."""
 
 from __future__ import annotations
 
@@ -7,12 +7,39 @@ from pathlib import Path
 from typing import Any
 
 from mpc_koopman.core.io import StrPath, write_text_atomic
-from mpc_koopman.study.sweep import SweepSpec
+from mpc_koopman.study.sweep import SweepSpec, effects, sweep_rows, write_table
 
-__all__ = ["plot_effects", "write_sweep_md", "MAPPED"]
+__all__ = ["plot_effects", "write_sweep_md", "write_sweep", "MAPPED"]
 
 #: The measures drawn as effect maps (success: higher is better; cost: lower is better).
 MAPPED = ("success", "cost")
+
+
+def write_sweep(spec: SweepSpec, todo: Sequence[Any], means: Sequence[Any], out: Path) -> str:
+    """Write a sweep's outputs under ``out``: ``sweep.csv`` (a row per cell and paradigm),
+    ``effects.csv``, the effect maps (:func:`plot_effects`) and ``sweep.md``.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+    todo, means : list
+        The cells and their participant means, as
+        :func:`~mpc_koopman.study.sweep.run_sweep` returns them.
+    out : path
+        The sweep's folder.
+
+    Returns
+    -------
+    str
+        ``sweep.md`` up to its figures: the summary to show.
+    """
+    out = Path(out)
+    write_table(sweep_rows(spec, todo, means), out / "sweep.csv")
+    effect_rows = effects(spec, todo, means)
+    write_table(effect_rows, out / "effects.csv")
+    figures = plot_effects(spec, effect_rows, out)
+    write_sweep_md(spec, effect_rows, figures, out / "sweep.md")
+    return (out / "sweep.md").read_text(encoding="utf-8").split("## Figures")[0].rstrip()
 
 
 def _shared(rows, measure, controller):
