@@ -6,9 +6,10 @@ program's default model, the solver comparison's lander problem, the study bench
 
 from __future__ import annotations
 
-from typing import Any
+import numpy as np
 
 from mpc_koopman.core.task import Task
+from mpc_koopman.models.basis import Basis
 from mpc_koopman.models.fit import fit_model
 from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.pilots import Pilot, Traits
@@ -17,7 +18,9 @@ from mpc_koopman.rollout import fly
 __all__ = ["pilot_demonstrations", "pilot_model"]
 
 
-def pilot_demonstrations(task, n_episodes=10, seed=0, noise=0.1):
+def pilot_demonstrations(
+    task: Task, n_episodes: int = 10, seed: int = 0, noise: float = 0.1
+) -> list[tuple[np.ndarray, np.ndarray]]:
     """Episodes ``[(X, U), ...]`` of the task's heuristic pilot with a little input noise.
 
     The noise (standard deviation ``noise`` per input) keeps the inputs varied enough for the
@@ -25,7 +28,7 @@ def pilot_demonstrations(task, n_episodes=10, seed=0, noise=0.1):
     """
     env = task.make_env()
     pilot = Pilot(task.pilot, Traits(noise=noise), id="demo")
-    episodes = []
+    episodes: list[tuple[np.ndarray, np.ndarray]] = []
     for k in range(n_episodes):
         out = fly(env, pilot, None, seed=seed + k, practice=0, max_steps=10_000)
         episodes.append((out["X"], out["U_applied"]))
@@ -33,8 +36,9 @@ def pilot_demonstrations(task, n_episodes=10, seed=0, noise=0.1):
     return episodes
 
 
-def pilot_model(task: Task, basis: Any = "linear", n_episodes: int = 10, seed: int = 0
-                ) -> LinearModel:
+def pilot_model(
+    task: Task, basis: Basis | str = "linear", n_episodes: int = 10, seed: int = 0
+) -> LinearModel:
     """A LinearModel learned by EDMD from :func:`pilot_demonstrations`, linearised at the
     task's goal with the demonstrations' mean input."""
     return fit_model(pilot_demonstrations(task, n_episodes, seed), "joint", basis=basis,
