@@ -42,53 +42,17 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def trial_files(data):
-    """The trial files named by ``data`` (files, or folders searched recursively), sorted."""
-    files = []
-    for d in data:
-        if d.is_dir():
-            files += sorted(d.rglob("*.npz"))
-        elif d.exists():
-            files.append(d)
-        else:
-            raise FileNotFoundError(f"no such file or folder: {d}")
-    return files
-
-
 def run(args):
-    import numpy as np
-
-    from mpc_koopman.core.errors import ArgumentError
-    from mpc_koopman.models.basis import get as get_basis
-    from mpc_koopman.models.edmd import EDMD
-    from mpc_koopman.study import TrialRecord
+    from mpc_koopman.study.fitting import fit_trials
 
     task = load_scenario(args.scenario)
-    get_basis(args.basis).check_dimension(task.nx + task.nu)  # before any file is read
-    records = [TrialRecord.load(f) for f in trial_files(args.data)]
-    if args.phase:
-        records = [r for r in records if r.phase in args.phase]
-    records = [r for r in records if r.steps > 0]
-    if not records:
-        raise ArgumentError("no trials with data to fit in " + ", ".join(map(str, args.data)))
-    episodes = [(r.X, r.U_applied) for r in records]
-    km = EDMD(args.basis, ridge=args.ridge, dt=task.dt).fit(episodes)
-    model = km.linearize(np.asarray(task.x_goal, dtype=float), km.z_mean[km.nx :])
-    X1 = np.vstack([X[1:] for X, _ in episodes])
-    pred = km.predict(np.vstack([X[:-1] for X, _ in episodes]), np.vstack([U for _, U in episodes]))
-    rmse = np.sqrt(np.mean((pred - X1) ** 2, axis=0))
-    participants = sorted({r.participant for r in records})
-    model.extra = {
-        "trials": len(records),
-        "participants": participants,
-        "phases": sorted({r.phase for r in records}),
-    }
-    model.save(args.out)
-    names = task.state_names or [f"x{i}" for i in range(km.nx)]
+    fit = fit_trials(args.data, task, basis=args.basis, ridge=args.ridge, phases=args.phase)
+    fit.model.save(args.out)
+    names = task.state_names or [f"x{i}" for i in range(task.nx)]
     print(
-        f"fitted {len(records)} trials of {len(participants)} participant(s): "
-        f"{km.n_samples} samples, {km.basis.n_features} features ({args.basis})"
+        f"fitted {len(fit.records)} trials of {len(fit.model.extra['participants'])} "
+        f"participant(s): {fit.n_samples} samples, {fit.n_features} features ({args.basis})"
     )
-    print("one-step RMSE: " + ", ".join(f"{n} {e:.3g}" for n, e in zip(names, rmse)))
+    print("one-step RMSE: " + ", ".join(f"{n} {e:.3g}" for n, e in zip(names, fit.rmse)))
     print(f"model: {args.out}")
     return 0
