@@ -30,6 +30,7 @@ import numpy as np
 from mpc_koopman.core.io import StrPath
 from mpc_koopman.core.task import Task
 from mpc_koopman.models.edmd import EDMD, KoopmanModel
+from mpc_koopman.models.fit import linearized as linearized_at
 from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.rollout import TrialRecord
 from mpc_koopman.study.model_quality import HORIZON, prediction_error
@@ -71,8 +72,9 @@ def fit_estimator(
 
 
 def linearized(koopman: KoopmanModel, task: Task) -> LinearModel:
-    """The LinearModel of a KoopmanModel at the task's goal with the data's mean input."""
-    return koopman.linearize(np.asarray(task.x_goal, dtype=float), koopman.z_mean[koopman.nx:])
+    """The LinearModel of a KoopmanModel at the task's goal with the data's mean input (the
+    joint form's model, :func:`mpc_koopman.models.fit.linearized`)."""
+    return linearized_at(koopman, task.x_goal)
 
 
 class OnlineModel:
