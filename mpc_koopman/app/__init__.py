@@ -5,8 +5,9 @@ Modules: :mod:`.inputs` (keyboard ramps, hot-plugged joysticks, remappable bindi
 :mod:`.script` (replay and record input events through the real event queue),
 :mod:`.scene` (the scenario's renderer hook), :mod:`.hud` (the panel's layout),
 :mod:`.overlay` (inputs display, messages, pause screens), :mod:`.loop` (window, frame clock,
-timing, one trial), :mod:`.session` (the protocol), :mod:`.pilot_model` (a cached model from
-the task's heuristic pilot).
+timing, a trial's frames), :mod:`.session` (shows a session engine's stages). What is flown,
+in which order, and the trial files are :mod:`mpc_koopman.session`'s, the engine every front
+end drives.
 
 The scene is drawn by the scenario itself, straight onto the window, through the renderer
 hook its environment exposes (``env.unwrapped.renderer``: ``size(scale)``, ``draw(surface,
