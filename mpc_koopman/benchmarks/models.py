@@ -31,10 +31,9 @@ from typing import Any
 import numpy as np
 
 from mpc_koopman.benchmarks import van_der_pol
-from mpc_koopman.control.lqr import LQRController
-from mpc_koopman.control.mpc.lifted import LiftedMPC
+from mpc_koopman.control.factory import make_controller
 from mpc_koopman.models.basis import RBF
-from mpc_koopman.models.edmd import EDMD
+from mpc_koopman.models.fit import fit_model, linearized
 from mpc_koopman.models.lifted import fit_lifted
 from mpc_koopman.pilots import make_population
 from mpc_koopman.rollout import fly
@@ -59,13 +58,10 @@ HORIZON = 50
 def _fit(kind, spec, episodes, task):
     """``(predict(x0, U) -> X, controller)`` of one model fitted on ``episodes``."""
     if kind == "lifted":
-        model = fit_lifted(episodes, spec, dt=task.dt)
-        ctrl = LiftedMPC(model, task.Q, task.R, 30, task.u_min, task.u_max, solver="daqp")
-        return model.rollout, ctrl
-    model = EDMD(spec, dt=task.dt).fit(episodes)
-    goal = np.asarray(task.x_goal, dtype=float)
-    linear = model.linearize(goal, model.z_mean[model.nx:])
-    return model.rollout, LQRController(linear, task.Q, task.R, task.u_min, task.u_max)
+        model = fit_model(episodes, "lifted", basis=spec, task=task)
+        return model.rollout, make_controller(model, task, horizon=30, solver="daqp")
+    koopman = fit_model(episodes, "ltv", basis=spec, task=task)  # its rollout predicts
+    return koopman.rollout, make_controller(linearized(koopman, task.x_goal), task, "lqr")
 
 
 def _error(predict, held_out):
@@ -95,8 +91,7 @@ def _success(controller, task, gate, pilot, starts):
     wins = 0
     try:
         for seed in starts:
-            if hasattr(controller, "reset"):
-                controller.reset()
+            controller.reset()
             wins += fly(env, pilot, shared, seed=seed, practice=0,
                         max_steps=max_steps)["outcome"] == "success"
     finally:
