@@ -1,7 +1,11 @@
 """Steps per second of a simulator: the measure of every scenario's ``bench sim`` module (a
 module, not a scenario package)."""
 
+from __future__ import annotations
+
 import time
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from gymnasium.vector import VectorEnv
@@ -9,7 +13,8 @@ from gymnasium.vector import VectorEnv
 __all__ = ["steps_per_second", "alternating_rates"]
 
 
-def steps_per_second(make, action, n_steps, seed=1, vector_steps=0):
+def steps_per_second(make: Callable[[], Any], action: Any, n_steps: int, seed: int = 1,
+                     vector_steps: int = 0) -> float:
     """Rate of ``n_steps`` calls of ``env.step(action)`` on ``make()``, resets included, no
     rendering: steps/s.
 
@@ -47,10 +52,11 @@ def _vector_rate(env, action, n_steps, vector_steps):
     return rate
 
 
-def alternating_rates(runs, n_steps, repeats):
+def alternating_rates(runs: list[tuple[Callable[[], Any], Any]], n_steps: int,
+                      repeats: int) -> list[float]:
     """The median rate (steps/s) of each ``(make, action)`` of ``runs``, measured in turn
     ``repeats`` times (alternating, so that all see the same machine load)."""
-    rates = [[] for _ in runs]
+    rates: list[list[float]] = [[] for _ in runs]
     for _ in range(repeats):
         for out, (make, action) in zip(rates, runs):
             out.append(steps_per_second(make, action, n_steps))

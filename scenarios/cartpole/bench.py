@@ -10,6 +10,10 @@ Ours does more work per step for its accuracy (docs/cartpole.md); the ratio says
 costs. Reported: the median rate of several repeats, and their ratio.
 """
 
+from __future__ import annotations
+
+from typing import Any
+
 import numpy as np
 
 from scenarios.rates import alternating_rates
@@ -25,7 +29,7 @@ def _make_original():
     return gym.make("CartPole-v1")
 
 
-def run(args):
+def run(args: Any) -> dict[str, Any]:
     """Measure and print the table; ``args.task`` is the scenario's Task, ``args.quick``
     runs fewer and shorter repeats.
 

@@ -1,6 +1,9 @@
 """``CartPole``: the cart-pole on pymunk as a Gymnasium environment, flying one of two tasks."""
 
+from __future__ import annotations
+
 import math
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
@@ -110,8 +113,9 @@ class CartPole(EpisodeEnv):
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": FPS}
 
-    def __init__(self, render_mode=None, *, task="balance", goal=None, start_noise=1.0,
-                 x_limit=X_LIMIT, max_steps=None):
+    def __init__(self, render_mode: str | None = None, *, task: str = "balance",
+                 goal: float | None = None, start_noise: float = 1.0,
+                 x_limit: float | None = X_LIMIT, max_steps: int | None = None) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ArgumentError(
                 f"render_mode must be None, 'human' or 'rgb_array', got {render_mode!r}")
@@ -148,7 +152,8 @@ class CartPole(EpisodeEnv):
         self.force = 0.0
 
     # -- episode ---------------------------------------------------------------------------
-    def reset(self, *, seed=None, options=None):
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode; see the class docstring.
 
         Parameters
@@ -213,7 +218,7 @@ class CartPole(EpisodeEnv):
                                     f"must be in {lo}{-bound:.4g}, {bound:.4g}{hi}")
         return state
 
-    def step(self, action):
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Advance one step of 0.02 s.
 
         Parameters

@@ -46,7 +46,10 @@ is off by up to half the speed the impact took away; :attr:`CartPolePhysics.at_s
 when a stop acted.
 """
 
+from __future__ import annotations
+
 import math
+from typing import Any
 
 import pymunk
 
@@ -100,7 +103,7 @@ class CartPolePhysics:
         An end stop acted on the cart in the last step (or the start lies at a stop).
     """
 
-    def __init__(self, substeps=SUBSTEPS, iterations=ITERATIONS):
+    def __init__(self, substeps: int = SUBSTEPS, iterations: int = ITERATIONS) -> None:
         check_scalar(substeps, "substeps", low=2, high=MAX_SUBSTEPS, integer=True)
         check_scalar(iterations, "iterations", low=1, high=MAX_ITERATIONS, integer=True)
         self.substeps = int(substeps)
@@ -112,7 +115,7 @@ class CartPolePhysics:
         self.pole = pymunk.Body(POLE_MASS, POLE_MOMENT)
         space.add(self.cart, self.pole)
         self.space = space
-        self.joints = []
+        self.joints: list[Any] = []
         self.state = (0.0, 0.0, 0.0, 0.0)
         self.at_stop = False
         self._force = 0.0           # N, the last step's force
@@ -144,7 +147,7 @@ class CartPolePhysics:
         return (self.cart.position.x, self.cart.velocity.x, -self.pole.angle,
                 -self.pole.angular_velocity)
 
-    def reset(self, state):
+    def reset(self, state: Any) -> None:
         """Put the cart-pole at ``state`` (see :attr:`state`), with no force applied before.
 
         Parameters
@@ -165,7 +168,7 @@ class CartPolePhysics:
         self.state = (x, x_dot, theta, theta_dot)
         self.at_stop = abs(x) >= STOP_X
 
-    def step(self, force):
+    def step(self, force: float) -> tuple[float, float, float, float]:
         """Push the cart with ``force`` (N, along +x) for one step of ``DT``.
 
         Returns

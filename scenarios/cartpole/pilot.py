@@ -6,6 +6,8 @@ Both are functions of the state alone (no memory), vectorised over a batch of st
 (:class:`mpc_koopman.pilots.Squad`).
 """
 
+from __future__ import annotations
+
 import numpy as np
 import scipy.linalg
 
@@ -29,7 +31,7 @@ _ML = POLE_MASS * POLE_HALF_LENGTH
 _J = 4.0 / 3.0 * POLE_MASS * POLE_HALF_LENGTH**2
 
 
-def linearised(dt=DT):
+def linearised(dt: float = DT) -> tuple[np.ndarray, np.ndarray]:
     """Florian's cart-pole equations linearised at upright and rest, held input over ``dt``.
 
     With ``L = l (4/3 - m / M)``: ``theta_ddot = (g theta - F / M) / L`` and
@@ -80,12 +82,14 @@ class BalancePilot:
     (1,)
     """
 
-    def __init__(self, goal=GOAL_X, reach=0.5, q=(1.0, 1.0, 1.0, 1.0), r=10.0):
+    def __init__(self, goal: float = GOAL_X, reach: float = 0.5,
+                 q: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0),
+                 r: float = 10.0) -> None:
         self.goal, self.reach = float(goal), float(reach)
         A, B = linearised()
         self.K = lqr(A, B, np.diag(q), np.array([[r]]))[0][0]   # (4,)
 
-    def __call__(self, x):
+    def __call__(self, x: np.ndarray) -> np.ndarray:
         """Input ``[u]`` for state ``x``: (1,) for x (4,), or (k, 1) for a batch (k, 4)."""
         x = np.asarray(x, dtype=float)
         K = self.K
@@ -125,12 +129,13 @@ class SwingUpPilot:
     (1,)
     """
 
-    def __init__(self, goal=0.0, catch=0.5, k=5.0, pump=0.8, kx=0.5, kv=0.3):
+    def __init__(self, goal: float = 0.0, catch: float = 0.5, k: float = 5.0, pump: float = 0.8,
+                 kx: float = 0.5, kv: float = 0.3) -> None:
         self.goal, self.catch, self.k, self.pump = float(goal), catch, k, pump
         self.kx, self.kv = kx, kv
         self.balance = BalancePilot(goal)
 
-    def __call__(self, x):
+    def __call__(self, x: np.ndarray) -> np.ndarray:
         """Input ``[u]`` for state ``x``: (1,) for x (4,), or (k, 1) for a batch (k, 4)."""
         x = np.asarray(x, dtype=float)
         px, v, w = x[..., 0], x[..., 1], x[..., 3]

@@ -9,7 +9,10 @@ window, the frame rate and the frame). Works headless (``SDL_VIDEODRIVER=dummy``
 ``"rgb_array"``; ``"human"`` opens a window.
 """
 
+from __future__ import annotations
+
 import math
+from typing import Any
 
 from scenarios import render
 from scenarios.cartpole.constants import (
@@ -37,7 +40,7 @@ AXLE = (129, 132, 203)
 _STOP_W, _STOP_H = 0.08, 0.3       # m, the buffers' blocks
 
 
-def to_pixels(x, y, scale=1.0):
+def to_pixels(x: float, y: float, scale: float = 1.0) -> tuple[float, float]:
     """Screen pixel ``(column, row)`` of world point ``(x, y)`` m at ``scale`` times the
     default size: x along the rail from its centre, y up from the rail; row 0 is the top."""
     return (VIEWPORT_W_PX / 2 + x * SCALE) * scale, (RAIL_Y_PX - y * SCALE) * scale
@@ -50,7 +53,7 @@ def _rect(x0, y0, x1, y1, scale):
     return pygame.Rect(round(left), round(top), round(right - left), round(bottom - top))
 
 
-def draw(surface, env, scale=1.0):
+def draw(surface: Any, env: Any, scale: float = 1.0) -> None:
     """Paint ``env``'s scene (a :class:`~scenarios.cartpole.CartPole`) on ``surface``, a
     pygame Surface of at least ``(600, 400)`` times ``scale`` pixels, from its top-left
     corner.
@@ -107,7 +110,7 @@ class Renderer(render.Renderer):
     VIEWPORT = (VIEWPORT_W_PX, VIEWPORT_H_PX)
     CAPTION = "mpc-koopman cart-pole"
 
-    def draw(self, surface, scale=1.0):
+    def draw(self, surface: Any, scale: float = 1.0) -> None:
         """The hook: paint the current scene on ``surface`` at ``scale``; None (the whole
         scene may have changed)."""
         draw(surface, self.env, scale)

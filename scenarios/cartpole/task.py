@@ -1,5 +1,7 @@
 """The cart-pole's two tasks as the toolkit's :class:`mpc_koopman.core.task.Task`."""
 
+from __future__ import annotations
+
 import functools
 import math
 
@@ -30,7 +32,7 @@ _SOLVER_COMPARE = {
 }
 
 
-def make_task(kind="balance", goal=None):
+def make_task(kind: str = "balance", goal: float | None = None) -> Task:
     """A cart-pole task: ``"balance"`` (balance and move) or ``"swing-up"``.
 
     Parameters

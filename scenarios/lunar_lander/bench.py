@@ -11,7 +11,10 @@ median rate over the rounds, and the median over the rounds of each rate over th
 in the same round (the machine's speed drifts from one second to the next).
 """
 
+from __future__ import annotations
+
 import functools
+from typing import Any
 
 import numpy as np
 
@@ -34,7 +37,7 @@ def _make_original():
     return gym.make("LunarLanderContinuous-v3")
 
 
-def run(args):
+def run(args: Any) -> dict[str, Any]:
     """Measure and print the table; ``args.quick`` runs fewer and shorter rounds.
 
     Returns
@@ -52,12 +55,13 @@ def run(args):
     except Exception:  # gymnasium raises DependencyNotInstalled without box2d
         have_box2d = False
     action = np.array(ACTION)
-    runs = {"box2d": (_make_original, n_steps, 0)} if have_box2d else {}
+    runs: dict[Any, tuple[Any, int, int]] = (
+        {"box2d": (_make_original, n_steps, 0)} if have_box2d else {})
     runs["ours"] = (LunarLander, n_steps, 0)
     for k in VECTOR_SIZES:   # (k = 1: fewer steps, each costs the vector's whole overhead)
         runs[k] = (functools.partial(LunarLanderVector, k), n_steps // (4 if k == 1 else 1),
                    calls)
-    rates = {name: [] for name in runs}
+    rates: dict[Any, list[float]] = {name: [] for name in runs}
     for _ in range(repeats):
         for name, (make, steps, at_least) in runs.items():
             rates[name].append(steps_per_second(make, action, steps, vector_steps=at_least))
@@ -76,7 +80,7 @@ def run(args):
                          for k in sorted(VECTOR_SIZES)}}
 
     print(f"{'simulator':<40} {'steps/s':>10} {'x Box2D':>8}")
-    rows = [("pymunk lander (ours)", "ours")]
+    rows: list[tuple[str, Any]] = [("pymunk lander (ours)", "ours")]
     rows += [(f"pymunk vector, k = {k} (per lander)", k) for k in sorted(VECTOR_SIZES)]
     rows += [("Box2D LunarLanderContinuous-v3", "box2d")] if have_box2d else []
     for label, name in rows:

@@ -5,6 +5,8 @@ only for ``|u_rot| > 0.5``, on the side ``sign(u_rot)``, at 50 % to 100 % power.
 clipped to [-1, 1] first, as the original does.
 """
 
+from __future__ import annotations
+
 import numpy as np
 
 from scenarios.lunar_lander.constants import MAIN_DEAD_HIGH, SIDE_DEAD
@@ -12,7 +14,7 @@ from scenarios.lunar_lander.constants import MAIN_DEAD_HIGH, SIDE_DEAD
 __all__ = ["engine_powers", "main_power", "side_power"]
 
 
-def main_power(u_main):
+def main_power(u_main: float) -> float:
     """Main engine power for a main input.
 
     Parameters
@@ -30,7 +32,7 @@ def main_power(u_main):
     return 0.0
 
 
-def side_power(u_rot):
+def side_power(u_rot: float) -> float:
     """Signed side engine power for a rotation input.
 
     Parameters
@@ -53,7 +55,7 @@ def side_power(u_rot):
 
 
 
-def engine_powers(actions):
+def engine_powers(actions: np.ndarray) -> np.ndarray:
     """:func:`main_power` and :func:`side_power` of rows of actions, the same values to the
     bit.
 

@@ -1,7 +1,10 @@
 """``LunarLander``: the classic lander as a Gymnasium environment on pymunk, flying the paper's
 task."""
 
+from __future__ import annotations
+
 import math
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
@@ -49,7 +52,7 @@ _DISPERSION_BLOCK = 1024         # dispersion uniforms drawn at a time (two per 
 _STATE_NAMES = ("x", "y", "theta", "vx", "vy", "omega")
 
 
-def gust(k):
+def gust(k: int) -> float:
     """The original's wind (and turbulence) profile at step index ``k`` (int): in (-1, 1),
     ``tanh(sin(2 c k) + sin(pi c k))`` with ``c = 0.01``, never periodic in ``k``."""
     return math.tanh(math.sin(0.02 * k) + math.sin(0.01 * math.pi * k))
@@ -149,11 +152,13 @@ class LunarLander(EpisodeEnv):
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": FPS}
 
-    def __init__(self, render_mode=None, *, dispersion=1.0, initial_push=1.0, start_noise=1.0,
-                 wind=0.0, turbulence=0.0, goal=GOAL, goal_radius=GOAL_RADIUS,
-                 max_steps=MAX_STEPS, success_dist=SUCCESS_DIST, success_vx=SUCCESS_VX,
-                 success_vy=SUCCESS_VY, success_omega=SUCCESS_OMEGA, crash_on=CONTACTS,
-                 iterations=ITERATIONS):
+    def __init__(self, render_mode: str | None = None, *, dispersion: float = 1.0,
+                 initial_push: float = 1.0, start_noise: float = 1.0, wind: float = 0.0,
+                 turbulence: float = 0.0, goal: Any = GOAL, goal_radius: float = GOAL_RADIUS,
+                 max_steps: int = MAX_STEPS, success_dist: float = SUCCESS_DIST,
+                 success_vx: float = SUCCESS_VX, success_vy: float = SUCCESS_VY,
+                 success_omega: float = SUCCESS_OMEGA, crash_on: Any = CONTACTS,
+                 iterations: int = ITERATIONS) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ArgumentError(
                 f"render_mode must be None, 'human' or 'rgb_array', got {render_mode!r}")
@@ -194,12 +199,13 @@ class LunarLander(EpisodeEnv):
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float64)
         self.observation_space = spaces.Box(-np.inf, np.inf, (6,), np.float64)
         self.physics = LanderPhysics(iterations)
-        self.terrain = None
-        self._dispersion = []
+        self.terrain: tuple[np.ndarray, np.ndarray] | None = None
+        self._dispersion: list[float] = []
         self._wind_idx = self._torque_idx = 0
 
     # -- episode ---------------------------------------------------------------------------
-    def reset(self, *, seed=None, options=None):
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode; see the class docstring.
 
         Parameters
@@ -296,7 +302,7 @@ class LunarLander(EpisodeEnv):
                     f"options['state'][{i}] ({_STATE_NAMES[i]}) == {value}, must be {want}")
         return state
 
-    def step(self, action):
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Advance one physics step of 0.02 s.
 
         Parameters

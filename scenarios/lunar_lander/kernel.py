@@ -9,9 +9,13 @@ as LanderPhysics.step does: numpy's own sin, cos and hypot may differ from the C
 the last bit (its SIMD sin and cos on some processors; its hypot everywhere).
 """
 
+from __future__ import annotations
+
 import functools
 import math
 import operator
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pymunk
@@ -31,13 +35,16 @@ from scenarios.lunar_lander.constants import (
 __all__ = ["Spaces", "batch_iterators", "engine_forces", "libm", "states_ahead"]
 
 
-def libm(f, *args):
+def libm(f: Callable[..., float], *args: np.ndarray) -> np.ndarray:
     """``f`` (a function of ``math``) of each entry of the float arrays ``args`` (n,): the
     C library's result, as for a Python float. Returns ndarray (n,)."""
     return np.fromiter(map(f, *(a.tolist() for a in args)), float, len(args[0]))
 
 
-def engine_forces(trig, cog, main, side, d0, d1, gusts=None):
+def engine_forces(trig: np.ndarray, cog: float, main: np.ndarray, side: np.ndarray,
+                  d0: np.ndarray, d1: np.ndarray,
+                  gusts: tuple[np.ndarray, np.ndarray] | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
     """The force and torque on each hull for one step: the engines' impulses over DT (as
     LanderPhysics.step computes them), plus wind and turbulence.
 
@@ -123,7 +130,7 @@ class Spaces:
         Use the batch iterators if this pymunk has them (True), or the setters and getters.
     """
 
-    def __init__(self, physics, batch=True):
+    def __init__(self, physics: list[Any], batch: bool = True) -> None:
         self.spaces = [p.space._space for p in physics]
         self.hulls = [p.hull._body for p in physics]
         self._batch = batch_iterators() if batch else None
@@ -133,7 +140,7 @@ class Spaces:
             self._write = self._batch.writer(self._written)
             self._read = self._batch.reader(len(physics) * bodies)
 
-    def step(self, landers, force, tq):
+    def step(self, landers: list[int] | None, force: np.ndarray, tq: np.ndarray) -> np.ndarray:
         """Apply each hull's force and torque and advance its space by DT.
 
         Where LanderPhysics.step sets no force or torque (no engine fires, no wind), they
@@ -158,8 +165,8 @@ class Spaces:
         """
         spaces = self.spaces if landers is None else [self.spaces[i] for i in landers]
         if self._batch is None:
-            hulls = self.hulls if landers is None else [self.hulls[i] for i in landers]
-            return _step_with_getters(spaces, hulls, force, tq)
+            bodies = self.hulls if landers is None else [self.hulls[i] for i in landers]
+            return _step_with_getters(spaces, bodies, force, tq)
         k = len(spaces)
         hulls = self._written[:k, 0]                   # the records of the hulls, in order
         fx, fy, t = self._batch.force_columns
@@ -278,7 +285,8 @@ def batch_iterators():
     return batch
 
 
-def states_ahead(hulls, cog, before):
+def states_ahead(hulls: np.ndarray, cog: float,
+                 before: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The states LanderPhysics.step reports, one position update ahead of Chipmunk's
     bodies (see :mod:`~scenarios.lunar_lander.physics`), from :meth:`Spaces.step`'s hulls.
 

@@ -34,7 +34,10 @@ Where pymunk (Chipmunk 7) differs from the original's Box2D, and what this modul
   centre-of-mass velocity, as in Box2D, so the hull's state reads the same.
 """
 
+from __future__ import annotations
+
 import math
+from typing import Any
 
 import numpy as np
 import pymunk
@@ -89,7 +92,7 @@ def _leg_poses(x, y, th):
     return poses
 
 
-def outline(x, y, th):
+def outline(x: float, y: float, th: float) -> list[np.ndarray]:
     """The lander's shapes as placed at a start: hull origin at ``(x, y)`` m, angle ``th`` rad,
     legs hinged at rest.
 
@@ -140,7 +143,7 @@ class LanderPhysics:
         point (m), impulse on the hull (N s) and power in (0.5, 1]; used by the renderer.
     """
 
-    def __init__(self, iterations=ITERATIONS):
+    def __init__(self, iterations: int = ITERATIONS) -> None:
         space = pymunk.Space()
         space.iterations = iterations
         space.gravity = (0.0, GRAVITY)
@@ -170,7 +173,7 @@ class LanderPhysics:
             legs.append(leg)
             self._shapes.append(shape)
         self.legs = tuple(legs)
-        self.joints = []
+        self.joints: list[Any] = []
 
         # Placeholder segments; reset() moves them onto the episode's terrain.
         self.ground = []
@@ -191,8 +194,8 @@ class LanderPhysics:
         self.cog = float(hull.center_of_gravity.y)  # m above the origin (x is 0 by symmetry)
         self.hull_contact = False
         self.leg_contacts = [0, 0]
-        self.on_contact = None
-        self.flames = []
+        self.on_contact: Any = None
+        self.flames: list[tuple[float, float, float, float, float]] = []
         self.state = (0.0,) * 6
 
     def _add_joints(self):
@@ -230,7 +233,7 @@ class LanderPhysics:
             if self.on_contact is not None:
                 self.on_contact()
 
-    def reset(self, xs, ys, state):
+    def reset(self, xs: np.ndarray, ys: np.ndarray, state: Any) -> None:
         """Lay the terrain and put the lander at a state, its legs at rest.
 
         Parameters
@@ -261,7 +264,7 @@ class LanderPhysics:
         self._place(state)
         self.space.add(*self.ground, *self._shapes)
 
-    def set_state(self, state):
+    def set_state(self, state: Any) -> None:
         """Put the hull at ``state`` (see :attr:`state`) and the legs hinged at rest on it.
 
         The bodies are placed one position update behind the state, as :meth:`step` keeps them.
@@ -292,7 +295,8 @@ class LanderPhysics:
             body.angular_velocity = w
         self.state = (x, y, th, vx, vy, w)
 
-    def step(self, main, side, d0=0.0, d1=0.0, force_x=0.0, torque=0.0):
+    def step(self, main: float, side: float, d0: float = 0.0, d1: float = 0.0,
+             force_x: float = 0.0, torque: float = 0.0) -> tuple[float, ...]:
         """Fire the engines, apply wind, advance one step of DT under gravity.
 
         Parameters

@@ -1,5 +1,7 @@
 """A heuristic PD pilot that flies the lander to a goal and holds it there."""
 
+from __future__ import annotations
+
 import numpy as np
 
 from scenarios.lunar_lander.constants import GOAL, GRAVITY, MAIN_ENGINE_POWER, MAIN_ENGINE_Y
@@ -37,13 +39,14 @@ class Pilot:
     >>> u = Pilot()(np.array([10.0, 13.3, 0.0, 0.0, 0.0, 0.0]))   # ndarray, (2,)
     """
 
-    def __init__(self, goal=GOAL, kx=0.6, kvx=1.2, ky=1.5, kvy=2.0, k_theta=8.0, k_omega=3.0,
-                 max_tilt=0.3):
+    def __init__(self, goal: tuple[float, float] = GOAL, kx: float = 0.6, kvx: float = 1.2,
+                 ky: float = 1.5, kvy: float = 2.0, k_theta: float = 8.0, k_omega: float = 3.0,
+                 max_tilt: float = 0.3) -> None:
         self.goal = (float(goal[0]), float(goal[1]))
         self.kx, self.kvx, self.ky, self.kvy = kx, kvx, ky, kvy
         self.k_theta, self.k_omega, self.max_tilt = k_theta, k_omega, max_tilt
 
-    def __call__(self, x):
+    def __call__(self, x: np.ndarray) -> np.ndarray:
         """Input ``[u_main, u_rot]`` for state ``x``: (2,) for x (6,), or (k, 2) for a batch
         of states (k, 6) (the synthetic participants fly many trials at once)."""
         x = np.asarray(x, dtype=float)

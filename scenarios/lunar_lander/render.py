@@ -25,7 +25,10 @@ The window, the frame rate and ``render()``'s frame are the shared skeleton's
 ``"rgb_array"``; ``"human"`` opens a window.
 """
 
+from __future__ import annotations
+
 import math
+from typing import Any
 
 import numpy as np
 from gymnasium.error import ResetNeeded
@@ -59,7 +62,7 @@ EXHAUST_SPEED = 6.0        # m/s, exhaust speed relative to the nozzle at full p
 TTL_PER_STEP = 0.04        # particle life lost per step (a particle starts with its power)
 
 
-def to_pixels(x, y, scale=1.0):
+def to_pixels(x: float, y: float, scale: float = 1.0) -> tuple[float, float]:
     """Screen pixel ``(column, row)`` of world point ``(x, y)`` m at ``scale`` times the
     original's 30 px/m; row 0 is the top."""
     px = SCALE * scale
@@ -86,19 +89,20 @@ class Renderer(render.Renderer):
     VIEWPORT = (VIEWPORT_W_PX, VIEWPORT_H_PX)
     CAPTION = "mpc-koopman lunar lander"
 
-    def __init__(self, env, mode, fps):
+    def __init__(self, env: Any, mode: str, fps: int) -> None:
         super().__init__(env, mode, fps)
-        self.particles = []        # [x, y, vx, vy, ttl]
-        self._static = None        # (scale, Surface) of this episode's fixed parts
-        self._moving = None        # Rect of the exhaust and the lander at the last draw
+        self.particles: list[list[float]] = []   # [x, y, vx, vy, ttl]
+        self._static: Any = None   # (scale, Surface) of this episode's fixed parts
+        self._moving: Any = None   # Rect of the exhaust and the lander at the last draw
 
-    def clear(self):
+    def clear(self) -> None:
         """Forget the last episode: its exhaust and its fixed parts (a new terrain)."""
         self.particles = []
         self._static = None
         self._moving = None
 
-    def emit(self, flames, state):
+    def emit(self, flames: list[tuple[float, float, float, float, float]],
+             state: tuple[float, ...]) -> None:
         """Advance the exhaust by one step and add this step's.
 
         Parameters
@@ -121,7 +125,7 @@ class Renderer(render.Renderer):
             self.particles.append([px, py, state[3] - jx * speed, state[4] - jy * speed, power])
 
     # -- the hook (size: the skeleton's, 600 x 400 px at scale 1) ---------------------------
-    def draw(self, surface, scale=1.0):
+    def draw(self, surface: Any, scale: float = 1.0) -> list[Any] | None:
         """Draw the environment's current scene onto ``surface``, top-left at (0, 0).
 
         Parameters

@@ -1,5 +1,7 @@
 """The paper's task on the lander, as the toolkit's :class:`mpc_koopman.core.task.Task`."""
 
+from __future__ import annotations
+
 import functools
 
 import numpy as np
@@ -20,7 +22,7 @@ SAFE_X, SAFE_TILT, SAFE_SPIN = (0.5, W - 0.5), 0.6, 1.5
 SAFE_DESCENT, SAFE_DESCENT_SLOPE = 1.0, 0.8
 
 
-def safe_set():
+def safe_set() -> tuple[np.ndarray, np.ndarray]:
     """The lander's safe set ``H x <= h`` for the minimal-intervention gates: inside the
     screen (x in [0.5, 19.5] m, y <= H), |theta| <= 0.6 rad, |omega| <= 1.5 rad/s, and
     descending no faster than 1 m/s + 0.8 m/s per metre above the pad (y = H / 4):
@@ -46,7 +48,7 @@ def safe_set():
     return np.array(rows), np.array(h)
 
 
-def make_task(goal=GOAL):
+def make_task(goal: tuple[float, float] = GOAL) -> Task:
     """The paper's task: reach the goal circle and hold, from the top of the screen.
 
     Parameters

@@ -1,5 +1,7 @@
 """The lander's terrain: a jagged line of CHUNKS points with a flat helipad in the middle."""
 
+from __future__ import annotations
+
 import numpy as np
 
 from scenarios.lunar_lander.constants import CHUNKS, HELIPAD_Y, H, W
@@ -7,7 +9,7 @@ from scenarios.lunar_lander.constants import CHUNKS, HELIPAD_Y, H, W
 __all__ = ["clearance", "terrain"]
 
 
-def terrain(rng):
+def terrain(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """Draw a terrain line as the original does.
 
     ``CHUNKS + 1`` heights ~ U(0, H/2) are drawn, the five around the pad set to
@@ -33,7 +35,7 @@ def terrain(rng):
     return xs, ys
 
 
-def clearance(polygons, xs, ys):
+def clearance(polygons: list[np.ndarray], xs: np.ndarray, ys: np.ndarray) -> float:
     """The least height of convex polygons above a terrain line; negative: that deep below.
 
     Exact for a piecewise-linear line: on each of its pieces the height above it is linear,

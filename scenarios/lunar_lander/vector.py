@@ -19,9 +19,12 @@ from their flight alone by up to 0.1 (m, m/s). Collision categories would also a
 32 landers with terrains of their own.
 """
 
+from __future__ import annotations
+
 import functools
 import math
 import numbers
+from typing import Any
 
 import numpy as np
 from gymnasium.error import ClosedEnvironmentError, ResetNeeded
@@ -112,8 +115,8 @@ class LunarLanderVector(VectorEnv):
         parameter (LunarLander's message).
     """
 
-    def __init__(self, num_envs=1, *, autoreset_mode=AutoresetMode.NEXT_STEP, render_mode=None,
-                 **kwargs):
+    def __init__(self, num_envs: int = 1, *, autoreset_mode: Any = AutoresetMode.NEXT_STEP,
+                 render_mode: str | None = None, **kwargs: Any) -> None:
         check_scalar(num_envs, "num_envs", low=1, high=MAX_NUM_ENVS, integer=True)
         try:
             mode = AutoresetMode(autoreset_mode)
@@ -136,8 +139,8 @@ class LunarLanderVector(VectorEnv):
         self.action_space = batch_space(first.action_space, n)
 
         self._physics = [lander.physics for lander in self._landers]
-        self._spaces = Spaces(self._physics)
-        self._touched = []                         # landers whose contacts changed
+        self._spaces: Spaces | None = Spaces(self._physics)
+        self._touched: list[int] = []              # landers whose contacts changed
         for i, physics in enumerate(self._physics):
             physics.on_contact = functools.partial(self._touched.append, i)
         self._cog = first.physics.cog
@@ -160,7 +163,8 @@ class LunarLanderVector(VectorEnv):
         self._started = False                      # reset() has been called
 
     # -- reset ------------------------------------------------------------------------------
-    def reset(self, *, seed=None, options=None):
+    def reset(self, *, seed: Any = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Start episodes; see the class docstring.
 
         Returns
@@ -247,7 +251,8 @@ class LunarLanderVector(VectorEnv):
         self._gusts[i] = lander._wind_idx, lander._torque_idx
 
     # -- step -------------------------------------------------------------------------------
-    def step(self, actions):
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                          dict[str, Any]]:
         """Advance every lander in flight by one step; see the class docstring.
 
         Raises
@@ -374,11 +379,11 @@ class LunarLanderVector(VectorEnv):
         if self.closed:
             raise ClosedEnvironmentError("the vector environment is closed")
 
-    def close_extras(self, **kwargs):
+    def close_extras(self, **kwargs: Any) -> None:
         """Close the landers (:meth:`close` calls this once)."""
         for lander in self._landers:
             lander.close()
-        self._landers = self._physics = []
+        self._landers, self._physics = [], []
         self._spaces = None
 
     def __repr__(self):
