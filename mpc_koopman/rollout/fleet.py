@@ -28,7 +28,7 @@ import copy
 import json
 import warnings
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -104,7 +104,7 @@ class Flight:
     seed: int
     shared: object = None
     path: object = None
-    meta: dict = field(default=None)
+    meta: dict | None = None
 
     def __post_init__(self):
         if self.path is not None:
