@@ -6,6 +6,7 @@ import pytest
 
 from mpc_koopman import EDMD, MPC
 from mpc_koopman.benchmarks import van_der_pol
+from mpc_koopman.control.mpc import UnknownSolverError
 from mpc_koopman.control.mpc.ltv import RelinearizedMPC
 from mpc_koopman.core.errors import ArgumentError
 from tests.tolerances import NAMES, tol
@@ -55,15 +56,14 @@ def test_bad_options_are_refused():
                                                 np.ones((2, 1)), np.zeros(2)))
     with pytest.raises(ArgumentError, match="finite input box"):
         RelinearizedMPC(model, np.eye(2), np.eye(1), 5, -np.inf, 1.0)
-    with pytest.raises(ArgumentError, match="not installed"):
+    with pytest.raises(UnknownSolverError, match="'nosuch' is not available"):
         RelinearizedMPC(model, np.eye(2), np.eye(1), 5, -1.0, 1.0, solver="nosuch")
 
 
 def test_a_plan_the_model_diverges_on_gives_the_steady_input():
     """A model unstable over a long horizon: the condensed matrices overflow, NON_FINITE,
-    the steady input in the box, and the next call starts afresh. A state whose prediction
-    itself overflows raises NumericalError (the shared-control step falls back)."""
-    from mpc_koopman.core.errors import NumericalError
+    the steady input in the box, and the next call starts afresh. A state beyond the
+    engine's STATE_LIMIT is not handed to the solver: the fallback, STATE_LIMIT."""
     from solvers import Status
 
     rng = np.random.default_rng(2)
@@ -76,13 +76,14 @@ def test_a_plan_the_model_diverges_on_gives_the_steady_input():
     short = RelinearizedMPC(model, np.eye(2), np.eye(1), 5, -1.0, 1.0)
     short.control(np.array([0.1, 0.0]), np.zeros(2))
     assert short.status.ok
-    with pytest.raises(NumericalError):
-        short.control(np.array([1.7e308, 1.7e308]), np.zeros(2))
+    u = short.control(np.array([1.7e308, 1.7e308]), np.zeros(2))
+    assert short.status is Status.STATE_LIMIT and np.isfinite(u).all() and abs(u[0]) <= 1.0
 
 
 def test_a_plan_whose_predictions_leave_the_float_range_gives_the_steady_input():
     """A quadratic model whose prediction along the plan overflows after the first step
-    (the prediction raises, not the matrices): NON_FINITE and the steady input, no error."""
+    (the prediction raises, not the matrices): NON_FINITE and the steady input, no error
+    (from a state within the engine's STATE_LIMIT: beyond it no plan is tried)."""
     from solvers import Status
 
     rng = np.random.default_rng(3)
@@ -94,7 +95,7 @@ def test_a_plan_whose_predictions_leave_the_float_range_gives_the_steady_input()
         episodes.append((np.array(X), U))
     model = EDMD("poly:degree=2").fit(episodes)
     ctrl = RelinearizedMPC(model, np.eye(1), np.eye(1), 30, -1.0, 1.0)
-    u = ctrl.control(np.array([1e100]), np.zeros(1))
+    u = ctrl.control(np.array([1e7]), np.zeros(1))
     assert ctrl.status is Status.NON_FINITE and ctrl.u_plan is None
     assert np.isfinite(u).all() and abs(u[0]) <= 1.0
 

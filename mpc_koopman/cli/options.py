@@ -7,6 +7,7 @@ import os
 import tempfile
 from pathlib import Path
 
+from mpc_koopman.control.mpc.formulation import MAX_HORIZON
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.validation import check_name
 from mpc_koopman.shared.gates import HalfPlane
@@ -182,7 +183,7 @@ def add_control_options(p):
     g.add_argument("--solver", default="daqp", help="QP back end of the MPC (default %(default)s)")
     g.add_argument(
         "--horizon",
-        type=integer(1, 10_000),
+        type=integer(1, MAX_HORIZON),
         default=30,
         help="MPC horizon in steps (default %(default)s)",
     )

@@ -22,13 +22,25 @@ otherwise
   to the user's input, or, if none is safe, the one whose worst violation is smallest.
 """
 
+import time
+from typing import Any
+
 import numpy as np
 
 import solvers
 from mpc_koopman.control.mpc.condensed import prediction_matrices
+from mpc_koopman.control.mpc.engine import (
+    STATE_LIMIT,
+    check_time_budget,
+    install,
+    make_backend,
+    over_budget,
+)
+from mpc_koopman.control.mpc.formulation import check_horizon
 from mpc_koopman.core.errors import ArgumentError, DimensionError
 from mpc_koopman.core.validation import as_array, check_scalar
 from mpc_koopman.shared.gates import REGISTRY, Gate
+from solvers import Status
 
 __all__ = ["StateGate", "SafetyFilter", "SampledFilter", "check_safe_set", "hold_violation"]
 
@@ -64,7 +76,7 @@ class StateGate(Gate):
 
     def __init__(self, horizon=20, dead_low=None, dead_high=None, nu=None):
         super().__init__(dead_low, dead_high, nu)
-        self.horizon = int(check_scalar(horizon, "horizon", low=1, high=1000, integer=True))
+        self.horizon = check_horizon(horizon)
         self._bound = None
 
     def bind(self, model, safe_set, u_min, u_max):
@@ -103,6 +115,19 @@ class StateGate(Gate):
 
     agreement = __call__
 
+    def explain(self, u_user: np.ndarray, u_opt: np.ndarray, agree: np.ndarray,
+                u_applied: np.ndarray) -> np.ndarray:
+        """Per input (k, nu): ``"passed"`` where the applied value is the user's (a safe
+        input passes exactly), else ``"filtered"`` (the filter's safe input)."""
+        return np.where(u_applied == u_user, "passed", "filtered")
+
+    def decide(self, u_user: np.ndarray, u_opt: np.ndarray,
+               X: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(u_applied, decision)`` (k, nu) each for the states ``X`` (k, nx): :meth:`apply`
+        and :meth:`explain`."""
+        u, agree = self.apply(u_user, u_opt, X)
+        return u, self.explain(u_user, u_opt, agree, u)
+
     def apply(self, u_user, u_opt, X=None):
         """``(u_applied, agree)`` (k, nu) each for the states ``X`` (k, nx)."""
         if self._bound is None:
@@ -129,7 +154,11 @@ class StateGate(Gate):
 
 @REGISTRY.register("safety-filter")
 class SafetyFilter(StateGate):
-    """The QP safety filter (module docstring).
+    """The QP safety filter (module docstring), on the MPC engine's pieces: the prediction
+    matrices of the condensed form, one back end from
+    :func:`~mpc_koopman.control.mpc.engine.make_backend` set up at binding and updated per
+    filtered input, the time budget, and the fallback of a failed solve (the user's input
+    clipped to the box).
 
     Parameters
     ----------
@@ -141,21 +170,39 @@ class SafetyFilter(StateGate):
         Exact-penalty weight (> 0) of the state rows' slacks.
     solver : str
         A back end of :func:`solvers.available`.
+    time_budget : float, optional
+        Seconds per filtered input, finite, > 0: the back end's time limit, and an answer
+        that still takes longer is discarded (status ``TIME_LIMIT``, the fallback).
     dead_low, dead_high, nu :
         As for :class:`~mpc_koopman.shared.gates.Gate` (the agreement's signs).
+
+    Attributes
+    ----------
+    status : solvers.Status or None
+        Of the last filtered input (None before one): ``SOLVED`` or ``SOLVED_INACCURATE``,
+        or why the fallback acted (``STATE_LIMIT``: a state entry beyond
+        :data:`~mpc_koopman.control.mpc.STATE_LIMIT`, ``NON_FINITE``, the solver's status).
+    last_plan : ndarray (N, nu) or None
+        The plan of the last filtered input (None after a fallback).
+
+    Raises
+    ------
+    UnknownSolverError
+        ``solver`` is not installed (``solvers.SolverNotFound``).
     """
 
     name = "safety-filter"
 
-    def __init__(self, horizon=20, weight=1e-3, penalty=1e3, solver="daqp", dead_low=None,
-                 dead_high=None, nu=None):
+    def __init__(self, horizon: int = 20, weight: float = 1e-3, penalty: float = 1e3,
+                 solver: str = "daqp", time_budget: float | None = None,
+                 dead_low: Any = None, dead_high: Any = None, nu: int | None = None) -> None:
         super().__init__(horizon, dead_low, dead_high, nu)
         self.weight = float(check_scalar(weight, "weight", low=0.0))
         self.penalty = float(check_scalar(penalty, "penalty", low=0.0, low_inclusive=False))
-        if solver not in solvers.available():
-            raise ArgumentError(f"solver {solver!r} is not installed; available: "
-                                + ", ".join(solvers.available()))
+        self.time_budget = check_time_budget(time_budget)
+        make_backend(solver)  # (a solver not installed refused with the spec, before binding)
         self.solver = solver
+        self.status: Status | None = None
 
     def _prepare(self):
         b, N = self._bound, self.horizon
@@ -176,27 +223,38 @@ class SafetyFilter(StateGate):
         P[n_u:, n_u:] = 2e-6 * np.eye(n_s)  # (a tiny quadratic keeps the Hessian definite)
         A = np.hstack([self._G, -np.tile(np.eye(m), (N, 1))])
         self._n_u, self._n_s = n_u, n_s
-        lb = np.concatenate([np.tile(b["lo"], N), np.zeros(n_s)])
-        ub = np.concatenate([np.tile(b["hi"], N), np.full(n_s, solvers.INF)])
-        self._backend = solvers.get(self.solver)
-        self._backend.setup(P, np.zeros(n_u + n_s), A=A, l=np.full(N * m, -solvers.INF),
-                            u=self._h.copy(), lb=lb, ub=ub)
-        self.last_plan = None
+        self._lo, self._hi = np.tile(b["lo"], N), np.tile(b["hi"], N)
+        lb = np.concatenate([self._lo, np.zeros(n_s)])
+        ub = np.concatenate([self._hi, np.full(n_s, solvers.INF)])
+        self._backend = make_backend(self.solver, time_budget=self.time_budget)
+        install(self._backend, P, dict(q=np.zeros(n_u + n_s), l=np.full(N * m, -solvers.INF),
+                                       u=self._h.copy(), lb=lb, ub=ub), A=A)
+        self.last_plan, self.status = None, None
 
-    def filter(self, x, u_user):
+    def filter(self, x: np.ndarray, u_user: np.ndarray) -> np.ndarray:
+        t0 = time.perf_counter()
         b = self._bound
         target = np.tile(u_user, self.horizon)
         q = np.concatenate([-2.0 * self._w * target, np.full(self._n_s, self.penalty)])
-        upper = self._h - self._Hx @ x - self._Hd
-        if not (np.isfinite(q).all() and np.isfinite(upper).all()):
+        U = None
+        if not np.all(np.abs(x) <= STATE_LIMIT):  # (False for NaN too)
+            status = Status.STATE_LIMIT
+        else:
+            upper = self._h - self._Hx @ x - self._Hd
+            if not (np.isfinite(q).all() and np.isfinite(upper).all()):
+                status = Status.NON_FINITE
+            else:
+                install(self._backend, None, dict(q=q, u=upper))
+                res = self._backend.solve()
+                status = res.status
+                if status.ok:
+                    U = np.clip(res.x[: self._n_u], self._lo, self._hi)
+                    if over_budget(t0, self.time_budget):
+                        status, U = Status.TIME_LIMIT, None
+        self.status = status
+        if U is None:  # the fallback (never seen but for a state beyond the limit or a
+            self.last_plan = None  # budget: the QP is always feasible)
             return np.clip(u_user, b["lo"], b["hi"])
-        self._backend.update(q=q, u=upper)
-        res = self._backend.solve()
-        if not res.status.ok or not np.isfinite(res.x).all():
-            self.last_plan = None
-            return np.clip(u_user, b["lo"], b["hi"])  # (never seen: the QP is always feasible)
-        U = np.clip(res.x[: self._n_u], np.tile(b["lo"], self.horizon),
-                    np.tile(b["hi"], self.horizon))
         self.last_plan = U.reshape(self.horizon, -1)  # the plan of the last filtered input
         return U[: len(u_user)].copy()
 

@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from mpc_koopman.control.mpc.formulation import check_horizon
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.validation import check_scalar
 from mpc_koopman.pilots import Traits, fix_traits, population_spec
@@ -137,7 +138,7 @@ class StudyConfig:
     def __post_init__(self):
         for name in ("participants", "trials", "observed", "streak", "max_training", "general"):
             check_scalar(getattr(self, name), name, low=1, high=MAX_COUNT, integer=True)
-        check_scalar(self.horizon, "horizon", low=1, integer=True)
+        check_horizon(self.horizon)
         check_scalar(self.seed, "seed", low=0, high=2**63 - 1, integer=True)
         check_scalar(self.ridge, "ridge", low=0.0)
         check_scalar(self.forgetting, "forgetting", low=0.0, high=1.0, low_inclusive=False)

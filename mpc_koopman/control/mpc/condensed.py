@@ -21,21 +21,27 @@ When the unconstrained optimum v* = -(Kc e_0 + Kd d) meets every constraint it i
 solution, and the back end is not called (the shortcut).
 """
 
+from __future__ import annotations
+
 import copy
+from typing import Any
 
 import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
 
 import solvers
-from mpc_koopman.control.mpc.formulation import Formulation
+from mpc_koopman.control.mpc.engine import install
+from mpc_koopman.control.mpc.formulation import Formulation, MPCProblem
 from mpc_koopman.core.errors import NumericalError
 from solvers import Status
+from solvers.base import QPBackend
 
 __all__ = ["CondensedQP", "prediction_matrices"]
 
 
-def prediction_matrices(A, B, N):
+def prediction_matrices(A: np.ndarray, B: np.ndarray, N: int
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Sx (N*nx, nx), Su (N*nx, N*nu), Sd (N*nx, nx) with E = Sx e_0 + Su v + Sd d the
     states e_1..e_N of e_{t+1} = A e_t + B v_t + d; A (nx, nx), B (nx, nu)."""
     nx, nu = B.shape
@@ -47,7 +53,7 @@ def prediction_matrices(A, B, N):
     for k in range(N):  # the k-th block sub-diagonal, i - j = k
         i = np.arange(k, N)
         Su[i, :, i - k, :] = powers[k] @ B
-    Sd = np.vstack(np.cumsum(powers[:N], axis=0))
+    Sd = np.cumsum(powers[:N], axis=0).reshape(N * nx, nx)  # (the blocks stacked)
     return Sx, Su.reshape(N * nx, N * nu), Sd
 
 
@@ -60,15 +66,39 @@ class CondensedQP(Formulation):
     the bounded states ``Su_b`` (N*nb, N*nu), ``Sx_b``, ``Sd_b`` (N*nb, nx), as above."""
 
     name = "condensed"
+    z: Any  # the last solution (n,) or the shortcut's inputs (N*nu,), or None
+    e0: Any  # the state of the last update, less the reference (nx,)
+    l: Any  # the rows' bounds (m,), None without rows
+    u: Any
 
-    def __init__(self, problem, backend, shortcut=True):
+    def __init__(self, problem: MPCProblem, backend: QPBackend, shortcut: bool = True) -> None:
         p, N = problem, problem.N
         self.idx = p.bounded
         self.problem, self.backend, self.shortcut = p, backend, bool(shortcut)
         nx, nu = p.B.shape
         self.nx, self.nu, self.N = nx, nu, N
         with np.errstate(over="ignore", invalid="ignore"):  # (a model unstable over N: below)
-            self.Sx, self.Su, self.Sd = prediction_matrices(p.A, p.B, N)
+            Sx, Su, Sd = prediction_matrices(p.A, p.B, N)
+        self._condense(Sx, Su, Sd)
+        self.x_min, self.x_max = p.x_min[self.idx], p.x_max[self.idx]
+        self.soft = p.soft and len(self.idx) > 0
+        self.n_slack = N * len(self.idx) if self.soft and not self._soft_rows() else 0
+        # rows of v_0 and v_t - v_{t-1}, (N*nu, N*nu)
+        self._D = None if p.du_max is None else (sp.eye(N * nu, format="csc")
+                                                  - sp.eye(N * nu, k=-nu, format="csc"))
+        self._soft = None  # the soft rows handed to the back end (see _build)
+        self._build()
+        self.m = 0 if self.A_con is None else self.A_con.shape[0]
+        self.z = self.e0 = None
+
+    def _condense(self, Sx: np.ndarray, Su: np.ndarray, Sd: np.ndarray) -> None:
+        """The condensed cost, law and state rows of the predictions E = Sx e_0 + Su v + Sd d
+        (Sx, Sd (N*nx, nx or any), Su (N*nx, N*nu)): ``Hc``, ``F``, ``G``, ``Kc``, ``Kd``,
+        ``Su_b``, ``Sx_b``, ``Sd_b``; raises NumericalError when Hc is not positive definite
+        in floating point (predictions that overflow)."""
+        p, N, nx, nu = self.problem, self.N, self.nx, self.nu
+        self.Sx, self.Su, self.Sd = Sx, Su, Sd
+        with np.errstate(over="ignore", invalid="ignore"):  # (a model unstable over N: below)
             # Su' blockdiag(Q, .., Q, P), block-column by block-column (never formed itself)
             weights = np.stack([p.Q] * (N - 1) + [p.P])  # (N, nx, nx)
             Su3 = self.Su.reshape(N, nx, N * nu)
@@ -93,18 +123,8 @@ class CondensedQP(Formulation):
             ) from None
         self.Kc, self.Kd = scipy.linalg.cho_solve(cho, self.F), scipy.linalg.cho_solve(cho, self.G)
         self._minus_Kc = -self.Kc  # (np.dot and in-place ops: the shortcut's cost per step)
-        self.x_min, self.x_max = p.x_min[self.idx], p.x_max[self.idx]
         rows = (nx * np.arange(N)[:, None] + self.idx).ravel()  # of E: the bounded states
         self.Su_b, self.Sx_b, self.Sd_b = self.Su[rows], self.Sx[rows], self.Sd[rows]
-        self.soft = p.soft and len(self.idx) > 0
-        self.n_slack = N * len(self.idx) if self.soft and not self._soft_rows() else 0
-        # rows of v_0 and v_t - v_{t-1}, (N*nu, N*nu)
-        self._D = None if p.du_max is None else (sp.eye(N * nu, format="csc")
-                                                  - sp.eye(N * nu, k=-nu, format="csc"))
-        self._soft = None  # the soft rows handed to the back end (see _build)
-        self._build()
-        self.m = 0 if self.A_con is None else self.A_con.shape[0]
-        self.z = self.e0 = None
 
     def _soft_rows(self):
         """Whether soft state rows go to the back end as soft rows (else: slack variables)."""
@@ -184,9 +204,16 @@ class CondensedQP(Formulation):
         return E, np.maximum(0.0, np.maximum(self.x_min - X, X - self.x_max))
 
     # ---- the protocol --------------------------------------------------------------------
-    def set_reference(self, x_ref, u_ss):
+    def set_reference(self, x_ref: np.ndarray, u_ss: np.ndarray) -> None:
+        p = self.problem
+        self._reference(x_ref, u_ss, p.A @ x_ref + p.B @ u_ss + p.c - x_ref)
+        vectors = dict(q=self.q, l=self.l, u=self.u, lb=self.lb, ub=self.ub)
+        install(self.backend, self.H, vectors, A=self.A_con, soft=self._soft)
+
+    def _reference(self, x_ref: np.ndarray, u_ss: np.ndarray, d: np.ndarray) -> None:
+        """The vectors of the reference ``x_ref`` (nx,), its steady input ``u_ss`` (nu,) and
+        the offset ``d`` of the predictions (E's term Sd d), the state at e_0 = 0."""
         p, N = self.problem, self.N
-        d = p.A @ x_ref + p.B @ u_ss + p.c - x_ref
         self.x_ref, self.u_ss, self.d = x_ref, u_ss, d
         self.kd, self.Sd_d = self.Kd @ d, self.Sd @ d
         # the bounds of Su_b v + Sx_b e_0 (N*nb,)
@@ -197,13 +224,9 @@ class CondensedQP(Formulation):
         self._box0 = list(zip((p.u_min - u_ss).tolist(), (p.u_max - u_ss).tolist()))  # of v_0
         self.z, self._f = None, np.zeros(len(self._row_lo))
         self._step_vectors(np.zeros(self.nx))
-        vectors = dict(q=self.q, l=self.l, u=self.u, lb=self.lb, ub=self.ub)
-        if self.backend.n is None:
-            self.backend.setup(self.H, A=self.A_con, soft=self._soft, **vectors)
-        else:
-            self.backend.update(**vectors)
 
-    def update(self, x, u_prev=None, rate0=None):
+    def update(self, x: np.ndarray, u_prev: np.ndarray | None = None,
+               rate0: np.ndarray | None = None) -> None:
         self.e0 = e0 = x - self.x_ref
         if len(self.idx):
             self._f = self.Sx_b @ e0
@@ -211,7 +234,7 @@ class CondensedQP(Formulation):
             v_prev, k = u_prev - self.u_ss, self.m - self.N * self.nu
             self.l[k:k + self.nu], self.u[k:k + self.nu] = v_prev - rate0, v_prev + rate0
 
-    def solve(self):
+    def solve(self) -> tuple[Status, int]:
         if self.shortcut:
             v = np.dot(self._minus_Kc, self.e0)
             v -= self.kd
@@ -231,7 +254,7 @@ class CondensedQP(Formulation):
         self.z = res.x if res.status.ok else None
         return res.status, res.iterations
 
-    def vectors(self):
+    def vectors(self) -> dict[str, np.ndarray]:
         """The back end's vectors that change per step (``q``; ``l``, ``u`` with state or
         rate rows), at the state of the last :meth:`update`, set in place: formed only when
         the back end is called, not when the shortcut answers."""
@@ -240,15 +263,15 @@ class CondensedQP(Formulation):
             vectors["l"], vectors["u"] = self.l, self.u
         return vectors
 
-    def first_input(self):
+    def first_input(self) -> np.ndarray:
         return self.u_ss + self._inputs(self.z)[: self.nu]
 
-    def plan(self):
+    def plan(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         E, s = self._split(self.z)
         return (self.u_ss + self._inputs(self.z).reshape(self.N, self.nu),
                 self.x_ref + np.vstack([self.e0, E.reshape(self.N, self.nx)]), s)
 
-    def shift(self):
+    def shift(self) -> np.ndarray | None:
         """The inputs one step ahead (the last one repeated) and, with slack variables, the
         slacks (the last one 0); None without a solution, or when it is the shortcut's (v
         alone) in a QP with slack variables."""
@@ -261,14 +284,14 @@ class CondensedQP(Formulation):
             out[k:-nb], out[-nb:] = z[k + nb:], 0.0
         return out
 
-    def forget(self):
+    def forget(self) -> None:
         self.z = None
 
-    def reset(self):
+    def reset(self) -> None:
         self.forget()
         self.backend.reset()
 
-    def spawn(self):
+    def spawn(self) -> CondensedQP:
         other = copy.copy(self)  # (set_reference builds new vectors)
         other.backend = self.backend.spawn()
         return other

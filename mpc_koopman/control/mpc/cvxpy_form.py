@@ -3,10 +3,14 @@ Parameters for what changes between calls (DPP: a re-solve re-applies the cached
 map). It shares no code with the QP forms, an independent check of them.
 """
 
+from __future__ import annotations
+
 import cvxpy as cp
 import numpy as np
 
-from mpc_koopman.control.mpc.formulation import Formulation
+from mpc_koopman.control.mpc.formulation import Formulation, MPCProblem
+from solvers import Status
+from solvers.base import QPBackend
 
 __all__ = ["CvxpyFormulation"]
 
@@ -24,7 +28,7 @@ class CvxpyFormulation(Formulation):
 
     name = "cvxpy"
 
-    def __init__(self, problem, backend):
+    def __init__(self, problem: MPCProblem, backend: QPBackend) -> None:
         self.problem, self.backend, p = problem, backend, problem
         (nx, nu), N = p.B.shape, p.N
         X, U = cp.Variable((nx, N + 1)), cp.Variable((nu, N))
@@ -55,28 +59,30 @@ class CvxpyFormulation(Formulation):
         self.X, self.U = X, U
         self.cvxpy_problem = cp.Problem(cp.Minimize(cost), cons)
 
-    def set_reference(self, x_ref, u_ss):
+    def set_reference(self, x_ref: np.ndarray, u_ss: np.ndarray) -> None:
         self.x_ref.value, self.u_ss.value = x_ref, u_ss
 
-    def update(self, x, u_prev=None, rate0=None):
+    def update(self, x: np.ndarray, u_prev: np.ndarray | None = None,
+               rate0: np.ndarray | None = None) -> None:
         self.x0.value = x
         if self.problem.du_max is not None:
             self.u_prev.value, self.rate0.value = u_prev, rate0
 
-    def solve(self):
-        return self.backend.solve_problem(self.cvxpy_problem)
+    def solve(self) -> tuple[Status, int]:
+        status, iterations = self.backend.solve_problem(self.cvxpy_problem)
+        return status, iterations
 
-    def first_input(self):
-        return self.U.value[:, 0].copy()
+    def first_input(self) -> np.ndarray:
+        return np.array(self.U.value)[:, 0]
 
-    def plan(self):
-        s = np.zeros((self.problem.N, 0)) if self.S is None else self.S.value.T
-        return self.U.value.T, self.X.value.T, s
+    def plan(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        s = np.zeros((self.problem.N, 0)) if self.S is None else np.array(self.S.value).T
+        return np.array(self.U.value).T, np.array(self.X.value).T, s
 
-    def reset(self):
+    def reset(self) -> None:
         self.backend.reset()  # the next solve cold
 
     forget = reset
 
-    def spawn(self):
+    def spawn(self) -> CvxpyFormulation:
         return CvxpyFormulation(self.problem, self.backend.spawn())

@@ -1,30 +1,203 @@
-"""Re-linearised (time-varying) MPC on a nonlinear Koopman model.
+"""Re-linearised (time-varying) MPC on a nonlinear Koopman model: the ``"ltv"`` formulation
+of the MPC engine.
 
 At every call, the learned nonlinear map x+ = f(x, u) (a :class:`~mpc_koopman.KoopmanModel`
 on the joint state, any basis) is linearised along the previous plan, shifted by one step:
 the predicted states x_k under the plan's inputs u_k give A_k, B_k and c_k with
-x_{k+1} ~ A_k x_k + B_k u_k + c_k (exact at the plan, :meth:`KoopmanModel.linearize`). One
-condensed QP in the inputs U (N nu) follows, with the input box:
+x_{k+1} ~ A_k x_k + B_k u_k + c_k (exact at the plan, :meth:`KoopmanModel.linearize`). The
+predictions along the horizon are then affine in the inputs, E = Sx e_0 + Su v + w (e, v the
+deviations from the reference and its steady input), and the problem is the condensed QP
+of :class:`~mpc_koopman.control.mpc.condensed.CondensedQP` on those matrices: the input box,
+the optional soft or hard state box and rate limit, the cost
 
-    min  sum_k (x_k - x_ref)' Q (x_k - x_ref) + (u_k - u_ss)' R (u_k - u_ss),  k = 1..N
+    sum_k (x_k - x_ref)' Q (x_k - x_ref) + (u_k - u_ss)' R (u_k - u_ss),  k = 1..N
 
-(the last state's weight ``terminal``, Q by default), solved by a back end of :mod:`solvers`
-(set up anew each call: the matrices change). The first plan is the steady input held. A
-plan along which the model diverges (non-finite matrices) gives the steady input, status
-``Status.NON_FINITE``, and the next call starts again from the steady input.
+(the last state's weight ``terminal``, Q by default). The matrices change every call, so
+the one back end of the controller is set up again with them each call (the vectors alone
+change between calls of the fixed-matrix forms); it is warm-started from the shifted plan
+where it takes a primal guess. The first plan (and the one after a fallback) is the steady
+input held. A plan along which the model diverges (a prediction that leaves the float
+range, matrices that overflow) is status ``NON_FINITE`` and the engine's fallback.
 """
 
+from __future__ import annotations
+
+import copy
+from typing import Any
+
 import numpy as np
+import scipy.sparse as sp
 
 import solvers
+from mpc_koopman.control.mpc.condensed import CondensedQP
+from mpc_koopman.control.mpc.engine import (
+    MPCEngine,
+    check_fallback,
+    check_time_budget,
+    install,
+    make_backend,
+)
+from mpc_koopman.control.mpc.formulation import (
+    MPCProblem,
+    check_horizon,
+    check_size,
+    formulation_class,
+)
 from mpc_koopman.core.errors import ArgumentError, NumericalError
-from mpc_koopman.core.validation import as_array, check_box, check_scalar, check_symmetric_psd
+from mpc_koopman.core.validation import (
+    as_array,
+    as_vector,
+    check_box,
+    check_scalar,
+    check_symmetric_psd,
+)
+from solvers import Status
 
-__all__ = ["RelinearizedMPC"]
+__all__ = ["RelinearizedMPC", "TimeVaryingQP", "plan_matrices"]
 
 
-class RelinearizedMPC:
-    """``control(x, x_ref)``: the first input of the re-linearised plan (module docstring).
+def plan_matrices(model: Any, x: np.ndarray, plan: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The predictions of ``model`` (a KoopmanModel) from ``x`` (nx,) linearised along the
+    inputs ``plan`` (N, nu): Sx (N*nx, nx), Su (N*nx, N*nu), d (N*nx,) with the states
+    x_1..x_N ~ Sx x + Su U + d (U the plan's inputs stacked; exact at the plan).
+
+    Raises
+    ------
+    NumericalError
+        A prediction along the plan leaves the float range.
+    """
+    nx, (N, nu) = model.nx, plan.shape
+    Sx, Su, d = np.zeros((N, nx, nx)), np.zeros((N, nx, N, nu)), np.zeros((N, nx))
+    Phi, G, off, xk = np.eye(nx), np.zeros((nx, N, nu)), np.zeros(nx), x
+    Kx, jacobian = model.K_state.T, model.basis.jacobian
+    with np.errstate(over="ignore", invalid="ignore"):
+        for k in range(N):
+            # KoopmanModel.linearize at (xk, u_k), its arithmetic without the LinearModel it
+            # builds, and the prediction reused for the next state
+            J = Kx @ jacobian(np.concatenate([xk, plan[k]]))
+            A, B = J[:, :nx], J[:, nx:]
+            x_next = model.predict(xk, plan[k])
+            Phi, G = A @ Phi, np.einsum("ij,jkl->ikl", A, G)
+            off = A @ off + (x_next - A @ xk - B @ plan[k])
+            G[:, k, :] += B
+            Sx[k], Su[k], d[k] = Phi, G, off
+            xk = x_next
+    return Sx.reshape(N * nx, nx), Su.reshape(N * nx, N * nu), d.ravel()
+
+
+class TimeVaryingQP(CondensedQP):
+    """The condensed QP of ``problem`` with the predictions of ``model`` (a KoopmanModel)
+    relinearised along the shifted plan at every :meth:`solve` (module docstring), on
+    ``backend``, set up again per solve; ``problem.A``, ``B``, ``c`` are not used (the sizes,
+    weights, boxes and limits are). With ``shortcut`` the unconstrained optimum of the
+    linearised QP is taken when it meets every constraint."""
+
+    name = "ltv"
+    kind = "time-varying"
+    _plan: np.ndarray | None  # the inputs (N, nu) the next call is relinearised along
+    _x: Any  # the state of the last update (nx,)
+
+    def __init__(self, problem: MPCProblem, backend: solvers.base.QPBackend, model: Any,
+                 shortcut: bool = False) -> None:
+        p = problem
+        self.problem, self.backend, self.shortcut, self.model = p, backend, bool(shortcut), model
+        self.nx, self.nu = p.B.shape
+        self.N, self.idx = p.N, p.bounded
+        self.x_min, self.x_max = p.x_min[self.idx], p.x_max[self.idx]
+        self.soft = p.soft and len(self.idx) > 0
+        self.n_slack = p.N * len(self.idx) if self.soft and not self._soft_rows() else 0
+        self._D = None if p.du_max is None else (sp.eye(p.N * self.nu, format="csc")
+                                                  - sp.eye(p.N * self.nu, k=-self.nu,
+                                                           format="csc"))
+        self._soft = None
+        self.z = self.e0 = self._plan = self._x = None
+        self._rate: tuple[Any, Any] = (None, None)
+
+    # ---- the protocol --------------------------------------------------------------------
+    def set_reference(self, x_ref: np.ndarray, u_ss: np.ndarray) -> None:
+        self.x_ref, self.u_ss = x_ref, u_ss
+        self.forget()
+
+    def update(self, x: np.ndarray, u_prev: Any = None, rate0: Any = None) -> None:
+        self._x, self._rate = x, (u_prev, rate0)
+
+    def solve(self) -> tuple[Status, int]:
+        N, nu = self.N, self.nu
+        x, x_ref, u_ss = self._x, self.x_ref, self.u_ss
+        if self._plan is None:  # the steady input held, or the last plan shifted
+            plan = np.tile(u_ss, (N, 1))
+        else:
+            plan = np.vstack([self._plan[1:], self._plan[-1:]])
+        self.z = None
+        try:
+            Sx, Su, d = plan_matrices(self.model, x, plan)
+            with np.errstate(over="ignore", invalid="ignore"):
+                # in deviations: E = Sx e_0 + Su v + w
+                w = Sx @ x_ref + Su @ np.tile(u_ss, N) + d - np.tile(x_ref, N)
+            if not np.isfinite(w).all():
+                raise NumericalError("the plan's predictions overflow")
+            self._condense(Sx, Su, w[:, None])
+        except NumericalError:  # a plan the model diverges on
+            return Status.NON_FINITE, 0
+        self._build()
+        self.m = 0 if self.A_con is None else self.A_con.shape[0]
+        self._reference(x_ref, u_ss, np.ones(1))
+        CondensedQP.update(self, x, *self._rate)
+        if self.shortcut:
+            v = np.dot(self._minus_Kc, self.e0)
+            v -= self.kd
+            if self._feasible(v):
+                self.z = v
+                self._keep(v)
+                return Status.SOLVED, 0
+        backend = self.backend
+        self.vectors()
+        vectors = dict(q=self.q, l=self.l, u=self.u, lb=self.lb, ub=self.ub)
+        try:
+            install(backend, self.H, vectors, A=self.A_con, soft=self._soft, new_matrices=True)
+        except solvers.NonFiniteDataError:
+            return Status.NON_FINITE, 0
+        except solvers.SolverException:  # (e.g. a solver that refuses the matrices)
+            return Status.ERROR, 0
+        if backend.takes_primal_warm_start:  # the shifted plan, in deviations
+            guess = np.zeros(self.n)
+            guess[: N * nu] = (plan - u_ss).ravel()
+            backend.warm_start(x=guess)
+        res = backend.solve()
+        if res.status.ok:
+            self.z = res.x
+            self._keep(self._inputs(res.x))
+        return res.status, res.iterations
+
+    def _keep(self, v: np.ndarray) -> None:
+        """The plan the next call is relinearised along: the inputs of ``v`` in the box."""
+        p = self.problem
+        self._plan = np.clip(self.u_ss + v.reshape(self.N, self.nu), p.u_min, p.u_max)
+
+    def _soft_rows(self) -> bool:
+        return self.backend.takes_soft_rows
+
+    def forget(self) -> None:
+        self.z = self._plan = None
+
+    def reset(self) -> None:
+        self.forget()
+        if self.backend.n is not None:
+            self.backend.reset()
+
+    def spawn(self) -> TimeVaryingQP:
+        other = copy.copy(self)
+        # (a back end not yet set up holds no solver state: a copy of it is a fresh one)
+        other.backend = (self.backend.spawn() if self.backend.n is not None
+                         else copy.copy(self.backend))
+        other.forget()
+        return other
+
+
+class RelinearizedMPC(MPCEngine):
+    """``control(x, x_ref)``: the first input of the re-linearised plan (module docstring),
+    on the MPC engine (its fallback, statuses, time budget, state limit, box tolerance).
 
     Parameters
     ----------
@@ -32,20 +205,42 @@ class RelinearizedMPC:
     Q : array_like, (nx, nx)
     R : array_like, (nu, nu)
     horizon : int
+        In [1, :data:`~mpc_koopman.control.mpc.formulation.MAX_HORIZON`], its QP within
+        :func:`~mpc_koopman.control.mpc.check_size`'s limit.
     u_min, u_max : array_like, (nu,) or float
+        A finite input box.
     terminal : array_like, (nx, nx), optional
         Weight of the last predicted state (default Q).
     solver : str
+        A name of :func:`solvers.available`.
+    x_min, x_max, du_max, soft_state, slack_weight, time_budget, solver_options :
+        As for :class:`~mpc_koopman.control.mpc.MPC`.
+    fallback : controller, optional
+        With ``control(x, x_ref)``; default none: the steady input at the reference (the
+        model linearised there), clipped to the box.
+    shortcut : bool
+        Take the unconstrained optimum of the linearised QP when it meets every constraint.
+    form : "ltv"
+        A registered formulation of kind ``"time-varying"``.
 
     Attributes
     ----------
-    status : solvers.Status or None
-    u_plan : ndarray, (N, nu) or None
+    As :class:`~mpc_koopman.control.mpc.engine.MPCEngine` (``status``, ``u_plan``, ...).
+
+    Raises
+    ------
+    ArgumentError, DimensionError, TypeError, UnknownSolverError
+        As :class:`~mpc_koopman.control.mpc.MPC`, and an input box that is not finite.
     """
 
-    def __init__(self, model, Q, R, horizon, u_min, u_max, terminal=None, solver="daqp"):
+    def __init__(self, model: Any, Q: Any, R: Any, horizon: int, u_min: Any, u_max: Any,
+                 terminal: Any = None, solver: str = "daqp", x_min: Any = None,
+                 x_max: Any = None, du_max: Any = None, soft_state: bool = True,
+                 slack_weight: float = 1e3, time_budget: float | None = None,
+                 fallback: Any = None, shortcut: bool = False,
+                 solver_options: dict[str, Any] | None = None, form: str = "ltv") -> None:
         self.model, nx, nu = model, model.nx, model.nu
-        self.N = int(check_scalar(horizon, "horizon", low=1, high=1000, integer=True))
+        self.N = N = check_horizon(horizon)
         self.Q = check_symmetric_psd(as_array(Q, "Q", shape=(nx, nx)), "Q")
         self.R = check_symmetric_psd(as_array(R, "R", shape=(nu, nu)), "R", definite=True)
         P = self.Q if terminal is None else as_array(terminal, "terminal", shape=(nx, nx))
@@ -53,75 +248,38 @@ class RelinearizedMPC:
         self.u_min, self.u_max = check_box(u_min, u_max, "u", nu)
         if not (np.isfinite(self.u_min).all() and np.isfinite(self.u_max).all()):
             raise ArgumentError("the re-linearised MPC needs a finite input box")
-        if solver not in solvers.available():
-            raise ArgumentError(f"solver {solver!r} is not installed; available: "
-                                + ", ".join(solvers.available()))
-        self.solver = solver
-        self.status = self.u_plan = self._ref = None
+        x_lo, x_hi = check_box(-np.inf if x_min is None else x_min,
+                               np.inf if x_max is None else x_max, "x", nx)
+        self.x_min = None if x_min is None else x_lo
+        self.x_max = None if x_max is None else x_hi
+        n_bounded = int(np.count_nonzero(np.isfinite(x_lo) | np.isfinite(x_hi)))
+        self.du_max = None if du_max is None else as_vector(du_max, "du_max", nu)
+        if self.du_max is not None and np.any(self.du_max <= 0):
+            raise ArgumentError(f"du_max must be > 0, got {self.du_max}")
+        slack_weight = float(check_scalar(slack_weight, "slack_weight", low=0.0,
+                                          low_inclusive=False))
+        self.time_budget = time_budget = check_time_budget(time_budget)
+        check_fallback(fallback)
+        self.fallback, self.solver = fallback, solver
+        form_cls = formulation_class(form, kind="time-varying")
+        backend = make_backend(solver, solver_options, time_budget)
+        check_size(nx, nu, N, n_bounded=n_bounded, rate_limit=self.du_max is not None,
+                   soft=bool(soft_state), dense=backend.holds_dense, sparse=False,
+                   soft_rows=backend.takes_soft_rows)
+        self.form = form_cls.name
+        # the sizes, weights and limits; the matrices of each call come from the model
+        zeros = np.zeros((nx, nx)), np.zeros((nx, nu)), np.zeros(nx)
+        problem = MPCProblem(*zeros, self.Q, self.R, self.P, N, self.u_min, self.u_max,
+                             x_lo, x_hi, self.du_max, bool(soft_state), slack_weight)
+        self._set_box(nx, nu)
+        self._steady: tuple[np.ndarray, np.ndarray] | None = None
+        self._start(form_cls(problem, backend, model, bool(shortcut)))
 
-    def reset(self):
-        """Forget the plan (the next call starts from the steady input)."""
-        self.status = self.u_plan = None
-
-    def _steady(self, x_ref):
-        if self._ref is None or not np.array_equal(x_ref, self._ref[0]):
+    def _steady_input(self, x_ref: np.ndarray) -> np.ndarray:
+        """The steady input of the model linearised at ``x_ref`` (and the data's mean
+        input), clipped to the box (kept for the last reference)."""
+        if self._steady is None or not np.array_equal(x_ref, self._steady[0]):
             lin = self.model.linearize(x_ref, self.model.z_mean[self.model.nx:])
             u_ss = np.clip(lin.steady_input(x_ref), self.u_min, self.u_max)
-            self._ref = (x_ref.copy(), u_ss)
-        return self._ref[1]
-
-    def control(self, x, x_ref):
-        """The first input (nu,) of the plan from ``x`` (nx,) to ``x_ref`` (nx,)."""
-        nx, nu, N = self.model.nx, self.model.nu, self.N
-        x = as_array(x, "x", shape=(nx,))
-        x_ref = as_array(x_ref, "x_ref", shape=(nx,))
-        u_ss = self._steady(x_ref)
-        if self.u_plan is None:
-            plan = np.tile(u_ss, (N, 1))
-        else:  # the previous plan, shifted, its last input held
-            plan = np.vstack([self.u_plan[1:], self.u_plan[-1:]])
-        # the states along the plan, and the model linearised at each of them
-        Sx, Su, d = np.zeros((N, nx, nx)), np.zeros((N, nx, N, nu)), np.zeros((N, nx))
-        Phi, G, off, xk = np.eye(nx), np.zeros((nx, N, nu)), np.zeros(nx), x
-        Kx, jacobian = self.model.K_state.T, self.model.basis.jacobian
-        try:
-            with np.errstate(over="ignore", invalid="ignore"):
-                for k in range(N):
-                    # KoopmanModel.linearize at (xk, u_k), its arithmetic without the
-                    # LinearModel it builds, and the prediction reused for the next state
-                    J = Kx @ jacobian(np.concatenate([xk, plan[k]]))
-                    A, B = J[:, :nx], J[:, nx:]
-                    x_next = self.model.predict(xk, plan[k])
-                    Phi, G = A @ Phi, np.einsum("ij,jkl->ikl", A, G)
-                    off = A @ off + (x_next - A @ xk - B @ plan[k])
-                    G[:, k, :] += B
-                    Sx[k], Su[k], d[k] = Phi, G, off
-                    xk = x_next
-        except NumericalError:
-            if k == 0:  # the state itself: not the plan's fault (the shared step falls back)
-                raise
-            self.status, self.u_plan = solvers.Status.NON_FINITE, None  # diverged on the plan
-            return u_ss.copy()
-        Sx, Su = Sx.reshape(N * nx, nx), Su.reshape(N * nx, N * nu)
-        weights = np.zeros((N * nx, N * nx))
-        for k in range(N):
-            weights[k * nx:(k + 1) * nx, k * nx:(k + 1) * nx] = self.P if k == N - 1 else self.Q
-        Rbar = np.kron(np.eye(N), self.R)
-        with np.errstate(over="ignore", invalid="ignore"):
-            error0 = Sx @ x + d.ravel() - np.tile(x_ref, N)
-            H = 2.0 * (Su.T @ weights @ Su + Rbar)
-            q = 2.0 * (Su.T @ weights @ error0 - Rbar @ np.tile(u_ss, N))
-        if not (np.isfinite(H).all() and np.isfinite(q).all()):  # a plan the model diverges on
-            self.status, self.u_plan = solvers.Status.NON_FINITE, None
-            return u_ss.copy()
-        backend = solvers.get(self.solver)
-        backend.setup(0.5 * (H + H.T), q, lb=np.tile(self.u_min, N), ub=np.tile(self.u_max, N))
-        if backend.takes_primal_warm_start:
-            backend.warm_start(x=plan.ravel())
-        res = backend.solve()
-        self.status = res.status
-        if not res.status.ok or not np.isfinite(res.x).all():
-            self.u_plan = None
-            return u_ss.copy()
-        self.u_plan = np.clip(res.x.reshape(N, nu), self.u_min, self.u_max)
-        return self.u_plan[0].copy()
+            self._steady = (x_ref.copy(), u_ss)
+        return self._steady[1]

@@ -9,6 +9,8 @@ block (and the first rate rows) change. The form of an MPC with state bounds on 
 that holds its matrices sparse (OSQP, PIQP, Clarabel, ...).
 """
 
+from __future__ import annotations
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -68,7 +70,7 @@ class SparseQP(CondensedQP):
             return super()._split(z)
         return z[: self.N * self.nx], z[self.N * (self.nx + self.nu):].reshape(self.N, -1)
 
-    def shift(self):
+    def shift(self) -> np.ndarray | None:
         z, N, nx, nu, p = self.z, self.N, self.nx, self.nu, self.problem
         if z is None or len(z) < self.n:  # (after the shortcut the states are not held)
             return None
