@@ -197,19 +197,20 @@ class Linear(Basis):
 
     name = "linear"
 
-    def _count(self, d):
+    def _count(self, d: int) -> int:
         return 1 + d
 
-    def _transform(self, Z):
-        out = np.empty((Z.shape[0], 1 + self.dim))
+    def _transform(self, Z: np.ndarray) -> np.ndarray:
+        out = np.empty((Z.shape[0], 1 + Z.shape[1]))
         out[:, 0] = 1.0
         out[:, 1:] = Z
         return out
 
-    def _jacobian(self, z):
-        return np.vstack([np.zeros((1, self.dim)), np.eye(self.dim)])
+    def _jacobian(self, z: np.ndarray) -> np.ndarray:
+        d = len(z)
+        return np.vstack([np.zeros((1, d)), np.eye(d)])
 
-    def _feature_names(self, names):
+    def _feature_names(self, names: list[str]) -> list[str]:
         return ["1", *names]
 
 
@@ -235,15 +236,16 @@ class Polynomial(Basis):
         self.degree = int(degree)
         super().__init__(dim)
 
-    def _count(self, d):
+    def _count(self, d: int) -> int:
         return n_monomials(d, self.degree)
 
-    def _set_dim(self, d):
+    def _set_dim(self, d: int) -> None:
         super()._set_dim(d)  # checks the count first: nothing is enumerated above the limit
         # Exponents (m, d), graded; each monomial of degree >= 1 is its parent (one degree
         # lower) times one coordinate, which makes the batch transform one product a feature.
         # A monomial is the sorted tuple of its coordinates; its parent drops the last one.
-        exps, parent, var, index = [[0] * d], [0], [0], {(): 0}
+        exps, parent, var = [[0] * d], [0], [0]
+        index: dict[tuple[int, ...], int] = {(): 0}
         for deg in range(1, self.degree + 1):
             for combo in itertools.combinations_with_replacement(range(d), deg):
                 e = [0] * d
@@ -256,30 +258,30 @@ class Polynomial(Basis):
         self.exponents = np.array(exps, dtype=int)
         self._parent, self._var = np.array(parent, dtype=int), np.array(var, dtype=int)
 
-    def _transform(self, Z):
+    def _transform(self, Z: np.ndarray) -> np.ndarray:
         out = np.empty((Z.shape[0], len(self.exponents)))
         out[:, 0] = 1.0
         for j in range(1, len(self.exponents)):
             np.multiply(out[:, self._parent[j]], Z[:, self._var[j]], out=out[:, j])
         return out
 
-    def _jacobian(self, z):
+    def _jacobian(self, z: np.ndarray) -> np.ndarray:
         E = self.exponents
-        J = np.zeros((len(E), self.dim))
-        for i in range(self.dim):
+        J = np.zeros((len(E), len(z)))
+        for i in range(len(z)):
             Ei = E.copy()
             Ei[:, i] = np.maximum(Ei[:, i] - 1, 0)
             J[:, i] = E[:, i] * np.prod(z**Ei, axis=1)
         return J
 
-    def _feature_names(self, names):
+    def _feature_names(self, names: list[str]) -> list[str]:
         out = []
         for e in self.exponents:
             parts = [n if p == 1 else f"{n}^{p}" for n, p in zip(names, e) if p]
             out.append("*".join(parts) or "1")
         return out
 
-    def _spec_options(self):
+    def _spec_options(self) -> dict[str, Any]:
         return {"degree": self.degree}
 
 
@@ -335,7 +337,7 @@ class RBF(Basis):
             dim = C.shape[1] if dim is None else dim
         super().__init__(dim)
 
-    def _count(self, d):
+    def _count(self, d: int) -> int:
         return 1 + d + self.n_centers
 
     def check_dimension(self, d: int) -> int:
@@ -363,42 +365,49 @@ class RBF(Basis):
 
     def _check_fitted(self) -> int:
         d = super()._check_fitted()
-        if self.centers is None:
-            raise NotFittedError("RBF has no centres: pass centers= or call fit(Z)")
+        self._centres()
         return d
 
-    def _radial(self, r2):
+    def _centres(self) -> np.ndarray:
+        """The centres (k, d); NotFittedError without them."""
+        if self.centers is None:
+            raise NotFittedError("RBF has no centres: pass centers= or call fit(Z)")
+        return self.centers
+
+    def _radial(self, r2: np.ndarray) -> np.ndarray:
         if self.kind == "gauss":
             return np.exp(-r2 / self.width**2)
         with np.errstate(divide="ignore", invalid="ignore"):
             out = 0.5 * r2 * np.log(r2)  # r^2 log r = (r^2 / 2) log r^2
         return np.where(r2 > 0.0, out, 0.0)
 
-    def _transform(self, Z):
+    def _transform(self, Z: np.ndarray) -> np.ndarray:
         n, d = Z.shape
+        C = self._centres()
         out = np.empty((n, 1 + d + self.n_centers))
         out[:, 0] = 1.0
         out[:, 1 : 1 + d] = Z
         # ||z - c||^2 = ||z||^2 - 2 z.c + ||c||^2, clipped at 0 against round-off.
-        r2 = (Z**2).sum(1)[:, None] - 2.0 * Z @ self.centers.T + (self.centers**2).sum(1)[None]
+        r2 = (Z**2).sum(1)[:, None] - 2.0 * Z @ C.T + (C**2).sum(1)[None]
         out[:, 1 + d :] = self._radial(np.maximum(r2, 0.0))
         return out
 
-    def _jacobian(self, z):
-        diff = z[None, :] - self.centers  # (k, d)
+    def _jacobian(self, z: np.ndarray) -> np.ndarray:
+        d = len(z)
+        diff = z[None, :] - self._centres()  # (k, d)
         r2 = (diff**2).sum(1)
         if self.kind == "gauss":
             scale = -2.0 / self.width**2 * np.exp(-r2 / self.width**2)
         else:  # d/dz (r^2 log r) = (2 log r + 1)(z - c) = (log r^2 + 1)(z - c) -> 0 as r -> 0
             with np.errstate(divide="ignore"):
                 scale = np.where(r2 > 0.0, np.log(r2) + 1.0, 0.0)
-        return np.vstack([np.zeros((1, self.dim)), np.eye(self.dim), scale[:, None] * diff])
+        return np.vstack([np.zeros((1, d)), np.eye(d), scale[:, None] * diff])
 
-    def _feature_names(self, names):
+    def _feature_names(self, names: list[str]) -> list[str]:
         return ["1", *names, *(f"{self.kind}_{j}" for j in range(self.n_centers))]
 
-    def _spec_options(self):
-        opts = {"kind": self.kind, "n_centers": self.n_centers, "seed": self.seed}
+    def _spec_options(self) -> dict[str, Any]:
+        opts: dict[str, Any] = {"kind": self.kind, "n_centers": self.n_centers, "seed": self.seed}
         if self.kind == "gauss":
             opts["width"] = self.width
         return opts
@@ -406,7 +415,8 @@ class RBF(Basis):
 
 def get(spec: str, **overrides: Any) -> Basis:
     """Build a basis from a spec string, e.g. ``get("poly:degree=3")``."""
-    return REGISTRY.get(spec, **overrides)
+    basis: Basis = REGISTRY.get(spec, **overrides)  # the registry holds bases only
+    return basis
 
 
 def names() -> list[str]:
@@ -419,6 +429,6 @@ def n_monomials(d: int, degree: int) -> int:
     return math.comb(d + degree, degree)
 
 
-def _count_text(m):
+def _count_text(m: int) -> str:
     """A feature count for a message: exact when short, else in scientific notation."""
     return str(m) if m < 10**12 else f"about {float(m):.2g}" if m < 10**300 else "over 1e300"

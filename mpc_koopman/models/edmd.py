@@ -20,7 +20,7 @@ import copy
 import hashlib
 import math
 import warnings
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any, cast
 
@@ -53,9 +53,11 @@ DATA_LIMIT = 1e100
 
 #: Episodes as the estimators take them: (X (T+1, nx), U (T, nu)) pairs.
 Episodes = Iterable[tuple[ArrayLike, ArrayLike]]
+# One checked episode: X (T+1, nx), U (T, nu) float arrays.
+_Pair = tuple[np.ndarray, np.ndarray]
 
 
-def check_episodes(episodes: Episodes) -> tuple[list[tuple[np.ndarray, np.ndarray]], int, int]:
+def check_episodes(episodes: Episodes) -> tuple[list[_Pair], int, int]:
     """Validate a list of (X, U) episodes; return them as float arrays and (nx, nu).
 
     Raises
@@ -73,7 +75,7 @@ def check_episodes(episodes: Episodes) -> tuple[list[tuple[np.ndarray, np.ndarra
         raise ArgumentError("episodes must be a list of (X, U) pairs") from exc
     if not pairs:
         raise ArgumentError("episodes is empty")
-    out: list[tuple[np.ndarray, np.ndarray]] = []
+    out: list[_Pair] = []
     nx = nu = 0
     for k, ep in enumerate(pairs):
         try:
@@ -132,10 +134,10 @@ class _RLS:
     all rows seen so far (up to round-off).
     """
 
-    def __init__(self, P, W):
+    def __init__(self, P: np.ndarray, W: np.ndarray) -> None:
         self.P, self.W = P, W
 
-    def update(self, Phi, Y, forgetting=1.0):
+    def update(self, Phi: np.ndarray, Y: np.ndarray, forgetting: float = 1.0) -> None:
         """Add rows ``Phi`` (n, m), targets ``Y`` (n, p); NumericalError if the
         products leave the float range (nothing is changed then). With ``forgetting`` < 1
         every row's weight is multiplied by it for each row added after it: the solution is
@@ -210,7 +212,7 @@ class EDMD:
         self._rls: tuple[_RLS, _RLS] | None = None
         self._basis()  # refuse bad arguments here, before any data
 
-    def _basis(self):
+    def _basis(self) -> Basis:
         """Check the parameters; return the basis (built from its spec if a string)."""
         check_scalar(self.ridge, "ridge", low=0.0)
         check_scalar(self.dt, "dt", low=0.0, low_inclusive=False)
@@ -223,7 +225,9 @@ class EDMD:
             raise TypeError(f"basis must be a Basis or a spec string, got {type(basis).__name__}")
         return basis
 
-    def _lifted_pairs(self, episodes, basis):
+    def _lifted_pairs(
+        self, episodes: Sequence[_Pair], basis: Basis
+    ) -> Iterator[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
         """Yield (k, Psi_t, X_next, Psi_next) chunks: the episode's index, rows t of it,
         X_{t+1}, psi_{t+1}.
 
@@ -253,7 +257,7 @@ class EDMD:
 
     def _prepare(
         self, episodes: Episodes
-    ) -> tuple[list[tuple[np.ndarray, np.ndarray]], int, int, Basis]:
+    ) -> tuple[list[_Pair], int, int, Basis]:
         basis = self._basis()
         episodes, nx, nu = check_episodes(episodes)
         # the basis' size from its formula, before a sample is drawn or anything is lifted
@@ -327,7 +331,7 @@ class EDMD:
         )
         return self._model
 
-    def _solve(self, G, C, what):
+    def _solve(self, G: np.ndarray, C: np.ndarray, what: str) -> np.ndarray:
         """W = (G + ridge I)^-1 C, or the minimum-norm solution when G is rank deficient."""
         G = G + self.ridge * np.eye(len(G))
         # G / scale has entries <= 1: the eigensolver and the factorisations cannot overflow
@@ -366,19 +370,20 @@ class EDMD:
                 return self._start_recursion(episodes)
             return self.fit(episodes)
         model = self._model
-        episodes, nx, nu, _ = self._prepare(episodes)
+        data, nx, nu, _ = self._prepare(episodes)
         if (nx, nu) != (model.nx, model.nu):
             raise DimensionError(
                 f"episodes have (nx, nu) = {(nx, nu)}, the model {(model.nx, model.nu)}"
             )
-        rls, digest = self._rls, getattr(self, "_digest", None)
-        if rls is None:
+        if self._rls is None:  # the first update after a batch fit
             rls, digest = self._rls_from_stats()
-        return self._rls_step(episodes, rls, model, digest)
+        else:
+            rls, digest = self._rls, self._digest
+        return self._rls_step(data, rls, model, digest)
 
-    def _start_recursion(self, episodes):
-        episodes, nx, nu, basis = self._prepare(episodes)
-        basis = copy.deepcopy(basis).fit(_sample_rows(episodes, FIT_SAMPLE_ROWS))
+    def _start_recursion(self, episodes: Episodes) -> KoopmanModel:
+        data, nx, nu, basis = self._prepare(episodes)
+        basis = copy.deepcopy(basis).fit(_sample_rows(data, FIT_SAMPLE_ROWS))
         m = basis.n_features
         P = np.eye(m) / self.ridge
         rls = (_RLS(P.copy(), np.zeros((m, nx))), _RLS(P.copy(), np.zeros((m, m))))
@@ -392,9 +397,9 @@ class EDMD:
             n_samples=0,
             data_digest=None,
         )
-        return self._rls_step(episodes, rls, model, hashlib.sha256())
+        return self._rls_step(data, rls, model, hashlib.sha256())
 
-    def _rls_from_stats(self):
+    def _rls_from_stats(self) -> tuple[tuple[_RLS, _RLS], hashlib._Hash]:
         """The recursion's start from the last batch fit: (state, joint) _RLS and digest."""
         grams = [G + self.ridge * np.eye(len(G)) for G in self._stats]
         for G in grams:
@@ -405,10 +410,17 @@ class EDMD:
                     "fit on richer data first or use ridge > 0"
                 )
         model = self._model
-        rls = tuple(_RLS(np.linalg.inv(G), W) for G, W in zip(grams, (model.K_state, model.K)))
-        return rls, hashlib.sha256(model.data_digest.encode())
+        assert model.data_digest is not None  # a batch fit records its data's digest
+        state, joint = (_RLS(np.linalg.inv(G), W) for G, W in zip(grams, (model.K_state, model.K)))
+        return (state, joint), hashlib.sha256(model.data_digest.encode())
 
-    def _rls_step(self, episodes, rls, model, digest):
+    def _rls_step(
+        self,
+        episodes: Sequence[_Pair],
+        rls: tuple[_RLS, _RLS],
+        model: KoopmanModel,
+        digest: hashlib._Hash,
+    ) -> KoopmanModel:
         """Update copies of ``rls`` with ``episodes``; keep them, the new model and the
         digest only when every step succeeded (nothing half-updated is kept)."""
         state_rls, joint_rls = (_RLS(r.P.copy(), r.W.copy()) for r in rls)
@@ -451,7 +463,7 @@ class EDMD:
         return self._model
 
 
-def _scale(G):
+def _scale(G: np.ndarray) -> float:
     """A power of 4 about the largest absolute entry of the square matrix ``G`` (1 if 0).
 
     Dividing by a power of 4 is exact in binary floating point, and so are the square roots
@@ -465,7 +477,7 @@ def _scale(G):
     return math.ldexp(1.0, min(exponent - exponent % 2, 1022))
 
 
-def _finite(W, what):
+def _finite(W: np.ndarray, what: str) -> np.ndarray:
     """``W`` if every entry is finite, else an ArgumentError (the data, not the code)."""
     if not np.isfinite(W).all():
         raise ArgumentError(
@@ -475,7 +487,7 @@ def _finite(W, what):
     return W
 
 
-def _sample_rows(episodes, n_max):
+def _sample_rows(episodes: Sequence[_Pair], n_max: int) -> np.ndarray:
     """Up to ``n_max`` rows of z = [x, u] spread evenly over the episodes (for Basis.fit)."""
     total = sum(U.shape[0] for _, U in episodes)
     step = max(1, total // n_max)
