@@ -70,14 +70,20 @@ def plan_matrices(model: Any, x: np.ndarray, plan: np.ndarray
     nx, (N, nu) = model.nx, plan.shape
     Sx, Su, d = np.zeros((N, nx, nx)), np.zeros((N, nx, N, nu)), np.zeros((N, nx))
     Phi, G, off, xk = np.eye(nx), np.zeros((nx, N, nu)), np.zeros(nx), x
-    Kx, jacobian = model.K_state.T, model.basis.jacobian
+    K, jacobian, transform = model.K_state, model.basis.jacobian, model.basis.transform
+    Kx = K.T
     with np.errstate(over="ignore", invalid="ignore"):
         for k in range(N):
             # KoopmanModel.linearize at (xk, u_k), its arithmetic without the LinearModel it
-            # builds, and the prediction reused for the next state
-            J = Kx @ jacobian(np.concatenate([xk, plan[k]]))
+            # builds, and the prediction reused for the next state (KoopmanModel.predict's
+            # arithmetic, without its checks of shapes: the checks cost more than it)
+            z = np.concatenate([xk, plan[k]])
+            J = Kx @ jacobian(z)
             A, B = J[:, :nx], J[:, nx:]
-            x_next = model.predict(xk, plan[k])
+            x_next = (transform(z[None]) @ K)[0]
+            if not np.isfinite(x_next).all():
+                raise NumericalError(f"the model's prediction along the plan leaves the float "
+                                     f"range at step {k + 1}")
             Phi, G = A @ Phi, np.einsum("ij,jkl->ikl", A, G)
             off = A @ off + (x_next - A @ xk - B @ plan[k])
             G[:, k, :] += B
