@@ -150,7 +150,9 @@ class Population:
 DEAD_ZONE = 0.05  # the calibrated population's stick dead zone (a gamepad driver's typical)
 
 
-def _draw_traits(skill, rng, dt, speed, spec):
+def _draw_traits(
+    skill: float, rng: np.random.Generator, dt: float, speed: float, spec: PopulationSpec
+) -> Traits:
     """Traits of a person of the given skill: the spec's line from novice to skilled, each
     trait jittered as its ``[jitter]`` says."""
     lerp = {k: spec.novice[k] + (spec.skilled[k] - spec.novice[k]) * skill for k in spec.novice}
@@ -174,7 +176,7 @@ def _draw_traits(skill, rng, dt, speed, spec):
     )
 
 
-def _expert_traits(spec, dt, speed):
+def _expert_traits(spec: PopulationSpec, dt: float, speed: float) -> Traits:
     values = dict(spec.expert)
     delay = delay_steps(values.pop("delay_s"), dt, speed)
     return Traits(delay=delay, dead_zone=spec.dead_zone, **values)

@@ -28,6 +28,7 @@ from __future__ import annotations
 import hashlib
 import json
 import tomllib
+from collections.abc import Iterable
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -130,7 +131,7 @@ def population_spec(population: str | Path | PopulationSpec = DEFAULT) -> Popula
         raise ArgumentError(f"{path}: {exc}") from None
 
 
-def _spec(data, path):
+def _spec(data: dict[str, Any], path: Path) -> PopulationSpec:
     known = {"name", "description", "dead_zone", "novice", "skilled", "expert", "jitter"}
     _no_unknown(data, known, "top-level key")
     for key in ("novice", "skilled", "expert"):
@@ -158,7 +159,7 @@ def _spec(data, path):
     return spec
 
 
-def _traits_table(table, where):
+def _traits_table(table: dict[str, Any], where: str) -> dict[str, float]:
     _no_unknown(table, RANGE_KEYS, f"[{where}] trait")
     out = dict(_IDEAL)
     for key, value in table.items():
@@ -166,7 +167,7 @@ def _traits_table(table, where):
     return out
 
 
-def _person(values, dead_zone, where):
+def _person(values: dict[str, Any], dead_zone: float, where: str) -> None:
     """Refuse trait values no person can have (Traits' own checks, the delay's sign)."""
     check_scalar(values["delay_s"], f"[{where}] delay_s", low=0.0)
     try:
@@ -175,7 +176,7 @@ def _person(values, dead_zone, where):
         raise ArgumentError(f"[{where}]: {exc}") from None
 
 
-def _range(value, key):
+def _range(value: object, key: str) -> tuple[float, float]:
     if (not isinstance(value, list) or len(value) != 2
             or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
             or not value[0] <= value[1]):
@@ -183,7 +184,7 @@ def _range(value, key):
     return float(value[0]), float(value[1])
 
 
-def _no_unknown(table, known, what):
+def _no_unknown(table: Iterable[str], known: Iterable[str], what: str) -> None:
     unknown = sorted(set(table) - set(known))
     if unknown:
         raise ArgumentError(f"unknown {what}(s) {unknown}; known: {sorted(known)}")

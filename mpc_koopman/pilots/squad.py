@@ -198,7 +198,7 @@ class Squad:
         self._ring = np.arange(cap) * self._depth
         return self._shape
 
-    def _grow_history(self, depth):
+    def _grow_history(self, depth: int) -> None:
         # a longer ring: re-place each slot's seen states at their indices in the new one
         old, d0 = self._hist, self._depth
         new = np.zeros((self.capacity * depth, old.shape[1]))
@@ -208,9 +208,11 @@ class Squad:
         self._hist, self._depth = new, depth
         self._ring = np.arange(self.capacity) * depth
 
-    def _draw_chunk(self, s):
+    def _draw_chunk(self, s: int) -> None:
         """The random part of slot ``s``'s next 256 steps."""
-        nu, rng = self._shape[1], self._rng[s]
+        shape, rng = self._shape, self._rng[s]
+        assert shape is not None and rng is not None  # set by the first act and by start
+        nu = shape[1]
         uni = rng.random((_CHUNK, 4))
         nrm = rng.standard_normal((_CHUNK, nu))
         rows = self._draws[s * _CHUNK : (s + 1) * _CHUNK]
@@ -291,8 +293,8 @@ class Squad:
 class _Rowwise:
     """A batch form of a policy of one state: its rows, one call each (picklable)."""
 
-    def __init__(self, policy):
+    def __init__(self, policy: Policy) -> None:
         self.policy = policy
 
-    def __call__(self, X):
+    def __call__(self, X: np.ndarray) -> np.ndarray:
         return np.array([np.ravel(self.policy(x)) for x in X], dtype=float)

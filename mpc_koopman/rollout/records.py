@@ -54,13 +54,13 @@ _ARRAYS = ("X", "U_user", "U_opt", "U_applied")
 _META = ("participant", "paradigm", "phase", "trial", "seed", "outcome", "dt")
 
 
-def _check_choice(value, name, choices):
+def _check_choice(value: object, name: str, choices: tuple[str, ...]) -> str:
     if not isinstance(value, str) or value not in choices:
         raise ArgumentError(f"{name} must be one of {choices}, got {value!r}")
     return value
 
 
-def _check_extra(extra):
+def _check_extra(extra: object) -> None:
     """Check ``extra`` is a dict a trial file can hold whose keys read by the toolkit have the
     documented types (the analysis sorts by ``position``, a session divides by ``pace_hz``)."""
     if not isinstance(extra, dict):
