@@ -51,6 +51,13 @@ def test_every_scenario_builds_its_task_and_env(name):
     assert scenarios.entry(name).bench.endswith(".bench")
 
 
+def test_episode_ended_is_one_class():
+    import scenarios.cartpole
+    import scenarios.lunar_lander
+
+    assert scenarios.lunar_lander.EpisodeEnded is scenarios.cartpole.EpisodeEnded is EpisodeEnded
+
+
 @pytest.mark.parametrize("name", NAMES)
 def test_an_episode_ends_once_for_every_scenario(name):
     task = scenarios.get(name)
