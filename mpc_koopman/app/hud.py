@@ -15,6 +15,9 @@ disjoint, inside the panel), and :class:`~mpc_koopman.app.overlay.Overlay` draws
 only.
 """
 
+from __future__ import annotations
+
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import pygame
@@ -59,7 +62,7 @@ class Layout:
     bar_h: int
     pitch: int
 
-    def parts(self):
+    def parts(self) -> dict[str, pygame.Rect]:
         """``{name: Rect}`` of every part drawn, for the no-overlap checks."""
         out = {"title": self.title, "clock": self.clock}
         for k, (swatch, text, word, _) in enumerate(self.legend):
@@ -73,7 +76,8 @@ def _px(value, scale):
     return max(1, round(value * scale))
 
 
-def layout(font, width, top, names, scale=1.0):
+def layout(font: pygame.font.Font, width: int, top: int, names: Sequence[str],
+           scale: float = 1.0) -> Layout:
     """The panel's layout for ``names`` in a window ``width`` px wide, the panel at ``top``.
 
     Parameters
@@ -135,7 +139,7 @@ def layout(font, width, top, names, scale=1.0):
                   tuple(decisions), bar_h, pitch)
 
 
-def fit_text(font, text, width):
+def fit_text(font: pygame.font.Font, text: str, width: int) -> str:
     """``text``, cut at the end with "..." so that it is at most ``width`` px wide in ``font``."""
     if font.size(text)[0] <= width:
         return text

@@ -14,6 +14,11 @@ scales with ``scale``. The parts that do not change in a run (background, legend
 tracks) are drawn once into a cached surface that each frame blits.
 """
 
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
 import pygame
 
 from mpc_koopman.app.hud import fit_text, layout
@@ -69,7 +74,8 @@ class Overlay:
     layout : Layout
     """
 
-    def __init__(self, scene_size, input_names, scale=1.0):
+    def __init__(self, scene_size: tuple[int, int], input_names: Sequence[str],
+                 scale: float = 1.0) -> None:
         pygame.font.init()
         self.w, self.h = scene_size
         self.names = list(input_names)
@@ -77,7 +83,7 @@ class Overlay:
         self.big = pygame.font.Font(None, round(BIG * scale))
         self.layout = layout(self.small, self.w, self.h, self.names, scale)
         self.height = self.layout.panel.height
-        self._cache = {}
+        self._cache: dict[tuple[int, str, tuple[int, int, int]], pygame.Surface] = {}
         self._background = None
 
     def _text(self, font, text, colour):
@@ -121,7 +127,8 @@ class Overlay:
         top = box.top + k * self.layout.pitch
         pygame.draw.rect(surf, colour, (left, top, max(length, 1), self.layout.bar_h))
 
-    def panel(self, surf, *, u_user, u_opt, u_applied, decisions, header, timer):
+    def panel(self, surf: pygame.Surface, *, u_user: Any, u_opt: Any, u_applied: Any,
+              decisions: Sequence[str] | None, header: str, timer: float) -> None:
         """Draw the inputs panel under the scene.
 
         Parameters
@@ -160,7 +167,7 @@ class Overlay:
                 word = self._text(self.small, decision, COLOURS[decision])
                 surf.blit(word, lay.decisions[i].topleft)
 
-    def outcome(self, surf, outcome, hint):
+    def outcome(self, surf: pygame.Surface, outcome: str, hint: str) -> None:
         """The trial's result in large letters over the scene, with a hint line under it, on a
         box of the panel's colour (readable over any scene)."""
         text, colour = _MESSAGES.get(outcome, (outcome.upper(), DIM))
@@ -175,7 +182,7 @@ class Overlay:
         surf.blit(big, at_big)
         surf.blit(small, at_small)
 
-    def screen(self, surf, title, lines):
+    def screen(self, surf: pygame.Surface, title: str, lines: Sequence[str]) -> None:
         """A full-window text screen (pause between blocks, end of the session)."""
         surf.fill(BG)
         top = self.h // 6

@@ -24,12 +24,16 @@ result. A training loop that needs each outcome before it goes on yields one fli
 block of independent trials yields them together.
 """
 
+from __future__ import annotations
+
 import copy
 import json
 import warnings
 from collections import deque
+from collections.abc import Callable, Generator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -62,7 +66,7 @@ VECTOR_MIN = 64
 RESULT_KEYS = frozenset({"device_nonfinite_steps"})
 
 
-def is_trial_of(rec, seed, meta):
+def is_trial_of(rec: TrialRecord, seed: int, meta: Mapping[str, Any]) -> bool:
     """Whether the TrialRecord ``rec`` (read from disk) is the trial with ``seed`` and the
     record fields ``meta`` (participant, paradigm, phase, trial, dt and ``extra``, which in a
     study holds the configuration's digest, the gate, the model's digest): a resume takes a
@@ -102,9 +106,9 @@ class Flight:
 
     traits: Traits
     seed: int
-    shared: object = None
-    path: object = None
-    meta: dict | None = None
+    shared: Any = None
+    path: Any = None
+    meta: Any = None
 
     def __post_init__(self):
         if self.path is not None:
@@ -112,7 +116,7 @@ class Flight:
                 raise ArgumentError("a Flight with a path needs the record's meta to write it")
             self.path = Path(self.path)
 
-    def load(self):
+    def load(self) -> TrialRecord | None:
         """The record on disk, or None if there is none, or it is damaged, or it is not this
         trial (another seed, other options: :func:`is_trial_of`); the last two are flown
         again, with a warning."""
@@ -132,7 +136,7 @@ class Flight:
             return None
         return rec
 
-    def finish(self, arrays):
+    def finish(self, arrays: dict[str, Any]) -> Any:
         """The flight's result from its arrays: a saved TrialRecord, or the arrays."""
         if self.meta is None:
             return arrays
@@ -172,24 +176,26 @@ class Fleet:
         that mode. None (the default): an environment per slot, stepped in turn.
     """
 
-    def __init__(self, policy, make_env, max_steps, capacity=CAPACITY, envs=None,
-                 make_vector=None):
+    def __init__(self, policy: Any, make_env: Callable[[], Any], max_steps: int,
+                 capacity: int = CAPACITY, envs: list[Any] | None = None,
+                 make_vector: Callable[..., Any] | None = None) -> None:
         self.make_env, self.max_steps, self.capacity = make_env, int(max_steps), int(capacity)
         self.make_vector = make_vector
         self.squad = Squad(policy, self.capacity)
         self.envs = [] if envs is None else envs
         self._shape = None  # (nx, nu)
-        self._gates, self._gate_ids = [], {}  # the distinct gates seen, and their indexes
+        self._gates: list[Any] = []  # the distinct gates seen
+        self._gate_ids: dict[Any, int] = {}  # and their indexes
 
     # -- programs ---------------------------------------------------------------------------
 
-    def run(self, programs):
+    def run(self, programs: list[Generator[Any, Any, Any]]) -> list[Any]:
         """Run the ``programs`` (generators, see the module docstring) to their ends; returns
         their return values in order."""
         programs = list(programs)
         results = [None] * len(programs)
-        self._queue = deque()  # (program, position, flight) waiting for a slot
-        self._pending = {}  # program -> [results so far, flights not done]
+        self._queue: deque[Any] = deque()  # (program, position, flight) waiting for a slot
+        self._pending: dict[int, Any] = {}  # program -> [results so far, flights not done]
         for i in range(len(programs)):
             self._advance(programs, i, None, results)
         self._fly(lambda i, j, value: self._deliver(programs, i, j, value, results))
@@ -488,7 +494,8 @@ def _affine_law(shared):
     return shared.controller.affine_law(shared.x_ref)
 
 
-def fly(env, pilot, shared, *, seed, practice, max_steps):
+def fly(env: Any, pilot: Any, shared: Any, *, seed: int, practice: int,
+        max_steps: int) -> dict[str, Any]:
     """Run one trial to its end and return the arrays of a :class:`TrialRecord`.
 
     (A study flies its trials many at once, :class:`Fleet`; this is the same flight alone,

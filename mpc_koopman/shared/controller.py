@@ -32,6 +32,7 @@ Failure policy (never a NaN to an actuator)
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import partial
 from numbers import Integral
 from typing import Any
@@ -286,7 +287,8 @@ def control_batch(controller: Controls, X: np.ndarray, x_ref: np.ndarray) -> np.
     return np.stack([np.asarray(controller.control(x, x_ref), dtype=float) for x in np.array(X)])
 
 
-def propose(control, X, nu, *, finite_only=True):
+def propose(control: Callable[[np.ndarray], Any], X: np.ndarray, nu: Any, *,
+            finite_only: bool = True) -> tuple[np.ndarray, np.ndarray | None, str | None]:
     """u* for the k states ``X`` (k, nx): the failure policy's first half.
 
     ``control(X) -> U (j, nu)`` is called once, with the rows of finite states (not at all

@@ -38,9 +38,12 @@ between ``min(u_user, u_opt, 0)`` and ``max(u_user, u_opt, 0)``. :meth:`Gate.app
 checks (:class:`~mpc_koopman.SharedController` gives it finite inputs only).
 """
 
+from __future__ import annotations
+
 import inspect
 from abc import ABC, abstractmethod
 from functools import cache
+from typing import Any
 
 import numpy as np
 
@@ -90,7 +93,7 @@ class DeadZone:
 
     __slots__ = ("low", "high", "_rows")
 
-    def __init__(self, low, high, nu=None):
+    def __init__(self, low: Any, high: Any, nu: int | None = None) -> None:
         low, high = check_dead_zones(low, high, nu)
         if low is None:
             raise ArgumentError("a DeadZone needs both bounds low and high, got None")
@@ -99,12 +102,12 @@ class DeadZone:
         self.low, self.high = low, high
         self._rows = low[None], high[None]  # one system's rows (1, nu): no broadcasting
 
-    def actuated(self, U):
+    def actuated(self, U: np.ndarray) -> np.ndarray:
         """``U`` (..., nu) with every entry inside its zone set to 0: what the actuators do."""
         low, high = self._rows
         return np.where((U >= low) & (U <= high), 0.0, U)
 
-    def signs(self, U):
+    def signs(self, U: np.ndarray) -> np.ndarray:
         """Effective signs of ``U`` (..., nu): 0 inside the zone, else ``np.sign``."""
         low, high = self._rows
         return np.where((U >= low) & (U <= high), 0.0, np.sign(U))
@@ -146,20 +149,22 @@ class Gate(ABC):
     #: inputs alone.
     needs_state = False
 
-    def __init__(self, dead_low=None, dead_high=None, nu=None):
+    def __init__(self, dead_low: Any = None, dead_high: Any = None, nu: int | None = None
+                 ) -> None:
         if nu is not None:
             nu = int(check_scalar(nu, "nu", low=1, integer=True))
         low, high = check_dead_zones(dead_low, dead_high, nu)
         zone = self.dead_zone = None if low is None else DeadZone(low, high)
-        self.dead_low, self.dead_high = (None, None) if zone is None else (zone.low, zone.high)
+        self.dead_low: np.ndarray | None = None if zone is None else zone.low
+        self.dead_high: np.ndarray | None = None if zone is None else zone.high
         self.nu = nu
 
     @abstractmethod
-    def rule(self, u_user, u_opt, agree):
+    def rule(self, u_user: np.ndarray, u_opt: np.ndarray, agree: np.ndarray) -> np.ndarray:
         """The applied inputs (k, nu) from ``u_user``, ``u_opt`` (k, nu), finite, and
         ``agree`` (k, nu) bool, where the effective signs of the two are equal."""
 
-    def apply(self, u_user, u_opt):
+    def apply(self, u_user: np.ndarray, u_opt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(u_applied, agree)``, (k, nu) each, for the finite float arrays ``u_user``,
         ``u_opt`` (k, nu); no checks."""
         signs = np.sign if self.dead_zone is None else self.dead_zone.signs
@@ -182,7 +187,7 @@ class Gate(ABC):
         u, agree = self.apply(u_user, u_opt)
         return u, self.explain(u_user, u_opt, agree, u)
 
-    def __call__(self, u_user, u_opt):
+    def __call__(self, u_user: Any, u_opt: Any) -> np.ndarray:
         """The applied input (nu,) for one system, from finite vectors ``u_user``, ``u_opt``.
 
         Raises ArgumentError for a non-numeric or non-finite entry, DimensionError for
@@ -190,11 +195,11 @@ class Gate(ABC):
         """
         return self.apply(*self._check_call(u_user, u_opt))[0][0]
 
-    def agreement(self, u_user, u_opt):
+    def agreement(self, u_user: Any, u_opt: Any) -> np.ndarray:
         """Whether ``u_user`` lies in u*'s half-plane, bool (nu,); checks as :meth:`__call__`."""
         return self.apply(*self._check_call(u_user, u_opt))[1][0]
 
-    def _check_call(self, u_user, u_opt):
+    def _check_call(self, u_user: Any, u_opt: Any) -> tuple[np.ndarray, np.ndarray]:
         """``u_user``, ``u_opt`` as finite float rows (1, nu), or raise."""
         nu = self.nu if self.dead_zone is None else len(self.dead_zone.low)
         u_user = as_array(u_user, "u_user", ndim=1)
@@ -208,7 +213,7 @@ class Gate(ABC):
             raise DimensionError(f"u_user and u_opt must have shape ({nu},), got {u_user.shape}")
         return u_user[None], u_opt[None]
 
-    def check_nu(self, nu):
+    def check_nu(self, nu: int) -> int:
         """Check that this gate can serve ``nu`` inputs; returns ``nu``. Raises
         DimensionError when its dead zones or its own ``nu`` are for another number."""
         if self.nu is not None and nu != self.nu:
@@ -217,12 +222,12 @@ class Gate(ABC):
             check_dead_zones(self.dead_low, self.dead_high, nu)
         return nu
 
-    def params(self):
+    def params(self) -> dict[str, Any]:
         """The gate's parameters, ``{name: value}`` in ``__init__``'s order (None: not set)."""
         return {name: getattr(self, name) for name in _parameters(type(self))}
 
     @property
-    def spec(self):
+    def spec(self) -> str:
         """The registry spec of this gate, every parameter that is set included, e.g.
         ``"magnitude:delta=0.3"``, ``"half-plane:dead_low=[-inf,-0.5],dead_high=[0,0.5]"``."""
         opts = ",".join(self._options())
@@ -270,7 +275,7 @@ class HalfPlane(Gate):
 
     name = "half-plane"
 
-    def rule(self, u_user, u_opt, agree):
+    def rule(self, u_user: np.ndarray, u_opt: np.ndarray, agree: np.ndarray) -> np.ndarray:
         return np.where(agree, u_user, 0.0)
 
     def explain(self, u_user: np.ndarray, u_opt: np.ndarray, agree: np.ndarray,
@@ -293,11 +298,12 @@ class Magnitude(Gate):
 
     name = "magnitude"
 
-    def __init__(self, delta=0.3, dead_low=None, dead_high=None, nu=None):
+    def __init__(self, delta: float = 0.3, dead_low: Any = None, dead_high: Any = None,
+                 nu: int | None = None) -> None:
         super().__init__(dead_low, dead_high, nu)
         self.delta = float(check_scalar(delta, "delta", low=0.0))
 
-    def rule(self, u_user, u_opt, agree):
+    def rule(self, u_user: np.ndarray, u_opt: np.ndarray, agree: np.ndarray) -> np.ndarray:
         return np.minimum(np.maximum(u_user, u_opt - self.delta), u_opt + self.delta)
 
     def explain(self, u_user: np.ndarray, u_opt: np.ndarray, agree: np.ndarray,
@@ -312,7 +318,7 @@ class Replace(Gate):
 
     name = "replace"
 
-    def rule(self, u_user, u_opt, agree):
+    def rule(self, u_user: np.ndarray, u_opt: np.ndarray, agree: np.ndarray) -> np.ndarray:
         return np.where(agree, u_user, u_opt)
 
     def explain(self, u_user: np.ndarray, u_opt: np.ndarray, agree: np.ndarray,
@@ -337,11 +343,12 @@ class Blend(Gate):
 
     name = "blend"
 
-    def __init__(self, alpha=0.5, dead_low=None, dead_high=None, nu=None):
+    def __init__(self, alpha: float = 0.5, dead_low: Any = None, dead_high: Any = None,
+                 nu: int | None = None) -> None:
         super().__init__(dead_low, dead_high, nu)
         self.alpha = float(check_scalar(alpha, "alpha", low=0.0, high=1.0))
 
-    def rule(self, u_user, u_opt, agree):
+    def rule(self, u_user: np.ndarray, u_opt: np.ndarray, agree: np.ndarray) -> np.ndarray:
         v = self.alpha * u_opt + (1.0 - self.alpha) * u_user
         return np.minimum(np.maximum(v, np.minimum(u_user, u_opt)), np.maximum(u_user, u_opt))
 
@@ -359,7 +366,7 @@ class UserOnly(Gate):
 
     name = "user-only"
 
-    def rule(self, u_user, u_opt, agree):
+    def rule(self, u_user: np.ndarray, u_opt: np.ndarray, agree: np.ndarray) -> np.ndarray:
         return u_user.copy()
 
     def explain(self, u_user: np.ndarray, u_opt: np.ndarray, agree: np.ndarray,
@@ -373,7 +380,7 @@ class Autonomy(Gate):
 
     name = "autonomy"
 
-    def rule(self, u_user, u_opt, agree):
+    def rule(self, u_user: np.ndarray, u_opt: np.ndarray, agree: np.ndarray) -> np.ndarray:
         return u_opt.copy()
 
     def explain(self, u_user: np.ndarray, u_opt: np.ndarray, agree: np.ndarray,
@@ -381,15 +388,16 @@ class Autonomy(Gate):
         return np.full(np.shape(u_user), "replaced")
 
 
-def get(spec, **overrides):
-    """Build a gate from a spec string: ``get("magnitude:delta=0.3", dead_low=..., ...)``."""
+def get(spec: str, **overrides: Any) -> Any:
+    """Build a gate (a :class:`Gate`; a state gate for ``safety-filter``, ...) from a spec
+    string: ``get("magnitude:delta=0.3", dead_low=..., ...)``."""
     return REGISTRY.get(spec, **overrides)
 
 
-def names(needs_state=None):
+def names(needs_state: bool | None = None) -> list[str]:
     """Registered gate names, sorted; ``needs_state`` True or False: only the gates that do
     (the state gates of :mod:`~mpc_koopman.shared.safety`) or do not need the systems' states."""
-    factories = dict(REGISTRY.items())
+    factories: dict[str, Any] = dict(REGISTRY.items())
     return [n for n in REGISTRY.names()
             if needs_state is None or factories[n].needs_state == needs_state]
 
