@@ -216,3 +216,19 @@ def test_affine_law_equals_control(spec):
     X = states(8, scale=1.0, seed=10)
     law = ctrl.affine_law(X_REF)
     np.testing.assert_allclose(law(X), inputs(ctrl, X), rtol=0, atol=1e-12)
+
+
+def test_a_newcomers_kind_is_one_registration(monkeypatch):
+    """A kind registered in CONTROLLERS is built by make_controller (and, once given a model
+    in MODELS, checked by every test here)."""
+
+    def zero_lqr(model, task, horizon=None, solver=None, gain=0.0):
+        ctrl = make_controller(model, task, "lqr")
+        ctrl.K = gain * ctrl.K
+        return ctrl
+
+    monkeypatch.setitem(CONTROLLERS._factories, "zero-lqr", zero_lqr)
+    ctrl = make_controller(plant(), TASK, "zero-lqr:gain=0.5", horizon=7)
+    assert isinstance(ctrl, Controller) and "zero-lqr" in kinds()
+    with pytest.raises(ArgumentError, match="unknown option 'scale'"):
+        make_controller(plant(), TASK, "zero-lqr:scale=2")
