@@ -22,6 +22,8 @@ otherwise
   to the user's input, or, if none is safe, the one whose worst violation is smallest.
 """
 
+from __future__ import annotations
+
 import time
 from typing import Any
 
@@ -45,7 +47,7 @@ from solvers import Status
 __all__ = ["StateGate", "SafetyFilter", "SampledFilter", "check_safe_set", "hold_violation"]
 
 
-def check_safe_set(safe_set, nx):
+def check_safe_set(safe_set: Any, nx: int) -> tuple[np.ndarray, np.ndarray]:
     """``(H (m, nx), h (m,))`` as float arrays, finite; raises ArgumentError or DimensionError."""
     try:
         H, h = safe_set
@@ -57,7 +59,8 @@ def check_safe_set(safe_set, nx):
     return H, h
 
 
-def hold_violation(A, B, c, H, h, X0, U, N):
+def hold_violation(A: np.ndarray, B: np.ndarray, c: np.ndarray, H: np.ndarray, h: np.ndarray,
+                   X0: np.ndarray, U: np.ndarray, N: int) -> np.ndarray:
     """The worst violation ``max_k max(H x_k - h)`` (k = 1..N) of each system i holding
     ``U[i]`` from ``X0[i]`` on x+ = A x + B u + c: (k,); <= 0 is safe. X0 (k, nx), U (k, nu)."""
     X, drive = X0, U @ B.T + c
@@ -74,12 +77,13 @@ class StateGate(Gate):
 
     needs_state = True
 
-    def __init__(self, horizon=20, dead_low=None, dead_high=None, nu=None):
+    def __init__(self, horizon: int = 20, dead_low: Any = None, dead_high: Any = None,
+                 nu: int | None = None) -> None:
         super().__init__(dead_low, dead_high, nu)
         self.horizon = check_horizon(horizon)
-        self._bound = None
+        self._bound: Any = None  # the bound data (a dict of arrays), None unbound
 
-    def bind(self, model, safe_set, u_min, u_max):
+    def bind(self, model: Any, safe_set: Any, u_min: Any, u_max: Any) -> StateGate:
         """A copy of this gate bound to ``model`` (``A``, ``B``, ``c``), the safe set
         ``(H, h)`` and the input box (nu,) each; raises DimensionError for shapes that do
         not fit, ArgumentError for a non-finite or inverted box."""
@@ -97,20 +101,20 @@ class StateGate(Gate):
         return bound
 
     @property
-    def bound(self):
+    def bound(self) -> bool:
         return self._bound is not None
 
-    def _prepare(self):
+    def _prepare(self) -> None:
         """Work out what every call on the bound data reuses (a subclass may)."""
 
     def _key(self):  # a bound gate is equal only to itself
         return super()._key() + ((None,) if self._bound is None else (id(self),),)
 
-    def rule(self, u_user, u_opt, agree):
+    def rule(self, u_user: np.ndarray, u_opt: np.ndarray, agree: Any) -> np.ndarray:
         raise ArgumentError(f"the {self.name} gate needs the states: it is applied through "
                             "apply(u_user, u_opt, X) once bound (see mpc_koopman.shared.safety)")
 
-    def __call__(self, u_user, u_opt):
+    def __call__(self, u_user: np.ndarray, u_opt: np.ndarray) -> np.ndarray:
         return self.rule(u_user, u_opt, None)
 
     agreement = __call__
@@ -128,7 +132,8 @@ class StateGate(Gate):
         u, agree = self.apply(u_user, u_opt, X)
         return u, self.explain(u_user, u_opt, agree, u)
 
-    def apply(self, u_user, u_opt, X=None):
+    def apply(self, u_user: np.ndarray, u_opt: np.ndarray, X: np.ndarray | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
         """``(u_applied, agree)`` (k, nu) each for the states ``X`` (k, nx)."""
         if self._bound is None:
             raise ArgumentError(f"the {self.name} gate is not bound to a model and a safe set "
@@ -147,7 +152,7 @@ class StateGate(Gate):
             out[i] = self.filter(X[i], u_user[i])
         return out, agree
 
-    def filter(self, x, u_user):
+    def filter(self, x: np.ndarray, u_user: np.ndarray) -> np.ndarray:
         """The input (nu,) for one system at state ``x`` whose user input is not safe."""
         raise NotImplementedError
 
@@ -277,7 +282,8 @@ class SampledFilter(StateGate):
 
     name = "sampled-filter"
 
-    def __init__(self, n=10000, horizon=30, seed=0, dead_low=None, dead_high=None, nu=None):
+    def __init__(self, n: int = 10000, horizon: int = 30, seed: int = 0, dead_low: Any = None,
+                 dead_high: Any = None, nu: int | None = None) -> None:
         super().__init__(horizon, dead_low, dead_high, nu)
         self.n = int(check_scalar(n, "n", low=1, high=10_000_000, integer=True))
         self.seed = int(check_scalar(seed, "seed", low=0, integer=True))
@@ -287,7 +293,7 @@ class SampledFilter(StateGate):
         rng = np.random.default_rng(self.seed)
         self._samples = b["lo"] + (b["hi"] - b["lo"]) * rng.random((self.n, len(b["lo"])))
 
-    def filter(self, x, u_user):
+    def filter(self, x: np.ndarray, u_user: np.ndarray) -> np.ndarray:
         b = self._bound
         X0 = np.broadcast_to(x, (self.n, len(x)))
         worst = hold_violation(b["A"], b["B"], b["c"], b["H"], b["h"], X0, self._samples,
