@@ -1,8 +1,8 @@
 """The common checks of every controller the factory knows, generated from its registry
-(:data:`mpc_koopman.control.factory.CONTROLLERS`, each MPC form of
-:data:`mpc_koopman.control.mpc.FORMS`): the protocol, the input's shape and box, a non-finite
-state refused, the status after a failure, spawn independence, reset, batch == loop, and the
-affine law == control.
+(:data:`mpc_koopman.control.factory.CONTROLLERS`; the MPC and the lifted MPC in each linear
+formulation of :data:`mpc_koopman.control.mpc.FORMULATIONS`): the protocol, the input's shape
+and box, a non-finite state refused, the status after a failure, spawn independence, reset,
+batch == loop, and the affine law == control.
 
 A kind registered without a model here fails :func:`test_every_kind_has_a_case`, so a new
 kind is covered as soon as it is registered.
@@ -16,7 +16,7 @@ import pytest
 
 from mpc_koopman import Controller, Task, fit_model, make_controller
 from mpc_koopman.control.factory import CONTROLLERS, kinds
-from mpc_koopman.control.mpc import FORMS
+from mpc_koopman.control.mpc import FORMS, formulation_names
 from mpc_koopman.control.protocol import AffineController, BatchController
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.models.edmd import KoopmanModel
@@ -68,8 +68,10 @@ MODELS = {
     "lifted-mpc": lambda: fit_model(episodes(), "lifted", basis="poly:degree=2", task=TASK),
     "ltv-mpc": lambda: fit_model(episodes(), "ltv", task=TASK),
 }
-#: Per kind, the specs of its cases (the MPC in every form).
-SPECS = {"mpc": [f"mpc:form={form}" for form in FORMS]}
+#: Per kind, the specs of its cases: the MPC and the lifted MPC in every linear formulation
+#: registered (a formulation registered later is covered too).
+LINEAR_FORMS = ["auto", *formulation_names("linear")]
+SPECS = {kind: [f"{kind}:form={form}" for form in LINEAR_FORMS] for kind in ("mpc", "lifted-mpc")}
 
 
 def _solver(spec):
@@ -108,6 +110,7 @@ def case(request):
 
 def test_every_kind_has_a_case():
     assert set(MODELS) == set(CONTROLLERS.names())
+    assert set(FORMS) <= set(LINEAR_FORMS)
 
 
 def test_the_model_type_decides_the_kind():
