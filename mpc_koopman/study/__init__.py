@@ -113,7 +113,9 @@ def report(
     return results
 
 
-def _model_quality(models_dir, records, task, config):
+def _model_quality(
+    models_dir: Path, records: list[TrialRecord], task: Task, config: dict[str, Any] | None
+) -> dict[str, dict[str, Any]]:
     """:func:`~mpc_koopman.study.model_quality.model_quality` of the readable models of the
     folder (the study's controller options, or the defaults without a readable config)."""
     from mpc_koopman.models.linear import LinearModel
@@ -130,7 +132,7 @@ def _model_quality(models_dir, records, task, config):
     return model_quality(models, records, task, _options(config))
 
 
-def _options(config):
+def _options(config: dict[str, Any] | None) -> StudyConfig:
     """The StudyConfig of a folder's ``study.json`` config (the defaults without a readable
     one)."""
     try:
@@ -139,7 +141,9 @@ def _options(config):
         return StudyConfig()
 
 
-def _study_meta(path, bad):
+def _study_meta(
+    path: Path, bad: list[str]
+) -> tuple[dict[str, Any] | None, list[dict[str, Any]]]:
     """The config and the population's participants of a folder's ``study.json``, or
     (None, []) without one; a damaged one is reported in ``bad`` (the analysis goes on
     without it: it only orders the participants)."""

@@ -127,7 +127,9 @@ def load_trials(
     return records, bad
 
 
-def _order_key(rec, participant_order):
+def _order_key(
+    rec: TrialRecord, participant_order: Mapping[str, int]
+) -> tuple[int, str, int, int, int]:
     return (
         participant_order.get(rec.participant, len(participant_order)),
         rec.participant,
@@ -180,7 +182,7 @@ def trial_rows(
     return rows
 
 
-def _fmt(v):
+def _fmt(v: object) -> str:
     if isinstance(v, float):
         return "nan" if math.isnan(v) else repr(v)
     return str(v)
@@ -196,15 +198,15 @@ def write_csv(rows: Iterable[Mapping[str, Any]], path: StrPath) -> None:
     write_text_atomic(path, buf.getvalue())
 
 
-def _groups(rows, measure):
+def _groups(rows: Iterable[Mapping[str, Any]], measure: str) -> dict[str, list[float]]:
     """Values per paradigm at the paper's unit of analysis for ``measure``."""
     trials = [r for r in rows if r["phase"] == "paradigm"]
     paradigms = SHARED if measure == "agreement" else PARADIGMS
     if measure == "ergodicity":
         return {p: [r["ergodicity"] for r in trials if r["paradigm"] == p] for p in paradigms}
-    out = {}
+    out: dict[str, list[float]] = {}
     for p in paradigms:
-        per_person = {}
+        per_person: dict[str, list[float]] = {}
         for r in trials:
             if r["paradigm"] != p:
                 continue
@@ -218,7 +220,7 @@ def _groups(rows, measure):
     return out
 
 
-def _judge(measure, comp):
+def _judge(measure: str, comp: Mapping[str, Any]) -> tuple[bool, str]:
     """Whether ``comp`` (a Comparison as dict) reproduces the paper's finding on ``measure``."""
     a = comp["anova"]
     means = {g: s["mean"] for g, s in comp["summary"].items()}

@@ -42,7 +42,7 @@ def _pyplot() -> ModuleType:
     return plt
 
 
-def _bars(ax, comp, measure):
+def _bars(ax: Any, comp: Mapping[str, Any], measure: str) -> None:
     summary, a = comp["summary"], comp["anova"]
     mean = [np.nan if g["mean"] is None else g["mean"] for g in summary.values()]
     sem = [0.0 if g["sem"] is None else g["sem"] for g in summary.values()]
@@ -71,7 +71,7 @@ def plot_all(
     comps = results["comparisons"]
     paths: list[Path] = []
 
-    def save(fig, name):
+    def save(fig: Figure, name: str) -> None:
         paths.append(folder / f"{name}.png")
         fig.savefig(paths[-1], dpi=110)
         plt.close(fig)

@@ -257,7 +257,7 @@ class Ergodicity:
         mom = [self._gauss_cos_moments(i) for i in range(2)]
         self.phi = np.outer(mom[0], mom[1]) / self.h
 
-    def _gauss_cos_moments(self, i):
+    def _gauss_cos_moments(self, i: int) -> np.ndarray:
         """integral_0^L p_i(s) cos(omega_k s) ds for the truncated, renormalised 1-D Gaussian."""
         L, mu, sd = self.lengths[i], self.goal[i] - self.box[i, 0], self.sigma[i]
         edges = np.linspace(0.0, L, _PANELS + 1)
@@ -450,7 +450,7 @@ def measure_trial(
     )
 
 
-def _spread(M, rel_tol):
+def _spread(M: np.ndarray, rel_tol: float) -> dict[str, float | int]:
     """Spread of the stacked matrices M (N, r, c) across the first axis; NaN if all means are 0."""
     mean = M.mean(axis=0)
     std = M.std(axis=0, ddof=1)

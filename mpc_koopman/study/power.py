@@ -142,7 +142,7 @@ def judge_null(
     return verdict, (low, high), bound
 
 
-def _finite(values):
+def _finite(values: ArrayLike) -> np.ndarray:
     arr = np.asarray(values, dtype=float)
     return arr[np.isfinite(arr)]
 
@@ -152,7 +152,7 @@ def _equal_groups_power(d: float, alpha: float, n: int) -> float:
     return ttest_power(d, n, n, alpha)
 
 
-def _none(value):
+def _none(value: float | None) -> float | None:
     return value if value is None or math.isfinite(value) else None
 
 

@@ -57,7 +57,7 @@ __all__ = [
 ALPHA = 0.05
 
 
-def _json(value):
+def _json(value: Any) -> Any:
     """Recursively turn a result into JSON-ready Python values (non-finite floats -> None)."""
     if isinstance(value, dict):
         return {str(k): _json(v) for k, v in value.items()}
@@ -281,7 +281,7 @@ def anova(groups: Mapping[str, ArrayLike], alpha: float = ALPHA) -> AnovaResult:
     return result(F, p, df_b, df_w, eta2, bool(p < alpha))
 
 
-def _ttest(x, y):
+def _ttest(x: np.ndarray, y: np.ndarray) -> tuple[float, float, str]:
     """Student t and p, with the constant-group cases decided without scipy's warnings."""
     ss_within = ((x - x.mean()) ** 2).sum() + ((y - y.mean()) ** 2).sum()
     diff = x.mean() - y.mean()

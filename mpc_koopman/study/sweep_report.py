@@ -42,7 +42,9 @@ def write_sweep(spec: SweepSpec, todo: Sequence[Any], means: Sequence[Any], out:
     return (out / "sweep.md").read_text(encoding="utf-8").split("## Figures")[0].rstrip()
 
 
-def _shared(rows, measure, controller):
+def _shared(
+    rows: Iterable[Mapping[str, Any]], measure: str, controller: str
+) -> list[Mapping[str, Any]]:
     return [r for r in rows if r["paradigm"] == "shared" and r["measure"] == measure
             and r["controller"] == controller]
 
@@ -83,7 +85,14 @@ def plot_effects(
     return paths
 
 
-def _heat(ax, spec, axes, rows, scale, fig):
+def _heat(
+    ax: Any,
+    spec: SweepSpec,
+    axes: list[str],
+    rows: list[Mapping[str, Any]],
+    scale: float,
+    fig: Any,
+) -> None:
     import numpy as np
 
     xs, ys = spec.grid[axes[0]], spec.grid[axes[1]]
@@ -105,7 +114,7 @@ def _heat(ax, spec, axes, rows, scale, fig):
     fig.colorbar(image, ax=ax, shrink=0.8)
 
 
-def _line(ax, spec, axis, rows):
+def _line(ax: Any, spec: SweepSpec, axis: str, rows: list[Mapping[str, Any]]) -> None:
     xs = spec.grid[axis]
     by_x = {str(r[axis]): r for r in rows if r["effect"] is not None}
     pts = [(i, by_x[str(x)]) for i, x in enumerate(xs) if str(x) in by_x]
@@ -117,7 +126,7 @@ def _line(ax, spec, axis, rows):
     ax.set_xlabel(axis)
 
 
-def _point(r, axes):
+def _point(r: Mapping[str, Any], axes: Iterable[str]) -> str:
     return ", ".join(f"{a} = {r[a]}" for a in axes)
 
 
@@ -173,7 +182,7 @@ def write_sweep_md(
     write_text_atomic(path, "\n".join(out))
 
 
-def _ci(r):
+def _ci(r: Mapping[str, Any] | None) -> str:
     if r is None or r["effect"] is None:
         return "-"
     return f"{r['effect']:+.3g} [{r['ci_low']:+.3g}, {r['ci_high']:+.3g}]"
