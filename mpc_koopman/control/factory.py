@@ -8,9 +8,9 @@ task's weights (``Q``, ``R``) and input box (``u_min``, ``u_max``):
 kind           controller                                                  model
 =============  ==========================================================  ==============
 ``lqr``        :class:`~mpc_koopman.control.lqr.LQRController` (clipped)   LinearModel
-``mpc``        :class:`~mpc_koopman.control.mpc.MPC` (``form=`` any of     LinearModel
-               :data:`~mpc_koopman.control.mpc.FORMS`)
-``lifted-mpc`` :class:`~mpc_koopman.control.mpc.lifted.LiftedMPC`          LiftedModel
+``mpc``        :class:`~mpc_koopman.control.mpc.MPC` (``form=`` a linear   LinearModel
+               formulation of :data:`~mpc_koopman.control.mpc.FORMULATIONS`)
+``lifted-mpc`` :class:`~mpc_koopman.control.mpc.lifted.LiftedMPC` (idem)   LiftedModel
 ``ltv-mpc``    :class:`~mpc_koopman.control.mpc.ltv.RelinearizedMPC`       KoopmanModel
 =============  ==========================================================  ==============
 
