@@ -42,7 +42,7 @@ from scenarios.lunar_lander.constants import (
 )
 from scenarios.lunar_lander.engines import main_power, side_power
 from scenarios.lunar_lander.physics import LanderPhysics, outline
-from scenarios.lunar_lander.success import SuccessTest, out_of_bounds
+from scenarios.lunar_lander.success import SuccessTest, crashed, out_of_bounds
 from scenarios.lunar_lander.terrain import clearance, terrain
 
 __all__ = ["EpisodeEnded", "LunarLander", "gust"]
@@ -361,13 +361,11 @@ class LunarLander(EpisodeEnv):
         self.steps += 1
 
         legs = (phys.leg_contacts[0] > 0, phys.leg_contacts[1] > 0)
-        crash_on = self.crash_on
         test = self.success_test
         dist = math.hypot(x - test.goal[0], y - test.goal[1])
         reward = -dist * DT
         outcome = None
-        if ((phys.hull_contact and "hull" in crash_on)
-                or ((legs[0] or legs[1]) and "legs" in crash_on)):
+        if crashed(phys.hull_contact, legs, self.crash_on):
             outcome, reward = "crash", reward + FAILURE_REWARD
         elif out_of_bounds(x):
             outcome, reward = "out_of_bounds", reward + FAILURE_REWARD

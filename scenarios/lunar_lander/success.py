@@ -1,6 +1,6 @@
 """The lander's rules, in the one place the single environment, the vector environment and
 the task read them: the paper's success test (the lander in the goal circle, slow, and not
-spinning) and the world's side bounds.
+spinning), the world's side bounds, and which ground contacts are a crash.
 
 Each rule is one function of floats that is the same function of arrays (one entry per
 lander): the single environment calls it on a lander's floats, the vector environment on
@@ -22,7 +22,14 @@ from scenarios.lunar_lander.constants import (
     W,
 )
 
-__all__ = ["SuccessTest", "out_of_bounds"]
+__all__ = ["SuccessTest", "crashed", "out_of_bounds"]
+
+
+def crashed(hull: bool, legs: tuple[bool, bool], crash_on: tuple[str, ...]) -> bool:
+    """Whether the ground contacts end the episode as a crash: the hull touches and
+    ``"hull"`` is in ``crash_on``, or a leg touches and ``"legs"`` is (``legs``: each leg's
+    contact, the original's order)."""
+    return bool((hull and "hull" in crash_on) or ((legs[0] or legs[1]) and "legs" in crash_on))
 
 
 def out_of_bounds(x: Any) -> Any:

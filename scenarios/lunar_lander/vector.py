@@ -38,7 +38,7 @@ from scenarios.lunar_lander.constants import DT, SCALE, TURBULENCE_POWER, WIND_P
 from scenarios.lunar_lander.engines import engine_powers
 from scenarios.lunar_lander.env import _DISPERSION_BLOCK, LunarLander, gust
 from scenarios.lunar_lander.kernel import Spaces, engine_forces, libm, states_ahead
-from scenarios.lunar_lander.success import out_of_bounds
+from scenarios.lunar_lander.success import crashed, out_of_bounds
 
 __all__ = ["LunarLanderVector", "MAX_NUM_ENVS"]
 
@@ -147,7 +147,7 @@ class LunarLanderVector(VectorEnv):
         self._scale = first.dispersion / SCALE     # nozzle dispersion, m per unit draw
         self._wind = (first.wind * WIND_POWER, first.turbulence * TURBULENCE_POWER)
         self._test = first.success_test            # the landers' rule, on arrays
-        self._crash_on = np.array([c in first.crash_on for c in ("hull", "legs", "legs")])
+        self._crash_on = first.crash_on
 
         # Per lander (column): x, y, theta, vx, vy, omega after its last step or reset (its
         # last observation; zeros before any), and sin, cos of theta.
@@ -321,8 +321,9 @@ class LunarLanderVector(VectorEnv):
         """Update the contacts of the landers whose contacts changed since the last call."""
         for i in set(self._touched):
             physics = self._physics[i]
-            self._contacts[i] = (physics.hull_contact, *(c > 0 for c in physics.leg_contacts))
-            self._crashed[i] = (self._contacts[i] & self._crash_on).any()
+            legs = (physics.leg_contacts[0] > 0, physics.leg_contacts[1] > 0)
+            self._contacts[i] = (physics.hull_contact, *legs)
+            self._crashed[i] = crashed(physics.hull_contact, legs, self._crash_on)
         self._touched.clear()
 
     def _dispersion(self, rows, flying):

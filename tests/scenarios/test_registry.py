@@ -15,8 +15,11 @@ from mpc_koopman.core.errors import UnknownNameError
 from mpc_koopman.core.task import Task
 from scenarios.base import EpisodeEnded, EpisodeEnv
 from scenarios.cartpole.success import SuccessTest as CartPoleTest
+from scenarios.lunar_lander import env as lander_env
+from scenarios.lunar_lander import success as lander_rules
+from scenarios.lunar_lander import vector as lander_vector
 from scenarios.lunar_lander.success import SuccessTest as LanderTest
-from scenarios.lunar_lander.success import out_of_bounds
+from scenarios.lunar_lander.success import crashed, out_of_bounds
 from scenarios.render import Renderer
 
 NAMES = scenarios.names()
@@ -163,3 +166,14 @@ def test_single_and_vector_envs_and_the_task_use_the_one_rule(monkeypatch, name)
         vec.reset(seed=0)
         vec.step(np.zeros((2, task.nu)))
         assert calls[2:] == [1], "the vector env judges success by the rule, on arrays"
+
+
+def test_the_landers_envs_share_the_rules_module():
+    for rule in ("out_of_bounds", "crashed"):
+        assert getattr(lander_env, rule) is getattr(lander_rules, rule)
+        assert getattr(lander_vector, rule) is getattr(lander_rules, rule)
+    cases = [(h, (a, b), c) for h in (False, True) for a in (False, True) for b in (False, True)
+             for c in ((), ("hull",), ("legs",), ("hull", "legs"))]
+    for hull, legs, crash_on in cases:
+        want = (hull and "hull" in crash_on) or (any(legs) and "legs" in crash_on)
+        assert crashed(hull, legs, crash_on) is want
