@@ -14,7 +14,7 @@ import functools
 import gc
 import time
 import tracemalloc
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -49,7 +49,7 @@ def floor_fit(episodes: Sequence[tuple[np.ndarray, np.ndarray]], basis: Basis) -
     return np.linalg.lstsq(Psi, Psi_next, rcond=None)[0]
 
 
-def _measure(fn, repeats):
+def _measure(fn: Callable[[], object], repeats: int) -> tuple[float, int]:
     """(median seconds, peak traced bytes): time without tracing, memory in a traced run."""
     times = []
     for _ in range(repeats):

@@ -25,17 +25,20 @@ trials, sizes and starts.
 from __future__ import annotations
 
 import argparse
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from mpc_koopman.benchmarks import van_der_pol
 from mpc_koopman.control.factory import make_controller
+from mpc_koopman.control.protocol import Controller
+from mpc_koopman.core.task import Task
 from mpc_koopman.models.basis import RBF
 from mpc_koopman.models.fit import fit_model, linearized
-from mpc_koopman.models.lifted import fit_lifted
-from mpc_koopman.pilots import make_population
+from mpc_koopman.models.lifted import LiftedModel, fit_lifted
+from mpc_koopman.pilots import Pilot, make_population
 from mpc_koopman.rollout import fly
 from mpc_koopman.rollout.demonstrations import pilot_demonstrations
 from mpc_koopman.shared.controller import SharedController
@@ -55,7 +58,12 @@ MODELS = {
 HORIZON = 50
 
 
-def _fit(kind, spec, episodes, task):
+# ``predict(x0, U) -> X``: a model's open-loop prediction, X (T+1, nx) from x0 under U (T, nu).
+_Predict = Callable[[np.ndarray, np.ndarray], np.ndarray]
+_Episodes = Sequence[tuple[np.ndarray, np.ndarray]]
+
+
+def _fit(kind: str, spec: str, episodes: _Episodes, task: Task) -> tuple[_Predict, Controller]:
     """``(predict(x0, U) -> X, controller)`` of one model fitted on ``episodes``."""
     if kind == "lifted":
         model = fit_model(episodes, "lifted", basis=spec, task=task)
@@ -64,7 +72,7 @@ def _fit(kind, spec, episodes, task):
     return koopman.rollout, make_controller(linearized(koopman, task.x_goal), task, "lqr")
 
 
-def _error(predict, held_out):
+def _error(predict: _Predict, held_out: _Episodes) -> float:
     """Relative RMS error of the 50-step predictions over the windows of ``held_out``."""
     windows = [(X[s], U[s:s + HORIZON], X[s + 1:s + HORIZON + 1])
                for X, U in held_out for s in range(0, len(U) - HORIZON + 1, HORIZON)]
@@ -83,7 +91,9 @@ def _error(predict, held_out):
     return value if np.isfinite(value) else float("inf")
 
 
-def _success(controller, task, gate, pilot, starts):
+def _success(
+    controller: Controller, task: Task, gate: str, pilot: Pilot, starts: Sequence[int]
+) -> float:
     """Fraction of ``starts`` (seeds) flown to success under ``gate`` by ``pilot``."""
     shared = SharedController(controller, get_gate(gate), task.x_goal)
     env = task.make_env()
@@ -99,12 +109,14 @@ def _success(controller, task, gate, pilot, starts):
     return wins / len(starts)
 
 
-def _scenario(task, sizes, n_starts, progress):
+def _scenario(
+    task: Task, sizes: Sequence[int], n_starts: int, progress: Callable[[str], None]
+) -> list[dict[str, Any]]:
     data = pilot_demonstrations(task, n_episodes=max(sizes), seed=0, noise=0.2)
     held_out = pilot_demonstrations(task, n_episodes=10, seed=10_000, noise=0.2)
     pilot = make_population(0, n=16).individuals[7].pilot(task.pilot)  # a mid-skill person
     starts = list(range(20_000, 20_000 + n_starts))
-    rows = []
+    rows: list[dict[str, Any]] = []
     for name, (kind, spec) in MODELS.items():
         for n in sizes:
             predict, ctrl = _fit(kind, spec, data[:n], task)
@@ -126,21 +138,23 @@ VDP_CENTER_SEEDS = tuple(range(10))
 VDP_STARTS = 1000
 
 
-def _trajectory_errors(model, starts, U, truth):
+def _trajectory_errors(
+    model: LiftedModel, starts: np.ndarray, U: np.ndarray, truth: np.ndarray
+) -> np.ndarray:
     """Relative error ||X_pred - X|| / ||X|| (Frobenius over the 301 states, x0 included:
     Korda and Mezic's measure as a fraction) of each start's open-loop prediction."""
     Z = model.lift(starts)
-    pred = [starts]
+    steps = [starts]
     for u in U:  # the predictions from every start at once: z+ = A z + B u + c
         Z = Z @ model.A.T + u @ model.B.T + model.c
-        pred.append(Z[:, : model.nx])
-    pred = np.stack(pred, axis=1)
+        steps.append(Z[:, : model.nx])
+    pred = np.stack(steps, axis=1)
     with np.errstate(over="ignore", invalid="ignore"):
         err = np.linalg.norm(pred - truth, axis=(1, 2)) / np.linalg.norm(truth, axis=(1, 2))
     return np.where(np.isfinite(err), err, np.inf)
 
 
-def _summary(errors):
+def _summary(errors: np.ndarray) -> dict[str, float]:
     """Of per-start errors, the first at Korda and Mezic's x0, the rest random starts."""
     random = errors[1:]
     return {"km_x0": float(errors[0]), "random_mean": float(random.mean()),
@@ -198,7 +212,7 @@ def van_der_pol_errors(
     return out
 
 
-def _print_van_der_pol(vdp):
+def _print_van_der_pol(vdp: dict[str, Any]) -> None:
     setup, lifted, linear = vdp["setup"], vdp["lifted-tp100"], vdp["linear"]
     print(f"Van der Pol (Korda-Mezic), 3 s predictions under their square wave, "
           f"{setup['trajectories']} training trajectories:")
@@ -211,7 +225,7 @@ def _print_van_der_pol(vdp):
           f"(median {linear['random_median']:.3f}), x0 = (0.5, 0.5) {linear['km_x0']:.3f}")
 
 
-def _plot(results, path):
+def _plot(results: dict[str, Any], path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -251,7 +265,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     n_starts = 3 if quick else 10
     import sys
 
-    def progress(line):
+    def progress(line: str) -> None:
         print(line, file=sys.stderr)
 
     results: dict[str, Any] = {"scenarios": {}, "sizes": list(sizes)}

@@ -24,7 +24,7 @@ import argparse
 import functools
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Generator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +32,7 @@ import numpy as np
 
 from mpc_koopman.core.task import Task
 from mpc_koopman.models.linear import LinearModel
-from mpc_koopman.pilots import make_population
+from mpc_koopman.pilots import Participant, make_population
 from mpc_koopman.rollout import Fleet, Flight, TrialRecord
 from mpc_koopman.rollout.demonstrations import pilot_model
 from mpc_koopman.shared.controller import SharedController
@@ -44,7 +44,7 @@ LOOPS = ("user", "lqr", "mpc")
 HOVER = (0.57, 0.0)
 
 
-def _raw_seconds(env, n, a):
+def _raw_seconds(env: Any, n: int, a: np.ndarray) -> float:
     """Seconds per step of ``n`` raw physics steps (input ``a``, reset when an episode ends)."""
     env.reset(seed=1)
     t0 = time.perf_counter()
@@ -60,12 +60,19 @@ def _shared_controller(model: LinearModel, task: Task, config: StudyConfig) -> S
     return shared_control(model, task, config)[0]
 
 
-def _stage_seconds(fleet, people, factory, round_):
+def _stage_seconds(
+    fleet: Fleet,
+    people: Sequence[Participant],
+    factory: Callable[[], SharedController] | None,
+    round_: int,
+) -> float:
     """Seconds per step of a paradigm stage: 4 blocks of 10 trials of each of ``people``,
     all in flight at once as a study flies them, under ``factory()`` SharedControllers (one
     per block, built before the clock starts; None: the pilots alone)."""
 
-    def block(p, b, shared):
+    def block(
+        p: Participant, b: int, shared: SharedController | None
+    ) -> Generator[list[Flight], list[dict[str, Any]], int]:
         seeds = [100_000 * round_ + 1000 * int(p.id[1:]) + 10 * b + k for k in range(10)]
         results = yield [
             Flight(p.traits.at_trial(20 + 10 * b + k), seed=seed, shared=shared)
