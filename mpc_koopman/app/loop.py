@@ -20,11 +20,15 @@ trial walks only what the trial allocates, not the whole program (a collection o
 would take longer than a frame; docs/app.md). :meth:`App.close` gives them back.
 """
 
+from __future__ import annotations
+
 import gc
 import os
 import time
+from collections.abc import Callable, Sequence
 from datetime import datetime
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pygame
@@ -34,6 +38,10 @@ from mpc_koopman.app.scene import scene_renderer
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.validation import check_scalar
 from mpc_koopman.session.trial import Trial
+
+if TYPE_CHECKING:  # (annotations only: the loop takes any input and script objects)
+    from mpc_koopman.app.inputs import UserInput
+    from mpc_koopman.app.script import Recorder, Script
 
 __all__ = ["App", "Stop", "FrameTimer", "fly", "run_trial"]
 
@@ -55,35 +63,36 @@ class Stop(Exception):
         Raised in a trial: the arrays of the steps flown (:func:`run_trial`).
     """
 
-    def __init__(self, reason):
+    def __init__(self, reason: str) -> None:
         super().__init__(reason)
         self.reason = reason
-        self.partial = None
+        self.partial: dict[str, Any] | None = None
 
 
 class FrameTimer:
     """Durations (s) of each stage of each frame's work."""
 
-    def __init__(self):
-        self.rows = []
-        self._row = None
-        self._t = None
+    def __init__(self) -> None:
+        self.rows: list[list[float]] = []
+        self._row: list[float] | None = None
+        self._t = 0.0
 
-    def start(self):
+    def start(self) -> None:
         self._row, self._t = [0.0] * len(STAGES), time.perf_counter()
 
-    def mark(self, stage):
+    def mark(self, stage: str) -> None:
         """End ``stage`` (one of :data:`STAGES`) now."""
         t = time.perf_counter()
+        assert self._row is not None, "mark() before start()"
         self._row[STAGES.index(stage)] += t - self._t
         self._t = t
 
-    def stop(self):
+    def stop(self) -> None:
         if self._row is not None:
             self.rows.append(self._row)
         self._row = None
 
-    def summary(self, budget):
+    def summary(self, budget: float) -> dict[str, Any] | None:
         """Median, p99 and max of the frame's work and per stage, in ms, and frames over
         ``budget`` (s); None before any frame."""
         if not self.rows:
@@ -141,18 +150,18 @@ class App:
 
     def __init__(
         self,
-        env,
-        user_input,
-        input_names,
+        env: Any,
+        user_input: UserInput,
+        input_names: Sequence[str],
         *,
-        pace=50.0,
-        frames=None,
-        script=None,
-        recorder=None,
-        log=None,
-        caption="mpc-koopman",
-        scale=1.0,
-    ):
+        pace: float | None = 50.0,
+        frames: int | None = None,
+        script: Script | None = None,
+        recorder: Recorder | None = None,
+        log: Path | None = None,
+        caption: str = "mpc-koopman",
+        scale: float = 1.0,
+    ) -> None:
         if pace is not None:
             check_scalar(pace, "pace", low=PACE_MIN)
         if frames is not None:
@@ -169,19 +178,20 @@ class App:
         pygame.joystick.init()  # connected devices arrive as JOYDEVICEADDED events
         self.window = pygame.display.set_mode((w, h + self.overlay.height))
         pygame.display.set_caption(caption)
-        self.scene = self.window.subsurface((0, 0, w, h))  # the scene draws onto the window
+        # the scene draws onto the window
+        self.scene: pygame.Surface | None = self.window.subsurface((0, 0, w, h))
         self.timer = FrameTimer()
         self.frame = 0
         self.budget = 1.0 / (pace or 50.0)
-        self._next = None
-        self._posted = None
+        self._next: float | None = None
+        self._posted: int | None = None
         self._changed = None  # the renderer's changed rects of the frame drawn, or None
         self._partial = False  # the screen shows a scene-and-panel frame of draw_scene()
         gc.collect()
         gc.freeze()
 
     # -- frames ----------------------------------------------------------------------------
-    def events(self, trial_frame=None):
+    def events(self, trial_frame: int | None = None) -> set[str]:
         """This frame's events: replayed ones posted first; the inputs see every event.
 
         Returns
@@ -219,11 +229,11 @@ class App:
             self.inputs.handle(ev)
         return commands
 
-    def draw_scene(self):
+    def draw_scene(self) -> None:
         """Draw the environment's scene onto the window's top, at the App's scale."""
         self._changed = self.renderer.draw(self.scene, self.scale)
 
-    def show(self, partial=False):
+    def show(self, partial: bool = False) -> None:
         """Put the frame drawn on the window on the screen.
 
         Parameters
@@ -241,7 +251,7 @@ class App:
         self._partial, self._changed = partial, None
         self.frame += 1
 
-    def wait(self):
+    def wait(self) -> None:
         """Sleep until the next frame's slot at ``pace`` (at once without a pace).
 
         A plain sleep, no spinning: a process that spins looks busy to the scheduler, which
@@ -259,7 +269,8 @@ class App:
         if delay > 0:
             time.sleep(delay)
 
-    def hold(self, draw, frames=None, until=("continue",)):
+    def hold(self, draw: Callable[[], None], frames: int | None = None,
+             until: Sequence[str] = ("continue",)) -> str | None:
         """Repeat ``draw()`` frame after frame until a command in ``until`` (returned) or,
         with ``frames``, after that many frames (returns None)."""
         k = 0
@@ -278,12 +289,12 @@ class App:
             k += 1
         return None
 
-    def pause(self, title, lines, frames=None):
+    def pause(self, title: str, lines: list[str], frames: int | None = None) -> None:
         """A text screen until Space/Enter (or ``frames`` frames)."""
         self.hold(lambda: self.overlay.screen(self.window, title, lines), frames)
 
     # -- log -------------------------------------------------------------------------------
-    def log(self, message):
+    def log(self, message: str) -> None:
         """Append a time-stamped line to the log (if any)."""
         if self.log_path is None:
             return
@@ -291,7 +302,7 @@ class App:
         with open(self.log_path, "a", encoding="utf-8") as fh:
             fh.write(f"{datetime.now().isoformat(timespec='seconds')} {message}\n")
 
-    def timing_line(self):
+    def timing_line(self) -> str | None:
         """One line on the frame work (median, p99) against the budget, or None."""
         s = self.timer.summary(self.budget)
         if s is None:
@@ -304,7 +315,7 @@ class App:
             f"{stages}"
         )
 
-    def screenshot(self, path):
+    def screenshot(self, path: str | Path) -> None:
         """Save the last frame shown as PNG at ``path`` (a file name ending in ``.png``; its
         folder is made if missing).
 
@@ -327,13 +338,13 @@ class App:
             reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
             raise ArgumentError(f"{path}: cannot write the screenshot: {reason}") from exc
 
-    def close(self):
+    def close(self) -> None:
         self.scene = None  # a subsurface of the window, which goes with the display
         pygame.display.quit()
         gc.unfreeze()
 
 
-def _decisions(trial):
+def _decisions(trial: Trial) -> tuple[str, ...] | None:
     """The gate's decision per input for the panel, as the gate gave it in the trial's last
     step (:attr:`SharedController.decision
     <mpc_koopman.shared.controller.SharedController.decision>`); None without one."""
@@ -390,7 +401,8 @@ def run_trial(app: App, trial: Trial) -> str | None:
     return None
 
 
-def fly(app, shared, *, seed, dt, header, max_steps, restart=False):
+def fly(app: App, shared: Any, *, seed: int, dt: float, header: str, max_steps: int,
+        restart: bool = False) -> dict[str, Any]:
     """Fly one trial in real time with the person at the controls (:func:`run_trial` of a
     new :class:`~mpc_koopman.session.trial.Trial`).
 

@@ -16,8 +16,12 @@ integer >= 0. No other fields. The events are real pygame events posted to the q
 the frame reads it, so the program handles them exactly as a person's.
 """
 
+from __future__ import annotations
+
 import json
 import math
+from pathlib import Path
+from typing import Any
 
 import pygame
 
@@ -80,7 +84,7 @@ class Script:
         field (``per_trial[3].value``).
     """
 
-    def __init__(self, data, source="input script"):
+    def __init__(self, data: Any, source: str | Path = "input script") -> None:
         fields = Fields(source)
         fields.table(data, "the top level", ("events", "per_trial"), kind="input script")
         self.events = self._index(fields, data.get("events", []), "events")
@@ -95,7 +99,7 @@ class Script:
         return by_frame
 
     @classmethod
-    def load(cls, path):
+    def load(cls, path: str | Path) -> Script:
         """Read a JSON input script.
 
         Raises
@@ -106,7 +110,7 @@ class Script:
         """
         return cls(read_document(path, "input script"), source=path)
 
-    def post(self, frame=None, trial_frame=None):
+    def post(self, frame: int | None = None, trial_frame: int | None = None) -> None:
         """Post the events due at program frame ``frame`` and trial frame ``trial_frame``
         (None: none of that kind)."""
         due = list(self.events.get(frame, ())) if frame is not None else []
@@ -122,10 +126,10 @@ class Recorder:
     A stick reading that is not finite is recorded as the 0 the program read for it.
     """
 
-    def __init__(self):
-        self.entries = []
+    def __init__(self) -> None:
+        self.entries: list[dict[str, Any]] = []
 
-    def add(self, frame, event):
+    def add(self, frame: int, event: pygame.event.Event) -> None:
         if event.type in (pygame.KEYDOWN, pygame.KEYUP):
             kind = "keydown" if event.type == pygame.KEYDOWN else "keyup"
             self.entries.append({"frame": frame, "type": kind, "key": pygame.key.name(event.key)})
@@ -141,5 +145,5 @@ class Recorder:
                 }
             )
 
-    def save(self, path):
+    def save(self, path: str | Path) -> None:
         write_text_atomic(path, json.dumps({"events": self.entries}, indent=0, allow_nan=False))

@@ -32,7 +32,7 @@ __all__ = ["cache_dir", "pilot_model", "play_model"]
 RECIPE = 2
 
 
-def cache_dir():
+def cache_dir() -> Path:
     """The model cache folder (not created)."""
     if os.environ.get("MPC_KOOPMAN_CACHE"):
         return Path(os.environ["MPC_KOOPMAN_CACHE"])
@@ -40,7 +40,8 @@ def cache_dir():
     return Path(base) / "mpc-koopman"
 
 
-def pilot_model(task, n_episodes=10, seed=0, cache=True, basis="linear"):
+def pilot_model(task: Task, n_episodes: int = 10, seed: int = 0, cache: bool = True,
+                basis: str = "linear") -> LinearModel:
     """The pilot's :class:`LinearModel` of ``task``, from the cache or learned (and cached).
 
     Parameters

@@ -3,7 +3,9 @@ folder's trials were flown in."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from mpc_koopman.core.errors import ArgumentError, ModelFileError
 from mpc_koopman.core.io import read_json_object, write_text_atomic
@@ -68,7 +70,7 @@ def _cell(g, with_n=False):
     return f"{g['mean']:.3g} ({_num(g['sd'], '.2g')}{n})"
 
 
-def summary_table(results):
+def summary_table(results: dict[str, Any]) -> str:
     """A plain-text table of per-paradigm means (sd) for the terminal."""
     comps = results["comparisons"]
     width = 20
@@ -204,7 +206,9 @@ def _within(within):
     return out
 
 
-def write_report(results, config, figures, path, people=()):
+def write_report(results: dict[str, Any], config: dict[str, Any] | None,
+                 figures: Sequence[Path], path: str | Path,
+                 people: Sequence[dict[str, Any]] = ()) -> None:
     """Write ``report.md`` at ``path`` from the analysis results, the figure paths and the
     participants of ``study.json`` (dicts with ``group`` and ``traits``; none: no table of
     the population's traits)."""
