@@ -23,6 +23,7 @@ from mpc_koopman.control.mpc.formulation import (
     MPCProblem,
     check_size,
     formulation_class,
+    formulation_names,
 )
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.validation import (
@@ -36,9 +37,10 @@ from mpc_koopman.models.linear import LinearModel
 
 __all__ = ["MPC", "UnknownSolverError", "STATE_LIMIT", "BOX_TOL", "FORMS"]
 
-#: The names ``MPC(..., form=)`` takes: "auto" and the linear forms registered at import
-#: (:data:`~mpc_koopman.control.mpc.formulation.FORMULATIONS`, which ``form=`` is looked up in).
-FORMS = ("auto", "condensed", "sparse", "cvxpy")
+#: The names ``MPC(..., form=)`` takes, as registered at import: "auto" and the linear forms
+#: of :data:`~mpc_koopman.control.mpc.formulation.FORMULATIONS` (which ``form=`` is looked up
+#: in, so a form registered later is taken too).
+FORMS = ("auto", *formulation_names("linear"))
 
 
 class MPC(MPCEngine):
