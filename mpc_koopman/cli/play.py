@@ -19,21 +19,21 @@ from mpc_koopman.cli.options import (
 )
 
 HELP = """\
-Fly the task's system in a window: keyboard (the lander: Up/W main engine, Left/Right or A/D
-side engines; the cart-pole: Left/Right or A/D push the cart; a held key ramps up over
+Fly the task's system in a window: keyboard (the lander: Up/W main engine, Left/Right or
+A/D side engines; the cart-pole: Left/Right or A/D push the cart; a held key ramps up over
 0.4 s) or any joystick/gamepad (the lander: right stick up main engine, left stick sideways
 side engines; the cart-pole: left stick sideways; --input-config remaps). The panel under
 the scene shows, per input, your input (white), the optimal input u* (gray) and the one
 sent, coloured by the gate's own decision (green: passed yours, amber: replaced it with u*,
 blue: blended the two, violet: limited it, red: blocked it, cyan: a safety filter's input,
-pink: changed otherwise). --scale 2 draws the window twice as large. R restarts, Esc quits. Every trial
-is written under --out in the study's trial format (cut-short trials as "aborted"); the
-frame-time figures (median, p99, max, frames over the budget, by stage) are printed at exit
-and go to --out/logs/play.log. Without --model the model is learned from the task's
-heuristic pilot and cached ($MPC_KOOPMAN_CACHE, default ~/.cache/mpc-koopman); --form
-lifted/ltv fly the nonlinear models (with --controller mpc), and --online learns each trial
-you fly (the controller is rebuilt after every trial; the log says how well the model had
-predicted it)."""
+pink: changed otherwise). --scale 2 draws the window twice as large. R restarts, Esc quits.
+Every trial is written under --out in the study's trial format (cut-short trials as
+"aborted"); the frame-time figures (median, p99, max, frames over the budget, by stage) are
+printed at exit and go to --out/logs/play.log. Without --model the model is learned from
+the task's heuristic pilot and cached ($MPC_KOOPMAN_CACHE, default ~/.cache/mpc-koopman);
+--form lifted/ltv fly the nonlinear models (with --controller mpc), and --online learns
+each trial you fly (the controller is rebuilt after every trial; the log says how well the
+model had predicted it)."""
 
 
 def add_app_options(p):
