@@ -46,7 +46,8 @@ def floor_fit(episodes: Sequence[tuple[np.ndarray, np.ndarray]], basis: Basis) -
     basis = basis.fit(np.hstack([episodes[0][0][:-1], episodes[0][1]]))
     Psi = np.vstack([basis.transform(np.hstack([X[:-2], U[:-1]])) for X, U in episodes])
     Psi_next = np.vstack([basis.transform(np.hstack([X[1:-1], U[1:]])) for X, U in episodes])
-    return np.linalg.lstsq(Psi, Psi_next, rcond=None)[0]
+    result: np.ndarray = np.linalg.lstsq(Psi, Psi_next, rcond=None)[0]
+    return result
 
 
 def _measure(fn: Callable[[], object], repeats: int) -> tuple[float, int]:

@@ -57,7 +57,8 @@ def _raw_seconds(env: Any, n: int, a: np.ndarray) -> float:
 
 def _shared_controller(model: LinearModel, task: Task, config: StudyConfig) -> SharedController:
     """A new SharedController of ``config`` on ``model`` (one per block)."""
-    return shared_control(model, task, config)[0]
+    result: SharedController = shared_control(model, task, config)[0]
+    return result
 
 
 def _stage_seconds(

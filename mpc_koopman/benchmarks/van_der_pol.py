@@ -32,7 +32,8 @@ def step(X: np.ndarray, U: np.ndarray) -> np.ndarray:
     k2 = _f(X + DT / 2 * k1, U)
     k3 = _f(X + DT / 2 * k2, U)
     k4 = _f(X + DT * k3, U)
-    return X + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    result: np.ndarray = X + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return result
 
 
 def simulate(x0: ArrayLike, U: ArrayLike) -> np.ndarray:

@@ -376,7 +376,8 @@ class RBF(Basis):
 
     def _radial(self, r2: np.ndarray) -> np.ndarray:
         if self.kind == "gauss":
-            return np.exp(-r2 / self.width**2)
+            result: np.ndarray = np.exp(-r2 / self.width**2)
+            return result
         with np.errstate(divide="ignore", invalid="ignore"):
             out = 0.5 * r2 * np.log(r2)  # r^2 log r = (r^2 / 2) log r^2
         return np.where(r2 > 0.0, out, 0.0)

@@ -558,7 +558,8 @@ class KoopmanModel:
                 f"the model's prediction from row {row} of (x, u) is not finite: it leaves the "
                 "float range there"
             )
-        return out[0] if single else out
+        result: np.ndarray = out[0] if single else out
+        return result
 
     def rollout(self, x0: ArrayLike, U: ArrayLike) -> np.ndarray:
         """Simulate from ``x0`` (nx,) under inputs ``U`` (T, nu); returns X (T+1, nx).

@@ -64,7 +64,8 @@ class LiftedModel:
     @property
     def nu(self) -> int:
         """The number of inputs."""
-        return self.B.shape[1]
+        n: int = self.B.shape[1]
+        return n
 
     def lift(self, X: ArrayLike) -> np.ndarray:
         """z (nz,) of a state x (nx,), or Z (k, nz) of states X (k, nx)."""

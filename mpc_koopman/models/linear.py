@@ -108,16 +108,19 @@ class LinearModel:
     @property
     def nx(self) -> int:
         """Number of states."""
-        return self.A.shape[0]
+        n: int = self.A.shape[0]
+        return n
 
     @property
     def nu(self) -> int:
         """Number of inputs."""
-        return self.B.shape[1]
+        n: int = self.B.shape[1]
+        return n
 
     def step(self, x: ArrayLike, u: ArrayLike) -> np.ndarray:
         """One step: A x + B u + c. ``x`` (nx,) or (n, nx); ``u`` (nu,) or (n, nu)."""
-        return np.asarray(x) @ self.A.T + np.asarray(u) @ self.B.T + self.c
+        result: np.ndarray = np.asarray(x) @ self.A.T + np.asarray(u) @ self.B.T + self.c
+        return result
 
     def steady_input(self, x_ref: ArrayLike) -> np.ndarray:
         """The input that holds ``x_ref`` still, in the least-squares sense.
@@ -136,7 +139,8 @@ class LinearModel:
         """
         x = as_array(x_ref, "x_ref", shape=(self.nx,))
         rhs = x - self.A @ x - self.c
-        return np.linalg.lstsq(self.B, rhs, rcond=None)[0]
+        result: np.ndarray = np.linalg.lstsq(self.B, rhs, rcond=None)[0]
+        return result
 
     # ---- file format -------------------------------------------------------------------
     def save(self, path: StrPath) -> StrPath:

@@ -83,7 +83,8 @@ class Pilot:
         """
         if self._eff is None or self._squad is None:  # both set by start_trial
             raise RuntimeError("call start_trial(rng, trial_index) before act(x)")
-        return self._squad.act(np.asarray(x, dtype=float)[None])[0].copy()
+        result: np.ndarray = self._squad.act(np.asarray(x, dtype=float)[None])[0].copy()
+        return result
 
     __call__ = act
 

@@ -266,7 +266,8 @@ class Ergodicity:
         w = (half * _WEIGHTS).ravel()
         dens = w * np.exp(-0.5 * ((s - mu) / sd) ** 2)
         dens /= dens.sum()
-        return np.cos(np.outer(self._omega[i], s)) @ dens
+        result: np.ndarray = np.cos(np.outer(self._omega[i], s)) @ dens
+        return result
 
     def coefficients(self, P: ArrayLike) -> np.ndarray:
         """Trajectory coefficients c_k.
@@ -286,7 +287,8 @@ class Ergodicity:
         S = np.clip(P, self.box[:, 0], self.box[:, 1]) - self.box[:, 0]
         Cx = np.cos(S[:, :1] * self._omega[0])  # (T, K)
         Cy = np.cos(S[:, 1:] * self._omega[1])
-        return (Cx.T @ Cy) / (len(S) * self.h)
+        result: np.ndarray = (Cx.T @ Cy) / (len(S) * self.h)
+        return result
 
     def metric(self, P: ArrayLike) -> float:
         """Ergodic metric (a float >= 0; 0 when the coefficients match the target's) of the

@@ -144,7 +144,8 @@ def judge_null(
 
 def _finite(values: ArrayLike) -> np.ndarray:
     arr = np.asarray(values, dtype=float)
-    return arr[np.isfinite(arr)]
+    result: np.ndarray = arr[np.isfinite(arr)]
+    return result
 
 
 def _equal_groups_power(d: float, alpha: float, n: int) -> float:

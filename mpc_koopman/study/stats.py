@@ -77,7 +77,8 @@ def _json(value: Any) -> Any:
 class _Result:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (see the module docstring)."""
-        return _json(self)
+        result: dict[str, Any] = _json(self)
+        return result
 
 
 @dataclass
