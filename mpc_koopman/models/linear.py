@@ -38,9 +38,15 @@ FORMAT_VERSION = 1
 #: The metadata keys besides ``format`` and ``version``: required, and optional on reading.
 _META, _OPTIONAL = ("nx", "nu", "dt"), ("basis", "data_digest", "extra")
 
-# The default of ``extra``, told apart from an explicit ``None`` (refused): each model then
-# gets a fresh empty dict of its own.
-_NO_EXTRA: Any = object()
+class _NoExtra:
+    """The default of ``extra``, told apart from an explicit ``None`` (refused): each model
+    then gets a fresh empty dict of its own (shown as one in signatures)."""
+
+    def __repr__(self) -> str:
+        return "{}"
+
+
+_NO_EXTRA: Any = _NoExtra()
 
 
 @dataclass(init=False, eq=False)
