@@ -28,9 +28,14 @@ number again, and :attr:`UserInput.nonfinite` says so for the frame, so a trial 
 the loop can flag it.
 """
 
+from __future__ import annotations
+
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from os import PathLike
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pygame
@@ -67,11 +72,11 @@ class Binding:
 
     axis: int | None = None
     invert: bool = False
-    keys_pos: list = field(default_factory=list)
-    keys_neg: list = field(default_factory=list)
+    keys_pos: list[str] = field(default_factory=list)
+    keys_neg: list[str] = field(default_factory=list)
 
 
-def default_bindings(nu):
+def default_bindings(nu: int) -> list[Binding]:
     """The paper's mapping for a two-input task; for other ``nu`` only the keyboard pairs."""
     pairs = [
         (["up", "w"], ["down", "s"]),
@@ -102,12 +107,13 @@ class InputConfig:
         Seconds a held key takes to reach full input (0: at once).
     """
 
-    bindings: list
+    bindings: list[Binding]
     dead_zone: float = DEAD_ZONE
     ramp_s: float = RAMP_S
 
     @classmethod
-    def load(cls, path, nu, defaults=None):
+    def load(cls, path: str | PathLike[str] | None, nu: int,
+             defaults: Sequence[Mapping[str, Any]] | None = None) -> InputConfig:
         """Read a ``.json`` or ``.toml`` config (see the module docstring) for ``nu`` inputs;
         ``path`` None gives the defaults.
 
@@ -176,21 +182,21 @@ class Keyboard:
         Frames per second: the ramp climbs ``1 / (ramp_s * pace)`` per frame.
     """
 
-    def __init__(self, config, pace):
+    def __init__(self, config: InputConfig, pace: float) -> None:
         nu = len(config.bindings)
         self._pos = [{pygame.key.key_code(k) for k in b.keys_pos} for b in config.bindings]
         self._neg = [{pygame.key.key_code(k) for k in b.keys_neg} for b in config.bindings]
         self.step = 1.0 if config.ramp_s == 0 else min(1.0, 1.0 / (config.ramp_s * pace))
-        self.held = set()
+        self.held: set[int] = set()  # pygame key codes
         self.value = np.zeros(nu)
 
-    def handle(self, event):
+    def handle(self, event: pygame.event.Event) -> None:
         if event.type == pygame.KEYDOWN:
             self.held.add(event.key)
         elif event.type == pygame.KEYUP:
             self.held.discard(event.key)
 
-    def update(self):
+    def update(self) -> np.ndarray:
         """Advance the ramps by one frame; returns the keyboard's input (nu,)."""
         for i, (pos, neg) in enumerate(zip(self._pos, self._neg)):
             want = float(bool(self.held & pos)) - float(bool(self.held & neg))
@@ -202,7 +208,7 @@ class Keyboard:
                 self.value[i] = want * min(1.0, abs(self.value[i]) + self.step)
         return self.value
 
-    def reset(self):
+    def reset(self) -> None:
         """Forget held keys and ramps (a new trial: keys must be pressed anew)."""
         self.held.clear()
         self.value[:] = 0.0
@@ -217,14 +223,15 @@ class Joysticks:
     the axis reports a finite value (or its device is unplugged).
     """
 
-    def __init__(self, config):
+    def __init__(self, config: InputConfig) -> None:
         self.config = config
-        self.devices = {}  # instance_id -> pygame.joystick.Joystick
-        self.axes = {}  # instance_id -> {axis: value}
-        self.nonfinite_axes = set()  # (instance_id, axis) whose last reading was not finite
+        self.devices: dict[int, pygame.joystick.JoystickType] = {}  # by instance_id
+        self.axes: dict[int, dict[int, float]] = {}  # instance_id -> {axis: value}
+        # (instance_id, axis) whose last reading was not finite
+        self.nonfinite_axes: set[tuple[int, int]] = set()
         self._bound = {b.axis for b in config.bindings if b.axis is not None}
 
-    def handle(self, event):
+    def handle(self, event: pygame.event.Event) -> None:
         if event.type == pygame.JOYDEVICEADDED:
             js = pygame.joystick.Joystick(event.device_index)
             self.devices[js.get_instance_id()] = js
@@ -242,11 +249,11 @@ class Joysticks:
             self.axes.setdefault(event.instance_id, {})[event.axis] = value
 
     @property
-    def nonfinite(self):
+    def nonfinite(self) -> bool:
         """Whether an axis bound to an input holds a non-finite reading (read as 0)."""
         return any(axis in self._bound for _, axis in self.nonfinite_axes)
 
-    def value(self):
+    def value(self) -> np.ndarray:
         """The sticks' input (nu,), dead zone applied, each entry in [-1, 1]."""
         dz = self.config.dead_zone
         out = np.zeros(len(self.config.bindings))
@@ -259,7 +266,7 @@ class Joysticks:
                 out[i] += np.sign(v) * (abs(v) - dz) / (1.0 - dz)
         return np.clip(out, -1.0, 1.0)
 
-    def names(self):
+    def names(self) -> list[str]:
         return [js.get_name() for js in self.devices.values()]
 
 
@@ -273,24 +280,24 @@ class UserInput:
         Frames per second (the keyboard ramp).
     """
 
-    def __init__(self, config, pace):
+    def __init__(self, config: InputConfig, pace: float) -> None:
         self.keyboard = Keyboard(config, pace)
         self.joysticks = Joysticks(config)
 
-    def handle(self, event):
+    def handle(self, event: pygame.event.Event) -> None:
         """Take one pygame event."""
         self.keyboard.handle(event)
         self.joysticks.handle(event)
 
-    def read(self):
+    def read(self) -> np.ndarray:
         """The user's input (nu,) in [-1, 1] for this frame (advances the key ramps); always
         finite (see :attr:`nonfinite`)."""
         return np.clip(self.keyboard.update() + self.joysticks.value(), -1.0, 1.0)
 
     @property
-    def nonfinite(self):
+    def nonfinite(self) -> bool:
         """Whether this frame's input holds a stick reading that was not finite, read as 0."""
         return self.joysticks.nonfinite
 
-    def reset(self):
+    def reset(self) -> None:
         self.keyboard.reset()

@@ -26,6 +26,10 @@ An environment without the hook but with ``render_mode="rgb_array"`` is still dr
 blitted, which costs a numpy round trip and a scaling per frame.
 """
 
+from __future__ import annotations
+
+from typing import Any
+
 import pygame
 
 from mpc_koopman.core.errors import ArgumentError
@@ -33,7 +37,7 @@ from mpc_koopman.core.errors import ArgumentError
 __all__ = ["ArrayScene", "scene_renderer"]
 
 
-def scene_renderer(env):
+def scene_renderer(env: Any) -> Any:
     """The renderer the program draws ``env``'s scene with.
 
     Parameters
@@ -73,18 +77,18 @@ class ArrayScene:
         Made with ``render_mode="rgb_array"``.
     """
 
-    def __init__(self, env):
+    def __init__(self, env: Any) -> None:
         self.env = env
-        self._natural = None  # (width, height) px of env.render()
+        self._natural: tuple[int, int] | None = None  # (width, height) px of env.render()
 
-    def size(self, scale=1.0):
+    def size(self, scale: float = 1.0) -> tuple[int, int]:
         """``(width, height)`` px of the environment's frame times ``scale``."""
         if self._natural is None:
             h, w = self.env.render().shape[:2]
             self._natural = (w, h)
         return round(self._natural[0] * scale), round(self._natural[1] * scale)
 
-    def draw(self, surface, scale=1.0):
+    def draw(self, surface: pygame.Surface, scale: float = 1.0) -> None:
         """Blit ``env.render()`` (scaled to :meth:`size` ``(scale)``) at the surface's top-left;
         returns None (all of it may have changed)."""
         frame = pygame.surfarray.make_surface(self.env.render().swapaxes(0, 1))
