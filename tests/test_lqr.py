@@ -123,6 +123,9 @@ def test_a_state_whose_product_overflows_gets_the_saturated_input():
         (lambda c: c.control(np.zeros(4), np.full(4, 1.7e308)), ArgumentError,
          "x_ref is too large"),
         (lambda c: c.affine_law(np.zeros(3)), DimensionError, r"x_ref must have shape \(4,\)"),
+        # no reference yet: None is refused like any other non-vector, not taken for the cache
+        (lambda c: c.affine_law(None), DimensionError, r"x_ref must have shape \(4,\)"),
+        (lambda c: c.control(np.zeros(4), None), DimensionError, r"x_ref must have shape"),
     ],
 )
 def test_batch_and_law_refusals(call, err, match):

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
+from numpy.typing import ArrayLike
 
 try:  # np.einsum without its Python wrapper (which adds a third of a one-system step)
     from numpy._core.multiarray import c_einsum as _einsum
@@ -31,7 +32,7 @@ from solvers import Status
 __all__ = ["lqr", "check_stabilizable", "AffineLaw", "law_status", "LQRController"]
 
 
-def check_stabilizable(A, B, *, tol=1e-9):
+def check_stabilizable(A: np.ndarray, B: np.ndarray, *, tol: float = 1e-9) -> None:
     """Raise :class:`NotStabilizableError` unless every mode with |lambda| >= 1 is reachable.
 
     PBH test: (A, B) is stabilisable iff rank [A - lambda I, B] = n for every eigenvalue
@@ -49,7 +50,8 @@ def check_stabilizable(A, B, *, tol=1e-9):
                 )
 
 
-def lqr(A, B, Q, R):
+def lqr(A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike
+        ) -> tuple[np.ndarray, np.ndarray]:
     """Discrete-time LQR gain and Riccati solution.
 
     Minimises sum x' Q x + u' R u subject to x(t+1) = A x + B u with u = -K x.
@@ -124,11 +126,11 @@ class AffineLaw:
     u_min: np.ndarray
     u_max: np.ndarray
 
-    def __call__(self, X):
+    def __call__(self, X: np.ndarray) -> np.ndarray:
         """The inputs (k, nu) for the states ``X`` (k, nx)."""
         return self.apply(X)[0]
 
-    def apply(self, X):
+    def apply(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
         """``(U, raw, finite)`` for the states ``X`` (k, nx): the inputs, the values before
         the clip, (k, nu) each (not finite in the rows of non-finite states, inf where a
         value overflows), and whether those were all finite at once (False: a non-finite
@@ -139,7 +141,7 @@ class AffineLaw:
             raw = self._rescaled(X, raw)
         return np.minimum(np.maximum(raw, self.u_min), self.u_max), raw, finite
 
-    def _rescaled(self, X, raw):
+    def _rescaled(self, X: np.ndarray, raw: np.ndarray) -> np.ndarray:
         """``raw``, the rows of finite states whose value is not finite evaluated scaled."""
         rows = np.isfinite(X).all(axis=1) & ~np.isfinite(raw).all(axis=1)
         if not rows.any():
@@ -153,7 +155,7 @@ class AffineLaw:
         return raw
 
 
-def law_status(U, raw):
+def law_status(U: np.ndarray, raw: np.ndarray) -> Status:
     """``Status.CLIPPED`` when the inputs ``U`` of an :class:`AffineLaw` differ from its
     values before the clip ``raw`` (as :meth:`AffineLaw.apply` returns them), else
     ``Status.SOLVED``."""
@@ -187,7 +189,8 @@ class LQRController:
         As :func:`lqr`, and bounds refused by :func:`~mpc_koopman.core.validation.check_box`.
     """
 
-    def __init__(self, model, Q, R, u_min=-np.inf, u_max=np.inf):
+    def __init__(self, model: LinearModel, Q: ArrayLike, R: ArrayLike,
+                 u_min: ArrayLike = -np.inf, u_max: ArrayLike = np.inf) -> None:
         if not isinstance(model, LinearModel):
             raise TypeError(f"model must be a LinearModel, got {type(model).__name__}")
         self.model = model
@@ -195,13 +198,15 @@ class LQRController:
         self.R = as_array(R, "R", shape=(model.nu, model.nu))
         self.u_min, self.u_max = check_box(u_min, u_max, "u", model.nu)
         self.K, self.P = lqr(model.A, model.B, self.Q, self.R)
-        self._ref = self._law = self.status = None
+        self._ref: np.ndarray | None = None  # the reference of the cached law, read-only
+        self._law: AffineLaw | None = None
+        self.status: Status | None = None
 
-    def steady_input(self, x_ref):
+    def steady_input(self, x_ref: ArrayLike) -> np.ndarray:
         """u_ss for ``x_ref`` (nx,): the input that holds the affine model at the reference."""
         return self.model.steady_input(x_ref)
 
-    def affine_law(self, x_ref):
+    def affine_law(self, x_ref: ArrayLike) -> AffineLaw:
         """The law at ``x_ref`` (nx,): an :class:`AffineLaw`, u0 = u_ss(x_ref) + K x_ref.
 
         Worked out once per reference (a read-only ``x_ref``, as
@@ -209,23 +214,24 @@ class LQRController:
         DimensionError or ArgumentError for an ``x_ref`` that is not a finite vector (nx,) or
         so large that u0 overflows.
         """
-        if x_ref is self._ref:
-            return self._law
+        law = self._law
+        if law is not None and x_ref is self._ref:  # (before the first law: None is no x_ref)
+            return law
         x_ref = as_array(x_ref, "x_ref", shape=(self.model.nx,))
-        if self._ref is None or not np.array_equal(x_ref, self._ref):
+        if law is None or self._ref is None or not np.array_equal(x_ref, self._ref):
             u0 = self.steady_input(x_ref) + self.K @ x_ref
             if not np.isfinite(u0).all():
                 raise ArgumentError(f"x_ref is too large: the law's offset u_ss + K x_ref "
                                     f"overflows, got x_ref = {x_ref}")
             # (rows (1, nu): the arithmetic of one system, the common case, without broadcasting)
-            self._law = AffineLaw(u0[None], self.K, self.u_min[None], self.u_max[None])
+            law = self._law = AffineLaw(u0[None], self.K, self.u_min[None], self.u_max[None])
         if x_ref.flags.writeable:
             x_ref = x_ref.copy()
             x_ref.flags.writeable = False
         self._ref = x_ref
-        return self._law
+        return law
 
-    def control(self, x, x_ref):
+    def control(self, x: ArrayLike, x_ref: ArrayLike) -> np.ndarray:
         """The clipped LQR input u (nu,), finite and in the box, for the state ``x`` (nx,) and
         the reference ``x_ref`` (nx,).
 
@@ -235,12 +241,12 @@ class LQRController:
         """
         return self._evaluate(x, x_ref, "x", 1)[0]
 
-    def control_batch(self, X, x_ref):
+    def control_batch(self, X: ArrayLike, x_ref: ArrayLike) -> np.ndarray:
         """:meth:`control` for k states ``X`` (k, nx), one product: U (k, nu); ``status`` is
         ``Status.CLIPPED`` when any row was clipped. Raises as :meth:`control`."""
         return self._evaluate(X, x_ref, "X", 2)
 
-    def _evaluate(self, X, x_ref, name, ndim):
+    def _evaluate(self, X: ArrayLike, x_ref: ArrayLike, name: str, ndim: int) -> np.ndarray:
         """The law for the states ``X`` (as ``ndim``-dimensional rows of nx); sets ``status``."""
         nx = self.model.nx
         if type(X) is not np.ndarray or X.dtype != float:
@@ -258,7 +264,7 @@ class LQRController:
         self.status = law_status(U, raw)
         return U
 
-    def reset(self):
+    def reset(self) -> None:
         """Forget the last input (LQR has no other per-episode state)."""
         self.status = None
 
