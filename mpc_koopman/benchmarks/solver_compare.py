@@ -27,17 +27,22 @@ writes ``solvers.md`` (:func:`markdown_table`), ``solvers.json`` and ``solvers.p
 (:func:`plot_times`). The measured tables: docs/mpc.md.
 """
 
+from __future__ import annotations
+
 import json
 import time
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import scipy.linalg
+from numpy.typing import ArrayLike
 
 from mpc_koopman.control.lqr import check_stabilizable, lqr
 from mpc_koopman.control.mpc import MPC
 from mpc_koopman.control.mpc.condensed import prediction_matrices
+from mpc_koopman.core.errors import ArgumentError, NumericalError
 from mpc_koopman.core.validation import as_array, as_vector
 from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.rollout.demonstrations import pilot_model
@@ -55,7 +60,7 @@ Q = np.diag([10.0, 10, 5, 1, 1, 1])
 R = 0.1 * np.eye(2)
 #: The scenario problem of the lander: its name, the start and the soft state box as offsets
 #: from the goal (nx,), and the weights Q (nx, nx) and R (nu, nu).
-LANDER = {
+LANDER: dict[str, Any] = {
     "name": "lander",
     "start": [1.5, 2.0, 0.3, 0.0, 0.0, 0.0],
     "lower": [-2, -0.5, -0.4, -1, -1, -1.0],
@@ -70,8 +75,13 @@ LANDER = {
 #: |vx| <= 3 m/s, |vy| <= 2 m/s, |omega| <= 1.5 rad/s.
 LANDER_BOX = ((0.5, 4.5, -0.4, -3.0, -2.0, -1.5), (19.5, 13.3, 0.4, 3.0, 2.0, 1.5))
 
+#: One problem of :func:`problems`: name, model, MPC keyword arguments, initial state (nx,),
+#: reference (nx,), Q (nx, nx), R (nu, nu).
+_Problem = tuple[str, LinearModel, dict[str, Any], np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+_Item = TypeVar("_Item")
 
-def lander_like(dt=0.02, c=None):
+
+def lander_like(dt: float = 0.02, c: ArrayLike | None = None) -> LinearModel:
     """A fixed linear lander-like model: x = [x, y, theta, vx, vy, omega], u = [main, rot].
 
     ``c`` (6,) defaults to gravity: -0.2 m/s per step on vy at dt = 0.02 s (hovering needs
@@ -88,7 +98,7 @@ def lander_like(dt=0.02, c=None):
     return LinearModel(A=A, B=B, c=c, dt=dt)
 
 
-def _random_model(rng):
+def _random_model(rng: np.random.Generator) -> LinearModel:
     while True:
         A = np.eye(6) + 0.05 * rng.standard_normal((6, 6))
         B = 0.2 * rng.standard_normal((6, 2))
@@ -99,16 +109,27 @@ def _random_model(rng):
             continue
 
 
-def problems(rng, n_random=2, lander=None, x_goal=None, scenario=None):
+def problems(rng: np.random.Generator, n_random: int = 2, lander: LinearModel | None = None,
+             x_goal: ArrayLike | None = None, scenario: Mapping[str, Any] | None = None
+             ) -> list[_Problem]:
     """List of (name, model, MPC keyword arguments, initial state, reference, Q, R).
 
     ``lander`` (a LinearModel learned from the scenario, with its goal ``x_goal``) replaces
     the fixed lander-like model when given; the start and the state box are offsets from
     the goal either way. ``scenario`` (a dict with the fields of :data:`LANDER`, default
     that) names the scenario's problems and gives their start, box and weights.
+
+    Raises
+    ------
+    ArgumentError
+        ``lander`` without ``x_goal``.
+    DimensionError
+        A start, box or weight of another size than the model's.
     """
     if lander is None:
         lander, x_goal = lander_like(), np.zeros(6)
+    elif x_goal is None:
+        raise ArgumentError("a lander model needs its goal x_goal")
     spec = LANDER if scenario is None else scenario
     nx, nu = lander.A.shape[0], lander.B.shape[1]
     x_goal = as_vector(x_goal, "x_goal", nx)
@@ -117,7 +138,7 @@ def problems(rng, n_random=2, lander=None, x_goal=None, scenario=None):
                   x_max=x_goal + as_vector(spec["upper"], "upper", nx))
     Qs, Rs = as_array(spec["Q"], "Q", shape=(nx, nx)), as_array(spec["R"], "R", shape=(nu, nu))
     name = spec["name"]
-    out = [(name, lander, {}, x0, x_goal, Qs, Rs),
+    out: list[_Problem] = [(name, lander, {}, x0, x_goal, Qs, Rs),
            (f"{name}-bounds", lander, bounds, x0, x_goal, Qs, Rs)]
     for k in range(n_random):
         out.append((f"random{k}", _random_model(rng), {}, rng.standard_normal(6), np.zeros(6),
@@ -137,8 +158,10 @@ def _trajectory(model, kwargs, x0, x_ref, horizon, steps, Q, R):
     return np.array(xs), np.array(us)
 
 
-def run_comparison(names, horizons, steps, rng, progress=None, lander=None, x_goal=None,
-                   scenario=None):
+def run_comparison(names: Sequence[str], horizons: Sequence[int], steps: int,
+                   rng: np.random.Generator, progress: Any = None,
+                   lander: LinearModel | None = None, x_goal: ArrayLike | None = None,
+                   scenario: Mapping[str, Any] | None = None) -> list[dict[str, Any]]:
     """Time every back end of ``names`` on every problem and horizon (:func:`problems`, with
     ``lander``, ``x_goal`` and ``scenario``).
 
@@ -171,7 +194,8 @@ def run_comparison(names, horizons, steps, rng, progress=None, lander=None, x_go
     return rows
 
 
-def best_median_us(call, items, rounds):
+def best_median_us(call: Callable[[_Item], object], items: Sequence[_Item], rounds: int
+                   ) -> float:
     """Microseconds per ``call(item)``: the median over ``items`` (the first 20 left out, a
     warm-up), the best of ``rounds`` passes."""
     best = np.inf
@@ -185,7 +209,8 @@ def best_median_us(call, items, rounds):
     return best * 1e6
 
 
-def baseline_times(names, n_states=150, horizon=30, seed=5, rounds=3):
+def baseline_times(names: Sequence[str], n_states: int = 150, horizon: int = 30, seed: int = 5,
+                   rounds: int = 3) -> dict[str, Any]:
     """The issue's speed ratios, measured in this process on the 6-state, 2-input model.
 
     Medians over the same states (near [1.5, 2, 0.3, 0, 0, 0], inputs saturating), the best
@@ -230,18 +255,20 @@ def baseline_times(names, n_states=150, horizon=30, seed=5, rounds=3):
         prob.solve(solver=cp.OSQP, warm_start=True)
 
     t_dpp = median(dpp)
-    per = {}
+    per: dict[str, float] = {}
     for name in names:
         mpc = MPC(model, Q, R, N, -1.0, 1.0, solver=name)
         per[name] = median(lambda x, m=mpc: m.control(x, np.zeros(nx)))
-    fastest = min(per, key=per.get)
+    fastest = min(per, key=per.__getitem__)
     return dict(qpsolvers_daqp_us=t_qps, cvxpy_dpp_us=t_dpp, per_solver_us=per,
                 fastest=fastest, fastest_us=per[fastest],
                 ratio_vs_qpsolvers=per[fastest] / t_qps, speedup_vs_dpp=t_dpp / per[fastest])
 
 
-def bounded_times(model, box, x_ref, Q, R, names, n_states=60, steps=5, horizon=30, seed=0,
-                  progress=None):
+def bounded_times(model: LinearModel, box: tuple[ArrayLike, ArrayLike], x_ref: ArrayLike,
+                  Q: ArrayLike, R: ArrayLike, names: Sequence[str], n_states: int = 60,
+                  steps: int = 5, horizon: int = 30, seed: int = 0, progress: Any = None
+                  ) -> dict[str, Any]:
     """The state-bounded case: ``n_states`` states drawn uniformly in the soft state ``box``
     ((lower, upper), each (nx,)), from each a closed loop of ``steps`` calls towards
     ``x_ref`` on ``model`` (inputs in [-1, 1], weights Q, R), driven by the reference (the
@@ -257,10 +284,15 @@ def bounded_times(model, box, x_ref, Q, R, names, n_states=60, steps=5, horizon=
         per (back end, form): ``solver``, ``form``, ``auto`` (the form ``"auto"`` picks),
         ``cold_median_us``, ``cold_p95_us``, ``warm_median_us``, ``warm_p95_us`` (per
         ``control()``), ``max_du`` (largest |u0 - u0_ref|), ``failures`` (fallback calls).
+
+    Raises
+    ------
+    NumericalError
+        The reference falls back at a state (it has no plan to tell the active bounds).
     """
     lower, upper = (np.asarray(b, dtype=float) for b in box)
     starts = np.random.default_rng(seed).uniform(lower, upper, (n_states, len(lower)))
-    kw = dict(x_min=lower, x_max=upper)
+    kw: dict[str, Any] = dict(x_min=lower, x_max=upper)
     ref = MPC(model, Q, R, horizon, -1.0, 1.0, solver=REFERENCE,
               solver_options=BOUNDED_REFERENCE_OPTIONS, **kw)
     loops, active = [], []
@@ -269,7 +301,11 @@ def bounded_times(model, box, x_ref, Q, R, names, n_states=60, steps=5, horizon=
         loop = []
         for _ in range(steps):
             u = ref.control(x, x_ref)
-            X = ref.x_plan[1:]
+            plan = ref.x_plan
+            if plan is None:
+                raise NumericalError(f"the reference {REFERENCE} fell back ({ref.status}) at "
+                                     f"x = {x}: the state-bounded case needs its plans")
+            X = plan[1:]
             at = np.isclose(X, lower, atol=1e-6) | np.isclose(X, upper, atol=1e-6)
             active.append(bool(at.any() or ref.max_slack > 1e-9))
             loop.append((x, u))
