@@ -7,21 +7,27 @@ participant's row of a balanced Latin square. The General model is learned from 
 observed trials of the ``general`` novices, the Expert model from the expert's.
 """
 
+from __future__ import annotations
+
 import hashlib
 import json
 import zlib
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 
 from mpc_koopman.control.mpc.formulation import check_horizon
 from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.task import Task
 from mpc_koopman.core.validation import check_scalar
 from mpc_koopman.pilots import Traits, fix_traits, population_spec
 from mpc_koopman.rollout import PARADIGMS
 from mpc_koopman.shared.gates import HalfPlane
 
-__all__ = ["MODEL_GROUPS", "StudyConfig", "latin_square", "paradigm_order", "trial_seed", "MAX_COUNT"]
+__all__ = [
+    "MODEL_GROUPS", "StudyConfig", "latin_square", "paradigm_order", "trial_seed", "MAX_COUNT"
+]
 
 #: Paradigm -> whose observed trials train its model (None: the participant's own).
 MODEL_GROUPS = {"individual": None, "general": "general", "expert": "expert"}
@@ -30,7 +36,7 @@ MODEL_GROUPS = {"individual": None, "general": "general", "expert": "expert"}
 MAX_COUNT = 1000
 
 
-def latin_square(n):
+def latin_square(n: int) -> np.ndarray:
     """A balanced (Williams) Latin square for even ``n``: (n, n) array of condition indices.
 
     Every condition appears once in each row and each column, and every ordered pair of
@@ -45,12 +51,13 @@ def latin_square(n):
     return np.array([[(c + r) % n for c in first] for r in range(n)])
 
 
-def paradigm_order(index):
+def paradigm_order(index: int) -> list[str]:
     """The paradigm order of the ``index``-th participant (0-based): a Latin-square row."""
     return [PARADIGMS[i] for i in latin_square(len(PARADIGMS))[index % len(PARADIGMS)]]
 
 
-def trial_seed(study_seed, participant, phase, paradigm, trial):
+def trial_seed(study_seed: int, participant: str, phase: str, paradigm: str, trial: int
+               ) -> int:
     """A 32-bit seed determined by the study seed and the trial's identity (not by the order
     in which workers happen to run trials)."""
     words = [int(study_seed)] + [zlib.crc32(s.encode()) for s in (participant, phase, paradigm)]
@@ -135,7 +142,7 @@ class StudyConfig:
     online: bool = False
     forgetting: float = 1.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("participants", "trials", "observed", "streak", "max_training", "general"):
             check_scalar(getattr(self, name), name, low=1, high=MAX_COUNT, integer=True)
         check_horizon(self.horizon)
@@ -181,7 +188,7 @@ class StudyConfig:
                 + ", ".join(solvers.available())
             )
 
-    def check_task(self, task):
+    def check_task(self, task: Task) -> None:
         """Refuse, before any trial is flown, options that the task's sizes make impossible:
         a basis too large for the joint state, a gate whose dead zones do not fit the
         inputs, an MPC whose QP would not fit in memory."""
@@ -197,10 +204,10 @@ class StudyConfig:
             dense = solvers.get(self.solver).holds_dense
             check_size(task.nx, task.nu, self.horizon, dense=dense)
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
-    def digest(self):
+    def digest(self) -> str:
         """A short hash of the options: every trial file of a study carries it, so a resume
         never takes a file flown under other options for one of its own. A population other
         than the calibrated one (every study's before populations could be chosen) enters

@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import json
 import warnings
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import Executor, as_completed
 from pathlib import Path
+from typing import Any
 
 from mpc_koopman.core.errors import ArgumentError, ModelFileError, NumericalError
-from mpc_koopman.core.io import read_json_object, write_text_atomic
+from mpc_koopman.core.io import StrPath, read_json_object, write_text_atomic
 from mpc_koopman.core.task import Task
 from mpc_koopman.models.edmd import KoopmanModel
 from mpc_koopman.models.fit import fit_model
@@ -25,7 +26,7 @@ from mpc_koopman.models.lifted import LiftedModel
 from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.pilots import make_population
 from mpc_koopman.rollout import Fleet, Flight, TrialRecord, is_trial_of, trial_path
-from mpc_koopman.study.online import OnlineModel, fit_estimator, group_data, linearized
+from mpc_koopman.study.online import Fitted, OnlineModel, fit_estimator, group_data, linearized
 from mpc_koopman.study.protocol import MODEL_GROUPS, StudyConfig, paradigm_order, trial_seed
 from mpc_koopman.study.trial import shared_control
 
@@ -37,7 +38,8 @@ STUDY_VERSION = 2
 _VERSIONS = "2: a lander episode no longer inherits the last one's contact state"
 
 
-def load_or_fly(path, fly_trial, seed, meta):
+def load_or_fly(path: Path, fly_trial: Callable[[], TrialRecord], seed: int,
+                meta: Mapping[str, Any]) -> TrialRecord:
     """The trial at ``path`` if a valid file of this trial is there, else ``fly_trial()``'s
     record, written there (the participant program's sessions).
 
@@ -286,7 +288,8 @@ def _check_same_study(path, config):
         )
 
 
-def run_study(config, task, out, executor=None, progress=True):
+def run_study(config: StudyConfig, task: Task, out: StrPath, executor: Executor | None = None,
+              progress: bool = True) -> dict[str, Any]:
     """Run (or resume) a whole study and return a summary of what ran.
 
     Parameters
@@ -334,7 +337,7 @@ def run_study(config, task, out, executor=None, progress=True):
         ),
     )
     bar = None
-    envs = []  # the inline stages' environments, reused from stage to stage
+    envs: list[Any] = []  # the inline stages' environments, reused from stage to stage
     if progress:
         from tqdm import tqdm
 
@@ -350,7 +353,9 @@ def run_study(config, task, out, executor=None, progress=True):
         )
         by_id = {r["participant"]: r for r in intros}
         intro_records = [r for i in intros for r in i["records"]]
-        models, fitted = {}, {}
+        # each group's model; with config.online, once the files are written, its estimator
+        models: dict[str, Any] = {}
+        fitted: dict[str, Fitted] = {}
         model_dir = out / "models"
         for group in ("general", "expert", *(p.id for p in population.individuals)):
             data = group_data(intro_records, population.ids, group)

@@ -24,17 +24,23 @@ Outputs under ``--out``:
     Effect maps (one panel per gate) and the answer: which deficits each gate rescues.
 """
 
+from __future__ import annotations
+
 import csv
 import dataclasses
 import io
 import itertools
 import json
+from collections.abc import Mapping, Sequence
+from concurrent.futures import Executor
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from mpc_koopman.core.errors import ArgumentError
-from mpc_koopman.core.io import read_json_object, write_text_atomic
+from mpc_koopman.core.io import StrPath, read_json_object, write_text_atomic
+from mpc_koopman.core.task import Task
 from mpc_koopman.pilots import Traits
 from mpc_koopman.study.analysis import MEASURES, trial_rows, write_csv
 from mpc_koopman.study.protocol import StudyConfig
@@ -74,7 +80,7 @@ class SweepSpec:
     seeds: int
     base: StudyConfig
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not 1 <= len(self.grid) <= 2:
             raise ArgumentError(f"a sweep has one or two grid axes, got {list(self.grid)}")
         for axis, values in self.grid.items():
@@ -90,13 +96,13 @@ class SweepSpec:
         for cell in cells(self):  # every cell's options checked before any is flown
             cell_config(self, cell)
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         return {"grid": {k: list(v) for k, v in self.grid.items()}, "gates": list(self.gates),
                 "controllers": list(self.controllers), "seeds": int(self.seeds),
                 "base": self.base.to_dict()}
 
 
-def cells(spec):
+def cells(spec: SweepSpec) -> list[dict[str, Any]]:
     """The cells of a sweep, in its canonical order: dicts of the grid point (``point``,
     ``{axis: value}``), ``gate``, ``controller`` and ``seed``."""
     axes = list(spec.grid)
@@ -109,7 +115,7 @@ def cells(spec):
     return out
 
 
-def cell_config(spec, cell):
+def cell_config(spec: SweepSpec, cell: Mapping[str, Any]) -> StudyConfig:
     """The StudyConfig of one cell."""
     point = dict(cell["point"])
     population = point.pop("population", spec.base.population)
@@ -157,7 +163,9 @@ def _job(task, config, folder):
     return fly_cell(task, config, folder)
 
 
-def run_sweep(spec, task, out, executor=None, progress=True):
+def run_sweep(spec: SweepSpec, task: Task, out: StrPath, executor: Executor | None = None,
+              progress: bool = True
+              ) -> tuple[list[dict[str, Any]], list[list[dict[str, Any]]]]:
     """Run or resume a sweep into ``out``; returns ``(cells, means)``, the cells and each
     one's per-participant means, in the canonical order. ``executor``: a
     ``concurrent.futures`` executor (processes, a Dask client's) or None (this process)."""
@@ -221,9 +229,12 @@ def sweep_rows(spec, todo, means):
     return rows
 
 
-def effects(spec, todo, means, rng_seed=0):
+def effects(spec: SweepSpec, todo: Sequence[Mapping[str, Any]],
+            means: Sequence[Sequence[Mapping[str, Any]]], rng_seed: int = 0
+            ) -> list[dict[str, Any]]:
     """The rows of ``effects.csv`` (see the module docstring), grid points in order."""
-    groups = {}
+    # (grid point as (axis, value) pairs, gate, controller) -> the cells' participant means
+    groups: dict[tuple[tuple[tuple[str, Any], ...], str, str], list[dict[str, Any]]] = {}
     for cell, cell_means in zip(todo, means):
         key = (tuple(cell["point"].items()), cell["gate"], cell["controller"])
         groups.setdefault(key, []).extend(
@@ -231,7 +242,7 @@ def effects(spec, todo, means, rng_seed=0):
     rng = np.random.default_rng(rng_seed)
     rows = []
     for (point, gate, controller), pooled in groups.items():
-        by_person = {}
+        by_person: dict[str, dict[str, dict[str, Any]]] = {}  # participant -> paradigm -> means
         for m in pooled:
             by_person.setdefault(m["participant"], {})[m["paradigm"]] = m
         for paradigm in (*SHARED, "shared"):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 from mpc_koopman.control.factory import make_controller as build_controller
@@ -13,6 +14,9 @@ from mpc_koopman.shared.gates import get as get_gate
 
 __all__ = ["make_controller", "make_gate", "shared_control", "record"]
 
+# (``config`` is a StudyConfig, typed Any: study.protocol imports this module, so importing
+# it here, even for annotations only, would close a circle)
+
 
 def make_controller(model: Any, task: Task, config: Any) -> Controller:
     """The optimal controller of a study on ``model``:
@@ -23,14 +27,17 @@ def make_controller(model: Any, task: Task, config: Any) -> Controller:
                             solver=config.solver)
 
 
-def make_gate(task, config):
+def make_gate(task: Task, config: Any) -> Any:
     """The gate of a study's shared control: ``config.gate``, through the task's dead zones
-    when ``config.actuator_aware``."""
+    when ``config.actuator_aware``; ``config`` a StudyConfig. A gate of the registry
+    (:func:`mpc_koopman.shared.gates.get`: a :class:`~mpc_koopman.shared.gates.Gate` for the
+    gates of the toolkit, whatever a registered factory builds for another)."""
     dead = {"dead_low": task.dead_low, "dead_high": task.dead_high} if config.actuator_aware else {}
     return get_gate(config.gate, **dead)
 
 
-def shared_control(model, task, config):
+def shared_control(model: Any, task: Task, config: Any
+                   ) -> tuple[SharedController, dict[str, Any]]:
     """The SharedController of a shared-control block on ``model`` (the config's controller
     and gate, through the dead zones when ``config.actuator_aware``), and the ``extra``
     fields of a trial record that describe it."""
@@ -45,7 +52,8 @@ def shared_control(model, task, config):
     }
 
 
-def record(arrays, *, participant, paradigm, phase, trial, seed, dt, extra):
+def record(arrays: Mapping[str, Any], *, participant: str, paradigm: str, phase: str,
+           trial: int, seed: int, dt: float, extra: dict[str, Any]) -> TrialRecord:
     """Wrap a flight's arrays in a :class:`TrialRecord`.
 
     Parameters
