@@ -13,13 +13,13 @@ import numbers
 import reprlib
 import tomllib
 from collections.abc import Collection
-from os import PathLike
 from pathlib import Path
 from typing import Any, NoReturn
 
 import pygame
 
 from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.io import StrPath
 
 __all__ = ["read_document", "Fields"]
 
@@ -27,7 +27,7 @@ _SHOW = reprlib.Repr()  # (keyword arguments need Python 3.12)
 _SHOW.maxstring, _SHOW.maxother, _SHOW.maxlist, _SHOW.maxdict = 40, 40, 4, 4
 
 
-def read_document(path: str | PathLike[str], what: str, *, toml: bool = False) -> Any:
+def read_document(path: StrPath, what: str, *, toml: bool = False) -> Any:
     """The JSON (or, with ``toml``, TOML) document in the file at ``path``.
 
     Raises

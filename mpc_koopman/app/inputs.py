@@ -33,7 +33,6 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from os import PathLike
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +41,7 @@ import pygame
 
 from mpc_koopman.app._files import Fields, read_document
 from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.io import StrPath
 from mpc_koopman.core.validation import check_scalar
 
 __all__ = ["Binding", "InputConfig", "Keyboard", "Joysticks", "UserInput", "default_bindings"]
@@ -112,7 +112,7 @@ class InputConfig:
     ramp_s: float = RAMP_S
 
     @classmethod
-    def load(cls, path: str | PathLike[str] | None, nu: int,
+    def load(cls, path: StrPath | None, nu: int,
              defaults: Sequence[Mapping[str, Any]] | None = None) -> InputConfig:
         """Read a ``.json`` or ``.toml`` config (see the module docstring) for ``nu`` inputs;
         ``path`` None gives the defaults.
