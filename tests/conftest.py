@@ -37,6 +37,22 @@ def simulate_episodes(step, rng, nx, nu, n_episodes=5, T=60):
     return episodes
 
 
+def pytest_sessionfinish(session):
+    """On an xdist worker: hand the hardening counts to the controller, which prints them."""
+    from tests import tally
+
+    if hasattr(session.config, "workeroutput"):
+        session.config.workeroutput["tally"] = tally.dump()
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_testnodedown(node, error):
+    """On the xdist controller: add a finished worker's hardening counts."""
+    from tests import tally
+
+    tally.merge(getattr(node, "workeroutput", {}).get("tally", {}))
+
+
 def pytest_terminal_summary(terminalreporter):
     """The hardening suites' case counts (tests/tally.py), when any ran."""
     from tests.tally import table

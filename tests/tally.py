@@ -42,3 +42,14 @@ def table():
     lines = [f"{head[0]:{width}s} " + " ".join(f"{h:>10s}" for h in head[1:])]
     lines += [f"{r[0]:{width}s} " + " ".join(f"{v:>10d}" for v in r[1:]) for r in rows]
     return lines
+
+
+def dump():
+    """The counts as plain dicts (what an xdist worker hands to the controller)."""
+    return {suite: dict(c) for suite, c in TALLY.items()}
+
+
+def merge(counts):
+    """Add the counts of :func:`dump` from another process."""
+    for suite, c in counts.items():
+        add(suite, **{k.replace("-", "_"): n for k, n in c.items()})

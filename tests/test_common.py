@@ -234,7 +234,7 @@ GATE_CHECKS = [
     check_gate_rule_promise,
 ]
 # The state gates (mpc_koopman.shared.safety) need a model and a state: their battery is in
-# tests/test_safety.py, generated from the same registry.
+# tests/shared/test_safety.py, generated from the same registry.
 GATE_CASES = [f"{name}@{variant}" for name in gating.names(needs_state=False)
               for variant in GATE_VARIANTS]
 

@@ -2,7 +2,7 @@
 
 ``TOL[name]``: how far an answer of back end ``name`` at its default settings may lie from
 the exact one, entry by entry (a solution of :mod:`solvers`, an MPC's first input or plan),
-on the problems of test_solvers, test_qp_build, test_mpc and test_hardening_mpc. Measured
+on the problems of test_solvers, test_qp_build, test_mpc and control/test_mpc_faults. Measured
 (the worst deviation there from DAQP's, an active-set answer exact to rounding), then rounded
 up to a power of ten:
 

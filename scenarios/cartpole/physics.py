@@ -34,7 +34,7 @@ reads it as the leapfrog (Stormer-Verlet) it also is, which is second order:
   an end stop a whole correction would be a bounce (see below).
 
 With these, the error against Florian's equations falls as ``h^2``
-(tests/test_cartpole_physics.py has the figures; docs/cartpole.md the table). Chipmunk's
+(tests/scenarios/test_cartpole_physics.py has the figures; docs/cartpole.md the table). Chipmunk's
 solve of the two joints has converged by 3 to 5 iterations (``constants.ITERATIONS``).
 
 An end stop is a hard, inelastic stop: the substep in which the cart reaches it ends with

@@ -4,7 +4,7 @@ one loop that steps their spaces.
 
 Every function computes, per entry, what LanderPhysics.step computes for one lander, with the
 same operations in the same order, so the states are the same to the bit
-(tests/test_lander_vector.py). Transcendental functions go through Python's ``math`` module,
+(tests/scenarios/test_lander_vector.py). Transcendental functions go through Python's ``math`` module,
 as LanderPhysics.step does: numpy's own sin, cos and hypot may differ from the C library's in
 the last bit (its SIMD sin and cos on some processors; its hypot everywhere).
 """

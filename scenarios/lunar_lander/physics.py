@@ -1,7 +1,7 @@
 """The lander's physics on pymunk: hull, legs with hinges, motors and limits, terrain, engines.
 
 Where pymunk (Chipmunk 7) differs from the original's Box2D, and what this module does about it
-(each point has a test in tests/test_lander_physics.py):
+(each point has a test in tests/scenarios/test_lander_physics.py):
 
 * Integration order. A Box2D step adds forces and gravity to the velocities, solves the joints
   and contacts on the velocities, then moves the bodies with the new velocities. A Chipmunk

@@ -2,7 +2,7 @@
 
 A lander of the vector flies exactly as a :class:`~scenarios.lunar_lander.LunarLander` alone:
 the same seed and the same actions give the same observations, rewards and outcomes, to the
-bit, whatever the other landers do (tests/test_lander_vector.py). Each lander is a
+bit, whatever the other landers do (tests/scenarios/test_lander_vector.py). Each lander is a
 LunarLander (which starts its episodes: terrain, start, push, checks) with a pymunk space of
 its own; a step advances the spaces in one loop of Chipmunk calls
 (:class:`~scenarios.lunar_lander.kernel.Spaces`) and does everything else on arrays over

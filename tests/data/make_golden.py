@@ -1,4 +1,4 @@
-"""Regenerate the golden results that ``tests/test_golden.py`` compares against.
+"""Regenerate the golden results that ``tests/study/test_golden.py`` compares against.
 
 Usage, from the repository root::
 

@@ -25,7 +25,7 @@ from mpc_koopman.study import StudyConfig, TrialRecord
 from scenarios.lunar_lander import make_task
 
 TASK = make_task()
-# The window test's participant (tests/test_app_session.py): keys pressed in every trial.
+# The window test's participant (tests/app/test_session.py): keys pressed in every trial.
 KEYS = {
     "per_trial": [
         {"frame": 0, "type": "keydown", "key": "up"},

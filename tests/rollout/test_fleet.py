@@ -17,7 +17,7 @@ from mpc_koopman.study import StudyConfig
 from mpc_koopman.study.trial import shared_control
 from scenarios.lunar_lander import LunarLanderVector
 from scenarios.lunar_lander.task import make_task
-from tests import test_golden as golden
+from tests.study import test_golden as golden
 
 TASK = make_task()
 PEOPLE = make_population(2, n=6).individuals
@@ -260,7 +260,7 @@ def test_few_trials_fly_in_environments_of_their_own():
 
 
 def test_the_golden_study_flies_the_same_in_a_vector(tmp_path, any_size):
-    """The golden study (tests/test_golden.py), every stage flown in LunarLanderVectors (it is
+    """The golden study (tests/study/test_golden.py), every stage flown in LunarLanderVectors (it is
     smaller than VECTOR_MIN): the same trials.csv as the file, cell for cell."""
     spec = json.loads((golden.DATA / "golden_study.json").read_text())
     made = []

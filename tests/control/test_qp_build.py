@@ -16,9 +16,8 @@ from mpc_koopman.control.mpc.cvxpy_form import CvxpyFormulation
 from mpc_koopman.control.mpc.formulation import MPCProblem, qp_sizes
 from mpc_koopman.control.mpc.sparse import SparseQP
 from solvers import Status
-
-from .conftest import random_affine_system
-from .tolerances import NAMES, REFERENCE, REFERENCE_OPTIONS, tol
+from tests.conftest import random_affine_system
+from tests.tolerances import NAMES, REFERENCE, REFERENCE_OPTIONS, tol
 
 nx, nu = 4, 2
 FORMS = {"condensed": CondensedQP, "sparse": SparseQP}

@@ -224,7 +224,7 @@ def probe():
 def test_the_display_shows_what_was_drawn(display):
     env = {**os.environ, "DISPLAY": display, "SDL_VIDEODRIVER": "x11",
            "SDL_AUDIODRIVER": "dummy"}
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    run = subprocess.run([sys.executable, "-c", "from tests.test_app_window import probe; probe()"],
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    run = subprocess.run([sys.executable, "-c", "from tests.app.test_window import probe; probe()"],
                          env=env, cwd=root, capture_output=True, text=True, timeout=120)
     assert run.returncode == 0 and "ok: 90 frames" in run.stdout, run.stdout + run.stderr[-800:]

@@ -1,6 +1,6 @@
 """The cart-pole's tasks, success tests and heuristic pilots.
 
-Measured (``tests/test_cartpole_task.py::test_each_pilot_flies_its_task`` asserts it): from
+Measured (``tests/scenarios/test_cartpole_task.py::test_each_pilot_flies_its_task`` asserts it): from
 the first 100 seeds, each pilot succeeds in 100 % of the episodes, at Gymnasium's start
 noise (+-0.05) and at four times it (+-0.2): balance in 4.9 s on average (at most 5.4 s and
 6.9 s), swing-up in 5.2 s and 5.4 s (at most 5.9 s and 6.2 s), the success test's hold

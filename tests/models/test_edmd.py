@@ -6,8 +6,7 @@ import pytest
 
 from mpc_koopman import EDMD, RankDeficiencyWarning, basis
 from mpc_koopman.core.errors import DimensionError
-
-from .conftest import random_affine_system, simulate_episodes
+from tests.conftest import random_affine_system, simulate_episodes
 
 
 @pytest.fixture

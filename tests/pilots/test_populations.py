@@ -76,7 +76,7 @@ def test_the_literature_corruptions_are_exact_for_everyone():
 
 
 def test_calibrated_is_the_default_and_draws_what_it_always_drew():
-    """The default population is the calibrated file; the golden study (tests/test_golden.py)
+    """The default population is the calibrated file; the golden study (tests/study/test_golden.py)
     holds its trials to the bit; here its untrained novices keep the documented ranges."""
     default, named = make_population(0), make_population(0, population="calibrated")
     assert [p.traits for p in default] == [p.traits for p in named]
@@ -156,7 +156,7 @@ def test_corruption_is_drawn_after_the_rest_of_a_chunk():
     """Within a chunk of draws (256 steps), corruption's come after the others', so the rest
     of the pilot's randomness is as without it: outside the corrupted entries, the inputs are
     equal (a pilot without corruption draws nothing more: the calibrated population's trials
-    are unchanged, tests/test_golden.py)."""
+    are unchanged, tests/study/test_golden.py)."""
     traits = Traits(noise=0.2, burst_rate=0.05, burst_length=5.0, sticky=0.0)
     _, plain = _fly(traits, T=256)
     _, noisy = _fly(Traits(**{**traits.to_dict(), "corrupt": 0.1}), T=256)

@@ -27,7 +27,7 @@ import pytest
 
 import solvers
 
-DATA = Path(__file__).resolve().parent / "data"
+DATA = Path(__file__).resolve().parents[1] / "data"
 NEW_BACKEND_TOL = 1e-5
 
 

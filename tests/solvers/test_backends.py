@@ -10,8 +10,7 @@ import scipy.sparse as sp
 import solvers
 from solvers import Status
 from solvers.base import map_status
-
-from .tolerances import NAMES, REPORTS_INFEASIBLE, TOL, tol
+from tests.tolerances import NAMES, REPORTS_INFEASIBLE, TOL, tol
 
 BACKENDS = [pytest.param(n, id=n) for n in NAMES]
 

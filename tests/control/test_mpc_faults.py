@@ -38,8 +38,7 @@ from mpc_koopman.control.mpc.sparse import SparseQP
 from mpc_koopman.core.errors import ArgumentError, DimensionError
 from solvers import Status
 from tests import tally
-
-from .tolerances import NAMES, tol
+from tests.tolerances import NAMES, tol
 
 BACKENDS = [pytest.param(n, id=n) for n in NAMES]
 # a solve that ran for over 40 s before must now end well within this (seconds)

@@ -667,7 +667,7 @@ def model_meta_ok(meta):
 
 
 # JSON values as the format holds them (integers within int64: larger ones are refused on
-# reading and writing, as tests/test_io.py and tests/test_records.py check)
+# reading and writing, as tests/core/test_io.py and tests/rollout/test_records.py check)
 JSON = st.recursive(
     st.none()
     | st.booleans()

@@ -15,8 +15,7 @@ import scipy.sparse as sp
 
 import solvers
 from solvers import Status
-
-from .tolerances import NAMES, REFERENCE, REFERENCE_OPTIONS, tol
+from tests.tolerances import NAMES, REFERENCE, REFERENCE_OPTIONS, tol
 
 # The model pilot_model(lunar_lander, seed=0) learned, x(t+1) = A x + B u + c, its goal and
 # steady input there (as `bench mpc` has them, to the bit), and that case's problem.

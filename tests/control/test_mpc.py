@@ -15,9 +15,8 @@ from mpc_koopman.benchmarks import solver_compare
 from mpc_koopman.control.mpc import MPC, UnknownSolverError
 from mpc_koopman.core.errors import ArgumentError, DimensionError, UnknownNameError
 from solvers import Status
-
-from .conftest import random_affine_system
-from .tolerances import NAMES, REFERENCE, REFERENCE_OPTIONS, REPORTS_INFEASIBLE, tol
+from tests.conftest import random_affine_system
+from tests.tolerances import NAMES, REFERENCE, REFERENCE_OPTIONS, REPORTS_INFEASIBLE, tol
 
 BACKENDS = [pytest.param(n, id=n) for n in NAMES]
 CVXPY = [n for n in NAMES if n.startswith("cvxpy-")]
