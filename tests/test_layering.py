@@ -3,7 +3,7 @@
 ::
 
     mpc_koopman/cli/                        10  parsing and printing; the composition root
-    mpc_koopman/app/, benchmarks/            9  the pygame front end; the bench programs
+    mpc_koopman/app/, serve/, benchmarks/    9  the pygame and browser front ends; the benches
     mpc_koopman/session/                     8  a participant's session, for any front end
     mpc_koopman/study/                       7  protocol, runner, sweeps, measures, statistics
     mpc_koopman/rollout/                     6  the flying engine, records, demonstrations
@@ -26,6 +26,9 @@ Rules, each reported as ``file:line``:
   as an attribute of a name an import bound;
 - ``upward``: an import that points up the layers (a lower number imports a higher one);
   imports within one layer are free, and ``app`` and ``benchmarks`` share a layer;
+- ``front-end-flies-trial``: a front end (``app``, ``serve``, ``cli``) imports what flies a
+  trial (``rollout``, ``study.trial``, ``study.runner``): front ends drive the session engine
+  (``mpc_koopman.session``) and never re-implement a trial;
 - ``circle``: modules that import each other, directly or through others (any import counts,
   so a lazy import inside a function does not hide a circle).
 
@@ -47,7 +50,10 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("mpc_koopman", "solvers", "scenarios")
 RANK = {"solvers": 0, "core": 1, "models": 2, "control": 3, "shared": 4, "api": 4.5,
         "scenarios": 4.7, "pilots": 5, "rollout": 6, "study": 7, "session": 8, "app": 9,
-        "benchmarks": 9, "cli": 10}
+        "serve": 9, "benchmarks": 9, "cli": 10}
+#: the front ends, and the modules that fly trials, which they reach only through session/
+FRONT_ENDS = ("app", "serve", "cli")
+TRIAL_FLYING = ("mpc_koopman.rollout", "mpc_koopman.study.trial", "mpc_koopman.study.runner")
 #: the subpackages of mpc_koopman that are layers (the rest of it is the "api" layer)
 SUBPACKAGES = tuple(k for k in RANK if k not in ("solvers", "api", "scenarios"))
 
@@ -255,6 +261,10 @@ def check_file(root, path):
                        f"scenarios use the private {private[0]!r} of {target}")
             if bound:
                 ours_bound[bound[0]] = bound[1]
+        if here in FRONT_ENDS and any(target == m or target.startswith(m + ".")
+                                      for m in TRIAL_FLYING):
+            report(line, "front-end-flies-trial",
+                   f"{module} ({here}) imports {target}: a front end drives the session engine")
         if RANK[there] > RANK[here]:
             report(line, "upward", f"{module} ({here}) imports {target} ({there})")
     if here == "scenarios" and ours_bound:
@@ -318,11 +328,11 @@ CLEAN = {
     "mpc_koopman/pilots/squad.py": "from ..validation import as_array\n",
     "mpc_koopman/study/runner.py": "from ..rollout import fleet\nfrom . import protocol\n",
     "mpc_koopman/study/protocol.py": "import solvers\n",
-    "mpc_koopman/app/session.py": "from ..study import runner\n",  # programs -> programs
+    "mpc_koopman/app/session.py": "from ..session import engine\n",  # programs -> programs
     "mpc_koopman/benchmarks/edmd.py": "from mpc_koopman.models.basis import as_array\n",
     "mpc_koopman/cli/__init__.py": """\
         import importlib
-        from ..study import runner
+        from ..study import report
         def load(name):
             import scenarios
             return importlib.import_module(f"scenarios.{name}")
@@ -360,6 +370,8 @@ BROKEN = {
     "mpc_koopman/gating.py": "def f():\n    import scenarios.moon.task as t\n",
     "mpc_koopman/models/edmd.py": "from ..control import lqr\n",
     "mpc_koopman/shared/gates.py": "import mpc_koopman\n",  # the public names sit above
+    "mpc_koopman/app/loop.py": "from mpc_koopman.rollout import fly\n",
+    "mpc_koopman/cli/play.py": "def main():\n    from ..study.trial import record\n",
     "scenarios/moon/env.py": """\
         from mpc_koopman._private import thing
         from mpc_koopman.core.validation import _show
@@ -394,6 +406,8 @@ def test_the_checker_reports_every_broken_rule(tmp_path):
         ("scenarios/moon/env.py", 2, "scenarios-private-name"),
         ("scenarios/moon/env.py", 4, "scenarios-private-name"),
         ("scenarios/moon/env.py", 5, "upward"),
+        ("mpc_koopman/app/loop.py", 1, "front-end-flies-trial"),
+        ("mpc_koopman/cli/play.py", 2, "front-end-flies-trial"),
     }
 
 
