@@ -42,6 +42,7 @@ from mpc_koopman.pilots import Pilot, make_population
 from mpc_koopman.rollout import fly
 from mpc_koopman.rollout.demonstrations import pilot_demonstrations
 from mpc_koopman.shared.controller import SharedController
+from mpc_koopman.shared.gates import Autonomy, HalfPlane
 from mpc_koopman.shared.gates import get as get_gate
 
 __all__ = ["run", "SIZES", "MODELS", "SCENARIOS"]
@@ -123,8 +124,8 @@ def _scenario(
             rows.append({
                 "model": name, "trials": n,
                 "prediction_error": _error(predict, held_out),
-                "autonomy": _success(ctrl, task, "autonomy", pilot, starts),
-                "shared": _success(ctrl, task, "half-plane", pilot, starts),
+                "autonomy": _success(ctrl, task, Autonomy.name, pilot, starts),
+                "shared": _success(ctrl, task, HalfPlane.name, pilot, starts),
             })
             progress(f"{task.name} {name} n={n}: error {rows[-1]['prediction_error']:.3g}")
     return rows

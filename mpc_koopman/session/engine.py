@@ -35,6 +35,7 @@ from mpc_koopman.core.validation import check_name, check_scalar
 from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.rollout import trial_path
 from mpc_koopman.session.trial import Trial
+from mpc_koopman.shared.gates import UserOnly
 from mpc_koopman.study import (
     TrialRecord,
     fit_group_model,
@@ -426,7 +427,7 @@ class StudySession(Engine):
                 paths,
             )
             shared: Any = None
-            extra: dict[str, Any] = {"gate": "user-only", "controller": None, "model": None}
+            extra: dict[str, Any] = {"gate": UserOnly.name, "controller": None, "model": None}
             if paradigm != "user":
                 shared, extra = shared_control(models[paradigm], self.task, cfg)
             extra.update(position=pos, group="individual", pace_hz=self.pace)

@@ -20,6 +20,7 @@ from mpc_koopman.rollout import trial_path
 from mpc_koopman.session.engine import Engine, Result, Stage
 from mpc_koopman.session.models import play_model
 from mpc_koopman.session.trial import Trial
+from mpc_koopman.shared.gates import UserOnly
 from mpc_koopman.study import TrialRecord, record, shared_control, trial_seed
 
 __all__ = ["PlaySession"]
@@ -96,7 +97,7 @@ class PlaySession(Engine):
         self.task, self.config, self.out, self.participant = task, config, Path(out), participant
         self.paradigm, self.pace = paradigm, pace
         self.shared: Any = None
-        self.extra: dict[str, Any] = {"gate": "user-only", "controller": None, "model": None}
+        self.extra: dict[str, Any] = {"gate": UserOnly.name, "controller": None, "model": None}
         self.online = None
         if paradigm == "shared":
             model, self.online = play_model(task, config, model_file)

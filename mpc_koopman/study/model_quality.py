@@ -22,6 +22,7 @@ from mpc_koopman.core.task import Task
 from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.pilots import Traits
 from mpc_koopman.rollout import Fleet, Flight, TrialRecord
+from mpc_koopman.shared.gates import Autonomy
 from mpc_koopman.study.protocol import StudyConfig
 from mpc_koopman.study.trial import shared_control
 
@@ -37,7 +38,7 @@ def autonomous_success(
     """``{name: fraction}``: from how many of ``seeds`` (environment starts) each model's
     controller, alone, succeeds (the study's controller options; the pilot's input is
     ignored). Every flight of every model flies in one fleet, in lockstep."""
-    alone = dataclasses.replace(config, gate="autonomy", actuator_aware=False)
+    alone = dataclasses.replace(config, gate=Autonomy.name, actuator_aware=False)
     flights: list[Flight] = []
     owners: list[str] = []
     for name, model in models.items():

@@ -26,6 +26,7 @@ from mpc_koopman.models.lifted import LiftedModel
 from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.pilots import make_population
 from mpc_koopman.rollout import Fleet, Flight, TrialRecord, is_trial_of, trial_path
+from mpc_koopman.shared.gates import UserOnly
 from mpc_koopman.study.online import Fitted, OnlineModel, fit_estimator, group_data, linearized
 from mpc_koopman.study.protocol import MODEL_GROUPS, StudyConfig, paradigm_order, trial_seed
 from mpc_koopman.study.trial import shared_control
@@ -132,7 +133,7 @@ def block_program(task, config, participant, paradigm, position, model, practice
     extra = {
         "position": position,
         "group": participant.group,
-        "gate": "user-only",
+        "gate": UserOnly.name,
         "controller": None,
         "model": None,
     }
