@@ -2,7 +2,7 @@
 
 import argparse
 
-from mpc_koopman.cli.options import out_folder
+from mpc_koopman.cli.options import DEFAULTS, out_folder
 from mpc_koopman.cli.study import add_study_options, run
 
 HELP = """\
@@ -20,7 +20,8 @@ def register(sub):
         description=HELP,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    add_study_options(p, participants=16, trials=10, seed=0)
+    add_study_options(p, participants=DEFAULTS.participants, trials=DEFAULTS.trials,
+                      seed=DEFAULTS.seed)
     p.add_argument(
         "--out",
         type=out_folder,

@@ -3,7 +3,7 @@
 import argparse
 
 from mpc_koopman.cli import load_scenario
-from mpc_koopman.cli.options import add_scenario_option, in_path, out_file, real
+from mpc_koopman.cli.options import DEFAULTS, add_scenario_option, in_path, out_file, real
 
 HELP = """\
 Learn a model from trial files (a person's, a group's or synthetic pilots'): EDMD on the
@@ -27,10 +27,11 @@ def register(sub):
     )
     p.add_argument(
         "--basis",
-        default="linear",
+        default=DEFAULTS.basis,
         help="EDMD basis spec (default %(default)s: the paper's [1, x, u])",
     )
-    p.add_argument("--ridge", type=real(0), default=0.0, help="EDMD ridge (default %(default)s)")
+    p.add_argument("--ridge", type=real(0), default=DEFAULTS.ridge,
+                   help="EDMD ridge (default %(default)s)")
     p.add_argument(
         "--phase",
         choices=["training", "observation", "paradigm"],

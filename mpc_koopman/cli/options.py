@@ -10,8 +10,10 @@ from pathlib import Path
 from mpc_koopman.control.mpc.formulation import MAX_HORIZON
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.validation import check_name
-from mpc_koopman.shared.gates import HalfPlane
+from mpc_koopman.study.protocol import StudyConfig
 
+#: The default of every study option: StudyConfig's own, read here, written nowhere else.
+DEFAULTS = StudyConfig()
 #: Largest integer an option takes (a seed, a count): beyond it numpy and the seeding refuse.
 MAX_INT = 2**63 - 1
 
@@ -166,7 +168,7 @@ def add_control_options(p):
     """The gate, the controller and the scenario (``study``, ``demo``, ``play``, ``session``)."""
     g = p.add_argument_group("shared control")
     g.add_argument(
-        "--gate", default=HalfPlane.name, help="gate spec (default %(default)s: the paper's)"
+        "--gate", default=DEFAULTS.gate, help="gate spec (default %(default)s: the paper's)"
     )
     g.add_argument(
         "--actuator-aware",
@@ -177,14 +179,15 @@ def add_control_options(p):
     g.add_argument(
         "--controller",
         choices=["lqr", "mpc"],
-        default="lqr",
+        default=DEFAULTS.controller,
         help="optimal controller (default %(default)s)",
     )
-    g.add_argument("--solver", default="daqp", help="QP back end of the MPC (default %(default)s)")
+    g.add_argument("--solver", default=DEFAULTS.solver,
+                   help="QP back end of the MPC (default %(default)s)")
     g.add_argument(
         "--horizon",
         type=integer(1, MAX_HORIZON),
-        default=30,
+        default=DEFAULTS.horizon,
         help="MPC horizon in steps (default %(default)s)",
     )
     add_scenario_option(g)
@@ -196,20 +199,20 @@ def add_model_options(p):
     g = p.add_argument_group("model")
     g.add_argument(
         "--basis",
-        default="linear",
+        default=DEFAULTS.basis,
         help="EDMD basis spec (linear, poly:degree=2, rbf:n_centers=20)",
     )
     g.add_argument(
         "--ridge",
         type=real(0),
-        default=0.0,
+        default=DEFAULTS.ridge,
         help="ridge (Tikhonov) weight of the model's least squares, >= 0 (default %(default)s: "
         "plain least squares)",
     )
     g.add_argument(
         "--form",
         choices=["joint", "lifted", "ltv"],
-        default="joint",
+        default=DEFAULTS.form,
         help="joint: EDMD on [x, u] linearised at the goal (the paper, default); lifted: the "
         "Korda-Mezic predictor, the basis on x; ltv: EDMD's nonlinear model re-linearised "
         "along the plan at every step (both with --controller mpc)",
@@ -224,7 +227,7 @@ def add_model_options(p):
     g.add_argument(
         "--forgetting",
         type=real(0, 1, low_inclusive=False),
-        default=1.0,
+        default=DEFAULTS.forgetting,
         metavar="F",
         help="forgetting factor per transition of --online, in (0, 1] (default %(default)s: "
         "none; 0.995 halves a transition's weight in about 140 steps)",
@@ -243,7 +246,7 @@ def add_scenario_option(p, help="scenario package under scenarios/"):
 
     p.add_argument(
         "--scenario",
-        default="lunar_lander",
+        default=DEFAULTS.scenario,
         choices=scenario_names(),
         help=help + " (default %(default)s)",
     )

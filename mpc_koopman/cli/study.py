@@ -7,6 +7,7 @@ import sys
 
 from mpc_koopman.cli import load_scenario
 from mpc_koopman.cli.options import (
+    DEFAULTS,
     add_control_options,
     add_model_options,
     control_kwargs,
@@ -55,13 +56,13 @@ def add_study_options(p, *, participants, trials, seed):
     p.add_argument(
         "--general",
         type=integer(1, MAX_PEOPLE),
-        default=3,
+        default=DEFAULTS.general,
         help="novices whose data make the General model (default %(default)s)",
     )
     p.add_argument(
         "--max-training",
         type=integer(1, MAX_TRIALS),
-        default=15,
+        default=DEFAULTS.max_training,
         help="cap on training trials (default %(default)s)",
     )
     p.add_argument(
@@ -73,7 +74,7 @@ def add_study_options(p, *, participants, trials, seed):
     p.add_argument(
         "--population",
         type=population,
-        default="calibrated",
+        default=DEFAULTS.population,
         metavar="NAME|FILE",
         help=f"pilot population, one of {', '.join(population_names())} (default "
         "%(default)s), or a TOML file in their format (docs/pilots.md)",
@@ -104,7 +105,8 @@ def register(sub):
         description=HELP,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    add_study_options(p, participants=16, trials=10, seed=0)
+    add_study_options(p, participants=DEFAULTS.participants, trials=DEFAULTS.trials,
+                      seed=DEFAULTS.seed)
     p.add_argument(
         "--out", type=out_folder, required=True, help="output folder (resumes if it holds a study)"
     )

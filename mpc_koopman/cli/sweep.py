@@ -4,10 +4,17 @@ controllers."""
 import argparse
 
 from mpc_koopman.cli import load_scenario
-from mpc_koopman.cli.options import add_scenario_option, integer, out_folder, population, real
+from mpc_koopman.cli.options import (
+    DEFAULTS,
+    MAX_HORIZON,
+    add_scenario_option,
+    integer,
+    out_folder,
+    population,
+    real,
+)
 from mpc_koopman.cli.study import MAX_PEOPLE, MAX_TRIALS, executor_for
 from mpc_koopman.core.errors import ArgumentError
-from mpc_koopman.shared.gates import HalfPlane
 
 HELP = """\
 Run the study at every point of a grid of pilot deficits (trait values fixed for every
@@ -57,20 +64,22 @@ def register(sub):
                    help="a gate spec (repeat for several; default half-plane)")
     p.add_argument("--controller", action="append", default=[], choices=["lqr", "mpc"],
                    help="a controller (repeat for both; default lqr)")
-    p.add_argument("--solver", default="daqp", help="QP back end of the MPC (default %(default)s)")
-    p.add_argument("--horizon", type=integer(1, 10_000), default=30,
+    p.add_argument("--solver", default=DEFAULTS.solver,
+                   help="QP back end of the MPC (default %(default)s)")
+    p.add_argument("--horizon", type=integer(1, MAX_HORIZON), default=DEFAULTS.horizon,
                    help="MPC horizon in steps (default %(default)s)")
-    p.add_argument("--basis", default="linear", help="EDMD basis spec (default %(default)s)")
+    p.add_argument("--basis", default=DEFAULTS.basis, help="EDMD basis spec (default %(default)s)")
     add_scenario_option(p)
-    p.add_argument("--participants", type=integer(1, MAX_PEOPLE), default=16,
+    p.add_argument("--participants", type=integer(1, MAX_PEOPLE), default=DEFAULTS.participants,
                    help="individuals per study (default %(default)s)")
-    p.add_argument("--trials", type=integer(1, MAX_TRIALS), default=10,
+    p.add_argument("--trials", type=integer(1, MAX_TRIALS), default=DEFAULTS.trials,
                    help="trials per paradigm (default %(default)s)")
     p.add_argument("--observed", type=integer(1, MAX_TRIALS),
                    help="observed trials for the Individual model (default: --trials)")
     p.add_argument("--seeds", type=integer(1, 1000), default=1,
                    help="studies per cell, seeds --seed, --seed + 1, ... (default %(default)s)")
-    p.add_argument("--seed", type=integer(0), default=0, help="first seed (default %(default)s)")
+    p.add_argument("--seed", type=integer(0), default=DEFAULTS.seed,
+                   help="first seed (default %(default)s)")
     p.add_argument("--workers", type=integer(1, 256), default=1,
                    help="worker processes, one cell each (default 1: in this process)")
     p.add_argument("--scheduler", help="address of a Dask scheduler to run the cells on")
@@ -89,7 +98,7 @@ def spec_from(args):
     grid = dict(args.grid)
     if len(grid) != len(args.grid):
         raise ArgumentError("--grid: each trait at most once")
-    populations = args.population or ["calibrated"]
+    populations = args.population or [DEFAULTS.population]
     if len(populations) > 1:
         grid["population"] = populations
     if not grid:
@@ -98,8 +107,8 @@ def spec_from(args):
                        observed=args.observed or args.trials, seed=args.seed,
                        solver=args.solver, horizon=args.horizon, basis=args.basis,
                        scenario=args.scenario, population=populations[0])
-    return SweepSpec(grid, tuple(args.gate or [HalfPlane.name]),
-                     tuple(args.controller or ["lqr"]), args.seeds, base)
+    return SweepSpec(grid, tuple(args.gate or [DEFAULTS.gate]),
+                     tuple(args.controller or [DEFAULTS.controller]), args.seeds, base)
 
 
 def run(args):
