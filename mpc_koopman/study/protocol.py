@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from mpc_koopman.control.mpc.engine import require_solver
 from mpc_koopman.control.mpc.formulation import check_horizon
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.task import Task
@@ -180,13 +181,7 @@ class StudyConfig:
         if not isinstance(self.traits, dict):
             raise ArgumentError(f"traits must be a dict, got {self.traits!r}")
         fix_traits(Traits(), self.traits)
-        import solvers
-
-        if self.solver not in solvers.available():  # checked with the LQR too: a typo is a typo
-            raise ArgumentError(
-                f"solver {self.solver!r} is not installed; available: "
-                + ", ".join(solvers.available())
-            )
+        require_solver(self.solver)  # checked with the LQR too: a typo is a typo
 
     def check_task(self, task: Task) -> None:
         """Refuse, before any trial is flown, options that the task's sizes make impossible:

@@ -11,6 +11,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 import pytest
 
+import solvers
 from mpc_koopman.core.errors import ModelFileError
 from mpc_koopman.study import (
     StudyConfig,
@@ -313,7 +314,7 @@ def test_config_checks():
         StudyConfig(trials=0)
     with pytest.raises(KeyError, match="unknown gate 'halfplane'"):
         StudyConfig(gate="halfplane")
-    with pytest.raises(ValueError, match="solver 'nosuch' is not installed"):
+    with pytest.raises(solvers.SolverNotFound, match="'nosuch' is not available"):
         StudyConfig(controller="mpc", solver="nosuch")
     with pytest.raises(TypeError, match="config must be a StudyConfig"):
         run({"trials": 1}, None, "x")

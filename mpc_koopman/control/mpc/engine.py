@@ -38,7 +38,8 @@ from mpc_koopman.core.errors import ArgumentError, UnknownNameError
 from mpc_koopman.core.validation import as_array, check_scalar
 from solvers import Status
 
-__all__ = ["MPCEngine", "UnknownSolverError", "make_backend", "install", "check_time_budget",
+__all__ = ["MPCEngine", "UnknownSolverError", "make_backend", "require_solver", "install",
+           "check_time_budget",
            "check_fallback", "over_budget", "STATE_LIMIT", "BOX_TOL"]
 
 #: Largest magnitude of a state entry (and of a reference entry) that an MPC's ``control``
@@ -52,6 +53,23 @@ BOX_TOL = 1e-3
 
 class UnknownSolverError(UnknownNameError, solvers.SolverNotFound):
     """A solver name not installed: an UnknownNameError (KeyError), a SolverNotFound."""
+
+
+def require_solver(solver: str) -> None:
+    """Refuse a solver name that is not installed, as :func:`make_backend` would, without
+    building a back end (a configuration checked at entry, before any work).
+
+    Raises
+    ------
+    UnknownSolverError
+        ``solver`` is not installed (the message lists those that are).
+    TypeError
+        ``solver`` is not a str.
+    """
+    try:
+        solvers.require(solver)
+    except solvers.SolverNotFound as exc:
+        raise UnknownSolverError(str(exc)) from exc
 
 
 def make_backend(solver: str, solver_options: dict[str, Any] | None = None,
