@@ -100,7 +100,8 @@ def make_controller(model: Any, task: Task, kind: str = "lqr", *, horizon: int |
     Parameters
     ----------
     model : LinearModel, LiftedModel or KoopmanModel
-        A model type of :data:`MODEL_KINDS` gets its kind whatever ``kind`` says.
+        A model type of :data:`MODEL_KINDS` gets its kind whatever ``kind`` says (with the
+        options of ``kind`` only when it names that kind).
     task : Task
         Supplies ``Q``, ``R``, ``u_min``, ``u_max``.
     kind : str
@@ -125,6 +126,8 @@ def make_controller(model: Any, task: Task, kind: str = "lqr", *, horizon: int |
     TypeError
         ``model`` is not the model type the kind takes.
     """
-    kind = next((k for t, k in MODEL_KINDS.items() if isinstance(model, t)), kind)
+    forced = next((k for t, k in MODEL_KINDS.items() if isinstance(model, t)), None)
+    if forced is not None and not (isinstance(kind, str) and kind.partition(":")[0] == forced):
+        kind = forced  # (a spec of the model's own kind keeps its options)
     return CONTROLLERS.get(kind, model=model, task=task, horizon=horizon, solver=solver,
                            **options)

@@ -122,6 +122,15 @@ def test_the_model_type_decides_the_kind():
     assert type(make_controller(plant(), TASK)).__name__ == "LQRController"
 
 
+def test_a_spec_of_the_models_own_kind_keeps_its_options():
+    """The model type replaces another kind's spec, options and all; its own kind's spec
+    keeps them (so the lifted-mpc cases above run in their formulations)."""
+    lifted = MODELS["lifted-mpc"]()
+    own = make_controller(lifted, TASK, "lifted-mpc:form=sparse", horizon=5, solver="daqp")
+    other = make_controller(lifted, TASK, "mpc:form=sparse", horizon=5, solver="daqp")
+    assert (own.form, other.form) == ("sparse", "condensed")
+
+
 def test_factory_refusals():
     with pytest.raises(ArgumentError, match="needs a horizon"):
         make_controller(plant(), TASK, "mpc")
