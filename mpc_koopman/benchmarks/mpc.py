@@ -146,13 +146,14 @@ def bounded_case(task, names, quick=False):
         box = (goal + as_vector(spec["lower"], "lower", len(goal)),
                goal + as_vector(spec["upper"], "upper", len(goal)))
     model = pilot_model(task, seed=0)
-    n_states, steps = (6, 2) if quick else (60, 5)
+    n_states, steps, rounds = (6, 2, 1) if quick else (60, 5, 3)
     direct = [n for n in names if not n.startswith("qpsolvers:")]
     wrapped = [n for n in names if n.startswith("qpsolvers:")]
-    res = bounded_times(model, box, goal, spec["Q"], spec["R"], direct, n_states, steps)
+    res = bounded_times(model, box, goal, spec["Q"], spec["R"], direct, n_states, steps,
+                        rounds=rounds)
     if wrapped:
         few = bounded_times(model, box, goal, spec["Q"], spec["R"], wrapped,
-                            max(1, n_states // 6), steps)
+                            max(1, n_states // 6), steps, rounds=rounds)
         res["rows"] += [r | {"states": few["states"]} for r in few["rows"]]
     res["box"] = [list(map(float, b)) for b in box]
     return res
@@ -178,7 +179,7 @@ def run(args):
     names = solvers.available()
     if quick:
         names = [n for n in names if not n.startswith("qpsolvers:")]
-    res = baseline_times(names, n_states=60 if quick else 150, rounds=1 if quick else 3)
+    res = baseline_times(names, n_states=20 if quick else 150, rounds=1 if quick else 3)
     step, bare = step_overhead(calls=5000 if quick else 20000)
     res.update(step_us=step * 1e6, bare_us=bare * 1e6, step_ratio=step / bare,
                floor_ratio=res["fastest_us"] / (bare * 1e6))
@@ -190,14 +191,14 @@ def run(args):
     print(f"fastest {res['fastest']}: {res['ratio_vs_qpsolvers']:.2f}x qpsolvers+DAQP "
           f"(want <= 1), {res['speedup_vs_dpp']:.0f}x faster than CVXPY-DPP (want >= 20), "
           f"{res['floor_ratio']:.1f}x the bare numpy floor (want <= 3)")
-    layers, iterations = layer_times(n_states=60 if quick else 150, rounds=2 if quick else 5)
+    layers, iterations = layer_times(n_states=20 if quick else 150, rounds=1 if quick else 5)
     res.update(layers_us=layers, daqp_iterations=iterations)
     print(f"the daqp step layer by layer (median us, x the floor; DAQP's median iterations "
           f"{iterations:.0f}): " + ", ".join(f"{name} {t:.1f} ({t / res['bare_us']:.1f}x)"
                                              for name, t in layers.items()))
     from mpc_koopman.benchmarks.lifted import lifted_times
 
-    times, spread = lifted_times(sizes=(10, 200), calls=60 if quick else 200)
+    times, spread = lifted_times(sizes=(10, 200), calls=30 if quick else 200)
     res.update(lifted_us={str(n): t * 1e6 for n, t in times.items()}, lifted_spread=spread)
     print("lifted MPC (Van der Pol, N = 30, daqp), median per control(): "
           + ", ".join(f"{n} RBFs {t * 1e6:.0f} us" for n, t in times.items())

@@ -267,14 +267,14 @@ def baseline_times(names: Sequence[str], n_states: int = 150, horizon: int = 30,
 
 def bounded_times(model: LinearModel, box: tuple[ArrayLike, ArrayLike], x_ref: ArrayLike,
                   Q: ArrayLike, R: ArrayLike, names: Sequence[str], n_states: int = 60,
-                  steps: int = 5, horizon: int = 30, seed: int = 0, progress: Any = None
-                  ) -> dict[str, Any]:
+                  steps: int = 5, horizon: int = 30, seed: int = 0, progress: Any = None,
+                  rounds: int = 3) -> dict[str, Any]:
     """The state-bounded case: ``n_states`` states drawn uniformly in the soft state ``box``
     ((lower, upper), each (nx,)), from each a closed loop of ``steps`` calls towards
     ``x_ref`` on ``model`` (inputs in [-1, 1], weights Q, R), driven by the reference (the
     cvxpy form on Clarabel at 1e-12); every back end of ``names`` in each of its forms is
     called on the same states, the first call from each state cold (the controller reset,
-    not timed), the later ones warm.
+    not timed), the later ones warm; each row the best of up to ``rounds`` passes.
 
     Returns
     -------
@@ -315,7 +315,7 @@ def bounded_times(model: LinearModel, box: tuple[ArrayLike, ArrayLike], x_ref: A
     for name in names:
         auto = MPC(model, Q, R, 2, -1.0, 1.0, solver=name, **kw).form
         for form in _forms(name):
-            rows.append(_bounded_row(model, Q, R, horizon, kw, name, form, loops, x_ref)
+            rows.append(_bounded_row(model, Q, R, horizon, kw, name, form, loops, x_ref, rounds)
                         | {"auto": form == auto})
             if progress is not None:
                 progress.update(1)
