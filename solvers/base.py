@@ -64,7 +64,8 @@ class Status(enum.StrEnum):
     def ok(self) -> bool:
         """True when the solution can be used."""
         # (by identity with module constants: a member looked up on the class and an enum's
-        # hash run in Python, about 1 us per test in the MPC's step, which makes three)
+        # hash run in Python cost more, and the MPC's step makes three such tests;
+        # docs/mpc.md has the cost)
         return self is _SOLVED or self is _SOLVED_INACCURATE
 
 

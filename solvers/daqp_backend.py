@@ -9,9 +9,9 @@ quadratic weight per row: the problem with slacks, without slack variables. For 
 an empty working set (after setup, reset or a warm start), each side of a row that the
 simple bounds alone keep satisfied (its range over the box lies inside, by a margin of
 DAQP's primal tolerance) is handed over as absent: the answer is the same, and DAQP's dual
-iterates, which leave the box, never add it (the lander's soft state rows from a cold
-start: 61 iterations instead of 108, 0.67 instead of 0.88 ms). From a working set kept
-from the last solve the rows go as they are (there the test costs more than it saves).
+iterates, which leave the box, never add it, so a cold solve takes fewer iterations
+(docs/mpc.md has the figures). From a working set kept from the last solve the rows go as
+they are (there the test costs more than it saves).
 """
 
 from __future__ import annotations

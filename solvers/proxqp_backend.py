@@ -5,9 +5,9 @@ every solve after the first starts from the previous result (the warm start).
 
 ProxQP has no time limit of its own, and its default caps (10000 outer iterations of up to
 1500 inner ones) let a badly scaled problem run for minutes. The defaults here are 200 outer
-iterations of at most 100 inner ones (the closed-loop MPC problems of the tests take up to
-about 90 outer iterations, and a problem that needs more mostly fails under ProxQP's own
-caps too). ``time_limit`` sizes the outer cap (:meth:`~solvers.base.QPBackend._capped_solve`).
+iterations of at most 100 inner ones (room above what the closed-loop MPC problems of the
+tests take, docs/mpc.md; a problem that needs more mostly fails under ProxQP's own caps
+too). ``time_limit`` sizes the outer cap (:meth:`~solvers.base.QPBackend._capped_solve`).
 
 A ProxQP back end refuses to be pickled (``TypeError``): proxsuite's workspace crashes the
 process when pickled.

@@ -32,28 +32,29 @@ Four solvers need more than their defaults on hard problems (the state-bounded M
   to 1e-4 / 2**14 = 6e-9 in the problem's units; the feasibility tolerances (HiGHS's
   defaults, ``tol`` or native values) are scaled with it so that they keep their meaning.
 * SCS stops on residuals relative to the problem's data: the dual one to eps_rel times the
-  largest of |P x|, |A'y| and |c| (1e3 there, the slack weight), the gap to eps_rel times
-  |objective| (1e4). With eps_rel = 1e-7 it reported "solved" (its own status, which
-  qpsolvers passes on as found) with a dual residual of 1e-4, which on the late inputs
-  (cost curvature 2 R = 0.2, little effect on the states) is an error of up to 4e-3; no
-  threshold on its residuals, or on the check below, told those answers from the right ones
-  (the error follows the problem's conditioning, not the residual). So SCS runs here with
-  an absolute tolerance, eps_abs = 1e-8 and eps_rel = 1e-10 (on 204 such problems, all
-  within 8e-5 of the reference, and about 15 % more iterations). An answer that stops at
-  the iteration cap is SCS's "solved (inaccurate)", not found: an error.
+  largest of |P x|, |A'y| and |c| (there as large as the slack weight), the gap to eps_rel
+  times |objective|. With a relative tolerance alone it reported "solved" (its own status,
+  which qpsolvers passes on as found) with a dual residual that, on the late inputs (cost
+  curvature 2 R, little effect on the states), is a large error in them; no threshold on its
+  residuals, or on the check below, told those answers from the right ones (the error
+  follows the problem's conditioning, not the residual). So SCS runs here with an absolute
+  tolerance, eps_abs = 1e-8 and eps_rel = 1e-10 (docs/mpc.md has what that gave and cost).
+  An answer that stops at the iteration cap is SCS's "solved (inaccurate)", not found: an
+  error.
 * OSQP stops on a dual residual relative to the largest of |P x|, |q| and |A'y| (there
-  1e3 and more): up to 1e-2. When its polishing then fails OSQP reports the ADMM iterate
-  as solved, up to 0.2 from the solution. Its answers are checked (below) and one that
-  does not pass is ``SOLVED_INACCURATE``.
+  as large as the slack weight and more), so its answers can be far off. When its
+  polishing then fails OSQP reports the ADMM iterate as solved, farther still from the
+  solution (docs/mpc.md has the figures). Its answers are checked (below) and one that does
+  not pass is ``SOLVED_INACCURATE``.
 
-The check (:func:`_kkt_errors`, about 0.1 ms at 420 variables): the largest violation of a
+The check (:func:`_kkt_errors`, a small cost beside the solve): the largest violation of a
 constraint, each relative to 1 + the larger of its bound and its row's value, and the dual
 residual |P x + q + G'z + A'y + z_box|, the multipliers of the wrong sign and the
 complementarity (multiplier times slack) relative to 1 + the largest term of the dual
 residual (times 1 + the largest of |x|, |G x|, |h|, |A x|, |b| for the complementarity), of
 the answer and the multipliers qpsolvers returns;
-both within :data:`_CHECKED` is a verified solution. (A polished OSQP answer is at 1e-12
-there, an ADMM iterate at 1e-7 to 1e-5.)
+both within :data:`_CHECKED` is a verified solution (a polished OSQP answer passes it by
+orders of magnitude, an ADMM iterate does not; docs/mpc.md).
 """
 
 from __future__ import annotations

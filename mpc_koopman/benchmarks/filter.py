@@ -4,8 +4,8 @@ On the same recorded states (the heuristic pilot's demonstrations, each with a u
 pushed toward the edge of the safe set: the pilot's input plus a random kick), both filters
 bound to the same learned model, safe set and input box: the mean distance of the applied
 input to the user's (the QP filter's must be no larger), the share of states where each
-intervened, and the time per filtered step, best of rounds in this process (the QP filter's
-at least 100x smaller). ``--quick``: fewer states and samples.
+intervened, and the time per filtered step, best of rounds in this process (target: the
+QP filter's at least 100x smaller). ``--quick``: fewer states and samples.
 """
 
 from __future__ import annotations

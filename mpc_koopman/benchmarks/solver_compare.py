@@ -19,12 +19,12 @@ Problems (all inputs in [-1, 1]):
 model from random states in a soft state box, every back end in every form, cold and warm.
 
 For each problem and horizon the reference (the cvxpy formulation on ``cvxpy-clarabel`` at
-a tolerance of 1e-10, so that its own error, about 1e-5 at Clarabel's default, does not
-mask the others') drives the closed loop; every back end is then called on the same sequence
-of states, so its first input can be compared with the reference's and its warm start sees
-a realistic sequence. :func:`compare` runs it all for ``mpc-koopman solvers compare`` and
-writes ``solvers.md`` (:func:`markdown_table`), ``solvers.json`` and ``solvers.png``
-(:func:`plot_times`). The measured tables: docs/mpc.md.
+a tolerance of 1e-10, so that its own error at Clarabel's default tolerance (docs/mpc.md)
+does not mask the others') drives the closed loop; every back end is then called on the
+same sequence of states, so its first input can be compared with the reference's and its
+warm start sees a realistic sequence. :func:`compare` runs it all for ``mpc-koopman
+solvers compare`` and writes ``solvers.md`` (:func:`markdown_table`), ``solvers.json`` and
+``solvers.png`` (:func:`plot_times`). The measured tables: docs/mpc.md.
 """
 
 from __future__ import annotations

@@ -12,8 +12,8 @@ Loops timed (seconds per step; reported as loop / raw, the loop's cost in raw ph
 A pilots loop's sample is the paradigm stage of a paper-sized study: 4 blocks of 10 trials of
 each of 16 participants (640 trials, each block with its own SharedController), all flown at
 once in lockstep as a study flies them (:class:`~mpc_koopman.rollout.Fleet`). The machine's
-speed wanders (the same raw loop can take from 1x to 3x its best time from one tenth of a
-second to the next), so the samples alternate, raw then each loop, over several rounds, and
+speed wanders (the same raw loop's time varies severalfold from one tenth of a second to
+the next; docs/rollout.md), so the samples alternate, raw then each loop, over several rounds, and
 the ratio reported is that of the fastest sample of each (as ``timeit`` advises: the minimum
 is the run least disturbed); the median of the per-round ratios is reported beside it.
 """

@@ -6,7 +6,8 @@ Their script (``VanDerPol.m`` of github.com/MilanKorda/KoopmanMPC) also fixes th
 3 s open-loop prediction from x0 = (0.5, 0.5) (:data:`KM_X0`) under the square wave
 u_i = (-1)^round(i / 30) (:func:`square_wave`). Its RK4 takes the fourth stage from the
 first (``k4 = f(x + dt k1)``, a slip of theirs); :func:`step` is the classical RK4, which
-differs from theirs by under 1e-3 on the training trajectories.
+differs from theirs too little on the training trajectories to change the comparison
+(docs/models.md).
 """
 
 from __future__ import annotations

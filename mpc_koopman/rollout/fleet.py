@@ -55,9 +55,9 @@ CAPACITY = 128
 
 #: Trials waiting at the start of a run from which the fleet flies them in a vector
 #: environment (given ``make_vector``). A vector's step costs a fixed part (its array
-#: operations) plus a part per trial in flight, and costs less than an environment each from
-#: about 24 trials in flight on (the lander's); a run's last steps fly its longest trials
-#: with few others, so a run needs more to gain (``docs/rollout.md``).
+#: operations) plus a part per trial in flight, and costs less than an environment each
+#: only from a crossover number of trials in flight on (the lander's: ``docs/rollout.md``);
+#: a run's last steps fly its longest trials with few others, so a run needs more to gain.
 VECTOR_MIN = 64
 
 

@@ -88,8 +88,8 @@ class StudyConfig:
     actuator_aware : bool
         Compare inputs through the actuators' dead zones in the gate. Off by default: the
         paper compared raw signs, and with its LQR the stricter actuator-aware gate blocks
-        more of the users' side-engine firings (success 0.29/0.35/0.37 against 0.29/0.37/0.38
-        raw in a 16-participant study, seed 0); both agreements are in ``trials.csv``.
+        more of the users' side-engine firings (its effect on success: docs/pilots.md); both
+        agreements are in ``trials.csv``.
     controller : {"lqr", "mpc"}
     solver : str
         QP back end of the MPC.

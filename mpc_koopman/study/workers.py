@@ -47,7 +47,7 @@ def die_with_parent(parent_pid: int, poll: float = 0.5) -> None:
 def init_worker(parent_pid: int) -> None:
     """The ``initializer`` of the toolkit's process pools: :func:`die_with_parent`, and one
     BLAS thread per worker (a pool of n workers on n cores with BLAS's own threads on top
-    oversubscribes them: a 2-worker sweep ran 1.6x faster than 1 worker, 1.9x with this)."""
+    oversubscribes them; docs/sweeps.md has a sweep's speed-up with and without this)."""
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(1)

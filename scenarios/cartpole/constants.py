@@ -31,9 +31,9 @@ DT = 1.0 / FPS                     # s per env.step
 
 # pymunk substeps per env.step and solver iterations per substep. The substeps set the
 # integration error, which falls as their square (physics.py): 10 keep the 1 s error from
-# random starts near upright about 40 times inside the acceptance tolerance. The two joints'
-# solve has converged by 3 to 5 iterations (1 leaves 4 times the error; 5 and 50 agree to
-# 3 digits). docs/cartpole.md has the measured table.
+# random starts near upright well inside the acceptance tolerance. The two joints' solve has
+# converged by 5 iterations (fewer leave more error; more change nothing that matters).
+# docs/cartpole.md has the measured table.
 SUBSTEPS = 10
 ITERATIONS = 5
 MAX_SUBSTEPS = 1000                # bounds of what CartPolePhysics accepts

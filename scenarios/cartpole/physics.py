@@ -35,7 +35,7 @@ reads it as the leapfrog (Stormer-Verlet) it also is, which is second order:
 
 With these, the error against Florian's equations falls as ``h^2``
 (tests/scenarios/test_cartpole_physics.py has the figures; docs/cartpole.md the table). Chipmunk's
-solve of the two joints has converged by 3 to 5 iterations (``constants.ITERATIONS``).
+solve of the two joints has converged by ``constants.ITERATIONS`` (docs/cartpole.md).
 
 An end stop is a hard, inelastic stop: the substep in which the cart reaches it ends with
 the cart's speed into it gone. The cart may have gone ``v h`` (a few millimetres) past it in

@@ -21,7 +21,7 @@ NAMES = {"balance": "cartpole", "swing-up": "cartpole_swingup"}
 
 # What the toolkit's programs read from Task.extra (see make_task).
 _BINDINGS = [{"axis": 0, "invert": False, "keys_pos": ["right", "d"], "keys_neg": ["left", "a"]}]
-# The start saturates the input for about 16 of 100 steps at N = 30, and its soft state box
+# The start saturates the input for part of the run at N = 30, and its soft state box
 # binds, as the lander's problem does.
 _SOLVER_COMPARE = {
     "start": [1.0, 0.5, -0.15, 0.5],

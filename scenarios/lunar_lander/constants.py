@@ -78,10 +78,10 @@ HELIPAD_Y = H / 4                 # pad height before smoothing (smoothed: 0.99 
 WIND_POWER = 15.0                 # N, at wind=1
 TURBULENCE_POWER = 1.5            # N m, at turbulence=1
 
-# pymunk solver iterations. Box2D ran 180 velocity / 60 position iterations. Chipmunk's
-# solver needs about 30 for the light legs (0.07 kg on a 4.8 kg hull) to stay within 1 cm of
-# their hinges under full thrust (10: 3 cm); the hull's free flight then agrees with 60
-# iterations within 1 cm (tests/scenarios/test_lander_physics.py::test_iterations_enough).
+# pymunk solver iterations. Box2D ran 180 velocity / 60 position iterations. With 30,
+# Chipmunk's solver keeps the light legs (0.07 kg on a 4.8 kg hull) within 1 cm of their
+# hinges under full thrust (fewer leave them farther off), and the hull's free flight agrees
+# with 60 iterations within 1 cm (tests/scenarios/test_lander_physics.py::test_iterations_enough).
 ITERATIONS = 30
 # The most a LunarLander accepts: a step's cost grows with the iterations, and 1000 (four times
 # Box2D's 180 + 60) still keeps a step far inside the 20 ms of real time.

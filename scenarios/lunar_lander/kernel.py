@@ -4,9 +4,10 @@ one loop that steps their spaces.
 
 Every function computes, per entry, what LanderPhysics.step computes for one lander, with the
 same operations in the same order, so the states are the same to the bit
-(tests/scenarios/test_lander_vector.py). Transcendental functions go through Python's ``math`` module,
-as LanderPhysics.step does: numpy's own sin, cos and hypot may differ from the C library's in
-the last bit (its SIMD sin and cos on some processors; its hypot everywhere).
+(tests/scenarios/test_lander_vector.py). Transcendental functions go through Python's
+``math`` module, as LanderPhysics.step does: numpy's own sin, cos and hypot may differ from
+the C library's in the last bit (its SIMD sin and cos on some processors; its hypot
+everywhere).
 """
 
 from __future__ import annotations
@@ -120,8 +121,8 @@ class Spaces:
     :func:`batch_iterators`) that is three C calls and no Python object: one writes the
     force and torque from a numpy array shared by all the landers, one appends the space's
     bodies to a C array shared by all the landers. Without them (a pymunk that has none, or
-    ``batch=False``) it is Chipmunk's setters and four getters, about 1 us a lander more, a
-    tenth of its vector step (``docs/rollout.md``). Both give the same floats.
+    ``batch=False``) it is Chipmunk's setters and four getters, which cost more per lander
+    (``docs/rollout.md`` has the cost). Both give the same floats.
 
     Parameters
     ----------

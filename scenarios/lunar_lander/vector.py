@@ -12,11 +12,11 @@ the impulses on the hulls, the state one position update ahead, rewards and outc
 
 Why a space per lander and not one space for all (which would take one ``space.step`` a
 step): Chipmunk solves the contacts of all the bodies of a space together, and a lander's
-contacts then come out differently with other landers present. Measured with 24 landers in
-one space, each kept to a terrain of its own by collision categories: their free flight was
-the same to the bit as alone, but at the step of first ground contact 7 of the 24 differed
-from their flight alone by up to 0.1 (m, m/s). Collision categories would also allow at most
-32 landers with terrains of their own.
+contacts then come out differently with other landers present. Landers in one space, each
+kept to a terrain of its own by collision categories, flew freely the same to the bit as
+alone, but some differed from their flight alone from the step of first ground contact on
+(docs/rollout.md has the trial). Collision categories would also allow at most 32 landers
+with terrains of their own.
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ from scenarios.lunar_lander.success import crashed, out_of_bounds
 
 __all__ = ["LunarLanderVector", "MAX_NUM_ENVS"]
 
-#: The most landers one vector holds (each takes about 0.2 MB and 0.6 ms to make).
+#: The most landers one vector holds (each takes memory and time to make; docs/rollout.md).
 MAX_NUM_ENVS = 4096
 
 # Outcome codes, ranked: when several hold after a step, the largest is the outcome.
