@@ -79,8 +79,8 @@ _HIGHS_SCALE = 14
 # iteration caps where the solver's own let a solve run for minutes.
 _DEFAULTS: dict[str, dict[str, Any]] = {
     "osqp": {"eps_abs": 1e-5, "eps_rel": 1e-5, "polishing": True, "max_iter": 20000},
-    # SCS: see the module docstring (a relative 1e-7 let 14 % of the hard problems' answers,
-    # reported solved, lie up to 4e-3 off)
+    # SCS: see the module docstring (a relative tolerance alone let some of the hard
+    # problems' answers, reported solved, lie far off; docs/mpc.md)
     "scs": {"eps_abs": 1e-8, "eps_rel": 1e-10, "max_iters": 20000},
     "proxqp": {"eps_abs": 1e-9, "eps_rel": 0.0, "max_iter": 100,
                "primal_infeasibility_solving": True},
@@ -94,8 +94,8 @@ _CHECKED = 1e-8
 #: The relative primal error beyond which ProxQP's closest feasible answer means infeasible.
 _INFEASIBLE = 1e-6
 # Solvers given no initvals: those that warn when given initvals they cannot use, and
-# ProxQP and SCS (3.4 with qpsolvers 4.13 takes them: 1e-10 apart), whose answers move
-# within their tolerance when warm-started (a solve would then depend on the one before it,
+# ProxQP and SCS (SCS 3.4 with qpsolvers 4.13 takes them; docs/rollout.md), whose answers
+# move within their tolerance when warm-started (a solve would then depend on the one before it,
 # and a reset or a second instance answer otherwise).
 _NO_WARM_START = {"highs", "clarabel", "cvxopt", "ecos", "quadprog", "proxqp", "scs"}
 

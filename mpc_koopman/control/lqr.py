@@ -14,7 +14,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike
 
-try:  # np.einsum without its Python wrapper (which adds a third of a one-system step)
+try:  # np.einsum without its Python wrapper (a large part of a one-system step: docs/rollout.md)
     from numpy._core.multiarray import c_einsum as _einsum
 except ImportError:  # numpy < 2
     _einsum = np.einsum

@@ -30,7 +30,7 @@ LABELS = {
 }
 
 
-# Fixed margins rather than tight_layout: the layout solver took a third of the report's time.
+# Fixed margins rather than tight_layout: the layout solver took much of the report's time.
 
 
 def _pyplot() -> ModuleType:

@@ -300,8 +300,8 @@ class CondensedQP(Formulation):
         """Whether the inputs ``v`` (N*nu,) meet the input box, the rate rows and the state
         box from the state of the last :meth:`update`."""
         # The first input first, as floats: where an unconstrained plan, largest at its
-        # start, most often leaves the box (every state of ``bench mpc``), at a third of
-        # the cost of the whole test
+        # start, most often leaves the box, for less than the whole test costs
+        # (docs/mpc.md)
         if not all(lo <= v0 <= hi for v0, (lo, hi) in zip(v[: self.nu].tolist(), self._box0)):
             return False
         lo, hi = self.lb[self._v], self.ub[self._v]
