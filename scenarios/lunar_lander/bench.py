@@ -27,7 +27,8 @@ __all__ = ["run", "VECTOR_SIZES", "VECTOR_STEPS"]
 ACTION = (0.57, 0.0)
 #: The vector environments measured: landers stepped in one call.
 VECTOR_SIZES = (128, 16, 1)
-#: Calls of a vector's step at least: under ACTION an episode lasts 100 to 550 steps.
+#: Calls of a vector's step at least: more than the longest episode under ACTION, so that
+#: every lander flies whole episodes (docs/rollout.md).
 VECTOR_STEPS = 600
 
 
