@@ -179,7 +179,7 @@ def run(args):
     names = solvers.available()
     if quick:
         names = [n for n in names if not n.startswith("qpsolvers:")]
-    res = baseline_times(names, n_states=20 if quick else 150, rounds=1 if quick else 3)
+    res = baseline_times(names, n_states=40 if quick else 150, rounds=1 if quick else 3)
     step, bare = step_overhead(calls=5000 if quick else 20000)
     res.update(step_us=step * 1e6, bare_us=bare * 1e6, step_ratio=step / bare,
                floor_ratio=res["fastest_us"] / (bare * 1e6))
@@ -191,7 +191,7 @@ def run(args):
     print(f"fastest {res['fastest']}: {res['ratio_vs_qpsolvers']:.2f}x qpsolvers+DAQP "
           f"(want <= 1), {res['speedup_vs_dpp']:.0f}x faster than CVXPY-DPP (want >= 20), "
           f"{res['floor_ratio']:.1f}x the bare numpy floor (want <= 3)")
-    layers, iterations = layer_times(n_states=20 if quick else 150, rounds=1 if quick else 5)
+    layers, iterations = layer_times(n_states=40 if quick else 150, rounds=1 if quick else 5)
     res.update(layers_us=layers, daqp_iterations=iterations)
     print(f"the daqp step layer by layer (median us, x the floor; DAQP's median iterations "
           f"{iterations:.0f}): " + ", ".join(f"{name} {t:.1f} ({t / res['bare_us']:.1f}x)"

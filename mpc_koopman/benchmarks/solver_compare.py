@@ -197,7 +197,10 @@ def run_comparison(names: Sequence[str], horizons: Sequence[int], steps: int,
 def best_median_us(call: Callable[[_Item], object], items: Sequence[_Item], rounds: int
                    ) -> float:
     """Microseconds per ``call(item)``: the median over ``items`` (the first 20 left out, a
-    warm-up), the best of ``rounds`` passes."""
+    warm-up), the best of ``rounds`` passes; more than 20 items, or there is no median."""
+    if len(items) <= 20:
+        raise ArgumentError(f"best_median_us needs more than 20 items (the first 20 warm "
+                            f"up), got {len(items)}")
     best = np.inf
     for _ in range(rounds):
         times = []

@@ -1,4 +1,4 @@
-"""``mpc-koopman demo``: the paper's study on the defaults, end to end (about 10 s here)."""
+"""``mpc-koopman demo``: the paper's study on the defaults, end to end."""
 
 import argparse
 
