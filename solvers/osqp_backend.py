@@ -105,7 +105,7 @@ class OSQPBackend(QPBackend):
         status = int(res.info.status_val)
         if status == _SOLVED and res.info.status_polish < 0 and self._polishing:
             # a failed polish leaves the ADMM iterate, "solved" only at OSQP's tolerance
-            # relative to the largest of |P x|, |q|, |A'y|: 0.1 off on the lander's soft
-            # state box (exact penalty, weight 1e3), from a cold start
+            # relative to the largest of |P x|, |q|, |A'y|, which can be far off on the
+            # lander's soft state box (exact penalty, weight 1e3; docs/mpc.md)
             status = int(_S.OSQP_SOLVED_INACCURATE)
         return res.x, status, res.info.iter

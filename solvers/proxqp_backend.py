@@ -41,8 +41,8 @@ class ProxQPBackend(QPBackend):
 
     name = "proxqp"
     # Dense, but the condensed MPC with soft state bounds (the exact penalty's slacks in a
-    # dense Hessian) runs into the iteration cap more often: 17 fallback calls against 6 in
-    # the sparse form on `solvers compare`'s lander-bounds, N = 10, 30, 50, 300 steps each.
+    # dense Hessian) runs into the iteration cap more often than the sparse form
+    # (`solvers compare`'s lander-bounds; docs/mpc.md).
     prefers_dense_form = False
     STATUS_MAP = {
         _O.PROXQP_SOLVED: Status.SOLVED,

@@ -53,8 +53,8 @@ __all__ = ["lander_like", "problems", "run_comparison", "baseline_times", "bound
 
 REFERENCE = "cvxpy-clarabel"
 REFERENCE_OPTIONS = {"tol": 1e-10}
-#: The reference's settings in the state-bounded case (at 1e-10 its first inputs there are
-#: 3e-6 from the exact ones; at 1e-12, 3e-8).
+#: The reference's settings in the state-bounded case (tighter than :data:`REFERENCE_OPTIONS`:
+#: at 1e-10 its first inputs there are too far from the exact ones; docs/mpc.md).
 BOUNDED_REFERENCE_OPTIONS = {"tol": 1e-12}
 Q = np.diag([10.0, 10, 5, 1, 1, 1])
 R = 0.1 * np.eye(2)
