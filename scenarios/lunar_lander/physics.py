@@ -13,8 +13,7 @@ Where pymunk (Chipmunk 7) differs from the original's Box2D, and what this modul
   are found where Box2D finds them. The engine impulses of a step enter as a force ``J / dt``
   and torque on the hull, so that, as in Box2D, the joint solver shares them with the legs in
   the same step. (Impulses applied to the velocity before ``space.step`` would move the hull
-  away from its legs before the solver sees them: the hinges stretched by 5 cm under full
-  thrust.)
+  away from its legs before the solver sees them: the hinges stretch under full thrust.)
 * Motor sign. Box2D's revolute motor drives ``w_leg - w_hull`` to ``+speed``; pymunk's
   :class:`~pymunk.SimpleMotor` drives it to ``-rate``, so the rate is the negated speed.
 * Joint angles. Box2D measures a hinge's angle from the pose at creation, pymunk's
