@@ -28,8 +28,6 @@ from mpc_koopman.control.mpc.formulation import (
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.validation import (
     as_array,
-    as_vector,
-    check_box,
     check_scalar,
     check_symmetric_psd,
 )
@@ -150,18 +148,9 @@ class MPC(MPCEngine):
         nx, nu = model.nx, model.nu
         self.model = self._linear = model
         self.N = N = check_scalar(horizon, "horizon", low=1, integer=True)
-        self.u_min, self.u_max = check_box(u_min, u_max, "u", nu)
-        x_lo, x_hi = check_box(-np.inf if x_min is None else x_min,
-                               np.inf if x_max is None else x_max, "x", nx)
-        self.x_min = None if x_min is None else x_lo
-        self.x_max = None if x_max is None else x_hi
-        n_bounded = int(np.count_nonzero(np.isfinite(x_lo) | np.isfinite(x_hi)))
-        self.du_max = None if du_max is None else as_vector(du_max, "du_max", nu)
-        if self.du_max is not None and np.any(self.du_max <= 0):
-            raise ArgumentError(f"du_max must be > 0, got {self.du_max}")
+        x_lo, x_hi, n_bounded, slack_weight = self._set_limits(u_min, u_max, x_min, x_max,
+                                                               du_max, slack_weight, nx, nu)
         self.soft_state = bool(soft_state)
-        slack_weight = float(check_scalar(slack_weight, "slack_weight", low=0.0,
-                                          low_inclusive=False))
         self.time_budget = time_budget = check_time_budget(time_budget)
         check_fallback(fallback)
         backend = make_backend(solver, solver_options, time_budget)

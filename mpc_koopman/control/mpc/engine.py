@@ -35,7 +35,7 @@ import numpy as np
 import solvers
 from mpc_koopman.control.mpc.formulation import Formulation
 from mpc_koopman.core.errors import ArgumentError, UnknownNameError
-from mpc_koopman.core.validation import as_array, check_scalar
+from mpc_koopman.core.validation import as_array, as_vector, check_box, check_scalar
 from solvers import Status
 
 __all__ = ["MPCEngine", "UnknownSolverError", "make_backend", "require_solver", "install",
@@ -185,6 +185,25 @@ class MPCEngine:
     _u_ss: np.ndarray
 
     # ---- for subclasses ----------------------------------------------------------------
+    def _set_limits(self, u_min: Any, u_max: Any, x_min: Any, x_max: Any, du_max: Any,
+                    slack_weight: float, nx: int, nu: int
+                    ) -> tuple[np.ndarray, np.ndarray, int, float]:
+        """Check and keep the limits every form shares: the input box ``u_min``/``u_max``,
+        the optional state box ``x_min``/``x_max`` (None: free) and rate limit ``du_max``
+        (> 0), and the slack weight (> 0). Returns the state box with open sides as +-inf
+        (nx,) each, the number of bounded states and the slack weight."""
+        self.u_min, self.u_max = check_box(u_min, u_max, "u", nu)
+        x_lo, x_hi = check_box(-np.inf if x_min is None else x_min,
+                               np.inf if x_max is None else x_max, "x", nx)
+        self.x_min = None if x_min is None else x_lo
+        self.x_max = None if x_max is None else x_hi
+        n_bounded = int(np.count_nonzero(np.isfinite(x_lo) | np.isfinite(x_hi)))
+        self.du_max = None if du_max is None else as_vector(du_max, "du_max", nu)
+        if self.du_max is not None and np.any(self.du_max <= 0):
+            raise ArgumentError(f"du_max must be > 0, got {self.du_max}")
+        weight = float(check_scalar(slack_weight, "slack_weight", low=0.0, low_inclusive=False))
+        return x_lo, x_hi, n_bounded, weight
+
     def _set_box(self, nx: int, nu: int) -> None:
         """The state's shape (nx,) and the box tolerances of :meth:`_in_box`: answers within
         BOX_TOL of the box are taken (and clipped), as lists for speed; an open side is the

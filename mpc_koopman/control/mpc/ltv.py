@@ -46,9 +46,6 @@ from mpc_koopman.control.mpc.formulation import (
 from mpc_koopman.core.errors import ArgumentError, NumericalError
 from mpc_koopman.core.validation import (
     as_array,
-    as_vector,
-    check_box,
-    check_scalar,
     check_symmetric_psd,
 )
 from solvers import Status
@@ -251,19 +248,10 @@ class RelinearizedMPC(MPCEngine):
         self.R = check_symmetric_psd(as_array(R, "R", shape=(nu, nu)), "R", definite=True)
         P = self.Q if terminal is None else as_array(terminal, "terminal", shape=(nx, nx))
         self.P = check_symmetric_psd(P, "terminal")
-        self.u_min, self.u_max = check_box(u_min, u_max, "u", nu)
+        x_lo, x_hi, n_bounded, slack_weight = self._set_limits(u_min, u_max, x_min, x_max,
+                                                               du_max, slack_weight, nx, nu)
         if not (np.isfinite(self.u_min).all() and np.isfinite(self.u_max).all()):
             raise ArgumentError("the re-linearised MPC needs a finite input box")
-        x_lo, x_hi = check_box(-np.inf if x_min is None else x_min,
-                               np.inf if x_max is None else x_max, "x", nx)
-        self.x_min = None if x_min is None else x_lo
-        self.x_max = None if x_max is None else x_hi
-        n_bounded = int(np.count_nonzero(np.isfinite(x_lo) | np.isfinite(x_hi)))
-        self.du_max = None if du_max is None else as_vector(du_max, "du_max", nu)
-        if self.du_max is not None and np.any(self.du_max <= 0):
-            raise ArgumentError(f"du_max must be > 0, got {self.du_max}")
-        slack_weight = float(check_scalar(slack_weight, "slack_weight", low=0.0,
-                                          low_inclusive=False))
         self.time_budget = time_budget = check_time_budget(time_budget)
         check_fallback(fallback)
         self.fallback, self.solver = fallback, solver
