@@ -42,8 +42,9 @@ from __future__ import annotations
 
 import inspect
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from functools import cache
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -64,10 +65,24 @@ __all__ = [
     "names",
     "explain_by_value",
     "REGISTRY",
+    "register",
     "DECISIONS",
 ]
 
 REGISTRY = Registry("gate")
+
+_G = TypeVar("_G", bound="type[Gate]")
+
+
+def register(name: str) -> Callable[[_G], _G]:
+    """Class decorator: register a :class:`Gate` subclass under ``name``, which becomes its
+    ``name`` (what its spec starts with), so the name is written once."""
+
+    def add(cls: _G) -> _G:
+        cls.name = name
+        return REGISTRY.register(name, cls)
+
+    return add
 
 #: What a gate may do with one input (module docstring), in the order a display lists them.
 DECISIONS = ("passed", "replaced", "blended", "limited", "blocked", "filtered", "changed")
@@ -126,7 +141,8 @@ class DeadZone:
 
 
 class Gate(ABC):
-    """Base class of the gates: a subclass defines :meth:`rule` (and a registry ``name``).
+    """Base class of the gates: a subclass defines :meth:`rule` and :meth:`explain`, and
+    :func:`register` gives it its ``name``.
 
     Parameters
     ----------
@@ -269,11 +285,9 @@ def _format(value):
     return str(value)
 
 
-@REGISTRY.register("half-plane")
+@register("half-plane")
 class HalfPlane(Gate):
     """The paper's rule: pass the user's value where it has u*'s sign, send 0 elsewhere."""
-
-    name = "half-plane"
 
     def rule(self, u_user: np.ndarray, u_opt: np.ndarray, agree: np.ndarray) -> np.ndarray:
         return np.where(agree, u_user, 0.0)
@@ -283,7 +297,7 @@ class HalfPlane(Gate):
         return np.where(agree, "passed", "blocked")
 
 
-@REGISTRY.register("magnitude")
+@register("magnitude")
 class Magnitude(Gate):
     """Project the user's input into the box [u* - delta, u* + delta].
 
@@ -295,8 +309,6 @@ class Magnitude(Gate):
     dead_low, dead_high, nu :
         As for :class:`Gate`.
     """
-
-    name = "magnitude"
 
     def __init__(self, delta: float = 0.3, dead_low: Any = None, dead_high: Any = None,
                  nu: int | None = None) -> None:
@@ -312,11 +324,9 @@ class Magnitude(Gate):
         return np.where(inside, "passed", "limited")
 
 
-@REGISTRY.register("replace")
+@register("replace")
 class Replace(Gate):
     """Pass the user's value where it has u*'s sign; elsewhere send u* instead."""
-
-    name = "replace"
 
     def rule(self, u_user: np.ndarray, u_opt: np.ndarray, agree: np.ndarray) -> np.ndarray:
         return np.where(agree, u_user, u_opt)
@@ -326,7 +336,7 @@ class Replace(Gate):
         return np.where(agree, "passed", "replaced")
 
 
-@REGISTRY.register("blend")
+@register("blend")
 class Blend(Gate):
     """Linear arbitration alpha u* + (1 - alpha) u_user, alpha in [0, 1].
 
@@ -340,8 +350,6 @@ class Blend(Gate):
     dead_low, dead_high, nu :
         As for :class:`Gate`.
     """
-
-    name = "blend"
 
     def __init__(self, alpha: float = 0.5, dead_low: Any = None, dead_high: Any = None,
                  nu: int | None = None) -> None:
@@ -360,11 +368,9 @@ class Blend(Gate):
         return np.where(u_user == u_opt, "passed", word)  # (equal inputs: the user's value)
 
 
-@REGISTRY.register("user-only")
+@register("user-only")
 class UserOnly(Gate):
     """No assistance: the user's input is applied as is (the User Control paradigm)."""
-
-    name = "user-only"
 
     def rule(self, u_user: np.ndarray, u_opt: np.ndarray, agree: np.ndarray) -> np.ndarray:
         return u_user.copy()
@@ -374,11 +380,9 @@ class UserOnly(Gate):
         return np.full(np.shape(u_user), "passed")
 
 
-@REGISTRY.register("autonomy")
+@register("autonomy")
 class Autonomy(Gate):
     """Full autonomy: u* is applied and the user's input is ignored."""
-
-    name = "autonomy"
 
     def rule(self, u_user: np.ndarray, u_opt: np.ndarray, agree: np.ndarray) -> np.ndarray:
         return u_opt.copy()

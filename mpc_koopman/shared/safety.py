@@ -41,7 +41,7 @@ from mpc_koopman.control.mpc.engine import (
 from mpc_koopman.control.mpc.formulation import check_horizon
 from mpc_koopman.core.errors import ArgumentError, DimensionError
 from mpc_koopman.core.validation import as_array, check_scalar
-from mpc_koopman.shared.gates import REGISTRY, Gate
+from mpc_koopman.shared.gates import Gate, register
 from solvers import Status
 
 __all__ = ["StateGate", "SafetyFilter", "SampledFilter", "check_safe_set", "hold_violation"]
@@ -157,7 +157,7 @@ class StateGate(Gate):
         raise NotImplementedError
 
 
-@REGISTRY.register("safety-filter")
+@register("safety-filter")
 class SafetyFilter(StateGate):
     """The QP safety filter (module docstring), on the MPC engine's pieces: the prediction
     matrices of the condensed form, one back end from
@@ -195,8 +195,6 @@ class SafetyFilter(StateGate):
     UnknownSolverError
         ``solver`` is not installed (``solvers.SolverNotFound``).
     """
-
-    name = "safety-filter"
 
     def __init__(self, horizon: int = 20, weight: float = 1e-3, penalty: float = 1e3,
                  solver: str = "daqp", time_budget: float | None = None,
@@ -264,7 +262,7 @@ class SafetyFilter(StateGate):
         return U[: len(u_user)].copy()
 
 
-@REGISTRY.register("sampled-filter")
+@register("sampled-filter")
 class SampledFilter(StateGate):
     """The sampling filter of the authors' follow-up (module docstring).
 
@@ -279,8 +277,6 @@ class SampledFilter(StateGate):
     dead_low, dead_high, nu :
         As for :class:`~mpc_koopman.shared.gates.Gate`.
     """
-
-    name = "sampled-filter"
 
     def __init__(self, n: int = 10000, horizon: int = 30, seed: int = 0, dead_low: Any = None,
                  dead_high: Any = None, nu: int | None = None) -> None:
