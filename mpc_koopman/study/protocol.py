@@ -17,14 +17,19 @@ from typing import Any
 
 import numpy as np
 
+import solvers
+from mpc_koopman.control.mpc import check_size
 from mpc_koopman.control.mpc.engine import require_solver
 from mpc_koopman.control.mpc.formulation import check_horizon
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.task import Task
 from mpc_koopman.core.validation import check_scalar
+from mpc_koopman.models.basis import get as get_basis
 from mpc_koopman.pilots import Traits, fix_traits, population_spec
 from mpc_koopman.rollout import PARADIGMS
 from mpc_koopman.shared.gates import HalfPlane
+from mpc_koopman.shared.gates import get as get_gate
+from mpc_koopman.study.trial import make_gate
 
 __all__ = [
     "MODEL_GROUPS", "StudyConfig", "latin_square", "paradigm_order", "trial_seed", "MAX_COUNT"
@@ -172,9 +177,6 @@ class StudyConfig:
                                 f"state; the {self.form} form has no recursive update: use "
                                 "form 'joint' with online")
         # Fail before any trial is flown, not when the first shared-control block starts.
-        from mpc_koopman.models.basis import get as get_basis
-        from mpc_koopman.shared.gates import get as get_gate
-
         get_gate(self.gate)
         get_basis(self.basis)
         population_spec(self.population)
@@ -187,15 +189,9 @@ class StudyConfig:
         """Refuse, before any trial is flown, options that the task's sizes make impossible:
         a basis too large for the joint state, a gate whose dead zones do not fit the
         inputs, an MPC whose QP would not fit in memory."""
-        from mpc_koopman.control.mpc import check_size
-        from mpc_koopman.models.basis import get as get_basis
-        from mpc_koopman.study.trial import make_gate
-
         get_basis(self.basis).check_dimension(task.nx + (task.nu if self.form == "joint" else 0))
         make_gate(task, self).check_nu(task.nu)
         if self.controller == "mpc":
-            import solvers
-
             dense = solvers.get(self.solver).holds_dense
             check_size(task.nx, task.nu, self.horizon, dense=dense)
 
