@@ -1,9 +1,27 @@
-"""Shared fixtures: seeded generators and known systems."""
+"""Shared fixtures: seeded generators and known systems; hypothesis' profiles.
+
+Property tests (hypothesis) run under one of two profiles registered here. ``ci``, selected
+when the environment variable ``CI`` is set to anything but ``""``, ``0`` or ``false`` (.ci/run
+exports ``CI=true``, as most CI services do): derandomised, so every run draws the same
+examples and no submission fails or lands by chance; no example database (nothing carried over
+from an earlier run); a failure prints the blob that reproduces it. ``dev``, the default
+elsewhere: random draws (finding new failures), without a database either, so that a run here
+does not depend on files left by an earlier one. A draw that once failed is kept as an explicit
+case beside its test (e.g. the dt cases of tests/core/test_file_fuzz.py). Another profile
+can be chosen with ``--hypothesis-profile``.
+"""
 
 import os
 
 import numpy as np
 import pytest
+from hypothesis import settings
+
+settings.register_profile("ci", derandomize=True, database=None, print_blob=True)
+settings.register_profile("dev", database=None)
+settings.load_profile(
+    "ci" if os.environ.get("CI", "").strip().lower() not in ("", "0", "false") else "dev"
+)
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")

@@ -21,6 +21,7 @@ __all__ = [
     "as_array",
     "as_vector",
     "check_scalar",
+    "check_float",
     "check_symmetric_psd",
     "check_name",
     "check_box",
@@ -169,6 +170,29 @@ def check_scalar(
     if high is not None and number > high:
         raise ArgumentError(f"`{name} == {_show(value)}`, must be <= {high}")
     return value
+
+
+def check_float(
+    value: object,
+    name: str,
+    *,
+    low: float | None = None,
+    high: float | None = None,
+    low_inclusive: bool = True,
+) -> float:
+    """:func:`check_scalar` for a quantity held as a float, returned as that float.
+
+    The number must also be exactly a float: an integer the float rounds (``2**53 + 1``) is
+    refused, so that a value read from a file is the value written there, not a neighbour.
+    """
+    number = check_scalar(value, name, low=low, high=high, low_inclusive=low_inclusive)
+    as_float = float(number)
+    # an integer compared as a Python int: numpy would compare an int64 as its float
+    if (int(number) if isinstance(number, numbers.Integral) else number) != as_float:
+        raise ArgumentError(
+            f"`{name} == {_show(value)}`, must be exactly a float (it rounds to {as_float!r})"
+        )
+    return as_float
 
 
 def check_dead_zones(

@@ -9,9 +9,10 @@ A NumPy ``.npz`` archive (no pickles) holding
 ``meta``
     A 0-d unicode array holding a JSON object: ``format`` (always
     ``"mpc-koopman/linear-model"``), ``version`` (the integer 1), ``nx`` and ``nu`` (integers),
-    ``dt`` (seconds per step, finite, > 0) and, optional on reading, ``basis`` (the basis spec
-    the model was learned with, a string or null), ``data_digest`` (SHA-256 of the training
-    episodes, a string or null) and ``extra`` (a JSON object, free-form); no other keys.
+    ``dt`` (seconds per step, finite, > 0, exactly a float: ``2**53 + 1`` is refused) and,
+    optional on reading, ``basis`` (the basis spec the model was learned with, a string or
+    null), ``data_digest`` (SHA-256 of the training episodes, a string or null) and ``extra``
+    (a JSON object, free-form); no other keys.
 
 The file is written atomically. :meth:`LinearModel.load` refuses anything else (another format
 or version, a damaged or truncated archive, missing or extra entries, non-float or non-finite
@@ -29,7 +30,7 @@ from numpy.typing import ArrayLike
 
 from mpc_koopman.core.errors import ArgumentError, DimensionError, ModelFileError
 from mpc_koopman.core.io import StrPath, atomic_path, json_text, read_archive
-from mpc_koopman.core.validation import as_array, check_scalar
+from mpc_koopman.core.validation import as_array, check_float
 
 __all__ = ["LinearModel", "FORMAT", "FORMAT_VERSION"]
 
@@ -100,7 +101,7 @@ class LinearModel:
         if self.B.shape[0] != nx:
             raise DimensionError(f"B must have shape ({nx}, nu), got {self.B.shape}")
         self.c = np.zeros(nx) if c is None else as_array(np.ravel(c), "c", shape=(nx,))
-        self.dt = float(check_scalar(dt, "dt", low=0.0, low_inclusive=False))
+        self.dt = check_float(dt, "dt", low=0.0, low_inclusive=False)
         for name, value in (("basis", basis), ("data_digest", data_digest)):
             if value is not None and not isinstance(value, str):
                 raise ArgumentError(f"{name} must be a string or None, got {type(value).__name__}")

@@ -10,10 +10,11 @@ Control), never inf; ``U_applied`` (T, nu) the inputs sent to the system, finite
 :func:`~mpc_koopman.core.validation.check_name`), ``paradigm`` (one of :data:`PARADIGMS`, or
 ``"none"`` in training and observation), ``phase`` (one of :data:`PHASES`), ``trial`` (index
 within its block, an integer >= 0), ``seed`` (an integer in [0, 2**32)), ``outcome`` (one of
-:data:`OUTCOMES`), ``dt`` (seconds per step, > 0) and, optional on reading, ``extra``: a JSON
-object (gate, controller, model digest, ...) in which the keys the toolkit reads have these
-types: ``position`` and ``practice`` integers >= 0, ``group`` a string, ``actuator_aware`` a
-boolean, ``pace_hz`` a number > 0. Integers beyond 64 bits are refused anywhere in ``meta``.
+:data:`OUTCOMES`), ``dt`` (seconds per step, > 0, exactly a float: an integer such as
+``2**53 + 1`` that a float rounds is refused) and, optional on reading, ``extra``: a JSON object
+(gate, controller, model digest, ...) in which the keys the toolkit reads have these types:
+``position`` and ``practice`` integers >= 0, ``group`` a string, ``actuator_aware`` a boolean,
+``pace_hz`` a number > 0. Integers beyond 64 bits are refused anywhere in ``meta``.
 
 Files are written atomically (whole or not at all). :meth:`TrialRecord.load` refuses anything
 else with a :class:`~mpc_koopman.core.errors.ModelFileError` whose message starts with the file's
@@ -30,8 +31,8 @@ from typing import Any, Self
 import numpy as np
 
 from mpc_koopman.core.errors import ArgumentError, DimensionError, ModelFileError
-from mpc_koopman.core.io import StrPath, json_text, read_archive, write_bytes_atomic
-from mpc_koopman.core.validation import as_array, check_name, check_scalar
+from mpc_koopman.core.io import StrPath, inside, json_text, read_archive, write_bytes_atomic
+from mpc_koopman.core.validation import as_array, check_float, check_name, check_scalar
 
 __all__ = [
     "TrialRecord",
@@ -82,7 +83,8 @@ def _check_extra(extra: object) -> None:
 def trial_path(out: StrPath, participant: str, phase: str, paradigm: str, trial: int) -> Path:
     """Where a trial's file lives: ``out/trials/<participant>/<phase>-<paradigm>-<trial>.npz``.
 
-    Always inside ``out``: ``participant`` must be a safe name
+    Always inside ``out``, also through symlinks (:func:`~mpc_koopman.core.io.inside`):
+    ``participant`` must be a safe name
     (:func:`~mpc_koopman.core.validation.check_name`), ``phase`` one of :data:`PHASES`,
     ``paradigm`` one of :data:`PARADIGMS` or ``"none"``, ``trial`` an integer >= 0; anything
     else raises :class:`~mpc_koopman.core.errors.ArgumentError`.
@@ -91,7 +93,7 @@ def trial_path(out: StrPath, participant: str, phase: str, paradigm: str, trial:
     _check_choice(phase, "phase", PHASES)
     _check_choice(paradigm, "paradigm", (*PARADIGMS, "none"))
     check_scalar(trial, "trial", low=0, integer=True)
-    return Path(out) / "trials" / participant / f"{phase}-{paradigm}-{trial:03d}.npz"
+    return inside(out, "trials", participant, f"{phase}-{paradigm}-{trial:03d}.npz")
 
 
 @dataclass(eq=False)
@@ -146,7 +148,7 @@ class TrialRecord:
         self.trial = int(check_scalar(self.trial, "trial", low=0, integer=True))
         self.seed = int(check_scalar(self.seed, "seed", low=0, high=SEED_MAX, integer=True))
         _check_choice(self.outcome, "outcome", OUTCOMES)
-        self.dt = float(check_scalar(self.dt, "dt", low=0.0, low_inclusive=False))
+        self.dt = check_float(self.dt, "dt", low=0.0, low_inclusive=False)
         _check_extra(self.extra)
         for name in _ARRAYS:
             setattr(self, name, as_array(getattr(self, name), name, ndim=2, finite=False))

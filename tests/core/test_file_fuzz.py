@@ -618,6 +618,11 @@ def _real(v):
     return type(v) in (int, float) and math.isfinite(v)
 
 
+def _exact_float(v):
+    """A real number that is exactly a float (``2**53 + 1`` is not: it reads as its neighbour)."""
+    return _real(v) and float(v) == v
+
+
 def trial_meta_ok(meta):
     """The documented rules of a trial file's metadata, written out independently."""
     required = {"format", "version", "participant", "paradigm", "phase", "trial", "seed",
@@ -636,7 +641,7 @@ def trial_meta_ok(meta):
         and _int(meta["trial"])
         and _int(meta["seed"], 0, 2**32 - 1)
         and meta["outcome"] in OUTCOMES
-        and _real(meta["dt"])
+        and _exact_float(meta["dt"])
         and meta["dt"] > 0
         and isinstance(extra, dict)
         and all(_int(extra[k]) for k in ("position", "practice") if k in extra)
@@ -659,7 +664,7 @@ def model_meta_ok(meta):
         and type(meta["nx"]) is int
         and type(meta["nu"]) is int
         and (meta["nx"], meta["nu"]) == (6, 2)
-        and _real(meta["dt"])
+        and _exact_float(meta["dt"])
         and meta["dt"] > 0
         and all(meta.get(k) is None or isinstance(meta[k], str) for k in ("basis", "data_digest"))
         and isinstance(meta.get("extra", {}), dict)
@@ -722,7 +727,9 @@ def _dump(meta):
     return np.array(json.dumps(meta))
 
 
-HYP = settings(max_examples=400, deadline=None, database=None,
+# max_examples and the health checks only: derandomisation and the example database come from
+# the profile tests/conftest.py selects (the "ci" profile under CI: the same draws every run).
+HYP = settings(max_examples=400, deadline=None,
                suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 
 
@@ -778,7 +785,30 @@ def test_random_model_metadata_loads_iff_valid(hyp_dir, data):
         assert (m.basis, m.data_digest) == (meta.get("basis"), meta.get("data_digest"))
 
 
-@settings(max_examples=150, deadline=None, database=None)
+# Draws that once failed, tried on every run: ``dt`` an integer that a float rounds (hypothesis
+# drew 2**53 + 1, which read back as 9007199254740992.0), and its variants; one line naming dt.
+@pytest.mark.parametrize("kind", ["trial", "model"])
+@pytest.mark.parametrize("dt", [2**53 + 1, 2**60 + 3, 2**63 - 1])
+def test_a_dt_a_float_would_round_is_refused_by_name(tmp_path, kind, dt):
+    base, arrays = trial_parts() if kind == "trial" else model_parts()
+    path = write_archive(tmp_path / f"{kind}.npz", _dump({**base, "dt": dt}), **arrays)
+    assert not (trial_meta_ok if kind == "trial" else model_meta_ok)({**base, "dt": dt})
+    load = TrialRecord.load if kind == "trial" else LinearModel.load
+    with pytest.raises(ModelFileError, match=r"`dt == \d+`, must be exactly a float") as err:
+        load(path)
+    assert str(err.value).startswith(str(path)) and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("kind", ["trial", "model"])
+@pytest.mark.parametrize("dt", [2**53, 2**62, 3])
+def test_an_integer_dt_that_is_exactly_a_float_loads_as_that_float(tmp_path, kind, dt):
+    base, arrays = trial_parts() if kind == "trial" else model_parts()
+    path = write_archive(tmp_path / f"{kind}.npz", _dump({**base, "dt": dt}), **arrays)
+    obj = (TrialRecord.load if kind == "trial" else LinearModel.load)(path)
+    assert obj.dt == dt and type(obj.dt) is float
+
+
+@settings(max_examples=150, deadline=None)
 @given(
     participant=st.from_regex(NAME, fullmatch=True),
     paradigm=st.sampled_from(["user", "individual", "general", "expert", "none"]),
@@ -786,7 +816,7 @@ def test_random_model_metadata_loads_iff_valid(hyp_dir, data):
     trial=st.integers(0, 2**63 - 1),
     seed=st.integers(0, 2**32 - 1),
     outcome=st.sampled_from(OUTCOMES),
-    dt=st.floats(min_value=1e-300, max_value=1e300) | st.integers(1, 2**63 - 1),
+    dt=st.floats(min_value=1e-300, max_value=1e300) | st.integers(1, 2**53),
     extra=st.fixed_dictionaries(
         {},
         optional={
