@@ -1,5 +1,8 @@
 """Reading the participant program's input files (input scripts, input configs).
 
+The files are read by :func:`mpc_koopman.core.io.read_document` (re-exported here), the one
+reader of the user's JSON and TOML files.
+
 Whatever is wrong with such a file, it is refused with one
 :class:`~mpc_koopman.core.errors.ArgumentError` line that starts with the file's path, names the
 field (``per_trial[3].value``) and says what was expected.
@@ -7,53 +10,21 @@ field (``per_trial[3].value``) and says what was expected.
 
 from __future__ import annotations
 
-import json
 import math
 import numbers
 import reprlib
-import tomllib
 from collections.abc import Collection
-from pathlib import Path
 from typing import Any, NoReturn
 
 import pygame
 
 from mpc_koopman.core.errors import ArgumentError
-from mpc_koopman.core.io import StrPath
+from mpc_koopman.core.io import read_document
 
 __all__ = ["read_document", "Fields"]
 
 _SHOW = reprlib.Repr()  # (keyword arguments need Python 3.12)
 _SHOW.maxstring, _SHOW.maxother, _SHOW.maxlist, _SHOW.maxdict = 40, 40, 4, 4
-
-
-def read_document(path: StrPath, what: str, *, toml: bool = False) -> Any:
-    """The JSON (or, with ``toml``, TOML) document in the file at ``path``.
-
-    Raises
-    ------
-    ArgumentError
-        ``"<path>: ..."``: the file cannot be read, is not UTF-8 text, is not valid JSON/TOML
-        (truncated, binary, a number beyond Python's limits) or is nested too deeply.
-    """
-    path = Path(path)
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except OSError as exc:
-        raise ArgumentError(f"{path}: cannot read the {what}: {exc.strerror or exc}") from exc
-    except UnicodeDecodeError as exc:
-        raise ArgumentError(
-            f"{path}: the {what} is not UTF-8 text (byte {exc.object[exc.start]:#04x} at "
-            f"offset {exc.start})"
-        ) from exc
-    kind = "TOML" if toml else "JSON"
-    try:
-        return tomllib.loads(text) if toml else json.loads(text)
-    except ValueError as exc:  # JSONDecodeError, TOMLDecodeError, a too long integer
-        message = " ".join(str(exc).split())
-        raise ArgumentError(f"{path}: not a valid {what} ({kind}: {message})") from exc
-    except RecursionError as exc:
-        raise ArgumentError(f"{path}: the {what} is nested too deeply to be {kind}") from exc
 
 
 class Fields:

@@ -4,7 +4,8 @@ Writes are atomic (a file is written whole or not at all) and the file gets the 
 ``open()`` would give it (0o666 less the process's umask).
 
 Reads go through one checked reader per format: :func:`read_archive` for the ``.npz``
-archives (models, trial records), :func:`read_json_object` for JSON files. Any damage to a
+archives (models, trial records), :func:`read_json_object` for JSON files, :func:`read_document`
+for the user's own input files (input scripts and configs, population TOML files). Any damage to a
 file (truncation, flipped bits, another format, wrong types) raises
 :class:`~mpc_koopman.core.errors.ModelFileError` whose one-line message starts with the file's path;
 the caller's schema (:class:`~mpc_koopman.models.linear.LinearModel`,
@@ -20,6 +21,7 @@ import os
 import secrets
 import struct
 import tokenize
+import tomllib
 import zipfile
 import zlib
 from collections.abc import Iterable, Iterator
@@ -37,6 +39,7 @@ __all__ = [
     "write_bytes_atomic",
     "read_archive",
     "read_json_object",
+    "read_document",
     "json_text",
     "StrPath",
 ]
@@ -330,3 +333,50 @@ def read_json_object(path: StrPath, what: str) -> dict[str, Any]:
     except UnicodeDecodeError as exc:
         raise ModelFileError(f"{path}: {what} is not UTF-8 text ({_reason(exc)})") from exc
     return _json_object(text, path, what)
+
+
+def read_document(path: StrPath, what: str, *, toml: bool = False,
+                  max_bytes: int | None = None) -> Any:
+    """The JSON (or, with ``toml``, TOML) document in a file the user gave.
+
+    Parameters
+    ----------
+    path : path
+    what : str
+        What the file is, for messages ("input config", "population file").
+    toml : bool
+        Parse TOML instead of JSON.
+    max_bytes : int, optional
+        The largest file accepted (bytes); larger files are refused before they are parsed,
+        so that a huge file costs no time. None: no cap.
+
+    Raises
+    ------
+    ArgumentError
+        ``"<path>: ..."``: the file cannot be read, is larger than ``max_bytes``, is not UTF-8
+        text, is not valid JSON/TOML (truncated, binary, a number beyond Python's limits) or
+        is nested too deeply.
+    """
+    path = Path(path)
+    try:
+        with path.open("rb") as f:
+            raw = f.read() if max_bytes is None else f.read(max_bytes + 1)
+    except OSError as exc:
+        raise ArgumentError(f"{path}: cannot read the {what}: {exc.strerror or exc}") from exc
+    if max_bytes is not None and len(raw) > max_bytes:
+        raise ArgumentError(f"{path}: the {what} is larger than {max_bytes} bytes")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ArgumentError(
+            f"{path}: the {what} is not UTF-8 text (byte {exc.object[exc.start]:#04x} at "
+            f"offset {exc.start})"
+        ) from exc
+    kind = "TOML" if toml else "JSON"
+    try:
+        return tomllib.loads(text) if toml else json.loads(text)
+    except ValueError as exc:  # JSONDecodeError, TOMLDecodeError, a too long integer
+        message = " ".join(str(exc).split())
+        raise ArgumentError(f"{path}: not a valid {what} ({kind}: {message})") from exc
+    except RecursionError as exc:
+        raise ArgumentError(f"{path}: the {what} is nested too deeply to be {kind}") from exc

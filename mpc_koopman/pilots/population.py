@@ -12,7 +12,7 @@ import numpy as np
 
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.validation import check_scalar
-from mpc_koopman.pilots.spec import PopulationSpec, population_spec
+from mpc_koopman.pilots.spec import JITTER_Z, PopulationSpec, population_spec
 from mpc_koopman.pilots.squad import Pilot, Policy
 from mpc_koopman.pilots.traits import PAPER_DT, PAPER_SPEED, Traits, delay_steps
 
@@ -150,6 +150,14 @@ class Population:
 DEAD_ZONE = 0.05  # the calibrated population's stick dead zone (a gamepad driver's typical)
 
 
+def _normal(rng: np.random.Generator, sd: float, size: int | None = None) -> Any:
+    """Normal draws of mean 0 and standard deviation ``sd``, truncated at
+    :data:`~mpc_koopman.pilots.spec.JITTER_Z` standard deviations (the support the spec's
+    check assumes); a float, or an array (size,)."""
+    bound = JITTER_Z * sd
+    return np.clip(rng.normal(0.0, sd, size=size), -bound, bound)
+
+
 def _draw_traits(
     skill: float, rng: np.random.Generator, dt: float, speed: float, spec: PopulationSpec
 ) -> Traits:
@@ -157,8 +165,8 @@ def _draw_traits(
     trait jittered as its ``[jitter]`` says."""
     lerp = {k: spec.novice[k] + (spec.skilled[k] - spec.novice[k]) * skill for k in spec.novice}
     jitter = spec.jitter
-    jit = np.exp(rng.normal(0.0, jitter["log_sigma"], size=7))
-    delay_s = float(np.clip(lerp["delay_s"] + rng.normal(0.0, jitter["delay_sd_s"]),
+    jit = np.exp(_normal(rng, jitter["log_sigma"], size=7))
+    delay_s = float(np.clip(lerp["delay_s"] + _normal(rng, jitter["delay_sd_s"]),
                             *jitter["delay_range_s"]))
     return Traits(
         delay=delay_steps(delay_s, dt, speed),
@@ -166,9 +174,9 @@ def _draw_traits(
         sticky=float(min(lerp["sticky"] * jit[1], jitter["sticky_max"])),
         burst_rate=float(lerp["burst_rate"] * jit[2]),
         burst_length=float(max(lerp["burst_length"] * jit[3], 1.0)),
-        gain=float(lerp["gain"] * np.exp(rng.normal(0.0, jitter["gain_log_sigma"]))),
+        gain=float(lerp["gain"] * np.exp(_normal(rng, jitter["gain_log_sigma"]))),
         dead_zone=spec.dead_zone,
-        saturation=float(np.clip(lerp["saturation"] + rng.normal(0.0, jitter["saturation_sd"]),
+        saturation=float(np.clip(lerp["saturation"] + _normal(rng, jitter["saturation_sd"]),
                                  *jitter["saturation_range"])),
         learning_trials=float(lerp["learning_trials"] * jit[4]),
         plateau=float(np.clip(lerp["plateau"] * jit[5], *jitter["plateau_range"])),

@@ -20,24 +20,44 @@ The keys of ``[novice]``, ``[skilled]`` and ``[expert]`` are :data:`RANGE_KEYS`:
 steps; a key left out is the ideal pilot's value (no delay, no deficit, no learning). The
 ``[jitter]`` keys and their defaults are :data:`JITTER`. :func:`population_spec` reads a
 name or a path; unknown keys, bad values and malformed files are an ArgumentError naming the
-file and the key.
+file and the key. A file is read once (then taken from a cache while its size and time stamp
+stay the same), and one larger than :data:`MAX_FILE_BYTES` is refused unread.
+
+Not only the novice, skilled and expert values are checked: the jitter's normal draws are
+truncated at :data:`JITTER_Z` standard deviations, so every trait a person can be drawn with
+lies in a bounded support (:func:`trait_support`), and that whole support must lie within the
+trait's bounds (:data:`~mpc_koopman.pilots.traits.TRAIT_BOUNDS`).
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
-import tomllib
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.io import read_document
 from mpc_koopman.core.validation import check_scalar
-from mpc_koopman.pilots.traits import Traits
+from mpc_koopman.pilots.traits import MAX_DELAY_S, Traits, check_trait
 
-__all__ = ["PopulationSpec", "population_spec", "population_names", "RANGE_KEYS", "JITTER"]
+__all__ = ["PopulationSpec", "population_spec", "population_names", "trait_support",
+           "RANGE_KEYS", "JITTER", "JITTER_Z", "MAX_LOG_SIGMA", "MAX_FILE_BYTES"]
+
+#: The largest population file read (bytes): the package's are a few hundred bytes, and a
+#: larger file is refused before it is parsed.
+MAX_FILE_BYTES = 1_000_000
+
+#: The jitter's normal draws are truncated at this many standard deviations (a draw beyond is
+#: clipped to it), which bounds the support of every drawn trait.
+JITTER_Z = 6.0
+
+#: The largest ``log_sigma`` and ``gain_log_sigma`` of a ``[jitter]`` table.
+MAX_LOG_SIGMA = 2.0
 
 FOLDER = Path(__file__).resolve().parent / "populations"
 DEFAULT = "calibrated"
@@ -121,10 +141,16 @@ def population_spec(population: str | Path | PopulationSpec = DEFAULT) -> Popula
     if not path.is_file():
         raise ArgumentError(f"population {text!r} is neither one of {population_names()} "
                             "nor a TOML file")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ArgumentError(f"{path}: not a readable TOML file: {exc}") from exc
+    stat = path.stat()
+    return _read_spec(str(path.resolve()), stat.st_size, stat.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=32)
+def _read_spec(path_text: str, size: int, mtime_ns: int) -> PopulationSpec:
+    """The spec of the file at ``path_text``, parsed and checked once per (size, mtime):
+    the option check, the study's check, its digest and every sweep cell share it."""
+    path = Path(path_text)
+    data = read_document(path, "population file", toml=True, max_bytes=MAX_FILE_BYTES)
     try:
         return _spec(data, path)
     except ArgumentError as exc:
@@ -144,8 +170,9 @@ def _spec(data: dict[str, Any], path: Path) -> PopulationSpec:
         raise ArgumentError("[jitter] must be a table")
     _no_unknown(given, JITTER, "[jitter] key")
     for key, value in given.items():
+        high = MAX_LOG_SIGMA if key.endswith("log_sigma") else None
         jitter[key] = _range(value, key) if isinstance(JITTER[key], tuple) else float(
-            check_scalar(value, key, low=0.0))
+            check_scalar(value, f"[jitter] {key}", low=0.0, high=high))
     name, description = data.get("name", path.stem), data.get("description", "")
     for key, value in (("name", name), ("description", description)):
         if not isinstance(value, str):
@@ -156,7 +183,68 @@ def _spec(data: dict[str, Any], path: Path) -> PopulationSpec:
                           source=str(path), **tables)
     for key in ("novice", "skilled", "expert"):  # every end of the line a valid person
         _person(getattr(spec, key), dead_zone, key)
+    for trait, (low, high, keys) in trait_support(spec).items():  # and every person between
+        for value in (low, high):
+            try:
+                if trait == "delay_s":
+                    check_scalar(value, trait, low=0.0, high=MAX_DELAY_S)
+                else:
+                    check_trait(trait, value)
+            except ArgumentError as exc:
+                raise ArgumentError(f"{keys}: a person can be drawn with {exc}") from None
     return spec
+
+
+def trait_support(spec: PopulationSpec) -> dict[str, tuple[float, float, str]]:
+    """The range of every trait a person of ``spec`` can be drawn with (any skill in [0, 1]).
+
+    Mirrors :func:`~mpc_koopman.pilots.population.make_population`'s draw: the line from
+    novice to skilled, jittered by normal draws truncated at :data:`JITTER_Z` standard
+    deviations, then clipped as ``[jitter]`` says.
+
+    Returns
+    -------
+    dict
+        ``{trait: (low, high, keys)}`` for ``delay_s`` (wall-clock seconds) and the other
+        :class:`~mpc_koopman.pilots.Traits` fields but ``delay`` and ``dead_zone``; ``keys``
+        names the file's keys that set the range (for messages).
+    """
+    j = spec.jitter
+    out: dict[str, tuple[float, float, str]] = {}
+
+    def ends(key: str) -> tuple[float, float]:
+        return min(spec.novice[key], spec.skilled[key]), max(spec.novice[key], spec.skilled[key])
+
+    def clip(value: float, bounds: tuple[float, float]) -> float:
+        return min(max(value, bounds[0]), bounds[1])
+
+    def where(key: str, *jitter_keys: str) -> str:
+        return f"[novice]/[skilled] {key} with [jitter] {', '.join(jitter_keys)}"
+
+    for key, sigma in (("noise", "log_sigma"), ("sticky", "log_sigma"),
+                       ("burst_rate", "log_sigma"), ("burst_length", "log_sigma"),
+                       ("gain", "gain_log_sigma"), ("learning_trials", "log_sigma"),
+                       ("plateau", "log_sigma"), ("corrupt", "log_sigma")):
+        factor = math.exp(JITTER_Z * j[sigma])  # finite: the sigmas are <= MAX_LOG_SIGMA
+        lo, hi = ends(key)
+        out[key] = (lo / factor, hi * factor, where(key, sigma))
+    lo, hi, _ = out["sticky"]
+    out["sticky"] = (min(lo, j["sticky_max"]), min(hi, j["sticky_max"]),
+                     where("sticky", "log_sigma", "sticky_max"))
+    lo, hi, keys = out["burst_length"]
+    out["burst_length"] = (max(lo, 1.0), max(hi, 1.0), keys)
+    lo, hi, _ = out["plateau"]
+    out["plateau"] = (clip(lo, j["plateau_range"]), clip(hi, j["plateau_range"]),
+                      where("plateau", "log_sigma", "plateau_range"))
+    lo, hi, keys = out["corrupt"]
+    out["corrupt"] = (min(lo, 1.0), min(hi, 1.0), keys)
+    for key, sd, bounds in (("delay_s", "delay_sd_s", "delay_range_s"),
+                            ("saturation", "saturation_sd", "saturation_range")):
+        lo, hi = ends(key)
+        spread = JITTER_Z * j[sd]
+        out[key] = (clip(lo - spread, j[bounds]), clip(hi + spread, j[bounds]),
+                    where(key, sd, bounds))
+    return out
 
 
 def _traits_table(table: dict[str, Any], where: str) -> dict[str, float]:
@@ -168,8 +256,8 @@ def _traits_table(table: dict[str, Any], where: str) -> dict[str, float]:
 
 
 def _person(values: dict[str, Any], dead_zone: float, where: str) -> None:
-    """Refuse trait values no person can have (Traits' own checks, the delay's sign)."""
-    check_scalar(values["delay_s"], f"[{where}] delay_s", low=0.0)
+    """Refuse trait values no person can have (Traits' own checks, the delay's bounds)."""
+    check_scalar(values["delay_s"], f"[{where}] delay_s", low=0.0, high=MAX_DELAY_S)
     try:
         Traits(dead_zone=dead_zone, **{k: v for k, v in values.items() if k != "delay_s"})
     except ArgumentError as exc:

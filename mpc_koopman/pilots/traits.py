@@ -13,6 +13,42 @@ from mpc_koopman.core.validation import check_scalar
 PAPER_DT = 0.02  # seconds of simulated time per environment step
 PAPER_SPEED = 0.2  # simulated seconds per wall-clock second (0.02 s steps at 10 Hz)
 
+#: The largest reaction delay in wall-clock seconds (a population file's ``delay_s``): far
+#: beyond any person's, and what keeps the pilot's history of seen states small.
+MAX_DELAY_S = 10.0
+
+#: Each trait's bounds ``(low, high)``; ``low`` is exclusive for the traits of
+#: :data:`POSITIVE` and ``high`` for ``dead_zone``. The upper bounds are far beyond any
+#: person's and bound the work a trait causes: ``delay`` (steps) sizes the history of seen
+#: states, ``burst_length`` (steps) the geometric draw; the scales are input units.
+TRAIT_BOUNDS: dict[str, tuple[float, float]] = {
+    "delay": (0, 1000),
+    "noise": (0.0, 100.0),
+    "sticky": (0.0, 1.0),
+    "burst_rate": (0.0, 1.0),
+    "burst_length": (1.0, 1e4),
+    "gain": (0.0, 100.0),
+    "dead_zone": (0.0, 1.0),
+    "saturation": (0.0, 100.0),
+    "learning_trials": (0.0, 1e6),
+    "plateau": (0.0, 1.0),
+    "corrupt": (0.0, 1.0),
+}
+
+#: The traits that must be > their lower bound (not only >=).
+POSITIVE = ("gain", "saturation", "learning_trials")
+
+
+def check_trait(name: str, value: object, where: str = "") -> None:
+    """Refuse a value of trait ``name`` outside :data:`TRAIT_BOUNDS` (an ArgumentError naming
+    ``where`` + ``name`` and the limit)."""
+    low, high = TRAIT_BOUNDS[name]
+    label = f"{where}{name}"
+    check_scalar(value, label, low=low, high=high, low_inclusive=name not in POSITIVE,
+                 integer=name == "delay")
+    if name == "dead_zone" and value == high:
+        raise ArgumentError(f"`{label} == {value}`, must be < {high:g}")
+
 
 def delay_steps(delay_s: float, dt: float = PAPER_DT, speed: float = PAPER_SPEED) -> int:
     """Steps of a human delay of ``delay_s`` wall-clock seconds at the given pacing.
@@ -31,7 +67,7 @@ def delay_steps(delay_s: float, dt: float = PAPER_DT, speed: float = PAPER_SPEED
     int
         ``round(delay_s * speed / dt)``.
     """
-    check_scalar(delay_s, "delay_s", low=0.0)
+    check_scalar(delay_s, "delay_s", low=0.0, high=MAX_DELAY_S)
     check_scalar(dt, "dt", low=0.0, low_inclusive=False)
     check_scalar(speed, "speed", low=0.0, low_inclusive=False)
     return int(round(delay_s * speed / dt))
@@ -40,6 +76,8 @@ def delay_steps(delay_s: float, dt: float = PAPER_DT, speed: float = PAPER_SPEED
 @dataclass(frozen=True)
 class Traits:
     """A participant's traits; the defaults are the ideal pilot (the base policy itself).
+
+    Every trait also has an upper bound (:data:`TRAIT_BOUNDS`), checked on construction.
 
     Attributes
     ----------
@@ -81,19 +119,8 @@ class Traits:
     corrupt: float = 0.0
 
     def __post_init__(self) -> None:
-        check_scalar(self.delay, "delay", low=0, integer=True)
-        check_scalar(self.noise, "noise", low=0.0)
-        check_scalar(self.sticky, "sticky", low=0.0, high=1.0)
-        check_scalar(self.burst_rate, "burst_rate", low=0.0, high=1.0)
-        check_scalar(self.burst_length, "burst_length", low=1.0)
-        check_scalar(self.gain, "gain", low=0.0, low_inclusive=False)
-        check_scalar(self.dead_zone, "dead_zone", low=0.0)
-        if self.dead_zone >= 1.0:
-            raise ArgumentError(f"`dead_zone == {self.dead_zone}`, must be < 1")
-        check_scalar(self.saturation, "saturation", low=0.0, low_inclusive=False)
-        check_scalar(self.learning_trials, "learning_trials", low=0.0, low_inclusive=False)
-        check_scalar(self.plateau, "plateau", low=0.0, high=1.0)
-        check_scalar(self.corrupt, "corrupt", low=0.0, high=1.0)
+        for f in fields(self):
+            check_trait(f.name, getattr(self, f.name))
 
     def residual(self, trial_index: int) -> float:
         """r(n): the fraction of the initial deficit left before trial ``trial_index``."""

@@ -94,7 +94,7 @@ def test_a_users_file_works_as_the_package_population(tmp_path):
 
 
 BAD_FILES = [
-    ("not toml [", "not a readable TOML file"),
+    ("not toml [", "not a valid population file (TOML"),
     ('name = "x"\n[skilled]\n[expert]\n', "[novice] must be a table"),
     ("[novice]\nfoo = 1\n[skilled]\n[expert]\n", "unknown [novice] trait(s) ['foo']"),
     ("colour = 1\n[novice]\n[skilled]\n[expert]\n", "unknown top-level key(s) ['colour']"),
