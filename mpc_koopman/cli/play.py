@@ -195,6 +195,7 @@ def run(args):
     start_pygame(args)
     from mpc_koopman.app.loop import Stop
     from mpc_koopman.app.session import drive
+    from mpc_koopman.core.io import inside
     from mpc_koopman.session.play import PlaySession
 
     task = load_scenario(args.scenario)
@@ -213,7 +214,7 @@ def run(args):
         pace=frame_rate(args) or 1.0 / task.dt,
         log=lambda line: app.log(line),  # the window's log, from its first stage on
     )
-    app = make_app(args, task, env, args.out / "logs" / "play.log", "mpc-koopman play")
+    app = make_app(args, task, env, inside(args.out, "logs", "play.log"), "mpc-koopman play")
     try:
         drive(app, engine)
     except Stop:

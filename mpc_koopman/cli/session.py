@@ -140,17 +140,24 @@ def model_spec(text):
     return Path(text)
 
 
-def _model(spec, task):
+def _model(spec, task, option):
+    """The model of ``--general``/``--expert`` (``option``), checked against ``task`` before
+    anything is flown."""
     from mpc_koopman.models.linear import LinearModel
-    from mpc_koopman.session.models import pilot_model
+    from mpc_koopman.session.models import check_model, pilot_model
 
-    return pilot_model(task) if spec == "pilot" else LinearModel.load(spec)
+    if spec == "pilot":
+        return pilot_model(task)
+    model = LinearModel.load(spec)
+    check_model(model, task, f"{option} {spec}")
+    return model
 
 
 def run(args):
     start_pygame(args)
     from mpc_koopman.app.loop import Stop
     from mpc_koopman.app.session import drive
+    from mpc_koopman.core.io import inside
     from mpc_koopman.session.engine import StudySession, participant_row
 
     participant_row(args.participant)  # fail before any window if the ID has no number
@@ -159,8 +166,8 @@ def run(args):
         args, task, trials=args.trials, observed=args.observed, streak=args.streak
     )
     models = {
-        "general": _model(args.general, task),
-        "expert": _model(args.expert, task),
+        "general": _model(args.general, task, "--general"),
+        "expert": _model(args.expert, task, "--expert"),
     }
     kw = {} if args.max_steps is None else {"max_steps": args.max_steps}
     env = task.make_env(render_mode="rgb_array", **kw)
@@ -183,7 +190,7 @@ def run(args):
         args,
         task,
         env,
-        args.out / "logs" / f"{args.participant}.log",
+        inside(args.out, "logs", f"{args.participant}.log"),
         f"mpc-koopman session {args.participant}",
     )
     summary, status = None, 0

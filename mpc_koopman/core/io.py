@@ -35,6 +35,7 @@ from mpc_koopman.core.errors import ArgumentError, ModelFileError
 
 __all__ = [
     "atomic_path",
+    "inside",
     "write_text_atomic",
     "write_bytes_atomic",
     "read_archive",
@@ -102,6 +103,36 @@ def _reason(exc: BaseException) -> str:
     if len(text) > 200:
         text = text[:200] + "..."
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def inside(root: StrPath, *parts: str) -> Path:
+    """``root / parts...``, a path the toolkit writes to, checked to stay inside ``root``.
+
+    The path is resolved as far as it exists (symlinked folders followed), so a subfolder
+    that is a symlink to a folder elsewhere is refused before anything is written through it
+    (a symlinked single file needs no check: atomic writes replace the link itself).
+
+    Parameters
+    ----------
+    root : path
+        The output folder (``--out``), which may itself be a symlink.
+    *parts : str
+        The folders (and file name) below ``root``.
+
+    Raises
+    ------
+    ArgumentError
+        The path resolves outside ``root``; the one-line message names both.
+    """
+    path = Path(root).joinpath(*parts)
+    try:
+        real_root, real = Path(root).resolve(), path.resolve()
+    except (OSError, RuntimeError) as exc:  # a symlink loop (RuntimeError before 3.13)
+        raise ArgumentError(f"{path}: cannot resolve the folder ({_reason(exc)})") from exc
+    if real != real_root and real_root not in real.parents:
+        raise ArgumentError(f"{path} resolves to {real}, outside the output folder {root} "
+                            "(a symlinked folder?): the toolkit writes only inside it")
+    return path
 
 
 def _create_beside(path: Path) -> tuple[int, Path]:

@@ -31,9 +31,11 @@ from typing import Any
 import numpy as np
 
 from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.io import inside
 from mpc_koopman.core.validation import check_name, check_scalar
 from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.rollout import trial_path
+from mpc_koopman.session.models import check_model
 from mpc_koopman.session.trial import Trial
 from mpc_koopman.shared.gates import UserOnly
 from mpc_koopman.study import (
@@ -300,7 +302,12 @@ class StudySession(Engine):
     ------
     ArgumentError
         A participant ID that is not a safe name with a number, or a parameter above of the
-        wrong type or out of range.
+        wrong type or out of range; options the task cannot serve
+        (:meth:`~mpc_koopman.study.StudyConfig.check_task`); a model of another ``dt``; a
+        folder under ``out`` it writes into that resolves outside ``out`` (a symlink).
+    DimensionError
+        A model of another state or input size than the task's
+        (:func:`~mpc_koopman.session.models.check_model`).
     """
 
     def __init__(
@@ -326,9 +333,18 @@ class StudySession(Engine):
         for name, value in (("pause_frames", pause_frames), ("result_frames", result_frames)):
             if value is not None:
                 check_scalar(value, name, low=0, integer=True)
+        config.check_task(task)  # a gate the scenario cannot serve, before any trial
+        if sorted(models) != ["expert", "general"]:
+            raise ArgumentError(f"models must be the 'general' and 'expert' models, got "
+                                f"{sorted(models)}")
+        for group, model in models.items():  # every model, not when its block starts
+            check_model(model, task, f"the {group} model")
         super().__init__(log)
         self.task, self.config, self.participant = task, config, participant
         self.out, self.models = Path(out), dict(models)
+        # the folders it writes into, refused before any trial if a symlink leads elsewhere
+        trial_path(self.out, participant, "training", "none", 0)
+        self.model_path = inside(self.out, "models", f"{participant}.npz")
         self.env = task.make_env() if env is None else env
         self.training_minutes, self.max_steps, self.pace = training_minutes, max_steps, pace
         self.pause_frames, self.result_frames = pause_frames, result_frames
@@ -410,7 +426,7 @@ class StudySession(Engine):
                 "observation", "none", k, None, f"Recorded, trial {k + 1}/{cfg.observed}",
                 {"practice": n + k, "group": "individual", "pace_hz": self.pace},
             )
-        model_path = out / "models" / f"{pid}.npz"
+        model_path = self.model_path
         individual: Any
         if model_path.exists():
             individual = LinearModel.load(model_path)

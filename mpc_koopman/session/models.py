@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 from pathlib import Path
 from typing import Any
 
-from mpc_koopman.core.errors import ArgumentError, ModelFileError
+from mpc_koopman.core.errors import ArgumentError, DimensionError, ModelFileError
 from mpc_koopman.core.task import Task
 from mpc_koopman.models.fit import fit_model
 from mpc_koopman.models.linear import LinearModel
@@ -26,7 +27,7 @@ from mpc_koopman.rollout.demonstrations import pilot_model as learn_pilot_model
 from mpc_koopman.study.online import OnlineModel, fit_estimator
 from mpc_koopman.study.protocol import StudyConfig
 
-__all__ = ["cache_dir", "pilot_model", "play_model"]
+__all__ = ["cache_dir", "check_model", "pilot_model", "play_model"]
 
 #: Bump when the recipe changes, so old cache files are not reused.
 RECIPE = 2
@@ -38,6 +39,28 @@ def cache_dir() -> Path:
         return Path(os.environ["MPC_KOOPMAN_CACHE"])
     base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
     return Path(base) / "mpc-koopman"
+
+
+def check_model(model: Any, task: Task, what: str) -> None:
+    """Refuse, before anything is flown, a model that does not fit ``task``: another state
+    or input size (``nx``, ``nu``) or another step (``dt``, seconds), e.g. a cart-pole model
+    given to the lander. ``what`` names the model in the message (``"--general model
+    general.npz"``).
+
+    Raises
+    ------
+    DimensionError
+        ``nx`` or ``nu`` differs from the task's.
+    ArgumentError
+        ``dt`` differs from the task's (beyond rounding).
+    """
+    if (model.nx, model.nu) != (task.nx, task.nu):
+        raise DimensionError(f"{what} has nx={model.nx}, nu={model.nu}; scenario {task.name!r} "
+                             f"has nx={task.nx}, nu={task.nu}: fit the model on this "
+                             "scenario's trials")
+    if not math.isclose(model.dt, task.dt, rel_tol=1e-9):
+        raise ArgumentError(f"{what} steps dt={model.dt:g} s; scenario {task.name!r} steps "
+                            f"dt={task.dt:g} s: fit the model on this scenario's trials")
 
 
 def pilot_model(task: Task, n_episodes: int = 10, seed: int = 0, cache: bool = True,
@@ -95,7 +118,9 @@ def play_model(task: Task, config: StudyConfig, model_file: str | Path | None = 
     ------
     ArgumentError
         ``model_file`` with another form or with ``online`` (a model file holds no data
-        to learn from); a bad file (ModelFileError).
+        to learn from); a bad file (ModelFileError); a model file of another ``dt``.
+    DimensionError
+        A model file of another state or input size than ``task`` (:func:`check_model`).
     """
     if model_file is not None:
         if config.form != "joint" or config.online:
@@ -103,7 +128,9 @@ def play_model(task: Task, config: StudyConfig, model_file: str | Path | None = 
             raise ArgumentError(f"--model gives a fitted linear model, which {what} cannot "
                                 "use: leave out --model to learn from the pilot's "
                                 "demonstrations")
-        return LinearModel.load(model_file), None
+        model = LinearModel.load(model_file)
+        check_model(model, task, f"--model {model_file}")
+        return model, None
     if config.form == "joint" and not config.online:
         return pilot_model(task, basis=config.basis), None
     episodes = pilot_demonstrations(task, 10, 0)

@@ -29,6 +29,7 @@ from mpc_koopman.pilots import Traits, fix_traits, population_spec
 from mpc_koopman.rollout import PARADIGMS
 from mpc_koopman.shared.gates import HalfPlane
 from mpc_koopman.shared.gates import get as get_gate
+from mpc_koopman.shared.safety import check_safe_set
 from mpc_koopman.study.trial import make_gate
 
 __all__ = [
@@ -188,9 +189,17 @@ class StudyConfig:
     def check_task(self, task: Task) -> None:
         """Refuse, before any trial is flown, options that the task's sizes make impossible:
         a basis too large for the joint state, a gate whose dead zones do not fit the
-        inputs, an MPC whose QP would not fit in memory."""
+        inputs, a gate that needs the states (a safety filter) on a scenario without a safe
+        set (or with one of another state size), an MPC whose QP would not fit in memory."""
         get_basis(self.basis).check_dimension(task.nx + (task.nu if self.form == "joint" else 0))
-        make_gate(task, self).check_nu(task.nu)
+        gate = make_gate(task, self)
+        gate.check_nu(task.nu)
+        if getattr(gate, "needs_state", False):
+            if task.safe_set is None:
+                raise ArgumentError(f"the {gate.name} gate needs the scenario's safe set, and "
+                                    f"scenario {task.name!r} defines none (Task.safe_set): "
+                                    "choose a gate that needs no states")
+            check_safe_set(task.safe_set, task.nx)
         if self.controller == "mpc":
             dense = solvers.get(self.solver).holds_dense
             check_size(task.nx, task.nu, self.horizon, dense=dense)

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from mpc_koopman.core.errors import ArgumentError, ModelFileError, NumericalError
-from mpc_koopman.core.io import StrPath, read_json_object, write_text_atomic
+from mpc_koopman.core.io import StrPath, inside, read_json_object, write_text_atomic
 from mpc_koopman.core.task import Task
 from mpc_koopman.models.edmd import KoopmanModel
 from mpc_koopman.models.fit import fit_model
@@ -326,6 +326,9 @@ def run_study(config: StudyConfig, task: Task, out: StrPath, executor: Executor 
         config.seed, n=config.participants, n_general=config.general, dt=task.dt,
         population=config.population, traits=config.traits,
     )
+    for pid in population.ids:  # a symlinked folder is refused before any trial is flown
+        inside(out, "trials", pid)
+    inside(out, "models")
     write_text_atomic(
         out / "study.json",
         json.dumps(
@@ -357,7 +360,7 @@ def run_study(config: StudyConfig, task: Task, out: StrPath, executor: Executor 
         # each group's model; with config.online, once the files are written, its estimator
         models: dict[str, Any] = {}
         fitted: dict[str, Fitted] = {}
-        model_dir = out / "models"
+        model_dir = inside(out, "models")
         for group in ("general", "expert", *(p.id for p in population.individuals)):
             data = group_data(intro_records, population.ids, group)
             if config.online:  # the batch model, and the estimator each block learns from
