@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from mpc_koopman.core.errors import ModelFileError
+from mpc_koopman.core.errors import ArgumentError, ModelFileError
 from mpc_koopman.core.io import StrPath, write_text_atomic
 from mpc_koopman.core.task import Task
 from mpc_koopman.models.linear import LinearModel
@@ -103,11 +103,27 @@ def load_trials(
     unreadable : list of str
         One line per file that is damaged, foreign, invalid or gone; each starts with the
         file's path and says what is wrong. Not fatal: the report lists them.
+
+    Raises
+    ------
+    ArgumentError
+        ``folder`` holds more than one ``study.json`` (a sweep's folder: each cell is a study
+        of its own), or two readable files hold the same trial (participant, paradigm, phase
+        and trial number; a copy under another name or folder), which would count twice; the
+        message names both files.
     """
     folder = Path(folder)
+    studies = sorted(folder.rglob("study.json"))
+    if len(studies) > 1:
+        raise ArgumentError(
+            f"{folder} holds {len(studies)} studies ({studies[0]}, {studies[1]}"
+            f"{', ...' if len(studies) > 2 else ''}): it is a "
+            "sweep or a folder of studies; report each cell (study folder) on its own"
+        )
     root = folder / "trials" if (folder / "trials").is_dir() else folder
     records: list[TrialRecord] = []
     bad: list[str] = []
+    seen: dict[tuple[str, str, str, int], Path] = {}  # a trial's identity -> its file
     for path in sorted(root.rglob("*.npz")):
         try:
             rec = TrialRecord.load(path)
@@ -123,6 +139,14 @@ def load_trials(
                 f"{rec.U_applied.shape[1]}, the task has {task.nx} and {task.nu}"
             )
             continue
+        identity = (rec.participant, rec.paradigm, rec.phase, rec.trial)
+        if identity in seen:
+            raise ArgumentError(
+                f"{seen[identity]} and {path} hold the same trial (participant "
+                f"{rec.participant}, {rec.phase} {rec.paradigm} trial {rec.trial}); remove "
+                "the copy, a trial counts once"
+            )
+        seen[identity] = path
         records.append(rec)
     return records, bad
 

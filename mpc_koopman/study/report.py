@@ -21,8 +21,9 @@ def study_scenario(folder: str | Path, given: str | None = None) -> str:
     """The scenario whose task measures the trials under ``folder``.
 
     A study folder says it in ``study.json`` (``config.scenario``); a folder without one (a
-    participant's session, a study older than the field) or with a damaged one (the report
-    goes on without it) takes ``given``, else the study's default scenario.
+    participant's session) or whose config lacks the field (a study older than it) takes
+    ``given``, else the study's default scenario. A damaged ``study.json`` is refused: what
+    it says decides how the trials are measured, so the report does not guess.
 
     Parameters
     ----------
@@ -39,17 +40,25 @@ def study_scenario(folder: str | Path, given: str | None = None) -> str:
     Raises
     ------
     ArgumentError
-        ``given`` is not the scenario ``study.json`` names (the message names both).
+        ``given`` is not the scenario ``study.json`` names (the message names both), or
+        ``study.json`` is damaged: unreadable, not a JSON object (truncated), without a
+        ``config`` object, or with a ``config.scenario`` that is not a string (one line naming
+        the file).
     """
     path = Path(folder) / "study.json"
     named = None
-    if path.is_file():
+    if path.exists():
         try:
             config = read_json_object(path, "study file").get("config")
-        except ModelFileError:
-            config = None  # the report warns about it and goes on without it
-        if isinstance(config, dict) and isinstance(config.get("scenario"), str):
-            named = config["scenario"]
+        except ModelFileError as exc:
+            raise ArgumentError(f"{exc}; repair or remove it to report on {folder}") from None
+        if not isinstance(config, dict):
+            raise ArgumentError(f"{path}: study file without a 'config' object; repair or "
+                                f"remove it to report on {folder}")
+        named = config.get("scenario")
+        if named is not None and not isinstance(named, str):
+            raise ArgumentError(f"{path}: study file field config.scenario must be a "
+                                f"scenario name, got {named!r}")
     if named is not None and given is not None and given != named:
         raise ArgumentError(
             f"{path} says the study flew scenario {named!r}, but --scenario {given!r} was "

@@ -31,6 +31,8 @@ import dataclasses
 import io
 import itertools
 import json
+import math
+import warnings
 from collections.abc import Mapping, Sequence
 from concurrent.futures import Executor
 from pathlib import Path
@@ -38,8 +40,8 @@ from typing import Any
 
 import numpy as np
 
-from mpc_koopman.core.errors import ArgumentError
-from mpc_koopman.core.io import StrPath, inside, read_json_object, write_text_atomic
+from mpc_koopman.core.errors import ArgumentError, ModelFileError
+from mpc_koopman.core.io import StrPath, read_json_object, write_text_atomic
 from mpc_koopman.core.task import Task
 from mpc_koopman.pilots import Traits
 from mpc_koopman.study.analysis import MEASURES, trial_rows, write_csv
@@ -131,15 +133,88 @@ def fly_cell(task, config, folder):
     folder = Path(folder)
     done = folder / "cell.json"
     if done.exists():
-        saved = read_json_object(done, "sweep cell")
-        if saved.get("study") == config.digest():
-            return saved["means"]
+        try:
+            saved = read_cell(done)
+        except ModelFileError as exc:  # as a damaged trial file: flown (here analysed) again
+            warnings.warn(f"flying {folder} again: {exc}", stacklevel=2)
+        else:
+            if saved["study"] == config.digest():
+                return saved["means"]
     ran = run_study(config, task, folder, progress=False)
     rows = trial_rows(ran["records"], task, ran["population"])
     write_csv(rows, folder / "trials.csv")
     means = _participant_means(rows)
     write_text_atomic(done, json.dumps({"study": config.digest(), "means": means}))
     return means
+
+
+#: The bounds of each measure's mean in ``cell.json`` (success and agreement are fractions;
+#: time, path length, the quadratic cost and the ergodic metric are not negative).
+MEASURE_BOUNDS = {"success": (0.0, 1.0), "time_s": (0.0, math.inf),
+                  "path_length": (0.0, math.inf), "cost": (0.0, math.inf),
+                  "agreement": (0.0, 1.0), "ergodicity": (0.0, math.inf)}
+
+
+def read_cell(path: StrPath) -> dict[str, Any]:
+    """Read a finished cell's ``cell.json`` and check every field the sweep uses.
+
+    Parameters
+    ----------
+    path : path
+        The cell's ``cell.json``.
+
+    Returns
+    -------
+    dict
+        ``study``, the digest of the cell's StudyConfig (str), and ``means``, the
+        per-participant means as :func:`_participant_means` writes them: one entry per
+        participant and paradigm, ``trials`` an integer >= 1 and each measure None or a
+        finite number within :data:`MEASURE_BOUNDS`.
+
+    Raises
+    ------
+    ModelFileError
+        The file is unreadable, not JSON, or a field is missing, of the wrong type, not
+        finite, out of its range or repeated; one line naming the file and the field.
+    """
+    saved = read_json_object(path, "sweep cell")
+
+    def bad(field: str, why: str) -> ModelFileError:
+        return ModelFileError(f"{path}: sweep cell field {field} {why}")
+
+    if not isinstance(saved.get("study"), str):
+        raise bad("'study'", "must be the study's digest (a string)")
+    means = saved.get("means")
+    if not isinstance(means, list):
+        raise bad("'means'", f"must be a list, got {type(means).__name__}")
+    seen = set()
+    for i, entry in enumerate(means):
+        where = f"means[{i}]"
+        if not isinstance(entry, dict):
+            raise bad(where, f"must be an object, got {type(entry).__name__}")
+        missing = [k for k in ("participant", "paradigm", "trials", *MEASURES) if k not in entry]
+        if missing:
+            raise bad(where, f"lacks {', '.join(missing)}")
+        participant, paradigm, trials = entry["participant"], entry["paradigm"], entry["trials"]
+        if not isinstance(participant, str) or not participant:
+            raise bad(f"{where}.participant", "must be a non-empty string")
+        if paradigm not in PARADIGM_ORDER:
+            raise bad(f"{where}.paradigm", f"must be one of {', '.join(PARADIGM_ORDER)}, "
+                      f"got {paradigm!r}")
+        if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
+            raise bad(f"{where}.trials", f"must be an integer >= 1, got {trials!r}")
+        if (participant, paradigm) in seen:
+            raise bad(where, f"repeats participant {participant!r} in paradigm {paradigm}")
+        seen.add((participant, paradigm))
+        for m in MEASURES:
+            value, (low, high) = entry[m], MEASURE_BOUNDS[m]
+            if value is None:
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise bad(f"{where}.{m}", f"must be a number or null, got {value!r}")
+            if not (math.isfinite(value) and low <= value <= high):
+                raise bad(f"{where}.{m}", f"must be finite and in [{low}, {high}], got {value!r}")
+    return {"study": saved["study"], "means": means}
 
 
 def _participant_means(rows):
@@ -170,14 +245,11 @@ def run_sweep(spec: SweepSpec, task: Task, out: StrPath, executor: Executor | No
     one's per-participant means, in the canonical order. ``executor``: a
     ``concurrent.futures`` executor (processes, a Dask client's) or None (this process)."""
     out = Path(out)
-    todo = cells(spec)
-    args = [(task, cell_config(spec, c), inside(out, "cells", f"{i:03d}"))
-            for i, c in enumerate(todo)]
-    for _, config, _ in args:  # every cell's options against the task, before any is flown
-        config.check_task(task)
     out.mkdir(parents=True, exist_ok=True)
     _check_same_sweep(out / "sweep.json", spec)
     write_text_atomic(out / "sweep.json", json.dumps(spec.to_dict(), indent=1))
+    todo = cells(spec)
+    args = [(task, cell_config(spec, c), out / "cells" / f"{i:03d}") for i, c in enumerate(todo)]
     bar = None
     if progress:
         from tqdm import tqdm

@@ -32,8 +32,7 @@ def test_the_study_json_names_the_scenario(tmp_path):
         study_scenario(folder, "lunar_lander")
 
 
-@pytest.mark.parametrize("text", [None, "{not json", json.dumps({"config": {}}),
-                                  json.dumps({"config": {"scenario": 3}})])
+@pytest.mark.parametrize("text", [None, json.dumps({"config": {}})])
 def test_a_folder_without_the_field_takes_the_option_or_the_default(tmp_path, text):
     if text is not None:
         (tmp_path / "study.json").write_text(text)
