@@ -385,20 +385,43 @@ class QPBackend(ABC):
             settings[time_name] = self.time_limit
         return {**settings, **self.native}
 
-    def _capped_solve(self, settings, run, max_iter_status):
-        """``run()`` -> (x, native status, iterations, iterations the cap counts) of a solver
-        without a time limit, under ``settings.max_iter`` = the plain cap ``_cap`` or, with
-        ``time_limit``, as many iterations as fit in it at the slowest pace seen so far (at
-        least 1; the plain cap before the first solve); a solve stopped by that smaller cap
-        reports ``Status.TIME_LIMIT``."""
-        cap = self._cap
-        if self.time_limit is not None and self._pace:
-            cap = max(1, min(cap, int(self.time_limit / self._pace)))
-        settings.max_iter = cap
+    def _capped_solve(self, run, max_iter_status):
+        """One solve of a solver without a time limit of its own, bounded by ``time_limit``
+        from the first solve on.
+
+        ``run(cap)`` solves under the iteration cap ``cap`` and returns (x, native status,
+        iterations, iterations the cap counts). Without ``time_limit``: one run under the plain
+        cap ``_cap``. With it: runs under caps of as many iterations as fit in the time left
+        at the slowest pace (seconds per counted iteration) seen in runs of more than one
+        iteration, until one ends otherwise than at its cap, the time is spent or the caps
+        add up to ``_cap``. While no pace is known (the first solve) a run of one iteration
+        measures it (its setup included, so it errs long), so that no solve runs unbounded;
+        the next run goes on from its result where the solver keeps it (ProxQP), else starts
+        afresh. A solve stopped before its caps add up to ``_cap`` reports ``"time_limit"``.
+        A solve takes at least one iteration, however short the limit.
+        """
+        if self.time_limit is None:
+            x, status, iterations, _ = run(self._cap)
+            return x, status, iterations
         t0 = time.perf_counter()
-        x, status, iterations, counted = run()
-        self._pace = max(self._pace, (time.perf_counter() - t0) / max(1, counted))
-        if status == max_iter_status and cap < self._cap:
+        pace = self._pace
+        used = iterations = 0  # the caps so far, the iterations so far
+        while True:
+            left = self.time_limit - (time.perf_counter() - t0)
+            cap = min(self._cap - used, int(left / pace)) if pace else 1
+            if cap < 1 and used:
+                break
+            cap = max(1, cap)
+            t1 = time.perf_counter()
+            x, status, more, counted = run(cap)
+            run_pace = (time.perf_counter() - t1) / max(1, counted)
+            used, iterations = used + cap, iterations + more
+            if cap > 1:
+                self._pace = max(self._pace, run_pace)
+            pace = self._pace or run_pace
+            if status != max_iter_status or used >= self._cap:
+                break
+        if status == max_iter_status and used < self._cap:
             status = "time_limit"
         return x, status, iterations
 

@@ -68,9 +68,10 @@ class PIQPBackend(QPBackend):
         self._solver.update(**self._split_update(names, q, l, u, lb, ub))
 
     def _solve(self):
-        def run():
+        def run(cap):
+            self._solver.settings.max_iter = cap
             status = self._solver.solve()
             res = self._solver.result
             return res.x.copy(), status, res.info.iter, res.info.iter
 
-        return self._capped_solve(self._solver.settings, run, _S.PIQP_MAX_ITER_REACHED)
+        return self._capped_solve(run, _S.PIQP_MAX_ITER_REACHED)

@@ -7,7 +7,9 @@ ProxQP has no time limit of its own, and its default caps (10000 outer iteration
 1500 inner ones) let a badly scaled problem run for minutes. The defaults here are 200 outer
 iterations of at most 100 inner ones (room above what the closed-loop MPC problems of the
 tests take, docs/mpc.md; a problem that needs more mostly fails under ProxQP's own caps
-too). ``time_limit`` sizes the outer cap (:meth:`~solvers.base.QPBackend._capped_solve`).
+too). ``time_limit`` sizes the outer cap from the first solve on: a first run of one outer
+iteration measures the pace, and the solve goes on from its result
+(:meth:`~solvers.base.QPBackend._capped_solve`).
 
 A ProxQP back end refuses to be pickled (``TypeError``): proxsuite's workspace crashes the
 process when pickled.
@@ -95,11 +97,12 @@ class ProxQPBackend(QPBackend):
         self._qp.update(**self._split_update(names, q, l, u, lb, ub))
 
     def _solve(self):
-        def run():
+        def run(cap):
+            self._qp.settings.max_iter = cap
             self._qp.solve()
             # Only now is there a previous result; asking for it earlier crashes ProxQP 0.8.
             self._qp.settings.initial_guess = _WARM
             info = self._qp.results.info
             return self._qp.results.x.copy(), info.status, info.iter, info.iter_ext
 
-        return self._capped_solve(self._qp.settings, run, _O.PROXQP_MAX_ITER_REACHED)
+        return self._capped_solve(run, _O.PROXQP_MAX_ITER_REACHED)

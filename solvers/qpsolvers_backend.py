@@ -7,9 +7,13 @@ solvers that cannot use it). qpsolvers reports only found / not found, so a fail
 below) and the iteration count is -1 (unknown).
 
 Settings. The generic ones are translated for the solvers whose names of them
-:func:`~solvers.wrapped.generic_names` knows (PIQP and ProxQP have no ``time_limit``: their
-iteration caps, 250 and 100 outer iterations here, bound a solve); any other solver refuses
-``tol`` and ``max_iter`` and ignores ``time_limit``. The native settings are tried on a
+:func:`~solvers.wrapped.generic_names` knows. PIQP and ProxQP have no ``time_limit``: their
+iteration caps, 250 and 100 outer iterations here, bound a solve, and ``time_limit`` sizes
+that cap from the first solve on, as for the back ends ``piqp`` and ``proxqp``
+(:meth:`~solvers.base.QPBackend._capped_solve`: a first run of one iteration measures the
+pace; here each run starts afresh, qpsolvers keeping nothing). Any other solver refuses
+``tol`` and ``max_iter`` and ignores ``time_limit`` (a caller such as the MPC discards a
+solve that took longer). The native settings are tried on a
 one-variable problem when the back end is built (HiGHS, which refuses a value only by a
 status that qpsolvers ignores, on its options first), so a value the solver refuses is a
 :class:`~solvers.errors.SettingError` then.
@@ -124,6 +128,9 @@ class QpsolversBackend(QPBackend):
         if solver == "highs":
             self._kwargs = _highs_scaled_tolerances(self._kwargs)
         self._timed = self.time_limit is not None and time_name is not None
+        # PIQP and ProxQP: time_limit sizes the iteration cap (their own defaults: 250, 100)
+        self._capped = self.time_limit is not None and time_name is None and bool(iter_name)
+        self._cap = self._kwargs.get(iter_name, 250)
         self._closest = None  # ProxQP's status of a closest feasible answer
         if solver == "proxqp":
             from proxsuite import proxqp
@@ -189,12 +196,24 @@ class QpsolversBackend(QPBackend):
             lb, ub,
         )
         t0 = time.perf_counter()
-        try:
-            with warnings.catch_warnings():  # (qpsolvers' "... exited with status": a status)
-                warnings.simplefilter("ignore")
-                sol = qpsolvers.solve_problem(problem, self.solver, initvals=self._x0,
-                                              **self._kwargs)
-        except Exception:  # a third-party solver may raise anything; that is a status
+        if self._capped:
+            iter_name = self.generic_names[1]
+
+            def run(cap):
+                sol = self._call(problem, {**self._kwargs, iter_name: cap})
+                info = None if sol is None else sol.extras.get("info")
+                status = getattr(info, "status", None)
+                stopped = status is not None and status.name.endswith("MAX_ITER_REACHED")
+                # ProxQP's cap counts its outer iterations (iter_ext), PIQP's all (iter)
+                counted = getattr(info, "iter_ext", getattr(info, "iter", cap))
+                return sol, "max_iter" if stopped else "ran", -1, counted
+
+            sol, stop, _ = self._capped_solve(run, "max_iter")
+            if stop == "time_limit":
+                return None if sol is None else sol.x, "time_limit", -1
+        else:
+            sol = self._call(problem, self._kwargs)
+        if sol is None:  # the solver raised
             return None, False, -1
         raw = bool(sol.found) and sol.x is not None
         closest = (not raw and self._closest is not None and sol.x is not None
@@ -210,6 +229,18 @@ class QpsolversBackend(QPBackend):
         if raw is False and self._timed and time.perf_counter() - t0 >= self.time_limit:
             return sol.x, "time_limit", -1
         return sol.x, raw, -1
+
+
+    def _call(self, problem, kwargs):
+        """qpsolvers' solution of ``problem`` under the settings ``kwargs``, or None when the
+        solver raised (a third-party solver may raise anything; that is a status)."""
+        try:
+            with warnings.catch_warnings():  # (qpsolvers' "... exited with status": a status)
+                warnings.simplefilter("ignore")
+                return qpsolvers.solve_problem(problem, self.solver, initvals=self._x0,
+                                               **kwargs)
+        except Exception:
+            return None
 
 
 def _highs_scaled_tolerances(kwargs):

@@ -51,8 +51,9 @@ CONFIGS = {
 }
 HUGE = [1e6, 1e9, 1e15, 1e300]
 PATTERNS = [(1.0, 0.0), (-1.0, 1.0), (0.3, -0.7)]
-# back ends that cannot be given a time limit (qpsolvers reports no iterations for them)
-NO_TIME_LIMIT = {"qpsolvers:piqp", "qpsolvers:proxqp"}
+# back ends that cannot be given a time limit (none now: qpsolvers' PIQP and ProxQP have
+# their iteration cap sized from it as the back ends piqp and proxqp do)
+NO_TIME_LIMIT: set[str] = set()
 # a numeric native setting of each back end, to give a value of the wrong type
 NUMERIC_SETTING = {
     "cvxpy-osqp": "eps_abs", "cvxpy-clarabel": "tol_feas", "osqp": "eps_abs",
@@ -267,8 +268,8 @@ def test_a_time_budget_too_small_is_a_time_limit(name):
 @pytest.mark.parametrize("name", BACKENDS)
 def test_the_time_limit_reaches_the_solver(name):
     # A back end given a time limit it cannot meet stops: at its own time limit, or (PIQP,
-    # ProxQP) at an iteration cap sized from it after the first solve. qpsolvers gives no
-    # iteration count for PIQP and ProxQP: there the time limit has no effect.
+    # ProxQP, directly and through qpsolvers) at an iteration cap sized from it, the first
+    # solve included (a run of one iteration measures the pace; tests/solvers/test_time_limit.py).
     p = problem(20, [-5.0, -2.0], [5.0, 2.0], [0.2], terminal=False)
     runs = {}
     with warnings.catch_warnings():
@@ -286,8 +287,7 @@ def test_the_time_limit_reaches_the_solver(name):
     if name in NO_TIME_LIMIT:
         assert first.ok and second.ok
     elif name in ("piqp", "proxqp"):
-        assert first.ok  # the first solve runs under the full cap: no pace known yet
-        assert second is Status.TIME_LIMIT
+        assert first is second is Status.TIME_LIMIT
         assert iterations < runs["free"][1][1]
     else:
         assert first is Status.TIME_LIMIT
