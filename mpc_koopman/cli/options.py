@@ -230,7 +230,8 @@ def add_model_options(p):
         default=DEFAULTS.forgetting,
         metavar="F",
         help="forgetting factor per transition of --online, in (0, 1] (default %(default)s: "
-        "none; 0.995 halves a transition's weight in about 140 steps)",
+        "none; 0.995 halves a transition's weight in about 140 steps; below 1 a small ridge "
+        "towards the last estimate keeps every factor well-posed)",
     )
 
 

@@ -131,31 +131,95 @@ class _RLS:
     """Recursive least squares in block (Woodbury) form: W = (G + ridge I)^-1 C, P = its inverse.
 
     Each update with rows Phi (n, m) and targets Y (n, p) gives exactly the batch solution on
-    all rows seen so far (up to round-off).
+    all rows seen so far (up to round-off). This is the recursion without forgetting; with
+    forgetting see :class:`_ForgettingLS`.
     """
 
     def __init__(self, P: np.ndarray, W: np.ndarray) -> None:
         self.P, self.W = P, W
 
-    def update(self, Phi: np.ndarray, Y: np.ndarray, forgetting: float = 1.0) -> None:
+    def copy(self) -> _RLS:
+        """An independent copy (an update on it leaves this one unchanged)."""
+        return _RLS(self.P.copy(), self.W.copy())
+
+    def update(self, Phi: np.ndarray, Y: np.ndarray) -> None:
         """Add rows ``Phi`` (n, m), targets ``Y`` (n, p); NumericalError if the
-        products leave the float range (nothing is changed then). With ``forgetting`` < 1
-        every row's weight is multiplied by it for each row added after it: the solution is
-        the weighted least squares on all rows seen so far."""
+        products leave the float range or the system is singular in floating point
+        (nothing is changed then)."""
         n = Phi.shape[0]
-        if forgetting == 1.0:
-            P, inverse_weights = self.P, np.eye(n)
-        else:  # the old rows' weights times forgetting^n, the new ones forgetting^(n-1-j)
-            P = self.P / forgetting**n
-            inverse_weights = np.diag(forgetting ** -np.arange(n - 1, -1, -1.0))
-        PPhiT = P @ Phi.T
-        S = inverse_weights + Phi @ PPhiT
+        PPhiT = self.P @ Phi.T
+        S = np.eye(n) + Phi @ PPhiT
         if not np.isfinite(S).all():
             raise NumericalError("the recursive least-squares products overflow")
-        gain = scipy.linalg.solve(S, PPhiT.T, assume_a="pos").T  # (m, n)
+        try:
+            gain = scipy.linalg.solve(S, PPhiT.T, assume_a="pos").T  # (m, n)
+        except np.linalg.LinAlgError as exc:
+            raise NumericalError(
+                "the recursive least-squares system is singular in floating point"
+            ) from exc
         self.W = self.W + gain @ (Y - Phi @ self.W)
-        self.P = P - gain @ PPhiT.T
+        self.P = self.P - gain @ PPhiT.T
         self.P = 0.5 * (self.P + self.P.T)
+
+
+#: Floor of the forgetting recursion's Gram matrix, relative to its mean diagonal entry (see
+#: :class:`_ForgettingLS`): small enough to leave well-excited directions as the weighted
+#: least squares has them, large enough that the matrix stays positive definite in floating
+#: point for every basis size up to ``basis.MAX_FEATURES``.
+FORGETTING_FLOOR = 1e-10
+
+
+class _ForgettingLS:
+    """Weighted least squares with exponential forgetting, in information form.
+
+    Holds the weighted Gram matrix G (m, m) and the solution W (m, p). An update with rows
+    Phi (n, m) and targets Y (n, p) weighs the old rows by ``forgetting**n`` and row j of the
+    new ones by ``forgetting**(n-1-j)``, then solves ``G W = C``. Forgetting lets directions
+    the recent data do not excite (constant data, a short window at a small factor) lose
+    their information geometrically; a plain recursion then divides by a vanishing Gram
+    matrix (covariance wind-up). The floor keeps it well-posed: each update solves
+    ``(G + delta I) W = C + delta W_old`` with ``delta = FORGETTING_FLOOR`` times G's mean
+    diagonal entry, a ridge towards the last solution (G itself is kept without it, so the
+    floor does not accumulate): an unexcited direction keeps its last estimate instead of
+    drifting or overflowing, and the solved matrix's smallest eigenvalue is at least delta.
+    """
+
+    def __init__(self, G: np.ndarray, W: np.ndarray, forgetting: float) -> None:
+        self.G, self.W, self.forgetting = G, W, forgetting
+
+    def copy(self) -> _ForgettingLS:
+        """An independent copy (an update on it leaves this one unchanged)."""
+        return _ForgettingLS(self.G.copy(), self.W.copy(), self.forgetting)
+
+    def update(self, Phi: np.ndarray, Y: np.ndarray) -> None:
+        """Add rows ``Phi`` (n, m), targets ``Y`` (n, p); NumericalError naming the cause if
+        the weighted products leave the float range or the Gram matrix is not positive
+        definite in floating point (nothing is changed then)."""
+        n, m = Phi.shape
+        lam = self.forgetting
+        decay = lam**n  # underflows to 0 for a long window at a small factor: all forgotten
+        w = lam ** np.arange(n - 1, -1, -1.0)  # (n,) in [0, 1]
+        G = decay * self.G + Phi.T @ (w[:, None] * Phi)
+        C = decay * (self.G @ self.W) + Phi.T @ (w[:, None] * Y)
+        if not (np.isfinite(G).all() and np.isfinite(C).all()):
+            raise NumericalError("the forgetting least-squares products overflow")
+        delta = FORGETTING_FLOOR * float(np.trace(G)) / m
+        floored = G + delta * np.eye(m)
+        scale = _scale(floored)  # exact power of 4: the factorisation cannot overflow inside
+        try:
+            factor = scipy.linalg.cho_factor(floored / scale)
+        except np.linalg.LinAlgError as exc:
+            raise NumericalError(
+                "the forgetting-weighted Gram matrix is not positive definite in floating point"
+            ) from exc
+        W = scipy.linalg.cho_solve(factor, (C + delta * self.W) / scale)
+        if not np.isfinite(W).all():
+            raise NumericalError("the forgetting least-squares solution overflows")
+        self.G, self.W = 0.5 * (G + G.T), W
+
+
+#: A recursion of :meth:`EDMD.partial_fit`: without forgetting, or with it.
+_Recursion = _RLS | _ForgettingLS
 
 
 class EDMD:
@@ -176,7 +240,10 @@ class EDMD:
     forgetting : float
         Forgetting factor of :meth:`partial_fit`, in (0, 1]: each transition's weight is
         multiplied by it for every transition added after it (1: none, every transition
-        counts alike, and the recursion equals the batch fit).
+        counts alike, and the recursion equals the batch fit). Below 1 the recursion is
+        the weighted least squares with a floor (``FORGETTING_FLOOR`` times the Gram
+        matrix's mean diagonal, a ridge towards the last estimate) that keeps it well-posed
+        for every factor: directions the recent data leave unexcited keep their estimate.
 
     Raises
     ------
@@ -209,7 +276,7 @@ class EDMD:
         self.dt = dt
         self.rcond = rcond
         self.forgetting = forgetting
-        self._rls: tuple[_RLS, _RLS] | None = None
+        self._rls: tuple[_Recursion, _Recursion] | None = None
         self._basis()  # refuse bad arguments here, before any data
 
     def _basis(self) -> Basis:
@@ -385,8 +452,14 @@ class EDMD:
         data, nx, nu, basis = self._prepare(episodes)
         basis = copy.deepcopy(basis).fit(_sample_rows(data, FIT_SAMPLE_ROWS))
         m = basis.n_features
-        P = np.eye(m) / self.ridge
-        rls = (_RLS(P.copy(), np.zeros((m, nx))), _RLS(P.copy(), np.zeros((m, m))))
+        rls: tuple[_Recursion, _Recursion]
+        if self.forgetting == 1.0:
+            P = np.eye(m) / self.ridge
+            rls = (_RLS(P.copy(), np.zeros((m, nx))), _RLS(P.copy(), np.zeros((m, m))))
+        else:
+            G = self.ridge * np.eye(m)
+            rls = (_ForgettingLS(G.copy(), np.zeros((m, nx)), float(self.forgetting)),
+                   _ForgettingLS(G.copy(), np.zeros((m, m)), float(self.forgetting)))
         model = KoopmanModel(
             basis=basis,
             K=np.zeros((m, m)),
@@ -399,8 +472,9 @@ class EDMD:
         )
         return self._rls_step(data, rls, model, hashlib.sha256())
 
-    def _rls_from_stats(self) -> tuple[tuple[_RLS, _RLS], hashlib._Hash]:
-        """The recursion's start from the last batch fit: (state, joint) _RLS and digest."""
+    def _rls_from_stats(self) -> tuple[tuple[_Recursion, _Recursion], hashlib._Hash]:
+        """The recursion's start from the last batch fit: (state, joint) recursions and
+        digest."""
         grams = [G + self.ridge * np.eye(len(G)) for G in self._stats]
         for G in grams:
             eig = np.linalg.eigvalsh(G / _scale(G))
@@ -411,31 +485,39 @@ class EDMD:
                 )
         model = self._model
         assert model.data_digest is not None  # a batch fit records its data's digest
-        state, joint = (_RLS(np.linalg.inv(G), W) for G, W in zip(grams, (model.K_state, model.K)))
+        pairs = zip(grams, (model.K_state, model.K))
+        state: _Recursion
+        joint: _Recursion
+        if self.forgetting == 1.0:
+            state, joint = (_RLS(np.linalg.inv(G), W) for G, W in pairs)
+        else:
+            state, joint = (_ForgettingLS(G, W.copy(), float(self.forgetting)) for G, W in pairs)
         return (state, joint), hashlib.sha256(model.data_digest.encode())
 
     def _rls_step(
         self,
         episodes: Sequence[_Pair],
-        rls: tuple[_RLS, _RLS],
+        rls: tuple[_Recursion, _Recursion],
         model: KoopmanModel,
         digest: hashlib._Hash,
     ) -> KoopmanModel:
         """Update copies of ``rls`` with ``episodes``; keep them, the new model and the
         digest only when every step succeeded (nothing half-updated is kept)."""
-        state_rls, joint_rls = (_RLS(r.P.copy(), r.W.copy()) for r in rls)
+        state_rls, joint_rls = (r.copy() for r in rls)
+        # the Woodbury system stays small in chunks of rows; the information form solves an
+        # (m, m) system per update whatever its rows, so it takes an episode at once
+        chunk = 256 if self.forgetting == 1.0 else None
         digest = digest.copy()
         z_sum = model.z_mean * model.n_samples
         n = model.n_samples
         for k, Psi, Xn, Psin in self._lifted_pairs(episodes, model.basis):
             try:
                 with np.errstate(over="ignore", invalid="ignore"):
-                    lam = float(self.forgetting)
-                    for s in range(0, len(Psi), 256):  # keep the Woodbury system small
-                        state_rls.update(Psi[s : s + 256], Xn[s : s + 256], lam)
+                    step = chunk or len(Psi)
+                    for s in range(0, len(Psi), step):
+                        state_rls.update(Psi[s : s + step], Xn[s : s + step])
                         if s < len(Psin):
-                            joint_rls.update(Psi[s : min(s + 256, len(Psin))], Psin[s : s + 256],
-                                             lam)
+                            joint_rls.update(Psi[s : min(s + step, len(Psin))], Psin[s : s + step])
                 if not (np.isfinite(state_rls.W).all() and np.isfinite(joint_rls.W).all()):
                     raise NumericalError("the recursive least-squares solution overflows")
             except NumericalError as exc:

@@ -44,7 +44,30 @@ from mpc_koopman.core.validation import as_array, check_scalar
 from mpc_koopman.shared.gates import Gate, register
 from solvers import Status
 
-__all__ = ["StateGate", "SafetyFilter", "SampledFilter", "check_safe_set", "hold_violation"]
+__all__ = ["StateGate", "SafetyFilter", "SampledFilter", "check_safe_set", "hold_violation",
+           "MAX_GATE_HORIZON", "MAX_FILTER_ENTRIES", "MAX_SAMPLED_HOLDS", "MAX_SAMPLED_WORK"]
+
+#: Largest horizon of a state gate. A filtered input's work grows with it (the QP filter's
+#: bind and solve about as its cube, the sampled filter's linearly); the gates look ahead
+#: tens of steps, and this keeps one step of a game loop bounded.
+MAX_GATE_HORIZON = 200
+#: Largest dense size, in entries, of the QP filter's matrices (the prediction matrix
+#: ``N nx x N nu`` plus the constraint matrix ``N m x (N nu + m)``, m rows of the safe set),
+#: checked at binding: it bounds the filter's memory and the work of each solve.
+MAX_FILTER_ENTRIES = 4_000_000
+#: Largest ``n * horizon`` of the sampled filter (model steps per filtered input), checked
+#: at construction: its memory and work per filtered input are proportional to it.
+MAX_SAMPLED_HOLDS = 1_000_000
+#: Largest ``n * horizon * nx * (nx + m)`` of the sampled filter (multiply-adds per
+#: filtered input with nx states and m rows of the safe set), checked at binding.
+MAX_SAMPLED_WORK = 100_000_000
+
+
+def _check_work(work: int, limit: int, name: str, what: str) -> None:
+    """ArgumentError naming the limit if ``work`` (``what``, spelled out) exceeds it."""
+    if work > limit:
+        raise ArgumentError(f"{what} = {work}, more than {name} = {limit}: a filtered input's "
+                            "work is bounded; use a shorter horizon or fewer samples")
 
 
 def check_safe_set(safe_set: Any, nx: int) -> tuple[np.ndarray, np.ndarray]:
@@ -81,12 +104,17 @@ class StateGate(Gate):
                  nu: int | None = None) -> None:
         super().__init__(dead_low, dead_high, nu)
         self.horizon = check_horizon(horizon)
+        if self.horizon > MAX_GATE_HORIZON:
+            raise ArgumentError(f"`horizon == {self.horizon}`, must be <= MAX_GATE_HORIZON = "
+                                f"{MAX_GATE_HORIZON} (the {self.name} gate's work per filtered "
+                                "input grows with it)")
         self._bound: Any = None  # the bound data (a dict of arrays), None unbound
 
     def bind(self, model: Any, safe_set: Any, u_min: Any, u_max: Any) -> StateGate:
         """A copy of this gate bound to ``model`` (``A``, ``B``, ``c``), the safe set
         ``(H, h)`` and the input box (nu,) each; raises DimensionError for shapes that do
-        not fit, ArgumentError for a non-finite or inverted box."""
+        not fit, ArgumentError for a non-finite or inverted box or a binding whose work per
+        filtered input is above the gate's bound."""
         A, B = np.asarray(model.A, dtype=float), np.asarray(model.B, dtype=float)
         c = np.asarray(getattr(model, "c", np.zeros(len(A))), dtype=float)
         nx, nu = B.shape
@@ -95,6 +123,7 @@ class StateGate(Gate):
         if np.any(lo > hi):
             raise ArgumentError(f"u_min must be <= u_max, got {lo} and {hi}")
         self.check_nu(nu)
+        self._check_bound_work(nx, nu, len(H))
         bound = type(self)(**self.params())
         bound._bound = {"A": A, "B": B, "c": c, "H": H, "h": h, "lo": lo, "hi": hi}
         bound._prepare()
@@ -103,6 +132,11 @@ class StateGate(Gate):
     @property
     def bound(self) -> bool:
         return self._bound is not None
+
+    def _check_bound_work(self, nx: int, nu: int, m: int) -> None:
+        """Refuse (ArgumentError naming the limit) a binding to ``nx`` states, ``nu`` inputs
+        and ``m`` rows of the safe set whose work per filtered input is above the gate's
+        bound, before anything is built (a subclass may)."""
 
     def _prepare(self) -> None:
         """Work out what every call on the bound data reuses (a subclass may)."""
@@ -168,7 +202,8 @@ class SafetyFilter(StateGate):
     Parameters
     ----------
     horizon : int
-        Steps N of the plan.
+        Steps N of the plan, in [1, :data:`MAX_GATE_HORIZON`]; at binding the QP's matrices
+        must hold at most :data:`MAX_FILTER_ENTRIES` entries.
     weight : float
         Weight (>= 0) of the plan's later inputs' distance to the user's.
     penalty : float
@@ -206,6 +241,12 @@ class SafetyFilter(StateGate):
         make_backend(solver)  # (a solver not installed refused with the spec, before binding)
         self.solver = solver
         self.status: Status | None = None
+
+    def _check_bound_work(self, nx: int, nu: int, m: int) -> None:
+        N = self.horizon
+        _check_work(N * nx * N * nu + N * m * (N * nu + m), MAX_FILTER_ENTRIES,
+                    "MAX_FILTER_ENTRIES", f"the QP filter's matrix entries at horizon {N}, "
+                    f"nx = {nx}, nu = {nu}, {m} rows of the safe set")
 
     def _prepare(self):
         b, N = self._bound, self.horizon
@@ -269,9 +310,11 @@ class SampledFilter(StateGate):
     Parameters
     ----------
     n : int
-        Constant inputs sampled (>= 1).
+        Constant inputs sampled (>= 1), with ``n * horizon`` at most
+        :data:`MAX_SAMPLED_HOLDS` and, at binding, ``n * horizon * nx * (nx + m)`` at most
+        :data:`MAX_SAMPLED_WORK` (m rows of the safe set): the work per filtered input.
     horizon : int
-        Steps each is held.
+        Steps each is held, in [1, :data:`MAX_GATE_HORIZON`].
     seed : int
         Seed of the samples (drawn once, at binding).
     dead_low, dead_high, nu :
@@ -281,8 +324,15 @@ class SampledFilter(StateGate):
     def __init__(self, n: int = 10000, horizon: int = 30, seed: int = 0, dead_low: Any = None,
                  dead_high: Any = None, nu: int | None = None) -> None:
         super().__init__(horizon, dead_low, dead_high, nu)
-        self.n = int(check_scalar(n, "n", low=1, high=10_000_000, integer=True))
+        self.n = int(check_scalar(n, "n", low=1, integer=True))
         self.seed = int(check_scalar(seed, "seed", low=0, integer=True))
+        _check_work(self.n * self.horizon, MAX_SAMPLED_HOLDS, "MAX_SAMPLED_HOLDS",
+                    f"n * horizon = {self.n} * {self.horizon}")
+
+    def _check_bound_work(self, nx: int, nu: int, m: int) -> None:
+        _check_work(self.n * self.horizon * nx * (nx + m), MAX_SAMPLED_WORK, "MAX_SAMPLED_WORK",
+                    f"n * horizon * nx * (nx + m) = {self.n} * {self.horizon} * {nx} * "
+                    f"({nx} + {m})")
 
     def _prepare(self):
         b = self._bound
