@@ -65,7 +65,9 @@ class PlaySession(Engine):
     ------
     ArgumentError
         An unknown ``paradigm`` or ``record_as``, ``online`` without shared control, a bad
-        participant ID or pace; :func:`play_model`'s errors.
+        participant ID or pace; options the task cannot serve in shared control
+        (:meth:`~mpc_koopman.study.StudyConfig.check_task`); a folder under ``out`` it writes
+        into that resolves outside ``out`` (a symlink); :func:`play_model`'s errors.
     """
 
     def __init__(
@@ -93,6 +95,9 @@ class PlaySession(Engine):
         if config.online and paradigm != "shared":
             raise ArgumentError("--online learns the model of shared control: use it with "
                                 "--paradigm shared")
+        if paradigm == "shared":
+            config.check_task(task)  # as a study and a session, before any model is learnt
+        trial_path(out, participant, "paradigm", "user", 0)  # a symlinked folder, up front
         super().__init__(log)
         self.task, self.config, self.out, self.participant = task, config, Path(out), participant
         self.paradigm, self.pace = paradigm, pace

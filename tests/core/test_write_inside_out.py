@@ -11,7 +11,7 @@ from mpc_koopman.cli import main
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.io import inside
 from mpc_koopman.rollout import trial_path
-from mpc_koopman.session import StudySession
+from mpc_koopman.session import PlaySession, StudySession
 from mpc_koopman.session.models import pilot_model
 from mpc_koopman.study import StudyConfig, run
 from scenarios.lunar_lander import make_task
@@ -107,4 +107,12 @@ def test_the_session_program_refuses_a_symlinked_logs_folder(tmp_path, capsys):
             "pilot", "--expert", "pilot", "--headless", "--frames", "5"]
     assert exit_code(argv) == 2
     assert f"{bad}/P01.log resolves to" in capsys.readouterr().err
+    assert list(elsewhere.iterdir()) == []
+
+
+@pytest.mark.parametrize("parts", [("trials", "play"), ("trials",)])
+def test_play_refuses_a_symlinked_folder_before_flying(tmp_path, parts):
+    bad, elsewhere = link(tmp_path, *parts)
+    CASES.refused(lambda: PlaySession(TASK, StudyConfig(), tmp_path / "o", paradigm="user"),
+                  ArgumentError, "outside the output folder")
     assert list(elsewhere.iterdir()) == []

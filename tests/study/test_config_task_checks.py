@@ -9,7 +9,7 @@ import pytest
 
 from mpc_koopman.cli import load_scenario, main
 from mpc_koopman.core.errors import ArgumentError, DimensionError
-from mpc_koopman.session import StudySession
+from mpc_koopman.session import PlaySession, StudySession
 from mpc_koopman.session.models import pilot_model
 from mpc_koopman.study import StudyConfig, run
 from mpc_koopman.study.sweep import SweepSpec, run_sweep
@@ -91,3 +91,11 @@ def test_session_refuses_before_any_trial(tmp_path, gate):
                                        {"general": model, "expert": model}),
                   ArgumentError, "safe set")
     assert written(tmp_path / "o") == []
+
+
+@pytest.mark.parametrize("gate", STATE_GATES)
+def test_play_refuses_before_any_model_is_learnt(tmp_path, gate):
+    config = StudyConfig(scenario="cartpole", gate=gate)
+    CASES.refused(lambda: PlaySession(CARTPOLE, config, tmp_path / "o"), ArgumentError,
+                  "safe set")
+    assert written(tmp_path) == []  # no cached pilot model either
