@@ -8,15 +8,23 @@ import argparse
 import sys
 
 from mpc_koopman.cli.options import add_scenario_option, integer, out_folder
+from mpc_koopman.cli.unique import check_unique
+from mpc_koopman.core.errors import ArgumentError
 
 
 def horizon_list(text):
     """argparse ``type``: comma-separated horizons, each an integer in [1, 1000]."""
     one = integer(1, 1000)
+    texts = text.split(",")
     try:
-        return [one(h) for h in text.split(",")]
+        horizons = [one(h) for h in texts]
     except argparse.ArgumentTypeError as exc:
         raise argparse.ArgumentTypeError(f"{exc} (comma-separated horizons)") from None
+    try:  # (a horizon twice: its rows twice)
+        check_unique(texts, "horizons", key=one)
+    except ArgumentError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return horizons
 
 
 def register(sub):
@@ -52,11 +60,11 @@ def compare(args):
     import solvers
     from mpc_koopman.benchmarks.solver_compare import compare as compare_solvers
     from mpc_koopman.cli import load_scenario
-    from mpc_koopman.core.errors import ArgumentError
 
     names = solvers.available()
     if args.solvers is not None:
         wanted = args.solvers.split(",")
+        check_unique(wanted, "--solvers")
         unknown = sorted(set(wanted) - set(names))
         if unknown:
             raise ArgumentError(f"--solvers: unknown back ends {unknown}; installed: "

@@ -14,7 +14,9 @@ from mpc_koopman.cli.options import (
     real,
 )
 from mpc_koopman.cli.study import MAX_PEOPLE, MAX_TRIALS, executor_for
+from mpc_koopman.cli.unique import check_unique
 from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.shared.gates import get as get_gate
 
 HELP = """\
 Run the study at every point of a grid of pilot deficits (trait values fixed for every
@@ -39,11 +41,16 @@ def grid_axis(text):
         raise argparse.ArgumentTypeError(
             f"expected TRAIT=V1,V2,... with a trait of {sorted(known)}, got {text!r}")
     parse = int if name in ("delay", "observed") else float
+    texts = values.split(",")
     try:
-        parsed = [parse(v) for v in values.split(",")]
+        parsed = [parse(v) for v in texts]
     except ValueError:
         kind = "integers" if parse is int else "numbers"
         raise argparse.ArgumentTypeError(f"{name}: expected {kind}, got {values!r}") from None
+    try:  # (0 and -0.0 are one value: the same cells twice)
+        check_unique(texts, name, key=parse)
+    except ArgumentError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
     return name, parsed
 
 
@@ -98,6 +105,11 @@ def spec_from(args):
     grid = dict(args.grid)
     if len(grid) != len(args.grid):
         raise ArgumentError("--grid: each trait at most once")
+    # gate names are read case-insensitively (core.registry): two gates are the same when
+    # their canonical specs are (HALF-PLANE is half-plane, a default parameter spelt out too)
+    check_unique(args.gate, "--gate", key=lambda spec: getattr(get_gate(spec), "spec", spec))
+    check_unique(args.controller, "--controller")
+    check_unique(args.population, "--population")
     populations = args.population or [DEFAULTS.population]
     if len(populations) > 1:
         grid["population"] = populations

@@ -62,7 +62,12 @@ def as_array(
         Required shape; ``None`` entries match any length.
     finite : bool
         Reject NaN and inf.
+
+    A complex array or number is refused (numpy would drop the imaginary part with only a
+    ``ComplexWarning``), as is anything else numpy cannot read as floats.
     """
+    if isinstance(value, (np.ndarray, np.complexfloating)) and value.dtype.kind == "c":
+        raise ArgumentError(f"{name} must be real, got complex values ({value.dtype})")
     try:
         arr = np.asarray(value, dtype=float)
     except OverflowError as exc:  # a Python int beyond the float range

@@ -246,7 +246,7 @@ class CartPole(EpisodeEnv):
         """
         if not self._running:
             self._refuse_step()
-        if type(action) is np.ndarray and action.shape == (1,):
+        if type(action) is np.ndarray and action.shape == (1,) and action.dtype.kind == "f":
             u = float(action[0])
             if not math.isfinite(u):
                 as_array(action, "action", shape=(1,))   # raises, naming the bad entry

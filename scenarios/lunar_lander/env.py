@@ -322,7 +322,7 @@ class LunarLander(EpisodeEnv):
         DimensionError
             ``action`` is not of shape (2,).
         ArgumentError
-            ``action`` holds NaN or inf.
+            ``action`` holds NaN or inf, or is complex (refused, not cast to its real part).
         EpisodeEnded
             The episode has ended (a :class:`~gymnasium.error.ResetNeeded`); Gymnasium
             leaves a step after the end undefined.
@@ -331,7 +331,7 @@ class LunarLander(EpisodeEnv):
         """
         if not self._running:
             self._refuse_step()
-        if type(action) is np.ndarray and action.shape == (2,):
+        if type(action) is np.ndarray and action.shape == (2,) and action.dtype.kind == "f":
             u_main, u_rot = action.tolist()
             if not (math.isfinite(u_main) and math.isfinite(u_rot)):
                 as_array(action, "action", shape=(2,))   # raises, naming the bad entry
