@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from mpc_koopman.core.errors import ArgumentError, ModelFileError
-from mpc_koopman.core.io import StrPath, read_json_object, write_text_atomic
+from mpc_koopman.core.io import StrPath, inside, read_json_object, write_text_atomic
 from mpc_koopman.core.task import Task
 from mpc_koopman.pilots import Traits
 from mpc_koopman.study.analysis import MEASURES, trial_rows, write_csv
@@ -245,11 +245,14 @@ def run_sweep(spec: SweepSpec, task: Task, out: StrPath, executor: Executor | No
     one's per-participant means, in the canonical order. ``executor``: a
     ``concurrent.futures`` executor (processes, a Dask client's) or None (this process)."""
     out = Path(out)
+    todo = cells(spec)
+    args = [(task, cell_config(spec, c), inside(out, "cells", f"{i:03d}"))
+            for i, c in enumerate(todo)]
+    for _, config, _ in args:  # every cell's options against the task, before any is flown
+        config.check_task(task)
     out.mkdir(parents=True, exist_ok=True)
     _check_same_sweep(out / "sweep.json", spec)
     write_text_atomic(out / "sweep.json", json.dumps(spec.to_dict(), indent=1))
-    todo = cells(spec)
-    args = [(task, cell_config(spec, c), out / "cells" / f"{i:03d}") for i, c in enumerate(todo)]
     bar = None
     if progress:
         from tqdm import tqdm
