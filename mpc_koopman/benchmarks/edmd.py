@@ -69,7 +69,7 @@ def _measure(fn: Callable[[], object], repeats: int) -> tuple[float, int]:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     """``bench edmd``: EDMD's fit time and peak memory against the floor (one lstsq on every
     lifted pair), for the linear and the cubic basis; ``args.quick`` makes it smaller."""
-    n = 100_000 if args.quick else 1_000_000
+    n = 50_000 if args.quick else 1_000_000
     episodes = make_data(n, n // 1000)
     repeats = 1 if args.quick else 3
     rows: list[dict[str, Any]] = []

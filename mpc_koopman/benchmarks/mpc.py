@@ -146,7 +146,7 @@ def bounded_case(task, names, quick=False):
         box = (goal + as_vector(spec["lower"], "lower", len(goal)),
                goal + as_vector(spec["upper"], "upper", len(goal)))
     model = pilot_model(task, seed=0)
-    n_states, steps, rounds = (6, 2, 1) if quick else (60, 5, 3)
+    n_states, steps, rounds = (3, 2, 1) if quick else (60, 5, 3)
     direct = [n for n in names if not n.startswith("qpsolvers:")]
     wrapped = [n for n in names if n.startswith("qpsolvers:")]
     res = bounded_times(model, box, goal, spec["Q"], spec["R"], direct, n_states, steps,

@@ -93,7 +93,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     """``bench study`` on ``args.task`` (see the module docstring); the loops' costs per step
     and the whole studies' wall times, each against the raw step."""
     task = args.task
-    people = make_population(0).individuals[: 4 if args.quick else 16]
+    people = make_population(0).individuals[: 2 if args.quick else 16]
     rounds = {"user": 4, "lqr": 4, "mpc": 2} if not args.quick else dict.fromkeys(LOOPS, 1)
     env = task.make_env()
     steady = np.array(task.extra.get("steady_input", HOVER), dtype=float)
