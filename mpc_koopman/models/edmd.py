@@ -39,7 +39,9 @@ from mpc_koopman.models.basis import Basis
 from mpc_koopman.models.basis import get as get_basis
 from mpc_koopman.models.linear import LinearModel
 
-__all__ = ["EDMD", "KoopmanModel", "Episodes", "check_episodes", "episodes_digest"]
+__all__ = [
+    "EDMD", "KoopmanModel", "Episodes", "check_episodes", "episodes_digest", "MAX_RIDGE"
+]
 
 #: Rows lifted at a time: 4096 rows of 165 features is 5 MB.
 CHUNK_ROWS = 4096
@@ -50,6 +52,9 @@ FIT_SAMPLE_ROWS = 20000
 #: matrices of the linear basis cannot overflow; physical data in SI units are many orders
 #: below it. Richer bases are checked on their lifted features and sums as they are formed.
 DATA_LIMIT = 1e100
+#: Largest ridge weight: far above any Gram matrix's entries here (sums of squared data), so
+#: the model is already zero to double precision; larger weights only overflow on the way.
+MAX_RIDGE = 1e12
 
 #: Episodes as the estimators take them: (X (T+1, nx), U (T, nu)) pairs.
 Episodes = Iterable[tuple[ArrayLike, ArrayLike]]
@@ -230,8 +235,8 @@ class EDMD:
     basis : Basis or str
         Lifting functions (an instance or a spec such as ``"poly:degree=2"``).
     ridge : float
-        Tikhonov weight (>= 0, finite) added to G. 0 gives the plain least-squares solution;
-        when the data are rank deficient it is the minimum-norm one and a
+        Tikhonov weight, in [0, ``MAX_RIDGE``], added to G. 0 gives the plain least-squares
+        solution; when the data are rank deficient it is the minimum-norm one and a
         :class:`~mpc_koopman.core.errors.RankDeficiencyWarning` is issued.
     dt : float
         Seconds per step of the data (> 0, finite); carried into the linear model.
@@ -281,7 +286,7 @@ class EDMD:
 
     def _basis(self) -> Basis:
         """Check the parameters; return the basis (built from its spec if a string)."""
-        check_scalar(self.ridge, "ridge", low=0.0)
+        check_scalar(self.ridge, "ridge", low=0.0, high=MAX_RIDGE)
         check_scalar(self.dt, "dt", low=0.0, low_inclusive=False)
         check_scalar(self.rcond, "rcond", low=0.0, high=1.0)
         check_scalar(self.forgetting, "forgetting", low=0.0, high=1.0, low_inclusive=False)

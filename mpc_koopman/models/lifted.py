@@ -24,7 +24,7 @@ from mpc_koopman.core.io import StrPath
 from mpc_koopman.core.validation import check_scalar
 from mpc_koopman.models.basis import Basis
 from mpc_koopman.models.basis import get as get_basis
-from mpc_koopman.models.edmd import Episodes, check_episodes, episodes_digest
+from mpc_koopman.models.edmd import MAX_RIDGE, Episodes, check_episodes, episodes_digest
 from mpc_koopman.models.linear import LinearModel
 
 __all__ = ["LiftedModel", "fit_lifted"]
@@ -106,7 +106,7 @@ def fit_lifted(
     for bad episodes, ArgumentError for a bad basis or ridge.
     """
     pairs, nx, nu = check_episodes(episodes)
-    ridge = float(check_scalar(ridge, "ridge", low=0.0))
+    ridge = float(check_scalar(ridge, "ridge", low=0.0, high=MAX_RIDGE))
     psi = get_basis(basis) if isinstance(basis, str) else basis
     X_all = np.concatenate([X for X, _ in pairs])
     psi.fit(X_all)

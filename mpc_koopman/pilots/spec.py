@@ -43,9 +43,16 @@ from typing import Any
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.io import read_document
 from mpc_koopman.core.validation import check_scalar
-from mpc_koopman.pilots.traits import MAX_DELAY_S, Traits, check_trait
+from mpc_koopman.pilots.traits import (
+    MAX_DELAY_S,
+    TRAIT_BOUNDS,
+    Traits,
+    check_reach,
+    check_trait,
+)
 
 __all__ = ["PopulationSpec", "population_spec", "population_names", "trait_support",
+           "check_least_able",
            "RANGE_KEYS", "JITTER", "JITTER_Z", "MAX_LOG_SIGMA", "MAX_FILE_BYTES"]
 
 #: The largest population file read (bytes): the package's are a few hundred bytes, and a
@@ -177,13 +184,14 @@ def _spec(data: dict[str, Any], path: Path) -> PopulationSpec:
     for key, value in (("name", name), ("description", description)):
         if not isinstance(value, str):
             raise ArgumentError(f"{key} must be a string, got {value!r}")
-    dead_zone = float(check_scalar(data.get("dead_zone", 0.05), "dead_zone", low=0.0, high=1.0,
-                                   ))
+    dead_zone = float(check_scalar(data.get("dead_zone", 0.05), "dead_zone", low=0.0,
+                                   high=TRAIT_BOUNDS["dead_zone"][1]))
     spec = PopulationSpec(name, description, dead_zone=dead_zone, jitter=jitter,
                           source=str(path), **tables)
     for key in ("novice", "skilled", "expert"):  # every end of the line a valid person
         _person(getattr(spec, key), dead_zone, key)
-    for trait, (low, high, keys) in trait_support(spec).items():  # and every person between
+    support = trait_support(spec)
+    for trait, (low, high, keys) in support.items():  # and every person between
         for value in (low, high):
             try:
                 if trait == "delay_s":
@@ -192,7 +200,28 @@ def _spec(data: dict[str, Any], path: Path) -> PopulationSpec:
                     check_trait(trait, value)
             except ArgumentError as exc:
                 raise ArgumentError(f"{keys}: a person can be drawn with {exc}") from None
+    check_least_able(spec)
     return spec
+
+
+def check_least_able(spec: PopulationSpec, fixed: dict[str, Any] | None = None) -> None:
+    """Refuse a population (with the trait values ``fixed`` for everyone, a sweep's grid
+    point) in which a person can be drawn who never acts (:func:`check_reach`): the lowest
+    gain of its support, with its least noise and corruption, against its dead zone."""
+    fixed = fixed or {}
+    support = trait_support(spec)
+
+    def least(trait: str) -> float:
+        return float(fixed.get(trait, support[trait][0]))
+
+    try:
+        check_reach(least("gain"), float(fixed.get("dead_zone", spec.dead_zone)),
+                    least("noise") + least("corrupt"))
+    except ArgumentError as exc:
+        where = f"{spec.source or spec.name}: " + (
+            f"with {', '.join(f'{k}={v:g}' for k, v in sorted(fixed.items()))}, " if fixed
+            else f"{support['gain'][2]}, noise and corrupt: ")
+        raise ArgumentError(f"{where}a person can be drawn with {exc}") from None
 
 
 def trait_support(spec: PopulationSpec) -> dict[str, tuple[float, float, str]]:

@@ -17,26 +17,29 @@ PAPER_SPEED = 0.2  # simulated seconds per wall-clock second (0.02 s steps at 10
 #: beyond any person's, and what keeps the pilot's history of seen states small.
 MAX_DELAY_S = 10.0
 
-#: Each trait's bounds ``(low, high)``; ``low`` is exclusive for the traits of
-#: :data:`POSITIVE` and ``high`` for ``dead_zone``. The upper bounds are far beyond any
-#: person's and bound the work a trait causes: ``delay`` (steps) sizes the history of seen
-#: states, ``burst_length`` (steps) the geometric draw; the scales are input units.
+#: Each trait's bounds ``(low, high)``, inclusive; ``low`` is exclusive for the traits of
+#: :data:`POSITIVE`. The upper bounds are far beyond any person's and bound the work a trait
+#: causes: ``delay`` (steps) sizes the history of seen states, ``burst_length`` (steps) the
+#: geometric draw; the scales are input units. The bounds on the stick's reach (``gain`` and
+#: ``saturation`` at least a thousandth of its travel, ``dead_zone`` at most 99 % of it) keep
+#: out the pilot that never moves an actuator: its data hold no input, and no model learnt from
+#: them can be controlled (the study would stop only after flying).
 TRAIT_BOUNDS: dict[str, tuple[float, float]] = {
     "delay": (0, 1000),
     "noise": (0.0, 100.0),
     "sticky": (0.0, 1.0),
     "burst_rate": (0.0, 1.0),
     "burst_length": (1.0, 1e4),
-    "gain": (0.0, 100.0),
-    "dead_zone": (0.0, 1.0),
-    "saturation": (0.0, 100.0),
+    "gain": (1e-3, 100.0),
+    "dead_zone": (0.0, 0.99),
+    "saturation": (1e-3, 100.0),
     "learning_trials": (0.0, 1e6),
     "plateau": (0.0, 1.0),
     "corrupt": (0.0, 1.0),
 }
 
 #: The traits that must be > their lower bound (not only >=).
-POSITIVE = ("gain", "saturation", "learning_trials")
+POSITIVE = ("learning_trials",)
 
 
 def check_trait(name: str, value: object, where: str = "") -> None:
@@ -46,8 +49,18 @@ def check_trait(name: str, value: object, where: str = "") -> None:
     label = f"{where}{name}"
     check_scalar(value, label, low=low, high=high, low_inclusive=name not in POSITIVE,
                  integer=name == "delay")
-    if name == "dead_zone" and value == high:
-        raise ArgumentError(f"`{label} == {value}`, must be < {high:g}")
+
+
+def check_reach(gain: float, dead_zone: float, randomness: float = 0.0, where: str = "") -> None:
+    """Refuse a pilot that never acts: one whose fullest deflection (``gain`` times the input
+    box's edge, 1) stays inside its stick's ``dead_zone``, with no noise or corruption
+    (``randomness`` > 0) to move it out. Its data hold no input, and no model learnt from
+    them can be controlled."""
+    if gain <= dead_zone and randomness == 0.0:
+        raise ArgumentError(
+            f"{where}gain {gain:g} <= dead_zone {dead_zone:g}: the pilot's fullest deflection "
+            "never leaves its stick's dead zone, so it never acts (and no model can be "
+            "learnt from its data)")
 
 
 def delay_steps(delay_s: float, dt: float = PAPER_DT, speed: float = PAPER_SPEED) -> int:
@@ -92,11 +105,11 @@ class Traits:
     burst_length : float
         Mean burst length (steps), >= 1.
     gain : float
-        Scale on the base policy's input, > 0.
+        Scale on the base policy's input, >= 1e-3.
     dead_zone : float
-        Stick dead zone (input units), in [0, 1).
+        Stick dead zone (input units), in [0, 0.99].
     saturation : float
-        Largest |u_i| the participant produces (input units), > 0.
+        Largest |u_i| the participant produces (input units), >= 1e-3.
     learning_trials : float
         Time constant of the skill curve (trials), > 0.
     plateau : float
@@ -121,6 +134,7 @@ class Traits:
     def __post_init__(self) -> None:
         for f in fields(self):
             check_trait(f.name, getattr(self, f.name))
+        check_reach(self.gain, self.dead_zone, self.noise + self.corrupt)
 
     def residual(self, trial_index: int) -> float:
         """r(n): the fraction of the initial deficit left before trial ``trial_index``."""

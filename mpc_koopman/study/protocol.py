@@ -25,7 +25,9 @@ from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.task import Task
 from mpc_koopman.core.validation import check_scalar
 from mpc_koopman.models.basis import get as get_basis
+from mpc_koopman.models.edmd import MAX_RIDGE
 from mpc_koopman.pilots import Traits, fix_traits, population_spec
+from mpc_koopman.pilots.spec import check_least_able
 from mpc_koopman.rollout import PARADIGMS
 from mpc_koopman.shared.gates import HalfPlane
 from mpc_koopman.shared.gates import get as get_gate
@@ -154,7 +156,7 @@ class StudyConfig:
             check_scalar(getattr(self, name), name, low=1, high=MAX_COUNT, integer=True)
         check_horizon(self.horizon)
         check_scalar(self.seed, "seed", low=0, high=2**63 - 1, integer=True)
-        check_scalar(self.ridge, "ridge", low=0.0)
+        check_scalar(self.ridge, "ridge", low=0.0, high=MAX_RIDGE)
         check_scalar(self.forgetting, "forgetting", low=0.0, high=1.0, low_inclusive=False)
         for name in ("actuator_aware", "online"):
             if not isinstance(getattr(self, name), bool):
@@ -180,10 +182,11 @@ class StudyConfig:
         # Fail before any trial is flown, not when the first shared-control block starts.
         get_gate(self.gate)
         get_basis(self.basis)
-        population_spec(self.population)
+        spec = population_spec(self.population)
         if not isinstance(self.traits, dict):
             raise ArgumentError(f"traits must be a dict, got {self.traits!r}")
         fix_traits(Traits(), self.traits)
+        check_least_able(spec, self.traits)
         require_solver(self.solver)  # checked with the LQR too: a typo is a typo
 
     def check_task(self, task: Task) -> None:
