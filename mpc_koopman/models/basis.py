@@ -11,7 +11,14 @@ spec               basis                                       features
 ``linear``         :class:`Linear` (the paper's [1, z])         1 + d
 ``poly:degree=3``  :class:`Polynomial` (all monomials <= deg)   C(d + deg, deg)
 ``rbf:n_centers=20,kind=gauss``  :class:`RBF` ([1, z, phi_j])   1 + d + n_centers
+``trig:angles=2,degree=3``  :class:`Trig` ([1, z, monomials of    C(d + 1 + deg, deg) + d
+                   the other coordinates, sin and cos of the     - (d - a) - 1
+                   angles])
 =================  ==========================================  ===========================
+
+Every basis has a batched analytic Jacobian, :meth:`Basis.jacobian_batch` (n, m, d), one
+vectorised evaluation for a whole horizon of points (what the re-linearised MPC needs at
+every step).
 
 Size limit
 ----------
@@ -43,6 +50,7 @@ __all__ = [
     "Linear",
     "Polynomial",
     "RBF",
+    "Trig",
     "get",
     "names",
     "n_monomials",
@@ -132,7 +140,15 @@ class Basis:
         raise NotImplementedError
 
     def _jacobian(self, z: np.ndarray) -> np.ndarray:
+        return self._jacobian_batch(z[None])[0]
+
+    def _jacobian_batch(self, Z: np.ndarray) -> np.ndarray:
         raise NotImplementedError
+
+    def _lift_and_jacobian(self, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(``_transform(Z)`` (n, m), ``_jacobian_batch(Z)`` (n, m, d)), sharing work where
+        a basis can."""
+        return self._transform(Z), self._jacobian_batch(Z)
 
     def _feature_names(self, names: list[str]) -> list[str]:
         raise NotImplementedError
@@ -166,6 +182,18 @@ class Basis:
         """
         d = self._check_fitted()
         return self._jacobian(as_array(z, "z", shape=(d,)))
+
+    def jacobian_batch(self, Z: ArrayLike) -> np.ndarray:
+        """Analytic Jacobians d psi / d z at the points ``Z`` (n, d) -> (n, m, d), in one
+        vectorised evaluation (row i is ``jacobian(Z[i])``).
+
+        Raises
+        ------
+        NotFittedError, ArgumentError, DimensionError
+            As :meth:`transform`.
+        """
+        d = self._check_fitted()
+        return self._jacobian_batch(as_array(Z, "Z", shape=(None, d)))
 
     def feature_names(self, input_names: Iterable[str] | None = None) -> list[str]:
         """Readable names of the m features, from the names of the d coordinates."""
@@ -206,9 +234,11 @@ class Linear(Basis):
         out[:, 1:] = Z
         return out
 
-    def _jacobian(self, z: np.ndarray) -> np.ndarray:
-        d = len(z)
-        return np.vstack([np.zeros((1, d)), np.eye(d)])
+    def _jacobian_batch(self, Z: np.ndarray) -> np.ndarray:
+        n, d = Z.shape
+        J = np.zeros((n, 1 + d, d))
+        J[:, 1:, :] = np.eye(d)
+        return J
 
     def _feature_names(self, names: list[str]) -> list[str]:
         return ["1", *names]
@@ -257,6 +287,16 @@ class Polynomial(Basis):
                 var.append(combo[-1])
         self.exponents = np.array(exps, dtype=int)
         self._parent, self._var = np.array(parent, dtype=int), np.array(var, dtype=int)
+        # for the Jacobian: the feature of exponents e_j - e_i (m, d) and the factor e_ji
+        # (0 where e_ji = 0, with any index)
+        lowered = np.zeros((len(exps), d), dtype=int)
+        for j, e in enumerate(exps):
+            combo = tuple(i for i in range(d) for _ in range(e[i]))
+            for i in set(combo):
+                rest = list(combo)
+                rest.remove(i)
+                lowered[j, i] = index[tuple(rest)]
+        self._lowered, self._coef = lowered, self.exponents.astype(float)
 
     def _transform(self, Z: np.ndarray) -> np.ndarray:
         out = np.empty((Z.shape[0], len(self.exponents)))
@@ -265,14 +305,14 @@ class Polynomial(Basis):
             np.multiply(out[:, self._parent[j]], Z[:, self._var[j]], out=out[:, j])
         return out
 
-    def _jacobian(self, z: np.ndarray) -> np.ndarray:
-        E = self.exponents
-        J = np.zeros((len(E), len(z)))
-        for i in range(len(z)):
-            Ei = E.copy()
-            Ei[:, i] = np.maximum(Ei[:, i] - 1, 0)
-            J[:, i] = E[:, i] * np.prod(z**Ei, axis=1)
-        return J
+    def _jacobian_batch(self, Z: np.ndarray) -> np.ndarray:
+        return self._lift_and_jacobian(Z)[1]
+
+    def _lift_and_jacobian(self, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # d/dz_i z^e_j = e_ji z^(e_j - e_i), and z^(e_j - e_i) is itself a feature (one
+        # degree lower): the Jacobian is the lift gathered and scaled
+        Psi = self._transform(Z)
+        return Psi, Psi[:, self._lowered] * self._coef
 
     def _feature_names(self, names: list[str]) -> list[str]:
         out = []
@@ -393,16 +433,19 @@ class RBF(Basis):
         out[:, 1 + d :] = self._radial(np.maximum(r2, 0.0))
         return out
 
-    def _jacobian(self, z: np.ndarray) -> np.ndarray:
-        d = len(z)
-        diff = z[None, :] - self._centres()  # (k, d)
-        r2 = (diff**2).sum(1)
+    def _jacobian_batch(self, Z: np.ndarray) -> np.ndarray:
+        n, d = Z.shape
+        diff = Z[:, None, :] - self._centres()[None]  # (n, k, d)
+        r2 = (diff**2).sum(2)
         if self.kind == "gauss":
             scale = -2.0 / self.width**2 * np.exp(-r2 / self.width**2)
         else:  # d/dz (r^2 log r) = (2 log r + 1)(z - c) = (log r^2 + 1)(z - c) -> 0 as r -> 0
             with np.errstate(divide="ignore"):
-                scale = np.where(r2 > 0.0, np.log(r2) + 1.0, 0.0)
-        return np.vstack([np.zeros((1, d)), np.eye(d), scale[:, None] * diff])
+                scale = np.where(r2 > 0.0, np.log(np.where(r2 > 0.0, r2, 1.0)) + 1.0, 0.0)
+        J = np.zeros((n, 1 + d + self.n_centers, d))
+        J[:, 1 : 1 + d, :] = np.eye(d)
+        J[:, 1 + d :, :] = scale[:, :, None] * diff
+        return J
 
     def _feature_names(self, names: list[str]) -> list[str]:
         return ["1", *names, *(f"{self.kind}_{j}" for j in range(self.n_centers))]
@@ -412,6 +455,98 @@ class RBF(Basis):
         if self.kind == "gauss":
             opts["width"] = self.width
         return opts
+
+
+@REGISTRY.register("trig")
+class Trig(Basis):
+    """psi(z) = [1, z, monomials of w of degree 1..``degree``] with w the coordinates of z
+    that are not angles and the sine and cosine of each angle (the linear monomials of the
+    other coordinates are z's own, so left out): observables on the circle for states that
+    run on through full turns (a pendulum's angle), where a polynomial in the angle itself
+    only fits the turns in the data.
+
+    Parameters
+    ----------
+    angles : int or tuple of int
+        Indices (in [0, d)) of the coordinates of z that are angles, radians; distinct.
+    degree : int
+        Highest total degree of the monomials of w, 1 .. ``MAX_FEATURES - 1``.
+    dim : int, optional
+        Dimension d of z, when known (else set by :meth:`fit`).
+    """
+
+    name = "trig"
+
+    def __init__(self, angles: int | tuple[int, ...] = 0, degree: int = 2,
+                 dim: int | None = None) -> None:
+        raw = (angles,) if isinstance(angles, (int, np.integer)) else angles
+        if not isinstance(raw, (tuple, list)) or not raw:
+            raise ArgumentError(f"angles must be an index or a tuple of indices, got {angles!r}")
+        self.angles = tuple(int(check_scalar(a, "angles", low=0, integer=True)) for a in raw)
+        if len(set(self.angles)) != len(self.angles):
+            raise ArgumentError(f"angles must be distinct, got {self.angles}")
+        self.degree = int(check_scalar(degree, "degree", low=1, high=MAX_FEATURES - 1,
+                                       integer=True))
+        super().__init__(dim)
+
+    def _count(self, d: int) -> int:
+        a = len(self.angles)
+        return d + n_monomials(d + a, self.degree) - (d - a)
+
+    def check_dimension(self, d: int) -> int:
+        d = int(check_scalar(d, "d", low=1, integer=True))
+        if max(self.angles) >= d:
+            raise ArgumentError(f"angles {self.angles} must be indices of z's {d} coordinates")
+        return super().check_dimension(d)
+
+    check_dimension.__doc__ = Basis.check_dimension.__doc__
+
+    def _set_dim(self, d: int) -> None:
+        super()._set_dim(d)
+        self._others = np.array([i for i in range(d) if i not in self.angles], dtype=int)
+        self._angle_idx = np.array(self.angles, dtype=int)
+        self._inner = Polynomial(self.degree, dim=d + len(self.angles))
+        # the inner features kept: all but the constant and the other coordinates' own
+        self._keep = np.arange(1 + len(self._others), self._inner.n_features)
+
+    def _lifted_w(self, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(w (n, d + a), sin, cos (n, a) of the angles)."""
+        theta = Z[:, self._angle_idx]
+        s, c = np.sin(theta), np.cos(theta)
+        return np.hstack([Z[:, self._others], s, c]), s, c
+
+    def _transform(self, Z: np.ndarray) -> np.ndarray:
+        W, _, _ = self._lifted_w(Z)
+        inner = self._inner._transform(W)[:, self._keep]
+        return np.hstack([np.ones((len(Z), 1)), Z, inner])
+
+    def _jacobian_batch(self, Z: np.ndarray) -> np.ndarray:
+        return self._lift_and_jacobian(Z)[1]
+
+    def _lift_and_jacobian(self, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n, d = Z.shape
+        a, o = len(self.angles), len(self._others)
+        W, s, c = self._lifted_w(Z)
+        Pw, Jw = self._inner._lift_and_jacobian(W)
+        Jw = Jw[:, self._keep, :]  # (n, k, d + a)
+        J = np.zeros((n, d + 1 + len(self._keep), d))
+        J[:, 1 : 1 + d, :] = np.eye(d)
+        inner = J[:, 1 + d :, :]
+        inner[:, :, self._others] = Jw[:, :, :o]
+        # the chain rule through sin and cos of each angle
+        inner[:, :, self._angle_idx] = (Jw[:, :, o : o + a] * c[:, None, :]
+                                        - Jw[:, :, o + a :] * s[:, None, :])
+        return np.hstack([np.ones((n, 1)), Z, Pw[:, self._keep]]), J
+
+    def _feature_names(self, names: list[str]) -> list[str]:
+        w = ([names[i] for i in self._others] + [f"sin({names[i]})" for i in self.angles]
+             + [f"cos({names[i]})" for i in self.angles])
+        inner = self._inner._feature_names(w)
+        return ["1", *names, *(inner[j] for j in self._keep)]
+
+    def _spec_options(self) -> dict[str, Any]:
+        angles: Any = self.angles[0] if len(self.angles) == 1 else self.angles
+        return {"angles": angles, "degree": self.degree}
 
 
 def get(spec: str, **overrides: Any) -> Basis:

@@ -1,31 +1,47 @@
-"""Re-linearised (time-varying) MPC on a nonlinear Koopman model: the ``"ltv"`` formulation
-of the MPC engine.
+"""Nonlinear MPC on a learned Koopman model by real-time iteration: the ``"ltv"``
+formulation of the MPC engine.
 
-At every call, the learned nonlinear map x+ = f(x, u) (a :class:`~mpc_koopman.KoopmanModel`
-on the joint state, any basis) is linearised along the previous plan, shifted by one step:
-the predicted states x_k under the plan's inputs u_k give A_k, B_k and c_k with
-x_{k+1} ~ A_k x_k + B_k u_k + c_k (exact at the plan, :meth:`KoopmanModel.linearize`). The
-predictions along the horizon are then affine in the inputs, E = Sx e_0 + Su v + w (e, v the
-deviations from the reference and its steady input), and the problem is the condensed QP
-of :class:`~mpc_koopman.control.mpc.condensed.CondensedQP` on those matrices: the input box,
-the optional soft or hard state box and rate limit, the cost
+The learned map x+ = f(x, u) (a :class:`~mpc_koopman.KoopmanModel` on the joint state, any
+basis) is linearised at N points (xb_k, ub_k), k = 0..N-1, all at once: one batched lift
+and one batched analytic Jacobian of the basis (:meth:`Basis.jacobian_batch`) give
 
-    sum_k (x_k - x_ref)' Q (x_k - x_ref) + (u_k - u_ss)' R (u_k - u_ss),  k = 1..N
+    x_{k+1} ~ f(xb_k, ub_k) + A_k (x_k - xb_k) + B_k (u_k - ub_k)
 
-(the last state's weight ``terminal``, Q by default). The matrices change every call, so
-the one back end of the controller is set up again with them each call (the vectors alone
-change between calls of the fixed-matrix forms); it is warm-started from the shifted plan
-where it takes a primal guess. The first plan (and the one after a fallback) is the steady
-input held. A plan along which the model diverges (a prediction that leaves the float
+(multiple shooting: the points need not lie on one trajectory; their gaps enter the
+offsets). The points are the previous solution's predicted states and inputs shifted by one
+step, with xb_0 the measured state (the first call, and the one after a fallback, roll the
+model out under the steady input). The stacked predictions E = Sx e_0 + Su v + w (e, v the
+deviations from the reference and its steady input) come from one triangular solve of the
+block-bidiagonal recursion, no loop over the stages, and the problem is the condensed QP of
+:class:`~mpc_koopman.control.mpc.condensed.CondensedQP` on those matrices (the input box, the
+optional soft or hard state box and rate limit), with the cost
+
+    sum_k e_k' Q_k e_k + 2 l_k' e_k + v_k' R v_k,  k = 1..N
+
+where Q_k is Q (the terminal weight at k = N) and, with an :class:`ObservableCost`, the
+Gauss-Newton model of its weighted observables r(x) = g(x) - g(x_ref) at the predicted
+states: Q_k += G_k' W G_k, l_k = G_k' W h_k (G_k the observables' Jacobian, h_k their
+linearised value at x_ref). A cost on observables such as 1 - cos(theta) or an energy is what
+lets the controller pump energy far from the goal.
+
+One QP per sample is the real-time iteration (sequential convex programming with one QP a
+step); ``iterations`` > 1 re-linearises at the new solution and solves again, which iterated
+to convergence is the full SQP (Gauss-Newton) solution of the nonlinear problem. The matrices
+change every QP, so the back end is set up again with them (the vectors alone change between
+calls of the fixed-matrix forms); it is warm-started from the shifted plan where it takes a
+primal guess. A plan along which the model diverges (a prediction that leaves the float
 range, matrices that overflow) is status ``NON_FINITE`` and the engine's fallback.
 """
 
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 import scipy.sparse as sp
 
 import solvers
@@ -38,73 +54,155 @@ from mpc_koopman.control.mpc.engine import (
     make_backend,
 )
 from mpc_koopman.control.mpc.formulation import (
+    MAX_QP_BYTES,
     MPCProblem,
     check_horizon,
     check_size,
     formulation_class,
 )
-from mpc_koopman.core.errors import ArgumentError, NumericalError
-from mpc_koopman.core.validation import (
-    as_array,
-    check_symmetric_psd,
-)
+from mpc_koopman.core.errors import ArgumentError, DimensionError, NumericalError
+from mpc_koopman.core.validation import as_array, check_scalar, check_symmetric_psd
 from solvers import Status
 
-__all__ = ["RelinearizedMPC", "TimeVaryingQP", "plan_matrices"]
+__all__ = ["RelinearizedMPC", "TimeVaryingQP", "ObservableCost", "Predictor", "plan_matrices"]
+
+#: Largest number of QPs one call solves (``iterations``).
+MAX_ITERATIONS = 100
 
 
-def plan_matrices(model: Any, x: np.ndarray, plan: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The predictions of ``model`` (a KoopmanModel) from ``x`` (nx,) linearised along the
-    inputs ``plan`` (N, nu): Sx (N*nx, nx), Su (N*nx, N*nu), d (N*nx,) with the states
-    x_1..x_N ~ Sx x + Su U + d (U the plan's inputs stacked; exact at the plan).
+@dataclass(frozen=True, eq=False)
+class ObservableCost:
+    """A cost on observables of the state: sum_k r_k' W r_k with r_k = g(x_k) - g(x_ref)
+    (``terminal`` the weight of the last state), added to the MPC's state cost.
 
-    Raises
-    ------
-    NumericalError
-        A prediction along the plan leaves the float range.
+    Attributes
+    ----------
+    features : callable
+        g: states X (n, nx) -> observables (n, ng), vectorised.
+    jacobian : callable
+        dg/dx: states X (n, nx) -> (n, ng, nx), analytic.
+    weight : ndarray, (ng, ng)
+        Symmetric positive semidefinite W.
+    terminal : ndarray, (ng, ng)
+        Weight of the last predicted state's observables (default ``weight``).
+    names : tuple of str
+        Readable names of the ng observables.
     """
-    nx, (N, nu) = model.nx, plan.shape
-    Sx, Su, d = np.zeros((N, nx, nx)), np.zeros((N, nx, N, nu)), np.zeros((N, nx))
-    Phi, G, off, xk = np.eye(nx), np.zeros((nx, N, nu)), np.zeros(nx), x
-    K, jacobian, transform = model.K_state, model.basis.jacobian, model.basis.transform
-    Kx = K.T
-    with np.errstate(over="ignore", invalid="ignore"):
-        for k in range(N):
-            # KoopmanModel.linearize at (xk, u_k), its arithmetic without the LinearModel it
-            # builds, and the prediction reused for the next state (KoopmanModel.predict's
-            # arithmetic, without its checks of shapes: the checks cost more than it)
-            z = np.concatenate([xk, plan[k]])
-            J = Kx @ jacobian(z)
-            A, B = J[:, :nx], J[:, nx:]
-            x_next = (transform(z[None]) @ K)[0]
-            if not np.isfinite(x_next).all():
-                raise NumericalError(f"the model's prediction along the plan leaves the float "
-                                     f"range at step {k + 1}")
-            Phi, G = A @ Phi, np.einsum("ij,jkl->ikl", A, G)
-            off = A @ off + (x_next - A @ xk - B @ plan[k])
-            G[:, k, :] += B
-            Sx[k], Su[k], d[k] = Phi, G, off
-            xk = x_next
-    return Sx.reshape(N * nx, nx), Su.reshape(N * nx, N * nu), d.ravel()
+
+    features: Callable[[np.ndarray], np.ndarray]
+    jacobian: Callable[[np.ndarray], np.ndarray]
+    weight: np.ndarray
+    terminal: np.ndarray | None = None
+    names: tuple[str, ...] = ()
+
+    def checked(self, nx: int) -> ObservableCost:
+        """This cost with its weights checked and made (ng, ng) matrices, its callables
+        checked on one state of nx zeros.
+
+        Raises
+        ------
+        TypeError, DimensionError, ArgumentError
+            Callables that are not, or give other shapes; weights not symmetric PSD.
+        """
+        if not (callable(self.features) and callable(self.jacobian)):
+            raise TypeError("ObservableCost: features and jacobian must be callables")
+        g = np.asarray(self.features(np.zeros((1, nx))), dtype=float)
+        if g.ndim != 2 or g.shape[0] != 1:
+            raise DimensionError(f"ObservableCost.features must give (n, ng), got {g.shape}")
+        ng = g.shape[1]
+        J = np.asarray(self.jacobian(np.zeros((1, nx))), dtype=float)
+        if J.shape != (1, ng, nx):
+            raise DimensionError(f"ObservableCost.jacobian must give (n, {ng}, {nx}), got "
+                                 f"{J.shape}")
+
+        def matrix(W: Any, name: str) -> np.ndarray:
+            W = np.asarray(W, dtype=float)
+            W = np.diag(W) if W.ndim == 1 else W
+            return check_symmetric_psd(as_array(W, name, shape=(ng, ng)), name)
+
+        W = matrix(self.weight, "weight")
+        P = W if self.terminal is None else matrix(self.terminal, "terminal")
+        return ObservableCost(self.features, self.jacobian, W, P, tuple(self.names))
+
+
+class Predictor:
+    """The learned map of ``model`` (a KoopmanModel) and its Jacobians, batched: one lift
+    and one basis Jacobian for many points, without the per-call checks of
+    :meth:`KoopmanModel.predict` (the points come from the MPC, already checked)."""
+
+    def __init__(self, model: Any) -> None:
+        self.model, self.nx, self.nu = model, model.nx, model.nu
+        self.basis, self.Kx = model.basis, np.ascontiguousarray(model.K_state)
+        self.KxT = np.ascontiguousarray(self.Kx.T)
+        self.basis.n_features  # (NotFittedError now rather than per call)
+
+    def step(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """x+ (n, nx) of the states X (n, nx) under the inputs U (n, nu)."""
+        out: np.ndarray = self.basis._transform(np.hstack([X, U])) @ self.Kx
+        return out
+
+    def linearize(self, X: np.ndarray, U: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(f (n, nx), A (n, nx, nx), B (n, nx, nu)) of the map at the points (X, U)."""
+        Psi, Jb = self.basis._lift_and_jacobian(np.hstack([X, U]))
+        f = Psi @ self.Kx
+        J = np.matmul(self.KxT, Jb)  # (n, nx, d)
+        return f, J[:, :, : self.nx], J[:, :, self.nx :]
+
+    def rollout(self, x: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """States (N+1, nx) from x (nx,) under U (N, nu); raises NumericalError when a
+        prediction leaves the float range."""
+        X = np.empty((len(U) + 1, self.nx))
+        X[0] = x
+        with np.errstate(over="ignore", invalid="ignore"):
+            for k in range(len(U)):
+                X[k + 1] = self.step(X[k : k + 1], U[k : k + 1])[0]
+                if not np.isfinite(X[k + 1]).all():
+                    raise NumericalError(f"the model's prediction along the plan leaves the "
+                                         f"float range at step {k + 1}")
+        return X
+
+
+def plan_matrices(A: np.ndarray, B: np.ndarray, d: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The predictions of e_{k+1} = A_k e_k + B_k v_k + d_k, k = 0..N-1 (A (N, nx, nx),
+    B (N, nx, nu), d (N, nx)): Sx (N*nx, nx), Su (N*nx, N*nu), w (N*nx,) with the stacked
+    e_1..e_N = Sx e_0 + Su v + w, from one unit lower-triangular solve of the stacked
+    recursion (I - S) E = blockdiag(B) v + d + [A_0 e_0; 0] (S: the A_k, k >= 1, on the
+    block sub-diagonal)."""
+    N, nx, nu = B.shape
+    L = np.zeros((N, nx, N, nx))
+    k = np.arange(N)
+    L[k, :, k, :] = np.eye(nx)
+    L[k[1:], :, k[1:] - 1, :] = -A[1:]
+    rhs = np.zeros((N, nx, N * nu + nx + 1))
+    rhs[:, :, : N * nu].reshape(N, nx, N, nu)[k, :, k, :] = B
+    rhs[0, :, N * nu : N * nu + nx] = A[0]
+    rhs[:, :, -1] = d
+    S = scipy.linalg.solve_triangular(L.reshape(N * nx, N * nx), rhs.reshape(N * nx, -1),
+                                      lower=True, unit_diagonal=True, check_finite=False)
+    return S[:, N * nu : N * nu + nx], S[:, : N * nu], S[:, -1]
 
 
 class TimeVaryingQP(CondensedQP):
     """The condensed QP of ``problem`` with the predictions of ``model`` (a KoopmanModel)
-    relinearised along the shifted plan at every :meth:`solve` (module docstring), on
-    ``backend``, set up again per solve; ``problem.A``, ``B``, ``c`` are not used (the sizes,
+    relinearised at every :meth:`solve` along the shifted plan (module docstring), on
+    ``backend``, set up again per QP; ``problem.A``, ``B``, ``c`` are not used (the sizes,
     weights, boxes and limits are). With ``shortcut`` the unconstrained optimum of the
-    linearised QP is taken when it meets every constraint."""
+    linearised QP is taken when it meets every constraint; ``cost`` an optional checked
+    :class:`ObservableCost`; ``iterations`` QPs per call (1: the real-time iteration)."""
 
     name = "ltv"
     kind = "time-varying"
-    _plan: np.ndarray | None  # the inputs (N, nu) the next call is relinearised along
+    _traj: tuple[np.ndarray, np.ndarray] | None  # the last plan: states (N+1, nx), inputs
     _x: Any  # the state of the last update (nx,)
 
     def __init__(self, problem: MPCProblem, backend: solvers.base.QPBackend, model: Any,
-                 shortcut: bool = False) -> None:
+                 shortcut: bool = False, cost: ObservableCost | None = None,
+                 iterations: int = 1) -> None:
         p = problem
         self.problem, self.backend, self.shortcut, self.model = p, backend, bool(shortcut), model
+        self.predictor, self.cost, self.iterations = Predictor(model), cost, int(iterations)
         self.nx, self.nu = p.B.shape
         self.N, self.idx = p.N, p.bounded
         self.x_min, self.x_max = p.x_min[self.idx], p.x_max[self.idx]
@@ -114,33 +212,68 @@ class TimeVaryingQP(CondensedQP):
                                                   - sp.eye(p.N * self.nu, k=-self.nu,
                                                            format="csc"))
         self._soft = None
-        self.z = self.e0 = self._plan = self._x = None
+        self.laws = None  # (the fixed-matrix form's active-set laws: none here)
+        # the stage weights Q, .., Q, P (N, nx, nx) and the inputs' blocks' indices
+        self._Qs = np.stack([p.Q] * (p.N - 1) + [p.P])
+        self._t = np.arange(p.N)
+        self.z = self.e0 = self._traj = self._x = None
+        self.sqp_steps = 0
         self._rate: tuple[Any, Any] = (None, None)
 
     # ---- the protocol --------------------------------------------------------------------
     def set_reference(self, x_ref: np.ndarray, u_ss: np.ndarray) -> None:
         self.x_ref, self.u_ss = x_ref, u_ss
+        self._g_ref = None if self.cost is None else self.cost.features(x_ref[None])[0]
         self.forget()
 
     def update(self, x: np.ndarray, u_prev: Any = None, rate0: Any = None) -> None:
         self._x, self._rate = x, (u_prev, rate0)
 
     def solve(self) -> tuple[Status, int]:
+        N, x = self.N, self._x
+        self.z, self.sqp_steps = None, 0
+        try:
+            if self._traj is None:  # the steady input held, the model rolled out
+                U = np.tile(self.u_ss, (N, 1))
+                X = self.predictor.rollout(x, U)[:N]
+            else:  # the last plan shifted by one step, from the measured state
+                Xp, Up = self._traj
+                X = np.vstack([x[None], Xp[2:]])
+                U = np.vstack([Up[1:], Up[-1:]])
+        except NumericalError:
+            return Status.NON_FINITE, 0
+        total = 0
+        for _ in range(self.iterations):
+            status, its = self._qp(X, U)
+            total += max(its, 0)
+            self.sqp_steps += 1
+            if not status.ok:
+                return status, total
+            Xn, Un = self._traj  # type: ignore[misc]
+            step = float(np.abs(Un - U).max())
+            X, U = Xn[:N], Un
+            if step <= 1e-12:
+                break
+        return status, total
+
+    def _qp(self, Xb: np.ndarray, Ub: np.ndarray) -> tuple[Status, int]:
+        """One QP of the problem linearised at the points (Xb (N, nx), Ub (N, nu)); keeps
+        the solution's plan as the next points."""
         N, nu = self.N, self.nu
         x, x_ref, u_ss = self._x, self.x_ref, self.u_ss
-        if self._plan is None:  # the steady input held, or the last plan shifted
-            plan = np.tile(u_ss, (N, 1))
-        else:
-            plan = np.vstack([self._plan[1:], self._plan[-1:]])
-        self.z = None
         try:
-            Sx, Su, d = plan_matrices(self.model, x, plan)
             with np.errstate(over="ignore", invalid="ignore"):
-                # in deviations: E = Sx e_0 + Su v + w
-                w = Sx @ x_ref + Su @ np.tile(u_ss, N) + d - np.tile(x_ref, N)
-            if not np.isfinite(w).all():
-                raise NumericalError("the plan's predictions overflow")
-            self._condense(Sx, Su, w[:, None])
+                f, A, B = self.predictor.linearize(Xb, Ub)
+                if not (np.isfinite(f).all() and np.isfinite(A).all() and np.isfinite(B).all()):
+                    raise NumericalError("the model's linearisation along the plan overflows")
+                # in deviations: e_{k+1} = A_k e_k + B_k v_k + d_k
+                d = (f + np.einsum("kij,kj->ki", A, x_ref - Xb)
+                     + np.einsum("kij,kj->ki", B, u_ss - Ub) - x_ref)
+                Sx, Su, w = plan_matrices(A, B, d)
+                if not np.isfinite(w).all():
+                    raise NumericalError("the plan's predictions overflow")
+                Qs, lin = self._weights(f)
+            self._condense_tv(Sx, Su, w, Qs, lin)
         except NumericalError:  # a plan the model diverges on
             return Status.NON_FINITE, 0
         self._build()
@@ -163,9 +296,9 @@ class TimeVaryingQP(CondensedQP):
             return Status.NON_FINITE, 0
         except solvers.SolverException:  # (e.g. a solver that refuses the matrices)
             return Status.ERROR, 0
-        if backend.takes_primal_warm_start:  # the shifted plan, in deviations
+        if backend.takes_primal_warm_start:  # the points' inputs, in deviations
             guess = np.zeros(self.n)
-            guess[: N * nu] = (plan - u_ss).ravel()
+            guess[: N * nu] = (Ub - u_ss).ravel()
             backend.warm_start(x=guess)
         res = backend.solve()
         if res.status.ok:
@@ -173,16 +306,70 @@ class TimeVaryingQP(CondensedQP):
             self._keep(self._inputs(res.x))
         return res.status, res.iterations
 
+    def _weights(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """The stage weights Q_k (N, nx, nx) and linear terms l_k (N, nx) (None without an
+        observable cost), the cost's observables linearised at the points P (N, nx)."""
+        if self.cost is None:
+            return self._Qs, None
+        c, N, x_ref = self.cost, self.N, self.x_ref
+        G = np.asarray(c.jacobian(P), dtype=float)  # (N, ng, nx)
+        h = (np.asarray(c.features(P), dtype=float) - self._g_ref
+             - np.einsum("kgi,ki->kg", G, P - x_ref))
+        last = c.weight if c.terminal is None else c.terminal
+        W = np.stack([c.weight] * (N - 1) + [last])  # (N, ng, ng)
+        WG = np.matmul(W, G)
+        Qs = self._Qs + np.matmul(G.transpose(0, 2, 1), WG)
+        lin = np.einsum("kgi,kg->ki", WG, h)
+        if not (np.isfinite(Qs).all() and np.isfinite(lin).all()):
+            raise NumericalError("the observable cost along the plan overflows")
+        return Qs, lin
+
+    def _condense_tv(self, Sx: np.ndarray, Su: np.ndarray, w: np.ndarray, Qs: np.ndarray,
+                     lin: np.ndarray | None) -> None:
+        """The condensed cost, law and state rows of E = Sx e_0 + Su v + w under the stage
+        weights ``Qs`` (N, nx, nx) and linear terms ``lin`` (N, nx) or None: ``Hc``, ``F``,
+        ``G`` (the constant part of the gradient, one column), ``Kc``, ``Kd`` (with the
+        shortcut), ``Su_b``, ``Sx_b``, ``Sd_b``; raises NumericalError when they overflow
+        or Hc is not positive definite in floating point."""
+        p, N, nx, nu = self.problem, self.N, self.nx, self.nu
+        self.Sx, self.Su, self.Sd = Sx, Su, w[:, None]
+        with np.errstate(over="ignore", invalid="ignore"):
+            QSu = np.matmul(Qs, Su.reshape(N, nx, N * nu)).reshape(N * nx, N * nu)
+            H = Su.T @ QSu
+            H.reshape(N, nu, N, nu)[self._t, :, self._t, :] += p.R
+            self.Hc = H + H.T  # 2 (Su' Q Su + R), exactly symmetric
+            self.F = 2.0 * QSu.T @ Sx
+            g = QSu.T @ w if lin is None else QSu.T @ w + Su.T @ lin.ravel()
+            self.G = 2.0 * g[:, None]
+        if not all(np.isfinite(M).all() for M in (self.Hc, self.F, self.G)):
+            raise NumericalError("the condensed QP overflows along the plan")
+        if self.shortcut:
+            try:
+                cho = scipy.linalg.cho_factor(self.Hc)
+            except np.linalg.LinAlgError:
+                raise NumericalError("the condensed Hessian is not positive definite") from None
+            self.Kc, self.Kd = (scipy.linalg.cho_solve(cho, self.F),
+                                scipy.linalg.cho_solve(cho, self.G))
+            self._minus_Kc = -self.Kc
+        else:
+            self.Kd = np.zeros((N * nu, 1))
+        rows = (nx * np.arange(N)[:, None] + self.idx).ravel()  # of E: the bounded states
+        self.Su_b, self.Sx_b, self.Sd_b = self.Su[rows], self.Sx[rows], self.Sd[rows]
+
     def _keep(self, v: np.ndarray) -> None:
-        """The plan the next call is relinearised along: the inputs of ``v`` in the box."""
+        """The plan the next call is relinearised along: the inputs of ``v`` clipped to the
+        box and the states the linearised model predicts under ``v``."""
         p = self.problem
-        self._plan = np.clip(self.u_ss + v.reshape(self.N, self.nu), p.u_min, p.u_max)
+        U = np.clip(self.u_ss + v.reshape(self.N, self.nu), p.u_min, p.u_max)
+        E = self.Sx @ self.e0 + self.Su @ v + self.Sd[:, 0]
+        X = self.x_ref + np.vstack([self.e0, E.reshape(self.N, self.nx)])
+        self._traj = (X, U)
 
     def _soft_rows(self) -> bool:
         return self.backend.takes_soft_rows
 
     def forget(self) -> None:
-        self.z = self._plan = None
+        self.z = self._traj = None
 
     def reset(self) -> None:
         self.forget()
@@ -199,8 +386,9 @@ class TimeVaryingQP(CondensedQP):
 
 
 class RelinearizedMPC(MPCEngine):
-    """``control(x, x_ref)``: the first input of the re-linearised plan (module docstring),
-    on the MPC engine (its fallback, statuses, time budget, state limit, box tolerance).
+    """``control(x, x_ref)``: the first input of the real-time iteration's plan (module
+    docstring), on the MPC engine (its fallback, statuses, time budget, state limit, box
+    tolerance).
 
     Parameters
     ----------
@@ -209,7 +397,8 @@ class RelinearizedMPC(MPCEngine):
     R : array_like, (nu, nu)
     horizon : int
         In [1, :data:`~mpc_koopman.control.mpc.formulation.MAX_HORIZON`], its QP within
-        :func:`~mpc_koopman.control.mpc.check_size`'s limit.
+        :func:`~mpc_koopman.control.mpc.check_size`'s limit (and the stacked recursion's
+        (N nx)^2 floats within :data:`~mpc_koopman.control.mpc.MAX_QP_BYTES`).
     u_min, u_max : array_like, (nu,) or float
         A finite input box.
     terminal : array_like, (nx, nx), optional
@@ -223,6 +412,12 @@ class RelinearizedMPC(MPCEngine):
         model linearised there), clipped to the box.
     shortcut : bool
         Take the unconstrained optimum of the linearised QP when it meets every constraint.
+    cost : ObservableCost, optional
+        Weighted observables of the state added to the cost (Gauss-Newton).
+    iterations : int
+        QPs per call, in [1, :data:`MAX_ITERATIONS`]: 1 is the real-time iteration; more
+        re-linearise at each new solution (a full SQP when they converge, stopping when the
+        inputs move by under 1e-12).
     form : "ltv"
         A registered formulation of kind ``"time-varying"``.
 
@@ -233,7 +428,8 @@ class RelinearizedMPC(MPCEngine):
     Raises
     ------
     ArgumentError, DimensionError, TypeError, UnknownSolverError
-        As :class:`~mpc_koopman.control.mpc.MPC`, and an input box that is not finite.
+        As :class:`~mpc_koopman.control.mpc.MPC`, an input box that is not finite, a bad
+        ``iterations`` or ``cost``.
     """
 
     def __init__(self, model: Any, Q: Any, R: Any, horizon: int, u_min: Any, u_max: Any,
@@ -241,7 +437,8 @@ class RelinearizedMPC(MPCEngine):
                  x_max: Any = None, du_max: Any = None, soft_state: bool = True,
                  slack_weight: float = 1e3, time_budget: float | None = None,
                  fallback: Any = None, shortcut: bool = False,
-                 solver_options: dict[str, Any] | None = None, form: str = "ltv") -> None:
+                 solver_options: dict[str, Any] | None = None, form: str = "ltv",
+                 cost: ObservableCost | None = None, iterations: int = 1) -> None:
         self.model, nx, nu = model, model.nx, model.nu
         self.N = N = check_horizon(horizon)
         self.Q = check_symmetric_psd(as_array(Q, "Q", shape=(nx, nx)), "Q")
@@ -252,6 +449,11 @@ class RelinearizedMPC(MPCEngine):
                                                                du_max, slack_weight, nx, nu)
         if not (np.isfinite(self.u_min).all() and np.isfinite(self.u_max).all()):
             raise ArgumentError("the re-linearised MPC needs a finite input box")
+        iterations = int(check_scalar(iterations, "iterations", low=1, high=MAX_ITERATIONS,
+                                      integer=True))
+        if cost is not None and not isinstance(cost, ObservableCost):
+            raise TypeError(f"cost must be an ObservableCost, got {type(cost).__name__}")
+        self.cost = None if cost is None else cost.checked(nx)
         self.time_budget = time_budget = check_time_budget(time_budget)
         check_fallback(fallback)
         self.fallback, self.solver = fallback, solver
@@ -260,6 +462,9 @@ class RelinearizedMPC(MPCEngine):
         check_size(nx, nu, N, n_bounded=n_bounded, rate_limit=self.du_max is not None,
                    soft=bool(soft_state), dense=backend.holds_dense, sparse=False,
                    soft_rows=backend.takes_soft_rows)
+        if 8 * (N * nx) ** 2 > MAX_QP_BYTES:
+            raise ArgumentError(f"horizon {N} with nx = {nx}: the re-linearised MPC's stacked "
+                                f"recursion needs more than MAX_QP_BYTES; a shorter horizon")
         self.form = form_cls.name
         # the sizes, weights and limits; the matrices of each call come from the model
         zeros = np.zeros((nx, nx)), np.zeros((nx, nu)), np.zeros(nx)
@@ -267,7 +472,7 @@ class RelinearizedMPC(MPCEngine):
                              x_lo, x_hi, self.du_max, bool(soft_state), slack_weight)
         self._set_box(nx, nu)
         self._steady: tuple[np.ndarray, np.ndarray] | None = None
-        self._start(form_cls(problem, backend, model, bool(shortcut)))
+        self._start(form_cls(problem, backend, model, bool(shortcut), self.cost, iterations))
 
     def _steady_input(self, x_ref: np.ndarray) -> np.ndarray:
         """The steady input of the model linearised at ``x_ref`` (and the data's mean
