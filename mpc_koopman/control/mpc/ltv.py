@@ -134,7 +134,7 @@ class Predictor:
         self.model, self.nx, self.nu = model, model.nx, model.nu
         self.basis, self.Kx = model.basis, np.ascontiguousarray(model.K_state)
         self.KxT = np.ascontiguousarray(self.Kx.T)
-        self.basis.n_features  # (NotFittedError now rather than per call)
+        self.basis._check_fitted()  # (NotFittedError now rather than per call)
 
     def step(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         """x+ (n, nx) of the states X (n, nx) under the inputs U (n, nu)."""
