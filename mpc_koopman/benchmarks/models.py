@@ -34,6 +34,7 @@ import numpy as np
 from mpc_koopman.benchmarks import van_der_pol
 from mpc_koopman.control.factory import make_controller
 from mpc_koopman.control.protocol import Controller
+from mpc_koopman.core.io import save_figure
 from mpc_koopman.core.task import Task
 from mpc_koopman.models.basis import RBF
 from mpc_koopman.models.fit import fit_model, linearized
@@ -253,7 +254,7 @@ def _plot(results: dict[str, Any], path: Path) -> None:
         for ax in axes[:, j]:
             ax.set_xticks(results["sizes"], [str(n) for n in results["sizes"]])
             ax.minorticks_off()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path)
     plt.close(fig)
 
 

@@ -43,6 +43,7 @@ from mpc_koopman.control.lqr import check_stabilizable, lqr
 from mpc_koopman.control.mpc import MPC
 from mpc_koopman.control.mpc.condensed import prediction_matrices
 from mpc_koopman.core.errors import ArgumentError, NumericalError
+from mpc_koopman.core.io import save_figure, write_text_atomic
 from mpc_koopman.core.validation import as_array, as_vector
 from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.rollout.demonstrations import pilot_model
@@ -404,10 +405,10 @@ def compare(task: Any, names: list[str], horizons: list[int], steps: int, out: s
     ratios = baseline_times(names, n_states=60 if quick else 150, rounds=1 if quick else 3)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "solvers.json").write_text(json.dumps(
+    write_text_atomic(out / "solvers.json", json.dumps(
         dict(horizons=horizons, steps=steps, rows=rows, speed=ratios), indent=2))
     table = markdown_table(rows, ratios)
-    (out / "solvers.md").write_text(table)
+    write_text_atomic(out / "solvers.md", table)
     plot_times(rows, out / "solvers.png")
     return table
 
@@ -483,5 +484,5 @@ def plot_times(rows: list[dict[str, Any]], path: str | Path) -> None:
     axes[0][0].set_ylabel("time per step (us): median, whisker to p95")
     axes[0][-1].legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)

@@ -35,6 +35,7 @@ from mpc_koopman.core.errors import ArgumentError, ModelFileError
 
 __all__ = [
     "atomic_path",
+    "save_figure",
     "inside",
     "write_text_atomic",
     "write_bytes_atomic",
@@ -168,6 +169,16 @@ def atomic_path(path: StrPath, durable: bool = True) -> Iterator[Path]:
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def save_figure(fig: Any, path: StrPath, dpi: int = 110) -> Path:
+    """Save a matplotlib figure to ``path`` atomically (:func:`atomic_path`): a killed
+    process leaves no half-written image, and a ``path`` that is a symlink is replaced, never
+    written through (an image under ``--out`` stays under it). The format is the suffix's."""
+    path = Path(path)
+    with atomic_path(path, durable=False) as tmp:
+        fig.savefig(tmp, dpi=dpi, format=path.suffix.lstrip(".") or "png")
+    return path
 
 
 def write_text_atomic(path: StrPath, text: str) -> None:

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mpc_koopman.core.io import StrPath
+from mpc_koopman.core.io import StrPath, save_figure
 from mpc_koopman.rollout import PARADIGMS
 
 if TYPE_CHECKING:  # matplotlib is imported when a figure is drawn, not with the module
@@ -72,8 +72,7 @@ def plot_all(
     paths: list[Path] = []
 
     def save(fig: Figure, name: str) -> None:
-        paths.append(folder / f"{name}.png")
-        fig.savefig(paths[-1], dpi=110)
+        paths.append(save_figure(fig, folder / f"{name}.png"))
         plt.close(fig)
 
     fig, axes = plt.subplots(2, 2, figsize=(9, 7))

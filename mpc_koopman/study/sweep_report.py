@@ -6,7 +6,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from mpc_koopman.core.io import StrPath, write_text_atomic
+from mpc_koopman.core.io import StrPath, save_figure, write_text_atomic
 from mpc_koopman.study.sweep import SweepSpec, effects, sweep_rows, write_table
 
 __all__ = ["plot_effects", "write_sweep_md", "write_sweep", "MAPPED"]
@@ -79,9 +79,8 @@ def plot_effects(
             fig.suptitle(f"{measure}: shared control minus User Control ({controller}; "
                          "*: 95 % interval excludes 0)")
             path = folder / f"effect_{measure}_{controller}.png"
-            fig.savefig(path, dpi=110)
+            paths.append(save_figure(fig, path))
             plt.close(fig)
-            paths.append(path)
     return paths
 
 

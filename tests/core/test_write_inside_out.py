@@ -116,3 +116,26 @@ def test_play_refuses_a_symlinked_folder_before_flying(tmp_path, parts):
     CASES.refused(lambda: PlaySession(TASK, StudyConfig(), tmp_path / "o", paradigm="user"),
                   ArgumentError, "outside the output folder")
     assert list(elsewhere.iterdir()) == []
+
+
+REPORT_FILES = ["report.md", "results.json", "trials.csv", "measures.png", "heatmaps.png"]
+
+
+def test_the_report_replaces_a_symlinked_output_file_and_never_writes_through_it(tmp_path,
+                                                                                  capsys):
+    """``report`` (and a study's own report) writes each table, text and figure atomically:
+    an output that is a symlink to a file elsewhere is replaced by the new file, and the
+    file elsewhere is left as it was."""
+    out = tmp_path / "o"
+    assert exit_code(["study", *SMALL, "--general", "1", "--max-training", "1",
+                      "--out", str(out)]) == 0
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    for name in REPORT_FILES:
+        (elsewhere / name).write_text("theirs")
+        (out / name).unlink()
+        os.symlink(elsewhere / name, out / name)
+    assert exit_code(["report", str(out)]) == 0
+    for name in REPORT_FILES:
+        assert (elsewhere / name).read_text() == "theirs", name
+        assert not (out / name).is_symlink() and (out / name).stat().st_size > 0, name
