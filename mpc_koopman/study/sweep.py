@@ -32,8 +32,9 @@ import io
 import itertools
 import json
 import math
+import numbers
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor
 from pathlib import Path
 from typing import Any
@@ -43,7 +44,9 @@ import numpy as np
 from mpc_koopman.core.errors import ArgumentError, ModelFileError
 from mpc_koopman.core.io import StrPath, inside, read_json_object, write_text_atomic
 from mpc_koopman.core.task import Task
-from mpc_koopman.pilots import Traits
+from mpc_koopman.core.validation import check_unique
+from mpc_koopman.pilots import Traits, population_spec
+from mpc_koopman.shared.gates import get as get_gate
 from mpc_koopman.study.analysis import MEASURES, trial_rows, write_csv
 from mpc_koopman.study.protocol import StudyConfig
 from mpc_koopman.study.runner import run_study
@@ -89,10 +92,15 @@ class SweepSpec:
             if axis not in STUDY_AXES and axis not in TRAITS:
                 raise ArgumentError(f"unknown grid axis {axis!r}; axes: "
                                     + ", ".join((*STUDY_AXES, *TRAITS)))
-            if not values or len(set(map(str, values))) != len(values):
-                raise ArgumentError(f"grid axis {axis} needs distinct values, got {values}")
+            if not values:
+                raise ArgumentError(f"grid axis {axis} needs values, got {values}")
+            # values that make the same cells are one value (0 and -0.0, 1 and 1.0, two
+            # files of one population), else effects.csv would merge their cells
+            check_unique(values, f"grid axis {axis}", key=_axis_key(axis))
         if not self.gates or not self.controllers:
             raise ArgumentError("a sweep needs at least one gate and one controller")
+        check_unique(self.gates, "gates", key=lambda spec: get_gate(spec).spec)
+        check_unique(self.controllers, "controllers")
         if int(self.seeds) < 1:
             raise ArgumentError(f"seeds must be >= 1, got {self.seeds}")
         for cell in cells(self):  # every cell's options checked before any is flown
@@ -102,6 +110,14 @@ class SweepSpec:
         return {"grid": {k: list(v) for k, v in self.grid.items()}, "gates": list(self.gates),
                 "controllers": list(self.controllers), "seeds": int(self.seeds),
                 "base": self.base.to_dict()}
+
+
+def _axis_key(axis: str) -> Callable[[Any], Any]:
+    """What makes two values of a grid axis the same cells: a population's content, a
+    number's value (a value that is neither is refused later, by the cell's options)."""
+    if axis == "population":
+        return lambda name: population_spec(name).digest()
+    return lambda value: float(value) if isinstance(value, numbers.Real) else repr(value)
 
 
 def cells(spec: SweepSpec) -> list[dict[str, Any]]:

@@ -6,6 +6,7 @@ import pytest
 
 from mpc_koopman.cli import main
 from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.pilots import population_spec
 from mpc_koopman.study import StudyConfig
 from mpc_koopman.study.sweep import (
     BOOTSTRAP,
@@ -47,8 +48,8 @@ def test_a_population_axis_sets_each_cells_population():
         ({}, "one or two grid axes"),
         ({"a": [1], "b": [1], "c": [1]}, "one or two grid axes"),
         ({"colour": [1]}, "unknown grid axis"),
-        ({"delay": []}, "distinct values"),
-        ({"delay": [1, 1]}, "distinct values"),
+        ({"delay": []}, "needs values"),
+        ({"delay": [1, 1]}, "grid axis delay: 1 and 1 are the same value"),
         ({"gain": [0.0]}, "gain"),  # a value no person can have, refused before any cell
         ({"population": ["nosuch"]}, "nosuch"),
     ],
@@ -56,6 +57,25 @@ def test_a_population_axis_sets_each_cells_population():
 def test_a_bad_grid_is_refused_before_any_cell(grid, words):
     with pytest.raises(ArgumentError, match=words):
         _spec(grid)
+
+
+@pytest.mark.parametrize("grid, gates, words", [
+    ({"burst_rate": [0, -0.0]}, ["half-plane"], "burst_rate: 0 and -0.0 are the same"),
+    ({"noise": [1, 1.0]}, ["half-plane"], "noise: 1 and 1.0 are the same"),
+    ({"delay": [3, np.int64(3)]}, ["half-plane"], "delay: 3 and "),
+    ({"population": ["delay", "DELAY_FILE"]}, ["half-plane"], "'delay' and .*delay.toml"),
+    ({"delay": [1]}, ["half-plane", "HALF-PLANE"], "gates: 'half-plane' and 'HALF-PLANE'"),
+    ({"delay": [1]}, ["magnitude", "magnitude:delta=0.3"], "gates: 'magnitude' and"),
+])
+def test_the_library_refuses_values_that_make_the_same_cells(grid, gates, words):
+    """The library's SweepSpec, not only the CLI, refuses two spellings of one cell: else
+    effects.csv would pool their cells as one grid point's."""
+    grid = {axis: [population_spec("delay").source if v == "DELAY_FILE" else v for v in values]
+            for axis, values in grid.items()}
+    with pytest.raises(ArgumentError, match=words):
+        _spec(grid, gates=gates)
+    with pytest.raises(ArgumentError, match="controllers: 'lqr' and 'lqr'"):
+        SweepSpec({"delay": [1]}, ("half-plane",), ("lqr", "lqr"), 1, StudyConfig())
 
 
 def test_the_bootstrap_interval_brackets_the_mean_and_collapses_for_a_constant():
