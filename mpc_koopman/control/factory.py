@@ -83,9 +83,13 @@ def _lifted_mpc(model: Any, task: Task, horizon: int | None = None, solver: str 
 @CONTROLLERS.register("ltv-mpc")
 def _ltv_mpc(model: Any, task: Task, horizon: int | None = None, solver: str | None = None,
              **options: Any) -> RelinearizedMPC:
-    """The re-linearised MPC on a KoopmanModel; ``options`` of :class:`RelinearizedMPC`."""
-    return RelinearizedMPC(model, task.Q, task.R, _needs_horizon("ltv-mpc", horizon),
-                           task.u_min, task.u_max, **_with_solver(solver, options))
+    """The re-linearised MPC on a KoopmanModel; ``options`` of :class:`RelinearizedMPC`,
+    over the task's own (``task.extra["ltv"]``: ``Q``, ``R`` and options such as an
+    observable ``cost``; the swing-up's)."""
+    own = dict(task.extra.get("ltv", {}))
+    Q, R = own.pop("Q", task.Q), own.pop("R", task.R)
+    return RelinearizedMPC(model, Q, R, _needs_horizon("ltv-mpc", horizon), task.u_min,
+                           task.u_max, **_with_solver(solver, {**own, **options}))
 
 
 def kinds() -> list[str]:

@@ -11,6 +11,7 @@ from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.task import Task
 from scenarios.cartpole.constants import DT, TASKS, THETA_LIMIT, X_LIMIT
 from scenarios.cartpole.env import CartPole
+from scenarios.cartpole.observables import swing_up_cost
 from scenarios.cartpole.pilot import BalancePilot, SwingUpPilot
 from scenarios.cartpole.success import SuccessTest
 
@@ -21,6 +22,18 @@ NAMES = {"balance": "cartpole", "swing-up": "cartpole_swingup"}
 
 # What the toolkit's programs read from Task.extra (see make_task).
 _BINDINGS = [{"axis": 0, "invert": False, "keys_pos": ["right", "d"], "keys_neg": ["left", "a"]}]
+# The swing-up's nonlinear MPC (Task.extra["ltv"], read by make_controller's ltv-mpc): no
+# weight on the unwrapped state itself, the swing-up observables instead (observables.py),
+# a light input weight (the energy term must be allowed to push), the cart kept off the
+# episode's bound by a soft box. LTV_BASIS: the joint basis its model is learned with (sines
+# and cosines of the angle: the pole turns through full turns).
+_LTV = {
+    "Q": np.zeros((4, 4)),
+    "R": np.array([[0.01]]),
+    "x_min": np.array([-2.0, -np.inf, -np.inf, -np.inf]),
+    "x_max": np.array([2.0, np.inf, np.inf, np.inf]),
+}
+LTV_BASIS = "trig:angles=2,degree=3"
 # The start saturates the input for part of the run at N = 30, and its soft state box
 # binds, as the lander's problem does.
 _SOLVER_COMPARE = {
@@ -58,7 +71,10 @@ def make_task(kind: str = "balance", goal: float | None = None) -> Task:
         ``bindings`` (the participant program's default keys and stick: Left/Right or A/D
         and the first stick axis push the cart), ``solver_compare`` (the solver
         comparison's problem on the learned model: start and soft state box as offsets from
-        the goal, weights) and ``steady_input`` (the fixed input of the raw-step benchmark).
+        the goal, weights) and ``steady_input`` (the fixed input of the raw-step benchmark);
+        the swing-up's ``ltv`` (the nonlinear MPC's weights, observable cost and soft box,
+        which ``make_controller`` gives the ``ltv-mpc``) and ``ltv_basis`` (the joint basis
+        its model is learned with).
 
     Raises
     ------
@@ -91,5 +107,7 @@ def make_task(kind: str = "balance", goal: float | None = None) -> Task:
         input_names=("u_force",),
         extra={"goal_radius": success.x, "bindings": _BINDINGS,
                "solver_compare": dict(_SOLVER_COMPARE, name=NAMES[kind]),
-               "steady_input": [0.0]},
+               "steady_input": [0.0],
+               **({"ltv": dict(_LTV, cost=swing_up_cost()), "ltv_basis": LTV_BASIS}
+                  if kind == "swing-up" else {})},
     )
