@@ -26,7 +26,8 @@ from mpc_koopman.core.errors import (
 from solvers.errors import SolverNotFound
 
 # Sub-command modules, in the order ``--help`` lists them.
-COMMANDS = ["demo", "study", "sweep", "report", "solvers", "bench", "play", "session", "fit"]
+COMMANDS = ["demo", "study", "sweep", "report", "solvers", "bench", "play", "session", "fit",
+            "catalog"]  # (catalog: the `scenarios` command)
 
 
 class Parser(argparse.ArgumentParser):
@@ -129,13 +130,45 @@ def scenario_names():
     return scenarios.names()
 
 
-def load_scenario(name):
-    """The :class:`~mpc_koopman.core.task.Task` of the scenario registered as ``name``
-    (:func:`scenarios.get`).
+def scenario_name(text):
+    """argparse ``type`` of ``--scenario``: a registered or installed name, ``gym:ID`` of a
+    registered Gymnasium environment, or ``module:factory`` (:func:`scenarios.entry`)."""
+    try:
+        scenarios.entry(text)
+    except UnknownNameError as exc:
+        raise argparse.ArgumentTypeError(str(exc).strip("'\"")) from None
+    return text
+
+
+def load_scenario(name, task_file=None, demos=None):
+    """The :class:`~mpc_koopman.core.task.Task` of the scenario ``name``
+    (:func:`scenarios.get`), on ``task_file`` (``--task``, for ``gym:ID`` and
+    ``module:factory``), its pilot cloned from the demonstrations in ``demos`` (``--demos``,
+    :func:`mpc_koopman.study.demos.demo_task`) when given.
 
     Raises
     ------
     UnknownNameError
-        ``name`` is not one of :func:`scenario_names`.
+        ``name`` is not a scenario.
+    ArgumentError
+        A task file for a scenario that takes none; a mistake in the task file.
+    ModelFileError
+        A bad demonstrations file.
     """
-    return scenarios.get(name)
+    if task_file is not None and not scenarios.adapter(name):
+        raise ArgumentError(f"--task {task_file}: only gym:ID and module:factory scenarios "
+                            f"take a task file, not {name!r}")
+    task = scenarios.get(name) if task_file is None else scenarios.get(name, task_file=task_file)
+    if demos is not None:
+        from mpc_koopman.study.demos import demo_task
+
+        task, _ = demo_task(task, demos)
+    return task
+
+
+def require_pilot(task):
+    """Refuse, before any work, a task without a pilot (a ``gym:ID`` scenario without
+    ``--demos``): the message says what to give."""
+    missing = getattr(task.pilot, "demonstrations_needed", None)
+    if missing:
+        raise ArgumentError(missing)

@@ -68,7 +68,7 @@ def register(sub):
 
 def run(args):
     module, func, _ = TARGETS[args.target]
-    args.task = load_scenario(args.scenario)
+    args.task = load_scenario(args.scenario, args.task_file, args.demos)
     args.load_scenario = load_scenario  # (bench models runs on every scenario)
     module = module.format(scenario=scenarios.entry(args.scenario).bench)
     if importlib.util.find_spec(module) is None:

@@ -12,6 +12,8 @@ trial only, linearised at the task's goal with the data's mean input, as the stu
 models. DATA are trial files or folders searched for them (e.g. a session's
 trials/P03 folder for that participant's model; several people's folders for a General
 model). Use --phase observation to take only the observed trials, as the protocol does.
+Or --demos PATH: demonstrations instead of DATA (a Minari dataset folder, trial files, an
+.npz/.csv table of observations, actions and episode ids; docs/any-system.md).
 Prints the number of samples and features and the one-step prediction error."""
 
 
@@ -23,7 +25,7 @@ def register(sub):
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument(
-        "data", nargs="+", type=in_path, metavar="DATA", help="trial files or folders of them"
+        "data", nargs="*", type=in_path, metavar="DATA", help="trial files or folders of them"
     )
     p.add_argument(
         "--basis",
@@ -46,7 +48,9 @@ def register(sub):
 def run(args):
     from mpc_koopman.study.fitting import fit_trials
 
-    task = load_scenario(args.scenario)
+    task = load_scenario(args.scenario, args.task_file)
+    if args.demos is not None or not args.data:
+        return _fit_demos(args, task)
     fit = fit_trials(args.data, task, basis=args.basis, ridge=args.ridge, phases=args.phase)
     fit.model.save(args.out)
     names = task.state_names or [f"x{i}" for i in range(task.nx)]
@@ -54,6 +58,23 @@ def run(args):
         f"fitted {len(fit.records)} trials of {len(fit.model.extra['participants'])} "
         f"participant(s): {fit.n_samples} samples, {fit.n_features} features ({args.basis})"
     )
+    print("one-step RMSE: " + ", ".join(f"{n} {e:.3g}" for n, e in zip(names, fit.rmse)))
+    print(f"model: {args.out}")
+    return 0
+
+
+def _fit_demos(args, task):
+    """``fit --demos PATH``: the model of demonstrations (study.demos.fit_demos)."""
+    from mpc_koopman.core.errors import ArgumentError
+    from mpc_koopman.study.demos import fit_demos
+
+    if args.demos is None or args.data or args.phase:
+        raise ArgumentError("give trial files (DATA, with --phase) or --demos PATH, one of them")
+    fit = fit_demos(args.demos, task, basis=args.basis, ridge=args.ridge)
+    fit.model.save(args.out)
+    names = task.state_names or [f"x{i}" for i in range(task.nx)]
+    print(f"fitted {fit.model.extra['episodes']} demonstration episodes of {args.demos}: "
+          f"{fit.n_samples} samples, {fit.n_features} features ({args.basis})")
     print("one-step RMSE: " + ", ".join(f"{n} {e:.3g}" for n, e in zip(names, fit.rmse)))
     print(f"model: {args.out}")
     return 0

@@ -243,14 +243,22 @@ def model_kwargs(args):
 
 def add_scenario_option(p, help="scenario package under scenarios/"):
     """``--scenario NAME``: one of the packages under ``scenarios/``."""
-    from mpc_koopman.cli import scenario_names
+    from mpc_koopman.cli import scenario_name, scenario_names
 
     p.add_argument(
         "--scenario",
         default=DEFAULTS.scenario,
-        choices=scenario_names(),
-        help=help + " (default %(default)s)",
+        type=scenario_name,
+        metavar="NAME",
+        help=help + " (default %(default)s): " + ", ".join(scenario_names()) + ", gym:ID (a "
+        "Gymnasium environment with a Box action space) or module:factory (docs/any-system.md)",
     )
+    p.add_argument("--task", dest="task_file", type=in_path, metavar="FILE",
+                   help="task file of a gym:ID or module:factory scenario: goal, weights, input "
+                   "box, success rule (default: the one shipped for the ID, if any)")
+    p.add_argument("--demos", type=in_path, metavar="PATH",
+                   help="demonstrations (a Minari dataset folder, trial files, an .npz/.csv "
+                   "table) whose cloned pilot flies instead of the scenario's heuristic one")
 
 
 def control_kwargs(args):

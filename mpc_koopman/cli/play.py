@@ -198,7 +198,7 @@ def run(args):
     from mpc_koopman.core.io import inside
     from mpc_koopman.session.play import PlaySession
 
-    task = load_scenario(args.scenario)
+    task = load_scenario(args.scenario, args.task_file, args.demos)
     config = study_config(args, task, **model_kwargs(args))
     env = task.make_env(render_mode="rgb_array")
     app = None

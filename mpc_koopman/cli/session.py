@@ -161,7 +161,7 @@ def run(args):
     from mpc_koopman.session.engine import StudySession, participant_row
 
     participant_row(args.participant)  # fail before any window if the ID has no number
-    task = load_scenario(args.scenario)
+    task = load_scenario(args.scenario, args.task_file, args.demos)
     config = study_config(
         args, task, trials=args.trials, observed=args.observed, streak=args.streak
     )

@@ -70,7 +70,7 @@ def compare(args):
             raise ArgumentError(f"--solvers: unknown back ends {unknown}; installed: "
                                 + ", ".join(names))
         names = wanted
-    task = load_scenario(args.scenario)
+    task = load_scenario(args.scenario, args.task_file, args.demos)
     with tqdm(desc="solvers", unit="run", file=sys.stderr) as bar:
         table = compare_solvers(task, names, args.horizons, args.steps, args.out,
                                 seed=args.seed, quick=args.quick, progress=bar)
