@@ -17,7 +17,8 @@ from mpc_koopman.study.protocol import StudyConfig
 __all__ = ["write_report", "summary_table", "study_scenario"]
 
 
-def study_scenario(folder: str | Path, given: str | None = None) -> str:
+def study_scenario(folder: str | Path, given: str | None = None, asked: str = "--scenario"
+                   ) -> str:
     """The scenario whose task measures the trials under ``folder``.
 
     A study folder says it in ``study.json`` (``config.scenario``); a folder without one (a
@@ -31,6 +32,8 @@ def study_scenario(folder: str | Path, given: str | None = None) -> str:
         The folder to report on.
     given : str, optional
         The scenario asked for (``mpc-koopman report --scenario``).
+    asked : str
+        Who asked for it, as the message names it (``"--scenario"``, ``"the task"``).
 
     Returns
     -------
@@ -61,8 +64,9 @@ def study_scenario(folder: str | Path, given: str | None = None) -> str:
                                 f"scenario name, got {named!r}")
     if named is not None and given is not None and given != named:
         raise ArgumentError(
-            f"{path} says the study flew scenario {named!r}, but --scenario {given!r} was "
-            f"given; leave --scenario out (or pass {named!r})"
+            f"{path} says the study flew scenario {named!r}, but {asked} {given!r} was "
+            f"given; use {named!r}" + (" (or leave --scenario out)" if asked == "--scenario"
+                                       else "")
         )
     return named or given or StudyConfig.scenario
 
