@@ -1,8 +1,11 @@
-"""Synthetic participants: a scenario's heuristic pilot corrupted by human-like traits.
+"""Synthetic participants: a base pilot corrupted by human-like traits.
 
-A :class:`Pilot` wraps a base policy ``policy(x) -> u`` (the scenario's heuristic pilot,
-passed in; this module knows no scenario) and degrades it step by step, each trait a field of
-:class:`Traits`:
+A :class:`Pilot` wraps a base policy ``policy(x) -> u`` (passed in; this module knows no
+scenario) and degrades it step by step, each trait a field of :class:`Traits`. The base
+policy is a *family*'s (:mod:`~mpc_koopman.pilots.families`): the scenario's heuristic pilot
+(the default), a crossover-model pilot (:mod:`~mpc_koopman.pilots.crossover`) or a pilot
+cloned from demonstrations (:mod:`~mpc_koopman.pilots.cloned`); the traits act the same on
+every family:
 
 1. **reaction delay** -- the pilot acts on the state seen ``delay`` steps ago, and holds the
    stick at rest (u = 0) until it has seen that many;
@@ -39,8 +42,10 @@ reaction time of 0.2-0.4 s is 2-4 steps (:func:`delay_steps`; pass ``dt`` and ``
 
 All randomness comes from the ``numpy.random.Generator`` given to :meth:`Pilot.start_trial`;
 the same generator state and states give the same inputs. The base policy must be a pure
-function of the state (it is called once more per trial, to learn the input size) and, for a
-picklable pilot, itself picklable (a module-level function or a picklable object).
+function of the state (it is called once more per trial, to learn the input size), or have
+memory held per trial by its ``runner(capacity)`` (a :class:`~mpc_koopman.pilots.squad.
+PolicyRunner`, which draws its own randomness from a child of the trial's generator); and,
+for a picklable pilot, be picklable itself (a module-level function or a picklable object).
 
 The calibration of the population to the paper's user-alone evidence, and what it achieves
 alone, are in ``docs/pilots.md`` with the commands that regenerate them.
@@ -48,9 +53,14 @@ alone, are in ``docs/pilots.md`` with the commands that regenerate them.
 Modules: :mod:`~mpc_koopman.pilots.traits` (the traits, the pacing),
 :mod:`~mpc_koopman.pilots.squad` (:class:`Pilot`, and :class:`Squad`, many pilots in one
 vectorised call), :mod:`~mpc_koopman.pilots.spec` (populations as data),
-:mod:`~mpc_koopman.pilots.population` (:func:`make_population`).
+:mod:`~mpc_koopman.pilots.population` (:func:`make_population`),
+:mod:`~mpc_koopman.pilots.families` (the base pilots, registered by name).
 """
 
+from mpc_koopman.pilots import families
+from mpc_koopman.pilots.cloned import ClonedPilot
+from mpc_koopman.pilots.crossover import CrossoverPilot, Loop
+from mpc_koopman.pilots.families import PilotFamily
 from mpc_koopman.pilots.population import (
     DEAD_ZONE,
     GROUPS,
@@ -66,13 +76,19 @@ from mpc_koopman.pilots.spec import (
     population_names,
     population_spec,
 )
-from mpc_koopman.pilots.squad import Pilot, Squad
+from mpc_koopman.pilots.squad import Pilot, PolicyRunner, Squad
 from mpc_koopman.pilots.traits import PAPER_DT, PAPER_SPEED, Traits, delay_steps
 
 __all__ = [
     "Traits",
     "Pilot",
     "Squad",
+    "PolicyRunner",
+    "PilotFamily",
+    "families",
+    "CrossoverPilot",
+    "Loop",
+    "ClonedPilot",
     "Participant",
     "Population",
     "make_population",

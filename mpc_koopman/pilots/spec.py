@@ -5,6 +5,7 @@ file works the same way) holds::
 
     name = "delay"                    # optional; default: the file's stem
     description = "..."
+    pilot = "crossover"               # optional: the base-pilot family (default heuristic)
     dead_zone = 0.05                  # every person's stick dead zone (input units)
     [novice]                          # traits at skill 0 ...
     delay_s = 0.8                     # reaction delay, wall-clock seconds
@@ -43,6 +44,7 @@ from typing import Any
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.io import read_document
 from mpc_koopman.core.validation import check_scalar
+from mpc_koopman.pilots.families import get as get_family
 from mpc_koopman.pilots.traits import (
     MAX_DELAY_S,
     TRAIT_BOUNDS,
@@ -104,6 +106,9 @@ class PopulationSpec:
         Every key of :data:`JITTER`.
     source : str
         The file it was read from.
+    pilot : str
+        The base-pilot family the file names (:mod:`~mpc_koopman.pilots.families`); empty:
+        none (a study's own choice, else the heuristic).
     """
 
     name: str
@@ -114,10 +119,14 @@ class PopulationSpec:
     dead_zone: float = 0.05
     jitter: dict[str, Any] = field(default_factory=lambda: dict(JITTER))
     source: str = ""
+    pilot: str = ""
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dict (without ``source``: two files saying the same are the same)."""
+        """JSON-ready dict (without ``source``: two files saying the same are the same; and
+        without ``pilot`` when it names none, as every file's before families existed)."""
         d = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "source"}
+        if not self.pilot:
+            del d["pilot"]
         d["jitter"] = {k: list(v) if isinstance(v, tuple) else v for k, v in self.jitter.items()}
         return d
 
@@ -165,7 +174,8 @@ def _read_spec(path_text: str, size: int, mtime_ns: int) -> PopulationSpec:
 
 
 def _spec(data: dict[str, Any], path: Path) -> PopulationSpec:
-    known = {"name", "description", "dead_zone", "novice", "skilled", "expert", "jitter"}
+    known = {"name", "description", "pilot", "dead_zone", "novice", "skilled", "expert",
+             "jitter"}
     _no_unknown(data, known, "top-level key")
     for key in ("novice", "skilled", "expert"):
         if not isinstance(data.get(key), dict):
@@ -181,13 +191,16 @@ def _spec(data: dict[str, Any], path: Path) -> PopulationSpec:
         jitter[key] = _range(value, key) if isinstance(JITTER[key], tuple) else float(
             check_scalar(value, f"[jitter] {key}", low=0.0, high=high))
     name, description = data.get("name", path.stem), data.get("description", "")
-    for key, value in (("name", name), ("description", description)):
+    pilot = data.get("pilot", "")
+    for key, value in (("name", name), ("description", description), ("pilot", pilot)):
         if not isinstance(value, str):
             raise ArgumentError(f"{key} must be a string, got {value!r}")
+    if pilot:
+        get_family(pilot)  # an unknown family or a bad option: refused here, by name
     dead_zone = float(check_scalar(data.get("dead_zone", 0.05), "dead_zone", low=0.0,
                                    high=TRAIT_BOUNDS["dead_zone"][1]))
     spec = PopulationSpec(name, description, dead_zone=dead_zone, jitter=jitter,
-                          source=str(path), **tables)
+                          source=str(path), pilot=pilot, **tables)
     for key in ("novice", "skilled", "expert"):  # every end of the line a valid person
         _person(getattr(spec, key), dead_zone, key)
     support = trait_support(spec)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -17,6 +18,31 @@ _CHUNK = 256  # steps of random numbers drawn at once (per-call overhead dominat
 
 #: A base policy: ``policy(x) -> u``, x (nx,), u (nu,).
 Policy = Callable[[np.ndarray], ArrayLike]
+
+
+@runtime_checkable
+class PolicyRunner(Protocol):
+    """The per-slot state of a base policy with memory (filters, a state history, its own
+    noise), made by the policy's ``runner(capacity)``; a :class:`Squad` drives it.
+
+    Attributes
+    ----------
+    nu : int
+        Inputs per slot.
+    """
+
+    nu: int
+
+    def start(self, slot: int, rng: np.random.Generator, traits: Traits) -> None:
+        """Forget slot ``slot``'s memory; ``rng`` is the trial's own stream for the policy,
+        ``traits`` the trial's effective traits (a pilot may adapt to its own delay)."""
+
+    def move(self, src: int, dst: int) -> None:
+        """Move slot ``src``'s memory to ``dst``."""
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        """Inputs (k, nu) of slots ``0..k-1`` for the states they see, X (k, nx); advances
+        each slot's memory by one step."""
 
 
 @dataclass(eq=False)
@@ -129,8 +155,12 @@ class Squad:
 
     def __init__(self, policy: Policy, capacity: int) -> None:
         self.policy = policy
-        self._batch = getattr(policy, "batch", None) or _Rowwise(policy)
         self.capacity = int(check_scalar(capacity, "capacity", low=1, integer=True))
+        make_runner = getattr(policy, "runner", None)
+        # a policy with memory: its per-slot state, stepped once per act
+        self._runner: PolicyRunner | None = (None if make_runner is None
+                                             else make_runner(self.capacity))
+        self._batch = self._runner or getattr(policy, "batch", None) or _Rowwise(policy)
         self._shape: tuple[int, int] | None = None  # (nx, nu), known at the first act
         cap = self.capacity
         self._rng: list[np.random.Generator | None] = [None] * cap
@@ -148,6 +178,9 @@ class Squad:
         if not isinstance(rng, np.random.Generator):
             raise ArgumentError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
         self._rng[slot] = rng
+        if self._runner is not None:
+            # the policy's own stream: a child of the trial's, which leaves its draws as they are
+            self._runner.start(slot, rng.spawn(1)[0], traits)
         q = 1.0 / traits.burst_length
         values = {
             "gain": traits.gain,
@@ -175,6 +208,8 @@ class Squad:
     def move(self, src: int, dst: int) -> None:
         """Move the trial in slot ``src`` to slot ``dst`` (keeps the flying slots packed)."""
         self._rng[dst] = self._rng[src]
+        if self._runner is not None:
+            self._runner.move(src, dst)
         for name in self._SCALARS + self._COUNTERS:
             a = getattr(self, "_" + name)
             a[dst] = a[src]
@@ -186,7 +221,7 @@ class Squad:
     def _allocate(self, X: np.ndarray) -> tuple[int, int]:
         """Make the per-slot buffers for states X (k, nx); returns (nx, nu)."""
         nx = X.shape[1]
-        nu = np.shape(self._batch(X[:1]))[-1]
+        nu = self._runner.nu if self._runner is not None else np.shape(self._batch(X[:1]))[-1]
         cap = self.capacity
         self._shape = (nx, nu)
         self._depth = int(self._delay.max()) + 1
