@@ -1,0 +1,180 @@
+"""``gym:ID`` and ``module:factory`` scenarios (scenarios.gym): the wrapped environment
+passes the common scenario checks (Gymnasium's env_checker among them), the task file's
+mistakes are refused in one line (exit 2), the success kinds end episodes as documented."""
+
+import dataclasses
+from types import SimpleNamespace
+
+import gymnasium
+import numpy as np
+import pytest
+
+import scenarios
+from mpc_koopman.cli import main
+from mpc_koopman.core.errors import ArgumentError, UnknownNameError
+from scenarios.gym import KINDS, NoPilot, make_task
+from tests.test_common import SCENARIO_CHECKS
+
+PENDULUM_TASK = """\
+[state]
+goal = [1.0, 0.0, 0.0]
+[cost]
+Q = [1.0, 1.0, 0.1]
+R = [0.01]
+[bounds]
+low = [-1.0, -1.0, -8.0]
+high = [1.0, 1.0, 8.0]
+[success]
+kind = "reach"
+low = [0.966, -0.259, -1.0]
+high = [1.0, 0.259, 1.0]
+hold = 5
+"""
+
+
+def swing(x):
+    """A pendulum pilot: pump energy, catch near upright (as examples/any_system's)."""
+    cos, sin, omega = x
+    if cos > 0.9:
+        return np.array([-10.0 * np.arctan2(sin, cos) - 2.0 * omega])
+    return np.array([2.0 * np.sign((5.0 - omega**2 / 6.0 - 5.0 * cos) * omega + 1e-9)])
+
+
+def lander(x):
+    from gymnasium.envs.box2d.lunar_lander import heuristic
+
+    return np.asarray(heuristic(SimpleNamespace(unwrapped=SimpleNamespace(continuous=True)),
+                                x), dtype=float)
+
+
+def pendulum_factory():
+    """A ``module:factory`` scenario's environment."""
+    return gymnasium.make("Pendulum-v1")
+
+
+def pendulum_task():
+    """A ``module:factory`` that returns a ready Task."""
+    return dataclasses.replace(make_task("Pendulum-v1"), name="tests.ready")
+
+
+PILOTS = {"gym:Pendulum-v1": swing, "gym:LunarLanderContinuous-v3": lander}
+
+
+@pytest.mark.parametrize("name", sorted(PILOTS))
+@pytest.mark.parametrize("check", SCENARIO_CHECKS, ids=lambda f: f.__name__)
+def test_the_adapter_passes_the_scenario_checks(name, check):
+    # the checks fly the task's pilot: a Gymnasium environment has none, so one is given
+    check(name, dataclasses.replace(scenarios.get(name), pilot=PILOTS[name]))
+
+
+def test_without_a_pilot_the_task_says_so():
+    task = scenarios.get("gym:MountainCarContinuous-v0")
+    assert isinstance(task.pilot, NoPilot)
+    with pytest.raises(ArgumentError, match="no heuristic pilot.*--demos"):
+        task.pilot(np.zeros(2))
+
+
+def test_scenario_names(tmp_path):
+    assert scenarios.entry("gym:Pendulum-v1").kwargs == {"env_id": "Pendulum-v1"}
+    with pytest.raises(UnknownNameError, match="gym:ID"):
+        scenarios.entry("not a name")
+    with pytest.raises(UnknownNameError, match="Nope-v9"):
+        scenarios.get("gym:Nope-v9")
+    with pytest.raises(ArgumentError, match="no task for it"):
+        scenarios.get("gym:Acrobot-v1")  # (registered, but no shipped task)
+    (tmp_path / "t.toml").write_text(PENDULUM_TASK)
+    with pytest.raises(ArgumentError, match="Discrete"):
+        scenarios.get("gym:CartPole-v1", task_file=tmp_path / "t.toml")
+
+
+def test_module_factory(tmp_path):
+    path = tmp_path / "t.toml"
+    path.write_text(PENDULUM_TASK)
+    name = f"{__name__}:pendulum_factory"
+    task = scenarios.get(name, task_file=path)
+    assert task.name == name and task.nx == 3 and task.safe_set[0].shape == (6, 3)
+    env = task.make_env()
+    x, _ = env.reset(seed=4)
+    np.testing.assert_array_equal(x, gymnasium.make("Pendulum-v1").reset(seed=4)[0])
+    assert scenarios.get(f"{__name__}:pendulum_task").name == "tests.ready"
+    with pytest.raises(ArgumentError, match="--task"):
+        scenarios.get(name)
+
+
+def _episode(task, pilot, seed, steps=2000):
+    env = task.make_env()
+    x, info = env.reset(seed=seed)
+    n = 0
+    while info["outcome"] is None and n < steps:
+        x, _, terminated, truncated, info = env.step(pilot(x))
+        n += 1
+    return info["outcome"], n, x, terminated, truncated
+
+
+def test_success_kinds(tmp_path):
+    # reach: the swing-up holds 5 steps in the box
+    path = tmp_path / "reach.toml"
+    path.write_text(PENDULUM_TASK)
+    task = scenarios.get("gym:Pendulum-v1", task_file=path)
+    outcome, n, x, terminated, _ = _episode(task, swing, 3)
+    assert outcome == "success" and terminated and task.success(x) and n < 200
+    # stay: leaving the box ends it out of bounds; no input from hanging: never inside
+    path.write_text(PENDULUM_TASK.replace('"reach"', '"stay"').replace("hold = 5", ""))
+    task = scenarios.get("gym:Pendulum-v1", task_file=path)
+    assert _episode(task, lambda x: np.zeros(1), 3)[:2] == ("out_of_bounds", 1)
+    # the time limit of a reach the pilot never makes
+    path.write_text(PENDULUM_TASK + "[env]\nmax_steps = 30\n")
+    task = scenarios.get("gym:Pendulum-v1", task_file=path)
+    outcome, n, _, terminated, truncated = _episode(task, lambda x: np.zeros(1), 3)
+    assert (outcome, n, terminated, truncated) == ("timeout", 30, False, True)
+    # rest: the lander's own end decides (a crash without the heuristic)
+    task = scenarios.get("gym:LunarLanderContinuous-v3")
+    assert _episode(task, lambda x: np.zeros(2), 0)[0] == "crash"
+    assert set(KINDS) == {"reach", "stay", "rest"}
+
+
+def test_fixed_start_seed(tmp_path):
+    path = tmp_path / "t.toml"
+    path.write_text(PENDULUM_TASK + "[start]\nseed = 7\n")
+    env = scenarios.get("gym:Pendulum-v1", task_file=path).make_env()
+    np.testing.assert_array_equal(env.reset(seed=1)[0], env.reset(seed=2)[0])
+
+
+MISTAKES = {
+    "unknown key": ("colour = 1\n" + PENDULUM_TASK, None, "unknown key 'colour'"),
+    "unknown key in a table": (PENDULUM_TASK.replace("[cost]", "[cost]\nP = 1"), None,
+                               "[cost] unknown key 'P'"),
+    "wrong shape": (PENDULUM_TASK.replace("R = [0.01]", "R = [0.01, 0.1]"), None,
+                    "[cost] R: must be 1 numbers"),
+    "goal outside the success box": (PENDULUM_TASK.replace("goal = [1.0,", "goal = [0.5,"),
+                                     None, "[state] goal: [0.5 0.  0. ] is outside the success"),
+    "goal outside the bounds": (PENDULUM_TASK.replace("high = [1.0, 1.0, 8.0]",
+                                                      "high = [1.0, 1.0, -0.5]"), None,
+                                "outside the state bounds"),
+    "unknown success kind": (PENDULUM_TASK.replace('"reach"', '"hover"'), None,
+                             "[success] kind: unknown kind 'hover'; one of reach, stay, rest"),
+    "input box outside the action space": (PENDULUM_TASK + "[input]\nlow = [-5.0]\n", None,
+                                           "must lie inside the action space"),
+    "not TOML": ("goal = ", None, "not a valid task file (TOML"),
+}
+
+
+@pytest.mark.parametrize("mistake", sorted(MISTAKES))
+def test_task_file_mistakes_are_one_line_exit_2(mistake, tmp_path, capsys):
+    text, _, expected = MISTAKES[mistake]
+    path = tmp_path / "task.toml"
+    path.write_text(text)
+    code = main(["fit", "--scenario", "gym:Pendulum-v1", "--task", str(path), "--demos",
+                 str(path), "--out", str(tmp_path / "m.npz")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "\n" not in err, err
+    assert str(path) in err and expected in err, err
+    assert not (tmp_path / "m.npz").exists()
+
+
+def test_task_file_only_for_adapter_scenarios(tmp_path, capsys):
+    path = tmp_path / "task.toml"
+    path.write_text(PENDULUM_TASK)
+    code = main(["fit", "--scenario", "cartpole", "--task", str(path), "--demos", str(path),
+                 "--out", str(tmp_path / "m.npz")])
+    assert code == 2 and "only gym:ID and module:factory" in capsys.readouterr().err
