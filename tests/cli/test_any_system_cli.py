@@ -1,0 +1,114 @@
+"""Every command that takes --scenario on ``gym:Pendulum-v1``, end to end and small: the
+demonstrations are a Minari dataset written by examples/any_system/make_demos.py, the pilot
+is cloned from them (--demos), the model is fitted from them (fit --demos)."""
+
+import csv
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mpc_koopman.cli import main
+from mpc_koopman.study import TrialRecord
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENARIO = ["--scenario", "gym:Pendulum-v1"]
+SMALL = ["--participants", "2", "--trials", "1", "--observed", "1", "--general", "1",
+         "--no-progress"]
+
+
+def _example():
+    spec = importlib.util.spec_from_file_location(
+        "make_demos", ROOT / "examples" / "any_system" / "make_demos.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory):
+    """The docs' script's pendulum dataset, 6 episodes, and the model fitted on it."""
+    root = tmp_path_factory.mktemp("demos")
+    folder = _example().record(root, "pendulum", episodes=6, seed=1000)
+    model = root / "model.npz"
+    assert main(["fit", *SCENARIO, "--demos", str(folder), "--out", str(model)]) == 0
+    return folder, model
+
+
+@pytest.fixture(autouse=True)
+def _cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("MPC_KOOPMAN_CACHE", str(tmp_path / "cache"))
+
+
+def test_scenarios_lists_the_ways_to_name_a_system(capsys):
+    assert main(["scenarios"]) == 0
+    out = capsys.readouterr().out
+    assert "lunar_lander" in out and "gym:ID" in out and "gym:Pendulum-v1" in out
+
+
+def test_fit(demos, capsys):
+    from mpc_koopman import LinearModel
+
+    model = LinearModel.load(demos[1])
+    assert model.A.shape == (3, 3) and model.B.shape == (3, 1) and model.dt == 0.05
+
+
+def test_study_needs_a_pilot(tmp_path, capsys):
+    assert main(["study", *SCENARIO, *SMALL, "--out", str(tmp_path / "s")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no heuristic pilot" in err and "--demos" in err
+    assert not (tmp_path / "s").exists()
+
+
+def test_study(demos, tmp_path):
+    out = tmp_path / "study"
+    assert main(["study", *SCENARIO, "--demos", str(demos[0]), *SMALL, "--max-training", "2",
+                 "--out", str(out)]) == 0
+    with open(out / "trials.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert {r["paradigm"] for r in rows if r["phase"] == "paradigm"} == {
+        "user", "individual", "general", "expert"}
+    rec = TrialRecord.load(next((out / "trials").rglob("paradigm-expert-*.npz")))
+    assert rec.X.shape[1] == 3 and np.isfinite(rec.U_opt).all() and rec.dt == 0.05
+    assert json.loads((out / "study.json").read_text())["config"]["scenario"] == "gym:Pendulum-v1"
+
+
+def test_sweep(demos, tmp_path):
+    out = tmp_path / "sweep"
+    assert main(["sweep", *SCENARIO, "--demos", str(demos[0]), "--grid", "noise=0.2",
+                 "--participants", "2", "--trials", "1", "--no-progress",
+                 "--out", str(out)]) == 0
+    assert (out / "sweep.csv").is_file() and (out / "sweep.md").is_file()
+
+
+def test_play(demos, tmp_path):
+    out = tmp_path / "play"
+    assert main(["play", *SCENARIO, "--model", str(demos[1]), "--headless", "--frames", "5",
+                 "--out", str(out)]) == 0
+    (trial,) = (out / "trials").rglob("*.npz")
+    assert TrialRecord.load(trial).X.shape[1] == 3
+
+
+def test_session(demos, tmp_path):
+    out = tmp_path / "session"
+    code = main(["session", *SCENARIO, "--participant", "P01", "--general", str(demos[1]),
+                 "--expert", str(demos[1]), "--headless", "--frames", "5", "--out", str(out)])
+    assert code in (0, 3)  # (3: stopped by --frames; completed trials stay)
+    assert (out / "logs" / "P01.log").is_file()
+
+
+def test_solvers_compare(demos, tmp_path):
+    assert main(["solvers", "compare", *SCENARIO, "--demos", str(demos[0]), "--quick",
+                 "--solvers", "daqp", "--horizons", "10", "--steps", "5",
+                 "--out", str(tmp_path)]) == 0
+    rows = json.loads((tmp_path / "solvers.json").read_text())["rows"]
+    ours = [r for r in rows if r["problem"].startswith("gym:Pendulum-v1")]
+    assert len(ours) == 2 and all(r["failures"] == 0 for r in ours)
+
+
+def test_bench_sim(tmp_path):
+    assert main(["bench", "sim", *SCENARIO, "--quick", "--out", str(tmp_path)]) == 0
+    result = json.loads((tmp_path / "bench-sim.json").read_text())
+    assert all(result[k] > 0 for k in ("ours", "gymnasium", "ratio"))
