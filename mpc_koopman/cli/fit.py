@@ -3,7 +3,14 @@
 import argparse
 
 from mpc_koopman.cli import load_scenario
-from mpc_koopman.cli.options import DEFAULTS, add_scenario_option, in_path, out_file, real
+from mpc_koopman.cli.options import (
+    DEFAULTS,
+    MAX_RIDGE,
+    add_scenario_option,
+    in_path,
+    out_file,
+    real,
+)
 
 HELP = """\
 Learn a model from trial files (a person's, a group's or synthetic pilots'): EDMD on the
@@ -32,8 +39,8 @@ def register(sub):
         default=DEFAULTS.basis,
         help="EDMD basis spec (default %(default)s: the paper's [1, x, u])",
     )
-    p.add_argument("--ridge", type=real(0), default=DEFAULTS.ridge,
-                   help="EDMD ridge (default %(default)s)")
+    p.add_argument("--ridge", type=real(0, MAX_RIDGE), default=DEFAULTS.ridge,
+                   help=f"EDMD ridge, in [0, {MAX_RIDGE:g}] (default %(default)s)")
     p.add_argument(
         "--phase",
         choices=["training", "observation", "paradigm"],

@@ -10,6 +10,7 @@ from pathlib import Path
 from mpc_koopman.control.mpc.formulation import MAX_HORIZON
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.validation import check_name
+from mpc_koopman.models.edmd import MAX_RIDGE
 from mpc_koopman.study.protocol import StudyConfig
 
 #: The default of every study option: StudyConfig's own, read here, written nowhere else.
@@ -54,8 +55,8 @@ def real(low=None, high=None, *, low_inclusive=True):
 
 
 def _range(low, high, left="["):
-    lo = "-inf" if low is None else low
-    hi = "inf" if high is None else "2**63 - 1" if high == MAX_INT else high
+    lo = "-inf" if low is None else f"{low:g}"
+    hi = "inf" if high is None else "2**63 - 1" if high == MAX_INT else f"{high:g}"
     return f"{left}{lo}, {hi}]"
 
 
@@ -204,10 +205,10 @@ def add_model_options(p):
     )
     g.add_argument(
         "--ridge",
-        type=real(0),
+        type=real(0, MAX_RIDGE),
         default=DEFAULTS.ridge,
-        help="ridge (Tikhonov) weight of the model's least squares, >= 0 (default %(default)s: "
-        "plain least squares)",
+        help=f"ridge (Tikhonov) weight of the model's least squares, in [0, {MAX_RIDGE:g}] "
+        "(default %(default)s: plain least squares)",
     )
     g.add_argument(
         "--form",

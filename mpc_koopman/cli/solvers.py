@@ -8,8 +8,8 @@ import argparse
 import sys
 
 from mpc_koopman.cli.options import add_scenario_option, integer, out_folder
-from mpc_koopman.cli.unique import check_unique
 from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.validation import check_unique
 
 
 def horizon_list(text):

@@ -14,8 +14,8 @@ from mpc_koopman.cli.options import (
     real,
 )
 from mpc_koopman.cli.study import MAX_PEOPLE, MAX_TRIALS, executor_for
-from mpc_koopman.cli.unique import check_unique
 from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.validation import check_unique
 from mpc_koopman.shared.gates import get as get_gate
 
 HELP = """\
@@ -34,6 +34,7 @@ Example:
 def grid_axis(text):
     """argparse ``type`` of ``--grid TRAIT=V1,V2,...``: ``(trait, [values])``."""
     from mpc_koopman.pilots import Traits
+    from mpc_koopman.pilots.traits import check_trait
 
     name, sep, values = text.partition("=")
     known = [*Traits.__dataclass_fields__, "observed"]
@@ -49,6 +50,8 @@ def grid_axis(text):
         raise argparse.ArgumentTypeError(f"{name}: expected {kind}, got {values!r}") from None
     try:  # (0 and -0.0 are one value: the same cells twice)
         check_unique(texts, name, key=parse)
+        for value in parsed if name != "observed" else ():
+            check_trait(name, value)
     except ArgumentError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
     return name, parsed
