@@ -1,7 +1,7 @@
 """The systems the toolkit flies, by name: one entry of :data:`REGISTRY` per scenario.
 
 >>> import scenarios
->>> scenarios.names()
+>>> [n for n in scenarios.names() if n in scenarios.REGISTRY]   # (+ installed packages')
 ['cartpole', 'cartpole_swingup', 'lunar_lander']
 >>> task = scenarios.get("cartpole_swingup")      # a Task (mpc_koopman.core.task)
 >>> task.name
