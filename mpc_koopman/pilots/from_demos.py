@@ -2,7 +2,9 @@
 
 :class:`DemoPilot` is behaviour cloning by nearest neighbours: the input of a state is the
 mean of the recorded inputs at the ``k`` recorded states nearest to it (distances in the
-states' standard deviations). It needs no model of the system and reproduces a nonlinear
+states' standard deviations; by default ``k = 1``, the nearest one's input: a mean over
+neighbours from other episodes blurs the inputs, an engine fired in one and off in another
+averaging into its dead zone). It needs no model of the system and reproduces a nonlinear
 controller (a swing-up, a pumping law) wherever the demonstrations went; away from them it
 repeats the nearest recorded behaviour. Like a heuristic pilot it is the core that the traits
 (:class:`~mpc_koopman.pilots.Traits`: delay, noise, bursts, ...) then degrade, so the
@@ -44,7 +46,7 @@ class DemoPilot:
         ``X`` and ``U`` of other row counts.
     """
 
-    def __init__(self, X: np.ndarray, U: np.ndarray, k: int = 5,
+    def __init__(self, X: np.ndarray, U: np.ndarray, k: int = 1,
                  u_min: np.ndarray | None = None, u_max: np.ndarray | None = None) -> None:
         X = as_array(X, "demonstration states", ndim=2)
         U = as_array(U, "demonstration inputs", shape=(len(X), None))
@@ -59,7 +61,7 @@ class DemoPilot:
         self.u_max = np.full(self.nu, np.inf) if u_max is None else np.asarray(u_max, float)
 
     @classmethod
-    def from_episodes(cls, episodes: Sequence[tuple[np.ndarray, np.ndarray]], k: int = 5,
+    def from_episodes(cls, episodes: Sequence[tuple[np.ndarray, np.ndarray]], k: int = 1,
                       u_min: np.ndarray | None = None,
                       u_max: np.ndarray | None = None) -> DemoPilot:
         """The pilot of episodes ``[(X, U), ...]`` (X (T+1, nx), U (T, nu)): each input with

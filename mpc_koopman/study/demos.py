@@ -82,7 +82,7 @@ def read_demos(path: StrPath, task: Task) -> Episodes:
     return episodes
 
 
-def demo_task(task: Task, path: StrPath, k: int = 5) -> tuple[Task, Episodes]:
+def demo_task(task: Task, path: StrPath, k: int = 1) -> tuple[Task, Episodes]:
     """``task`` whose pilot is cloned from the demonstrations in ``path``
     (:class:`~mpc_koopman.pilots.from_demos.DemoPilot`), and the episodes read."""
     episodes = read_demos(path, task)
