@@ -12,7 +12,14 @@ demonstrations and the benchmarks all fly through these names.
 """
 
 from mpc_koopman.rollout.fleet import CAPACITY, Fleet, Flight, fly, is_trial_of
-from mpc_koopman.rollout.records import OUTCOMES, PARADIGMS, PHASES, TrialRecord, trial_path
+from mpc_koopman.rollout.records import (
+    OUTCOMES,
+    PARADIGMS,
+    PHASES,
+    TrialFiles,
+    TrialRecord,
+    trial_path,
+)
 
 __all__ = [
     "Fleet",
@@ -21,6 +28,7 @@ __all__ = [
     "is_trial_of",
     "CAPACITY",
     "TrialRecord",
+    "TrialFiles",
     "trial_path",
     "OUTCOMES",
     "PARADIGMS",

@@ -24,9 +24,10 @@ path and names the field.
 from __future__ import annotations
 
 import io
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Self
+from typing import Any, Self, overload
 
 import numpy as np
 
@@ -36,6 +37,7 @@ from mpc_koopman.core.validation import as_array, check_float, check_name, check
 
 __all__ = [
     "TrialRecord",
+    "TrialFiles",
     "trial_path",
     "PHASES",
     "PARADIGMS",
@@ -217,3 +219,33 @@ class TrialRecord:
             return cls(**values, extra=meta.get("extra", {}))
         except (ArgumentError, DimensionError) as exc:
             raise ModelFileError(f"{path}: {exc}") from exc
+
+
+class TrialFiles(Sequence[TrialRecord]):
+    """The records of trial files, read from disk one at a time as they are asked for: a
+    study's many trials without all of them in memory (``run_study``'s ``records``).
+
+    ``paths`` fixes the order; ``len`` and indexing do not read a file, iterating reads each
+    in turn (a damaged or missing file raises as :meth:`TrialRecord.load` does).
+    """
+
+    def __init__(self, paths: Iterable[StrPath]) -> None:
+        self.paths = [Path(p) for p in paths]
+
+    def __len__(self) -> int:
+        return len(self.paths)
+
+    @overload
+    def __getitem__(self, i: int) -> TrialRecord: ...
+
+    @overload
+    def __getitem__(self, i: slice) -> TrialFiles: ...
+
+    def __getitem__(self, i: int | slice) -> TrialRecord | TrialFiles:
+        if isinstance(i, slice):
+            return TrialFiles(self.paths[i])
+        return TrialRecord.load(self.paths[i])
+
+    def __iter__(self) -> Iterator[TrialRecord]:
+        for path in self.paths:
+            yield TrialRecord.load(path)

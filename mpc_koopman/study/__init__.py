@@ -10,7 +10,6 @@ population), ``trials.csv``, ``results.json``, figures (PNG) and ``report.md``.
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Iterable
 from concurrent.futures import Executor
 from pathlib import Path
@@ -27,13 +26,16 @@ from mpc_koopman.study.analysis import (
     MEASURES,
     analyse,
     heatmaps,
-    load_trials,
-    trial_rows,
+    iter_trials,
+    sort_rows,
+    trial_metric,
+    trial_row,
     write_csv,
     write_results,
 )
+from mpc_koopman.study.model_quality import MAX_HELD_OUT, HeldOut
 from mpc_koopman.study.protocol import StudyConfig, latin_square, paradigm_order, trial_seed
-from mpc_koopman.study.report import summary_table, write_report
+from mpc_koopman.study.report import study_scenario, summary_table, write_report
 from mpc_koopman.study.runner import fit_group_model, load_or_fly, run_study
 from mpc_koopman.study.trial import make_controller, make_gate, record, shared_control
 
@@ -78,24 +80,39 @@ def report(
     ``within``, the within-subject analysis (:mod:`~mpc_koopman.study.within`).
     """
     folder = Path(folder)
-    records, bad = load_trials(folder, task) if records is None else (list(records), [])
-    if not records:
+    bad: list[str] = []
+    given = records
+    source = iter_trials(folder, task, bad) if given is None else given
+    # one pass over the trials, each read in turn (a lazy sequence of files is never all in
+    # memory): its row, its heat map, and the User Control trials the models are tried on
+    rows, held_out, metric = [], HeldOut(MAX_HELD_OUT), trial_metric(task)
+    maps: dict[tuple[str, str], np.ndarray] = {}
+    extent: list[float] = []
+    for rec in source:
+        rows.append(trial_row(rec, task, metric))
+        one, extent = heatmaps([rec], task)
+        maps = {k: maps[k] + v for k, v in one.items()} if maps else one
+        held_out.offer(rec)
+    if not rows:
         raise FileNotFoundError(f"no trial files under {folder}")
-    config, population = _study_meta(folder / "study.json", bad)
+    config, population = _study_meta(folder / "study.json", task)
     people = [p["id"] for p in population]
-    rows = trial_rows(records, task, people)
+    rows = sort_rows(rows, people)
     write_csv(rows, folder / "trials.csv")
     individuals = [p["id"] for p in population if p.get("group") == "individual"] or sorted(
-        {r.participant for r in records if r.phase == "paradigm"}
+        {r["participant"] for r in rows if r["phase"] == "paradigm"}
     )
     results = analyse(rows, folder / "models", individuals)
     results["unreadable_files"] = bad
-    results["model_quality"] = _model_quality(folder / "models", records, task, config)
+    results["model_quality"] = _model_quality(folder / "models", held_out.records(), task,
+                                              config)
     options = _options(config)
     if options.online:
         from mpc_koopman.study.online import online_errors, online_summary
 
-        errors = online_errors(records, task, options, people)
+        # (its blocks and groups read the trials again: all of them in memory)
+        again = list(iter_trials(folder, task) if given is None else given)
+        errors = online_errors(again, task, options, people)
         results["online"] = online_summary(errors, options)
     if within:
         from mpc_koopman.study.within import within_subject
@@ -104,7 +121,6 @@ def report(
     write_results(results, folder / "results.json")
     from mpc_koopman.study.figures import plot_all
 
-    maps, extent = heatmaps(records, task)
     goal = np.asarray(task.x_goal, dtype=float)[list(task.plane)]
     figures = plot_all(
         results, maps, extent, folder, goal=goal, goal_radius=task.extra.get("goal_radius", 1.0)
@@ -119,10 +135,13 @@ def _model_quality(
     """:func:`~mpc_koopman.study.model_quality.model_quality` of the readable models of the
     folder (the study's controller options, or the defaults without a readable config)."""
     from mpc_koopman.models.linear import LinearModel
-    from mpc_koopman.study.model_quality import model_quality
+    from mpc_koopman.study.model_quality import MAX_MODELS, model_quality
 
     models = {}
-    for path in sorted(Path(models_dir).glob("*.npz")):
+    paths = sorted(Path(models_dir).glob("*.npz"))
+    # at most MAX_MODELS of them, the group models first (each is flown on its own)
+    chosen = set(sorted(paths, key=lambda p: (p.stem not in ("general", "expert"), p))[:MAX_MODELS])
+    for path in (p for p in paths if p in chosen):
         try:
             model = LinearModel.load(path)
         except ModelFileError:
@@ -141,30 +160,28 @@ def _options(config: dict[str, Any] | None) -> StudyConfig:
         return StudyConfig()
 
 
-def _study_meta(
-    path: Path, bad: list[str]
-) -> tuple[dict[str, Any] | None, list[dict[str, Any]]]:
+def _study_meta(path: Path, task: Task) -> tuple[dict[str, Any] | None, list[dict[str, Any]]]:
     """The config and the population's participants of a folder's ``study.json``, or
-    (None, []) without one; a damaged one is reported in ``bad`` (the analysis goes on
-    without it: it only orders the participants)."""
+    (None, []) without one. A damaged one, or one naming a scenario other than ``task``'s,
+    is refused in one line (:func:`~mpc_koopman.study.report.study_scenario`), as the
+    ``report`` command refuses it: what it says decides how the trials are measured and
+    ordered, so the report does not guess."""
     if not path.exists():
         return None, []
-    try:
-        meta = read_json_object(path, "study file")
-        config, population = meta.get("config"), meta.get("population", {})
-        people = population.get("participants", []) if isinstance(population, dict) else None
-        if not isinstance(people, list) or not all(isinstance(p, dict) for p in people):
-            raise ModelFileError(f"{path}: population.participants must be a list of objects")
-        for p in people:
-            try:
-                check_name(p.get("id"), "participant id")
-            except ArgumentError as exc:
-                raise ModelFileError(f"{path}: {exc}") from None
-        return (config if isinstance(config, dict) else None), people
-    except ModelFileError as exc:
-        warnings.warn(f"reporting without {path}: {exc}", stacklevel=3)
-        bad.append(str(exc))
-        return None, []
+    study_scenario(path.parent, task.name, asked="the task")
+    meta = read_json_object(path, "study file")
+    config, population = meta["config"], meta.get("population", {})
+    people = population.get("participants", []) if isinstance(population, dict) else None
+    if not isinstance(people, list) or not all(isinstance(p, dict) for p in people):
+        raise ArgumentError(f"{path}: population.participants must be a list of objects; "
+                            f"repair or remove it to report on {path.parent}")
+    for p in people:
+        try:
+            check_name(p.get("id"), "participant id")
+        except ArgumentError as exc:
+            raise ArgumentError(f"{path}: {exc}; repair or remove it to report on "
+                                f"{path.parent}") from None
+    return config, people
 
 
 def run(

@@ -19,7 +19,7 @@ import io
 import json
 import math
 from collections import Counter
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +32,8 @@ from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.rollout import PARADIGMS, PHASES, TrialRecord
 from mpc_koopman.study.measures import Ergodicity, heatmap, measure_trial, model_similarity
 
-__all__ = ["COLUMNS", "load_trials", "trial_rows", "write_csv", "analyse", "heatmaps", "FINDINGS"]
+__all__ = ["COLUMNS", "load_trials", "iter_trials", "trial_rows", "trial_row", "trial_metric",
+           "sort_rows", "write_csv", "analyse", "heatmaps", "FINDINGS"]
 
 COLUMNS = [
     "participant",
@@ -112,6 +113,18 @@ def load_trials(
         and trial number; a copy under another name or folder), which would count twice; the
         message names both files.
     """
+    bad: list[str] = []
+    records = list(iter_trials(folder, task, bad))
+    return records, bad
+
+
+def iter_trials(folder: StrPath, task: Task | None = None,
+                unreadable: list[str] | None = None) -> Iterator[TrialRecord]:
+    """The valid trial files of :func:`load_trials`, read one at a time in the same order
+    (a study of many trials analysed without all of them in memory); the lines of the
+    files that are not valid are appended to ``unreadable``. Raises as :func:`load_trials`
+    (the duplicate of a trial when it is reached)."""
+    bad = [] if unreadable is None else unreadable
     folder = Path(folder)
     studies = sorted(folder.rglob("study.json"))
     if len(studies) > 1:
@@ -121,8 +134,6 @@ def load_trials(
             "sweep or a folder of studies; report each cell (study folder) on its own"
         )
     root = folder / "trials" if (folder / "trials").is_dir() else folder
-    records: list[TrialRecord] = []
-    bad: list[str] = []
     seen: dict[tuple[str, str, str, int], Path] = {}  # a trial's identity -> its file
     for path in sorted(root.rglob("*.npz")):
         try:
@@ -147,63 +158,70 @@ def load_trials(
                 "the copy, a trial counts once"
             )
         seen[identity] = path
-        records.append(rec)
-    return records, bad
-
-
-def _order_key(
-    rec: TrialRecord, participant_order: Mapping[str, int]
-) -> tuple[int, str, int, int, int]:
-    return (
-        participant_order.get(rec.participant, len(participant_order)),
-        rec.participant,
-        PHASES.index(rec.phase) if rec.phase in PHASES else len(PHASES),
-        rec.extra.get("position", -1),
-        rec.trial,
-    )
+        yield rec
 
 
 def trial_rows(
     records: Iterable[TrialRecord], task: Task, participant_order: Iterable[str] | None = None
 ) -> list[dict[str, Any]]:
-    """One dict of :data:`COLUMNS` per trial, in a canonical order."""
+    """One dict of :data:`COLUMNS` per trial, in a canonical order (the records read once,
+    in turn: a lazy sequence of files is never all in memory)."""
+    metric = trial_metric(task)
+    return sort_rows([trial_row(rec, task, metric) for rec in records], participant_order)
+
+
+def trial_metric(task: Task) -> Ergodicity:
+    """The ergodicity metric of ``task``'s trials (built once for many rows)."""
+    return Ergodicity(task.box, np.asarray(task.x_goal)[list(task.plane)])
+
+
+def sort_rows(rows: list[dict[str, Any]], participant_order: Iterable[str] | None = None
+              ) -> list[dict[str, Any]]:
+    """``rows`` of :func:`trial_row` in the canonical order of :func:`trial_rows` (by
+    participant in ``participant_order``, phase, block position, trial; stable)."""
     order = {p: i for i, p in enumerate(participant_order or [])}
-    metric = Ergodicity(task.box, np.asarray(task.x_goal)[list(task.plane)])
-    rows = []
-    for rec in sorted(records, key=lambda r: _order_key(r, order)):
-        has_opt = np.isfinite(rec.U_opt).all(axis=1).any()  # u* at some step at least
-        m = measure_trial(
-            rec.X,
-            rec.U_user,
-            rec.U_opt if has_opt else None,
-            rec.U_applied,
-            task,
-            success=rec.success,
-            metric=metric,
-        )
-        aware = rec.extra.get("actuator_aware", False)
-        rows.append(
-            {
-                "participant": rec.participant,
-                "group": rec.extra.get("group", ""),
-                "phase": rec.phase,
-                "paradigm": rec.paradigm,
-                "position": rec.extra.get("position", ""),
-                "trial": rec.trial,
-                "seed": rec.seed,
-                "practice": rec.extra.get("practice", ""),
-                "outcome": rec.outcome,
-                "success": int(m.success),
-                "steps": m.steps,
-                "time_s": m.time_s,
-                "path_length": m.path_length,
-                "cost": m.cost,
-                "agreement": m.agreement_actuated if aware else m.agreement,
-                "agreement_raw": m.agreement,
-                "ergodicity": m.ergodicity,
-            }
-        )
-    return rows
+
+    def key(row: Mapping[str, Any]) -> tuple[int, str, int, int, int]:
+        position = row["position"]
+        return (order.get(row["participant"], len(order)), row["participant"],
+                PHASES.index(row["phase"]) if row["phase"] in PHASES else len(PHASES),
+                -1 if position == "" else position, row["trial"])
+
+    return sorted(rows, key=key)
+
+
+def trial_row(rec: TrialRecord, task: Task, metric: Ergodicity) -> dict[str, Any]:
+    """The dict of :data:`COLUMNS` of one trial (``metric``: :func:`trial_metric`)."""
+    has_opt = np.isfinite(rec.U_opt).all(axis=1).any()  # u* at some step at least
+    m = measure_trial(
+        rec.X,
+        rec.U_user,
+        rec.U_opt if has_opt else None,
+        rec.U_applied,
+        task,
+        success=rec.success,
+        metric=metric,
+    )
+    aware = rec.extra.get("actuator_aware", False)
+    return {
+        "participant": rec.participant,
+        "group": rec.extra.get("group", ""),
+        "phase": rec.phase,
+        "paradigm": rec.paradigm,
+        "position": rec.extra.get("position", ""),
+        "trial": rec.trial,
+        "seed": rec.seed,
+        "practice": rec.extra.get("practice", ""),
+        "outcome": rec.outcome,
+        "success": int(m.success),
+        "steps": m.steps,
+        "time_s": m.time_s,
+        "path_length": m.path_length,
+        "cost": m.cost,
+        "agreement": m.agreement_actuated if aware else m.agreement,
+        "agreement_raw": m.agreement,
+        "ergodicity": m.ergodicity,
+    }
 
 
 def _fmt(v: object) -> str:

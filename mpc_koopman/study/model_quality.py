@@ -13,6 +13,7 @@ effect can then be traced to the model or to the gate.
 from __future__ import annotations
 
 import dataclasses
+import heapq
 from collections.abc import Generator, Iterable, Mapping, Sequence
 from typing import Any
 
@@ -26,10 +27,40 @@ from mpc_koopman.shared.gates import Autonomy
 from mpc_koopman.study.protocol import StudyConfig
 from mpc_koopman.study.trial import shared_control
 
-__all__ = ["model_quality", "autonomous_success", "prediction_error", "HORIZON", "STARTS"]
+__all__ = ["model_quality", "autonomous_success", "prediction_error", "HeldOut", "HORIZON",
+           "STARTS", "MAX_HELD_OUT", "MAX_MODELS"]
 
 HORIZON = 50  # steps of an open-loop prediction
 STARTS = 10  # starts flown by each model's controller alone
+#: User Control trials a report tries the models on at most (those of the smallest seeds, so
+#: the choice does not depend on the order they are read in; the starts are among them):
+#: the paper's study has this many, a larger one would cost models x trials.
+MAX_HELD_OUT = 160
+#: Models a report assesses at most (the group models first, then by name): the paper's
+#: 16 individual models and the two group models; every one is flown on its own.
+MAX_MODELS = 18
+
+
+class HeldOut:
+    """The User Control paradigm trials of a study, offered one at a time, of which the
+    ``cap`` of the smallest seeds are kept (in the order offered)."""
+
+    def __init__(self, cap: int) -> None:
+        self.cap, self._n = int(cap), 0
+        self._heap: list[tuple[int, int, TrialRecord]] = []
+
+    def offer(self, rec: TrialRecord) -> None:
+        """Keep ``rec`` if it is a User Control paradigm trial among the smallest seeds."""
+        if rec.phase != "paradigm" or rec.paradigm != "user":
+            return
+        self._n += 1
+        heapq.heappush(self._heap, (-int(rec.seed), -self._n, rec))  # (the largest seed on top)
+        if len(self._heap) > self.cap:
+            heapq.heappop(self._heap)
+
+    def records(self) -> list[TrialRecord]:
+        """The kept trials, in the order offered."""
+        return [rec for _, _, rec in sorted(self._heap, key=lambda item: -item[1])]
 
 
 def autonomous_success(

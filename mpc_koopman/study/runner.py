@@ -25,9 +25,10 @@ from mpc_koopman.models.fit import fit_model
 from mpc_koopman.models.lifted import LiftedModel
 from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.pilots import make_population
-from mpc_koopman.rollout import Fleet, Flight, TrialRecord, is_trial_of, trial_path
+from mpc_koopman.rollout import Fleet, Flight, TrialFiles, TrialRecord, is_trial_of, trial_path
 from mpc_koopman.shared.gates import UserOnly
-from mpc_koopman.study.online import Fitted, OnlineModel, fit_estimator, group_data, linearized
+from mpc_koopman.study.families import pilot_task
+from mpc_koopman.study.online import Fitted, OnlineModel, fit_estimator, linearized
 from mpc_koopman.study.protocol import MODEL_GROUPS, StudyConfig, paradigm_order, trial_seed
 from mpc_koopman.study.trial import shared_control
 
@@ -92,7 +93,8 @@ def intro_program(task, config, participant, out):
     -------
     dict
         ``participant``, ``training`` (trials flown in training), ``observed`` (paths),
-        ``records`` (every TrialRecord, in order).
+        ``paths`` (every trial's file, in order: the records stay on disk, so that a study's
+        memory does not grow with its participants).
     """
     extra = {"group": participant.group}
 
@@ -100,24 +102,23 @@ def intro_program(task, config, participant, out):
         return _flight(task, config, out, participant, phase, "none", k, practice, None, extra)
 
     streak = n_training = 0
-    records = []
+    paths = []
     while streak < config.streak and n_training < config.max_training:
         # With ``streak`` successes in a row, the next ``config.streak - streak`` trials fly
         # whatever their outcomes (training cannot end sooner), so they fly together.
         wave = min(config.streak - streak, config.max_training - n_training)
-        for rec in (
-            yield [flight("training", n_training + i, n_training + i) for i in range(wave)]
-        ):
+        flights = [flight("training", n_training + i, n_training + i) for i in range(wave)]
+        for rec in (yield flights):
             streak = streak + 1 if rec.success else 0
-            records.append(rec)
+        paths += [str(f.path) for f in flights]
         n_training += wave
     observed = [flight("observation", k, n_training + k) for k in range(config.observed)]
-    records += yield observed
+    yield observed
     return {
         "participant": participant.id,
         "training": n_training,
         "observed": [str(f.path) for f in observed],
-        "records": records,
+        "paths": paths + [str(f.path) for f in observed],
     }
 
 
@@ -128,7 +129,8 @@ def block_program(task, config, participant, paradigm, position, model, practice
     the :class:`~mpc_koopman.study.online.Fitted` estimator of its data,
     which the block learns from trial by trial (:class:`~mpc_koopman.study.online.OnlineModel`;
     the result's ``online`` holds its errors); ``position`` is the block's place in the
-    participant's order; ``practice0`` the trials flown before it.
+    participant's order; ``practice0`` the trials flown before it. The result's ``paths``
+    are the trials' files, in order.
     """
     extra = {
         "position": position,
@@ -144,16 +146,17 @@ def block_program(task, config, participant, paradigm, position, model, practice
         if model is not None:
             shared, described = _shared_control(model, task, config, participant, paradigm)
             extra.update(described)
-        records = yield [_flight(*args, k, practice0 + k, shared, extra)
-                         for k in range(config.trials)]
-        return dict(result, records=records)
-    online, records = OnlineModel(model, task), []
+        flights = [_flight(*args, k, practice0 + k, shared, extra) for k in range(config.trials)]
+        yield flights
+        return dict(result, paths=[str(f.path) for f in flights])
+    online, paths = OnlineModel(model, task), []
     for k in range(config.trials):  # one at a time: each trial flies the model of the last
         shared, described = _shared_control(online.model, task, config, participant, paradigm)
-        (rec,) = yield [_flight(*args, k, practice0 + k, shared, dict(extra, **described))]
-        records.append(rec)
+        flight = _flight(*args, k, practice0 + k, shared, dict(extra, **described))
+        (rec,) = yield [flight]
+        paths.append(str(flight.path))
         online.learn(rec)
-    return dict(result, records=records, online=online.errors)
+    return dict(result, paths=paths, online=online.errors)
 
 
 def _shared_control(model, task, config, participant, paradigm):
@@ -215,9 +218,12 @@ class _Inline(Executor):
         return f
 
 
-#: Programs per job on a pool (inline, all of a stage fly together): a job must hold enough
-#: trials to share the per-step work, and a stage enough jobs to keep the workers busy.
+#: Programs per job on a pool (inline, all of a stage fly together), at least: a job must
+#: hold enough trials to share the per-step work (and to fly in the vector environment), and
+#: a stage enough jobs to keep the workers busy: a large stage goes in :data:`JOBS_PER_STAGE`
+#: jobs of more programs each.
 JOB_SIZE = {"intro": 8, "block": 16}
+JOBS_PER_STAGE = 16
 
 
 def _jobs(task, programs, executor, envs):
@@ -225,7 +231,7 @@ def _jobs(task, programs, executor, envs):
     environments ``envs``), else chunks."""
     if isinstance(executor, _Inline):
         return [(fly_programs, (task, programs, envs))]
-    size = JOB_SIZE[_stage(programs)]
+    size = max(JOB_SIZE[_stage(programs)], -(-len(programs) // JOBS_PER_STAGE))
     return [(fly_programs, (task, programs[i : i + size])) for i in range(0, len(programs), size)]
 
 
@@ -309,13 +315,16 @@ def run_study(config: StudyConfig, task: Task, out: StrPath, executor: Executor 
     -------
     dict
         ``population``, ``orders``, ``training`` (trials per person), ``models`` (paths),
-        ``records`` (every trial's TrialRecord, flown or found on disk), ``online`` (with
+        ``records`` (every trial's TrialRecord, flown or found on disk, as
+        :class:`~mpc_koopman.rollout.TrialFiles`: read from disk one at a time when
+        iterated, so that a study's memory does not grow with its trials), ``online`` (with
         ``config.online``, each block trial's prediction errors before it was learnt, as
         :func:`~mpc_koopman.study.online.online_errors` rows; else empty).
     """
     if not isinstance(config, StudyConfig):
         raise TypeError(f"config must be a StudyConfig, got {type(config).__name__}")
     config.check_task(task)
+    task = pilot_task(task, config.pilot, config.population)  # the family's base pilot
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     for stale in out.rglob(".*.part"):  # temporaries of writes a killed run did not finish
@@ -356,13 +365,15 @@ def run_study(config: StudyConfig, task: Task, out: StrPath, executor: Executor 
             lambda r: len(r["observed"]),
         )
         by_id = {r["participant"]: r for r in intros}
-        intro_records = [r for i in intros for r in i["records"]]
-        # each group's model; with config.online, once the files are written, its estimator
+        # each group's model, from its observed trials' files (in the population's order);
+        # with config.online, once the files are written, its estimator
         models: dict[str, Any] = {}
         fitted: dict[str, Fitted] = {}
         model_dir = inside(out, "models")
         for group in ("general", "expert", *(p.id for p in population.individuals)):
-            data = group_data(intro_records, population.ids, group)
+            members = population.group(group) if group in ("general", "expert") else None
+            owners = [group] if members is None else [p.id for p in members]
+            data = [path for pid in owners for path in by_id[pid]["observed"]]
             if config.online:  # the batch model, and the estimator each block learns from
                 fitted[group] = fit_estimator(data, task, config)
                 models[group] = linearized(fitted[group].koopman, task)
@@ -383,7 +394,7 @@ def run_study(config: StudyConfig, task: Task, out: StrPath, executor: Executor 
                 args = (task, config, p, paradigm, pos, model, practice, out)
                 blocks.append((block_program, args))
         done = _run_jobs(
-            executor, _jobs(task, blocks, executor, envs), bar, lambda r: len(r["records"])
+            executor, _jobs(task, blocks, executor, envs), bar, lambda r: len(r["paths"])
         )
     finally:
         if bar is not None:
@@ -395,7 +406,7 @@ def run_study(config: StudyConfig, task: Task, out: StrPath, executor: Executor 
         "orders": orders,
         "training": {k: v["training"] for k, v in by_id.items()},
         "models": {k: str(model_dir / f"{k}.npz") for k in models},
-        "records": [r for job in (*intros, *done) for r in job["records"]],
+        "records": TrialFiles([p for job in (*intros, *done) for p in job["paths"]]),
         "online": [dict(participant=b["participant"], paradigm=b["paradigm"], trial=k, **e)
                    for b in done for k, e in enumerate(b.get("online", ()))],
     }
