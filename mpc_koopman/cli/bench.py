@@ -47,6 +47,11 @@ TARGETS = {
         "run",
         "study loop cost per step vs the raw physics step",
     ),
+    "swingup": (
+        "mpc_koopman.benchmarks.swingup",
+        "run",
+        "cart-pole swing-up from learned data: success, time to upright, effort, step time",
+    ),
 }
 
 
@@ -62,12 +67,18 @@ def register(sub):
     p.add_argument("target", choices=sorted(TARGETS), help="what to measure")
     p.add_argument("--out", type=out_folder, help="folder for bench-<target>.json")
     p.add_argument("--quick", action="store_true", help="smaller sizes, for a smoke run")
+    p.add_argument("--form", choices=["ltv"], help="mpc only: time the nonlinear MPC (ltv, "
+                   "real-time iteration) beside the linear condensed MPC instead")
     add_scenario_option(p, "scenario of the study and sim targets")
     p.set_defaults(func=run)
 
 
 def run(args):
     module, func, _ = TARGETS[args.target]
+    if getattr(args, "form", None) is not None:
+        if args.target != "mpc":
+            raise ArgumentError(f"--form is an option of bench mpc, not of bench {args.target}")
+        module, args.target = "mpc_koopman.benchmarks.ltv", "mpc-ltv"
     args.task = load_scenario(args.scenario, args.task_file, args.demos)
     args.load_scenario = load_scenario  # (bench models runs on every scenario)
     module = module.format(scenario=scenarios.entry(args.scenario).bench)

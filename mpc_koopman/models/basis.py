@@ -11,9 +11,9 @@ spec               basis                                       features
 ``linear``         :class:`Linear` (the paper's [1, z])         1 + d
 ``poly:degree=3``  :class:`Polynomial` (all monomials <= deg)   C(d + deg, deg)
 ``rbf:n_centers=20,kind=gauss``  :class:`RBF` ([1, z, phi_j])   1 + d + n_centers
-``trig:angles=2,degree=3``  :class:`Trig` ([1, z, monomials of    C(d + 1 + deg, deg) + d
-                   the other coordinates, sin and cos of the     - (d - a) - 1
-                   angles])
+``trig:angles=2,degree=3``  :class:`Trig` ([1, z, monomials of    d + a + sum_j C(a, j)
+                   the other coordinates, sin and cos of the     C(d + deg - j, deg - j)
+                   a angles, cos to the power 0 or 1])
 =================  ==========================================  ===========================
 
 Every basis has a batched analytic Jacobian, :meth:`Basis.jacobian_batch` (n, m, d), one
@@ -461,9 +461,10 @@ class RBF(Basis):
 class Trig(Basis):
     """psi(z) = [1, z, monomials of w of degree 1..``degree``] with w the coordinates of z
     that are not angles and the sine and cosine of each angle (the linear monomials of the
-    other coordinates are z's own, so left out): observables on the circle for states that
-    run on through full turns (a pendulum's angle), where a polynomial in the angle itself
-    only fits the turns in the data.
+    other coordinates are z's own, so left out, and so are those with a cosine squared,
+    which sin^2 + cos^2 = 1 makes combinations of the others): observables on the circle for
+    states that run on through full turns (a pendulum's angle), where a polynomial in the
+    angle itself only fits the turns in the data.
 
     Parameters
     ----------
@@ -490,8 +491,10 @@ class Trig(Basis):
         super().__init__(dim)
 
     def _count(self, d: int) -> int:
-        a = len(self.angles)
-        return d + n_monomials(d + a, self.degree) - (d - a)
+        # monomials of w with each cosine to the power 0 or 1 (j of them to 1)
+        a, D = len(self.angles), self.degree
+        kept = sum(math.comb(a, j) * n_monomials(d, D - j) for j in range(min(a, D) + 1))
+        return d + kept - (d - a)
 
     def check_dimension(self, d: int) -> int:
         d = int(check_scalar(d, "d", low=1, integer=True))
@@ -506,8 +509,12 @@ class Trig(Basis):
         self._others = np.array([i for i in range(d) if i not in self.angles], dtype=int)
         self._angle_idx = np.array(self.angles, dtype=int)
         self._inner = Polynomial(self.degree, dim=d + len(self.angles))
-        # the inner features kept: all but the constant and the other coordinates' own
-        self._keep = np.arange(1 + len(self._others), self._inner.n_features)
+        # the inner features kept: all but the constant, the other coordinates' own, and
+        # those with a cosine squared (cos^2 = 1 - sin^2: they would repeat the others)
+        E = self._inner.exponents
+        keep = np.asarray((E[:, d:] <= 1).all(axis=1), dtype=bool)
+        keep[: 1 + len(self._others)] = False
+        self._keep = np.flatnonzero(keep)
 
     def _lifted_w(self, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(w (n, d + a), sin, cos (n, a) of the angles)."""

@@ -13,6 +13,7 @@ from scenarios.cartpole.constants import DT, TASKS, THETA_LIMIT, X_LIMIT
 from scenarios.cartpole.env import CartPole
 from scenarios.cartpole.observables import swing_up_cost
 from scenarios.cartpole.pilot import BalancePilot, SwingUpPilot
+from scenarios.cartpole.reference import EnergyShapingReference
 from scenarios.cartpole.success import SuccessTest
 
 __all__ = ["NAMES", "make_task"]
@@ -73,8 +74,9 @@ def make_task(kind: str = "balance", goal: float | None = None) -> Task:
         comparison's problem on the learned model: start and soft state box as offsets from
         the goal, weights) and ``steady_input`` (the fixed input of the raw-step benchmark);
         the swing-up's ``ltv`` (the nonlinear MPC's weights, observable cost and soft box,
-        which ``make_controller`` gives the ``ltv-mpc``) and ``ltv_basis`` (the joint basis
-        its model is learned with).
+        which ``make_controller`` gives the ``ltv-mpc``), ``ltv_basis`` (the joint basis its
+        model is learned with) and ``reference`` (energy shaping through the analytic model
+        plus an LQR catch, the comparison of ``bench swingup``).
 
     Raises
     ------
@@ -108,6 +110,6 @@ def make_task(kind: str = "balance", goal: float | None = None) -> Task:
         extra={"goal_radius": success.x, "bindings": _BINDINGS,
                "solver_compare": dict(_SOLVER_COMPARE, name=NAMES[kind]),
                "steady_input": [0.0],
-               **({"ltv": dict(_LTV, cost=swing_up_cost()), "ltv_basis": LTV_BASIS}
-                  if kind == "swing-up" else {})},
+               **({"ltv": dict(_LTV, cost=swing_up_cost()), "ltv_basis": LTV_BASIS,
+                   "reference": EnergyShapingReference(goal)} if kind == "swing-up" else {})},
     )

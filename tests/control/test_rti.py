@@ -89,8 +89,9 @@ def test_the_iterated_rti_step_is_the_full_sqp_solution(model, name):
     assert rti.formulation.sqp_steps == 1 and np.abs(rti.u_plan - reference).max() > 1e-6
 
 
-def test_condensed_predictions_are_the_stage_recursion(rng):
-    n, nx, nu = 7, 3, 2
+@pytest.mark.parametrize("n", [1, 2, 7, 16, 33])
+def test_condensed_predictions_are_the_stage_recursion(rng, n):
+    nx, nu = 3, 2
     A = np.eye(nx) + 0.3 * rng.standard_normal((n, nx, nx))
     B, d = rng.standard_normal((n, nx, nu)), rng.standard_normal((n, nx))
     e0, v = rng.standard_normal(nx), rng.standard_normal((n, nu))

@@ -61,7 +61,13 @@ def test_trig_features_are_periodic_in_the_angles_and_named(rng):
     np.testing.assert_allclose(b.transform(turned)[:, 6:], b.transform(Z)[:, 6:], atol=1e-12)
     names = b.feature_names(["x", "v", "th", "w", "u"])
     assert "sin(th)*cos(th)" in names and len(names) == b.n_features
-    assert b.n_features == 1 + 5 + basis.n_monomials(6, 2) - 1 - 4
+    assert "cos(th)^2" not in names  # (1 - sin^2)
+    assert b.n_features == 1 + 5 + basis.n_monomials(6, 2) - 1 - 4 - 1
+    assert basis.get("trig:angles=(1,3),degree=3").fit(Z).n_features == len(
+        basis.get("trig:angles=(1,3),degree=3").fit(Z).feature_names())
+    # no two features are linearly dependent on data: the lifted data have full rank
+    Psi = basis.get("trig:angles=2,degree=3").fit(Z).transform(rng.standard_normal((400, 5)))
+    assert np.linalg.matrix_rank(Psi) == Psi.shape[1]
     assert basis.get(b.spec).n_features_for(5) == b.n_features
 
 

@@ -11,8 +11,9 @@ and one batched analytic Jacobian of the basis (:meth:`Basis.jacobian_batch`) gi
 offsets). The points are the previous solution's predicted states and inputs shifted by one
 step, with xb_0 the measured state (the first call, and the one after a fallback, roll the
 model out under the steady input). The stacked predictions E = Sx e_0 + Su v + w (e, v the
-deviations from the reference and its steady input) come from one triangular solve of the
-block-bidiagonal recursion, no loop over the stages, and the problem is the condensed QP of
+deviations from the reference and its steady input) come from the block-bidiagonal
+recursion solved in log2(N) batched products (:func:`plan_matrices`), no loop over the
+stages, and the problem is the condensed QP of
 :class:`~mpc_koopman.control.mpc.condensed.CondensedQP` on those matrices (the input box, the
 optional soft or hard state box and rate limit), with the cost
 
@@ -54,7 +55,6 @@ from mpc_koopman.control.mpc.engine import (
     make_backend,
 )
 from mpc_koopman.control.mpc.formulation import (
-    MAX_QP_BYTES,
     MPCProblem,
     check_horizon,
     check_size,
@@ -167,20 +167,29 @@ def plan_matrices(A: np.ndarray, B: np.ndarray, d: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The predictions of e_{k+1} = A_k e_k + B_k v_k + d_k, k = 0..N-1 (A (N, nx, nx),
     B (N, nx, nu), d (N, nx)): Sx (N*nx, nx), Su (N*nx, N*nu), w (N*nx,) with the stacked
-    e_1..e_N = Sx e_0 + Su v + w, from one unit lower-triangular solve of the stacked
-    recursion (I - S) E = blockdiag(B) v + d + [A_0 e_0; 0] (S: the A_k, k >= 1, on the
-    block sub-diagonal)."""
+    e_1..e_N = Sx e_0 + Su v + w.
+
+    The stacked recursion is (I - S) E = R, R = [blockdiag(B) | A_0 e_0 on the first block
+    | d] (S: A_k on the block sub-diagonal, nilpotent), so E = (I + S)(I + S^2)(I + S^4)..
+    R: log2(N) rounds of batched products of the (nx, nx) blocks, no loop over the stages
+    and no (N nx)^2 matrix. S^s carries block k - s to block k through
+    P_s[k] = A_k A_{k-1} .. A_{k-s+1}, and P_2s[k] = P_s[k] P_s[k - s].
+    """
     N, nx, nu = B.shape
-    L = np.zeros((N, nx, N, nx))
+    R = np.zeros((N, nx, N * nu + nx + 1))
     k = np.arange(N)
-    L[k, :, k, :] = np.eye(nx)
-    L[k[1:], :, k[1:] - 1, :] = -A[1:]
-    rhs = np.zeros((N, nx, N * nu + nx + 1))
-    rhs[:, :, : N * nu].reshape(N, nx, N, nu)[k, :, k, :] = B
-    rhs[0, :, N * nu : N * nu + nx] = A[0]
-    rhs[:, :, -1] = d
-    S = scipy.linalg.solve_triangular(L.reshape(N * nx, N * nx), rhs.reshape(N * nx, -1),
-                                      lower=True, unit_diagonal=True, check_finite=False)
+    R[:, :, : N * nu].reshape(N, nx, N, nu)[k, :, k, :] = B
+    R[0, :, N * nu : N * nu + nx] = A[0]
+    R[:, :, -1] = d
+    P, s = A, 1  # P[k] = P_s[k], valid for k >= s - 1
+    while s < N:
+        R[s:] += np.matmul(P[s:], R[:-s])
+        if 2 * s < N:
+            doubled = np.empty_like(P)
+            doubled[2 * s - 1 :] = np.matmul(P[2 * s - 1 :], P[s - 1 : N - s])
+            P = doubled
+        s *= 2
+    S = R.reshape(N * nx, -1)
     return S[:, N * nu : N * nu + nx], S[:, : N * nu], S[:, -1]
 
 
@@ -397,8 +406,7 @@ class RelinearizedMPC(MPCEngine):
     R : array_like, (nu, nu)
     horizon : int
         In [1, :data:`~mpc_koopman.control.mpc.formulation.MAX_HORIZON`], its QP within
-        :func:`~mpc_koopman.control.mpc.check_size`'s limit (and the stacked recursion's
-        (N nx)^2 floats within :data:`~mpc_koopman.control.mpc.MAX_QP_BYTES`).
+        :func:`~mpc_koopman.control.mpc.check_size`'s limit.
     u_min, u_max : array_like, (nu,) or float
         A finite input box.
     terminal : array_like, (nx, nx), optional
@@ -462,9 +470,6 @@ class RelinearizedMPC(MPCEngine):
         check_size(nx, nu, N, n_bounded=n_bounded, rate_limit=self.du_max is not None,
                    soft=bool(soft_state), dense=backend.holds_dense, sparse=False,
                    soft_rows=backend.takes_soft_rows)
-        if 8 * (N * nx) ** 2 > MAX_QP_BYTES:
-            raise ArgumentError(f"horizon {N} with nx = {nx}: the re-linearised MPC's stacked "
-                                f"recursion needs more than MAX_QP_BYTES; a shorter horizon")
         self.form = form_cls.name
         # the sizes, weights and limits; the matrices of each call come from the model
         zeros = np.zeros((nx, nx)), np.zeros((nx, nu)), np.zeros(nx)
