@@ -1,7 +1,7 @@
 """``mpc-koopman report DIR``: re-analyse a folder of trial files (synthetic or real)."""
 
 from mpc_koopman.cli import load_scenario, scenario_names
-from mpc_koopman.cli.options import in_folder
+from mpc_koopman.cli.options import in_folder, in_path
 
 
 def register(sub):
@@ -20,6 +20,11 @@ def register(sub):
         help="scenario whose task defines the measures (default: the one DIR/study.json "
         "names; a folder without one, a session's or an older study's, the study's default)",
     )
+    p.add_argument("--task", dest="task_file", type=in_path, metavar="FILE",
+                   help="the task file the study of a gym:ID or module:factory scenario flew")
+    p.add_argument("--demos", type=in_path, metavar="PATH",
+                   help="the demonstrations whose cloned pilot the study flew (a scenario "
+                   "without a heuristic pilot: the model quality flies it)")
     p.set_defaults(func=run)
 
 
@@ -27,7 +32,7 @@ def run(args):
     from mpc_koopman.study import report, summary_table
     from mpc_koopman.study.report import study_scenario
 
-    task = load_scenario(study_scenario(args.folder, args.scenario))
+    task = load_scenario(study_scenario(args.folder, args.scenario), args.task_file, args.demos)
     results = report(args.folder, task, within=args.within_subject)
     print(summary_table(results))
     for kind in ("files", "models"):

@@ -1,4 +1,4 @@
-"""Every command that takes --scenario on ``gym:Pendulum-v1``, end to end and small: the
+"""Every command that takes --scenario (and ``report``) on ``gym:Pendulum-v1``, end to end and small: the
 demonstrations are a Minari dataset written by examples/any_system/make_demos.py, the pilot
 is cloned from them (--demos), the model is fitted from them (fit --demos)."""
 
@@ -73,6 +73,9 @@ def test_study(demos, tmp_path):
     rec = TrialRecord.load(next((out / "trials").rglob("paradigm-expert-*.npz")))
     assert rec.X.shape[1] == 3 and np.isfinite(rec.U_opt).all() and rec.dt == 0.05
     assert json.loads((out / "study.json").read_text())["config"]["scenario"] == "gym:Pendulum-v1"
+    (out / "report.md").unlink()
+    assert main(["report", str(out), "--demos", str(demos[0])]) == 0  # the scenario of study.json
+    assert (out / "report.md").is_file()
 
 
 def test_sweep(demos, tmp_path):
