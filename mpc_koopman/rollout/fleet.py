@@ -63,7 +63,7 @@ VECTOR_MIN = 64
 
 #: Keys of a record's ``extra`` that the flight itself wrote (what happened, not what was
 #: asked for): left out when a file on disk is compared with the trial to fly.
-RESULT_KEYS = frozenset({"device_nonfinite_steps"})
+RESULT_KEYS = frozenset({"device_nonfinite_steps", "latency"})
 
 
 def is_trial_of(rec: TrialRecord, seed: int, meta: Mapping[str, Any]) -> bool:

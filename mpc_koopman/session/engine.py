@@ -373,6 +373,7 @@ class StudySession(Engine):
             return rec
         trial = Trial(self.env, shared, seed=seed, dt=task.dt, max_steps=self.max_steps,
                       header=header)
+        trial.record_fields = dict(meta, seed=seed)
         yield trial
         rec = record(trial.arrays(), participant=pid, paradigm=paradigm, phase=phase, trial=k,
                      seed=seed, dt=task.dt, extra=extra)

@@ -114,6 +114,10 @@ class Trial:
         self.done = False
         self.outcome: str | None = None
         self.nonfinite_steps = 0
+        #: The record fields of the file this trial becomes (participant, phase, paradigm,
+        #: trial, seed, dt, extra), set by the engine that flies it; None outside a study.
+        self.record_fields: dict[str, Any] | None = None
+        self._latency: list[tuple[float | None, float | None]] = []
 
     def step(
         self,
@@ -121,6 +125,7 @@ class Trial:
         *,
         nonfinite: bool = False,
         mark: Callable[[str], None] | None = None,
+        latency: tuple[float | None, float | None] | None = None,
     ) -> Frame:
         """Fly one step with the user's input ``u_user`` (nu,).
 
@@ -134,6 +139,11 @@ class Trial:
         mark : callable, optional
             ``mark(stage)`` is called after the controller (``"control"``) and after the
             physics (``"physics"``): a front end's frame timer.
+        latency : (float or None, float or None), optional
+            A network front end's ``(input_age_ms, rtt_ms)`` of this frame: how old the
+            input was when this step used it (the client's time stamp to the step) and the
+            last round-trip time, ms (None: not known yet); kept per step and filed in the
+            record's ``extra["latency"]`` (:meth:`arrays`).
 
         Returns
         -------
@@ -148,6 +158,8 @@ class Trial:
             raise ArgumentError(f"the trial has ended ({self.outcome}); start the next one")
         t, U = self.t, self._U
         self.nonfinite_steps += bool(nonfinite)
+        if latency is not None:
+            self._latency.append(latency)
         info, u_opt = None, None
         if self.shared is None:
             u = u_user
@@ -192,10 +204,12 @@ class Trial:
         -------
         dict
             ``X`` (T+1, nx), ``U_user``, ``U_opt`` (NaN without u*), ``U_applied`` (T, nu),
-            ``outcome``, ``device_nonfinite_steps``.
+            ``outcome``, ``device_nonfinite_steps``; and ``latency`` when :meth:`step` was
+            given one: ``{"input_age_ms": [...], "rtt_ms": [...]}``, a value (or None) per
+            step, rounded to 0.01 ms.
         """
         t, U = self.t, self._U
-        return {
+        out: dict[str, Any] = {
             "X": self._X[: t + 1].copy(),
             "U_user": U[0, :t].copy(),
             "U_opt": U[1, :t].copy(),
@@ -203,3 +217,9 @@ class Trial:
             "outcome": outcome or self.outcome or "aborted",
             "device_nonfinite_steps": self.nonfinite_steps,
         }
+        if self._latency:
+            out["latency"] = {
+                name: [None if v is None else round(float(v), 2) for v in column]
+                for name, column in zip(("input_age_ms", "rtt_ms"), zip(*self._latency))
+            }
+        return out

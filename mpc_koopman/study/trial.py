@@ -63,7 +63,8 @@ def record(arrays: Mapping[str, Any], *, participant: str, paradigm: str, phase:
         :func:`fly` and the participant program's :func:`mpc_koopman.app.loop.fly` return
         them; the latter's ``device_nonfinite_steps`` (int, optional), when > 0, goes into
         the record's ``extra`` under that name (absent otherwise, so a trial without it
-        reads as before).
+        reads as before), and so does a network front end's per-step ``latency`` (a dict,
+        :meth:`~mpc_koopman.session.trial.Trial.arrays`).
     participant, paradigm, phase, trial, seed, dt
         The record's fields (see :class:`TrialRecord`).
     extra : dict
@@ -73,6 +74,8 @@ def record(arrays: Mapping[str, Any], *, participant: str, paradigm: str, phase:
     nonfinite = int(arrays.pop("device_nonfinite_steps", 0))
     if nonfinite:
         extra = dict(extra, device_nonfinite_steps=nonfinite)
+    if "latency" in arrays:
+        extra = dict(extra, latency=arrays.pop("latency"))
     return TrialRecord(
         participant=participant,
         paradigm=paradigm,

@@ -1,0 +1,90 @@
+"""``mpc-koopman serve``: run an online study's sessions for participants' browsers."""
+
+import argparse
+import importlib.util
+import sys
+import time
+
+import scenarios
+from mpc_koopman.cli import load_scenario
+from mpc_koopman.cli.options import in_folder, integer, real
+
+HELP = """\
+Serve the online study in DIR (made by `mpc-koopman invite`): each participant opens their
+link, agrees to DIR/consent.md, reads DIR/instructions.md and flies the study's protocol in
+the browser (the same session, trial files and resuming as `mpc-koopman session`). The
+server steps every live session on one clock at --pace; the page draws and sends the keys
+and the gamepad. A reload or a dropped connection resumes at the trial the participant was
+on (the trial cut off is kept as aborted under DIR/online/aborted/ and flown again); a
+server stopped or killed and started again on the same DIR loses no finished trial.
+
+A line of progress is printed every --progress seconds; the admin link in DIR/admin.txt
+shows who is flying, trials done, latency and aborted trials. Bind to 127.0.0.1 and put a
+TLS reverse proxy in front for the internet (docs/online-study.md). Ctrl-C stops."""
+
+
+def register(sub):
+    p = sub.add_parser("serve", help="run an online study for participants' browsers",
+                       description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--study", required=True, type=in_folder, metavar="DIR",
+                   help="the online study's folder (mpc-koopman invite)")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to listen on (default %(default)s: this machine only)")
+    p.add_argument("--port", type=integer(1, 65535), default=8000,
+                   help="TCP port (default %(default)s)")
+    p.add_argument("--pace", type=real(1, 1000), default=50.0, metavar="HZ",
+                   help="frames (= physics steps) per second of every session (default "
+                   "%(default)s: real time; the paper flew at 10)")
+    p.add_argument("--allow-origin", action="append", default=[], metavar="URL",
+                   help="a further page origin the websocket accepts (repeatable; the links' "
+                   "own origin and the Host asked for are always accepted)")
+    p.add_argument("--progress", type=real(0.5, 3600), default=10.0, metavar="S",
+                   help="seconds between progress lines (default %(default)s)")
+    p.set_defaults(func=run)
+
+
+def web_scene(name):
+    """The :class:`~mpc_koopman.serve.Scene` of scenario ``name``: its ``web`` module's
+    ``static`` and ``pose`` when it has one, else the state only."""
+    from mpc_koopman.serve import Scene
+
+    module = f"{scenarios.entry(name).package}.web"
+    if importlib.util.find_spec(module) is None:
+        return Scene()
+    web = importlib.import_module(module)
+    return Scene(web.static, web.pose)
+
+
+def progress_line(status):
+    """One line of the server's progress: live sessions, trials, latency, the tick."""
+    tick, people = status["tick"], status["participants"]
+    trials = sum(sum(p["trials"].values()) for p in people.values())
+    aborted = sum(p["aborted"] for p in people.values())
+    rtts = [p["rtt_ms"] for p in people.values() if p.get("rtt_ms") is not None]
+    rtt = f"rtt max {max(rtts):.0f} ms" if rtts else "rtt -"
+    dropped = sum(status["dropped"].values())
+    live = ", ".join(f"{pid}: {p['stage']}" for pid, p in people.items() if p["live"])
+    return (f"{time.strftime('%H:%M:%S')} live {status['live']} | trials {trials} "
+            f"(aborted {aborted}) | {rtt} | tick p50 {tick['p50_ms']:.2f} ms p99 "
+            f"{tick['p99_ms']:.2f} ms missed {tick['missed']} | dropped {dropped}"
+            + (f" | {live}" if live else ""))
+
+
+def run(args):
+    from mpc_koopman.serve import OnlineStudy, build_hub, serve
+
+    study = OnlineStudy.open(args.study)
+    name = study.config.get("scenario", "lunar_lander")
+    task = load_scenario(name)
+
+    def log(line):
+        print(f"{time.strftime('%H:%M:%S')} {line}", file=sys.stderr, flush=True)
+
+    hub = build_hub(study, task, pace=args.pace, scene=web_scene(name), log=log)
+    print(f"serving {args.study} ({len(study.participants)} invited, scenario {name}) on "
+          f"http://{args.host}:{args.port} at {args.pace:g} Hz; links start {study.base_url}; "
+          f"the admin link is in {args.study / 'admin.txt'}; Ctrl-C stops", flush=True)
+    serve(hub, args.host, args.port, allowed_origins=tuple(args.allow_origin),
+          progress=lambda s: print(progress_line(s), flush=True), progress_s=args.progress)
+    print(f"stopped; completed trials are under {args.study / 'trials'}", flush=True)
+    return 0

@@ -1,0 +1,225 @@
+"""The ASGI server of an online study: Starlette routes, the websocket, the clock.
+
+Routes (every answer to a missing or wrong token is the same bare 403)::
+
+    GET /s/<token>               the participant's page (HTML; its JS and CSS under /static)
+    WS  /ws/<token>              the participant's session (see mpc_koopman.serve.hub)
+    GET /admin/<token>           live progress (HTML), refreshing from
+    GET /admin/<token>/status    the same as JSON
+    GET /static/<file>           the page's script and style (package data, no CDN)
+
+A websocket is accepted only with an ``Origin`` header naming the study's own site (the
+origin of the invitation links, the ``Host`` it was asked for, or one given with
+``allowed_origins``) and a participant's token; anything else is closed before the
+handshake completes (the client sees HTTP 403). Messages go through the
+:class:`~mpc_koopman.serve.messages.Guard`. Pages are sent with ``Cache-Control: no-store``,
+``Referrer-Policy: no-referrer`` (the token is in the link) and a Content-Security-Policy
+that allows only the server's own script, style and socket.
+
+One asyncio task is the clock: every ``1 / pace`` s it calls :meth:`Hub.tick
+<mpc_koopman.serve.hub.Hub.tick>`; a slot that passes without its tick (the process was
+busy for longer than a period) counts as missed and is not caught up. An engine's advance
+(which writes a trial file or fits a model) runs in a worker thread so that no tick waits
+for it. Each connection's messages go out through a small queue drained by its own task;
+frames a slow reader cannot take are dropped (counted), screens never.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import time
+from collections import deque
+from collections.abc import AsyncIterator, Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+from urllib.parse import urlsplit
+
+from starlette.applications import Starlette
+from starlette.requests import Request
+from starlette.responses import HTMLResponse, JSONResponse, PlainTextResponse, Response
+from starlette.routing import Mount, Route, WebSocketRoute
+from starlette.staticfiles import StaticFiles
+from starlette.websockets import WebSocket, WebSocketDisconnect
+
+from mpc_koopman.serve.hub import MAX_QUEUED, Hub
+from mpc_koopman.serve.messages import MAX_BYTES, encode
+
+__all__ = ["create_app", "clock", "STATIC", "WS_MAX_BYTES"]
+
+STATIC = Path(__file__).parent / "static"
+#: The transport's own frame limit (uvicorn's ``ws_max_size``): above the guard's, so that
+#: an oversized message up to it is dropped and counted, not the connection closed.
+WS_MAX_BYTES = 64 * MAX_BYTES
+_HEADERS = {
+    "Cache-Control": "no-store",
+    "Referrer-Policy": "no-referrer",
+    "X-Content-Type-Options": "nosniff",
+    "X-Frame-Options": "DENY",
+    "Content-Security-Policy": "default-src 'none'; script-src 'self'; style-src 'self'; "
+                               "connect-src 'self'; img-src 'self'; base-uri 'none'; "
+                               "form-action 'none'; frame-ancestors 'none'",
+}
+
+
+def _forbidden() -> Response:
+    return PlainTextResponse("Forbidden", status_code=403, headers=_HEADERS)
+
+
+async def clock(hub: Hub, stop: asyncio.Event) -> None:
+    """Tick ``hub`` at its pace until ``stop`` is set (see the module docstring)."""
+    period = 1.0 / hub.pace
+    slot = time.perf_counter()
+    while not stop.is_set():
+        slot += period
+        delay = slot - time.perf_counter()
+        if delay > 0:
+            await asyncio.sleep(delay)
+        else:
+            late = int(-delay // period)
+            if late:  # whole slots went by without a tick: counted, not caught up
+                hub.stats.missed += late
+                slot = time.perf_counter()
+            await asyncio.sleep(0)
+        hub.tick()
+
+
+def create_app(hub: Hub, *, allowed_origins: Sequence[str] = (),
+               progress: Callable[[dict[str, Any]], None] | None = None,
+               progress_s: float = 10.0) -> Starlette:
+    """The Starlette application serving ``hub``'s study (see the module docstring).
+
+    Parameters
+    ----------
+    hub : Hub
+        Its ``offload`` is replaced by a worker thread while the app runs.
+    allowed_origins : sequence of str
+        Further origins (``https://study.example.org``) a websocket may come from.
+    progress : callable, optional
+        Called with :meth:`Hub.status` every ``progress_s`` seconds (the console's lines).
+    """
+    study = hub.study
+    origins = {_origin(study.base_url), *(_origin(o) for o in allowed_origins)}
+    index = (STATIC / "index.html").read_text(encoding="utf-8")
+    admin_page = (STATIC / "admin.html").read_text(encoding="utf-8")
+
+    def origin_ok(ws: WebSocket) -> bool:
+        origin = ws.headers.get("origin")
+        if not origin:
+            return False
+        host = ws.headers.get("host")
+        return origin in origins or (host is not None and urlsplit(origin).netloc == host)
+
+    async def page(request: Request) -> Response:
+        if study.participant_of(request.path_params["token"]) is None:
+            return _forbidden()
+        return HTMLResponse(index, headers=_HEADERS)
+
+    async def admin(request: Request) -> Response:
+        if not study.is_admin(request.path_params["token"]):
+            return _forbidden()
+        return HTMLResponse(admin_page, headers=_HEADERS)
+
+    async def admin_status(request: Request) -> Response:
+        if not study.is_admin(request.path_params["token"]):
+            return _forbidden()
+        return JSONResponse(hub.status(), headers=_HEADERS)
+
+    async def nothing(request: Request) -> Response:
+        return _forbidden()
+
+    async def session(ws: WebSocket) -> None:
+        participant = study.participant_of(ws.path_params["token"])
+        if participant is None or not origin_ok(ws):
+            hub.refused["bad_token" if participant is None else "bad_origin"] += 1
+            await ws.close(code=1008)  # before accept(): the handshake is answered 403
+            return
+        await ws.accept()
+        queue: deque[str] = deque()
+        ready = asyncio.Event()
+
+        def send(text: str) -> None:
+            if len(queue) >= MAX_QUEUED and text.startswith('{"type":"frame"'):
+                hub.stats.slow_frames += 1
+                return
+            queue.append(text)
+            ready.set()
+
+        live = hub.connect(participant, send)
+        if live is None:
+            await ws.send_text(encode({
+                "type": "refused",
+                "reason": "This invitation is open in another window or tab. Close it there "
+                          "and reload this page.",
+            }))
+            await ws.close(code=4409)
+            return
+
+        async def writer() -> None:
+            while True:
+                await ready.wait()
+                ready.clear()
+                while queue:
+                    await ws.send_text(queue.popleft())
+
+        task = asyncio.create_task(writer())
+        try:
+            while True:
+                message = await ws.receive()
+                if message["type"] == "websocket.disconnect":
+                    break
+                data = message.get("text")
+                live.receive(data if data is not None else message.get("bytes") or b"",
+                             time.perf_counter())
+        except WebSocketDisconnect:
+            pass
+        finally:
+            live.close()
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await task
+
+    @contextlib.asynccontextmanager
+    async def lifespan(app: Starlette) -> AsyncIterator[None]:
+        loop = asyncio.get_running_loop()
+        pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="mpc-koopman-advance")
+
+        def offload(work: Callable[[], Any], done: Callable[[Any], None]) -> None:
+            future = loop.run_in_executor(pool, work)
+            future.add_done_callback(lambda f: done(f.exception() or f.result()))
+
+        hub.offload = offload
+        stop = asyncio.Event()
+        tasks = [asyncio.create_task(clock(hub, stop))]
+        if progress is not None:
+            async def report() -> None:
+                while not stop.is_set():
+                    await asyncio.sleep(progress_s)
+                    progress(hub.status())
+
+            tasks.append(asyncio.create_task(report()))
+        try:
+            yield
+        finally:
+            stop.set()
+            for live in list(hub.live.values()):
+                live.close()
+            for t in tasks:
+                t.cancel()
+            pool.shutdown(wait=True)
+
+    routes = [
+        Route("/", nothing),
+        Route("/s/{token}", page),
+        Route("/admin/{token}", admin),
+        Route("/admin/{token}/status", admin_status),
+        WebSocketRoute("/ws/{token}", session),
+        Mount("/static", StaticFiles(directory=STATIC), name="static"),
+    ]
+    return Starlette(routes=routes, lifespan=lifespan)
+
+
+def _origin(url: str) -> str:
+    parts = urlsplit(url)
+    return f"{parts.scheme}://{parts.netloc}"

@@ -1,0 +1,516 @@
+"""The server's side of every live participant, stepped together on one clock.
+
+A :class:`Hub` holds the live sessions of one study folder. A connection becomes a
+:class:`Live` (:meth:`Hub.connect`; a participant already live, here or in another process
+sharing the folder, is refused: a lock file per participant, released by the kernel when a
+process dies). Each :class:`Live` drives a :class:`OnlineSession`, the session engine of
+:mod:`mpc_koopman.session` (the study's protocol with one person, the same the window
+program runs: the same stages, seeds and trial files), through its stages: the consent and
+instructions screens first (once per participant), then the engine's pauses, trials,
+results and its end, where the participant gets the study's completion code.
+
+The server is authoritative: the page only shows frames and sends its devices' state.
+:meth:`Hub.tick`, called by the server's clock at the pace (50 Hz by default), steps every
+live trial once (:meth:`Trial.step <mpc_koopman.session.trial.Trial.step>`) with the latest
+input its client sent, as the window program steps with the latest key state: the arrow keys
+ramp over ``RAMP_S`` as the window program's keyboard does (:func:`ramp`), a gamepad's value
+arrives with its dead zone applied by the page, and their sum is clipped to [-1, 1]. Each
+step records the input's age (the client's time stamp, put on the server's clock by the
+ping's offset estimate, to this tick) and the last round-trip time; the trial file carries
+them (``extra["latency"]``). With ``lockstep`` a trial steps only once its client has
+answered the frame it was shown, and steps as that answer arrives: zero latency by
+construction (a scripted client then flies exactly what the same pilot flies through
+``mpc-koopman study``); the clock then only counts the screens down.
+
+What stops a trial in flight (a reload, a dropped connection) keeps it as ``aborted`` under
+``DIR/online/aborted/`` (never among the trials the report reads) and the session resumes at
+that trial, flown again from its start (the engine finds what is on disk). Work that may take
+longer than a tick (an advance that writes a trial file or fits the Individual model) can be
+handed to ``offload`` (the server runs it in a thread); the session's trial waits meanwhile
+and no other session does.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import time
+from collections import Counter
+from collections.abc import Callable
+from datetime import UTC, datetime
+from typing import Any
+
+import numpy as np
+
+from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.io import inside
+from mpc_koopman.serve.folder import OnlineStudy
+from mpc_koopman.serve.messages import Consent, Continue, Guard, Input, Pong, encode
+from mpc_koopman.session import Done, Pause, Result, StudySession, Trial
+from mpc_koopman.session.engine import Stage
+from mpc_koopman.shared.gates import UserOnly
+
+__all__ = ["Hub", "Live", "OnlineSession", "Scene", "ramp", "RAMP_S", "DEAD_ZONE",
+           "PING_S", "TickStats"]
+
+#: The window program's key ramp, s from 0 to full input (mpc_koopman.app.inputs.RAMP_S).
+RAMP_S = 0.4
+#: The window program's stick dead zone (mpc_koopman.app.inputs.DEAD_ZONE), applied by the page.
+DEAD_ZONE = 0.05
+#: Seconds between pings (the round-trip time and the clock offset).
+PING_S = 1.0
+#: Frames kept for a client that reads slower than they come; older ones are dropped.
+MAX_QUEUED = 8
+
+
+def ramp(value: np.ndarray, keys: np.ndarray, step: float) -> np.ndarray:
+    """One frame of the window program's keyboard ramp (``app.inputs.Keyboard.update``).
+
+    Parameters
+    ----------
+    value : np.ndarray, (nu,)
+        The keyboard's input last frame; updated in place and returned.
+    keys : np.ndarray, (nu,)
+        The keys held per input: +1, -1 or 0.
+    step : float
+        The ramp's climb per frame, ``1 / (RAMP_S * pace)`` (at most 1).
+    """
+    for i, want in enumerate(keys.tolist()):
+        if want == 0:
+            value[i] = 0.0
+        elif np.sign(value[i]) != want:  # pressed, or reversed: the ramp starts again
+            value[i] = want * step
+        else:
+            value[i] = want * min(1.0, abs(value[i]) + step)
+    return value
+
+
+class Scene:
+    """What the page draws beside the state: a scenario's web scene, or none.
+
+    A scenario may offer ``static(env) -> dict`` (the episode's fixed parts, sent with each
+    trial: for the lander its terrain, pad, flags, goal) and ``pose(env) -> list`` (the
+    moving parts beyond the state, sent with each frame: the lander's legs); the CLI looks
+    them up (``scenarios.<name>.web``). Without them the page shows the state's numbers.
+    """
+
+    def __init__(self, static: Callable[[Any], dict[str, Any]] | None = None,
+                 pose: Callable[[Any], list[float]] | None = None) -> None:
+        self._static, self._pose = static, pose
+
+    def static(self, env: Any) -> dict[str, Any]:
+        """The episode's fixed parts (``{"kind": "state"}`` without a web scene)."""
+        return {"kind": "state"} if self._static is None else self._static(env)
+
+    def pose(self, env: Any) -> list[float]:
+        """The moving parts beyond the state (empty without a web scene)."""
+        return [] if self._pose is None else self._pose(env)
+
+
+class OnlineSession(StudySession):
+    """The study's protocol with one participant online: a
+    :class:`~mpc_koopman.session.StudySession` that keeps a trial stopped in flight as an
+    ``aborted`` record under ``DIR/online/aborted/<participant>/`` (numbered, never
+    overwritten), where the report counts it and the trial readers never look."""
+
+    def _stopped(self, stage: Stage | None) -> None:
+        if not isinstance(stage, Trial) or stage.done or stage.t == 0:
+            return
+        fields = stage.record_fields
+        if fields is None:
+            return
+        from mpc_koopman.study import record
+
+        name = f"{fields['phase']}-{fields['paradigm']}-{fields['trial']:03d}"
+        folder = inside(self.out, "online", "aborted", self.participant)
+        folder.mkdir(parents=True, exist_ok=True)
+        n = sum(1 for _ in folder.glob(f"{name}.*.npz"))
+        rec = record(stage.arrays("aborted"), **fields)
+        rec.save(folder / f"{name}.{n + 1}.npz")
+        self.log(f"{name}: aborted after {stage.t} steps (kept in {folder.name}/), flown again")
+
+
+class TickStats:
+    """Durations of the hub's ticks (s) and the messages it dropped, since the start."""
+
+    def __init__(self) -> None:
+        self.work: list[float] = []
+        self.missed = 0
+        self.steps = 0
+        self.slow_frames = 0
+
+    def summary(self) -> dict[str, Any]:
+        """p50/p99/max tick work (ms), ticks, missed ticks, steps, frames dropped for slow
+        readers."""
+        a = np.array(self.work[-100_000:]) * 1e3 if self.work else np.zeros(1)
+        return {"ticks": len(self.work), "p50_ms": float(np.percentile(a, 50)),
+                "p99_ms": float(np.percentile(a, 99)), "max_ms": float(a.max()),
+                "missed": self.missed, "steps": self.steps, "slow_frames": self.slow_frames}
+
+
+class Live:
+    """One connected participant: the engine, the latest input, the clocks, the counters.
+
+    Made by :meth:`Hub.connect`; ``send(text)`` queues a message to the client (it must not
+    block).
+    """
+
+    def __init__(self, hub: Hub, participant: str, send: Callable[[str], None], lock: int,
+                 now: float) -> None:
+        self.hub, self.participant, self.send, self._lock = hub, participant, send, lock
+        nu = hub.task.nu
+        self.guard = Guard(nu, hub.message_rate, now)
+        self.u = np.zeros(nu)  # the gamepad's input, dead zone applied by the page
+        self.keys = np.zeros(nu)  # keys held
+        self.keyboard = np.zeros(nu)  # the ramp
+        self.input_t: float | None = None  # client ms of the latest input
+        self.input_frame = -1
+        self.offset: float | None = None  # client clock minus server clock, ms
+        self.best_rtt = float("inf")
+        self.rtt: float | None = None
+        self.last_ping = -float("inf")
+        self.stage_no = 0
+        self.stage: Any = None  # "consent", "instructions", or the engine's stage
+        self.countdown: int | None = None
+        self.busy = False
+        self.closing = False
+        self.closed = False
+        self.engine: OnlineSession | None = None
+        self.ages: list[float] = []  # input ages of this connection's steps, ms
+        self.completed = False
+
+    # -- stages ----------------------------------------------------------------------------
+    def begin(self) -> None:
+        """Show the first screen: consent (once per participant), else resume the engine."""
+        study = self.hub.study
+        self.send(encode({"type": "hello", "participant": self.participant,
+                          "pace": self.hub.pace, "dt": self.hub.task.dt,
+                          "names": self.hub.input_names, "dead_zone": DEAD_ZONE,
+                          "ping_s": PING_S}))
+        if study.consented(self.participant):
+            self._start_engine()
+        else:
+            self._show("consent", {"text": study.text("consent")})
+
+    def _show(self, stage: Any, message: dict[str, Any]) -> None:
+        self.stage_no += 1
+        self.stage, self.countdown = stage, None
+        kind = stage if isinstance(stage, str) else type(stage).__name__.lower()
+        self.send(encode({"type": kind, "stage": self.stage_no, **message}))
+
+    def _start_engine(self) -> None:
+        hub = self.hub
+        log = hub.logger(self.participant)
+        self.engine = OnlineSession(
+            hub.task, hub.config, self.participant, hub.study.root, hub.models,
+            env=hub.make_env(), training_minutes=hub.study.session.training_minutes,
+            pause_frames=None, result_frames=hub.study.session.result_frames,
+            max_steps=hub.max_steps, pace=hub.pace, log=log,
+        )
+        self._advance(None, start=True)
+
+    def _advance(self, command: str | None, start: bool = False) -> None:
+        """The engine's next stage (in ``offload``: it may write a file or fit a model)."""
+        engine = self.engine
+        assert engine is not None
+        self.busy = True
+
+        def work() -> Stage:
+            return engine.start() if start else engine.advance(command)
+
+        self.hub.offload(work, self._announce)
+
+    def _announce(self, stage: Stage | BaseException) -> None:
+        self.busy = False
+        if isinstance(stage, BaseException):
+            self.hub.log(f"[{self.participant}] error: {stage}")
+            self.send(encode({"type": "refused", "reason": "The server had an error; "
+                              "your completed trials are saved. Reload to go on."}))
+            self.close()
+            return
+        if self.closing:
+            self.close()
+            return
+        if isinstance(stage, Trial):
+            self.keys[:] = 0.0
+            self.keyboard[:] = 0.0  # a new trial: keys must be pressed anew (as the window)
+            self.input_frame = -1
+            self._show(stage, self._trial_message(stage))
+        elif isinstance(stage, Pause):
+            self._show(stage, {"title": stage.title, "lines": stage.lines,
+                               "starts": stage.starts})
+        elif isinstance(stage, Result):
+            self._show(stage, {"outcome": stage.outcome, "frames": stage.frames})
+            self.countdown = stage.frames
+        else:
+            assert isinstance(stage, Done)
+            self.completed = True
+            self._show(stage, {"code": self.hub.study.completion_code(self.participant),
+                               "summary": {"order": stage.summary.get("order")}})
+
+    def _trial_message(self, trial: Trial) -> dict[str, Any]:
+        fields = trial.record_fields or {}
+        extra = fields.get("extra", {})
+        return {"header": trial.header, "seed": trial.seed, "max_steps": trial.max_steps,
+                "phase": fields.get("phase"), "paradigm": fields.get("paradigm"),
+                "shared": trial.shared is not None and extra.get("gate") != UserOnly.name,
+                "x": trial.arrays()["X"][0].tolist(),
+                "scene": self.hub.scene.static(trial.env),
+                "pose": self.hub.scene.pose(trial.env)}
+
+    # -- messages --------------------------------------------------------------------------
+    def receive(self, raw: str | bytes, now: float) -> None:
+        """Take one client message (dropped and counted by the guard if bad)."""
+        msg = self.guard.check(raw, now)
+        if msg is None or self.closed:
+            return
+        if isinstance(msg, Input):
+            if msg.stage != self.stage_no:
+                return  # (an input of the last stage, racing the new one: not used)
+            self.u[:] = msg.u
+            self.keys[:] = msg.keys
+            self.input_t, self.input_frame = msg.t, msg.frame
+            if self.hub.lockstep and self.ready():  # zero latency: step on the answer
+                self.step(now)
+                self.hub.stats.steps += 1
+        elif isinstance(msg, Pong):
+            rtt = now * 1e3 - msg.s
+            if 0.0 <= rtt < 60_000.0:
+                self.rtt = rtt
+                if rtt <= self.best_rtt:  # the tightest exchange gives the best offset
+                    self.best_rtt = rtt
+                    self.offset = msg.t - (msg.s + rtt / 2.0)
+        elif isinstance(msg, Consent):
+            if self.stage == "consent":
+                self.hub.study.record_consent(
+                    self.participant, datetime.now(UTC).isoformat(timespec="seconds"))
+                self._show("instructions", {"text": self.hub.study.text("instructions")})
+        elif isinstance(msg, Continue):
+            if msg.stage != self.stage_no or self.busy:
+                return  # a stale press (the screen it answered is gone)
+            if self.stage == "instructions":
+                self._start_engine()
+            elif isinstance(self.stage, (Pause, Result)) and "continue" in getattr(
+                    self.stage, "until", ("continue",)):
+                self._advance("continue")
+
+    # -- the clock -------------------------------------------------------------------------
+    def ready(self) -> bool:
+        """Whether the tick steps this session's trial now."""
+        trial = self.stage
+        if self.busy or self.closed or not isinstance(trial, Trial) or trial.done:
+            return False
+        return not self.hub.lockstep or self.input_frame == trial.t
+
+    def step(self, now: float) -> None:
+        """One tick of the session's trial with the latest input."""
+        trial = self.stage
+        assert isinstance(trial, Trial)
+        u = np.clip(ramp(self.keyboard, self.keys, self.hub.key_step) + self.u, -1.0, 1.0)
+        age = None
+        if self.input_t is not None and self.offset is not None:
+            age = max(0.0, now * 1e3 - (self.input_t - self.offset))
+            self.ages.append(age)
+        frame = trial.step(u, latency=(age, self.rtt))
+        decision = None if trial.shared is None else trial.shared.decision
+        self.send(encode({
+            "type": "frame", "stage": self.stage_no, "t": frame.t,
+            "x": frame.x.tolist(), "pose": self.hub.scene.pose(trial.env),
+            "u": frame.u_user.tolist(),
+            "uo": None if frame.u_opt is None else frame.u_opt.tolist(),
+            "ua": frame.u_applied.tolist(),
+            "d": None if decision is None else list(decision),
+            "left": round((trial.max_steps - frame.t) * trial.dt, 3),
+            "done": frame.done, "outcome": frame.outcome,
+        }))
+        if frame.done:
+            self._advance(None)
+
+    def tick_screen(self, now: float) -> None:
+        """A result's frames count down; a ping goes out every :data:`PING_S`."""
+        if now - self.last_ping >= PING_S:
+            self.last_ping = now
+            self.send(encode({"type": "ping", "s": now * 1e3}))
+        if self.countdown is not None and not self.busy and isinstance(self.stage, Result):
+            self.countdown -= 1
+            if self.countdown <= 0:
+                self.countdown = None
+                self._advance(None)
+
+    def close(self) -> None:
+        """The connection is gone: stop the engine (a trial in flight is kept as aborted),
+        release the participant's lock. Deferred while an advance runs."""
+        if self.closed:
+            return
+        if self.busy:
+            self.closing = True
+            return
+        self.closed = True
+        try:
+            if self.engine is not None:
+                self.engine.stop()
+        finally:
+            os.close(self._lock)
+            self.hub.live.pop(self.participant, None)
+            self.hub.past_dropped.update(self.guard.dropped)
+
+
+class Hub:
+    """The live sessions of an online study folder and their clock (see the module
+    docstring).
+
+    Parameters
+    ----------
+    study : OnlineStudy
+    task : Task
+    config : StudyConfig
+    models : dict
+        The ``"general"`` and ``"expert"`` LinearModels.
+    pace : float
+        Ticks per second (> 0): the trials' frame rate (the training clock's, ``pace_hz``).
+    scene : Scene, optional
+    lockstep : bool
+        Step a trial only when its client has answered its last frame (zero latency).
+    offload : callable, optional
+        ``offload(work, done)``: run ``work()`` and call ``done(result or exception)`` on
+        the hub's thread; default inline.
+    log : callable, optional
+        ``log(line)`` of the server's log (progress, errors).
+
+    Raises
+    ------
+    ArgumentError
+        ``pace`` not > 0.
+    """
+
+    def __init__(self, study: OnlineStudy, task: Any, config: Any, models: dict[str, Any], *,
+                 pace: float = 50.0, scene: Scene | None = None, lockstep: bool = False,
+                 offload: Callable[[Callable[[], Any], Callable[[Any], None]], None]
+                 | None = None,
+                 log: Callable[[str], None] | None = None) -> None:
+        if not (isinstance(pace, (int, float)) and pace > 0):
+            raise ArgumentError(f"pace must be a number > 0, got {pace!r}")
+        self.study, self.task, self.config, self.models = study, task, config, dict(models)
+        self.pace, self.lockstep = float(pace), lockstep
+        self.scene = scene or Scene()
+        self.offload = offload or _inline
+        self._log = log
+        self.live: dict[str, Live] = {}
+        self.stats = TickStats()
+        self.input_names = list(task.input_names or [f"u{i}" for i in range(task.nu)])
+        self.key_step = min(1.0, 1.0 / (RAMP_S * self.pace))
+        # a client sends one input per frame plus pongs and presses: room for twice that
+        self.message_rate = None if lockstep else 2.0 * self.pace + 10.0
+        kw = {} if study.session.max_steps is None else {"max_steps": study.session.max_steps}
+        self._env_kwargs = kw
+        self.max_steps = int(getattr(task.make_env(**kw).unwrapped, "max_steps", 1000))
+        self.refused: Counter[str] = Counter()
+        self.past_dropped: Counter[str] = Counter()  # of the sessions closed
+
+    def make_env(self) -> Any:
+        """A new environment of the task for one session."""
+        return self.task.make_env(**self._env_kwargs)
+
+    def log(self, line: str) -> None:
+        if self._log is not None:
+            self._log(line)
+
+    def logger(self, participant: str) -> Callable[[str], None]:
+        """The session log of ``participant``: ``DIR/logs/<participant>.log``, time-stamped."""
+        path = inside(self.study.root, "logs", f"{participant}.log")
+
+        def write(line: str) -> None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with open(path, "a", encoding="utf-8") as fh:
+                fh.write(f"{datetime.now().isoformat(timespec='seconds')} {line}\n")
+
+        return write
+
+    # -- connections -----------------------------------------------------------------------
+    def connect(self, participant: str, send: Callable[[str], None],
+                now: float | None = None) -> Live | None:
+        """A live session for ``participant`` (an ID of the folder, never a client's
+        string), or None when they are live already (here or in another process)."""
+        if participant not in self.study.participants:
+            raise ArgumentError(f"{participant!r} is not a participant of {self.study.root}")
+        path = inside(self.study.root, "online", "live", f"{participant}.lock")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o600)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            self.refused["already_live"] += 1
+            return None
+        live = Live(self, participant, send, fd, time.perf_counter() if now is None else now)
+        self.live[participant] = live
+        live.begin()
+        return live
+
+    # -- the clock -------------------------------------------------------------------------
+    def tick(self, now: float | None = None) -> float:
+        """Step every live trial once and count down the screens; returns the work, s."""
+        start = time.perf_counter()
+        now = start if now is None else now
+        sessions = list(self.live.values())
+        for live in sessions:
+            if live.ready():
+                live.step(now)
+                self.stats.steps += 1
+        for live in sessions:
+            live.tick_screen(now)
+        work = time.perf_counter() - start
+        self.stats.work.append(work)
+        return work
+
+    def dropped(self) -> Counter[str]:
+        """Client messages dropped by reason, over every session since the start."""
+        total: Counter[str] = Counter(self.past_dropped)
+        for live in self.live.values():
+            total.update(live.guard.dropped)
+        return total
+
+    def status(self) -> dict[str, Any]:
+        """The admin view's figures: live sessions, trials done per participant and paradigm,
+        aborted trials, latency, dropped messages, the tick."""
+        root = self.study.root
+        people: dict[str, Any] = {}
+        for pid in self.study.participants:
+            done: Counter[str] = Counter()
+            for p in (root / "trials" / pid).glob("*.npz"):
+                phase, paradigm = p.stem.split("-")[:2]
+                done[paradigm if phase == "paradigm" else phase] += 1
+            aborted = sum(1 for _ in (root / "online" / "aborted" / pid).glob("*.npz"))
+            row: dict[str, Any] = {"trials": dict(done), "aborted": aborted,
+                                   "consented": self.study.consented(pid), "live": False}
+            live = self.live.get(pid)
+            if live is not None:
+                ages = live.ages[-500:]
+                row.update(live=True, stage=_stage_name(live.stage),
+                           rtt_ms=None if live.rtt is None else round(live.rtt, 1),
+                           input_age_p50_ms=round(float(np.median(ages)), 1) if ages else None,
+                           dropped=dict(live.guard.dropped))
+            people[pid] = row
+        return {"participants": people, "live": len(self.live), "tick": self.stats.summary(),
+                "dropped": dict(self.dropped()), "refused": dict(self.refused),
+                "pace": self.pace}
+
+
+def _stage_name(stage: Any) -> str:
+    if isinstance(stage, str):
+        return stage
+    if isinstance(stage, Trial):
+        return f"trial: {stage.header} (t = {stage.t * stage.dt:.1f} s)"
+    if isinstance(stage, Pause):
+        return f"pause: {stage.title}"
+    if isinstance(stage, Result):
+        return f"result: {stage.outcome}"
+    return "done" if isinstance(stage, Done) else "starting"
+
+
+def _inline(work: Callable[[], Any], done: Callable[[Any], None]) -> None:
+    try:
+        result = work()
+    except Exception as exc:  # reported to the session (its client told), never the hub's
+        result = exc
+    done(result)

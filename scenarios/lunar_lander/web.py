@@ -1,0 +1,63 @@
+"""The lander's scene for the browser front end (``mpc-koopman serve``): plain numbers the
+page draws on a canvas as :mod:`scenarios.lunar_lander.render` draws them with pygame.
+
+:func:`static` gives an episode's fixed parts once per trial (the terrain line, the pad and its
+flags, the goal circle, the hull and leg outlines, the viewport and its pixels per metre);
+:func:`pose` gives what moves beyond the state each frame (the legs, which hang on hinges).
+Both read the environment and change nothing.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from scenarios.lunar_lander.constants import (
+    DT,
+    HELIPAD_X1,
+    HELIPAD_X2,
+    HULL_POLY,
+    SCALE,
+    VIEWPORT_H_PX,
+    VIEWPORT_W_PX,
+)
+from scenarios.lunar_lander.physics import LEG_BOX
+
+__all__ = ["static", "pose"]
+
+
+def static(env: Any) -> dict[str, Any]:
+    """The episode's fixed parts (world metres; ``px_per_m`` and ``viewport`` px at scale 1).
+
+    Raises
+    ------
+    ValueError
+        The environment was never reset (it has no terrain yet).
+    """
+    lander = env.unwrapped
+    if lander.terrain is None:
+        raise ValueError("reset the environment before asking for its scene")
+    xs, ys = lander.terrain
+    pad_y = float(np.interp(0.5 * (HELIPAD_X1 + HELIPAD_X2), xs, ys))
+    return {
+        "kind": "lander",
+        "viewport": [VIEWPORT_W_PX, VIEWPORT_H_PX],
+        "px_per_m": SCALE,
+        "terrain": [[float(x), float(y)] for x, y in zip(xs, ys, strict=True)],
+        "pad": [HELIPAD_X1, HELIPAD_X2, pad_y],
+        "goal": [float(g) for g in lander.goal],
+        "goal_radius": float(lander.goal_radius),
+        "hull": [list(p) for p in HULL_POLY],
+        "leg": [list(p) for p in LEG_BOX],
+    }
+
+
+def pose(env: Any) -> list[float]:
+    """Each leg's ``x, y, angle`` (m, rad), as the pygame renderer places them (a step ahead
+    along their velocity: the bodies lag the reported state by one position update)."""
+    out: list[float] = []
+    for leg in env.unwrapped.physics.legs:
+        (lx, ly), (vx, vy) = leg.position, leg.velocity
+        out += [lx + vx * DT, ly + vy * DT, leg.angle + leg.angular_velocity * DT]
+    return out
