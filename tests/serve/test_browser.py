@@ -1,0 +1,125 @@
+"""A real browser: the Debian chromium, headless, driven by Playwright (no browser download),
+flies the online study's page: consent, instructions, a training trial with key presses (the
+HUD's values change), a reload mid-trial (the session resumes, the cut trial kept as
+aborted), observed trials with a gamepad injected through the page's input layer, and an
+assisted block; the trial files appear under the right participant and paradigm.
+
+With MPC_KOOPMAN_SCREENSHOTS=1 the assisted frame's screenshot goes to docs/img/browser.png
+(the docs' figure); otherwise to the test's own folder.
+"""
+
+import os
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+
+from mpc_koopman.rollout import TrialRecord
+from mpc_koopman.serve import SessionOptions
+from tests.serve.helpers import Server, free_port, make_study, serve_hub
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
+pytestmark = pytest.mark.skipif(
+    CHROMIUM is None,
+    reason="no chromium on PATH (Debian: apt-get install chromium; .ci/run installs it)")
+
+# One training trial (60 steps at 100 Hz is 0.6 s of flying, the whole training budget;
+# a trial falls to the ground in more),
+# two observed trials, then the four blocks of one trial each.
+PACE = 100.0
+SESSION = SessionOptions(training_minutes=0.01, max_steps=150, result_frames=10)
+#: A gamepad whose sticks sweep both inputs (the observed trials must excite both for the
+#: Individual model): axes[0] left stick x, axes[3] right stick y (up is -1).
+SWEEP = """() => { const t = performance.now() / 1000;
+  return [{connected: true, mapping: "standard", buttons: [],
+           axes: [0.8 * Math.sin(7 * t), 0, 0, -0.4 - 0.5 * Math.sin(5 * t)]}]; }"""
+
+
+#: The HUD shows the main engine's input on (a key held: the ramp is under way).
+MAIN_ON = """(() => {
+  const m = document.getElementById('hud').textContent.match(/\\| u (-?[\\d.]+)/);
+  return m !== null && parseFloat(m[1]) > 0; })()"""
+
+
+def hud(page):
+    return page.locator("#hud").inner_text()
+
+
+def values(text, name):
+    """The numbers after ``name`` in the HUD line (``u 1.00 0.00``)."""
+    m = re.search(rf"\| {re.escape(name)} (-?[\d.]+) (-?[\d.]+)", text)
+    return None if m is None else (float(m.group(1)), float(m.group(2)))
+
+
+def test_the_page_flies_the_session_in_chromium(tmp_path):
+    port = free_port()
+    root = tmp_path / "online"
+    _, rows = make_study(root, port, count=1, session=SESSION)
+    link, pid = rows[0]["link"], rows[0]["participant"]
+    shot = (Path(__file__).parents[2] / "docs" / "img" / "browser.png"
+            if os.environ.get("MPC_KOOPMAN_SCREENSHOTS") == "1" else tmp_path / "browser.png")
+    with Server(serve_hub(root, port, pace=PACE), port), sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True,
+                                    args=["--no-sandbox", "--disable-gpu"])
+        # (bypass_csp: Playwright's own waits evaluate strings, which the page's policy forbids)
+        page = browser.new_page(viewport={"width": 900, "height": 760}, device_scale_factor=2,
+                                bypass_csp=True)
+        page.goto(link)
+        page.get_by_text("By pressing").wait_for()
+        page.get_by_role("button", name="I agree").click()
+        page.get_by_role("heading", name="Instructions").wait_for()
+        page.get_by_role("button", name="Start").click()
+        page.get_by_text(f"Welcome, {pid}").wait_for()
+        assert page.evaluate("window.devicePixelRatio") == 2
+        assert page.evaluate("document.getElementById('scene').width") == 2 * round(
+            page.evaluate("document.getElementById('scene').getBoundingClientRect().width"))
+
+        # a training trial by key presses: the HUD follows the server's frames
+        page.keyboard.press("Space")
+        page.keyboard.down("ArrowUp")
+        page.wait_for_function(MAIN_ON)
+        first = hud(page)
+        page.wait_for_function(f"document.getElementById('hud').textContent !== {first!r}")
+        assert values(first, "u")[0] > 0 and hud(page) != first
+        page.keyboard.up("ArrowUp")
+
+        # a reload mid-trial: the session resumes at that trial, the cut one kept as aborted
+        page.reload()
+        page.get_by_text(f"Welcome, {pid}").wait_for()
+        aborted = list((root / "online" / "aborted" / pid).glob("training-none-000.*.npz"))
+        assert len(aborted) == 1 and TrialRecord.load(aborted[0]).outcome == "aborted"
+        page.keyboard.press("Space")
+        page.keyboard.down("ArrowUp")
+        page.wait_for_function(MAIN_ON)
+        page.keyboard.up("ArrowUp")
+
+        # the gamepad, injected through the page's input layer, flies the observed trials
+        page.evaluate(f"window.mpcInput.gamepads = {SWEEP}")
+        page.get_by_role("heading", name="Training complete").wait_for()
+        page.keyboard.press("Space")
+        page.wait_for_function("/\\| u -?0\\.\\d\\d -?0\\.\\d\\d/.test("
+                               "document.getElementById('hud').textContent)")
+        page.get_by_role("heading", name="Block 1 of 4").wait_for(timeout=30_000)
+        # block 1 (P01: User Control), then the assisted block 2: u* on the HUD
+        for block in (1, 2):
+            page.get_by_role("heading", name=f"Block {block} of 4").wait_for(timeout=30_000)
+            page.keyboard.press("Space")
+        page.wait_for_function("document.getElementById('hud').textContent.includes('u* ') &&"
+                               " !document.getElementById('hud').textContent.includes('u* -')")
+        page.wait_for_timeout(150)
+        shot.parent.mkdir(parents=True, exist_ok=True)
+        page.screenshot(path=str(shot))
+        line = hud(page)
+        browser.close()
+    assert values(line, "u*") is not None
+    files = {p.name: TrialRecord.load(p) for p in (root / "trials" / pid).glob("*.npz")}
+    assert {"training-none-000.npz", "observation-none-000.npz", "observation-none-001.npz",
+            "paradigm-user-000.npz"} <= set(files)
+    assert all(r.participant == pid for r in files.values())
+    assert files["paradigm-user-000.npz"].paradigm == "user"
+    assert files["training-none-000.npz"].U_user[:, 0].max() > 0  # the key, ramping up
+    observed = files["observation-none-000.npz"].U_user
+    assert observed[:, 1].min() < -0.3 < 0.3 < observed[:, 1].max()  # the gamepad's sweep
+    assert shot.stat().st_size > 10_000
