@@ -41,10 +41,12 @@ def swing(x):
 
 
 def lander(x):
+    """Gymnasium's heuristic on the state (the observation without the leg contacts)."""
     from gymnasium.envs.box2d.lunar_lander import heuristic
 
+    obs = np.r_[x, x[1] < 0.01, x[1] < 0.01]  # (the contacts, guessed from the height)
     return np.asarray(heuristic(SimpleNamespace(unwrapped=SimpleNamespace(continuous=True)),
-                                x), dtype=float)
+                                obs), dtype=float)
 
 
 def pendulum_factory():
