@@ -17,7 +17,7 @@ from mpc_koopman.cli.options import (
     population,
     real,
 )
-from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.errors import ArgumentError, UnknownNameError
 
 HELP = """\
 Run the seed paper's study with synthetic pilots: every participant trains until 3 successes
@@ -79,6 +79,7 @@ def add_study_options(p, *, participants, trials, seed):
         help=f"pilot population, one of {', '.join(population_names())} (default "
         "%(default)s), or a TOML file in their format (docs/pilots.md)",
     )
+    add_pilot_option(p)
     add_control_options(p)
     add_model_options(p)
     p.add_argument(
@@ -96,6 +97,34 @@ def add_study_options(p, *, participants, trials, seed):
         help="seconds to wait for the --scheduler (default %(default)s)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def pilot_family(text):
+    """argparse ``type`` of ``--pilot``: a base-pilot family spec, refused in one line when
+    its name or an option is bad."""
+    from mpc_koopman.pilots import families
+
+    try:
+        families.get(text)
+    except (ArgumentError, UnknownNameError) as exc:
+        raise argparse.ArgumentTypeError(str(exc).strip("'\"")) from None
+    return text
+
+
+def add_pilot_option(p, multiple=False):
+    """``--pilot SPEC``: the base pilot the traits degrade (docs/pilots.md)."""
+    from mpc_koopman.pilots import families
+
+    p.add_argument(
+        "--pilot",
+        type=pilot_family,
+        action="append" if multiple else "store",
+        default=[] if multiple else None,  # (argparse would parse a string default)
+        metavar="SPEC",
+        help=f"base-pilot family, one of {', '.join(families.names())} with options as "
+        "crossover:wc=2.5 (default: the population file's, else heuristic)"
+        + ("; two or more: a pilot axis, the answer compared across them" if multiple else ""),
+    )
 
 
 def register(sub):
@@ -124,6 +153,7 @@ def config_from(args):
         general=args.general,
         seed=args.seed,
         population=args.population,
+        pilot=args.pilot or DEFAULTS.pilot,
         **model_kwargs(args),
         **control_kwargs(args),
     )

@@ -13,7 +13,7 @@ from mpc_koopman.cli.options import (
     population,
     real,
 )
-from mpc_koopman.cli.study import MAX_PEOPLE, MAX_TRIALS, executor_for
+from mpc_koopman.cli.study import MAX_PEOPLE, MAX_TRIALS, add_pilot_option, executor_for
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.validation import check_unique
 from mpc_koopman.shared.gates import get as get_gate
@@ -70,6 +70,7 @@ def register(sub):
     p.add_argument("--population", type=population, action="append", default=[],
                    metavar="NAME|FILE", help="a population; two or more: sweep over them "
                    "(default calibrated)")
+    add_pilot_option(p, multiple=True)
     p.add_argument("--gate", action="append", default=[], metavar="SPEC",
                    help="a gate spec (repeat for several; default half-plane)")
     p.add_argument("--controller", action="append", default=[], choices=["lqr", "mpc"],
@@ -121,9 +122,11 @@ def spec_from(args):
     base = StudyConfig(participants=args.participants, trials=args.trials,
                        observed=args.observed or args.trials, seed=args.seed,
                        solver=args.solver, horizon=args.horizon, basis=args.basis,
-                       scenario=args.scenario, population=populations[0])
+                       scenario=args.scenario, population=populations[0],
+                       pilot=args.pilot[0] if len(args.pilot) == 1 else "")
     return SweepSpec(grid, tuple(args.gate or [DEFAULTS.gate]),
-                     tuple(args.controller or [DEFAULTS.controller]), args.seeds, base)
+                     tuple(args.controller or [DEFAULTS.controller]), args.seeds, base,
+                     pilots=tuple(args.pilot) if len(args.pilot) > 1 else ())
 
 
 def run(args):

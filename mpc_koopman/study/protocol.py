@@ -32,6 +32,7 @@ from mpc_koopman.rollout import PARADIGMS
 from mpc_koopman.shared.gates import HalfPlane
 from mpc_koopman.shared.gates import get as get_gate
 from mpc_koopman.shared.safety import check_safe_set
+from mpc_koopman.study.families import pilot_family
 from mpc_koopman.study.trial import make_gate
 
 __all__ = [
@@ -121,6 +122,10 @@ class StudyConfig:
     traits : dict
         Trait values fixed for every individual and novice (a sweep's grid point; see
         :func:`~mpc_koopman.pilots.make_population`); empty: as drawn.
+    pilot : str
+        The base-pilot family (:mod:`~mpc_koopman.pilots.families`: ``"heuristic"``,
+        ``"crossover"``, ``"cloned"``, with options as ``"crossover:wc=2.5"``); empty: the
+        one the population file names, else the scenario's heuristic pilot.
     online : bool
         Learning while flying (:mod:`~mpc_koopman.study.online`): each shared-control block's
         model learns every trial flown in it (recursive least squares) and the next trial's
@@ -147,6 +152,7 @@ class StudyConfig:
     ridge: float = 0.0
     scenario: str = "lunar_lander"
     population: str = "calibrated"
+    pilot: str = ""
     traits: dict = field(default_factory=dict)
     online: bool = False
     forgetting: float = 1.0
@@ -161,7 +167,7 @@ class StudyConfig:
         for name in ("actuator_aware", "online"):
             if not isinstance(getattr(self, name), bool):
                 raise ArgumentError(f"{name} must be True or False, got {getattr(self, name)!r}")
-        for name in ("gate", "solver", "basis", "scenario", "population"):
+        for name in ("gate", "solver", "basis", "scenario", "population", "pilot"):
             if not isinstance(getattr(self, name), str):
                 raise ArgumentError(f"{name} must be a string, got {getattr(self, name)!r}")
         if self.controller not in ("lqr", "mpc"):
@@ -183,6 +189,7 @@ class StudyConfig:
         get_gate(self.gate)
         get_basis(self.basis)
         spec = population_spec(self.population)
+        pilot_family(self.pilot, self.population)  # an unknown family: refused here
         if not isinstance(self.traits, dict):
             raise ArgumentError(f"traits must be a dict, got {self.traits!r}")
         fix_traits(Traits(), self.traits)
@@ -197,6 +204,7 @@ class StudyConfig:
         get_basis(self.basis).check_dimension(task.nx + (task.nu if self.form == "joint" else 0))
         gate = make_gate(task, self)
         gate.check_nu(task.nu)
+        pilot_family(self.pilot, self.population).check_task(task)
         if getattr(gate, "needs_state", False):
             if task.safe_set is None:
                 raise ArgumentError(f"the {gate.name} gate needs the scenario's safe set, and "
@@ -222,6 +230,11 @@ class StudyConfig:
             del options["form"]
         if not self.online:  # (every study's before learning while flying)
             del options["online"], options["forgetting"]
+        family = pilot_family(self.pilot, self.population)
+        if family != pilot_family("", self.population):  # (the population's or heuristic)
+            options["pilot"] = family.spec
+        else:
+            del options["pilot"]
         if self.population == "calibrated":
             del options["population"]
         else:

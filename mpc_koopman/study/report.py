@@ -95,16 +95,20 @@ def summary_table(results: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _population(name, people):
-    """The report's lines on the pilot population: its name, description and traits."""
-    from mpc_koopman.core.errors import ArgumentError
+def _population(name, people, pilot=""):
+    """The report's lines on the pilot population: its name, the base-pilot family that
+    flies it (``pilot``, the study's option), its description and traits."""
+    from mpc_koopman.core.errors import ArgumentError, UnknownNameError
     from mpc_koopman.pilots import population_spec
+    from mpc_koopman.study.families import pilot_family
 
     try:
         spec = population_spec(name)
-        out = [f"Pilot population `{spec.name}`: {spec.description}", ""]
-    except ArgumentError:  # a user's file that is gone since
-        out = [f"Pilot population `{name}`.", ""]
+        family = pilot_family(pilot, name).spec
+        out = [f"Pilot population `{spec.name}`, base pilot `{family}` (docs/pilots.md): "
+               f"{spec.description}", ""]
+    except (ArgumentError, UnknownNameError):  # a user's file that is gone since
+        out = [f"Pilot population `{name}`, base pilot `{pilot or 'heuristic'}`.", ""]
     individuals = [p["traits"] for p in people
                    if p.get("group") == "individual" and isinstance(p.get("traits"), dict)]
     expert = next((p["traits"] for p in people if p.get("group") == "expert"
@@ -236,7 +240,8 @@ def write_report(results: dict[str, Any], config: dict[str, Any] | None,
             f"basis `{config.get('basis')}`, seed {config.get('seed')}.",
             "",
         ]
-        out += _population(config.get("population", "calibrated"), people)
+        out += _population(config.get("population", "calibrated"), people,
+                           config.get("pilot", ""))
     out += [
         f"{results['n_trials']} trials in all, {results['n_paradigm_trials']} in the "
         "paradigm blocks.",

@@ -1,12 +1,14 @@
-"""Sweeps: the study over a grid of pilot deficits (or populations), gates and controllers.
+"""Sweeps: the study over a grid of pilot deficits (or populations), gates, controllers and
+base-pilot families.
 
 Each cell of a sweep is a whole study (:func:`~mpc_koopman.study.run_study`) in its own
 folder ``cells/<index>``, at one grid point (trait values fixed for every individual and
 novice, see :func:`~mpc_koopman.pilots.make_population`, or one population), one gate, one
-controller and one seed. A cell is a job of its own (in this process, on worker processes
-or on a Dask cluster); a finished cell leaves ``cell.json`` with its per-participant means,
-so a rerun reads it back instead of flying or analysing again, and an interrupted sweep
-loses no finished cell (an unfinished one resumes as a study does).
+controller, one base-pilot family (:mod:`~mpc_koopman.pilots.families`) and one seed. A
+cell is a job of its own (in this process, on worker processes or on a Dask cluster); a
+finished cell leaves ``cell.json`` with its per-participant means, so a rerun reads it back
+instead of flying or analysing again, and an interrupted sweep loses no finished cell (an
+unfinished one resumes as a study does).
 
 Outputs under ``--out``:
 
@@ -48,6 +50,7 @@ from mpc_koopman.core.validation import check_unique
 from mpc_koopman.pilots import Traits, population_spec
 from mpc_koopman.shared.gates import get as get_gate
 from mpc_koopman.study.analysis import MEASURES, trial_rows, write_csv
+from mpc_koopman.study.families import pilot_family
 from mpc_koopman.study.protocol import StudyConfig
 from mpc_koopman.study.runner import run_study
 
@@ -77,6 +80,9 @@ class SweepSpec:
         Studies per grid point, gate and controller: the base config's seed, seed + 1, ...
     base : StudyConfig
         Every other option of each cell's study.
+    pilots : tuple of str
+        Base-pilot family specs (``"heuristic"``, ``"crossover"``, ...); the default, the
+        base config's own, makes no pilot axis (the sweeps before families).
     """
 
     grid: dict
@@ -84,6 +90,7 @@ class SweepSpec:
     controllers: tuple
     seeds: int
     base: StudyConfig
+    pilots: tuple = ()
 
     def __post_init__(self) -> None:
         if not 1 <= len(self.grid) <= 2:
@@ -101,15 +108,25 @@ class SweepSpec:
             raise ArgumentError("a sweep needs at least one gate and one controller")
         check_unique(self.gates, "gates", key=lambda spec: get_gate(spec).spec)
         check_unique(self.controllers, "controllers")
+        check_unique(self.pilots, "pilots",
+                     key=lambda spec: pilot_family(spec, self.base.population).spec)
         if int(self.seeds) < 1:
             raise ArgumentError(f"seeds must be >= 1, got {self.seeds}")
         for cell in cells(self):  # every cell's options checked before any is flown
             cell_config(self, cell)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"grid": {k: list(v) for k, v in self.grid.items()}, "gates": list(self.gates),
-                "controllers": list(self.controllers), "seeds": int(self.seeds),
-                "base": self.base.to_dict()}
+        out = {"grid": {k: list(v) for k, v in self.grid.items()}, "gates": list(self.gates),
+               "controllers": list(self.controllers), "seeds": int(self.seeds),
+               "base": self.base.to_dict()}
+        if self.pilots:  # (the sweeps before families had no pilot axis)
+            out["pilots"] = list(self.pilots)
+        return out
+
+    @property
+    def families(self) -> tuple[str, ...]:
+        """The pilot axis: ``pilots``, or the base config's family alone."""
+        return tuple(self.pilots) or (self.base.pilot,)
 
 
 def _axis_key(axis: str) -> Callable[[Any], Any]:
@@ -122,14 +139,18 @@ def _axis_key(axis: str) -> Callable[[Any], Any]:
 
 def cells(spec: SweepSpec) -> list[dict[str, Any]]:
     """The cells of a sweep, in its canonical order: dicts of the grid point (``point``,
-    ``{axis: value}``), ``gate``, ``controller`` and ``seed``."""
+    ``{axis: value}``), ``gate``, ``controller``, ``seed`` and, with a pilot axis, ``pilot``
+    (the family spec; the outermost loop, so a sweep without one has the cells, and their
+    numbers, it had before families)."""
     axes = list(spec.grid)
     out = []
-    for values in itertools.product(*(spec.grid[a] for a in axes)):
-        for gate, controller in itertools.product(spec.gates, spec.controllers):
-            for k in range(int(spec.seeds)):
-                out.append({"point": dict(zip(axes, values)), "gate": gate,
-                            "controller": controller, "seed": spec.base.seed + k})
+    for pilot in spec.families:
+        for values in itertools.product(*(spec.grid[a] for a in axes)):
+            for gate, controller in itertools.product(spec.gates, spec.controllers):
+                for k in range(int(spec.seeds)):
+                    cell = {"point": dict(zip(axes, values)), "gate": gate,
+                            "controller": controller, "seed": spec.base.seed + k}
+                    out.append(dict(cell, pilot=pilot) if spec.pilots else cell)
     return out
 
 
@@ -140,7 +161,8 @@ def cell_config(spec: SweepSpec, cell: Mapping[str, Any]) -> StudyConfig:
     observed = point.pop("observed", spec.base.observed)
     return dataclasses.replace(spec.base, gate=cell["gate"], controller=cell["controller"],
                                seed=cell["seed"], population=population, observed=observed,
-                               traits={**spec.base.traits, **point})
+                               traits={**spec.base.traits, **point},
+                               pilot=cell.get("pilot", spec.base.pilot))
 
 
 def fly_cell(task, config, folder):
@@ -311,7 +333,7 @@ def sweep_rows(spec, todo, means):
             mine = [m for m in cell_means if m["paradigm"] == paradigm]
             if not mine:
                 continue
-            row = {"cell": i, **cell["point"], "gate": cell["gate"],
+            row = {"cell": i, **_pilot_column(spec, cell), **cell["point"], "gate": cell["gate"],
                    "controller": cell["controller"], "seed": cell["seed"],
                    "paradigm": paradigm, "trials": sum(m["trials"] for m in mine)}
             for m in MEASURES:
@@ -327,15 +349,17 @@ def effects(spec: SweepSpec, todo: Sequence[Mapping[str, Any]],
             means: Sequence[Sequence[Mapping[str, Any]]], rng_seed: int = 0
             ) -> list[dict[str, Any]]:
     """The rows of ``effects.csv`` (see the module docstring), grid points in order."""
-    # (grid point as (axis, value) pairs, gate, controller) -> the cells' participant means
-    groups: dict[tuple[tuple[tuple[str, Any], ...], str, str], list[dict[str, Any]]] = {}
+    # (pilot, grid point as (axis, value) pairs, gate, controller) -> the cells' participant
+    # means
+    groups: dict[tuple[str, tuple[tuple[str, Any], ...], str, str], list[dict[str, Any]]] = {}
     for cell, cell_means in zip(todo, means):
-        key = (tuple(cell["point"].items()), cell["gate"], cell["controller"])
+        key = (cell.get("pilot", ""), tuple(cell["point"].items()), cell["gate"],
+               cell["controller"])
         groups.setdefault(key, []).extend(
             [dict(m, participant=f"{cell['seed']}:{m['participant']}") for m in cell_means])
     rng = np.random.default_rng(rng_seed)
     rows = []
-    for (point, gate, controller), pooled in groups.items():
+    for (pilot, point, gate, controller), pooled in groups.items():
         by_person: dict[str, dict[str, dict[str, Any]]] = {}  # participant -> paradigm -> means
         for m in pooled:
             by_person.setdefault(m["participant"], {})[m["paradigm"]] = m
@@ -343,10 +367,17 @@ def effects(spec: SweepSpec, todo: Sequence[Mapping[str, Any]],
             for measure in MEASURES:
                 diffs = _differences(by_person, paradigm, measure)
                 effect, low, high = _bootstrap(diffs, rng)
-                rows.append({**dict(point), "gate": gate, "controller": controller,
+                rows.append({**_pilot_column(spec, {"pilot": pilot}), **dict(point),
+                             "gate": gate, "controller": controller,
                              "paradigm": paradigm, "measure": measure, "effect": effect,
                              "ci_low": low, "ci_high": high, "participants": len(diffs)})
     return rows
+
+
+def _pilot_column(spec, cell):
+    """``{"pilot": spec}`` for a sweep with a pilot axis, else nothing (the tables of the
+    sweeps before families)."""
+    return {"pilot": cell["pilot"]} if spec.pilots else {}
 
 
 def _differences(by_person, paradigm, measure):

@@ -1,4 +1,5 @@
-"""A sweep's tables, effect maps and ``sweep.md``: which deficits each gate rescues."""
+"""A sweep's tables, effect maps and ``sweep.md``: which deficits each gate rescues, and, with
+several base-pilot families, whether that answer holds across them."""
 
 from __future__ import annotations
 
@@ -9,7 +10,8 @@ from typing import Any
 from mpc_koopman.core.io import StrPath, save_figure, write_text_atomic
 from mpc_koopman.study.sweep import SweepSpec, effects, sweep_rows, write_table
 
-__all__ = ["plot_effects", "write_sweep_md", "write_sweep", "MAPPED"]
+__all__ = ["plot_effects", "write_sweep_md", "write_sweep", "MAPPED", "across_families",
+           "verdict"]
 
 #: The measures drawn as effect maps (success: higher is better; cost: lower is better).
 MAPPED = ("success", "cost")
@@ -43,10 +45,50 @@ def write_sweep(spec: SweepSpec, todo: Sequence[Any], means: Sequence[Any], out:
 
 
 def _shared(
-    rows: Iterable[Mapping[str, Any]], measure: str, controller: str
+    rows: Iterable[Mapping[str, Any]], measure: str, controller: str, pilot: str | None = None
 ) -> list[Mapping[str, Any]]:
+    """The effects of shared control on ``measure`` with ``controller`` (and, in a sweep
+    with a pilot axis, of family ``pilot``; None: every family)."""
     return [r for r in rows if r["paradigm"] == "shared" and r["measure"] == measure
-            and r["controller"] == controller]
+            and r["controller"] == controller
+            and (pilot is None or r.get("pilot", pilot) == pilot)]
+
+
+def verdict(r: Mapping[str, Any]) -> str:
+    """An effect's conclusion: ``"+"`` (its 95 % interval above 0), ``"-"`` (below) or
+    ``"0"`` (not significant)."""
+    return "+" if r["ci_low"] > 0 else "-" if r["ci_high"] < 0 else "0"
+
+
+def across_families(
+    spec: SweepSpec, effect_rows: Sequence[Mapping[str, Any]], controller: str,
+    measure: str = "success",
+) -> list[dict[str, Any]]:
+    """Per gate and grid point, whether shared control's effect on ``measure`` reaches the
+    same conclusion (:func:`verdict`: sign and significance) for every pilot family.
+
+    Returns
+    -------
+    list of dict
+        ``gate``, ``point`` (``{axis: value}``), ``effects`` (``{family: row}``), ``holds``
+        (bool) and ``flip`` (``""``; ``"sign"`` when significant effects of both signs
+        occur; ``"significance"`` when some families' effect is significant and others' not).
+    """
+    axes = list(spec.grid)
+    rows = _shared(effect_rows, measure, controller)
+    out = []
+    for gate in spec.gates:
+        points: dict[tuple[Any, ...], dict[str, Mapping[str, Any]]] = {}
+        for r in rows:
+            if r["gate"] == gate and r["effect"] is not None:
+                points.setdefault(tuple(r[a] for a in axes), {})[r["pilot"]] = r
+        for key, by_family in points.items():
+            found = {verdict(r) for r in by_family.values()}
+            holds = len(found) == 1 and len(by_family) == len(spec.families)
+            flip = "" if holds else "sign" if {"+", "-"} <= found else "significance"
+            out.append({"gate": gate, "point": dict(zip(axes, key)), "effects": by_family,
+                        "holds": holds, "flip": flip})
+    return out
 
 
 def plot_effects(
@@ -62,20 +104,24 @@ def plot_effects(
 
     axes = list(spec.grid)
     paths: list[Path] = []
+    families = spec.families
     for controller in spec.controllers:
         for measure in MAPPED:
             rows = _shared(effect_rows, measure, controller)
-            fig, panels = plt.subplots(1, len(spec.gates), figsize=(4.2 * len(spec.gates), 3.6),
+            fig, panels = plt.subplots(len(families), len(spec.gates),
+                                       figsize=(4.2 * len(spec.gates), 3.6 * len(families)),
                                        squeeze=False, constrained_layout=True)
             values = [r["effect"] for r in rows if r["effect"] is not None]
             scale = max((abs(v) for v in values), default=1.0) or 1.0
-            for ax, gate in zip(panels[0], spec.gates):
-                mine = [r for r in rows if r["gate"] == gate]
-                if len(axes) == 2:
-                    _heat(ax, spec, axes, mine, scale, fig)
-                else:
-                    _line(ax, spec, axes[0], mine)
-                ax.set_title(gate, fontsize=9)
+            for row, pilot in zip(panels, families):
+                for ax, gate in zip(row, spec.gates):
+                    mine = [r for r in rows if r["gate"] == gate
+                            and r.get("pilot", pilot) == pilot]
+                    if len(axes) == 2:
+                        _heat(ax, spec, axes, mine, scale, fig)
+                    else:
+                        _line(ax, spec, axes[0], mine)
+                    ax.set_title(f"{gate}, pilot {pilot}" if spec.pilots else gate, fontsize=9)
             fig.suptitle(f"{measure}: shared control minus User Control ({controller}; "
                          "*: 95 % interval excludes 0)")
             path = folder / f"effect_{measure}_{controller}.png"
@@ -144,14 +190,17 @@ def write_sweep_md(
            f"Grid {', '.join(f'{a} in {spec.grid[a]}' for a in axes)}; gates "
            f"{', '.join(f'`{g}`' for g in spec.gates)}; controllers "
            f"{', '.join(spec.controllers)}; {spec.seeds} seed(s) from {base.seed}; population "
-           f"`{base.population}`; {base.participants} participants x {base.trials} trials per "
-           "paradigm per study.", "",
+           f"`{base.population}`; pilot "
+           f"{', '.join(f'`{_family(base, f)}`' for f in spec.families)}; "
+           f"{base.participants} participants x {base.trials} trials per paradigm per study.",
+           "",
            "An effect is shared control (the mean of the Individual, General and Expert "
            "paradigms) minus User Control, per participant, averaged over the participants "
            "of every seed; significant: its 95 % bootstrap interval excludes 0.", ""]
-    for controller in spec.controllers:
-        rows = _shared(effect_rows, "success", controller)
-        out += [f"## Which deficits each gate rescues ({controller})", ""]
+    for controller, pilot in ((c, p) for c in spec.controllers for p in spec.families):
+        rows = _shared(effect_rows, "success", controller, pilot)
+        label = f"{controller}, pilot `{_family(base, pilot)}`" if spec.pilots else controller
+        out += [f"## Which deficits each gate rescues ({label})", ""]
         for gate in spec.gates:
             mine = [r for r in rows if r["gate"] == gate and r["effect"] is not None]
             up = [r for r in mine if r["ci_low"] > 0]
@@ -171,14 +220,53 @@ def write_sweep_md(
         out += ["", "| " + " | ".join(axes) + " | gate | success effect [95 % CI] | "
                 "cost effect [95 % CI] |", "|" + "---|" * (len(axes) + 3)]
         costs = {(tuple(r[a] for a in axes), r["gate"]): r
-                 for r in _shared(effect_rows, "cost", controller)}
+                 for r in _shared(effect_rows, "cost", controller, pilot)}
         for r in rows:
             c = costs.get((tuple(r[a] for a in axes), r["gate"]))
             out.append("| " + " | ".join(str(r[a]) for a in axes) + f" | `{r['gate']}` | "
                        f"{_ci(r)} | {_ci(c)} |")
         out.append("")
+    if len(spec.pilots) > 1:
+        out += _across_md(spec, effect_rows)
     out += ["## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures] + [""]
     write_text_atomic(path, "\n".join(out))
+
+
+def _family(base: Any, pilot: str) -> str:
+    """A family's name as a cell flies it (an empty option: the population's, or the
+    heuristic)."""
+    from mpc_koopman.study.families import pilot_family
+
+    return pilot_family(pilot, base.population).spec
+
+
+def _across_md(spec: SweepSpec, effect_rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    """``sweep.md``'s section on whether each gate's conclusion holds across the families."""
+    axes = list(spec.grid)
+    names = [_family(spec.base, p) for p in spec.families]
+    out = ["## Does the answer survive a change of pilot?", "",
+           "Per gate and grid point, the success effect of shared control for each base-pilot "
+           "family, marked + (significantly positive), - (negative) or 0 (not significant). "
+           "It holds when every family reaches the same conclusion; it flips in sign when "
+           "significant effects of both signs occur, in significance when some families' "
+           "effect is significant and others' not.", ""]
+    for controller in spec.controllers:
+        found = across_families(spec, effect_rows, controller)
+        flips = [f for f in found if not f["holds"]]
+        out += [f"### {controller}", "",
+                f"The conclusion holds across families at {len(found) - len(flips)} of "
+                f"{len(found)} (gate, grid point) pairs and flips at {len(flips)} "
+                f"({sum(f['flip'] == 'sign' for f in flips)} in sign).", "",
+                "| gate | " + " | ".join(axes) + " | " + " | ".join(f"`{n}`" for n in names)
+                + " | across families |", "|" + "---|" * (len(axes) + len(names) + 2)]
+        for f in found:
+            cells = [(f"{_ci(f['effects'][p])} {verdict(f['effects'][p])}"
+                      if p in f["effects"] else "-") for p in spec.families]
+            mark = "holds" if f["holds"] else f"**FLIPS** ({f['flip']})"
+            out.append(f"| `{f['gate']}` | " + " | ".join(str(f["point"][a]) for a in axes)
+                       + " | " + " | ".join(cells) + f" | {mark} |")
+        out.append("")
+    return out
 
 
 def _ci(r: Mapping[str, Any] | None) -> str:
