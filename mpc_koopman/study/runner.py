@@ -28,7 +28,6 @@ from mpc_koopman.pilots import make_population
 from mpc_koopman.rollout import Fleet, Flight, TrialFiles, TrialRecord, is_trial_of, trial_path
 from mpc_koopman.shared.gates import UserOnly
 from mpc_koopman.study.families import pilot_task
-from mpc_koopman.study.families import pilot_task
 from mpc_koopman.study.online import Fitted, OnlineModel, fit_estimator, linearized
 from mpc_koopman.study.protocol import MODEL_GROUPS, StudyConfig, paradigm_order, trial_seed
 from mpc_koopman.study.trial import shared_control
@@ -325,7 +324,6 @@ def run_study(config: StudyConfig, task: Task, out: StrPath, executor: Executor 
     if not isinstance(config, StudyConfig):
         raise TypeError(f"config must be a StudyConfig, got {type(config).__name__}")
     config.check_task(task)
-    task = pilot_task(task, config.pilot, config.population)  # the family's base pilot
     task = pilot_task(task, config.pilot, config.population)  # the family's base pilot
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
