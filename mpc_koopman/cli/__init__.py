@@ -27,7 +27,7 @@ from solvers.errors import SolverNotFound
 
 # Sub-command modules, in the order ``--help`` lists them.
 COMMANDS = ["demo", "study", "sweep", "report", "solvers", "bench", "play", "session", "fit",
-            "catalog", "invite", "serve"]  # (catalog: the `scenarios` command)
+            "catalog", "invite", "serve", "power"]  # (catalog: the `scenarios` command)
 
 
 class Parser(argparse.ArgumentParser):
