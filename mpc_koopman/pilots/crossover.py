@@ -25,7 +25,8 @@ side engines fly).
 **Adaptation** (McRuer's crossover regression): a human with a longer delay crosses over
 lower. Each trial's pilot takes each loop's ``wc`` as its preference and lowers it until the
 phase margin is at least ``min_margin`` for its own effective delay ``tau_e`` = the trial's
-reaction delay + half a step (the sample and hold) (:meth:`CrossoverPilot.crossovers`).
+reaction delay + half a step (the sample and hold), and an outer loop keeps its fraction of
+the inner loop's crossover (:meth:`CrossoverPilot.crossovers`).
 
 The delay ``tau`` is the pilot's reaction delay, the :class:`~mpc_koopman.pilots.Traits`
 ``delay`` applied to every family alike (the pilot acts on the state seen ``delay`` steps
@@ -247,8 +248,13 @@ class CrossoverPilot:
         tau = (delay_steps + 0.5) * self.dt
         if self.min_margin is None:
             return np.array([lp.wc for lp in self.loops])
-        return np.array([adapted_crossover(lp, tau, self._lag_of(lp), self.min_margin)
-                         for lp in self.loops])
+        wc = np.array([adapted_crossover(lp, tau, self._lag_of(lp), self.min_margin)
+                       for lp in self.loops])
+        for i in reversed(range(len(self.loops))):  # inner loops first
+            inner = self.loops[i].feeds
+            if inner is not None:  # an outer loop keeps its fraction of the inner's crossover
+                wc[i] = min(wc[i], self.loops[i].wc * wc[inner] / self.loops[inner].wc)
+        return wc
 
     def gains(self, delay_steps: int) -> np.ndarray:
         """``(Kp, T_L)`` per loop (2, n_loops) at the crossovers of :meth:`crossovers`."""

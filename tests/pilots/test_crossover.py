@@ -114,3 +114,12 @@ def test_bad_loops_are_refused():
     outer = Loop(position=0, rate=1, plant_gain=1.0, wc=1.0, lead=1.0, feeds=0)
     with pytest.raises(ArgumentError, match="before the inner loop"):
         CrossoverPilot([loop, outer], nu=1, dt=0.02)
+
+
+def test_an_outer_loop_keeps_its_fraction_of_the_inner_crossover():
+    outer = Loop(position=0, rate=1, plant_gain=-2.0, wc=1.5, lead=3.0, feeds=1)
+    inner = Loop(position=2, rate=3, plant_gain=1.0, wc=5.0, lead=3.0, output=0)
+    pilot = CrossoverPilot([outer, inner], nu=1, dt=0.02, lag=0.02, min_margin=30.0)
+    np.testing.assert_array_equal(pilot.crossovers(0), [1.5, 5.0])
+    w_outer, w_inner = pilot.crossovers(10)
+    assert w_inner < 5.0 and w_outer / w_inner == pytest.approx(0.3)
