@@ -78,7 +78,7 @@ def run(args):
     if (folder / "online.json").exists():
         study = OnlineStudy.open(folder)
     else:
-        task = load_scenario(args.scenario)
+        task = load_scenario(args.scenario, args.task_file, args.demos)
         config = study_config(args, task, trials=args.trials, observed=args.observed,
                               streak=args.streak)
         session = SessionOptions(training_minutes=args.training_minutes,
