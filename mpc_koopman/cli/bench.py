@@ -8,7 +8,7 @@ import sys
 
 import scenarios
 from mpc_koopman.cli import load_scenario
-from mpc_koopman.cli.options import add_scenario_option, out_folder
+from mpc_koopman.cli.options import add_scenario_option, integer, out_folder
 from mpc_koopman.core.errors import ArgumentError
 
 # target name -> (module, function, one-line description). The function takes the parsed
@@ -52,6 +52,12 @@ TARGETS = {
         "run",
         "cart-pole swing-up from learned data: success, time to upright, effort, step time",
     ),
+    "serve": (
+        "mpc_koopman.benchmarks.serve",
+        "run",
+        "online study server under N websocket clients: tick p50/p99, missed ticks, inputs "
+        "lost and dropped, CPU per session, vs the bare session steps",
+    ),
 }
 
 
@@ -69,6 +75,8 @@ def register(sub):
     p.add_argument("--quick", action="store_true", help="smaller sizes, for a smoke run")
     p.add_argument("--form", choices=["ltv"], help="mpc only: time the nonlinear MPC (ltv, "
                    "real-time iteration) beside the linear condensed MPC instead")
+    p.add_argument("--clients", type=integer(1, 1000), nargs="+", metavar="N",
+                   help="serve only: numbers of clients (default 1 10 50 100)")
     add_scenario_option(p, "scenario of the study and sim targets")
     p.set_defaults(func=run)
 

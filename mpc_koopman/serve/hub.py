@@ -131,10 +131,13 @@ class OnlineSession(StudySession):
 
 
 class TickStats:
-    """Durations of the hub's ticks (s) and the messages it dropped, since the start."""
+    """The hub's ticks since the start: their wall time and CPU time (s), the sessions each
+    stepped, the slots missed, the frames dropped for slow readers."""
 
     def __init__(self) -> None:
         self.work: list[float] = []
+        self.cpu: list[float] = []  # the tick's CPU time (its thread's), s
+        self.stepped: list[int] = []  # sessions stepped per tick
         self.missed = 0
         self.steps = 0
         self.slow_frames = 0
@@ -177,6 +180,7 @@ class Live:
         self.closed = False
         self.engine: OnlineSession | None = None
         self.ages: list[float] = []  # input ages of this connection's steps, ms
+        self.inputs = 0  # input messages accepted
         self.completed = False
 
     # -- stages ----------------------------------------------------------------------------
@@ -265,6 +269,7 @@ class Live:
         if msg is None or self.closed:
             return
         if isinstance(msg, Input):
+            self.inputs += 1
             if msg.stage != self.stage_no:
                 return  # (an input of the last stage, racing the new one: not used)
             self.u[:] = msg.u
@@ -450,17 +455,21 @@ class Hub:
     # -- the clock -------------------------------------------------------------------------
     def tick(self, now: float | None = None) -> float:
         """Step every live trial once and count down the screens; returns the work, s."""
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.thread_time()
         now = start if now is None else now
         sessions = list(self.live.values())
+        stepped = 0
         for live in sessions:
             if live.ready():
                 live.step(now)
-                self.stats.steps += 1
+                stepped += 1
         for live in sessions:
             live.tick_screen(now)
         work = time.perf_counter() - start
         self.stats.work.append(work)
+        self.stats.cpu.append(time.thread_time() - cpu)
+        self.stats.stepped.append(stepped)
+        self.stats.steps += stepped
         return work
 
     def dropped(self) -> Counter[str]:

@@ -33,6 +33,7 @@ from mpc_koopman.study.analysis import (
     write_csv,
     write_results,
 )
+from mpc_koopman.study.latency import Latency
 from mpc_koopman.study.model_quality import MAX_HELD_OUT, HeldOut
 from mpc_koopman.study.protocol import StudyConfig, latin_square, paradigm_order, trial_seed
 from mpc_koopman.study.report import study_scenario, summary_table, write_report
@@ -86,6 +87,7 @@ def report(
     # one pass over the trials, each read in turn (a lazy sequence of files is never all in
     # memory): its row, its heat map, and the User Control trials the models are tried on
     rows, held_out, metric = [], HeldOut(MAX_HELD_OUT), trial_metric(task)
+    latency = Latency()  # (trials flown online: mpc_koopman.study.latency)
     maps: dict[tuple[str, str], np.ndarray] = {}
     extent: list[float] = []
     for rec in source:
@@ -93,6 +95,7 @@ def report(
         one, extent = heatmaps([rec], task)
         maps = {k: maps[k] + v for k, v in one.items()} if maps else one
         held_out.offer(rec)
+        latency.offer(rec)
     if not rows:
         raise FileNotFoundError(f"no trial files under {folder}")
     config, population = _study_meta(folder / "study.json", task)
@@ -104,6 +107,8 @@ def report(
     )
     results = analyse(rows, folder / "models", individuals)
     results["unreadable_files"] = bad
+    if (lat := latency.summary(folder)) is not None:
+        results["latency"] = lat
     results["model_quality"] = _model_quality(folder / "models", held_out.records(), task,
                                               config)
     options = _options(config)

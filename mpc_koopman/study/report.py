@@ -12,6 +12,7 @@ from mpc_koopman.core.io import read_json_object, write_text_atomic
 from mpc_koopman.rollout import PARADIGMS
 from mpc_koopman.study.analysis import MEASURES
 from mpc_koopman.study.figures import LABELS
+from mpc_koopman.study.latency import latency_section
 from mpc_koopman.study.protocol import StudyConfig
 
 __all__ = ["write_report", "summary_table", "study_scenario"]
@@ -312,6 +313,7 @@ def write_report(results: dict[str, Any], config: dict[str, Any] | None,
     out += _model_quality(results.get("model_quality", {}))
     out += _online(results.get("online"))
     out += _within(results.get("within_subject"))
+    out += latency_section(results.get("latency"))  # a study flown online
     out += ["", "## Outcomes of the paradigm trials", ""]
     for p, counts in results["outcomes"].items():
         out.append(

@@ -5,7 +5,8 @@ aborted), observed trials with a gamepad injected through the page's input layer
 assisted block; the trial files appear under the right participant and paradigm.
 
 With MPC_KOOPMAN_SCREENSHOTS=1 the assisted frame's screenshot goes to docs/img/browser.png
-(the docs' figure); otherwise to the test's own folder.
+and the admin view's to docs/img/admin.png (the docs' figures); otherwise to the test's own
+folder.
 """
 
 import os
@@ -112,6 +113,12 @@ def test_the_page_flies_the_session_in_chromium(tmp_path):
         shot.parent.mkdir(parents=True, exist_ok=True)
         page.screenshot(path=str(shot))
         line = hud(page)
+        # the admin view, with its own token, shows the participant live in block 2
+        admin = browser.new_page(viewport={"width": 1100, "height": 360})
+        admin.goto((root / "admin.txt").read_text().strip())
+        admin.get_by_text("individual 1").or_(admin.get_by_text("user 1")).first.wait_for()
+        assert "yes" in admin.locator("#people").inner_text()
+        admin.screenshot(path=str(shot.with_name("admin.png")))
         browser.close()
     assert values(line, "u*") is not None
     files = {p.name: TrialRecord.load(p) for p in (root / "trials" / pid).glob("*.npz")}

@@ -3,7 +3,6 @@ lockstep hub) writes, bit for bit in states and inputs, the trial files the same
 through `mpc-koopman study` (its engine, run_study) with the same seeds."""
 
 import numpy as np
-import pytest
 
 from mpc_koopman.pilots import make_population
 from mpc_koopman.rollout import TrialRecord
@@ -25,11 +24,6 @@ from tests.serve.helpers import (
 # never stops training sooner than the session does (the session has no such cap)
 PROTOCOL = {"participants": 2, "trials": 1, "observed": 2, "general": 1, "streak": 1,
             "max_training": 200}
-
-
-@pytest.fixture(autouse=True)
-def _cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("MPC_KOOPMAN_CACHE", str(tmp_path / "cache"))
 
 
 def test_a_pilot_online_writes_the_studys_trial_files(tmp_path):

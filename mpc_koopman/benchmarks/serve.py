@@ -1,0 +1,239 @@
+"""``mpc-koopman bench serve``: the online study's server under N websocket clients on
+loopback, for N in ``--clients`` (default 1, 10, 50, 100).
+
+For each N a study folder of N participants is made in a temporary folder, the server runs
+in this process (uvicorn and its clock in a thread, as ``mpc-koopman serve`` runs them) and N
+clients run in a second process: each agrees to the consent, continues every screen and,
+in a trial, sends its devices' state at the pace (50 Hz) on its own timer, as the page does
+(plus the pongs). After every client is flying, the measurement runs ``--seconds`` (default
+5; ``--quick`` 2). Reported: the sessions each tick stepped (median); the tick in wall time
+(p50, p99, max) and in CPU time of its thread (p50, p99: the wall time also holds whatever
+time the scheduler gave other processes); the ticks missed (slots that passed without a
+tick); the client inputs the server lost (sent by the clients but neither accepted nor
+dropped by the guard when they stopped) and those the guard dropped; the server process's
+CPU time per session per second (user + system, every thread).
+
+The baseline, measured in the same process beside each run: the same N trials stepped in a
+bare loop (``Trial.step`` with a fixed input, no server, no messages), in CPU time;
+``cpu/bare`` (tick CPU p50 over a bare round) is the server's cost over the session
+engine's own. The trials flown are training trials (no shared control): every participant
+starts there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import multiprocessing
+import resource
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.serve import OnlineStudy, Scene, SessionOptions, build_hub
+from mpc_koopman.serve.app import WS_MAX_BYTES, create_app
+from mpc_koopman.session import Trial
+
+__all__ = ["run", "measure", "CLIENTS"]
+
+CLIENTS = (1, 10, 50, 100)
+#: The clients' input: the main engine at 0.6 hovers the lander until the trial's end.
+U = [0.6, 0.0]
+
+
+def _cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+async def _client(url: str, origin: str, pace: float, stop_at: list[float],
+                  counts: list[int], flying: list[bool], i: int) -> None:
+    """One client (see the module docstring); ``stop_at[0]`` is read each time round, so
+    that the deadline can move once everyone flies."""
+    import websockets
+
+    seq = 0
+
+    def msg(kind: str, **fields: Any) -> str:
+        nonlocal seq
+        seq += 1
+        return json.dumps({"type": kind, "seq": seq, **fields})
+
+    from websockets.typing import Origin
+
+    async with websockets.connect(url, origin=Origin(origin), max_queue=None) as ws:
+        stage: dict[str, Any] = {}
+
+        async def sender() -> None:
+            period = 1.0 / pace
+            slot = time.perf_counter()
+            while time.perf_counter() < stop_at[0]:
+                slot += period
+                await asyncio.sleep(max(0.0, slot - time.perf_counter()))
+                if stage.get("type") == "trial" and time.perf_counter() < stop_at[0]:
+                    await ws.send(msg("input", t=time.perf_counter() * 1e3,
+                                      stage=stage["stage"], frame=stage.get("t", 0), u=U,
+                                      keys=[0, 0]))
+                    counts[i] += 1
+
+        task = asyncio.create_task(sender())
+        try:
+            while time.perf_counter() < stop_at[0]:
+                try:
+                    raw = await asyncio.wait_for(ws.recv(), 0.05)
+                except TimeoutError:
+                    continue
+                m = json.loads(raw)
+                kind = m["type"]
+                if kind == "consent":
+                    await ws.send(msg("consent", accept=True))
+                elif kind in ("instructions", "pause", "result"):
+                    await ws.send(msg("continue", stage=m["stage"]))
+                elif kind == "trial":
+                    stage = dict(m, t=0)
+                    flying[i] = True
+                elif kind == "frame" and m["stage"] == stage.get("stage"):
+                    stage["t"] = m["t"]
+                elif kind == "ping":
+                    await ws.send(msg("pong", s=m["s"], t=time.perf_counter() * 1e3))
+        finally:
+            await task
+
+
+def _clients(urls: list[str], origin: str, pace: float, seconds: float, start: Any,
+             ready: Any, sent: Any) -> None:
+    """The client process: every client connects and reaches a trial (then ``ready`` is
+    set); once the parent sets ``start`` all fly ``seconds`` more and stop together; the
+    inputs sent meanwhile go to ``sent``."""
+    counts, flying = [0] * len(urls), [False] * len(urls)
+    stop_at = [time.perf_counter() + 3600.0]
+
+    async def main() -> None:
+        tasks = [asyncio.create_task(_client(url, origin, pace, stop_at, counts, flying, i))
+                 for i, url in enumerate(urls)]
+        while not all(flying):
+            await asyncio.sleep(0.01)
+        ready.set()
+        while not start.is_set():
+            await asyncio.sleep(0.001)
+        base = sum(counts)
+        stop_at[0] = time.perf_counter() + seconds
+        await asyncio.gather(*tasks)
+        sent.value = sum(counts) - base
+
+    asyncio.run(main())
+
+
+def _bare(hub: Any, n: int, steps: int) -> float:
+    """CPU seconds per round of ``n`` training trials stepped in a bare loop (the
+    baseline)."""
+    trials = [Trial(hub.make_env(), None, seed=k, dt=hub.task.dt, max_steps=hub.max_steps)
+              for k in range(n)]
+    u = np.array(U)
+    t0 = time.thread_time()
+    for _ in range(steps):
+        for k, trial in enumerate(trials):
+            trial.step(u)
+            if trial.done:
+                trials[k] = Trial(hub.make_env(), None, seed=k, dt=hub.task.dt,
+                                  max_steps=hub.max_steps)
+    return (time.thread_time() - t0) / steps
+
+
+def measure(task: Any, n: int, seconds: float, pace: float = 50.0,
+            clients_in: str = "process") -> dict[str, Any]:
+    """One row of the table: ``n`` clients for ``seconds`` at ``pace`` (see the module
+    docstring); ``clients_in="thread"`` runs the clients in a thread of this process instead
+    (a small load test: no process to start, the CPU figures then hold the clients')."""
+    import socket
+
+    import uvicorn
+
+    with tempfile.TemporaryDirectory() as tmp:
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+        study = OnlineStudy.create(
+            Path(tmp), {"scenario": task.name}, SessionOptions(result_frames=0),
+            {"general": "pilot", "expert": "pilot"}, f"http://127.0.0.1:{port}")
+        rows = study.invite(n)
+        hub = build_hub(study, task, pace=pace, scene=Scene())
+        server = uvicorn.Server(uvicorn.Config(
+            create_app(hub), host="127.0.0.1", port=port, log_level="warning",
+            access_log=False, lifespan="on", ws_max_size=WS_MAX_BYTES))
+        thread = threading.Thread(target=server.run, daemon=True)
+        thread.start()
+        while not server.started:
+            time.sleep(0.01)
+        ctx = multiprocessing.get_context("spawn")
+        start, ready, sent = ctx.Event(), ctx.Event(), ctx.Value("q", 0)
+        urls = [f"ws://127.0.0.1:{port}/ws/{r['link'].rsplit('/', 1)[1]}" for r in rows]
+        args = (urls, f"http://127.0.0.1:{port}", pace, seconds, start, ready, sent)
+        clients: Any = (ctx.Process(target=_clients, args=args) if clients_in == "process"
+                        else threading.Thread(target=_clients, args=args, daemon=True))
+        clients.start()
+        try:
+            if not ready.wait(120.0):
+                raise ArgumentError(f"bench serve: {n} clients did not all reach a trial")
+            lives = list(hub.live.values())
+            accepted0 = sum(live.inputs for live in lives)
+            dropped0 = sum(sum(live.guard.dropped.values()) for live in lives)
+            work0, missed0, slow0 = len(hub.stats.work), hub.stats.missed, hub.stats.slow_frames
+            cpu0, wall0 = _cpu(), time.perf_counter()
+            start.set()
+            clients.join(seconds + 60.0)
+            time.sleep(0.2)  # the last inputs in flight arrive
+            cpu, wall = _cpu() - cpu0, time.perf_counter() - wall0
+            work = np.array(hub.stats.work[work0:]) * 1e3
+            tick_cpu = np.array(hub.stats.cpu[work0:]) * 1e3
+            stepped = np.array(hub.stats.stepped[work0:])
+            accepted = sum(live.inputs for live in lives) - accepted0
+            dropped = sum(sum(live.guard.dropped.values()) for live in lives) - dropped0
+        finally:
+            if clients.is_alive() and clients_in == "process":
+                clients.terminate()
+            server.should_exit = True
+            thread.join(30.0)
+        bare = _bare(hub, n, max(20, min(500, 5000 // n))) * 1e3
+    inputs = int(sent.value)
+    received = accepted + dropped
+    return {
+        "clients": n, "seconds": round(wall, 2), "ticks": int(len(work)),
+        "tick_p50_ms": float(np.percentile(work, 50)),
+        "tick_p99_ms": float(np.percentile(work, 99)),
+        "tick_max_ms": float(work.max()),
+        "tick_cpu_p50_ms": float(np.percentile(tick_cpu, 50)),
+        "tick_cpu_p99_ms": float(np.percentile(tick_cpu, 99)),
+        "stepped_p50": float(np.percentile(stepped, 50)),
+        "missed_ticks": hub.stats.missed - missed0,
+        "slow_frames": hub.stats.slow_frames - slow0, "inputs_sent": inputs,
+        "inputs_lost": max(0, inputs - received), "inputs_dropped": int(dropped),
+        "cpu_ms_per_session_s": 1e3 * cpu / wall / n, "bare_round_ms": bare,
+        "tick_over_bare": float(np.percentile(tick_cpu, 50)) / bare if bare > 0 else float("nan"),
+    }
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """``bench serve`` (see the module docstring); prints the table, returns its rows."""
+    counts = getattr(args, "clients", None) or list(CLIENTS)
+    seconds = 2.0 if args.quick else 5.0
+    rows = []
+    print(f"{'clients':>7} {'stepping':>8} {'tick p50':>9} {'tick p99':>9} {'cpu p50':>8} "
+          f"{'cpu p99':>8} {'missed':>6} {'inputs':>7} {'lost':>5} {'dropped':>7} "
+          f"{'CPU/sess':>10} {'bare':>7} {'cpu/bare':>8}")
+    for n in counts:
+        r = measure(args.task, n, seconds)
+        rows.append(r)
+        print(f"{n:>7} {r['stepped_p50']:>8.0f} {r['tick_p50_ms']:>7.2f}ms "
+              f"{r['tick_p99_ms']:>7.2f}ms {r['tick_cpu_p50_ms']:>6.2f}ms "
+              f"{r['tick_cpu_p99_ms']:>6.2f}ms {r['missed_ticks']:>6} {r['inputs_sent']:>7} "
+              f"{r['inputs_lost']:>5} {r['inputs_dropped']:>7} "
+              f"{r['cpu_ms_per_session_s']:>6.1f}ms/s {r['bare_round_ms']:>5.2f}ms "
+              f"{r['tick_over_bare']:>8.2f}", flush=True)
+    return {"pace_hz": 50.0, "seconds": seconds, "rows": rows}

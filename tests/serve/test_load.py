@@ -1,0 +1,16 @@
+"""A bounded load test over loopback: a few websocket clients send their input at 50 Hz for
+a second (bench serve's measurement, its clients in a thread); the server steps every
+session on every tick and loses no input. (`mpc-koopman bench serve --clients 100` is the
+benchmark; no time is asserted here.)"""
+
+from mpc_koopman.benchmarks.serve import measure
+from tests.serve.helpers import TASK
+
+
+def test_every_session_steps_on_every_tick_and_no_input_is_lost():
+    n = 6
+    row = measure(TASK, n, seconds=1.0, clients_in="thread")
+    assert row["clients"] == n and row["stepped_p50"] == n
+    assert row["inputs_sent"] >= n * 25  # each client about 50 in the second
+    assert row["inputs_lost"] == 0 and row["inputs_dropped"] == 0
+    assert row["ticks"] >= 25
