@@ -1,6 +1,7 @@
-"""Every command that takes --scenario (and ``report``) on ``gym:Pendulum-v1``, end to end and small: the
-demonstrations are a Minari dataset written by examples/any_system/make_demos.py, the pilot
-is cloned from them (--demos), the model is fitted from them (fit --demos)."""
+"""Every command that takes --scenario (and ``report``) on ``gym:Pendulum-v1``, end to end
+and small: the demonstrations are a Minari dataset written by
+examples/any_system/make_demos.py, the pilot is cloned from them (--demos), the model is
+fitted from them (fit --demos)."""
 
 import csv
 import importlib.util
@@ -115,3 +116,16 @@ def test_bench_sim(tmp_path):
     assert main(["bench", "sim", *SCENARIO, "--quick", "--out", str(tmp_path)]) == 0
     result = json.loads((tmp_path / "bench-sim.json").read_text())
     assert all(result[k] > 0 for k in ("ours", "gymnasium", "ratio"))
+
+
+@pytest.mark.parametrize("name, expected", [
+    ("no such", "unknown scenario 'no such'"),
+    ("gym:Nope-v9", "unknown Gymnasium environment 'Nope-v9'"),
+    ("gym:CartPole-v1", "CartPole-v1: the toolkit has no task for it"),
+    ("tests.nowhere:factory", "cannot import 'tests.nowhere'"),
+])
+def test_bad_scenario_names(name, expected, tmp_path, capsys):
+    assert main(["fit", "--scenario", name, "--demos", str(tmp_path), "--out",
+                 str(tmp_path / "m.npz")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and expected in err, err

@@ -180,3 +180,15 @@ def test_task_file_only_for_adapter_scenarios(tmp_path, capsys):
     code = main(["fit", "--scenario", "cartpole", "--task", str(path), "--demos", str(path),
                  "--out", str(tmp_path / "m.npz")])
     assert code == 2 and "only gym:ID and module:factory" in capsys.readouterr().err
+
+
+def test_the_documented_task_file(tmp_path):
+    import re
+    from pathlib import Path
+
+    page = Path(__file__).resolve().parents[2] / "docs" / "any-system.md"
+    (block,) = re.findall(r"```toml\n(# pilot.*?)```", page.read_text(), flags=re.S)
+    (tmp_path / "task.toml").write_text(block)
+    task = scenarios.get("gym:Pendulum-v1", task_file=tmp_path / "task.toml")
+    assert task.state_names == ("cos", "sin", "omega") and task.plane == (1, 2)
+    assert task.success(task.x_goal) and task.make_env().max_steps == 200
