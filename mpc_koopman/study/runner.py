@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import warnings
+from collections import OrderedDict
 from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import Executor, as_completed
 from pathlib import Path
@@ -27,6 +28,7 @@ from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.pilots import make_population
 from mpc_koopman.rollout import Fleet, Flight, TrialFiles, TrialRecord, is_trial_of, trial_path
 from mpc_koopman.shared.gates import UserOnly
+from mpc_koopman.study.analysis import heatmaps, trial_metric, trial_row
 from mpc_koopman.study.families import pilot_task
 from mpc_koopman.study.online import Fitted, OnlineModel, fit_estimator, linearized
 from mpc_koopman.study.protocol import MODEL_GROUPS, StudyConfig, paradigm_order, trial_seed
@@ -80,9 +82,49 @@ def _flight(task, config, out, participant, phase, paradigm, k, practice, shared
             "phase": phase,
             "trial": k,
             "dt": task.dt,
-            "extra": dict(extra, practice=practice, study=config.digest()),
+            "extra": dict(extra, practice=practice, study=_digest(config)),
         },
     )
+
+
+#: Digests computed in this process: the options (and the population file's size and
+#: time) -> the digest.
+_DIGESTS: OrderedDict[str, str] = OrderedDict()
+
+
+def _digest(config):
+    """``config.digest()``, computed once per configuration in a process (every trial file
+    carries it, and it reads the population and the pilot family)."""
+    population = Path(config.population)
+    stat = population.stat() if population.suffix and population.is_file() else None
+    key = json.dumps([config.to_dict(), stat and [stat.st_size, stat.st_mtime_ns]],
+                     sort_keys=True)
+    if key not in _DIGESTS:
+        _DIGESTS[key] = config.digest()
+        while len(_DIGESTS) > 8:
+            _DIGESTS.popitem(last=False)
+    return _DIGESTS[key]
+
+
+class Measured:
+    """The rows of ``trials.csv`` and the summed heat maps of the trials a program flew,
+    measured where they were flown (:func:`~mpc_koopman.study.analysis.trial_row`,
+    :func:`~mpc_koopman.study.analysis.heatmaps`): the report's one pass over the trials,
+    done in the workers, so that the trial files are not read back."""
+
+    def __init__(self, task):
+        self.task, self.metric = task, trial_metric(task)
+        self.rows, self.maps = [], {}
+
+    def add(self, records):
+        for rec in records:
+            self.rows.append(trial_row(rec, self.task, self.metric))
+            one, _ = heatmaps([rec], self.task)
+            self.maps = {k: self.maps[k] + v for k, v in one.items()} if self.maps else one
+
+    def result(self):
+        """``{"rows": ..., "maps": ...}``: what a program returns of them (not the task)."""
+        return {"rows": self.rows, "maps": self.maps}
 
 
 def intro_program(task, config, participant, out):
@@ -97,6 +139,7 @@ def intro_program(task, config, participant, out):
         memory does not grow with its participants).
     """
     extra = {"group": participant.group}
+    measured = Measured(task)
 
     def flight(phase, k, practice):
         return _flight(task, config, out, participant, phase, "none", k, practice, None, extra)
@@ -108,17 +151,20 @@ def intro_program(task, config, participant, out):
         # whatever their outcomes (training cannot end sooner), so they fly together.
         wave = min(config.streak - streak, config.max_training - n_training)
         flights = [flight("training", n_training + i, n_training + i) for i in range(wave)]
-        for rec in (yield flights):
+        records = yield flights
+        for rec in records:
             streak = streak + 1 if rec.success else 0
+        measured.add(records)
         paths += [str(f.path) for f in flights]
         n_training += wave
     observed = [flight("observation", k, n_training + k) for k in range(config.observed)]
-    yield observed
+    measured.add((yield observed))
     return {
         "participant": participant.id,
         "training": n_training,
         "observed": [str(f.path) for f in observed],
         "paths": paths + [str(f.path) for f in observed],
+        **measured.result(),
     }
 
 
@@ -141,32 +187,51 @@ def block_program(task, config, participant, paradigm, position, model, practice
     }
     args = (task, config, out, participant, "paradigm", paradigm)
     result = {"participant": participant.id, "paradigm": paradigm}
+    measured = Measured(task)
     if model is None or not config.online:
         shared = None
         if model is not None:
             shared, described = _shared_control(model, task, config, participant, paradigm)
             extra.update(described)
         flights = [_flight(*args, k, practice0 + k, shared, extra) for k in range(config.trials)]
-        yield flights
-        return dict(result, paths=[str(f.path) for f in flights])
+        measured.add((yield flights))
+        return dict(result, paths=[str(f.path) for f in flights], **measured.result())
     online, paths = OnlineModel(model, task), []
     for k in range(config.trials):  # one at a time: each trial flies the model of the last
         shared, described = _shared_control(online.model, task, config, participant, paradigm)
         flight = _flight(*args, k, practice0 + k, shared, dict(extra, **described))
         (rec,) = yield [flight]
+        measured.add([rec])
         paths.append(str(flight.path))
         online.learn(rec)
-    return dict(result, paths=paths, online=online.errors)
+    return dict(result, paths=paths, online=online.errors, **measured.result())
+
+
+#: The shared controls built lately in this process: model id -> (model, config's options,
+#: shared control, described). A group model flies every participant's block of its
+#: paradigm, and one SharedController serves them all (its trials get copies of the
+#: controller as a block's trials do: a trial flies the same whichever trials share it).
+_SHARED: OrderedDict[int, tuple[Any, str, Any, dict[str, Any]]] = OrderedDict()
 
 
 def _shared_control(model, task, config, participant, paradigm):
-    """:func:`~mpc_koopman.study.trial.shared_control`, a model its controller cannot take
-    (a NumericalError) named in the error."""
+    """:func:`~mpc_koopman.study.trial.shared_control` (for a group model, the one built
+    for it before), a model its controller cannot take (a NumericalError) named in the
+    error."""
+    options = json.dumps(config.to_dict(), sort_keys=True)
+    kept = _SHARED.get(id(model)) if paradigm in ("general", "expert") else None
+    if kept is not None and kept[0] is model and kept[1] == options:
+        return kept[2], kept[3]
     try:
-        return shared_control(model, task, config)
+        shared, described = shared_control(model, task, config)
     except NumericalError as exc:
         owner = participant.id if paradigm == "individual" else f"the {paradigm} group"
         raise NumericalError(f"the {paradigm} model (of {owner}): {exc}") from exc
+    if paradigm in ("general", "expert"):
+        _SHARED[id(model)] = (model, options, shared, described)
+        while len(_SHARED) > 4:
+            _SHARED.popitem(last=False)
+    return shared, described
 
 
 def fly_programs(task, programs, envs=None):
@@ -258,6 +323,15 @@ def _run_jobs(executor, jobs, progress, weight):
     return [r for job in results for r in job]
 
 
+def _measures(task, results):
+    """``rows`` (of every trial, in the order of the records) and ``heatmaps`` (summed in
+    the programs' order, whatever ran where) of the programs' ``results``."""
+    maps = heatmaps([], task)[0]
+    for r in results:
+        maps = {k: v + r["maps"][k] for k, v in maps.items()} if r["maps"] else maps
+    return {"rows": [row for r in results for row in r["rows"]], "heatmaps": maps}
+
+
 def _check_same_study(path, config):
     """Refuse to resume into a folder that holds a study with other options: its trials on
     disk would be mixed silently with trials flown under the new ones."""
@@ -317,7 +391,9 @@ def run_study(config: StudyConfig, task: Task, out: StrPath, executor: Executor 
         ``population``, ``orders``, ``training`` (trials per person), ``models`` (paths),
         ``records`` (every trial's TrialRecord, flown or found on disk, as
         :class:`~mpc_koopman.rollout.TrialFiles`: read from disk one at a time when
-        iterated, so that a study's memory does not grow with its trials), ``online`` (with
+        iterated, so that a study's memory does not grow with its trials), ``rows`` (their
+        rows of ``trials.csv``, in the same order, and ``heatmaps``: the report's pass over
+        the trials, made where they were flown), ``online`` (with
         ``config.online``, each block trial's prediction errors before it was learnt, as
         :func:`~mpc_koopman.study.online.online_errors` rows; else empty).
     """
@@ -407,6 +483,7 @@ def run_study(config: StudyConfig, task: Task, out: StrPath, executor: Executor 
         "training": {k: v["training"] for k, v in by_id.items()},
         "models": {k: str(model_dir / f"{k}.npz") for k in models},
         "records": TrialFiles([p for job in (*intros, *done) for p in job["paths"]]),
+        **_measures(task, [*intros, *done]),
         "online": [dict(participant=b["participant"], paradigm=b["paradigm"], trial=k, **e)
                    for b in done for k, e in enumerate(b.get("online", ()))],
     }

@@ -11,7 +11,7 @@ import pytest
 from mpc_koopman.cli import load_scenario
 from mpc_koopman.rollout import PARADIGMS, TrialFiles, TrialRecord, trial_path
 from mpc_koopman.study import StudyConfig, run_study
-from mpc_koopman.study.analysis import trial_rows
+from mpc_koopman.study.analysis import heatmaps, sort_rows, trial_rows, write_csv
 from mpc_koopman.study.model_quality import HeldOut
 
 STEPS = 2000  # steps per synthetic trial: one record is large beside the rest of a row
@@ -80,6 +80,15 @@ def test_run_study_records_are_files(tmp_path, task):
     first = records[0]
     assert isinstance(first, TrialRecord) and first.phase == "training"
     assert [r.seed for r in records] == [TrialRecord.load(p).seed for p in records.paths]
+    # the rows and heat maps measured where the trials flew: the report's, from the files
+    assert len(ran["rows"]) == len(records)
+    write_csv(sort_rows(ran["rows"], ran["population"]), tmp_path / "flown.csv")
+    write_csv(trial_rows(records, task, ran["population"]), tmp_path / "read.csv")
+    assert (tmp_path / "flown.csv").read_bytes() == (tmp_path / "read.csv").read_bytes()
+    maps, _ = heatmaps(records, task)
+    assert set(maps) == set(ran["heatmaps"])
+    for key, value in maps.items():
+        np.testing.assert_allclose(ran["heatmaps"][key], value, rtol=1e-12, atol=0)
 
 
 def test_held_out_keeps_the_smallest_seeds_in_order(folder, task):
