@@ -10,7 +10,7 @@ population), ``trials.csv``, ``results.json``, figures (PNG) and ``report.md``.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import Executor
 from pathlib import Path
 from typing import Any
@@ -67,6 +67,7 @@ def report(
     task: Task,
     records: Iterable[TrialRecord] | None = None,
     within: bool = False,
+    measured: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """(Re-)analyse the trial files under ``folder``: write ``trials.csv``, ``results.json``,
     the figures and ``report.md`` there; returns the results dict.
@@ -79,11 +80,16 @@ def report(
     (:mod:`~mpc_koopman.study.model_quality`), under learning while flying the models'
     prediction errors trial by trial (:mod:`~mpc_koopman.study.online`) and, with
     ``within``, the within-subject analysis (:mod:`~mpc_koopman.study.within`).
+    ``measured``, :func:`run_study`'s ``rows`` and ``heatmaps`` of ``records`` (a sequence,
+    the rows in its order), saves the pass over them: of the trials only those the models
+    are tried on are read.
     """
     folder = Path(folder)
     bad: list[str] = []
     given = records
     source = iter_trials(folder, task, bad) if given is None else given
+    if measured is not None and isinstance(given, Sequence):
+        source = _held_out_only(given, measured["rows"])
     # one pass over the trials, each read in turn (a lazy sequence of files is never all in
     # memory): its row, its heat map, and the User Control trials the models are tried on
     rows, held_out, metric = [], HeldOut(MAX_HELD_OUT), trial_metric(task)
@@ -91,11 +97,15 @@ def report(
     maps: dict[tuple[str, str], np.ndarray] = {}
     extent: list[float] = []
     for rec in source:
-        rows.append(trial_row(rec, task, metric))
-        one, extent = heatmaps([rec], task)
-        maps = {k: maps[k] + v for k, v in one.items()} if maps else one
+        if measured is None:
+            rows.append(trial_row(rec, task, metric))
+            one, extent = heatmaps([rec], task)
+            maps = {k: maps[k] + v for k, v in one.items()} if maps else one
         held_out.offer(rec)
         latency.offer(rec)
+    if measured is not None:
+        rows, maps = list(measured["rows"]), dict(measured["heatmaps"])
+        extent = heatmaps([], task)[1]
     if not rows:
         raise FileNotFoundError(f"no trial files under {folder}")
     config, population = _study_meta(folder / "study.json", task)
@@ -132,6 +142,16 @@ def report(
     )
     write_report(results, config, figures, folder / "report.md", population)
     return results
+
+
+def _held_out_only(records: Sequence[TrialRecord], rows: Sequence[Mapping[str, Any]]
+                   ) -> Iterator[TrialRecord]:
+    """The records among ``records`` (rows: theirs, in order) that a full pass would keep
+    for the models' quality (the User Control trials of the :data:`MAX_HELD_OUT` smallest
+    seeds), read in order."""
+    users = [i for i, r in enumerate(rows) if r["phase"] == "paradigm" and r["paradigm"] == "user"]
+    for i in sorted(sorted(users, key=lambda i: (rows[i]["seed"], i))[:MAX_HELD_OUT]):
+        yield records[i]
 
 
 def _model_quality(
@@ -199,4 +219,5 @@ def run(
 ) -> dict[str, Any]:
     """Run or resume a study, then :func:`report` on it; returns the results dict."""
     ran = run_study(config, task, out, executor=executor, progress=progress)
-    return report(out, task, records=ran["records"], within=within)
+    return report(out, task, records=ran["records"], within=within,
+                  measured={"rows": ran["rows"], "heatmaps": ran["heatmaps"]})
