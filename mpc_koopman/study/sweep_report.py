@@ -233,11 +233,11 @@ def write_sweep_md(
 
 
 def _family(base: Any, pilot: str) -> str:
-    """A family's name as a cell flies it (an empty option: the population's, or the
-    heuristic)."""
+    """A family as the sweep names it: its spec as given, the empty one named by what a
+    cell flies (the population's family, or the heuristic)."""
     from mpc_koopman.study.families import pilot_family
 
-    return pilot_family(pilot, base.population).spec
+    return pilot or pilot_family(pilot, base.population).spec
 
 
 def _across_md(spec: SweepSpec, effect_rows: Sequence[Mapping[str, Any]]) -> list[str]:
