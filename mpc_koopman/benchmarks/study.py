@@ -21,7 +21,11 @@ is the run least disturbed); the median of the per-round ratios is reported besi
 from __future__ import annotations
 
 import argparse
+import csv
 import functools
+import os
+import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Callable, Generator, Sequence
@@ -89,9 +93,89 @@ def _stage_seconds(
     return (time.perf_counter() - t0) / steps
 
 
+def _tree_rss(pid: int) -> int:
+    """Resident bytes of process ``pid`` and all its descendants (Linux ``/proc``; 0 where
+    it cannot be read)."""
+    total, todo = 0, [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            with open(f"/proc/{p}/statm") as f:
+                total += int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+            for task_dir in os.listdir(f"/proc/{p}/task"):
+                with open(f"/proc/{p}/task/{task_dir}/children") as f:
+                    todo += [int(c) for c in f.read().split()]
+        except (OSError, ValueError):
+            continue
+    return total
+
+
+def sized_study(participants: int, trials: int, workers: int, scenario: str) -> dict[str, Any]:
+    """Wall seconds, peak resident memory (bytes, the study's process and its workers
+    together, sampled every 50 ms), trials and steps of ``mpc-koopman study --participants
+    participants --trials trials --workers workers`` run as a command in a folder of its
+    own (report included), the machine's load before it."""
+    with tempfile.TemporaryDirectory() as out:
+        cmd = [sys.executable, "-m", "mpc_koopman.cli", "study", "--participants",
+               str(participants), "--trials", str(trials), "--workers", str(workers),
+               "--scenario", scenario, "--out", out, "--no-progress"]
+        load = os.getloadavg()[0]
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        peak = 0
+        while proc.poll() is None:
+            peak = max(peak, _tree_rss(proc.pid))
+            time.sleep(0.05)
+        wall = time.perf_counter() - t0
+        if proc.returncode:
+            err = proc.stderr.read().decode() if proc.stderr else ""
+            raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}): {err[-400:]}")
+        with open(Path(out) / "trials.csv") as f:
+            rows = list(csv.DictReader(f))
+    steps = sum(int(r["steps"]) for r in rows)
+    return {"participants": participants, "trials": trials, "workers": workers, "s": wall,
+            "peak_bytes": peak, "trial_count": len(rows), "steps": steps, "load": load}
+
+
+def run_sizes(args: argparse.Namespace) -> dict[str, Any]:
+    """``bench study --participants N1,N2,...``: the whole study at each size
+    (:func:`sized_study`, ``--workers`` processes, 10 trials per block; ``--quick``: 2),
+    its wall time, peak memory, and its cost per simulated step in raw physics steps
+    measured in this process just before (wall x workers / steps / raw: the core time a
+    step costs; 1 would be the physics alone on every core)."""
+    task = args.task
+    env = task.make_env()
+    steady = np.array(task.extra.get("steady_input", HOVER), dtype=float)
+    trials = 2 if args.quick else 10
+    rows = []
+    print(f"{'participants':>12s} {'trials':>7s} {'wall s':>8s} {'peak MB':>8s} {'steps':>10s} "
+          f"{'x raw':>7s} {'s/person':>9s} {'load':>5s}")
+    for n in args.participants:
+        raw = min(_raw_seconds(env, 20_000, steady) for _ in range(3))
+        r = sized_study(n, trials, args.workers, args.scenario)
+        r["raw_us"] = raw * 1e6
+        r["cost_in_raw_steps"] = r["s"] * args.workers / r["steps"] / raw
+        rows.append(r)
+        print(f"{n:12d} {r['trial_count']:7d} {r['s']:8.1f} {r['peak_bytes'] / 2**20:8.0f} "
+              f"{r['steps']:10,d} {r['cost_in_raw_steps']:7.1f} {r['s'] / n:9.3f} "
+              f"{r['load']:5.1f}")
+    env.close()
+    if len(rows) > 1:
+        a, b = rows[0], rows[-1]
+        print(f"from {a['participants']} to {b['participants']} participants: wall per person "
+              f"x{(b['s'] / b['participants']) / (a['s'] / a['participants']):.2f}, peak memory "
+              f"x{b['peak_bytes'] / a['peak_bytes']:.2f} (flat: 1)")
+    print(f"(--workers {args.workers}; load: the 1-minute load average before each run, "
+          f"{os.cpu_count()} cores)")
+    return {"sizes": rows}
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
     """``bench study`` on ``args.task`` (see the module docstring); the loops' costs per step
-    and the whole studies' wall times, each against the raw step."""
+    and the whole studies' wall times, each against the raw step; with ``--participants``,
+    whole studies of those sizes instead (:func:`run_sizes`)."""
+    if getattr(args, "participants", None):
+        return run_sizes(args)
     task = args.task
     people = make_population(0).individuals[: 2 if args.quick else 16]
     rounds = {"user": 4, "lqr": 4, "mpc": 2} if not args.quick else dict.fromkeys(LOOPS, 1)

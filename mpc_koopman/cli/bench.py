@@ -77,8 +77,18 @@ def register(sub):
                    "real-time iteration) beside the linear condensed MPC instead")
     p.add_argument("--clients", type=integer(1, 1000), nargs="+", metavar="N",
                    help="serve only: numbers of clients (default 1 10 50 100)")
+    p.add_argument("--participants", type=_sizes, metavar="N1,N2,...",
+                   help="study only: whole studies of these sizes (wall, peak memory)")
+    p.add_argument("--workers", type=integer(1, 256), default=2,
+                   help="study --participants only: worker processes (default %(default)s)")
     add_scenario_option(p, "scenario of the study and sim targets")
     p.set_defaults(func=run)
+
+
+def _sizes(text):
+    """argparse ``type`` of ``--participants``: comma-separated counts in [1, 1000]."""
+    one = integer(1, 1000)
+    return [one(t) for t in text.split(",")]
 
 
 def run(args):
