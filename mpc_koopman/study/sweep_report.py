@@ -11,7 +11,7 @@ from mpc_koopman.core.io import StrPath, save_figure, write_text_atomic
 from mpc_koopman.study.sweep import SweepSpec, effects, sweep_rows, write_table
 
 __all__ = ["plot_effects", "write_sweep_md", "write_sweep", "MAPPED", "across_families",
-           "verdict"]
+           "verdict", "family_similarity", "PAPER_SIMILARITY"]
 
 #: The measures drawn as effect maps (success: higher is better; cost: lower is better).
 MAPPED = ("success", "cost")
@@ -40,7 +40,8 @@ def write_sweep(spec: SweepSpec, todo: Sequence[Any], means: Sequence[Any], out:
     effect_rows = effects(spec, todo, means)
     write_table(effect_rows, out / "effects.csv")
     figures = plot_effects(spec, effect_rows, out)
-    write_sweep_md(spec, effect_rows, figures, out / "sweep.md")
+    similarity = family_similarity(spec, todo, out) if len(spec.pilots) > 1 else None
+    write_sweep_md(spec, effect_rows, figures, out / "sweep.md", similarity)
     return (out / "sweep.md").read_text(encoding="utf-8").split("## Figures")[0].rstrip()
 
 
@@ -180,10 +181,13 @@ def write_sweep_md(
     effect_rows: Sequence[Mapping[str, Any]],
     figures: Iterable[Path],
     path: StrPath,
+    similarity: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> None:
-    """``sweep.md``: per controller and gate, the grid points where shared control's
-    success effect is significantly positive (rescued), negative (hurt) or neither, then the
-    table of effects and the figures."""
+    """``sweep.md``: per controller (and pilot family) and gate, the grid points where
+    shared control's success effect is significantly positive (rescued), negative (hurt) or
+    neither, then the table of effects; with several families, whether each conclusion holds
+    across them (:func:`across_families`) and, given ``similarity``
+    (:func:`family_similarity`), the models' spread per family; then the figures."""
     axes = list(spec.grid)
     base = spec.base
     out = ["# Sweep report", "",
@@ -228,6 +232,8 @@ def write_sweep_md(
         out.append("")
     if len(spec.pilots) > 1:
         out += _across_md(spec, effect_rows)
+    if similarity:
+        out += _similarity_md(spec, similarity)
     out += ["## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures] + [""]
     write_text_atomic(path, "\n".join(out))
 
@@ -266,6 +272,65 @@ def _across_md(spec: SweepSpec, effect_rows: Sequence[Mapping[str, Any]]) -> lis
             out.append(f"| `{f['gate']}` | " + " | ".join(str(f["point"][a]) for a in axes)
                        + " | " + " | ".join(cells) + f" | {mark} |")
         out.append("")
+    return out
+
+
+#: The paper's across-participant spread of the learned A and B (percent of the mean).
+PAPER_SIMILARITY = {"A": 2.5, "B": 1.6}
+
+
+def family_similarity(spec: SweepSpec, todo: Sequence[Mapping[str, Any]], out: StrPath
+                      ) -> dict[str, dict[str, Any]]:
+    """Per pilot family, the spread of its studies' Individual models (the paper's check that
+    they agree): :func:`~mpc_koopman.study.measures.model_similarity` of each cell's
+    ``models/P*.npz``, averaged over the family's cells.
+
+    Returns
+    -------
+    dict
+        ``{family: {"A": pct, "B": pct, "A_norm": pct, "B_norm": pct, "cells": n}}`` (the
+        means of ``pct`` and ``norm_pct``; a family without two joint-form models in any cell
+        is left out).
+    """
+    from mpc_koopman.core.errors import ModelFileError
+    from mpc_koopman.models.linear import LinearModel
+    from mpc_koopman.study.measures import model_similarity
+
+    found: dict[str, list[dict[str, Any]]] = {}
+    for i, cell in enumerate(todo):
+        paths = sorted((Path(out) / "cells" / f"{i:03d}" / "models").glob("P*.npz"))
+        try:
+            models = [LinearModel.load(p) for p in paths]
+        except ModelFileError:  # another form's model: no A and B to compare
+            continue
+        if len(models) >= 2:
+            found.setdefault(cell.get("pilot", ""), []).append(model_similarity(models))
+    return {family: {**{m: sum(s[m]["pct"] for s in sims) / len(sims) for m in "AB"},
+                     **{f"{m}_norm": sum(s[m]["norm_pct"] for s in sims) / len(sims)
+                        for m in "AB"}, "cells": len(sims)}
+            for family, sims in found.items()}
+
+
+def _similarity_md(spec: SweepSpec, similarity: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    """``sweep.md``'s table of model similarity per family, and the closest to the paper."""
+    def distance(s: Mapping[str, Any]) -> float:
+        return sum(abs(s[m] - PAPER_SIMILARITY[m]) for m in "AB")
+
+    out = ["## Model similarity per pilot family", "",
+           "The spread of the Individual models across participants (standard deviation over "
+           "mean, percent, of A and of B: element-wise as the paper, and ||std|| / ||mean||), "
+           "the mean over each family's cells; the paper: "
+           f"{PAPER_SIMILARITY['A']} % and {PAPER_SIMILARITY['B']} %.", "",
+           "| family | A | B | A (norm) | B (norm) | cells |", "|---|---|---|---|---|---|"]
+    for family in spec.families:
+        if family in similarity:
+            s = similarity[family]
+            out.append(f"| `{_family(spec.base, family)}` | {s['A']:.3g} % | {s['B']:.3g} % | "
+                       f"{s['A_norm']:.3g} % | {s['B_norm']:.3g} % | {s['cells']} |")
+    closest = min(similarity, key=lambda f: distance(similarity[f]))
+    out += ["", f"Closest to the paper's: `{_family(spec.base, closest)}` (docs/pilots.md "
+            "says why the spread depends on the family's excitation, the deficits and the "
+            "data's length).", ""]
     return out
 
 

@@ -84,6 +84,7 @@ def test_a_sweep_over_families_resumes_after_a_kill_to_the_same_bytes(tmp_path):
     assert "Does the answer survive a change of pilot?" in md
     assert "| gate | burst_rate | `heuristic` | `crossover:" in md
     assert (whole / "sweep.csv").read_text().startswith("cell,pilot,burst_rate,gate,")
+    assert "## Model similarity per pilot family" in md and "Closest to the paper's" in md
     # the same sweep in a process killed once the second cell (the second family's) has
     # trial files on disk, but no cell.json
     argv = [*SWEEP, "--out", str(killed)]
