@@ -240,6 +240,8 @@ class Live:
             self.keyboard[:] = 0.0  # a new trial: keys must be pressed anew (as the window)
             self.input_frame = -1
             self._show(stage, self._trial_message(stage))
+        elif isinstance(stage, Pause) and not stage.starts:
+            self._advance("continue")  # the closing screen: the page's own end shows the code
         elif isinstance(stage, Pause):
             self._show(stage, {"title": stage.title, "lines": stage.lines,
                                "starts": stage.starts})

@@ -26,11 +26,12 @@ pytestmark = pytest.mark.skipif(
     CHROMIUM is None,
     reason="no chromium on PATH (Debian: apt-get install chromium; .ci/run installs it)")
 
-# One training trial (60 steps at 100 Hz is 0.6 s of flying, the whole training budget;
-# a trial falls to the ground in more),
-# two observed trials, then the four blocks of one trial each.
-PACE = 100.0
-SESSION = SessionOptions(training_minutes=0.01, max_steps=150, result_frames=10)
+# One training trial (120 steps at 50 Hz are 2.4 s of flying, the whole training budget: a
+# hovering trial flies all 120), two observed trials, then the four blocks of one trial each.
+PACE = 50.0
+SESSION = SessionOptions(training_minutes=0.04, max_steps=120, result_frames=10)
+#: A gamepad holding the main engine at about 0.58: the lander hovers to the trial's end.
+HOVER = """() => [{connected: true, mapping: "standard", buttons: [], axes: [0, 0, 0, -0.6]}]"""
 #: A gamepad whose sticks sweep both inputs (the observed trials must excite both for the
 #: Individual model): axes[0] left stick x, axes[3] right stick y (up is -1).
 SWEEP = """() => { const t = performance.now() / 1000;
@@ -38,10 +39,35 @@ SWEEP = """() => { const t = performance.now() / 1000;
            axes: [0.8 * Math.sin(7 * t), 0, 0, -0.4 - 0.5 * Math.sin(5 * t)]}]; }"""
 
 
-#: The HUD shows the main engine's input on (a key held: the ramp is under way).
-MAIN_ON = """(() => {
+#: The HUD shows the main engine's input above 0 (the gamepad), above 0.6 (a key on top).
+_MAIN = """(() => {
   const m = document.getElementById('hud').textContent.match(/\\| u (-?[\\d.]+)/);
-  return m !== null && parseFloat(m[1]) > 0; })()"""
+  return m !== null && parseFloat(m[1]) > LEVEL; })()"""
+MAIN_ON, MAIN_UP = _MAIN.replace("LEVEL", "0"), _MAIN.replace("LEVEL", "0.6")
+
+
+#: The HUD shows a trial in its first second.
+EARLY = """(() => { const m = document.getElementById('hud').textContent.match(/\\| t ([\\d.]+) s/);
+  return m !== null && parseFloat(m[1]) > 0.1 && parseFloat(m[1]) < 1.0; })()"""
+
+
+def continue_until(page, title):
+    """Press Space on every screen that waits for it until the screen ``title`` is up (or,
+    given :data:`EARLY`, a trial in its first second)."""
+    target = page.get_by_role("heading", name=title)
+    start = page.get_by_role("button", name="Start")
+
+    def there():
+        return page.evaluate(EARLY) if title is EARLY else target.is_visible()
+
+    for _ in range(600):
+        # (the button first: a screen's heading and button come together)
+        if start.is_visible() and not there():
+            page.keyboard.press("Space")
+        elif there():
+            return
+        page.wait_for_timeout(100)
+    raise AssertionError(f"no screen {title!r} within a minute")
 
 
 def hud(page):
@@ -77,36 +103,35 @@ def test_the_page_flies_the_session_in_chromium(tmp_path):
         assert page.evaluate("document.getElementById('scene').width") == 2 * round(
             page.evaluate("document.getElementById('scene').getBoundingClientRect().width"))
 
-        # a training trial by key presses: the HUD follows the server's frames
+        # a training trial by key presses over a hovering gamepad: the HUD follows the frames
+        page.evaluate(f"window.mpcInput.gamepads = {HOVER}")
         page.keyboard.press("Space")
-        page.keyboard.down("ArrowUp")
         page.wait_for_function(MAIN_ON)
+        page.keyboard.down("ArrowUp")
+        page.wait_for_function(MAIN_UP)
         first = hud(page)
         page.wait_for_function(f"document.getElementById('hud').textContent !== {first!r}")
-        assert values(first, "u")[0] > 0 and hud(page) != first
+        assert values(first, "u")[0] > 0.6 and hud(page) != first
         page.keyboard.up("ArrowUp")
 
-        # a reload mid-trial: the session resumes at that trial, the cut one kept as aborted
+        # a reload mid-trial (early in whichever trial flies now): the session resumes at that
+        # trial, the cut one kept as aborted
+        continue_until(page, EARLY)
+        header = hud(page).split(" | ")[0]
         page.reload()
-        page.get_by_text(f"Welcome, {pid}").wait_for()
-        aborted = list((root / "online" / "aborted" / pid).glob("training-none-000.*.npz"))
+        page.get_by_role("button", name="Start").wait_for()
+        aborted = list((root / "online" / "aborted" / pid).glob("*.npz"))
         assert len(aborted) == 1 and TrialRecord.load(aborted[0]).outcome == "aborted"
-        page.keyboard.press("Space")
-        page.keyboard.down("ArrowUp")
-        page.wait_for_function(MAIN_ON)
-        page.keyboard.up("ArrowUp")
+        page.evaluate(f"window.mpcInput.gamepads = {HOVER}")  # (the page was loaded anew)
+        continue_until(page, EARLY)  # (the engine's screens of the stage, then the trial)
+        assert hud(page).split(" | ")[0] == header  # the same trial, flown again
 
         # the gamepad, injected through the page's input layer, flies the observed trials
         page.evaluate(f"window.mpcInput.gamepads = {SWEEP}")
-        page.get_by_role("heading", name="Training complete").wait_for()
-        page.keyboard.press("Space")
-        page.wait_for_function("/\\| u -?0\\.\\d\\d -?0\\.\\d\\d/.test("
-                               "document.getElementById('hud').textContent)")
-        page.get_by_role("heading", name="Block 1 of 4").wait_for(timeout=30_000)
+        continue_until(page, "Block 1 of 4")
         # block 1 (P01: User Control), then the assisted block 2: u* on the HUD
-        for block in (1, 2):
-            page.get_by_role("heading", name=f"Block {block} of 4").wait_for(timeout=30_000)
-            page.keyboard.press("Space")
+        continue_until(page, "Block 2 of 4")
+        page.keyboard.press("Space")
         page.wait_for_function("document.getElementById('hud').textContent.includes('u* ') &&"
                                " !document.getElementById('hud').textContent.includes('u* -')")
         page.wait_for_timeout(150)
@@ -127,6 +152,6 @@ def test_the_page_flies_the_session_in_chromium(tmp_path):
     assert all(r.participant == pid for r in files.values())
     assert files["paradigm-user-000.npz"].paradigm == "user"
     assert files["training-none-000.npz"].U_user[:, 0].max() > 0  # the key, ramping up
-    observed = files["observation-none-000.npz"].U_user
+    observed = files["observation-none-001.npz"].U_user  # (000 may have been cut and resumed)
     assert observed[:, 1].min() < -0.3 < 0.3 < observed[:, 1].max()  # the gamepad's sweep
     assert shot.stat().st_size > 10_000

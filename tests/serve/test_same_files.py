@@ -48,7 +48,7 @@ def test_a_pilot_online_writes_the_studys_trial_files(tmp_path):
     hub = serve_hub(online, port, lockstep=True)
     with Server(hub, port) as server:
         end = run(Client(server.ws(token_of(rows[0])), pilot_user(p01.traits)).run())
-    assert end["type"] == "done"
+    assert end["type"] == "done" and end["code"] == rows[0]["completion_code"]
 
     ours = sorted((online / "trials" / "P01").glob("*.npz"))
     theirs = sorted((synthetic / "trials" / "P01").glob("*.npz"))

@@ -211,7 +211,8 @@
   function showHud() {
     if (!frame || !hello) { hud.textContent = ""; return; }
     const f = v => v.map(a => a.toFixed(2)).join(" ");
-    hud.textContent = `t ${(frame.t * hello.dt).toFixed(2)} s | left ${frame.left.toFixed(1)} s | ` +
+    hud.textContent = `${trial ? trial.header : ""} | t ${(frame.t * hello.dt).toFixed(2)} s | ` +
+      `left ${frame.left.toFixed(1)} s | ` +
       `u ${f(frame.u)} | u* ${frame.uo ? f(frame.uo) : "-"} | applied ${f(frame.ua)}` +
       (frame.d ? ` | ${frame.d.join(" ")}` : "");
   }
