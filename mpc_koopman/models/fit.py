@@ -5,7 +5,8 @@ form          model                                                             
 ============  =====================================================================  ============
 ``joint``     EDMD on the joint state [x, u] (the paper), linearised at the goal     LinearModel
               with the data's mean input
-``lifted``    the Korda-Mezic predictor (:func:`~mpc_koopman.models.lifted.fit_lifted`) LiftedModel
+``lifted``    the Korda-Mezic predictor (:func:`~mpc_koopman.models.lifted.fit_lifted`, LiftedModel
+              ``stable="auto"``)
 ``ltv``       EDMD's nonlinear model itself, re-linearised by its MPC at every step  KoopmanModel
 ============  =====================================================================  ============
 """
@@ -104,8 +105,8 @@ def fit_model(data: Episodes, form: str = "joint", *,
         raise ArgumentError("the joint form is linearised at the goal: give task or x_goal")
     if dt is None:
         dt = 1.0 if task is None else task.dt
-    if form == "lifted":
-        return fit_lifted(data, basis, ridge=ridge, dt=dt)
+    if form == "lifted":  # (a fit unstable beyond AUTO_LIMIT projected, with a warning)
+        return fit_lifted(data, basis, ridge=ridge, dt=dt, stable="auto")
     model = EDMD(basis, ridge=ridge, dt=dt).fit(data)
     if form == "ltv":
         return model

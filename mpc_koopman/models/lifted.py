@@ -14,6 +14,7 @@ the other option.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,6 +27,13 @@ from mpc_koopman.models.basis import Basis
 from mpc_koopman.models.basis import get as get_basis
 from mpc_koopman.models.edmd import MAX_RIDGE, Episodes, check_episodes, episodes_digest
 from mpc_koopman.models.linear import LinearModel
+from mpc_koopman.models.stable import (
+    AUTO_LIMIT,
+    DEFAULT_RADIUS,
+    UnstableModelWarning,
+    spectral_radius,
+    stabilize,
+)
 
 __all__ = ["LiftedModel", "fit_lifted"]
 
@@ -98,15 +106,27 @@ def fit_lifted(
     basis: Basis | str = "rbf:n_centers=50,kind=thinplate",
     ridge: float = 0.0,
     dt: float = 1.0,
+    stable: float | str | None = None,
 ) -> LiftedModel:
     """Fit a :class:`LiftedModel` on ``episodes`` [(X (T+1, nx), U (T, nu)), ...].
 
     ``basis``: a spec of :mod:`~mpc_koopman.models.basis` (or a Basis), fitted to the states of the
-    episodes; ``ridge`` >= 0 on [A B c]. Raises as :func:`~mpc_koopman.models.edmd.check_episodes`
-    for bad episodes, ArgumentError for a bad basis or ridge.
+    episodes; ``ridge`` >= 0 on [A B c]. ``stable``: a bound (> 0) on the spectral radius of
+    A: the least-squares A projected onto it (:func:`~mpc_koopman.models.stable.stabilize`),
+    then B and c refitted by least squares with that A fixed; None: plain least squares;
+    ``"auto"``: projected onto :data:`~mpc_koopman.models.stable.DEFAULT_RADIUS` only when
+    the plain fit's radius exceeds :data:`~mpc_koopman.models.stable.AUTO_LIMIT`, with an
+    :class:`~mpc_koopman.models.stable.UnstableModelWarning` (the data were too poor).
+    Raises as :func:`~mpc_koopman.models.edmd.check_episodes` for bad episodes, ArgumentError
+    for a bad basis, ridge or bound.
     """
     pairs, nx, nu = check_episodes(episodes)
     ridge = float(check_scalar(ridge, "ridge", low=0.0, high=MAX_RIDGE))
+    auto = isinstance(stable, str)
+    if auto and stable != "auto":
+        raise ArgumentError(f"stable must be a bound > 0, 'auto' or None, got {stable!r:.40}")
+    bound = (None if stable is None else DEFAULT_RADIUS if auto
+             else float(check_scalar(stable, "stable", low=0.0, low_inclusive=False)))
     psi = get_basis(basis) if isinstance(basis, str) else basis
     X_all = np.concatenate([X for X, _ in pairs])
     psi.fit(X_all)
@@ -122,8 +142,19 @@ def fit_lifted(
     nz = Z_now.shape[1]
     Phi = np.hstack([Z_now, U, np.ones((len(U), 1))])
     G = Phi.T @ Phi + ridge * np.eye(Phi.shape[1])
-    W = np.linalg.lstsq(G, Phi.T @ Z_next, rcond=None)[0]  # (nz + nu + 1, nz)
+    C = Phi.T @ Z_next
+    W = np.linalg.lstsq(G, C, rcond=None)[0]  # (nz + nu + 1, nz)
     if not np.isfinite(W).all():
         raise ArgumentError("the lifted least squares gave non-finite coefficients")
+    radius = spectral_radius(W[:nz].T) if bound is not None else 0.0
+    if bound is not None and radius > (AUTO_LIMIT if auto else bound):
+        if auto:
+            warnings.warn(f"the lifted model's spectral radius is {radius:.3g} (> {AUTO_LIMIT}: "
+                          f"too little or too poor data); projected onto {bound:.4g}",
+                          UnstableModelWarning, stacklevel=2)
+        A = stabilize(W[:nz].T, bound)
+        # [B c] of z+ - A z on [u, 1]: the normal equations' lower block, A fixed
+        rhs = C[nz:] - G[nz:, :nz] @ A.T
+        W = np.vstack([A.T, np.linalg.lstsq(G[nz:, nz:], rhs, rcond=None)[0]])
     return LiftedModel(W[:nz].T.copy(), W[nz:nz + nu].T.copy(), W[-1].copy(), psi, nx, dt,
                        episodes_digest(pairs))
