@@ -26,10 +26,11 @@ pytestmark = pytest.mark.skipif(
     CHROMIUM is None,
     reason="no chromium on PATH (Debian: apt-get install chromium; .ci/run installs it)")
 
-# One training trial (120 steps at 50 Hz are 2.4 s of flying, the whole training budget: a
-# hovering trial flies all 120), two observed trials, then the four blocks of one trial each.
-PACE = 50.0
-SESSION = SessionOptions(training_minutes=0.04, max_steps=120, result_frames=10)
+# One training trial (96 steps at 40 Hz are 2.4 s of flying, the whole training budget: a
+# hovering trial flies about 190), two observed trials, then the four blocks of one trial
+# each. Slow enough for the browser's round trips on a busy machine.
+PACE = 40.0
+SESSION = SessionOptions(training_minutes=0.04, max_steps=200, result_frames=10)
 #: A gamepad holding the main engine at about 0.58: the lander hovers to the trial's end.
 HOVER = """() => [{connected: true, mapping: "standard", buttons: [], axes: [0, 0, 0, -0.6]}]"""
 #: A gamepad whose sticks sweep both inputs (the observed trials must excite both for the
@@ -39,11 +40,11 @@ SWEEP = """() => { const t = performance.now() / 1000;
            axes: [0.8 * Math.sin(7 * t), 0, 0, -0.4 - 0.5 * Math.sin(5 * t)]}]; }"""
 
 
-#: The HUD shows the main engine's input above 0 (the gamepad), above 0.6 (a key on top).
+#: The HUD shows the main engine's input above 0.6 (a key on top of the hovering gamepad).
 _MAIN = """(() => {
   const m = document.getElementById('hud').textContent.match(/\\| u (-?[\\d.]+)/);
   return m !== null && parseFloat(m[1]) > LEVEL; })()"""
-MAIN_ON, MAIN_UP = _MAIN.replace("LEVEL", "0"), _MAIN.replace("LEVEL", "0.6")
+MAIN_UP = _MAIN.replace("LEVEL", "0.6")
 
 
 #: The HUD shows a trial in its first second.
@@ -68,6 +69,11 @@ def continue_until(page, title):
             return
         page.wait_for_timeout(100)
     raise AssertionError(f"no screen {title!r} within a minute")
+
+
+def clock(line):
+    """The trial time on the HUD line, s."""
+    return float(re.search(r"\| t ([\d.]+) s", line).group(1))
 
 
 def hud(page):
@@ -105,14 +111,14 @@ def test_the_page_flies_the_session_in_chromium(tmp_path):
 
         # a training trial by key presses over a hovering gamepad: the HUD follows the frames
         page.evaluate(f"window.mpcInput.gamepads = {HOVER}")
-        page.keyboard.press("Space")
-        page.wait_for_function(MAIN_ON)
+        continue_until(page, EARLY)
+        before = hud(page)
         page.keyboard.down("ArrowUp")
         page.wait_for_function(MAIN_UP)
-        first = hud(page)
-        page.wait_for_function(f"document.getElementById('hud').textContent !== {first!r}")
-        assert values(first, "u")[0] > 0.6 and hud(page) != first
+        after = hud(page)
         page.keyboard.up("ArrowUp")
+        assert values(after, "u")[0] > 0.6 > values(before, "u")[0] > 0.5
+        assert clock(after) > clock(before)
 
         # a reload mid-trial (early in whichever trial flies now): the session resumes at that
         # trial, the cut one kept as aborted
@@ -151,7 +157,8 @@ def test_the_page_flies_the_session_in_chromium(tmp_path):
             "paradigm-user-000.npz"} <= set(files)
     assert all(r.participant == pid for r in files.values())
     assert files["paradigm-user-000.npz"].paradigm == "user"
-    assert files["training-none-000.npz"].U_user[:, 0].max() > 0  # the key, ramping up
+    keyed = [files["training-none-000.npz"], *map(TrialRecord.load, aborted)]
+    assert any(r.U_user[:, 0].max() > 0.6 for r in keyed)  # the key over the hover
     observed = files["observation-none-001.npz"].U_user  # (000 may have been cut and resumed)
     assert observed[:, 1].min() < -0.3 < 0.3 < observed[:, 1].max()  # the gamepad's sweep
     assert shot.stat().st_size > 10_000
