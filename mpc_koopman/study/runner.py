@@ -136,7 +136,9 @@ def intro_program(task, config, participant, out):
     dict
         ``participant``, ``training`` (trials flown in training), ``observed`` (paths),
         ``paths`` (every trial's file, in order: the records stay on disk, so that a study's
-        memory does not grow with its participants).
+        memory does not grow with its participants), ``model`` (an individual's model of
+        their observed trials, :func:`fit_group_model`; None for the others and under
+        learning while flying), ``rows`` and ``maps`` (:class:`Measured`).
     """
     extra = {"group": participant.group}
     measured = Measured(task)
@@ -158,12 +160,17 @@ def intro_program(task, config, participant, out):
         paths += [str(f.path) for f in flights]
         n_training += wave
     observed = [flight("observation", k, n_training + k) for k in range(config.observed)]
-    measured.add((yield observed))
+    records = yield observed
+    measured.add(records)
+    # an individual's own model, learnt here from the records in memory (in the worker that
+    # flew them: a large study's models are not all learnt in one process afterwards)
+    own = participant.group == "individual" and not config.online
     return {
         "participant": participant.id,
         "training": n_training,
         "observed": [str(f.path) for f in observed],
         "paths": paths + [str(f.path) for f in observed],
+        "model": fit_group_model(records, task, config) if own else None,
         **measured.result(),
     }
 
@@ -453,6 +460,8 @@ def run_study(config: StudyConfig, task: Task, out: StrPath, executor: Executor 
             if config.online:  # the batch model, and the estimator each block learns from
                 fitted[group] = fit_estimator(data, task, config)
                 models[group] = linearized(fitted[group].koopman, task)
+            elif members is None:  # an individual's: learnt where their trials flew
+                models[group] = by_id[group]["model"]
             else:
                 models[group] = fit_group_model(data, task, config)
         for name, m in models.items():
