@@ -132,6 +132,51 @@ def layer_times(n_states=150, rounds=5):
     return out, float(np.median(iterations))
 
 
+def study_states(task, participants=2, trials=2):
+    """The seed-0 study's states under MPC shared control and its General model: a study of
+    ``participants`` x ``trials`` (the lander's defaults otherwise; MPC on DAQP, N = 30) flown
+    in a temporary folder; returns (list of (T, nx) states, one per shared-control trial, in
+    the study's order; the General LinearModel)."""
+    import tempfile
+
+    from mpc_koopman.study import StudyConfig, run_study
+
+    config = StudyConfig(participants=participants, trials=trials, observed=trials,
+                         controller="mpc", solver="daqp", seed=0)
+    with tempfile.TemporaryDirectory() as out:
+        ran = run_study(config, task, out, progress=False)
+        trials_x = [r.X[:-1] for r in ran["records"]
+                    if r.phase == "paradigm" and r.paradigm != "user"]
+        model = LinearModel.load(ran["models"]["general"])
+    return trials_x, model
+
+
+def study_times(task, solver="daqp", rounds=3, quick=False):
+    """Microseconds per ``MPC.control`` along the seed-0 study's trials (:func:`study_states`;
+    the controller reset at each trial's start, so the warm starts are a study's), each
+    state's best of ``rounds`` passes: ``median_us``, ``p99_us``, ``max_us``, ``states``, and
+    ``active_share``, the share of calls on which a bound was active (the back end was
+    called: the unconstrained plan left the box)."""
+    trials, model = study_states(task, *((1, 1) if quick else (2, 2)))
+    goal = np.asarray(task.x_goal, dtype=float)
+    mpc = MPC(model, task.Q, task.R, 30, task.u_min, task.u_max, solver=solver)
+    best = [np.full(len(X), np.inf) for X in trials]
+    active = []
+    for r in range(rounds):
+        for X, t in zip(trials, best):
+            mpc.reset()
+            for i, x in enumerate(X):
+                t0 = time.perf_counter()
+                mpc.control(x, goal)
+                t[i] = min(t[i], time.perf_counter() - t0)
+                if r == 0:
+                    active.append(mpc.iterations > 0)
+    us = np.concatenate(best) * 1e6
+    return dict(median_us=float(np.median(us)), p99_us=float(np.percentile(us, 99)),
+                max_us=float(us.max()), states=int(us.size),
+                active_share=float(np.mean(active)))
+
+
 def bounded_case(task, names, quick=False):
     """:func:`.solver_compare.bounded_times` on ``task``'s model learned from its pilot
     (:func:`~mpc_koopman.rollout.demonstrations.pilot_model`, seed 0), towards its goal: the lander
@@ -205,6 +250,15 @@ def run(args):
           + f": {spread:.2f}x from the fewest to the most (want <= 1.5)")
     print(f"SharedController.step {res['step_us']:.1f} us, the same arithmetic bare in numpy "
           f"{res['bare_us']:.1f} us: {res['step_ratio']:.2f}x (want <= 2)")
+    along = study_times(args.task, rounds=1 if quick else 3, quick=quick)
+    along.update(median_ratio=along["median_us"] / res["bare_us"],
+                 p99_ratio=along["p99_us"] / res["bare_us"])
+    res["study_states"] = along
+    print(f"along the seed-0 study's trials (lander, General model, N = 30, daqp, "
+          f"{along['states']} states, a bound active at {100 * along['active_share']:.0f} % "
+          f"of them): median {along['median_us']:.1f} us = {along['median_ratio']:.1f}x the "
+          f"floor (want <= 2), p99 {along['p99_us']:.1f} us = {along['p99_ratio']:.1f}x "
+          f"(want <= 5)")
     bounded = bounded_case(args.task, names, quick)
     _print_bounded(bounded)
     best = min(bounded["rows"], key=lambda r: r["warm_median_us"])
