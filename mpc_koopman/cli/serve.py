@@ -63,7 +63,10 @@ def progress_line(status):
     rtts = [p["rtt_ms"] for p in people.values() if p.get("rtt_ms") is not None]
     rtt = f"rtt max {max(rtts):.0f} ms" if rtts else "rtt -"
     dropped = sum(status["dropped"].values())
-    live = ", ".join(f"{pid}: {p['stage']}" for pid, p in people.items() if p["live"])
+    live = ", ".join(
+        f"{pid}: {p['stage']} [" + " ".join(f"{k} {v}" for k, v in sorted(p["trials"].items()))
+        + (f", aborted {p['aborted']}" if p["aborted"] else "") + "]"
+        for pid, p in people.items() if p["live"])
     return (f"{time.strftime('%H:%M:%S')} live {status['live']} | trials {trials} "
             f"(aborted {aborted}) | {rtt} | tick p50 {tick['p50_ms']:.2f} ms p99 "
             f"{tick['p99_ms']:.2f} ms missed {tick['missed']} | dropped {dropped}"
