@@ -167,7 +167,34 @@ def run_sizes(args: argparse.Namespace) -> dict[str, Any]:
               f"x{b['peak_bytes'] / a['peak_bytes']:.2f} (flat: 1)")
     print(f"(--workers {args.workers}; load: the 1-minute load average before each run, "
           f"{os.cpu_count()} cores)")
+    if getattr(args, "out", None):
+        _plot_sizes(rows, Path(args.out) / "bench-study.png")
     return {"sizes": rows}
+
+
+def _plot_sizes(rows: list[dict[str, Any]], path: Path) -> None:
+    """Wall seconds per participant and peak memory against the participants (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = [r["participants"] for r in rows]
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.5))
+    a.plot(n, [r["s"] / r["participants"] for r in rows], "o-")
+    a.set_ylabel("wall seconds per participant")
+    b.plot(n, [r["peak_bytes"] / 2**20 for r in rows], "o-")
+    b.axhline(1024, color="grey", ls="--", lw=0.8)
+    b.set_ylabel("peak memory, MB (all processes)")
+    for ax in (a, b):
+        ax.set_xscale("log")
+        ax.set_xlabel("participants (10 trials per block)")
+        ax.set_ylim(bottom=0)
+    fig.suptitle(f"mpc-koopman study --workers {rows[0]['workers']}")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:

@@ -123,8 +123,10 @@ class Measured:
             self.maps = {k: self.maps[k] + v for k, v in one.items()} if self.maps else one
 
     def result(self):
-        """``{"rows": ..., "maps": ...}``: what a program returns of them (not the task)."""
-        return {"rows": self.rows, "maps": self.maps}
+        """``{"rows": ..., "maps": ...}``: what a program returns of them (not the task; the
+        maps only of the paradigm and outcomes it flew: a study holds them all until the
+        end)."""
+        return {"rows": self.rows, "maps": {k: v for k, v in self.maps.items() if v.any()}}
 
 
 def intro_program(task, config, participant, out):
@@ -335,7 +337,8 @@ def _measures(task, results):
     the programs' order, whatever ran where) of the programs' ``results``."""
     maps = heatmaps([], task)[0]
     for r in results:
-        maps = {k: v + r["maps"][k] for k, v in maps.items()} if r["maps"] else maps
+        for k, v in r["maps"].items():
+            maps[k] = maps[k] + v
     return {"rows": [row for r in results for row in r["rows"]], "heatmaps": maps}
 
 
