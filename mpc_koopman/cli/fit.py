@@ -8,6 +8,7 @@ from mpc_koopman.cli.options import (
     MAX_RIDGE,
     add_scenario_option,
     in_path,
+    integer,
     out_file,
     real,
 )
@@ -47,6 +48,13 @@ def register(sub):
         action="append",
         help="use only trials of this phase (repeatable; default all)",
     )
+    p.add_argument("--cv", type=integer(2, 100), metavar="K",
+                   help="choose the basis and ridge by K-fold cross-validation over the "
+                   "trajectories (30-step prediction error), print the table, fit the chosen "
+                   "one (instead of --basis and --ridge)")
+    p.add_argument("--cv-basis", action="append", metavar="SPEC",
+                   help="a candidate basis of --cv (repeatable; default a grid of linear, "
+                   "polynomial, RBF and the scenario's own), each with ridges 0, 1e-6, 1e-3")
     p.add_argument("--out", type=out_file, required=True, help="model file to write (.npz)")
     add_scenario_option(p, "scenario whose task gives the goal")
     p.set_defaults(func=run)
@@ -56,6 +64,8 @@ def run(args):
     from mpc_koopman.study.fitting import fit_trials
 
     task = load_scenario(args.scenario, args.task_file)
+    if args.cv is not None or args.cv_basis:
+        _cross_validate(args, task)
     if args.demos is not None or not args.data:
         return _fit_demos(args, task)
     fit = fit_trials(args.data, task, basis=args.basis, ridge=args.ridge, phases=args.phase)
@@ -85,3 +95,30 @@ def _fit_demos(args, task):
     print("one-step RMSE: " + ", ".join(f"{n} {e:.3g}" for n, e in zip(names, fit.rmse)))
     print(f"model: {args.out}")
     return 0
+
+
+def _cross_validate(args, task):
+    """``fit --cv K``: the table of models.cv.cross_validate on the data's episodes; sets
+    ``args.basis`` and ``args.ridge`` to the chosen candidate."""
+    from mpc_koopman.core.errors import ArgumentError
+    from mpc_koopman.models.basis import get as get_basis
+    from mpc_koopman.models.cv import RIDGES, Candidate, cross_validate, default_candidates
+    from mpc_koopman.study.demos import read_demos
+    from mpc_koopman.study.fitting import fit_trials
+
+    if args.cv is None:
+        raise ArgumentError("--cv-basis gives the candidates of --cv K: give --cv too")
+    for spec in args.cv_basis or ():
+        get_basis(spec).check_dimension(task.nx + task.nu)  # before any file is read
+    if args.demos is not None:
+        episodes = read_demos(args.demos, task)
+    else:
+        records = fit_trials(args.data, task, phases=args.phase).records
+        episodes = [(r.X, r.U_applied) for r in records]
+    extra = [task.extra["ltv_basis"]] if "ltv_basis" in task.extra else []
+    candidates = ([Candidate(b, r) for b in args.cv_basis for r in RIDGES] if args.cv_basis
+                  else default_candidates(task.nx, task.nu, extra=extra))
+    result = cross_validate(episodes, candidates, k=args.cv, horizon=30, dt=task.dt)
+    print(result.table())
+    args.basis, args.ridge = result.best.basis, result.best.ridge
+    print(f"chosen: {args.basis}, ridge {args.ridge:g}")
