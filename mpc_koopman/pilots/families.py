@@ -15,12 +15,15 @@ base pilot, i.e. how the person would fly without the deficits:
     with a loop layout: :data:`LAYOUTS`.
 ``cloned``
     A regression of input on state history fitted to demonstrations
-    (:mod:`~mpc_koopman.pilots.cloned`); any scenario.
+    (:mod:`~mpc_koopman.pilots.cloned`): of another family's flights (``source``, by
+    default the heuristic), or of recorded data (``demos``: a person's trial files, a data
+    set); any scenario.
 
 A family is a value built from a spec (``"crossover:wc=2.5"``, as a gate is: :func:`get`);
 ``policy(task, demonstrations)`` returns the base policy, where ``demonstrations`` are
-episodes ``[(X, U), ...]`` of the scenario's heuristic pilot for the families that say so
-(``demonstrations > 0``; the study makes them, :mod:`mpc_koopman.study.families`). Register a
+episodes ``[(X, U), ...]`` for the families that say so (``demonstrations > 0``): flights of
+the scenario's heuristic pilot (of the ``source`` family for the clone), or the episodes of
+the clone's ``demos`` file; the study makes them (:mod:`mpc_koopman.study.families`). Register a
 new family with :func:`register`; the parametrised common checks of
 ``tests/pilots/test_families.py`` then cover it.
 
@@ -225,7 +228,7 @@ class Crossover(PilotFamily):
 
 @register("cloned")
 class Cloned(PilotFamily):
-    """A clone of the heuristic pilot's demonstrations (:mod:`~mpc_koopman.pilots.cloned`).
+    """A clone of demonstrations (:mod:`~mpc_koopman.pilots.cloned`).
 
     Parameters
     ----------
@@ -236,12 +239,23 @@ class Cloned(PilotFamily):
     ridge : float
         Ridge weight.
     episodes : int
-        Demonstrations fitted.
+        Flights of ``source`` fitted (without ``demos``).
+    source : str
+        The family whose flights are cloned (a name, not ``cloned``): default the heuristic.
+    demos : str
+        A file or folder of demonstrations to clone instead (what ``--demos`` reads: trial
+        files, whose applied inputs are cloned, a Minari data set, a table); empty: none.
     """
 
     def __init__(self, history: int = 2, basis: str = "poly:degree=2", ridge: float = 1e-3,
-                 episodes: int = 20) -> None:
+                 episodes: int = 20, source: str = DEFAULT, demos: str = "") -> None:
         from mpc_koopman.models.basis import get as get_basis
+
+        if not isinstance(source, str) or isinstance(get(source), Cloned):
+            raise ArgumentError(f"source must be another family's name, got {source!r}")
+        if not isinstance(demos, str):
+            raise ArgumentError(f"demos must be a path, got {demos!r}")
+        self.source, self.demos = source, demos
 
         self.history = int(check_scalar(history, "history", low=0, high=MAX_HISTORY,
                                         integer=True))
@@ -255,12 +269,19 @@ class Cloned(PilotFamily):
 
     def options(self) -> dict[str, Any]:
         return {"history": self.history, "basis": self.basis, "ridge": self.ridge,
-                "episodes": self.demonstrations}
+                "episodes": self.demonstrations, "source": self.source, "demos": self.demos}
 
     def check_task(self, task: Task) -> None:
+        from pathlib import Path
+
         from mpc_koopman.models.basis import get as get_basis
 
         get_basis(self.basis).check_dimension(task.nx)
+        if self.demos and not Path(self.demos).exists():
+            raise ArgumentError(f"cloned pilot: demos {self.demos!r} is neither a file nor a "
+                                "folder")
+        if not self.demos:
+            get(self.source).check_task(task)
 
     def policy(self, task: Task, demonstrations: Episodes | None = None) -> ClonedPilot:
         if not demonstrations:

@@ -4,8 +4,10 @@ The family is the study's ``pilot`` option when given, else the one the populati
 names (``pilot = "..."``), else :data:`~mpc_koopman.pilots.families.DEFAULT` (the scenario's
 heuristic pilot, the task as it is). A family that learns from demonstrations gets episodes
 of the scenario's heuristic pilot (:func:`~mpc_koopman.rollout.demonstrations.
-pilot_demonstrations`, seeds 0, 1, ...: the same for every study, so the same "person");
-the base policy is made once per process and family.
+pilot_demonstrations`, seeds 0, 1, ...: the same for every study, so the same "person"); the
+clone gets its ``source`` family's flights, or the episodes of its ``demos`` file
+(:func:`~mpc_koopman.study.demos.read_demos`). The base policy is made once per process and
+family.
 """
 
 from __future__ import annotations
@@ -37,7 +39,18 @@ def pilot_task(task: Task, pilot: str, population: str) -> Task:
     family.check_task(task)
     key = (family.spec, task.name, task.x_goal.tobytes(), task.dt)
     if key not in _POLICIES:
-        demos = (pilot_demonstrations(task, family.demonstrations, 0)
-                 if family.demonstrations else None)
-        _POLICIES[key] = family.policy(task, demos)
+        _POLICIES[key] = family.policy(task, _demonstrations(task, family))
     return dataclasses.replace(task, pilot=_POLICIES[key])
+
+
+def _demonstrations(task: Task, family: families.PilotFamily) -> list[Any] | None:
+    """The episodes ``family`` learns from (None: it learns from none)."""
+    if not family.demonstrations:
+        return None
+    if getattr(family, "demos", ""):
+        from mpc_koopman.study.demos import read_demos
+
+        return list(read_demos(family.demos, task))  # type: ignore[attr-defined]
+    source = getattr(family, "source", families.DEFAULT)
+    flown = pilot_task(task, source, "") if source != families.DEFAULT else task
+    return pilot_demonstrations(flown, family.demonstrations, 0)

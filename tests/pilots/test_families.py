@@ -159,3 +159,27 @@ def test_a_population_file_may_name_its_family(tmp_path):
     bad.write_text('pilot = "wizard"\n' + body, encoding="utf-8")
     with pytest.raises(UnknownNameError, match="unknown pilot family 'wizard'"):
         population_spec(bad)
+
+
+def test_the_clone_learns_from_another_family_or_from_a_file(tmp_path):
+    from mpc_koopman.rollout.demonstrations import pilot_demonstrations
+
+    crossover = pilot_task(TASK, "crossover:episodes=3", "")
+    clone = pilot_task(TASK, "cloned:episodes=2,source='crossover:episodes=3'", "").pilot
+    fitted = families.get("cloned:episodes=2").policy(
+        TASK, pilot_demonstrations(crossover, 2, 0))
+    np.testing.assert_array_equal(clone.weights, fitted.weights)
+    # the same episodes as a table of steps (the last row of an episode: its final state)
+    episodes = pilot_demonstrations(TASK, 2, 0)
+    obs = np.vstack([x for x, _ in episodes])
+    act = np.vstack([np.vstack([u, np.full((1, 2), np.nan)]) for _, u in episodes])
+    ids = np.concatenate([np.full(len(x), i) for i, (x, _) in enumerate(episodes)])
+    table = tmp_path / "demos.npz"
+    np.savez(table, observations=obs, actions=act, episode_ids=ids)
+    from_file = pilot_task(TASK, f"cloned:demos='{table}'", "").pilot
+    direct = families.get("cloned").policy(TASK, episodes)
+    np.testing.assert_allclose(from_file.weights, direct.weights, rtol=0, atol=1e-12)
+    with pytest.raises(ArgumentError, match="neither a file nor a folder"):
+        families.get(f"cloned:demos='{tmp_path / 'none'}'").check_task(TASK)
+    with pytest.raises(ArgumentError, match="another family"):
+        families.get("cloned:source='cloned'")
