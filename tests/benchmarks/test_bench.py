@@ -32,6 +32,8 @@ def _positive(value):
                         for row in r["bounded"]["rows"])
                 and sum(row["auto"] for row in r["bounded"]["rows"])
                 == len({row["solver"] for row in r["bounded"]["rows"]})
+                and _positive(r["study_states"]["median_ratio"])
+                and 0 <= r["study_states"]["active_share"] <= 1
             ),
         ),
         (
