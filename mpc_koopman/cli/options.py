@@ -270,5 +270,14 @@ def control_kwargs(args):
         "controller": args.controller,
         "solver": args.solver,
         "horizon": args.horizon,
-        "scenario": args.scenario,
+        **scenario_kwargs(args),
     }
+
+
+def scenario_kwargs(args):
+    """The StudyConfig fields that :func:`add_scenario_option` sets: the scenario, and the
+    task file and demonstrations as absolute paths (so that study.json says what the study
+    flew, and a resume or a report from another folder finds them)."""
+    return {"scenario": args.scenario,
+            **{name: str(Path(getattr(args, name)).resolve()) if getattr(args, name) else ""
+               for name in ("task_file", "demos")}}

@@ -21,18 +21,22 @@ def register(sub):
         "names; a folder without one, a session's or an older study's, the study's default)",
     )
     p.add_argument("--task", dest="task_file", type=in_path, metavar="FILE",
-                   help="the task file the study of a gym:ID or module:factory scenario flew")
+                   help="the task file the study of a gym:ID or module:factory scenario flew "
+                   "(default: the one its study.json names)")
     p.add_argument("--demos", type=in_path, metavar="PATH",
                    help="the demonstrations whose cloned pilot the study flew (a scenario "
-                   "without a heuristic pilot: the model quality flies it)")
+                   "without a heuristic pilot: the model quality flies it; default: the ones "
+                   "its study.json names)")
     p.set_defaults(func=run)
 
 
 def run(args):
     from mpc_koopman.study import report, summary_table
-    from mpc_koopman.study.report import study_scenario
+    from mpc_koopman.study.report import study_inputs, study_scenario
 
-    task = load_scenario(study_scenario(args.folder, args.scenario), args.task_file, args.demos)
+    name = study_scenario(args.folder, args.scenario)
+    task_file, demos = study_inputs(args.folder)  # what the study flew, unless given again
+    task = load_scenario(name, args.task_file or task_file, args.demos or demos)
     results = report(args.folder, task, within=args.within_subject)
     print(summary_table(results))
     for kind in ("files", "models"):

@@ -12,6 +12,7 @@ from mpc_koopman.cli.options import (
     out_folder,
     population,
     real,
+    scenario_kwargs,
 )
 from mpc_koopman.cli.study import MAX_PEOPLE, MAX_TRIALS, add_pilot_option, executor_for
 from mpc_koopman.core.errors import ArgumentError
@@ -122,7 +123,7 @@ def spec_from(args):
     base = StudyConfig(participants=args.participants, trials=args.trials,
                        observed=args.observed or args.trials, seed=args.seed,
                        solver=args.solver, horizon=args.horizon, basis=args.basis,
-                       scenario=args.scenario, population=populations[0],
+                       **scenario_kwargs(args), population=populations[0],
                        pilot=args.pilot[0] if len(args.pilot) == 1 else "")
     return SweepSpec(grid, tuple(args.gate or [DEFAULTS.gate]),
                      tuple(args.controller or [DEFAULTS.controller]), args.seeds, base,

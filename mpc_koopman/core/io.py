@@ -14,6 +14,7 @@ the caller's schema (:class:`~mpc_koopman.models.linear.LinearModel`,
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import math
@@ -35,6 +36,7 @@ from mpc_koopman.core.errors import ArgumentError, ModelFileError
 
 __all__ = [
     "atomic_path",
+    "content_digest",
     "save_figure",
     "inside",
     "write_text_atomic",
@@ -169,6 +171,21 @@ def atomic_path(path: StrPath, durable: bool = True) -> Iterator[Path]:
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def content_digest(path: StrPath) -> str:
+    """A short SHA-256 of what ``path`` holds: a file's bytes, or a folder's files (their
+    paths relative to it, in order, and their bytes), so a file edited in place or a dataset
+    folder with a file changed is told apart from the one a study flew with."""
+    path = Path(path)
+    h = hashlib.sha256()
+    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+    for f in files:
+        h.update(str(f.relative_to(path) if path.is_dir() else f.name).encode() + b"\0")
+        with open(f, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+    return h.hexdigest()[:16]
 
 
 def save_figure(fig: Any, path: StrPath, dpi: int = 110) -> Path:

@@ -13,6 +13,7 @@ import hashlib
 import json
 import zlib
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -22,6 +23,7 @@ from mpc_koopman.control.mpc import check_size
 from mpc_koopman.control.mpc.engine import require_solver
 from mpc_koopman.control.mpc.formulation import check_horizon
 from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.io import content_digest
 from mpc_koopman.core.task import Task
 from mpc_koopman.core.validation import check_scalar
 from mpc_koopman.models.basis import get as get_basis
@@ -133,6 +135,13 @@ class StudyConfig:
     forgetting : float
         The recursion's forgetting factor per transition, in (0, 1] (1: none); with
         ``online`` only.
+    task_file : str
+        The task file of a ``gym:ID`` or ``module:factory`` scenario (``--task``; an absolute
+        path), empty: the scenario's own task.
+    demos : str
+        The demonstrations whose cloned pilot flies instead of the scenario's heuristic one
+        (``--demos``; an absolute path), empty: none. Both enter the digest by their content,
+        so a resume on another or an edited file is another study.
     """
 
     participants: int = 16
@@ -156,6 +165,8 @@ class StudyConfig:
     traits: dict = field(default_factory=dict)
     online: bool = False
     forgetting: float = 1.0
+    task_file: str = ""
+    demos: str = ""
 
     def __post_init__(self) -> None:
         for name in ("participants", "trials", "observed", "streak", "max_training", "general"):
@@ -167,9 +178,15 @@ class StudyConfig:
         for name in ("actuator_aware", "online"):
             if not isinstance(getattr(self, name), bool):
                 raise ArgumentError(f"{name} must be True or False, got {getattr(self, name)!r}")
-        for name in ("gate", "solver", "basis", "scenario", "population", "pilot"):
+        for name in ("gate", "solver", "basis", "scenario", "population", "pilot",
+                     "task_file", "demos"):
             if not isinstance(getattr(self, name), str):
                 raise ArgumentError(f"{name} must be a string, got {getattr(self, name)!r}")
+        for name in ("task_file", "demos"):
+            path = getattr(self, name)
+            if path and not (Path(path).is_file() or (name == "demos" and Path(path).is_dir())):
+                what = "file" if name == "task_file" else "file or folder"
+                raise ArgumentError(f"{name}: no such {what}: {path}")
         if self.controller not in ("lqr", "mpc"):
             raise ArgumentError(f"controller must be 'lqr' or 'mpc', got {self.controller!r}")
         if self.form not in ("joint", "lifted", "ltv"):
@@ -239,5 +256,10 @@ class StudyConfig:
             del options["population"]
         else:
             options["population"] = population_spec(self.population).digest()
+        for name in ("task_file", "demos"):  # (every study's before other systems)
+            if options[name]:
+                options[name] = content_digest(options[name])
+            else:
+                del options[name]
         text = json.dumps(options, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]

@@ -72,6 +72,37 @@ def study_scenario(folder: str | Path, given: str | None = None, asked: str = "-
     return named or given or StudyConfig.scenario
 
 
+def study_inputs(folder: str | Path) -> tuple[str | None, str | None]:
+    """The task file and the demonstrations a study flew (``config.task_file`` and
+    ``config.demos`` of its ``study.json``, recorded as absolute paths), each None when the
+    study names none (a built-in scenario with its heuristic pilot, a session folder, an older
+    study). Run after :func:`study_scenario`, which refuses a damaged ``study.json``.
+
+    Raises
+    ------
+    ArgumentError
+        A recorded path that is not a string, or that no longer exists (the message says
+        which option gives it again).
+    """
+    path = Path(folder) / "study.json"
+    if not path.exists():
+        return None, None
+    config = read_json_object(path, "study file").get("config")
+    found: list[str | None] = []
+    for name, option in (("task_file", "--task"), ("demos", "--demos")):
+        value = config.get(name) if isinstance(config, dict) else None
+        if value in (None, ""):
+            found.append(None)
+            continue
+        if not isinstance(value, str):
+            raise ArgumentError(f"{path}: study file field config.{name} must be a path, got "
+                                f"{value!r}")
+        if not Path(value).exists():
+            raise ArgumentError(f"{path} says the study flew {option} {value}, which no longer "
+                                f"exists; give it again with {option}")
+        found.append(value)
+    return found[0], found[1]
+
 def _num(v, fmt=".3g"):
     return "-" if v is None else format(v, fmt)
 

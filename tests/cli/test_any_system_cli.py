@@ -79,6 +79,40 @@ def test_study(demos, tmp_path):
     assert (out / "report.md").is_file()
 
 
+def test_the_study_records_its_demonstrations_and_a_resume_on_others_is_refused(
+        demos, tmp_path, capsys):
+    """study.json names the demonstrations (an absolute path, entering the digest by content),
+    so report finds them without --demos and a resume on other ones is refused before any
+    trial is flown, not mixed in silently."""
+    import shutil
+
+    from mpc_koopman.core.io import content_digest
+    from mpc_koopman.study import StudyConfig
+
+    out = tmp_path / "study"
+    argv = ["study", *SCENARIO, *SMALL, "--max-training", "2", "--participants", "1",
+            "--out", str(out)]
+    assert main([*argv, "--demos", str(demos[0])]) == 0
+    config = json.loads((out / "study.json").read_text())["config"]
+    assert config["demos"] == str(demos[0].resolve()) and config["task_file"] == ""
+    (out / "report.md").unlink()
+    assert main(["report", str(out)]) == 0 and (out / "report.md").is_file()
+    other = tmp_path / "other"
+    shutil.copytree(demos[0], other)
+    capsys.readouterr()
+    trials = sorted((out / "trials").rglob("*.npz"))
+    assert main([*argv, "--demos", str(other)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "other options (demos:" in err
+    assert sorted((out / "trials").rglob("*.npz")) == trials
+    # the same folder edited in place is another study's by its digest (its trials re-flown)
+    before = StudyConfig(scenario="gym:Pendulum-v1", demos=str(other)).digest()
+    with open(next(p for p in sorted(other.rglob("*")) if p.is_file()), "ab") as fh:
+        fh.write(b"\0")
+    assert StudyConfig(scenario="gym:Pendulum-v1", demos=str(other)).digest() != before
+    assert content_digest(other) != content_digest(demos[0])
+
+
 def test_sweep(demos, tmp_path):
     out = tmp_path / "sweep"
     assert main(["sweep", *SCENARIO, "--demos", str(demos[0]), "--grid", "noise=0.2",
