@@ -45,14 +45,14 @@ def register(sub):
 
 def web_scene(name):
     """The :class:`~mpc_koopman.serve.Scene` of scenario ``name``: its ``web`` module's
-    ``static`` and ``pose`` when it has one, else the state only."""
+    ``static``, ``pose`` and ``system`` when it has one, else the state only."""
     from mpc_koopman.serve import Scene
 
     module = f"{scenarios.entry(name).package}.web"
     if importlib.util.find_spec(module) is None:
         return Scene()
     web = importlib.import_module(module)
-    return Scene(web.static, web.pose)
+    return Scene(web.static, web.pose, getattr(web, "system", None))
 
 
 def progress_line(status):

@@ -14,17 +14,18 @@ from __future__ import annotations
 from typing import Any
 
 from mpc_koopman.serve.folder import OnlineStudy, SessionOptions
-from mpc_koopman.serve.hub import Hub, Live, OnlineSession, Scene
+from mpc_koopman.serve.hub import MIN_BATCH, Hub, Live, OnlineSession, Scene
 
 __all__ = ["Hub", "Live", "OnlineSession", "OnlineStudy", "Scene", "SessionOptions",
            "build_hub", "serve"]
 
 
 def build_hub(study: OnlineStudy, task: Any, *, pace: float = 50.0, scene: Scene | None = None,
-              lockstep: bool = False, log: Any = None) -> Hub:
+              lockstep: bool = False, log: Any = None, batch: int | None = MIN_BATCH) -> Hub:
     """The :class:`Hub` of ``study``'s folder flying ``task``: its StudyConfig and its General
     and Expert models (``"pilot"``: the task's heuristic pilot's, cached) read and checked
-    against the task before anyone connects.
+    against the task before anyone connects; ``pace``, ``scene``, ``lockstep``, ``log`` and
+    ``batch`` as :class:`Hub`.
 
     Raises
     ------
@@ -49,7 +50,8 @@ def build_hub(study: OnlineStudy, task: Any, *, pace: float = 50.0, scene: Scene
             model = LinearModel.load(inside(study.root, *spec.split("/")))
             check_model(model, task, f"the {group} model {spec}")
             models[group] = model
-    return Hub(study, task, config, models, pace=pace, scene=scene, lockstep=lockstep, log=log)
+    return Hub(study, task, config, models, pace=pace, scene=scene, lockstep=lockstep, log=log,
+               batch=batch)
 
 
 def serve(hub: Hub, host: str = "127.0.0.1", port: int = 8000, *,

@@ -17,7 +17,13 @@ ramp over ``RAMP_S`` as the window program's keyboard does (:func:`ramp`), a gam
 arrives with its dead zone applied by the page, and their sum is clipped to [-1, 1]. Each
 step records the input's age (the client's time stamp, put on the server's clock by the
 ping's offset estimate, to this tick) and the last round-trip time; the trial file carries
-them (``extra["latency"]``). With ``lockstep`` a trial steps only once its client has
+them (``extra["latency"]``). Where the task has a vector environment, the live trials'
+systems are its sub-systems (a :class:`Hangar` of slots) and one call steps them all: each
+trial's shared-control step first (:meth:`Trial.decide
+<mpc_koopman.session.trial.Trial.decide>`), then the vector's step, then each trial takes
+its system's answer (:meth:`Trial.land <mpc_koopman.session.trial.Trial.land>`); a trial
+flies so exactly as with a system of its own (the vector's landers fly as single ones, to
+the bit). With ``lockstep`` a trial steps only once its client has
 answered the frame it was shown, and steps as that answer arrives: zero latency by
 construction (a scripted client then flies exactly what the same pilot flies through
 ``mpc-koopman study``); the clock then only counts the screens down.
@@ -41,6 +47,7 @@ from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
+from gymnasium.vector import AutoresetMode
 
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.io import inside
@@ -50,8 +57,8 @@ from mpc_koopman.session import Done, Pause, Result, StudySession, Trial
 from mpc_koopman.session.engine import Stage
 from mpc_koopman.shared.gates import UserOnly
 
-__all__ = ["Hub", "Live", "OnlineSession", "Scene", "ramp", "RAMP_S", "DEAD_ZONE",
-           "PING_S", "TickStats"]
+__all__ = ["Hangar", "Hub", "Live", "OnlineSession", "Scene", "Slot", "ramp", "RAMP_S",
+           "DEAD_ZONE", "PING_S", "TickStats", "MAX_SLOTS", "MIN_BATCH"]
 
 #: The window program's key ramp, s from 0 to full input (mpc_koopman.app.inputs.RAMP_S).
 RAMP_S = 0.4
@@ -59,6 +66,10 @@ RAMP_S = 0.4
 DEAD_ZONE = 0.05
 #: Seconds between pings (the round-trip time and the clock offset).
 PING_S = 1.0
+#: The most systems one hangar (vector environment) flies together.
+MAX_SLOTS = 256
+#: The fewest participants of a study whose systems a hub flies together (Hub's ``batch``).
+MIN_BATCH = 8
 #: Frames kept for a client that reads slower than they come; older ones are dropped.
 MAX_QUEUED = 8
 
@@ -91,12 +102,21 @@ class Scene:
     A scenario may offer ``static(env) -> dict`` (the episode's fixed parts, sent with each
     trial: for the lander its terrain, pad, flags, goal) and ``pose(env) -> list`` (the
     moving parts beyond the state, sent with each frame: the lander's legs); the CLI looks
-    them up (``scenarios.<name>.web``). Without them the page shows the state's numbers.
+    them up (``scenarios.<name>.web``), and ``system(vector, i)``, the i-th system of the
+    scenario's vector environment as a single environment to draw. Without them the page
+    shows the state's numbers.
     """
 
     def __init__(self, static: Callable[[Any], dict[str, Any]] | None = None,
-                 pose: Callable[[Any], list[float]] | None = None) -> None:
-        self._static, self._pose = static, pose
+                 pose: Callable[[Any], list[float]] | None = None,
+                 system: Callable[[Any, int], Any] | None = None) -> None:
+        self._static, self._pose, self.system = static, pose, system
+
+    @property
+    def batches(self) -> bool:
+        """Whether it can draw a system of a vector environment: it draws the state only,
+        or the scenario gives ``system(vector, i)``, the i-th system as a single one."""
+        return self.system is not None or (self._static is None and self._pose is None)
 
     def static(self, env: Any) -> dict[str, Any]:
         """The episode's fixed parts (``{"kind": "state"}`` without a web scene)."""
@@ -105,6 +125,84 @@ class Scene:
     def pose(self, env: Any) -> list[float]:
         """The moving parts beyond the state (empty without a web scene)."""
         return [] if self._pose is None else self._pose(env)
+
+
+class Slot:
+    """System ``i`` of a :class:`Hangar`, as an environment a Trial resets (its step is the
+    hangar's: :meth:`Hub.tick` steps every slot in flight in one call)."""
+
+    def __init__(self, hangar: Hangar, i: int) -> None:
+        self.hangar, self.i = hangar, i
+        self.action_space = hangar.vector.single_action_space
+        self.observation_space = hangar.vector.single_observation_space
+
+    def reset(self, *, seed: int | None = None, options: Any = None) -> tuple[np.ndarray,
+                                                                          dict[str, Any]]:
+        """Start this system's episode with ``seed`` (the others go on)."""
+        return self.hangar.reset(self.i, seed), {}
+
+    def step(self, action: Any) -> Any:
+        """Refused: the hangar steps its systems together."""
+        raise ArgumentError("a hangar's system steps with the others (Hub.tick), not alone")
+
+    @property
+    def unwrapped(self) -> Any:
+        """The system as a single environment, for the scene (or this slot)."""
+        system = self.hangar.scene.system
+        return self if system is None else system(self.hangar.vector, self.i)
+
+
+class Hangar:
+    """The live trials' systems as one vector environment of the task (autoreset off), made
+    when the first session starts; a session holds a slot while it is connected.
+
+    Parameters
+    ----------
+    make : callable
+        ``make(n) -> VectorEnv`` of ``n`` systems.
+    capacity : int
+        Slots (>= 1); sessions beyond them fly systems of their own.
+    scene : Scene
+    """
+
+    def __init__(self, make: Callable[[int], Any], capacity: int, scene: Scene) -> None:
+        self._make, self.capacity, self.scene = make, max(1, int(capacity)), scene
+        self.vector: Any = None
+        self.free: list[int] = []
+        self.actions = np.zeros(0)
+
+    def take(self) -> int | None:
+        """A free slot, or None when all are taken."""
+        if self.vector is None:
+            self.vector = self._make(self.capacity)
+            self.free = list(range(self.capacity))[::-1]
+            self.actions = np.zeros(self.vector.action_space.shape)
+        return self.free.pop() if self.free else None
+
+    def give(self, i: int) -> None:
+        """Slot ``i`` is free again (its system idles until the next reset)."""
+        self.actions[i] = 0.0
+        self.free.append(i)
+
+    def env(self, i: int) -> Slot:
+        """Slot ``i`` as the environment of a session's trials."""
+        return Slot(self, i)
+
+    def reset(self, i: int, seed: int | None) -> np.ndarray:
+        """Start system ``i``'s episode with ``seed``; its observation (nx,)."""
+        n = self.vector.num_envs
+        seeds: list[int | None] = [None] * n
+        seeds[i] = seed
+        mask = np.zeros(n, dtype=bool)
+        mask[i] = True
+        obs: np.ndarray = self.vector.reset(seed=seeds, options={"reset_mask": mask})[0][i]
+        return obs
+
+    def step(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any]:
+        """Step every system in flight with :attr:`actions`: observations (n, nx),
+        terminated, truncated (n,), outcomes (n,)."""
+        obs, _, terminated, truncated, info = self.vector.step(self.actions)
+        return obs, terminated, truncated, info["outcome"]
 
 
 class OnlineSession(StudySession):
@@ -181,6 +279,7 @@ class Live:
         self.engine: OnlineSession | None = None
         self.ages: list[float] = []  # input ages of this connection's steps, ms
         self.inputs = 0  # input messages accepted
+        self.slot: int | None = None  # its system's place in the hub's hangar, if any
         self.completed = False
 
     # -- stages ----------------------------------------------------------------------------
@@ -205,9 +304,16 @@ class Live:
     def _start_engine(self) -> None:
         hub = self.hub
         log = hub.logger(self.participant)
+        env, hangar = None, hub.hangar
+        if hangar is not None:
+            if self.slot is None:  # (a slot for the connection: its engines share it)
+                self.slot = hangar.take()
+            if self.slot is not None:
+                env = hangar.env(self.slot)
         self.engine = OnlineSession(
             hub.task, hub.config, self.participant, hub.study.root, hub.models,
-            env=hub.make_env(), training_minutes=hub.study.session.training_minutes,
+            env=env if env is not None else hub.make_env(),
+            training_minutes=hub.study.session.training_minutes,
             pause_frames=None, result_frames=hub.study.session.result_frames,
             max_steps=hub.max_steps, pace=hub.pace, log=log,
         )
@@ -310,7 +416,16 @@ class Live:
         return not self.hub.lockstep or self.input_frame == trial.t
 
     def step(self, now: float) -> None:
-        """One tick of the session's trial with the latest input."""
+        """One tick of the session's trial with the latest input, its system alone."""
+        trial = self.stage
+        assert isinstance(trial, Trial)
+        obs, _, terminated, truncated, info = trial.env.step(self.decide(now))
+        self.land(obs, terminated, truncated, info)
+
+    def decide(self, now: float) -> np.ndarray:
+        """The first half of a tick (:meth:`Trial.decide
+        <mpc_koopman.session.trial.Trial.decide>`) with the latest input; returns the input
+        for the system (nu,)."""
         trial = self.stage
         assert isinstance(trial, Trial)
         u = np.clip(ramp(self.keyboard, self.keys, self.hub.key_step) + self.u, -1.0, 1.0)
@@ -318,7 +433,14 @@ class Live:
         if self.input_t is not None and self.offset is not None:
             age = max(0.0, now * 1e3 - (self.input_t - self.offset))
             self.ages.append(age)
-        frame = trial.step(u, latency=(age, self.rtt))
+        return trial.decide(u, latency=(age, self.rtt))
+
+    def land(self, obs: np.ndarray, terminated: bool, truncated: bool,
+             info: dict[str, Any]) -> None:
+        """The second half: the system's answer; the frame goes to the client."""
+        trial = self.stage
+        assert isinstance(trial, Trial)
+        frame = trial.land(obs, terminated, truncated, info)
         decision = None if trial.shared is None else trial.shared.decision
         self.send(encode({
             "type": "frame", "stage": self.stage_no, "t": frame.t,
@@ -359,6 +481,8 @@ class Live:
         finally:
             os.close(self._lock)
             self.hub.live.pop(self.participant, None)
+            if self.slot is not None and self.hub.hangar is not None:
+                self.hub.hangar.give(self.slot)
             self.hub.past_dropped.update(self.guard.dropped)
 
 
@@ -383,6 +507,12 @@ class Hub:
         the hub's thread; default inline.
     log : callable, optional
         ``log(line)`` of the server's log (progress, errors).
+    batch : int or None
+        Step the live trials' systems in one call, for a study of at least this many
+        participants (the vector's fixed cost outweighs its gain below :data:`MIN_BATCH`),
+        where the task has a vector environment and the scene can draw its systems
+        (:attr:`Scene.batches`); None: never. Never with ``lockstep`` (whose trials step one
+        by one as their answers come).
 
     Raises
     ------
@@ -394,7 +524,8 @@ class Hub:
                  pace: float = 50.0, scene: Scene | None = None, lockstep: bool = False,
                  offload: Callable[[Callable[[], Any], Callable[[Any], None]], None]
                  | None = None,
-                 log: Callable[[str], None] | None = None) -> None:
+                 log: Callable[[str], None] | None = None,
+                 batch: int | None = MIN_BATCH) -> None:
         if not (isinstance(pace, (int, float)) and pace > 0):
             raise ArgumentError(f"pace must be a number > 0, got {pace!r}")
         self.study, self.task, self.config, self.models = study, task, config, dict(models)
@@ -411,6 +542,13 @@ class Hub:
         kw = {} if study.session.max_steps is None else {"max_steps": study.session.max_steps}
         self._env_kwargs = kw
         self.max_steps = int(getattr(task.make_env(**kw).unwrapped, "max_steps", 1000))
+        self.hangar: Hangar | None = None
+        vector = getattr(task, "make_vector_env", None)
+        if (batch is not None and len(study.participants) >= batch and not lockstep
+                and vector is not None and self.scene.batches):
+            self.hangar = Hangar(lambda n: vector(n, autoreset_mode=AutoresetMode.DISABLED,
+                                                  **kw),
+                                 min(len(study.participants), MAX_SLOTS), self.scene)
         self.refused: Counter[str] = Counter()
         self.past_dropped: Counter[str] = Counter()  # of the sessions closed
 
@@ -460,11 +598,20 @@ class Hub:
         start, cpu = time.perf_counter(), time.thread_time()
         now = start if now is None else now
         sessions = list(self.live.values())
-        stepped = 0
-        for live in sessions:
-            if live.ready():
+        ready = [live for live in sessions if live.ready()]
+        together = [live for live in ready if live.slot is not None]
+        if together:  # one call steps their systems (the hangar's vector environment)
+            assert self.hangar is not None
+            for live in together:
+                self.hangar.actions[live.slot] = live.decide(now)
+            obs, term, trunc, outcome = self.hangar.step()
+            for live in together:
+                s = live.slot
+                live.land(obs[s], bool(term[s]), bool(trunc[s]), {"outcome": outcome[s]})
+        for live in ready:
+            if live.slot is None:
                 live.step(now)
-                stepped += 1
+        stepped = len(ready)
         for live in sessions:
             live.tick_screen(now)
         work = time.perf_counter() - start

@@ -118,6 +118,7 @@ class Trial:
         #: trial, seed, dt, extra), set by the engine that flies it; None outside a study.
         self.record_fields: dict[str, Any] | None = None
         self._latency: list[tuple[float | None, float | None]] = []
+        self._pending: tuple[Any, Any] | None = None  # decide()'s u* and info, to land()
 
     def step(
         self,
@@ -154,8 +155,41 @@ class Trial:
         ArgumentError
             The trial has ended already.
         """
+        u = self.decide(u_user, nonfinite=nonfinite, latency=latency)
+        if mark is not None:
+            mark("control")
+        obs, _, terminated, truncated, env_info = self.env.step(u)
+        if mark is not None:
+            mark("physics")
+        return self.land(obs, terminated, truncated, env_info)
+
+    def decide(
+        self,
+        u_user: np.ndarray,
+        *,
+        nonfinite: bool = False,
+        latency: tuple[float | None, float | None] | None = None,
+    ) -> np.ndarray:
+        """The first half of :meth:`step`: the shared-control step of this frame, kept;
+        returns the input to send to the system (nu,). A front end that steps many trials'
+        systems in one call (a vector environment) sends it, then hands each trial its
+        system's answer with :meth:`land`; :meth:`step` is the two with ``env.step``
+        between, the same numbers.
+
+        Parameters
+        ----------
+        u_user, nonfinite, latency
+            As :meth:`step`.
+
+        Raises
+        ------
+        ArgumentError
+            The trial has ended already, or the last decision has not landed.
+        """
         if self.done:
             raise ArgumentError(f"the trial has ended ({self.outcome}); start the next one")
+        if self._pending is not None:
+            raise ArgumentError("decide() again before land(): give the trial its step first")
         t, U = self.t, self._U
         self.nonfinite_steps += bool(nonfinite)
         if latency is not None:
@@ -169,13 +203,25 @@ class Trial:
             if u_opt is not None:
                 U[1, t] = u_opt
         U[0, t], U[2, t] = u_user, u
-        if mark is not None:
-            mark("control")
-        obs, _, terminated, truncated, env_info = self.env.step(u)
-        self.t = t = t + 1
+        self._pending = (u_opt, info)
+        return u
+
+    def land(self, obs: np.ndarray, terminated: bool, truncated: bool,
+             env_info: dict[str, Any]) -> Frame:
+        """The second half of :meth:`step`: the system's answer to the input
+        :meth:`decide` gave (``env.step``'s observation (nx,), flags and info).
+
+        Raises
+        ------
+        ArgumentError
+            No decision waits for it.
+        """
+        if self._pending is None:
+            raise ArgumentError("land() without decide(): decide the step's input first")
+        (u_opt, info), self._pending = self._pending, None
+        U = self._U
+        self.t = t = self.t + 1
         self._X[t] = self._obs = obs
-        if mark is not None:
-            mark("physics")
         if terminated or truncated:
             self.done = True
             self.outcome = env_info.get("outcome") or ("timeout" if truncated else "crash")

@@ -24,7 +24,7 @@ from scenarios.lunar_lander.constants import (
 )
 from scenarios.lunar_lander.physics import LEG_BOX
 
-__all__ = ["static", "pose"]
+__all__ = ["static", "pose", "system"]
 
 
 def static(env: Any) -> dict[str, Any]:
@@ -61,3 +61,10 @@ def pose(env: Any) -> list[float]:
         (lx, ly), (vx, vy) = leg.position, leg.velocity
         out += [lx + vx * DT, ly + vy * DT, leg.angle + leg.angular_velocity * DT]
     return out
+
+
+def system(vector: Any, i: int) -> Any:
+    """Lander ``i`` of a :class:`~scenarios.lunar_lander.LunarLanderVector` as the single
+    environment it is (its terrain, goal and bodies, which the vector's steps move): what
+    :func:`static` and :func:`pose` read for a lander flown in the vector."""
+    return vector._landers[i]
