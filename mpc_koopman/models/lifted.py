@@ -14,13 +14,14 @@ the other option.
 
 from __future__ import annotations
 
+import hashlib
 import warnings
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mpc_koopman.core.errors import ArgumentError
+from mpc_koopman.core.errors import ArgumentError, DimensionError
 from mpc_koopman.core.io import StrPath
 from mpc_koopman.core.validation import check_scalar
 from mpc_koopman.models.basis import Basis
@@ -35,7 +36,7 @@ from mpc_koopman.models.stable import (
     stabilize,
 )
 
-__all__ = ["LiftedModel", "fit_lifted"]
+__all__ = ["LiftedModel", "LiftedRLS", "fit_lifted"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -122,28 +123,46 @@ def fit_lifted(
     """
     pairs, nx, nu = check_episodes(episodes)
     ridge = float(check_scalar(ridge, "ridge", low=0.0, high=MAX_RIDGE))
+    bound, auto = _bound(stable)
+    psi = get_basis(basis) if isinstance(basis, str) else basis
+    psi.fit(np.concatenate([X for X, _ in pairs]))
+    G, C = _statistics(psi, pairs)
+    W = _solve(G + ridge * np.eye(len(G)), C, bound, auto, nz=len(C[0]))
+    return _model(W, psi, nx, nu, dt, episodes_digest(pairs))
+
+
+def _bound(stable: float | str | None) -> tuple[float | None, bool]:
+    """(the radius bound or None, whether ``"auto"``) of a ``stable`` option; raises
+    ArgumentError for another string or a bound that is not > 0."""
     auto = isinstance(stable, str)
     if auto and stable != "auto":
         raise ArgumentError(f"stable must be a bound > 0, 'auto' or None, got {stable!r:.40}")
-    bound = (None if stable is None else DEFAULT_RADIUS if auto
-             else float(check_scalar(stable, "stable", low=0.0, low_inclusive=False)))
-    psi = get_basis(basis) if isinstance(basis, str) else basis
-    X_all = np.concatenate([X for X, _ in pairs])
-    psi.fit(X_all)
-    now: list[np.ndarray] = []
-    after: list[np.ndarray] = []
-    inputs: list[np.ndarray] = []
+    if stable is None or auto:
+        return (DEFAULT_RADIUS if auto else None), auto
+    return float(check_scalar(stable, "stable", low=0.0, low_inclusive=False)), False
+
+
+def _statistics(psi: Basis, pairs: list[tuple[np.ndarray, np.ndarray]]
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The normal equations' G = Phi' Phi (nz + nu + 1 square) and C = Phi' Z+ (nz + nu + 1,
+    nz) of the transitions of ``pairs``, Phi = [z, u, 1]."""
+    now, after, inputs = [], [], []
     for X, Ue in pairs:
         F = psi.transform(X)[:, 1:]
         now.append(F[:-1])
         after.append(F[1:])
         inputs.append(Ue)
     Z_now, Z_next, U = (np.concatenate(a) for a in (now, after, inputs))
-    nz = Z_now.shape[1]
     Phi = np.hstack([Z_now, U, np.ones((len(U), 1))])
-    G = Phi.T @ Phi + ridge * np.eye(Phi.shape[1])
-    C = Phi.T @ Z_next
-    W = np.linalg.lstsq(G, C, rcond=None)[0]  # (nz + nu + 1, nz)
+    return Phi.T @ Phi, Phi.T @ Z_next
+
+
+def _solve(G: np.ndarray, C: np.ndarray, bound: float | None, auto: bool, nz: int
+           ) -> np.ndarray:
+    """W = [A B c]' (nz + nu + 1, nz) of the normal equations G W = C (the ridge in G), A
+    projected onto ``bound`` when its spectral radius exceeds it (with ``auto``: only beyond
+    AUTO_LIMIT, with a warning) and [B c] refitted with that A."""
+    W: np.ndarray = np.linalg.lstsq(G, C, rcond=None)[0]
     if not np.isfinite(W).all():
         raise ArgumentError("the lifted least squares gave non-finite coefficients")
     radius = spectral_radius(W[:nz].T) if bound is not None else 0.0
@@ -151,10 +170,88 @@ def fit_lifted(
         if auto:
             warnings.warn(f"the lifted model's spectral radius is {radius:.3g} (> {AUTO_LIMIT}: "
                           f"too little or too poor data); projected onto {bound:.4g}",
-                          UnstableModelWarning, stacklevel=2)
+                          UnstableModelWarning, stacklevel=3)
         A = stabilize(W[:nz].T, bound)
         # [B c] of z+ - A z on [u, 1]: the normal equations' lower block, A fixed
         rhs = C[nz:] - G[nz:, :nz] @ A.T
         W = np.vstack([A.T, np.linalg.lstsq(G[nz:, nz:], rhs, rcond=None)[0]])
+    return W
+
+
+def _model(W: np.ndarray, psi: Basis, nx: int, nu: int, dt: float, digest: str) -> LiftedModel:
+    nz = W.shape[1]
     return LiftedModel(W[:nz].T.copy(), W[nz:nz + nu].T.copy(), W[-1].copy(), psi, nx, dt,
-                       episodes_digest(pairs))
+                       digest)
+
+
+class LiftedRLS:
+    """Recursive least squares for the lifted model, in information form: the normal
+    equations' statistics G = sum phi phi', C = sum phi z+' (phi = [z, u, 1]) kept and
+    updated by each :meth:`partial_fit`, older data weighted down by ``forgetting`` per
+    transition, and the model solved from them (with the ridge and the stable option of
+    :func:`fit_lifted`). With ``forgetting`` = 1, :meth:`fit` then :meth:`partial_fit` gives
+    the batch fit of all the data (the basis fitted on the first data and kept).
+
+    Parameters
+    ----------
+    basis, ridge, dt, stable
+        As :func:`fit_lifted` (``stable`` default ``"auto"``, as the lifted form).
+    forgetting : float
+        In (0, 1]: the weight of the past per new transition.
+
+    Attributes
+    ----------
+    model : LiftedModel or None
+        The last solved model (None before :meth:`fit`).
+    n_samples : float
+        Transitions learnt (weighted by the forgetting).
+    """
+
+    def __init__(self, basis: Basis | str = "rbf:n_centers=50,kind=thinplate",
+                 ridge: float = 0.0, dt: float = 1.0, forgetting: float = 1.0,
+                 stable: float | str | None = "auto") -> None:
+        self.ridge = float(check_scalar(ridge, "ridge", low=0.0, high=MAX_RIDGE))
+        self.forgetting = float(check_scalar(forgetting, "forgetting", low=0.0, high=1.0,
+                                             low_inclusive=False))
+        self.basis = get_basis(basis) if isinstance(basis, str) else basis
+        self.dt, (self._bound, self._auto) = dt, _bound(stable)
+        self.model: LiftedModel | None = None
+        self.n_samples = 0.0
+        self._G: np.ndarray | None = None
+        self._C: np.ndarray | None = None
+        self._digest = hashlib.sha256()
+
+    def fit(self, episodes: Episodes) -> LiftedModel:
+        """Start afresh on ``episodes``: the basis fitted to their states, the statistics of
+        their transitions, the model."""
+        pairs, nx, nu = check_episodes(episodes)
+        self.basis.fit(np.concatenate([X for X, _ in pairs]))
+        self.nx, self.nu = nx, nu
+        self._G, self._C = _statistics(self.basis, pairs)
+        self.n_samples = float(sum(len(U) for _, U in pairs))
+        self._digest = hashlib.sha256(episodes_digest(pairs).encode())
+        return self._solve()
+
+    def partial_fit(self, episodes: Episodes) -> LiftedModel:
+        """Learn ``episodes`` too (the first call is :meth:`fit`): the statistics weighted
+        by ``forgetting`` per new transition, then the new ones added; the model."""
+        if self._G is None or self._C is None:
+            return self.fit(episodes)
+        pairs, nx, nu = check_episodes(episodes)
+        if (nx, nu) != (self.nx, self.nu):
+            raise DimensionError(f"episodes of nx = {nx}, nu = {nu}; the estimator learnt "
+                                 f"nx = {self.nx}, nu = {self.nu}")
+        G, C = _statistics(self.basis, pairs)
+        n = sum(len(U) for _, U in pairs)
+        w = self.forgetting ** n
+        self._G, self._C = w * self._G + G, w * self._C + C
+        self.n_samples = w * self.n_samples + n
+        self._digest.update(episodes_digest(pairs).encode())
+        return self._solve()
+
+    def _solve(self) -> LiftedModel:
+        assert self._G is not None and self._C is not None
+        W = _solve(self._G + self.ridge * np.eye(len(self._G)), self._C, self._bound,
+                   self._auto, nz=self._C.shape[1])
+        self.model = _model(W, self.basis, self.nx, self.nu, self.dt, self._digest.hexdigest())
+        return self.model

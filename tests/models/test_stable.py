@@ -103,3 +103,31 @@ def test_the_lifted_form_of_fit_model_is_never_unstable_and_its_mpc_flies():
         u = ctrl.control(x, np.zeros(2))
         assert np.isfinite(u).all() and abs(u[0]) <= 1.0
         x = van_der_pol.step(x, u)
+
+
+def test_recursive_lifted_fit_equals_the_batch_fit_and_forgets():
+    """LiftedRLS: fit then partial_fit is the batch fit of all the data (the same basis);
+    with forgetting it follows a system that changed."""
+    from mpc_koopman.models.lifted import LiftedRLS
+
+    data = van_der_pol.episodes(n=20, T=60, seed=1)
+    rls = LiftedRLS("poly:degree=3", ridge=1e-6, dt=van_der_pol.DT, stable=None)
+    rls.fit(data[:8])
+    model = rls.partial_fit(data[8:])
+    batch = fit_lifted(data, "poly:degree=3", ridge=1e-6, dt=van_der_pol.DT)
+    for a, b in ((model.A, batch.A), (model.B, batch.B), (model.c, batch.c)):
+        np.testing.assert_allclose(a, b, atol=1e-7)
+    assert rls.n_samples == 20 * 60
+    # a system whose input gain doubled: forgetting moves the model's B towards it
+    doubled = van_der_pol.episodes(n=20, T=60, seed=2, U=2 * np.random.default_rng(3).uniform(
+        -1, 1, (20, 60, 1)))
+    doubled = [(X, U / 2) for X, U in doubled]
+    old_gain = float(model.B[1, 0])
+    forgetting = LiftedRLS("poly:degree=3", ridge=1e-6, dt=van_der_pol.DT, forgetting=0.99)
+    forgetting.fit(data)
+    new = forgetting.partial_fit(doubled)
+    assert float(new.B[1, 0]) > 1.8 * old_gain
+    with pytest.raises(ArgumentError, match="forgetting"):
+        LiftedRLS(forgetting=0.0)
+    with pytest.raises(DimensionError, match="nx = 3"):
+        forgetting.partial_fit([(np.zeros((3, 3)), np.zeros((2, 1)))])
