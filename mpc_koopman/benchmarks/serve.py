@@ -43,7 +43,8 @@ from mpc_koopman.session import Trial
 __all__ = ["run", "measure", "CLIENTS"]
 
 CLIENTS = (1, 10, 50, 100)
-#: The clients' input: the main engine at 0.6 hovers the lander until the trial's end.
+#: The clients' input: the main engine at 0.6 hovers the lander until the trial's end;
+#: client i adds a little side engine, so that the trials do not all end on one tick.
 U = [0.6, 0.0]
 
 
@@ -78,10 +79,11 @@ async def _client(url: str, origin: str, pace: float, stop_at: list[float],
                 await asyncio.sleep(max(0.0, slot - time.perf_counter()))
                 if stage.get("type") == "trial" and time.perf_counter() < stop_at[0]:
                     await ws.send(msg("input", t=time.perf_counter() * 1e3,
-                                      stage=stage["stage"], frame=stage.get("t", 0), u=U,
+                                      stage=stage["stage"], frame=stage.get("t", 0), u=u,
                                       keys=[0, 0]))
                     counts[i] += 1
 
+        u = [U[0], U[1] + 0.02 * (i % 10)]
         task = asyncio.create_task(sender())
         try:
             while time.perf_counter() < stop_at[0]:

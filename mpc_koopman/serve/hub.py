@@ -154,7 +154,10 @@ class Slot:
 
 class Hangar:
     """The live trials' systems as one vector environment of the task (autoreset off), made
-    when the first session starts; a session holds a slot while it is connected.
+    when the first session starts; a session holds a slot while it is connected. Its
+    sessions' engines advance on the clock's thread (a trial's start resets its system, and
+    the vector steps every system in flight), not in ``offload``: a trial file written or an
+    Individual model fitted then takes its time from the tick.
 
     Parameters
     ----------
@@ -328,7 +331,10 @@ class Live:
         def work() -> Stage:
             return engine.start() if start else engine.advance(command)
 
-        self.hub.offload(work, self._announce)
+        # A system of the hangar is reset (a Trial's start) on the clock's thread only: the
+        # vector steps every system in flight, so one started beside a tick would be stepped
+        # before its trial began (and the vector is no thread's but the clock's).
+        (self.hub.offload if self.slot is None else _inline)(work, self._announce)
 
     def _announce(self, stage: Stage | BaseException) -> None:
         self.busy = False
