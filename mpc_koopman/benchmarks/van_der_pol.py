@@ -15,7 +15,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["DT", "KM_X0", "step", "simulate", "episodes", "square_wave"]
+__all__ = ["DT", "KM_X0", "step", "simulate", "episodes", "square_wave", "TRACKING_REFERENCE",
+           "local_linearisation", "tracking_errors"]
 
 DT = 0.01
 #: The initial state of Korda and Mezic's prediction figure.
@@ -65,3 +66,55 @@ def square_wave(T: int, half_period: int = 30, amplitude: float = 1.0) -> np.nda
     then the sign flips every 30 steps (0.3 s): a period of 0.6 s."""
     i = np.arange(T)
     return amplitude * np.where(np.floor(i / half_period + 0.5) % 2 == 0, 1.0, -1.0)[:, None]
+
+
+#: The tracking test's reference of x1: piecewise constant, 2 s (200 steps) each; each value
+#: a steady state (x2 = 0, u = 0.8 x1 inside the input box).
+TRACKING_REFERENCE = (0.5, -0.5, 0.8, 0.0)
+
+
+def local_linearisation() -> tuple[np.ndarray, np.ndarray]:
+    """(A (2, 2), B (2, 1)): the oscillator linearised at the origin, the input held over a
+    step (exact discretisation)."""
+    import scipy.linalg
+
+    Ac, Bc = np.array([[0.0, 2.0], [-0.8, 2.0]]), np.array([[0.0], [1.0]])
+    E = scipy.linalg.expm(np.block([[Ac, Bc], [np.zeros((1, 3))]]) * DT)
+    return E[:2, :2], E[:2, 2:]
+
+
+def tracking_errors(horizon: int = 100, n_centers: int = 100, seed: int = 0,
+                    steps_each: int = 200) -> dict[str, dict[str, float]]:
+    """RMS tracking error of x1 against :data:`TRACKING_REFERENCE` under |u| <= 1 from the
+    origin, and the median seconds per step, of the lifted MPC (thin-plate RBF lift of
+    ``n_centers`` on 500 random trajectories of 200 steps, data seed ``seed``) and of the
+    MPC on :func:`local_linearisation`, both condensed on DAQP, weight 1 on x1, 0.01 on u,
+    N = ``horizon``."""
+    import time
+
+    from mpc_koopman.control.mpc import MPC, LiftedMPC
+    from mpc_koopman.models.lifted import fit_lifted
+    from mpc_koopman.models.linear import LinearModel
+
+    lifted = fit_lifted(episodes(n=500, T=200, seed=seed),
+                        f"rbf:n_centers={n_centers},kind=thinplate", dt=DT)
+    Q, R = np.diag([1.0, 0.0]), 0.01 * np.eye(1)
+    controllers = {
+        "lifted": LiftedMPC(lifted, Q, R, horizon, -1.0, 1.0, solver="daqp", form="condensed"),
+        "linear": MPC(LinearModel(*local_linearisation(), dt=DT), Q, R, horizon, -1.0, 1.0,
+                      solver="daqp", form="condensed"),
+    }
+    refs = np.repeat(TRACKING_REFERENCE, steps_each)
+    out = {}
+    for name, ctrl in controllers.items():
+        x, errors, times = np.zeros(2), [], []
+        for r in refs:
+            t0 = time.perf_counter()
+            u = ctrl.control(x, np.array([r, 0.0]))
+            times.append(time.perf_counter() - t0)
+            x = step(x, u)
+            errors.append(x[0] - r)
+        out[name] = {"rms": float(np.sqrt(np.mean(np.square(errors)))),
+                     "step_s": float(np.median(times))}
+    out["ratio"] = {"rms": out["lifted"]["rms"] / out["linear"]["rms"]}
+    return out
