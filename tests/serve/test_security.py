@@ -258,8 +258,10 @@ def test_a_dropped_connection_keeps_the_trial_as_aborted_and_flies_it_again(serv
         return first, again
 
     first, again = run(scenario())
+    # (the second visit leaves mid-trial too: its cut, if any steps were flown, is .2)
     aborted = sorted((server.root / "online" / "aborted" / pid).glob("*.npz"))
-    assert [p.name for p in aborted] == ["training-none-000.1.npz"]
+    assert aborted[0].name == "training-none-000.1.npz"
+    assert [p.name for p in aborted[1:]] in ([], ["training-none-000.2.npz"])
     from mpc_koopman.rollout import TrialRecord
 
     rec = TrialRecord.load(aborted[0])
