@@ -125,3 +125,42 @@ def test_bad_costs_and_iterations_are_refused(model):
             good.features, good.jacobian, -np.eye(2)))
     with pytest.raises(ArgumentError, match="iterations"):
         RelinearizedMPC(model, Q, R, N, -1, 1, iterations=0)
+
+
+@pytest.fixture(scope="module")
+def swing_up():
+    """The swing-up's ltv-mpc as make_controller builds it (the task's observable cost and
+    soft box), on EDMD of three pilot demonstrations."""
+    import warnings
+
+    import scenarios
+    from mpc_koopman.control.factory import make_controller
+    from mpc_koopman.models.fit import fit_model
+    from mpc_koopman.rollout.demonstrations import pilot_demonstrations
+
+    task = scenarios.get("cartpole_swingup")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = fit_model(pilot_demonstrations(task, 3, 0, noise=0.2), "ltv",
+                          basis=task.extra["ltv_basis"], ridge=1e-6, task=task)
+    return task, make_controller(model, task, horizon=20, solver="daqp")
+
+
+def test_the_swing_up_controller_passes_the_common_checks(swing_up):
+    task, ctrl = swing_up
+    assert ctrl.cost is not None and ctrl.x_max[0] == 2.0  # the task's own settings
+    X = np.array([[0.0, 0.0, np.pi, 0.0], [0.3, -0.2, 2.5, 1.0], [-0.5, 0.4, 0.3, -2.0]])
+    loop = [ctrl.control(x, task.x_goal) for x in X]
+    assert all(np.isfinite(u).all() and abs(u[0]) <= 1.0 for u in loop)
+    ctrl.reset()
+    fresh = [ctrl.control(x, task.x_goal) for x in X]
+    np.testing.assert_array_equal(fresh, loop)  # reset: a fresh controller, bit for bit
+    ctrl.reset()
+    batch = np.array([ctrl.control_batch(X[i:i + 1].repeat(2, 0), task.x_goal)[0]
+                      for i in range(3)])
+    np.testing.assert_array_equal(batch[:, :], np.array(loop))  # row 0 is one closed loop
+    other = ctrl.spawn()
+    ctrl.control(X[1], task.x_goal)  # the original's memory does not reach the copy
+    np.testing.assert_array_equal(other.control(X[0], task.x_goal), loop[0])
+    with pytest.raises(ArgumentError, match="finite"):
+        ctrl.control(np.full(4, np.nan), task.x_goal)
