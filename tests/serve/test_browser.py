@@ -2,7 +2,8 @@
 flies the online study's page: consent, instructions, a training trial with key presses (the
 HUD's values change), a reload mid-trial (the session resumes, the cut trial kept as
 aborted), observed trials with a gamepad injected through the page's input layer, and an
-assisted block; the trial files appear under the right participant and paradigm.
+assisted block, then the last blocks to the completion code; the trial files appear under the
+right participant and paradigm.
 
 With MPC_KOOPMAN_SCREENSHOTS=1 the assisted frame's screenshot goes to docs/img/browser.png
 and the admin view's to docs/img/admin.png (the docs' figures); otherwise to the test's own
@@ -150,7 +151,11 @@ def test_the_page_flies_the_session_in_chromium(tmp_path):
         admin.get_by_text("individual 1").or_(admin.get_by_text("user 1")).first.wait_for()
         assert "yes" in admin.locator("#people").inner_text()
         admin.screenshot(path=str(shot.with_name("admin.png")))
+        # to the end of the session: the completion code of the invitation
+        continue_until(page, "Session complete")
+        code = page.locator("#screen .code").inner_text()
         browser.close()
+    assert code == rows[0]["completion_code"]
     assert values(line, "u*") is not None
     files = {p.name: TrialRecord.load(p) for p in (root / "trials" / pid).glob("*.npz")}
     assert {"training-none-000.npz", "observation-none-000.npz", "observation-none-001.npz",
