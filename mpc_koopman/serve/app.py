@@ -21,8 +21,9 @@ One asyncio task is the clock: every ``1 / pace`` s it calls :meth:`Hub.tick
 busy for longer than a period) counts as missed and is not caught up. An engine's advance
 (which writes a trial file or fits a model) runs in a worker thread so that no tick waits
 for it, except for the sessions whose systems fly in the hub's vector environment (see
-:class:`~mpc_koopman.serve.hub.Hangar`). Each connection's messages go out through a small queue drained by its own task;
-frames a slow reader cannot take are dropped (counted), screens never.
+:class:`~mpc_koopman.serve.hub.Hangar`). Each connection's messages go out through a
+small queue drained by its own task; frames a slow reader cannot take are dropped
+(counted), screens never.
 """
 
 from __future__ import annotations

@@ -593,6 +593,10 @@ class Hub:
             os.close(fd)
             self.refused["already_live"] += 1
             return None
+        # the temporaries of writes a killed server did not finish (theirs alone: the lock)
+        for folder in (("trials", participant), ("online", "aborted", participant)):
+            for part in inside(self.study.root, *folder).glob(".*.part"):
+                part.unlink(missing_ok=True)
         live = Live(self, participant, send, fd, time.perf_counter() if now is None else now)
         self.live[participant] = live
         live.begin()
