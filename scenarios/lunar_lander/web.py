@@ -22,6 +22,7 @@ from scenarios.lunar_lander.constants import (
     VIEWPORT_H_PX,
     VIEWPORT_W_PX,
 )
+from scenarios.lunar_lander.kernel import _angle, _position, _rate, _velocity
 from scenarios.lunar_lander.physics import LEG_BOX
 
 __all__ = ["static", "pose", "system"]
@@ -57,9 +58,10 @@ def pose(env: Any) -> list[float]:
     """Each leg's ``x, y, angle`` (m, rad), as the pygame renderer places them (a step ahead
     along their velocity: the bodies lag the reported state by one position update)."""
     out: list[float] = []
-    for leg in env.unwrapped.physics.legs:
-        (lx, ly), (vx, vy) = leg.position, leg.velocity
-        out += [lx + vx * DT, ly + vy * DT, leg.angle + leg.angular_velocity * DT]
+    for leg in env.unwrapped.physics.legs:  # (Chipmunk's getters, as the kernel reads them)
+        body = leg._body
+        p, v = _position(body), _velocity(body)
+        out += [p.x + v.x * DT, p.y + v.y * DT, _angle(body) + _rate(body) * DT]
     return out
 
 
