@@ -153,28 +153,38 @@ def study_states(task, participants=2, trials=2):
 
 def study_times(task, solver="daqp", rounds=3, quick=False):
     """Microseconds per ``MPC.control`` along the seed-0 study's trials (:func:`study_states`;
-    the controller reset at each trial's start, so the warm starts are a study's), each
-    state's best of ``rounds`` passes: ``median_us``, ``p99_us``, ``max_us``, ``states``, and
-    ``active_share``, the share of calls on which a bound was active (the back end was
-    called: the unconstrained plan left the box)."""
+    the controller reset at each trial's start, so the warm starts are a study's) and per
+    bare floor step at the same states (the clipped LQR's gain, clip and sign test against
+    a fixed user input, as :func:`step_overhead`'s), the two timed call by call in turn,
+    each state's best of ``rounds`` passes (so that a busy machine's pauses, which hit
+    single calls, are left out of both alike): ``median_us``, ``p99_us``, ``max_us``,
+    ``floor_median_us``, ``states``, and ``active_share``, the share of calls on which a
+    bound was active (the back end was called: the unconstrained plan left the box)."""
     trials, model = study_states(task, *((1, 1) if quick else (2, 2)))
     goal = np.asarray(task.x_goal, dtype=float)
     mpc = MPC(model, task.Q, task.R, 30, task.u_min, task.u_max, solver=solver)
+    lqr = LQRController(model, task.Q, task.R, task.u_min, task.u_max)
+    K, lo, hi, u_user = lqr.K, lqr.u_min, lqr.u_max, np.array([0.5, -0.2])
     best = [np.full(len(X), np.inf) for X in trials]
+    floor = [np.full(len(X), np.inf) for X in trials]
     active = []
     for r in range(rounds):
-        for X, t in zip(trials, best):
+        for X, t, f in zip(trials, best, floor):
             mpc.reset()
             for i, x in enumerate(X):
                 t0 = time.perf_counter()
+                u = np.clip(-K @ (x - goal), lo, hi)
+                np.where(np.sign(u_user) == np.sign(u), u_user, 0.0)
+                t1 = time.perf_counter()
                 mpc.control(x, goal)
-                t[i] = min(t[i], time.perf_counter() - t0)
+                t2 = time.perf_counter()
+                f[i], t[i] = min(f[i], t1 - t0), min(t[i], t2 - t1)
                 if r == 0:
                     active.append(mpc.iterations > 0)
-    us = np.concatenate(best) * 1e6
+    us, floor_us = np.concatenate(best) * 1e6, np.concatenate(floor) * 1e6
     return dict(median_us=float(np.median(us)), p99_us=float(np.percentile(us, 99)),
-                max_us=float(us.max()), states=int(us.size),
-                active_share=float(np.mean(active)))
+                max_us=float(us.max()), floor_median_us=float(np.median(floor_us)),
+                states=int(us.size), active_share=float(np.mean(active)))
 
 
 def bounded_case(task, names, quick=False):
@@ -251,14 +261,14 @@ def run(args):
     print(f"SharedController.step {res['step_us']:.1f} us, the same arithmetic bare in numpy "
           f"{res['bare_us']:.1f} us: {res['step_ratio']:.2f}x (want <= 2)")
     along = study_times(args.task, rounds=1 if quick else 3, quick=quick)
-    along.update(median_ratio=along["median_us"] / res["bare_us"],
-                 p99_ratio=along["p99_us"] / res["bare_us"])
+    floor = along["floor_median_us"]
+    along.update(median_ratio=along["median_us"] / floor, p99_ratio=along["p99_us"] / floor)
     res["study_states"] = along
     print(f"along the seed-0 study's trials (lander, General model, N = 30, daqp, "
           f"{along['states']} states, a bound active at {100 * along['active_share']:.0f} % "
-          f"of them): median {along['median_us']:.1f} us = {along['median_ratio']:.1f}x the "
-          f"floor (want <= 2), p99 {along['p99_us']:.1f} us = {along['p99_ratio']:.1f}x "
-          f"(want <= 5)")
+          f"of them; the floor timed call by call beside it, median {floor:.1f} us): median "
+          f"{along['median_us']:.1f} us = {along['median_ratio']:.1f}x the floor (want <= 2), "
+          f"p99 {along['p99_us']:.1f} us = {along['p99_ratio']:.1f}x (want <= 5)")
     bounded = bounded_case(args.task, names, quick)
     _print_bounded(bounded)
     best = min(bounded["rows"], key=lambda r: r["warm_median_us"])
