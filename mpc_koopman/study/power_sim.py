@@ -273,7 +273,7 @@ def plot_power(result: Mapping[str, Any], path: Any) -> None:
         ax.set_xlabel("participants N")
     for ax in axes[:, 0]:
         ax.set_ylabel("power")
-    axes[0, 0].legend(fontsize=7)
+    axes[0, 0].legend(fontsize=7, loc="lower right")
     fig.suptitle(f"power per N: {result['studies']} simulated studies each, a pool of "
                  f"{result['pool']} participants")
     fig.tight_layout()
