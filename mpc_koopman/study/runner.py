@@ -25,6 +25,7 @@ from mpc_koopman.models.edmd import KoopmanModel
 from mpc_koopman.models.fit import fit_model
 from mpc_koopman.models.lifted import LiftedModel
 from mpc_koopman.models.linear import LinearModel
+from mpc_koopman.models.stable import UnstableModelWarning
 from mpc_koopman.pilots import make_population
 from mpc_koopman.rollout import Fleet, Flight, TrialFiles, TrialRecord, is_trial_of, trial_path
 from mpc_koopman.shared.gates import UserOnly
@@ -172,7 +173,7 @@ def intro_program(task, config, participant, out):
         "training": n_training,
         "observed": [str(f.path) for f in observed],
         "paths": paths + [str(f.path) for f in observed],
-        "model": fit_group_model(records, task, config) if own else None,
+        "model": fit_group_model(records, task, config, participant.id) if own else None,
         **measured.result(),
     }
 
@@ -266,16 +267,26 @@ def fly_programs(task, programs, envs=None):
 
 
 def fit_group_model(trials: Iterable[TrialRecord | str | Path], task: Task,
-                    config: StudyConfig) -> LinearModel | LiftedModel | KoopmanModel:
+                    config: StudyConfig, owner: str | None = None
+                    ) -> LinearModel | LiftedModel | KoopmanModel:
     """The model of ``config.form`` (:func:`~mpc_koopman.models.fit_model`) learned from
     ``trials`` (TrialRecords or their files: states and applied inputs) with the config's
     basis and ridge: a LinearModel (``"joint"``, linearised at the task's goal), a
-    LiftedModel (``"lifted"``) or a KoopmanModel (``"ltv"``)."""
+    LiftedModel (``"lifted"``) or a KoopmanModel (``"ltv"``). A lifted fit too poor to be
+    stable is projected (``fit_model``) and its warning names ``owner``."""
     episodes = []
     for rec in trials:
         rec = rec if isinstance(rec, TrialRecord) else TrialRecord.load(rec)
         episodes.append((rec.X, rec.U_applied))
-    return fit_model(episodes, config.form, basis=config.basis, ridge=config.ridge, task=task)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", UnstableModelWarning)
+        model = fit_model(episodes, config.form, basis=config.basis, ridge=config.ridge,
+                          task=task)
+    for w in caught:  # (the others as they were)
+        named = owner is not None and issubclass(w.category, UnstableModelWarning)
+        warnings.warn(f"the model of {owner}: {w.message}" if named else w.message,
+                      w.category, stacklevel=2)
+    return model
 
 
 class _Inline(Executor):
@@ -466,7 +477,7 @@ def run_study(config: StudyConfig, task: Task, out: StrPath, executor: Executor 
             elif members is None:  # an individual's: learnt where their trials flew
                 models[group] = by_id[group]["model"]
             else:
-                models[group] = fit_group_model(data, task, config)
+                models[group] = fit_group_model(data, task, config, f"the {group} group")
         for name, m in models.items():
             if isinstance(m, KoopmanModel):  # its file: the linearisation at the goal
                 m = linearized(m, task)

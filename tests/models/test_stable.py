@@ -131,3 +131,20 @@ def test_recursive_lifted_fit_equals_the_batch_fit_and_forgets():
         LiftedRLS(forgetting=0.0)
     with pytest.raises(DimensionError, match="nx = 3"):
         forgetting.partial_fit([(np.zeros((3, 3)), np.zeros((2, 1)))])
+
+
+def test_the_study_names_whose_lifted_model_was_projected():
+    """fit_group_model (the study's fit): the projection's warning names the owner."""
+    from mpc_koopman.rollout import TrialRecord
+    from mpc_koopman.study.protocol import StudyConfig
+    from mpc_koopman.study.runner import fit_group_model
+    from tests.control.test_protocol import TASK
+
+    records = [TrialRecord(participant="P02", paradigm="none", phase="observation", trial=k,
+                           seed=k, X=np.hstack([X, X]), U_user=U, U_opt=U, U_applied=U,
+                           outcome="timeout", dt=0.01)
+               for k, (X, U) in enumerate(_poor_data())]
+    config = StudyConfig(form="lifted", controller="mpc", basis="rbf:n_centers=30,kind=thinplate")
+    with pytest.warns(UnstableModelWarning, match="the model of P02: the lifted model's "):
+        model = fit_group_model(records, TASK, config, "P02")
+    assert spectral_radius(model.A) <= DEFAULT_RADIUS * (1 + 1e-9)
