@@ -8,7 +8,7 @@ import sys
 
 import scenarios
 from mpc_koopman.cli import load_scenario
-from mpc_koopman.cli.options import add_scenario_option, integer, out_folder
+from mpc_koopman.cli.options import DEFAULTS, add_scenario_option, integer, out_folder
 from mpc_koopman.core.errors import ArgumentError
 
 # target name -> (module, function, one-line description). The function takes the parsed
@@ -93,6 +93,10 @@ def _sizes(text):
 
 def run(args):
     module, func, _ = TARGETS[args.target]
+    if args.target not in ("study", "sim") and (args.scenario != DEFAULTS.scenario
+                                                or args.task_file or args.demos):
+        raise ArgumentError(f"bench {args.target} runs on its own problems, not on --scenario: "
+                            "--scenario, --task and --demos are options of bench study and sim")
     if getattr(args, "form", None) is not None:
         if args.target != "mpc":
             raise ArgumentError(f"--form is an option of bench mpc, not of bench {args.target}")

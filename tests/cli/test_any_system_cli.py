@@ -163,3 +163,11 @@ def test_bad_scenario_names(name, expected, tmp_path, capsys):
                  str(tmp_path / "m.npz")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and expected in err, err
+
+
+@pytest.mark.parametrize("target", ["models", "mpc", "edmd", "filter", "swingup"])
+def test_bench_targets_without_a_scenario_refuse_one(target, capsys):
+    """The benchmarks on their own problems refuse --scenario rather than ignore it."""
+    assert main(["bench", target, *SCENARIO, "--quick"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"bench {target} runs on its own problems" in err, err

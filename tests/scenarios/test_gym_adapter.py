@@ -192,3 +192,25 @@ def test_the_documented_task_file(tmp_path):
     task = scenarios.get("gym:Pendulum-v1", task_file=tmp_path / "task.toml")
     assert task.state_names == ("cos", "sin", "omega") and task.plane == (1, 2)
     assert task.success(task.x_goal) and task.make_env().max_steps == 200
+
+
+def test_the_lander_in_si_units_is_the_shipped_task():
+    """examples/any_system's SI task file flies the shipped lander task in metres, m/s, rad
+    and rad/s: the same flight, outcome and step count, the states scaled by the
+    observation's units, the same dead zones and input box."""
+    from pathlib import Path
+
+    si_file = Path(__file__).resolve().parents[2] / "examples" / "any_system" / \
+        "LunarLanderContinuous-v3-si.toml"
+    shipped = scenarios.get("gym:LunarLanderContinuous-v3")
+    si = scenarios.get("gym:LunarLanderContinuous-v3", task_file=si_file)
+    scale = np.array([10.0, 20.0 / 3.0, 5.0, 7.5, 1.0, 2.5])  # (W/2, H/2, ... of Box2D's)
+    for name in ("u_min", "u_max", "dead_low", "dead_high", "x_goal"):
+        np.testing.assert_array_equal(getattr(si, name), getattr(shipped, name))
+    for seed in (3, 4):
+        flights = [_episode(task, lambda x, s=s: lander(x / s), seed)
+                   for task, s in ((shipped, np.ones(6)), (si, scale))]
+        (o1, n1, x1, *_), (o2, n2, x2, *_) = flights
+        assert (o1, n1) == (o2, n2) and o1 in ("success", "crash")
+        np.testing.assert_allclose(x2, x1 * scale, rtol=1e-6, atol=1e-6)
+        assert si.success(x2) == shipped.success(x1)
