@@ -30,6 +30,7 @@ from mpc_koopman.benchmarks.solver_compare import (
 )
 from mpc_koopman.control.lqr import LQRController
 from mpc_koopman.control.mpc import MPC
+from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.validation import as_vector
 from mpc_koopman.models.linear import LinearModel
 from mpc_koopman.rollout.demonstrations import pilot_model
@@ -187,6 +188,64 @@ def study_times(task, solver="daqp", rounds=3, quick=False):
                 states=int(us.size), active_share=float(np.mean(active)))
 
 
+def bounded_along(task, rounds=3, quick=False):
+    """The state-bounded MPC (daqp, the form ``"auto"`` picks, the soft state box
+    :data:`.solver_compare.LANDER_BOX`, N = 30) along the seed-0 study's trials
+    (:func:`study_states`), microseconds per ``control``: ``warm`` (every call but a trial's
+    first, the controller reset at each trial's start) and ``cold`` (from every fifth state,
+    the controller reset before it), each state's best of ``rounds`` passes; median, p95,
+    p99; ``active_share``: the calls on which the back end was called."""
+    trials, model = study_states(task, *((1, 1) if quick else (2, 2)))
+    goal = np.asarray(task.x_goal, dtype=float)
+    mpc = MPC(model, task.Q, task.R, 30, task.u_min, task.u_max, x_min=LANDER_BOX[0],
+              x_max=LANDER_BOX[1], solver="daqp")
+    warm = [np.full(len(X), np.inf) for X in trials]
+    cold = [np.full(len(X[::5]), np.inf) for X in trials]
+    active = []
+    for r in range(rounds):
+        for X, w, c in zip(trials, warm, cold):
+            mpc.reset()
+            for i, x in enumerate(X):
+                t0 = time.perf_counter()
+                mpc.control(x, goal)
+                w[i] = min(w[i], time.perf_counter() - t0)
+                if r == 0:
+                    active.append(mpc.iterations > 0)
+            for i, x in enumerate(X[::5]):
+                mpc.reset()
+                t0 = time.perf_counter()
+                mpc.control(x, goal)
+                c[i] = min(c[i], time.perf_counter() - t0)
+    out = {"form": mpc.form, "states": int(sum(len(X) for X in trials)),
+           "active_share": float(np.mean(active))}
+    for name, times in (("warm", [w[1:] for w in warm]), ("cold", cold)):
+        us = np.concatenate(times) * 1e6
+        out.update({f"{name}_median_us": float(np.median(us)),
+                    f"{name}_p95_us": float(np.percentile(us, 95)),
+                    f"{name}_p99_us": float(np.percentile(us, 99))})
+    return out
+
+
+def run_state_bounds(args):
+    """``bench mpc --state-bounds``: the state-bounded MPC alone, along the study's trials
+    (:func:`bounded_along`) and from random states in the box (:func:`bounded_case`, daqp
+    in each form)."""
+    quick = getattr(args, "quick", False)
+    if args.task.name != "lunar_lander":
+        raise ArgumentError(f"bench mpc --state-bounds flies the lander's study, not "
+                            f"{args.task.name!r}")
+    along = bounded_along(args.task, rounds=1 if quick else 3, quick=quick)
+    print(f"state bounds along the seed-0 study's trials (daqp, {along['form']}, "
+          f"{along['states']} states, the back end called at "
+          f"{100 * along['active_share']:.0f} %): warm median {along['warm_median_us']:.0f} us "
+          f"(want <= 100), p95 {along['warm_p95_us']:.0f}, p99 {along['warm_p99_us']:.0f} "
+          f"(want <= 300); cold median {along['cold_median_us']:.0f} us, p95 "
+          f"{along['cold_p95_us']:.0f}, p99 {along['cold_p99_us']:.0f} (want <= 400)")
+    bounded = bounded_case(args.task, ["daqp"], quick)
+    _print_bounded(bounded)
+    return {"along": along, "bounded": bounded}
+
+
 def bounded_case(task, names, quick=False):
     """:func:`.solver_compare.bounded_times` on ``task``'s model learned from its pilot
     (:func:`~mpc_koopman.rollout.demonstrations.pilot_model`, seed 0), towards its goal: the lander
@@ -230,6 +289,8 @@ def _print_bounded(res):
 
 
 def run(args):
+    if getattr(args, "state_bounds", False):
+        return run_state_bounds(args)
     quick = getattr(args, "quick", False)
     names = solvers.available()
     if quick:

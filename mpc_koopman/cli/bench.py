@@ -77,6 +77,8 @@ def register(sub):
                    "real-time iteration) beside the linear condensed MPC instead")
     p.add_argument("--clients", type=integer(1, 1000), nargs="+", metavar="N",
                    help="serve only: numbers of clients (default 1 10 50 100)")
+    p.add_argument("--state-bounds", action="store_true", help="mpc only: the state-bounded "
+                   "MPC alone, along the seed-0 study's trials and from random states")
     p.add_argument("--participants", type=_sizes, metavar="N1,N2,...",
                    help="study only: whole studies of these sizes (wall, peak memory)")
     p.add_argument("--workers", type=integer(1, 256), default=2,
