@@ -19,7 +19,8 @@ numbers of that section, regenerated.
 3. With ``--blocks``: from studies' trial files (``mpc-koopman study ... --out STUDY``), per
    shared paradigm, how often u* fires the main engine, how often the gate blocked the user's
    main engine and side engines, and how often a blocked side firing met u* firing the other
-   side; per paradigm, the crashes, their touchdown speed (the lowest vertical speed of the
+   side; per study, how many of its models hold the goal with the main engine on; per
+   paradigm, the crashes, their touchdown speed (the lowest vertical speed of the
    last four states) and how many tipped over.
 """
 
@@ -129,6 +130,13 @@ def diagnose(demos: Path, starts: np.ndarray, task_file: Path | None) -> None:
               f"{fly(task, ctl, None, starts)} | {fly(task, ctl, (0, 1), starts)} |", flush=True)
 
 
+def _study_task(study: Path):
+    """The task a study flew (its study.json's scenario and task file)."""
+    config = json.loads((study / "study.json").read_text())["config"]
+    task_file = config.get("task_file")
+    return scenarios.get(config["scenario"], **({"task_file": task_file} if task_file else {}))
+
+
 def blocks(studies: list[Path]) -> None:
     """Print table 3."""
     from mpc_koopman.rollout import TrialRecord
@@ -156,13 +164,21 @@ def blocks(studies: list[Path]) -> None:
                       f"| {side_blocked / max(side, 1):.2f} "
                       f"| {opposite / max(side_blocked, 1):.2f} |")
 
+    from mpc_koopman.models.linear import LinearModel
+
+    print("\n| study | models | main engine's steady input at the goal: on (> 0) | range |"
+          "\n|---|---|---|---|")
+    for study in studies:
+        task = _study_task(study)
+        u_ss = [LinearModel.load(f).steady_input(task.x_goal)[0]
+                for f in sorted((study / "models").glob("*.npz"))]
+        if u_ss:
+            print(f"| {study.name} | {len(u_ss)} | {sum(u > 0 for u in u_ss)} "
+                  f"| {min(u_ss):.2f} to {max(u_ss):.2f} |")
     print("\n| study | paradigm | crashes | touchdown vy, median (state units) | tipped "
           "(|angle| > 0.4 rad at the end) |\n|---|---|---|---|---|")
     for study in studies:
-        config = json.loads((study / "study.json").read_text())["config"]
-        names = scenarios.get(config["scenario"], **({"task_file": config["task_file"]}
-                                                     if config.get("task_file") else {})
-                              ).state_names
+        names = _study_task(study).state_names
         i_vy, i_angle = names.index("vy"), names.index("angle" if "angle" in names else "theta")
         for paradigm in ("user", "individual", "general", "expert"):
             files = sorted((study / "trials").rglob(f"paradigm-{paradigm}-*.npz"))
