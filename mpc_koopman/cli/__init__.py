@@ -164,11 +164,3 @@ def load_scenario(name, task_file=None, demos=None):
 
         task, _ = demo_task(task, demos)
     return task
-
-
-def require_pilot(task):
-    """Refuse, before any work, a task without a pilot (a ``gym:ID`` scenario without
-    ``--demos``): the message says what to give."""
-    missing = getattr(task.pilot, "demonstrations_needed", None)
-    if missing:
-        raise ArgumentError(missing)

@@ -187,7 +187,7 @@ def study_config(args, task, **kw):
     from mpc_koopman.study import StudyConfig
 
     config = StudyConfig(**control_kwargs(args), seed=args.seed, **kw)
-    config.check_task(task)
+    config.check_task(task, synthetic=False)  # (a person flies)
     return config
 
 

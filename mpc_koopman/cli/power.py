@@ -71,14 +71,13 @@ def register(sub):
 def run(args):
     from tqdm import tqdm
 
-    from mpc_koopman.cli import load_scenario, require_pilot
+    from mpc_koopman.cli import load_scenario
     from mpc_koopman.study import run_study
     from mpc_koopman.study.analysis import trial_rows
     from mpc_koopman.study.power_sim import MEASURES, Pool, formula_power, plot_power, simulate
 
     config = config_from(args)
     task = load_scenario(config.scenario, args.task_file, args.demos)
-    require_pilot(task)
     config.check_task(task)
     with executor_for(args) as executor:
         ran = run_study(config, task, args.out / "pool", executor=executor,

@@ -5,7 +5,7 @@ import contextlib
 import os
 import sys
 
-from mpc_koopman.cli import load_scenario, require_pilot
+from mpc_koopman.cli import load_scenario
 from mpc_koopman.cli.options import (
     DEFAULTS,
     add_control_options,
@@ -195,7 +195,6 @@ def run(args):
 
     config = config_from(args)
     task = load_scenario(config.scenario, args.task_file, args.demos)
-    require_pilot(task)
     config.check_task(task)
     with executor_for(args) as executor:
         results = run_study(

@@ -3,7 +3,7 @@ controllers."""
 
 import argparse
 
-from mpc_koopman.cli import load_scenario, require_pilot
+from mpc_koopman.cli import load_scenario
 from mpc_koopman.cli.options import (
     DEFAULTS,
     MAX_HORIZON,
@@ -136,7 +136,6 @@ def run(args):
 
     spec = spec_from(args)
     task = load_scenario(spec.base.scenario, args.task_file, args.demos)
-    require_pilot(task)
     spec.base.check_task(task)
     with executor_for(args) as executor:
         todo, means = run_sweep(spec, task, args.out, executor=executor,

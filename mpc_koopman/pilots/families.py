@@ -113,6 +113,13 @@ class PilotFamily:
 class Heuristic(PilotFamily):
     """The scenario's heuristic pilot, ``Task.pilot`` itself."""
 
+    def check_task(self, task: Task) -> None:
+        """Refuse a task without a heuristic pilot (a ``gym:ID`` scenario's): its message
+        says to give demonstrations (``--demos``, or ``--pilot cloned:demos=PATH``)."""
+        missing = getattr(task.pilot, "demonstrations_needed", None)
+        if missing:
+            raise ArgumentError(missing)
+
     def policy(self, task: Task, demonstrations: Episodes | None = None) -> Policy:
         return task.pilot
 

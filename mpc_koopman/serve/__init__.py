@@ -40,7 +40,7 @@ def build_hub(study: OnlineStudy, task: Any, *, pace: float = 50.0, scene: Scene
     from mpc_koopman.study import StudyConfig
 
     config = StudyConfig(**study.config)
-    config.check_task(task)
+    config.check_task(task, synthetic=False)  # (people fly)
     models = {}
     for group in ("general", "expert"):
         spec = study.models[group]

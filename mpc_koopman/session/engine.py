@@ -333,7 +333,7 @@ class StudySession(Engine):
         for name, value in (("pause_frames", pause_frames), ("result_frames", result_frames)):
             if value is not None:
                 check_scalar(value, name, low=0, integer=True)
-        config.check_task(task)  # a gate the scenario cannot serve, before any trial
+        config.check_task(task, synthetic=False)  # a gate the scenario cannot serve, first
         if sorted(models) != ["expert", "general"]:
             raise ArgumentError(f"models must be the 'general' and 'expert' models, got "
                                 f"{sorted(models)}")

@@ -96,7 +96,7 @@ class PlaySession(Engine):
             raise ArgumentError("--online learns the model of shared control: use it with "
                                 "--paradigm shared")
         if paradigm == "shared":
-            config.check_task(task)  # as a study and a session, before any model is learnt
+            config.check_task(task, synthetic=False)  # as a session, before any model is learnt
         trial_path(out, participant, "paradigm", "user", 0)  # a symlinked folder, up front
         super().__init__(log)
         self.task, self.config, self.out, self.participant = task, config, Path(out), participant

@@ -213,15 +213,19 @@ class StudyConfig:
         check_least_able(spec, self.traits)
         require_solver(self.solver)  # checked with the LQR too: a typo is a typo
 
-    def check_task(self, task: Task) -> None:
+    def check_task(self, task: Task, *, synthetic: bool = True) -> None:
         """Refuse, before any trial is flown, options that the task's sizes make impossible:
         a basis too large for the joint state, a gate whose dead zones do not fit the
         inputs, a gate that needs the states (a safety filter) on a scenario without a safe
-        set (or with one of another state size), an MPC whose QP would not fit in memory."""
+        set (or with one of another state size), an MPC whose QP would not fit in memory;
+        with ``synthetic`` (the study's own participants fly: study, sweep, power), a base
+        pilot the scenario cannot give (a ``gym:ID`` scenario without demonstrations). A
+        person at the controls (play, session, serve) needs no pilot: ``synthetic=False``."""
         get_basis(self.basis).check_dimension(task.nx + (task.nu if self.form == "joint" else 0))
         gate = make_gate(task, self)
         gate.check_nu(task.nu)
-        pilot_family(self.pilot, self.population).check_task(task)
+        if synthetic:
+            pilot_family(self.pilot, self.population).check_task(task)
         if getattr(gate, "needs_state", False):
             if task.safe_set is None:
                 raise ArgumentError(f"the {gate.name} gate needs the scenario's safe set, and "

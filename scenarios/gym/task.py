@@ -25,8 +25,9 @@ TASKS = Path(__file__).with_name("tasks")
 class NoPilot:
     """The pilot of a system the toolkit knows no heuristic for: calling it says so.
 
-    ``demonstrations_needed`` is the message, read by the programs to refuse, before any
-    work, what needs a pilot, and to ask for demonstrations instead (``--demos PATH``).
+    ``demonstrations_needed`` is the message, read by the heuristic pilot family's
+    ``check_task`` (:mod:`mpc_koopman.pilots.families`) to refuse, before any work, a study
+    that needs a pilot, and to ask for demonstrations instead (``--demos PATH``).
     """
 
     def __init__(self, name: str) -> None:
@@ -34,7 +35,8 @@ class NoPilot:
             f"{name} has no heuristic pilot (the toolkit cannot know one for a system it did "
             "not write): give demonstrations with --demos PATH (a Minari dataset, trial "
             "files or an npz/CSV of observations, actions, episode ids) for a pilot cloned "
-            "from them, or name a pilot 'module:function' in the task file")
+            "from them (or --pilot cloned:demos=PATH), or name a pilot 'module:function' in the "
+            "task file")
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         raise ArgumentError(self.demonstrations_needed)

@@ -63,6 +63,21 @@ def test_study_needs_a_pilot(tmp_path, capsys):
     assert not (tmp_path / "s").exists()
 
 
+def test_a_pilot_family_with_its_own_demonstrations_needs_no_heuristic(demos):
+    """The task's missing pilot is refused by the configuration's check (the heuristic
+    family's), so a family that brings its own data (cloned:demos=PATH) is let through."""
+    from mpc_koopman.cli import load_scenario
+    from mpc_koopman.core.errors import ArgumentError
+    from mpc_koopman.study import StudyConfig
+
+    task = load_scenario("gym:Pendulum-v1")
+    with pytest.raises(ArgumentError, match="no heuristic pilot"):
+        StudyConfig(scenario="gym:Pendulum-v1").check_task(task)
+    with pytest.raises(ArgumentError, match="no heuristic pilot"):  # (it clones the heuristic)
+        StudyConfig(scenario="gym:Pendulum-v1", pilot="cloned").check_task(task)
+    StudyConfig(scenario="gym:Pendulum-v1", pilot=f"cloned:demos={demos[0]}").check_task(task)
+
+
 def test_study(demos, tmp_path):
     out = tmp_path / "study"
     assert main(["study", *SCENARIO, "--demos", str(demos[0]), *SMALL, "--max-training", "2",
