@@ -1,10 +1,9 @@
-"""The input-box MPC's answers on every state of the golden study's shared-control trials of
-its first participant (issue 28; the second's would double the reference's cost): the
-condensed form on DAQP (the shortcut where the unconstrained plan is feasible, the back end
-warm-started from its last active set elsewhere), called along each trial as a study calls
-it, equals the cvxpy reference (the cvxpy form on Clarabel at 1e-10) within the reference's
-own accuracy, and its plan's cost is never above the reference's: active bound or not, and
-both kinds of state are among them."""
+"""The input-box MPC's answers on every state of the golden study's shared-control trials
+(issue 28): the condensed form on DAQP (the shortcut where the unconstrained plan is
+feasible, the back end warm-started from its last active set elsewhere), called along each
+trial as a study calls it, equals the cvxpy reference (the cvxpy form on Clarabel at 1e-10)
+within the reference's own accuracy, and its plan's cost is never above the reference's:
+active bound or not, and both kinds of state are among them."""
 
 import json
 from pathlib import Path
@@ -33,9 +32,7 @@ def golden(tmp_path_factory):
     out = tmp_path_factory.mktemp("golden")
     ran = run_study(StudyConfig(**spec["config"]), load_scenario(spec["scenario"]), out,
                     progress=False)
-    first = ran["population"][0]
-    trials = [r.X[:-1] for r in ran["records"] if r.phase == "paradigm"
-              and r.paradigm != "user" and r.participant == first]
+    trials = [r.X[:-1] for r in ran["records"] if r.phase == "paradigm" and r.paradigm != "user"]
     return trials, LinearModel.load(ran["models"]["general"])
 
 
