@@ -18,12 +18,15 @@ arrives with its dead zone applied by the page, and their sum is clipped to [-1,
 step records the input's age (the client's time stamp, put on the server's clock by the
 ping's offset estimate, to this tick) and the last round-trip time; the trial file carries
 them (``extra["latency"]``). Where the task has a vector environment, the live trials'
-systems are its sub-systems (a :class:`Hangar` of slots) and one call steps them all: each
-trial's shared-control step first (:meth:`Trial.decide
-<mpc_koopman.session.trial.Trial.decide>`), then the vector's step, then each trial takes
+systems are its sub-systems (a :class:`Hangar` of slots) and one call steps them all: the
+keyboards' ramps as one array, the trials' shared-control steps as one (the clipped affine
+laws of their controllers stacked into one product, one arbitration per distinct gate:
+:meth:`Hangar.decide`; a controller of another kind takes its own step, :meth:`Trial.decide
+<mpc_koopman.session.trial.Trial.decide>`), each trial given its row (:meth:`Trial.decided
+<mpc_koopman.session.trial.Trial.decided>`), then the vector's step, then each trial takes
 its system's answer (:meth:`Trial.land <mpc_koopman.session.trial.Trial.land>`); a trial
-flies so exactly as with a system of its own (the vector's landers fly as single ones, to
-the bit). With ``lockstep`` a trial steps only once its client has
+flies so exactly as with a system and a controller of its own (the vector's landers fly as
+single ones, a stacked law's row as the law alone, to the bit). With ``lockstep`` a trial steps only once its client has
 answered the frame it was shown, and steps as that answer arrives: zero latency by
 construction (a scripted client then flies exactly what the same pilot flies through
 ``mpc-koopman study``); the clock then only counts the screens down.
@@ -31,15 +34,19 @@ construction (a scripted client then flies exactly what the same pilot flies thr
 What stops a trial in flight (a reload, a dropped connection) keeps it as ``aborted`` under
 ``DIR/online/aborted/`` (never among the trials the report reads) and the session resumes at
 that trial, flown again from its start (the engine finds what is on disk). Work that may take
-longer than a tick (an advance that writes a trial file or fits the Individual model) can be
+longer than a tick (an advance that writes a trial file or fits the Individual model) is
 handed to ``offload`` (the server runs it in a thread); the session's trial waits meanwhile
-and no other session does.
+and no other session does. A trial started there only books its hangar system's episode;
+the system starts it when the trial joins the vector, on the clock's thread between two
+ticks (:meth:`Hangar.join`), so that no system is reset beside a tick or stepped before
+its trial began.
 """
 
 from __future__ import annotations
 
 import fcntl
 import os
+import threading
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -49,15 +56,20 @@ from typing import Any
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
+from mpc_koopman.control.lqr import AffineLaw
+from mpc_koopman.control.protocol import AffineController
 from mpc_koopman.core.errors import ArgumentError
 from mpc_koopman.core.io import inside
 from mpc_koopman.serve.folder import OnlineStudy
 from mpc_koopman.serve.messages import Consent, Continue, Guard, Input, Pong, encode
 from mpc_koopman.session import Done, Pause, Result, StudySession, Trial
 from mpc_koopman.session.engine import Stage
+from mpc_koopman.shared.controller import arbitrate
 from mpc_koopman.shared.gates import UserOnly
+from solvers import Status
 
-__all__ = ["Hangar", "Hub", "Live", "OnlineSession", "Scene", "Slot", "ramp", "RAMP_S",
+__all__ = ["Hangar", "Hub", "Live", "OnlineSession", "Scene", "Slot", "ramp", "ramp_rows",
+           "RAMP_S",
            "DEAD_ZONE", "PING_S", "TickStats", "MAX_SLOTS", "MIN_BATCH"]
 
 #: The window program's key ramp, s from 0 to full input (mpc_koopman.app.inputs.RAMP_S).
@@ -72,6 +84,10 @@ MAX_SLOTS = 256
 MIN_BATCH = 8
 #: Frames kept for a client that reads slower than they come; older ones are dropped.
 MAX_QUEUED = 8
+
+# a slot's shared control (Hangar.kind): none, a clipped affine law stacked with the others',
+# or its controller's own step (a controller with memory, e.g. the MPC's warm start)
+USER, LAW, STEP = 0, 1, 2
 
 
 def ramp(value: np.ndarray, keys: np.ndarray, step: float) -> np.ndarray:
@@ -94,6 +110,25 @@ def ramp(value: np.ndarray, keys: np.ndarray, step: float) -> np.ndarray:
         else:
             value[i] = want * min(1.0, abs(value[i]) + step)
     return value
+
+
+def ramp_rows(value: np.ndarray, keys: np.ndarray, step: float) -> np.ndarray:
+    """:func:`ramp` of k keyboards at once, the same numbers row by row.
+
+    Parameters
+    ----------
+    value, keys : np.ndarray, (k, nu)
+        The keyboards' inputs last frame and the keys held (+1, -1 or 0).
+    step : float
+        As :func:`ramp`.
+
+    Returns
+    -------
+    np.ndarray, (k, nu)
+        The keyboards' inputs this frame (a new array).
+    """
+    climbed = keys * np.minimum(1.0, np.abs(value) + step)
+    return np.where(keys == 0, 0.0, np.where(np.sign(value) != keys, keys * step, climbed))
 
 
 class Scene:
@@ -129,7 +164,9 @@ class Scene:
 
 class Slot:
     """System ``i`` of a :class:`Hangar`, as an environment a Trial resets (its step is the
-    hangar's: :meth:`Hub.tick` steps every slot in flight in one call)."""
+    hangar's: :meth:`Hub.tick` steps every slot in flight in one call). A reset, on any
+    thread, books the episode (:meth:`Hangar.book`); the system starts it when the trial
+    joins the vector (:meth:`Hangar.join`, on the clock's thread)."""
 
     def __init__(self, hangar: Hangar, i: int) -> None:
         self.hangar, self.i = hangar, i
@@ -138,8 +175,9 @@ class Slot:
 
     def reset(self, *, seed: int | None = None, options: Any = None) -> tuple[np.ndarray,
                                                                           dict[str, Any]]:
-        """Start this system's episode with ``seed`` (the others go on)."""
-        return self.hangar.reset(self.i, seed), {}
+        """Book this system's episode with ``seed``; its first observation (the others go
+        on)."""
+        return self.hangar.book(self.i, seed), {}
 
     def step(self, action: Any) -> Any:
         """Refused: the hangar steps its systems together."""
@@ -154,10 +192,21 @@ class Slot:
 
 class Hangar:
     """The live trials' systems as one vector environment of the task (autoreset off), made
-    when the first session starts; a session holds a slot while it is connected. Its
-    sessions' engines advance on the clock's thread (a trial's start resets its system, and
-    the vector steps every system in flight), not in ``offload``: a trial file written or an
-    Individual model fitted then takes its time from the tick.
+    when the first session starts; a session holds a slot while it is connected.
+
+    A trial's start may be made on any thread (its session's engine advances in the hub's
+    ``offload``, where trial files are written and models fitted): it books the episode
+    (:meth:`book`: the first observation from a lander of the hangar's own, reset with the
+    seed, as the vector's system resets), and the system starts it only when the trial
+    joins, on the clock's thread between two ticks (:meth:`join`): a system is never reset
+    beside a tick, nor stepped before its trial began.
+
+    The hangar also holds per slot what a tick's shared-control step needs, so that the
+    slots' steps are one call (:meth:`decide`): the state, the participant's devices (the
+    gamepad's input, the keys held, the keyboard's ramp), and the trial's shared control:
+    none, a clipped affine law (the LQR's, stacked with the other slots' into one product,
+    then one arbitration per distinct gate, as the rollout engine's lockstep does), or its
+    controller's own step.
 
     Parameters
     ----------
@@ -166,40 +215,152 @@ class Hangar:
     capacity : int
         Slots (>= 1); sessions beyond them fly systems of their own.
     scene : Scene
+    make_one : callable
+        ``make_one() -> Env``: a single system of the task (the bookings' lander).
     """
 
-    def __init__(self, make: Callable[[int], Any], capacity: int, scene: Scene) -> None:
+    def __init__(self, make: Callable[[int], Any], capacity: int, scene: Scene,
+                 make_one: Callable[[], Any]) -> None:
         self._make, self.capacity, self.scene = make, max(1, int(capacity)), scene
+        self._make_one = make_one
+        self._one: Any = None
+        self._booking = threading.Lock()
+        self.booked: dict[int, tuple[int | None, np.ndarray]] = {}
         self.vector: Any = None
         self.free: list[int] = []
         self.actions = np.zeros(0)
+        self.gates: list[Any] = []
+        self._gate_ids: dict[Any, int] = {}
 
     def take(self) -> int | None:
         """A free slot, or None when all are taken."""
         if self.vector is None:
-            self.vector = self._make(self.capacity)
-            self.free = list(range(self.capacity))[::-1]
-            self.actions = np.zeros(self.vector.action_space.shape)
+            self.vector = vector = self._make(self.capacity)
+            n, nu = vector.action_space.shape
+            nx = vector.single_observation_space.shape[0]
+            self.free = list(range(n))[::-1]
+            self.actions = np.zeros((n, nu))
+            self.X = np.zeros((n, nx))  # each system's state now
+            self.u, self.keys, self.keyboard = (np.zeros((n, nu)) for _ in range(3))
+            self.kind = np.zeros(n, dtype=np.int64)  # USER, LAW or STEP
+            self.u0, self.lo, self.hi = (np.zeros((n, nu)) for _ in range(3))  # the laws
+            self.K = np.zeros((n, nu, nx))
+            self.blo, self.bhi = np.zeros((n, nu)), np.zeros((n, nu))  # applied input's box
+            self.zero = np.zeros(n, dtype=bool)  # on_failure "zero"
+            self.gid = np.zeros(n, dtype=np.int64)  # index into gates
         return self.free.pop() if self.free else None
 
     def give(self, i: int) -> None:
         """Slot ``i`` is free again (its system idles until the next reset)."""
-        self.actions[i] = 0.0
+        for a in (self.actions, self.u, self.keys, self.keyboard):
+            a[i] = 0.0
+        self.kind[i] = USER
+        self.booked.pop(i, None)
         self.free.append(i)
 
     def env(self, i: int) -> Slot:
         """Slot ``i`` as the environment of a session's trials."""
         return Slot(self, i)
 
-    def reset(self, i: int, seed: int | None) -> np.ndarray:
-        """Start system ``i``'s episode with ``seed``; its observation (nx,)."""
+    def book(self, i: int, seed: int | None) -> np.ndarray:
+        """Book system ``i``'s next episode with ``seed`` (any thread); its first
+        observation (nx,), which the system gives again when it starts (:meth:`join`)."""
+        with self._booking:
+            if self._one is None:
+                self._one = self._make_one()
+            obs = np.array(self._one.reset(seed=seed)[0], dtype=float)
+        self.booked[i] = (seed, obs)
+        return obs
+
+    def join(self, i: int, shared: Any) -> None:
+        """Start system ``i``'s booked episode (on the clock's thread, between ticks) and
+        take its trial's shared control (``SharedController`` or None).
+
+        Raises
+        ------
+        ArgumentError
+            Nothing booked, or the system's start differs from the booking's (a vector
+            whose systems do not reset as the task's single one).
+        """
+        if i not in self.booked:
+            raise ArgumentError(f"slot {i}: no trial booked to join the vector")
+        seed, obs = self.booked.pop(i)
         n = self.vector.num_envs
         seeds: list[int | None] = [None] * n
         seeds[i] = seed
         mask = np.zeros(n, dtype=bool)
         mask[i] = True
-        obs: np.ndarray = self.vector.reset(seed=seeds, options={"reset_mask": mask})[0][i]
-        return obs
+        start = self.vector.reset(seed=seeds, options={"reset_mask": mask})[0][i]
+        if start.tobytes() != obs.tobytes():
+            raise ArgumentError(f"slot {i}: the vector's system started at {start}, its "
+                                f"booking at {obs} (seed {seed})")
+        self.X[i] = start
+        self.kind[i] = USER
+        if shared is None:
+            return
+        gate = shared.gate
+        try:
+            gid = self._gate_ids.get(gate)
+        except TypeError:  # (an unhashable plain gate: its own step)
+            gid, gate = None, None
+        if gate is None or not isinstance(shared.controller, AffineController):
+            self.kind[i] = STEP
+            return
+        if gid is None:  # gates are values: one arbitration serves the equal ones
+            gid = self._gate_ids[gate] = len(self.gates)
+            self.gates.append(gate)
+        law = shared.controller.affine_law(shared.x_ref)
+        self.kind[i], self.gid[i] = LAW, gid
+        self.u0[i], self.K[i], self.lo[i], self.hi[i] = law.u0, law.K, law.u_min, law.u_max
+        self.blo[i], self.bhi[i] = shared.u_min, shared.u_max
+        self.zero[i] = shared.on_failure == "zero"
+
+    def decide(self, rows: np.ndarray, U_user: np.ndarray
+               ) -> tuple[np.ndarray, list[tuple[dict[str, Any], tuple[str, ...]] | None]]:
+        """The shared-control step of slots ``rows`` (k,) for their users' inputs
+        ``U_user`` (k, nu): the slots' stacked laws, one arbitration per gate.
+
+        Returns
+        -------
+        U : np.ndarray, (k, nu)
+            The inputs to apply (the user's in the slots without shared control).
+        steps : list of k
+            Per slot of a law, ``(info, decision)``: what :meth:`SharedController.step
+            <mpc_koopman.shared.controller.SharedController.step>` gives at the slot's
+            state (the same numbers), and the gate's decision per input; None for the other
+            slots and for those the failure policy would meet (a non-finite state or law,
+            a fallback): those take their controller's own step.
+        """
+        U = U_user.copy()
+        steps: list[tuple[dict[str, Any], tuple[str, ...]] | None] = [None] * len(rows)
+        at = np.flatnonzero(self.kind[rows] == LAW)
+        if not len(at):
+            return U, steps
+        r = rows[at]
+        X = self.X[r]
+        U_opt, raw, finite = AffineLaw(self.u0[r], self.K[r], self.lo[r], self.hi[r]).apply(X)
+        if not finite:
+            return U, steps
+        clipped = (U_opt != raw).any(axis=1).tolist()
+        gid = self.gid[r]
+        groups = [slice(None)] if len(self.gates) == 1 else [
+            np.flatnonzero(gid == g) for g in np.unique(gid).tolist()]
+        for g in groups:
+            rr = r[g]
+            gate = self.gates[int(self.gid[rr[0]])]
+            Ug, agree, used, fault, explain = arbitrate(
+                gate, U_user[at[g]], U_opt[g], None, self.zero[rr], self.blo[rr],
+                self.bhi[rr], X=X[g], explain=True)
+            if used is not None or fault is not None:
+                continue
+            U[at[g]] = Ug
+            decisions = explain()[0].tolist()
+            for m, j in enumerate(np.arange(len(at))[g].tolist()):
+                status = Status.CLIPPED if clipped[j] else Status.SOLVED
+                steps[int(at[j])] = ({"u_opt": U_opt[j], "agree": agree[m], "status": status,
+                                      "fallback": None, "user_fault": False},
+                                     tuple(decisions[m]))
+        return U, steps
 
     def step(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any]:
         """Step every system in flight with :attr:`actions`: observations (n, nx),
@@ -283,6 +444,7 @@ class Live:
         self.ages: list[float] = []  # input ages of this connection's steps, ms
         self.inputs = 0  # input messages accepted
         self.slot: int | None = None  # its system's place in the hub's hangar, if any
+        self.decision: tuple[str, ...] | None = None  # the gate's, of a step made in a batch
         self.completed = False
 
     # -- stages ----------------------------------------------------------------------------
@@ -311,6 +473,11 @@ class Live:
         if hangar is not None:
             if self.slot is None:  # (a slot for the connection: its engines share it)
                 self.slot = hangar.take()
+                if self.slot is not None:  # the devices' state lives in the hangar's rows
+                    for name in ("u", "keys", "keyboard"):
+                        row = getattr(hangar, name)[self.slot]
+                        row[:] = getattr(self, name)
+                        setattr(self, name, row)
             if self.slot is not None:
                 env = hangar.env(self.slot)
         self.engine = OnlineSession(
@@ -323,7 +490,9 @@ class Live:
         self._advance(None, start=True)
 
     def _advance(self, command: str | None, start: bool = False) -> None:
-        """The engine's next stage (in ``offload``: it may write a file or fit a model)."""
+        """The engine's next stage (in ``offload``: it may write a file or fit a model; a
+        trial started there only books its hangar's system, which starts as the trial joins
+        the vector in :meth:`_announce`, on the clock's thread)."""
         engine = self.engine
         assert engine is not None
         self.busy = True
@@ -331,13 +500,16 @@ class Live:
         def work() -> Stage:
             return engine.start() if start else engine.advance(command)
 
-        # A system of the hangar is reset (a Trial's start) on the clock's thread only: the
-        # vector steps every system in flight, so one started beside a tick would be stepped
-        # before its trial began (and the vector is no thread's but the clock's).
-        (self.hub.offload if self.slot is None else _inline)(work, self._announce)
+        self.hub.offload(work, self._announce)
 
     def _announce(self, stage: Stage | BaseException) -> None:
         self.busy = False
+        if isinstance(stage, Trial) and self.slot is not None and not self.closing:
+            assert self.hub.hangar is not None
+            try:  # (between two ticks: the system starts, and its next step is the trial's)
+                self.hub.hangar.join(self.slot, stage.shared)
+            except ArgumentError as exc:
+                stage = exc
         if isinstance(stage, BaseException):
             self.hub.log(f"[{self.participant}] error: {stage}")
             self.send(encode({"type": "refused", "reason": "The server had an error; "
@@ -435,11 +607,31 @@ class Live:
         trial = self.stage
         assert isinstance(trial, Trial)
         u = np.clip(ramp(self.keyboard, self.keys, self.hub.key_step) + self.u, -1.0, 1.0)
+        self.decision = None
+        return trial.decide(u, latency=self.latency(now))
+
+    def latency(self, now: float) -> tuple[float | None, float | None]:
+        """This tick's ``(input age, round-trip time)``, ms (None: not known yet)."""
         age = None
         if self.input_t is not None and self.offset is not None:
             age = max(0.0, now * 1e3 - (self.input_t - self.offset))
             self.ages.append(age)
-        return trial.decide(u, latency=(age, self.rtt))
+        return age, self.rtt
+
+    def decided(self, u_user: np.ndarray, u: np.ndarray,
+                step: tuple[dict[str, Any], tuple[str, ...]] | None, now: float) -> np.ndarray:
+        """The first half of a tick whose shared-control step was made with other slots'
+        (:meth:`Hangar.decide`): ``u_user`` and ``u`` (nu,), the step's ``(info, decision)``
+        (None: the trial's own step, or none without shared control); returns the input
+        for the system (nu,)."""
+        trial = self.stage
+        assert isinstance(trial, Trial)
+        latency = self.latency(now)
+        if step is None:
+            self.decision = None
+            return trial.decide(u_user, latency=latency)
+        info, self.decision = step
+        return trial.decided(u_user, u, info, latency=latency)
 
     def land(self, obs: np.ndarray, terminated: bool, truncated: bool,
              info: dict[str, Any]) -> None:
@@ -447,7 +639,9 @@ class Live:
         trial = self.stage
         assert isinstance(trial, Trial)
         frame = trial.land(obs, terminated, truncated, info)
-        decision = None if trial.shared is None else trial.shared.decision
+        decision = self.decision
+        if decision is None and trial.shared is not None:
+            decision = trial.shared.decision
         self.send(encode({
             "type": "frame", "stage": self.stage_no, "t": frame.t,
             "x": frame.x.tolist(), "pose": self.hub.scene.pose(trial.env),
@@ -554,7 +748,8 @@ class Hub:
                 and vector is not None and self.scene.batches):
             self.hangar = Hangar(lambda n: vector(n, autoreset_mode=AutoresetMode.DISABLED,
                                                   **kw),
-                                 min(len(study.participants), MAX_SLOTS), self.scene)
+                                 min(len(study.participants), MAX_SLOTS), self.scene,
+                                 self.make_env)
         self.refused: Counter[str] = Counter()
         self.past_dropped: Counter[str] = Counter()  # of the sessions closed
 
@@ -611,10 +806,17 @@ class Hub:
         ready = [live for live in sessions if live.ready()]
         together = [live for live in ready if live.slot is not None]
         if together:  # one call steps their systems (the hangar's vector environment)
-            assert self.hangar is not None
-            for live in together:
-                self.hangar.actions[live.slot] = live.decide(now)
-            obs, term, trunc, outcome = self.hangar.step()
+            hangar = self.hangar
+            assert hangar is not None
+            rows = np.array([live.slot for live in together])
+            keyboard = hangar.keyboard[rows] = ramp_rows(hangar.keyboard[rows],
+                                                         hangar.keys[rows], self.key_step)
+            U_user = np.clip(keyboard + hangar.u[rows], -1.0, 1.0)
+            U, steps = hangar.decide(rows, U_user)  # the stacked laws, one call per gate
+            for j, live in enumerate(together):
+                hangar.actions[live.slot] = live.decided(U_user[j], U[j], steps[j], now)
+            obs, term, trunc, outcome = hangar.step()
+            hangar.X[rows] = obs[rows]
             for live in together:
                 s = live.slot
                 live.land(obs[s], bool(term[s]), bool(trunc[s]), {"outcome": outcome[s]})

@@ -186,25 +186,64 @@ class Trial:
         ArgumentError
             The trial has ended already, or the last decision has not landed.
         """
-        if self.done:
-            raise ArgumentError(f"the trial has ended ({self.outcome}); start the next one")
-        if self._pending is not None:
-            raise ArgumentError("decide() again before land(): give the trial its step first")
+        self._check_open()
+        if self.shared is None:
+            return self.decided(u_user, u_user, None, nonfinite=nonfinite, latency=latency)
+        u, info = self.shared.step(self._obs, u_user)
+        return self.decided(u_user, u, info, nonfinite=nonfinite, latency=latency)
+
+    def decided(
+        self,
+        u_user: np.ndarray,
+        u: np.ndarray,
+        info: dict[str, Any] | None,
+        *,
+        nonfinite: bool = False,
+        latency: tuple[float | None, float | None] | None = None,
+    ) -> np.ndarray:
+        """:meth:`decide` with the shared-control step made outside: a front end that steps
+        many trials' controllers in one call (stacked laws, one arbitration) hands each
+        trial its row, the numbers :meth:`SharedController.step
+        <mpc_koopman.shared.controller.SharedController.step>` gives at the trial's state.
+
+        Parameters
+        ----------
+        u_user : np.ndarray, (nu,)
+            The user's input.
+        u : np.ndarray, (nu,)
+            The input to send to the system (``u_user`` without shared control).
+        info : dict or None
+            The step's ``info`` (``u_opt`` (nu,) or None, ...); None without shared control.
+        nonfinite, latency
+            As :meth:`step`.
+
+        Returns
+        -------
+        np.ndarray, (nu,)
+            ``u``.
+
+        Raises
+        ------
+        ArgumentError
+            As :meth:`decide`.
+        """
+        self._check_open()
         t, U = self.t, self._U
         self.nonfinite_steps += bool(nonfinite)
         if latency is not None:
             self._latency.append(latency)
-        info, u_opt = None, None
-        if self.shared is None:
-            u = u_user
-        else:
-            u, info = self.shared.step(self._obs, u_user)
-            u_opt = info["u_opt"]
-            if u_opt is not None:
-                U[1, t] = u_opt
+        u_opt = None if info is None else info["u_opt"]
+        if u_opt is not None:
+            U[1, t] = u_opt
         U[0, t], U[2, t] = u_user, u
         self._pending = (u_opt, info)
         return u
+
+    def _check_open(self) -> None:
+        if self.done:
+            raise ArgumentError(f"the trial has ended ({self.outcome}); start the next one")
+        if self._pending is not None:
+            raise ArgumentError("decide() again before land(): give the trial its step first")
 
     def land(self, obs: np.ndarray, terminated: bool, truncated: bool,
              env_info: dict[str, Any]) -> Frame:

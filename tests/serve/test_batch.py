@@ -1,7 +1,9 @@
 """One call for all: the hub steps its live trials' systems together (one vector
-environment, Trial.decide / Trial.land around it), and every trial flies exactly as it does
-with a system of its own (Trial.step), to the bit, the same inputs arriving on the same
-ticks."""
+environment; their shared-control steps as one stacked law and one arbitration per gate,
+Trial.decided / Trial.land around it), and every trial flies exactly as it does with a
+system and a controller step of its own (Trial.step), to the bit, the same inputs arriving
+on the same ticks: the files, and the frames each client is sent (u*, the applied input,
+the gate's decision)."""
 
 import json
 import math
@@ -16,20 +18,30 @@ from mpc_koopman.session import Trial
 from tests.serve.helpers import make_study, serve_hub
 
 SESSION = SessionOptions(training_minutes=0.05, max_steps=120, result_frames=2)
-TICKS = 400
+TICKS = 1300  # (through training and the observed trials to the paradigms' shared control)
 
 
 def fly(root, batch):
     """Three participants through one hub, driven tick by tick with no network; returns the
-    hub and their trial files (and aborted ones), by relative path."""
+    hub, their trial files (and aborted ones) by relative path, and the frames each was
+    sent."""
     _, rows = make_study(root, 8000, count=3, session=SESSION)
     hub = serve_hub(root, 8000, batch=batch)
     now = 1000.0
-    lives, seq = [], {}
-    for row in rows:
-        lives.append(hub.connect(row["participant"], lambda text: None, now=now))
+    seq = {}
+    frames = {row["participant"]: [] for row in rows}
+    def connect(row):
+        sent = frames[row["participant"]]
+        return hub.connect(row["participant"], lambda text: sent.append(
+            {k: v for k, v in json.loads(text).items() if k in ("t", "u", "uo", "ua", "d")})
+            if text.startswith('{"type":"frame"') else None, now=now)
+
+    lives = [connect(row) for row in rows]
     for k in range(TICKS):
         now += 0.02
+        if k == 250:  # a reload mid-trial: that trial is kept as aborted and flown again
+            lives[0].close()
+            lives[0] = connect(rows[0])
         for i, live in enumerate(lives):
             seq[i] = seq.get(i, 0) + 1
             kind = type(live.stage).__name__ if not isinstance(live.stage, str) else live.stage
@@ -46,21 +58,26 @@ def fly(root, batch):
             live.receive(json.dumps({**msg, "seq": seq[i]}), now)
         hub.tick(now)
     for live in lives:
-        live.close()  # (the trials in flight are kept as aborted)
+        live.close()  # (any trial in flight is kept as aborted)
     files = {p.relative_to(root): TrialRecord.load(p) for p in root.rglob("*.npz")
              if "models" not in p.parts}
-    return hub, files
+    return hub, files, frames
 
 
 def test_the_hangar_flies_every_trial_as_its_own_system_does(tmp_path):
-    together, a = fly(tmp_path / "batch", batch=1)
-    alone, b = fly(tmp_path / "alone", batch=None)
+    together, a, frames_a = fly(tmp_path / "batch", batch=1)
+    alone, b, frames_b = fly(tmp_path / "alone", batch=None)
     assert together.hangar is not None and together.hangar.vector is not None
     assert alone.hangar is None
     assert sorted(a) == sorted(b)
     phases = {r.phase for r in a.values()}
-    assert {"training", "observation"} <= phases  # several trials each, resets in between
+    assert {"training", "observation", "paradigm"} <= phases  # resets in between
     assert any("aborted" in p.parts for p in a)
+    # trials under shared control: the stacked laws, several sessions at once
+    assert together.hangar.gates and len({r.paradigm for r in a.values()}) >= 3
+    assert sum(np.isfinite(r.U_opt).all() and r.steps > 0 for r in a.values()) >= 3
+    assert frames_a == frames_b
+    assert any(f["d"] is not None for sent in frames_a.values() for f in sent)
     for path in a:
         for k in ("X", "U_user", "U_opt", "U_applied"):
             np.testing.assert_array_equal(getattr(a[path], k), getattr(b[path], k),
