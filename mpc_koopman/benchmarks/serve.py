@@ -17,7 +17,11 @@ The baseline, measured in the same process beside each run: the same N trials st
 bare loop (``Trial.step`` with a fixed input, no server, no messages), in CPU time;
 ``cpu/bare`` (tick CPU p50 over a bare round) is the server's cost over the session
 engine's own. The trials flown are training trials (no shared control): every participant
-starts there.
+starts there. So a second measure, in this process and without the network, times a tick's
+shared-control step of N sessions under the study's shared control (General's and Expert's
+LQR laws, the study's gate), one by one (``SharedController.step`` and its decision, as a
+session's own step) and batched as the hub's tick makes it (:meth:`Hangar.decide
+<mpc_koopman.serve.hub.Hangar.decide>`), in CPU time, median of the rounds.
 """
 
 from __future__ import annotations
@@ -40,7 +44,7 @@ from mpc_koopman.serve import OnlineStudy, Scene, SessionOptions, build_hub
 from mpc_koopman.serve.app import WS_MAX_BYTES, create_app
 from mpc_koopman.session import Trial
 
-__all__ = ["run", "measure", "CLIENTS"]
+__all__ = ["run", "measure", "shared_steps", "CLIENTS"]
 
 CLIENTS = (1, 10, 50, 100)
 #: The clients' input: the main engine at 0.6 hovers the lander until the trial's end;
@@ -221,6 +225,56 @@ def measure(task: Any, n: int, seconds: float, pace: float = 50.0,
     }
 
 
+def shared_steps(task: Any, n: int, rounds: int = 200) -> dict[str, Any]:
+    """CPU ms of one tick's shared-control step of ``n`` sessions (see the module
+    docstring): ``one_ms`` one by one, ``batched_ms`` as the hub's tick, their ratio, and
+    whether the applied inputs are equal (they must be)."""
+    from gymnasium.vector import AutoresetMode
+
+    from mpc_koopman.serve.hub import Hangar
+    from mpc_koopman.study import StudyConfig
+    from mpc_koopman.study.trial import shared_control
+
+    with tempfile.TemporaryDirectory() as tmp:
+        study = OnlineStudy.create(
+            Path(tmp), {"scenario": task.name}, SessionOptions(result_frames=0),
+            {"general": "pilot", "expert": "pilot"}, "http://127.0.0.1:1")
+        hub = build_hub(study, task, scene=Scene())
+    config = StudyConfig(**study.config)
+    shared = [shared_control(hub.models["general" if i % 2 else "expert"], task, config)[0]
+              for i in range(n)]
+    hangar = Hangar(lambda k: task.make_vector_env(k, autoreset_mode=AutoresetMode.DISABLED),
+                    n, Scene(), task.make_env)
+    rows = np.array([hangar.take() for _ in range(n)])
+    for seed, (slot, one) in enumerate(zip(rows.tolist(), shared)):
+        hangar.book(slot, seed)
+        hangar.join(slot, one)
+    X = hangar.X[rows]
+    U_user = np.random.default_rng(0).uniform(-1.0, 1.0, (n, task.nu))
+
+    def alone() -> list[np.ndarray]:
+        out = [one.step(X[j], U_user[j])[0] for j, one in enumerate(shared)]
+        for one in shared:
+            one.decision  # noqa: B018  (the frame's decision, as a session asks for it)
+        return out
+
+    def batched() -> np.ndarray:
+        return hangar.decide(rows, U_user)[0]
+
+    times: dict[str, float] = {}
+    for name, f in (("one_ms", alone), ("batched_ms", batched)):
+        f()
+        ts = []
+        for _ in range(rounds):
+            t0 = time.thread_time()
+            f()
+            ts.append(time.thread_time() - t0)
+        times[name] = float(np.median(ts)) * 1e3
+    same = bool(np.array_equal(np.array(alone()), batched()))
+    return {"sessions": n, **times, "ratio": times["batched_ms"] / times["one_ms"],
+            "same": same}
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
     """``bench serve`` (see the module docstring); prints the table, returns its rows."""
     counts = getattr(args, "clients", None) or list(CLIENTS)
@@ -238,4 +292,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
               f"{r['inputs_lost']:>5} {r['inputs_dropped']:>7} "
               f"{r['cpu_ms_per_session_s']:>6.1f}ms/s {r['bare_round_ms']:>5.2f}ms "
               f"{r['tick_over_bare']:>8.2f}", flush=True)
-    return {"pace_hz": 50.0, "seconds": seconds, "rows": rows}
+    shared = []
+    print("shared-control step of a tick (CPU, no network): one by one vs batched")
+    for n in counts:
+        r = shared_steps(args.task, n, 50 if args.quick else 200)
+        shared.append(r)
+        print(f"{n:>7} {r['one_ms']:>7.3f}ms {r['batched_ms']:>7.3f}ms "
+              f"ratio {r['ratio']:.3f} same inputs {r['same']}", flush=True)
+    return {"pace_hz": 50.0, "seconds": seconds, "rows": rows, "shared": shared}

@@ -26,10 +26,10 @@ laws of their controllers stacked into one product, one arbitration per distinct
 <mpc_koopman.session.trial.Trial.decided>`), then the vector's step, then each trial takes
 its system's answer (:meth:`Trial.land <mpc_koopman.session.trial.Trial.land>`); a trial
 flies so exactly as with a system and a controller of its own (the vector's landers fly as
-single ones, a stacked law's row as the law alone, to the bit). With ``lockstep`` a trial steps only once its client has
-answered the frame it was shown, and steps as that answer arrives: zero latency by
-construction (a scripted client then flies exactly what the same pilot flies through
-``mpc-koopman study``); the clock then only counts the screens down.
+single ones, a stacked law's row as the law alone, to the bit). With ``lockstep`` a trial
+steps only once its client has answered the frame it was shown, and steps as that answer
+arrives: zero latency by construction (a scripted client then flies exactly what the same
+pilot flies through ``mpc-koopman study``); the clock then only counts the screens down.
 
 What stops a trial in flight (a reload, a dropped connection) keeps it as ``aborted`` under
 ``DIR/online/aborted/`` (never among the trials the report reads) and the session resumes at

@@ -3,7 +3,7 @@ a second (bench serve's measurement, its clients in a thread); the server steps 
 session on every tick and loses no input. (`mpc-koopman bench serve --clients 100` is the
 benchmark; no time is asserted here.)"""
 
-from mpc_koopman.benchmarks.serve import measure
+from mpc_koopman.benchmarks.serve import measure, shared_steps
 from tests.serve.helpers import TASK
 
 
@@ -14,3 +14,9 @@ def test_every_session_steps_on_every_tick_and_no_input_is_lost():
     assert row["inputs_sent"] >= n * 25  # each client about 50 in the second
     assert row["inputs_lost"] == 0 and row["inputs_dropped"] == 0
     assert row["ticks"] >= 25
+
+
+def test_the_benchs_batched_shared_control_step_applies_the_sessions_own_inputs():
+    row = shared_steps(TASK, 5, rounds=2)
+    assert row["sessions"] == 5 and row["same"] is True
+    assert row["one_ms"] > 0 and row["batched_ms"] > 0
