@@ -19,6 +19,7 @@ import io
 import json
 import math
 import os
+import re
 import secrets
 import struct
 import tokenize
@@ -81,6 +82,25 @@ def _parse_int(text: str) -> int:
 
 
 _DECODER = json.JSONDecoder(parse_int=_parse_int)
+
+#: Deepest nesting of brackets a JSON or TOML text may have. The parsers recurse once per
+#: level; near the interpreter's recursion limit a garbage collection that runs a finalizer
+#: with a Python callback (pymunk's, freeing a body) fails inside it and leaves the C library
+#: a dangling pointer, a crash later. Files here nest a few levels; deeper texts are refused
+#: by a count, before any parser recurses.
+MAX_NESTING = 100
+_STRINGS = re.compile(r'"(?:[^"\\\n]|\\.)*"|\'[^\'\n]*\'')
+_BRACKETS = str.maketrans({"[": "\x01", "{": "\x01", "]": "\x02", "}": "\x02"})
+
+
+def nesting(text: str) -> int:
+    """The deepest nesting of ``[``/``{`` in ``text`` outside one-line string literals
+    ("...", '...'), counted without recursion. Brackets in comments and multi-line strings
+    count too: an over-count there only refuses a text no file of ours resembles."""
+    marks = _STRINGS.sub("", text).translate(_BRACKETS).encode("latin-1", "ignore")
+    arr = np.frombuffer(marks, dtype=np.uint8)
+    steps = (arr == 1).astype(np.int64) - (arr == 2)
+    return int(np.cumsum(steps).max(initial=0))
 
 
 def json_text(value: object, name: str) -> str:
@@ -354,6 +374,9 @@ def read_archive(
 
 def _json_object(text: str, path: StrPath, what: str) -> dict[str, Any]:
     """``text`` parsed as a JSON object (dict), else a ModelFileError naming ``path``."""
+    if nesting(text) > MAX_NESTING:
+        raise ModelFileError(f"{path}: {what} is nested too deeply to be JSON (more than "
+                             f"{MAX_NESTING} levels)")
     try:
         obj = _DECODER.decode(text)
     except (ValueError, RecursionError) as exc:
@@ -432,6 +455,9 @@ def read_document(path: StrPath, what: str, *, toml: bool = False,
             f"offset {exc.start})"
         ) from exc
     kind = "TOML" if toml else "JSON"
+    if nesting(text) > MAX_NESTING:
+        raise ArgumentError(f"{path}: the {what} is nested too deeply to be {kind} (more "
+                            f"than {MAX_NESTING} levels)")
     try:
         return tomllib.loads(text) if toml else json.loads(text)
     except ValueError as exc:  # JSONDecodeError, TOMLDecodeError, a too long integer

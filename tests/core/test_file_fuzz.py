@@ -512,12 +512,13 @@ def test_unexpected_and_repeated_entries_are_refused(tmp_path):
         (np.array(["{}", "{}"]), r"meta must be a 0-d string holding JSON, got <U2 \(2,\)"),
         (np.array(1.0), r"meta must be a 0-d string holding JSON, got float64 \(\)"),
         (np.array("{"), r"metadata is not JSON \(JSONDecodeError"),
-        (np.array("[" * 100000), r"metadata is not JSON \(RecursionError"),
+        (np.array("[" * 100000), r"metadata is nested too deeply to be JSON \(more than 100"),
+        (np.array('{"a": ' * 101 + "1" + "}" * 101), r"metadata is nested too deeply"),
         (np.array("[1, 2]"), "metadata must be a JSON object, got list"),
         (np.array('{"format": "mpc-koopman/trial", "version": 1, "trial": ' + "9" * 5000 + "}"),
          "metadata is not JSON"),
     ],
-    ids=["2-d", "float", "truncated", "deep", "list", "5000-digit"],
+    ids=["2-d", "float", "truncated", "deep", "101-deep", "list", "5000-digit"],
 )
 def test_metadata_entry_damage_is_refused(tmp_path, meta, match):
     _, arrays = trial_parts()

@@ -81,7 +81,7 @@ def test_atomic_write_leaves_no_temporary_and_keeps_the_old_file_on_failure(tmp_
         ('{"id": "P\u00e9"}'.encode("latin-1"), "study file is not UTF-8 text"),
         (b'{"a": "\0"}\0', "study file is not JSON"),
         (b'{"seed": ' + b"1" * 30 + b"}", r"study file .*\(ValueError: integer 1{30} exceeds"),
-        (b"[" * 100000, r"study file is not JSON \(RecursionError"),
+        (b"[" * 100000, r"study file is nested too deeply to be JSON \(more than 100 levels\)"),
     ],
     ids=["empty", "truncated", "toml", "list", "null", "binary", "latin-1", "nul", "big-int",
          "deep"],
