@@ -30,7 +30,7 @@ from mpc_koopman.pilots import make_population
 from mpc_koopman.rollout import Fleet, Flight, TrialFiles, TrialRecord, is_trial_of, trial_path
 from mpc_koopman.shared.gates import UserOnly
 from mpc_koopman.study.analysis import heatmaps, trial_metric, trial_row
-from mpc_koopman.study.families import pilot_task
+from mpc_koopman.study.families import pilot_family, pilot_task
 from mpc_koopman.study.online import Fitted, OnlineModel, fit_estimator, linearized
 from mpc_koopman.study.protocol import MODEL_GROUPS, StudyConfig, paradigm_order, trial_seed
 from mpc_koopman.study.trial import shared_control
@@ -381,7 +381,16 @@ def _check_same_study(path, config):
             "report` still reads it)"
         )
     defaults = StudyConfig().to_dict()  # an option the file predates had its default value
-    changed = sorted(k for k, v in config.to_dict().items() if before.get(k, defaults[k]) != v)
+    was = {k: before.get(k, v) for k, v in defaults.items()}
+    if isinstance(was["pilot"], str) and isinstance(was["population"], str):
+        try:  # one family however it is named ("" and "heuristic" alike, as the digest has it)
+            same_pilot = (pilot_family(was["pilot"], was["population"])
+                          == pilot_family(config.pilot, config.population))
+        except ArgumentError:  # (a family this release does not know: compared as written)
+            same_pilot = False
+        if same_pilot:
+            was["pilot"] = config.pilot
+    changed = sorted(k for k, v in config.to_dict().items() if was[k] != v)
     if changed:
         diff = ", ".join(f"{k}: {before.get(k)!r} -> {getattr(config, k)!r}" for k in changed)
         raise ArgumentError(

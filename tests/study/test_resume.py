@@ -82,6 +82,18 @@ def test_a_complete_resume_flies_nothing_and_warns_nothing(studies, tmp_path):
     assert {p: p.stat().st_mtime_ns for p in (out / "trials").rglob("*.npz")} == before
 
 
+def test_the_default_pilot_resumes_as_the_heuristic_by_name_and_another_family_is_refused(
+        studies, tmp_path):
+    """``--pilot heuristic`` is the default family, so it resumes a study flown without
+    ``--pilot`` (the digest already says they are one study); another family is refused."""
+    out = copy(studies / "s1", tmp_path / "s")
+    before = {p: p.stat().st_mtime_ns for p in (out / "trials").rglob("*.npz")}
+    run(StudyConfig(seed=1, pilot="heuristic", **SMALL), TASK, out, progress=False)
+    assert {p: p.stat().st_mtime_ns for p in (out / "trials").rglob("*.npz")} == before
+    with pytest.raises(ArgumentError, match="other options \\(pilot: 'heuristic' -> 'cloned'\\)"):
+        run(StudyConfig(seed=1, pilot="cloned", **SMALL), TASK, out, progress=False)
+
+
 @pytest.mark.parametrize(
     "content",
     [b"", b"{", b"[1, 2]", b'"text"', b'{"version": 2}', b'{"config": 3}', b"\xff\xfe\x00"],
