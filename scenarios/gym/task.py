@@ -65,6 +65,18 @@ def built_in_task(env_id: str) -> Path | None:
     return path if path.is_file() else None
 
 
+def _made(factory: str, label: str, kwargs: dict[str, Any]) -> Any:
+    """What the user's ``module:factory`` returns when called with ``kwargs``; what it raises
+    (the user's code) is said in one line, naming the factory."""
+    make = resolve(factory, "scenario factory")
+    try:
+        return make(**kwargs)
+    except Exception as exc:
+        given = ", ".join(f"{k}={v!r}" for k, v in kwargs.items()) or "no arguments"
+        raise ArgumentError(f"{label}: calling it with {given} raised {type(exc).__name__}: "
+                            f"{' '.join(str(exc).split())}") from None
+
+
 def _probe(env_id: str | None, factory: str | None, kwargs: dict[str, Any], label: str) -> Any:
     """The environment, made once to read its spaces and constants."""
     if env_id is not None:
@@ -72,7 +84,7 @@ def _probe(env_id: str | None, factory: str | None, kwargs: dict[str, Any], labe
             return gymnasium.make(env_id, disable_env_checker=True, **kwargs)
         except gymnasium.error.DependencyNotInstalled as exc:
             raise ArgumentError(f"{label}: {exc}") from None
-    env = resolve(str(factory), "scenario factory")(**kwargs)
+    env = _made(str(factory), label, kwargs)
     if not isinstance(env, gymnasium.Env):
         raise ArgumentError(f"{label} returned {type(env).__name__}, not a gymnasium.Env")
     return env
@@ -115,9 +127,12 @@ def make_task(env_id: str | None = None, factory: str | None = None,
         raise ArgumentError("give exactly one of env_id and factory")
     label = f"gym:{env_id}" if env_id is not None else str(factory)
     if factory is not None and task_file is None:
-        made = resolve(factory, "scenario factory")()
+        made = _made(factory, label, {})
         if isinstance(made, Task):
             return made
+        if not isinstance(made, gymnasium.Env):
+            raise ArgumentError(f"{label} returned {type(made).__name__}, neither a Task nor a "
+                                "gymnasium.Env")
         made.close()
         raise ArgumentError(f"{label} makes an environment: give its task file with --task "
                             "FILE (docs/any-system.md)")

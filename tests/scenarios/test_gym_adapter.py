@@ -214,3 +214,31 @@ def test_the_lander_in_si_units_is_the_shipped_task():
         assert (o1, n1) == (o2, n2) and o1 in ("success", "crash")
         np.testing.assert_allclose(x2, x1 * scale, rtol=1e-6, atol=1e-6)
         assert si.success(x2) == shipped.success(x1)
+
+
+def not_an_env():
+    """A ``module:factory`` that returns neither a Task nor an environment."""
+    return "a string"
+
+
+def needs_an_argument(size):
+    """A ``module:factory`` that cannot be called as the adapter calls it."""
+    return gymnasium.make("Pendulum-v1")
+
+
+@pytest.mark.parametrize("factory, task_file, match", [
+    ("not_an_env", False, "returned str, neither a Task nor a gymnasium.Env"),
+    ("needs_an_argument", False, "calling it with no arguments raised TypeError"),
+    ("not_an_env", True, "returned str, not a gymnasium.Env"),
+    ("needs_an_argument", True, "calling it with no arguments raised TypeError"),
+])
+def test_a_factory_that_gives_no_environment_is_refused_in_one_line(tmp_path, factory,
+                                                                    task_file, match):
+    """The user's factory is the user's code: what it returns or raises is said in one line
+    naming it, not an internal error."""
+    path = tmp_path / "t.toml"
+    path.write_text(PENDULUM_TASK)
+    kwargs = {"task_file": path} if task_file else {}
+    with pytest.raises(ArgumentError, match=match) as caught:
+        scenarios.get(f"{__name__}:{factory}", **kwargs)
+    assert "\n" not in str(caught.value) and factory in str(caught.value)
