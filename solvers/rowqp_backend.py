@@ -28,12 +28,15 @@ A solve (:meth:`RowQPBackend.solve` with the stage structure given):
    own working set, capped at ``warm_iterations`` (default :data:`WARM_ITERATIONS`);
 2. else, or when DAQP reaches the cap: the interior point (Mehrotra's predictor-corrector
    from a strictly feasible start, the slacks eliminated stage by stage) to a duality
-   measure ``ipm_tol``; its active set (a slack below its multiplier) goes to the polish:
-   the exact minimiser on that set (one Cholesky of the free inputs' reduced Hessian, one
-   of the held rows' Schur complement), taken only when it meets the KKT conditions (every
-   bound and row on its side within ``tol``, every multiplier of its sign, a soft row's
-   within [0, w] at its bound); a set they contradict is corrected and solved again, up to
-   ``polish_iterations`` passes;
+   measure ``ipm_first_tol``; its active set (a slack below its multiplier) goes to the
+   polish: the exact minimiser on that set (one Cholesky of the free inputs' reduced
+   Hessian, one of the held rows' Schur complement), taken only when it meets the KKT
+   conditions (every bound and row on its side within ``tol``, every multiplier of its
+   sign, a soft row's within [0, w] at its bound); a set they contradict is corrected and
+   solved again, up to ``polish_iterations`` passes; a set still not verified: the interior
+   point goes on from where it stopped to ``ipm_tol`` and the polish tries its set. The
+   interior point, the identification and the polish are one compiled call
+   (:func:`_stage_solve`);
 3. when neither gives a verified answer: DAQP uncapped from its working set, its status as
    it is.
 
@@ -67,13 +70,18 @@ __all__ = ["RowQPBackend", "WARM_ITERATIONS", "IPM_TOL", "kkt_residual", "polish
 WARM_ITERATIONS = 150
 #: The interior point's duality measure at which its active set goes to the polish.
 IPM_TOL = 1e-8
+#: The looser measure at which it tries the polish first: a set the polish verifies there
+#: saves the interior point's last iterations, one it does not costs a pass or three
+#: (the interior point then goes on to IPM_TOL, and the polish tries again).
+IPM_FIRST_TOL = 1e-4
 #: The interior point's iteration cap and the polish's.
 IPM_ITERATIONS, POLISH_ITERATIONS = 40, 3
 #: The interior point's start: multipliers mu0 / slack with mu0 this times the soft rows'
 #: weight (their multipliers at the optimum are of that order).
 _MU0_PER_WEIGHT = 1.0
 _DEFAULTS = {"warm_iterations": WARM_ITERATIONS, "ipm_tol": IPM_TOL,
-             "ipm_iterations": IPM_ITERATIONS, "polish_iterations": POLISH_ITERATIONS}
+             "ipm_first_tol": IPM_FIRST_TOL, "ipm_iterations": IPM_ITERATIONS,
+             "polish_iterations": POLISH_ITERATIONS}
 # status codes of the kernels
 _OK, _SINGULAR, _NOT_CONVERGED = 1, -2, -4
 
@@ -93,13 +101,16 @@ def _slacks(v, e, s, t, vlo, vhi, slo, shi, idx, tt, nu, nb):
 
 
 @njit(cache=True, fastmath=True)
-def _factor(A, B, Qt, Rt, Ps, Ls, Ss, W, N, nx, nu):
-    """The Riccati recursion's matrices: Ps[t] (nx, nx) the cost-to-go's Hessian, Ls[t] the
-    Cholesky factor of R~_t + B' P_{t+1} B (nu, nu), Ss[t] = B' P_{t+1} A (nu, nx); W
-    (nu + nx, nx) scratch. False when a factor is not positive definite."""
+def _factor(A, B, Q2, P2, R2, dq, dr, Ps, Ls, Ss, W, N, nx, nu):
+    """The Riccati recursion's matrices for the stage Hessians Q2 (stages 1..N-1), P2 (stage
+    N), R2 plus the barrier's diagonals dq (N + 1, nx) and dr (N, nu): Ps[t] (nx, nx) the
+    cost-to-go's Hessian, Ls[t] the Cholesky factor of R~_t + B' P_{t+1} B (nu, nu), Ss[t] =
+    B' P_{t+1} A (nu, nx); W (nu + nx, nx) scratch. False when a factor is not positive
+    definite."""
     for i in range(nx):
         for j in range(nx):
-            Ps[N, i, j] = Qt[N, i, j]
+            Ps[N, i, j] = P2[i, j]
+        Ps[N, i, i] += dq[N, i]
     for tt in range(N - 1, -1, -1):
         for a in range(nu):  # W[:nu] = B' P
             for j in range(nx):
@@ -109,10 +120,11 @@ def _factor(A, B, Qt, Rt, Ps, Ls, Ss, W, N, nx, nu):
                 W[a, j] = acc
         for a in range(nu):
             for b in range(a + 1):
-                acc = Rt[tt, a, b]
+                acc = R2[a, b]
                 for k in range(nx):
                     acc += W[a, k] * B[k, b]
                 Ls[tt, a, b] = acc
+            Ls[tt, a, a] += dr[tt, a]
             for j in range(nx):
                 acc = 0.0
                 for k in range(nx):
@@ -147,18 +159,19 @@ def _factor(A, B, Qt, Rt, Ps, Ls, Ss, W, N, nx, nu):
                 W[nu + i, j] = acc
         for i in range(nx):  # P_t = Q~_t + A' P A - S' Re^-1 S (lower triangle, mirrored)
             for j in range(i + 1):
-                acc = Qt[tt, i, j]
+                acc = Q2[i, j]
                 for k in range(nx):
                     acc += A[k, i] * W[nu + k, j]
                 for a in range(nu):
                     acc -= W[a, i] * W[a, j]
                 Ps[tt, i, j] = acc
                 Ps[tt, j, i] = acc
+            Ps[tt, i, i] += dq[tt, i]
     return True
 
 
 @njit(cache=True, fastmath=True)
-def _direction(A, B, Q2, P2, R2, idx, w, rho, v, e, s, y, tinv, yinv, pres, cc, Ps, Ls, Ss, Hs,
+def _direction(A, B, Q2, P2, R2, idx, w, rho, v, e, s, y, t, tinv, pres, cc, Ps, Ls, Ss, Hs,
                Cx, lv, le, ls, kv, pv, tmp, dv, de, ds, dy, dt, N, nx, nu, nb, nk):
     """The Newton direction (dv, de, ds, dt, dy) for the centring terms ``cc`` (sigma mu -
     the corrector's products; 0: the predictor) on the factorised system; returns the step
@@ -239,7 +252,9 @@ def _direction(A, B, Q2, P2, R2, idx, w, rho, v, e, s, y, tinv, yinv, pres, cc, 
             for a in range(nu):
                 acc += B[i, a] * dv[tt, a]
             de[tt + 1, i] = acc
-    worst = 0.0  # the largest -dt/t and -dy/y: the step to the boundary is its inverse
+    # the largest of 1, -dt/t and -dy/y (the step to the boundary is its inverse), divided
+    # only where it grows; an absent inequality (tinv = y = dy = 0, t huge) never does
+    worst = 1.0
     for tt in range(N):
         for k in range(nb):
             ds[tt, k] = -(ls[tt, k] + Cx[tt, k] * de[tt + 1, idx[k]]) * Hs[tt, k]
@@ -251,102 +266,102 @@ def _direction(A, B, Q2, P2, R2, idx, w, rho, v, e, s, y, tinv, yinv, pres, cc, 
             dt[tt, 2 * nu + k] = x + ds[tt, k]
             dt[tt, 2 * nu + nb + k] = ds[tt, k] - x
             dt[tt, 2 * nu + 2 * nb + k] = ds[tt, k]
-        for k in range(nk):  # (branch-free: an absent one has tinv = yinv = y = 0)
-            yk = y[tt, k]
-            dyk = pres[tt, k] * ((cc[tt, k] - yk * dt[tt, k]) * tinv[tt, k] - yk)
+        for k in range(nk):
+            yk, dtk = y[tt, k], dt[tt, k]
+            dyk = pres[tt, k] * ((cc[tt, k] - yk * dtk) * tinv[tt, k] - yk)
             dy[tt, k] = dyk
-            worst = max(worst, max(-dt[tt, k] * tinv[tt, k], -dyk * yinv[tt, k]))
-    return 1.0 if worst <= 1.0 else 1.0 / worst
+            if -dtk > worst * t[tt, k]:
+                worst = -dtk / t[tt, k]
+            if -dyk > worst * yk:
+                worst = -dyk / yk
+    return 1.0 / worst
 
 
 @njit(cache=True, fastmath=True)
 def _ipm(A, B, Q2, P2, R2, idx, w, rho, e0, d, vlo, vhi, slo, shi, pres, v, e, s, y, t,
-         tinv, F3, F2, tol, max_iter, mu0):
+         tinv, F3, F2, tol, max_iter, mu0, fresh):
     """Mehrotra's predictor-corrector on the stage problem (module docstring), from a
-    strictly feasible start; (status code, iterations), the answer in v (N, nu), e
-    (N + 1, nx), s (N, nb), the inequalities' slacks t and multipliers y (N, nk) in the
-    layout per stage [v - v_lo (nu), v_hi - v (nu), e_j - lo_j + s_j (nb), hi_j - e_j + s_j
-    (nb), s_j (nb)], ``pres`` (N, nk) 1 where the inequality is there (a finite bound).
-    F3, F2: the workspaces (:func:`stage_workspace`)."""
+    strictly feasible start (``fresh``) or on from where the last call left v, e, s, y, t
+    (a tighter ``tol``); (status code, iterations), the answer in v (N, nu), e (N + 1, nx),
+    s (N, nb), the inequalities' slacks t and multipliers y (N, nk) in the layout per stage
+    [v - v_lo (nu), v_hi - v (nu), e_j - lo_j + s_j (nb), hi_j - e_j + s_j (nb), s_j
+    (nb)], ``pres`` (N, nk) 1 where the inequality is there (a finite bound). F3, F2: the
+    workspaces (:func:`stage_workspace`)."""
     N, nu = v.shape
     nx, nb = A.shape[0], idx.shape[0]
     nk = 2 * nu + 3 * nb
-    Ps, Qt, Ls, Rt, Ss = F3[0], F3[1], F3[2], F3[3], F3[4]
-    lv, le, ls, Hs, Cx, kv, pv, cc, dv, de, ds, dy, dt, W, yinv = (
+    Ps, Ls, Ss = F3[0], F3[1], F3[2]
+    lv, le, ls, Hs, Cx, kv, pv, cc, dv, de, ds, dy, dt, W, dq, dr = (
         F2[0], F2[1], F2[2], F2[3], F2[4], F2[5], F2[6], F2[7], F2[8], F2[9], F2[10], F2[11],
-        F2[12], F2[13], F2[14])
+        F2[12], F2[13], F2[14], F2[15])
     tmp = W[nu + nx]
-    for i in range(nx):
-        e[0, i] = e0[i]
-    for tt in range(N):  # inputs mid-box (or a unit inside an open side), states simulated
-        for i in range(nu):
-            lo, hi = vlo[tt, i], vhi[tt, i]
-            if lo > -INF and hi < INF:
-                v[tt, i] = 0.5 * (lo + hi)
-            elif lo > -INF:
-                v[tt, i] = lo + 1.0
-            elif hi < INF:
-                v[tt, i] = hi - 1.0
-            else:
-                v[tt, i] = 0.0
-        for i in range(nx):
-            acc = d[i]
-            for k in range(nx):
-                acc += A[i, k] * e[tt, k]
-            for k in range(nu):
-                acc += B[i, k] * v[tt, k]
-            e[tt + 1, i] = acc
-        for k in range(nb):  # slacks one beyond the violation
-            x = e[tt + 1, idx[k]]
-            viol = 0.0
-            if slo[tt, k] > -INF:
-                viol = max(viol, slo[tt, k] - x)
-            if shi[tt, k] < INF:
-                viol = max(viol, x - shi[tt, k])
-            s[tt, k] = viol + 1.0
     count = 0.0  # (an absent inequality: a bound at +-INF, its tinv and y 0 throughout)
     for tt in range(N):
-        _slacks(v, e, s, t, vlo, vhi, slo, shi, idx, tt, nu, nb)
         for k in range(nk):
-            tinv[tt, k] = pres[tt, k] / t[tt, k]
-            y[tt, k] = mu0 * tinv[tt, k]
             count += pres[tt, k]
+    if fresh:
+        for i in range(nx):
+            e[0, i] = e0[i]
+        for tt in range(N):  # inputs mid-box (or a unit inside an open side), states simulated
+            for i in range(nu):
+                lo, hi = vlo[tt, i], vhi[tt, i]
+                if lo > -INF and hi < INF:
+                    v[tt, i] = 0.5 * (lo + hi)
+                elif lo > -INF:
+                    v[tt, i] = lo + 1.0
+                elif hi < INF:
+                    v[tt, i] = hi - 1.0
+                else:
+                    v[tt, i] = 0.0
+            for i in range(nx):
+                acc = d[i]
+                for k in range(nx):
+                    acc += A[i, k] * e[tt, k]
+                for k in range(nu):
+                    acc += B[i, k] * v[tt, k]
+                e[tt + 1, i] = acc
+            for k in range(nb):  # slacks one beyond the violation
+                x = e[tt + 1, idx[k]]
+                viol = 0.0
+                if slo[tt, k] > -INF:
+                    viol = max(viol, slo[tt, k] - x)
+                if shi[tt, k] < INF:
+                    viol = max(viol, x - shi[tt, k])
+                s[tt, k] = viol + 1.0
+        for tt in range(N):
+            _slacks(v, e, s, t, vlo, vhi, slo, shi, idx, tt, nu, nb)
+            for k in range(nk):
+                tinv[tt, k] = pres[tt, k] / t[tt, k]
+                y[tt, k] = mu0 * tinv[tt, k]
+        for i in range(nx):
+            dq[0, i] = 0.0
+    mu = 0.0
+    for tt in range(N):
+        for k in range(nk):
+            mu += t[tt, k] * y[tt, k]
     it = 0
     while it < max_iter:
         it += 1
-        mu = 0.0
-        for tt in range(N):
-            for k in range(nk):
-                mu += t[tt, k] * y[tt, k]
         mu /= count
-        for tt in range(N + 1):  # the stage Hessians, barrier terms in
-            for i in range(nx):
-                for j in range(nx):
-                    Qt[tt, i, j] = 0.0 if tt == 0 else (P2[i, j] if tt == N else Q2[i, j])
-        for tt in range(N):
+        for tt in range(N):  # the barrier's diagonals, the slacks eliminated
             for i in range(nu):
-                for j in range(nu):
-                    Rt[tt, i, j] = R2[i, j]
-                Rt[tt, i, i] += y[tt, i] * tinv[tt, i] + y[tt, nu + i] * tinv[tt, nu + i]
-            for k in range(nb):  # the slack eliminated: e_j's barrier term, its cross term
+                dr[tt, i] = y[tt, i] * tinv[tt, i] + y[tt, nu + i] * tinv[tt, nu + i]
+            for i in range(nx):
+                dq[tt + 1, i] = 0.0
+            for k in range(nb):  # e_j's barrier term, its cross term with the slack
                 d1 = y[tt, 2 * nu + k] * tinv[tt, 2 * nu + k]
                 d2 = y[tt, 2 * nu + nb + k] * tinv[tt, 2 * nu + nb + k]
                 d3 = y[tt, 2 * nu + 2 * nb + k] * tinv[tt, 2 * nu + 2 * nb + k]
                 hsinv = 1.0 / (2.0 * rho + d1 + d2 + d3)
                 Hs[tt, k], Cx[tt, k] = hsinv, d1 - d2
-                j = idx[k]
-                Qt[tt + 1, j, j] += d1 + d2 - (d1 - d2) * (d1 - d2) * hsinv
-        if not _factor(A, B, Qt, Rt, Ps, Ls, Ss, W, N, nx, nu):
-            return _SINGULAR, it
-        for tt in range(N):
-            for k in range(nk):
-                yinv[tt, k] = pres[tt, k] / (y[tt, k] + 1.0 - pres[tt, k])
-        for tt in range(N):
+                dq[tt + 1, idx[k]] += d1 + d2 - (d1 - d2) * (d1 - d2) * hsinv
             for k in range(nk):
                 cc[tt, k] = 0.0
-        alpha = _direction(A, B, Q2, P2, R2, idx, w, rho, v, e, s, y, tinv, yinv, pres, cc, Ps, Ls,
-                           Ss, Hs, Cx, lv, le, ls, kv, pv, tmp, dv, de, ds, dy, dt, N, nx, nu,
-                           nb, nk)
+        if not _factor(A, B, Q2, P2, R2, dq, dr, Ps, Ls, Ss, W, N, nx, nu):
+            return _SINGULAR, it
+        alpha = _direction(A, B, Q2, P2, R2, idx, w, rho, v, e, s, y, t, tinv, pres, cc, Ps,
+                           Ls, Ss, Hs, Cx, lv, le, ls, kv, pv, tmp, dv, de, ds, dy, dt, N, nx,
+                           nu, nb, nk)
         mu_aff = 0.0
         for tt in range(N):
             for k in range(nk):
@@ -355,10 +370,10 @@ def _ipm(A, B, Q2, P2, R2, idx, w, rho, e0, d, vlo, vhi, slo, shi, pres, v, e, s
         for tt in range(N):
             for k in range(nk):
                 cc[tt, k] = pres[tt, k] * (sigma * mu - dt[tt, k] * dy[tt, k])
-        alpha = _direction(A, B, Q2, P2, R2, idx, w, rho, v, e, s, y, tinv, yinv, pres, cc, Ps, Ls,
-                           Ss, Hs, Cx, lv, le, ls, kv, pv, tmp, dv, de, ds, dy, dt, N, nx, nu,
-                           nb, nk)
-        alpha = min(1.0, 0.995 * alpha)
+        alpha = _direction(A, B, Q2, P2, R2, idx, w, rho, v, e, s, y, t, tinv, pres, cc, Ps,
+                           Ls, Ss, Hs, Cx, lv, le, ls, kv, pv, tmp, dv, de, ds, dy, dt, N, nx,
+                           nu, nb, nk)
+        alpha = min(1.0, 0.999 * alpha)
         mu = 0.0
         for tt in range(N):
             for i in range(nu):
@@ -646,12 +661,12 @@ def stage_workspace(N: int, nx: int, nu: int, nb: int) -> tuple[tuple, tuple]:
     """The interior point's workspaces (F3, F2) for a horizon N, nx states, nu inputs and nb
     bounded states (:func:`_ipm`)."""
     nk = 2 * nu + 3 * nb
-    F3 = (np.zeros((N + 1, nx, nx)), np.zeros((N + 1, nx, nx)), np.zeros((N, nu, nu)),
-          np.zeros((N, nu, nu)), np.zeros((N, nu, nx)))
+    F3 = (np.zeros((N + 1, nx, nx)), np.zeros((N, nu, nu)), np.zeros((N, nu, nx)))
     F2 = (np.zeros((N, nu)), np.zeros((N + 1, nx)), np.zeros((N, nb)), np.zeros((N, nb)),
           np.zeros((N, nb)), np.zeros((N, nu)), np.zeros((N + 1, nx)), np.zeros((N, nk)),
           np.zeros((N, nu)), np.zeros((N + 1, nx)), np.zeros((N, nb)), np.zeros((N, nk)),
-          np.zeros((N, nk)), np.zeros((nu + nx + 1, max(nx, nu))), np.zeros((N, nk)))
+          np.zeros((N, nk)), np.zeros((nu + nx + 1, max(nx, nu))), np.zeros((N + 1, nx)),
+          np.zeros((N, nu)))
     return F3, F2
 
 
@@ -676,6 +691,37 @@ def _identify(y, t, s, nu, nb, bs, rs):
                 rs[i] = 0
 
 
+@njit(cache=True)
+def _stage_solve(A, B, Q2, P2, R2, idx, w, e0, d, vlo, vhi, slo, shi, pres, v, e, s, y, t,
+                 tinv, F3, F2, first_tol, tol, max_iter, mu0, H, Ac, q, l, u, lb, ub, wr, rr,
+                 bs, rs, x, lam, r, K, Z, S, I3, rhs, tmp, ptol, dtol, passes):
+    """The interior point to the duality measure ``first_tol`` and the polish from its
+    active set; when the polish does not verify it, the interior point on to ``tol`` and the
+    polish again: one call, (status code, interior-point iterations, polish passes, the
+    measure of the set the polish verified), the verified answer in x (n,) when _OK. The
+    stage problem's arguments are :func:`_ipm`'s, the condensed QP's (H, Ac, q, l, u, lb, ub,
+    wr, rr, ...) :func:`_polish`'s."""
+    N, nu = v.shape
+    nb = idx.shape[0]
+    code, its = _ipm(A, B, Q2, P2, R2, idx, w, 1.0, e0, d, vlo, vhi, slo, shi, pres, v, e, s, y,
+                     t, tinv, F3, F2, first_tol, max_iter, mu0, True)
+    done = 0
+    while code == _OK:
+        _identify(y, t, s, nu, nb, bs, rs)
+        pc, more = _polish(H, Ac, q, l, u, lb, ub, wr, rr, bs, rs, x, lam, r, K, Z, S, I3, rhs,
+                           tmp, ptol, dtol, passes)
+        done += more
+        if pc == _OK:
+            return _OK, its, done, first_tol
+        if first_tol <= tol:
+            break
+        first_tol = tol  # (once: on to the final measure)
+        code, more = _ipm(A, B, Q2, P2, R2, idx, w, 1.0, e0, d, vlo, vhi, slo, shi, pres, v, e,
+                          s, y, t, tinv, F3, F2, tol, max_iter - its, mu0, False)
+        its += more
+    return (code if code != _OK else _NOT_CONVERGED), its, done, first_tol
+
+
 @functools.cache
 def _setting_names() -> frozenset[str]:
     """DAQP's settings and this back end's own."""
@@ -689,12 +735,14 @@ class RowQPBackend(DAQPBackend):
     initial state (:meth:`set_initial`), :meth:`solve` runs the warm DAQP, the interior point
     and its polish, DAQP uncapped last; ``last_path`` says which answered ("daqp", "ipm",
     "daqp-fallback"). Native settings besides DAQP's: ``warm_iterations`` (int >= 0: the
-    warm DAQP's cap; 0: every solve from the interior point), ``ipm_tol`` (float in (0,
-    1e-3]: the duality measure at which the interior point hands its active set to the
-    polish), ``ipm_iterations`` (int >= 1: the interior point's cap),
-    ``polish_iterations`` (int >= 1: the polish's passes after the interior point). ``tol``
-    is DAQP's primal tolerance and the polish's (relative; default 1e-9 for the polish). On
-    the stage path DAQP's workspace is brought up to date only when DAQP is called."""
+    warm DAQP's cap; 0: every solve from the interior point), ``ipm_first_tol`` (float in
+    (0, 0.1]: the duality measure at which the interior point first hands its active set to
+    the polish), ``ipm_tol`` (float in (0, 1e-3]: the one it goes on to when the polish
+    does not verify that set), ``ipm_iterations`` (int >= 1: the interior point's cap),
+    ``polish_iterations`` (int >= 1: the polish's passes per set). ``last_ipm_tol``: the
+    measure of the set the polish verified at the last "ipm" answer. ``tol`` is DAQP's
+    primal tolerance and the polish's (relative; default 1e-9 for the polish). On the stage
+    path DAQP's workspace is brought up to date only when DAQP is called."""
 
     name = "rowqp"
 
@@ -705,9 +753,9 @@ class RowQPBackend(DAQPBackend):
         super()._check_values({k: v for k, v in native.items() if k not in _DEFAULTS})
         for key, value in ours.items():
             integral = isinstance(value, numbers.Integral) and not isinstance(value, bool)
-            if key == "ipm_tol":
+            if key in ("ipm_tol", "ipm_first_tol"):
                 ok = (isinstance(value, numbers.Real) and not isinstance(value, bool)
-                      and 0 < value <= 1e-3)
+                      and 0 < value <= (1e-3 if key == "ipm_tol" else 1e-1))
             else:
                 low = 0 if key == "warm_iterations" else 1
                 ok = integral and low <= value <= MAX_ITER_LIMIT
@@ -731,7 +779,7 @@ class RowQPBackend(DAQPBackend):
             self._polish_arrays()
         self._handover = False  # whether DAQP is to start from the polished set
         self._e0 = None
-        self.last_path = None
+        self.last_path = self.last_ipm_tol = None
         if getattr(self, "_stages", None) is not None:
             self._stage_box()
 
@@ -923,21 +971,27 @@ class RowQPBackend(DAQPBackend):
         return p["v"].copy(), done
 
     def _interior(self):
-        """The interior point and the polish: (their iterations, the verified answer (n,)
-        or None)."""
-        st, a, (_, nu, nb) = self._stages, self._ipm_arrays, self._shape
+        """The interior point and the polish (:func:`_stage_solve`, one compiled call): (their
+        iterations, the verified answer (n,) or None)."""
+        st, a, p, kept = self._stages, self._ipm_arrays, self._pol, self._kept
         mu0 = _MU0_PER_WEIGHT * max(1.0, st["w"])
+        tol = 1e-9 if self.tol is None else self.tol
+        dtol = tol * max(1.0, st["w"], self._hmax)  # (multipliers up to the weight)
+        final = self.native.get("ipm_tol", IPM_TOL)
         try:
-            code, its = _ipm(st["A"], st["B"], st["Q2"], st["P2"], st["R2"], st["idx"],
-                             st["w"], 1.0, self._e0, self._d, self._vlo, self._vhi, self._slo,
-                             self._shi, self._pres, a["v"], a["e"], a["s"], a["y"], a["t"],
-                             a["tinv"], self._F3, self._F2,
-                             self.native.get("ipm_tol", IPM_TOL),
-                             self.native.get("ipm_iterations", IPM_ITERATIONS), mu0)
+            code, its, passes, measure = _stage_solve(
+                st["A"], st["B"], st["Q2"], st["P2"], st["R2"], st["idx"], st["w"], self._e0,
+                self._d, self._vlo, self._vhi, self._slo, self._shi, self._pres, a["v"],
+                a["e"], a["s"], a["y"], a["t"], a["tinv"], self._F3, self._F2,
+                max(final, self.native.get("ipm_first_tol", IPM_FIRST_TOL)), final,
+                self.native.get("ipm_iterations", IPM_ITERATIONS), mu0, self._P, self._A,
+                self._q, kept["l"], kept["u"], kept["lb"], kept["ub"], self._w, self._rho,
+                self._work_bs, self._work_rs, p["v"], p["lam"], p["r"], p["K"], p["Z"], p["S"],
+                p["I3"], p["rhs"], p["tmp"], tol, dtol,
+                self.native.get("polish_iterations", POLISH_ITERATIONS))
         except ZeroDivisionError:  # (numba's division by an exact zero, a step onto the
             return 0, None         # boundary: not converged, DAQP answers instead)
-        if code != _OK:
-            return its, None
-        _identify(a["y"], a["t"], a["s"], nu, nb, self._work_bs, self._work_rs)
-        x, passes = self._polished(self.native.get("polish_iterations", POLISH_ITERATIONS))
-        return its + passes, x
+        if code != _OK or not np.isfinite(p["v"]).all():
+            return its + passes, None
+        self.last_ipm_tol = measure
+        return its + passes, p["v"].copy()

@@ -117,39 +117,123 @@ def test_an_interior_point_that_does_not_converge_hands_over_to_daqp():
     assert handed
 
 
+def far_problem(seed):
+    """(model, MPC keyword arguments, rng) of a random state-bounded MPC of the search that
+    found the interior point's divisions by zero (states far outside the rows)."""
+    rng = np.random.default_rng(seed)
+    nx, nu = rng.integers(2, 6), rng.integers(1, 3)
+    A, B = 0.6 * rng.standard_normal((nx, nx)), rng.standard_normal((nx, nu))
+    model = LinearModel(A, B, 0.05 * rng.standard_normal(nx), 0.05)
+    kw = dict(Q=np.diag(rng.uniform(0.1, 1.5, nx)), R=np.diag(rng.uniform(0.1, 1, nu)),
+              u_min=-1.0, u_max=1.0, x_min=-rng.uniform(0.2, 2, nx),
+              x_max=rng.uniform(0.2, 1, nx))
+    kw["horizon"] = int(rng.integers(5, 25))
+    return model, kw, rng
+
+
 def test_an_interior_point_stopped_by_a_division_by_zero_hands_over_to_daqp():
     """A state far outside the rows on which numba's interior point divides by an exact
-    zero (found by the adversarial review): DAQP answers, as it does alone."""
-    A = np.array([[0.616335733994451, 0.21703901464845138, -0.4157000073593357,
-        -1.2755974561600871, -0.18372559380769335], [-1.1152087995171605, -0.07223616565242152,
-        0.25131378856633146, -0.8988614958481836, -0.08010927550428257], [-0.22623505839781796,
-        1.3180497622883585, 0.31032225324940227, -1.3143887374446852, 0.290751904860843],
-        [0.26712437507921505, -0.1624555666214857, -0.2861168837595047, 0.3834132099109938,
-        0.42447616163319407], [0.264173041412174, -0.7275436343198591, -0.21728725635077495,
-        -1.1240018467824369, -1.0835011968072263]])
-    B = np.array([[-1.1325814508998646], [-0.4956102868976653], [2.392772217170665],
-        [0.4025426374596253], [-0.980901437513614]])
-    c = np.array([-0.1130729896467519, -0.04714171742750767, -0.07716814922265149,
-        -0.11557649889506941, 0.03025223385066871])
-    Q = np.diag([1.4160580247884424, 0.3326682020430106, 1.3028213417697159,
-        0.10301388833323277, 0.6439938610659608])
-    R = np.diag([0.4407457711288998])
-    xmin = np.array([-1.8298829390817812, -1.3614079501952587, -1.9230719320745484,
-        -0.24191325942596476, -1.8046953918695345])
-    xmax = np.array([0.9213252481482763, 0.9081307186354538, 0.8557622243960701,
-        0.7580867405740352, 0.2684724832731876])
-    x = np.array([66.75895908261312, -53.062044885551764, -133.04960635845876,
-        48.074930813497986, -30.13890728650619])
-    xr = np.array([-0.04088543730150968, -0.15747245375807153, 0.3777864367003137,
-        0.44369300877163215, 0.2430353373783143])
+    zero (a multiplier at 0 on a step towards the boundary; found by a search over random
+    problems): DAQP answers, as it does alone."""
+    model, kw, rng = far_problem(298)
+    nx = model.A.shape[0]
+    x = rng.standard_normal(nx) * 10 ** rng.uniform(0, 2.5)
+    x_ref = 0.3 * rng.standard_normal(nx)
     answers = {}
     for solver in ("daqp", "rowqp"):
-        mpc = MPC(LinearModel(A, B, c, 0.05), Q, R, 22, [-1.0], [1.0], x_min=xmin,
-                  x_max=xmax, terminal=np.eye(5), solver=solver)
-        answers[solver] = mpc.control(x, xr)
+        mpc = MPC(model, **kw, terminal=np.eye(nx), solver=solver)
+        answers[solver] = mpc.control(x, x_ref)
         assert mpc.status is Status.SOLVED
     assert mpc.formulation.backend.last_path == "daqp-fallback"
     np.testing.assert_allclose(answers["rowqp"], answers["daqp"], rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize("seed", [3, 7])
+def test_far_states_give_daqps_answers_whichever_path(seed):
+    """Far states on random problems (the search above): every answer is DAQP's, by the
+    interior point's verified polish or by DAQP itself."""
+    model, kw, rng = far_problem(seed)
+    nx = model.A.shape[0]
+    mpcs = [MPC(model, **kw, terminal=np.eye(nx), solver=s) for s in ("daqp", "rowqp")]
+    for _ in range(5):
+        x = rng.standard_normal(nx) * 10 ** rng.uniform(0, 2.5)
+        x_ref = 0.3 * rng.standard_normal(nx)
+        got = []
+        for mpc in mpcs:
+            got.append(mpc.control(x, x_ref))
+            assert mpc.status is Status.SOLVED
+            mpc.reset()
+        np.testing.assert_allclose(got[1], got[0], rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize("first_tol, final", [(1e-2, True), (1e-8, False)],
+                         ids=["on-to-the-final-measure", "one-measure"])
+def test_the_polish_from_the_first_measure_or_the_final_one_is_exact(first_tol, final):
+    """The interior point hands its set to the polish at ``ipm_first_tol`` and, when the
+    polish does not verify it, goes on to ``ipm_tol``: from a first measure so loose that
+    the polish refuses some sets, the answers verified at the final measure and those at
+    the first are both the reference's, and KKT points; with the first measure the final
+    one, every set is the final one's."""
+    measures = set()
+    for kind, seed in [(k, s) for k in ("saturated", "outside") for s in SEEDS]:
+        model, kw, states, goal = stage_problem(kind, seed)
+        fast = MPC(model, **kw, solver="rowqp",
+                   solver_options={"warm_iterations": 0, "ipm_first_tol": first_tol})
+        ref = MPC(model, **kw, solver="cvxpy-clarabel", form="cvxpy",
+                  solver_options={"tol": 1e-10})
+        form, m = fast.formulation, fast.formulation.m
+        for x in states:
+            fast.reset(), ref.reset()
+            u = fast.control(x, goal)
+            np.testing.assert_allclose(u, ref.control(x, goal), rtol=0, atol=REF_TOL)
+            if not fast.iterations:  # (the shortcut)
+                continue
+            backend = form.backend
+            assert backend.last_path == "ipm"
+            measures.add(backend.last_ipm_tol)
+            vec = form.vectors()
+            args = (form.H, vec["q"], form.A_con, vec["l"], vec["u"], form.lb, form.ub,
+                    np.full(m, kw["slack_weight"]), np.ones(m))
+            assert kkt_residual(*args, form.z) <= KKT_TOL * max(1.0, np.abs(vec["q"]).max())
+    assert measures == ({first_tol, 1e-8} if final else {1e-8})
+
+
+def lander_states(n, seed):
+    """(model, MPC keyword arguments, n states in the soft flight box, goal) of the lander-like
+    model of the solver comparison at N = 30."""
+    from mpc_koopman.benchmarks.solver_compare import LANDER_BOX, Q, R, lander_like
+
+    lo, hi = (np.asarray(b, dtype=float) for b in LANDER_BOX)
+    states = np.random.default_rng(seed).uniform(lo, hi, (n, len(lo)))
+    kw = dict(Q=Q, R=R, horizon=30, u_min=-1.0, u_max=1.0, x_min=lo, x_max=hi)
+    return lander_like(), kw, states, 0.5 * (lo + hi)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_lander_from_random_states_equals_the_reference_cold_and_warm(seed):
+    """rowqp, DAQP and the cvxpy reference from random states in the lander's soft flight
+    box (bounds active: the flight ends outside it) at N = 30, cold (each state after a
+    reset) and warm (a closed loop of three calls): the same inputs."""
+    model, kw, states, goal = lander_states(3, seed)
+    mpcs = {s: MPC(model, **kw, solver=s) for s in ("rowqp", "daqp")}
+    mpcs["ref"] = MPC(model, **kw, solver="cvxpy-clarabel", form="cvxpy",
+                      solver_options={"tol": 1e-10})
+    paths, active = set(), 0
+    for x0 in states:
+        for mpc in mpcs.values():
+            mpc.reset()
+        x = x0
+        for _ in range(3):
+            got = {s: mpc.control(x, goal) for s, mpc in mpcs.items()}
+            assert all(mpc.status is Status.SOLVED for mpc in mpcs.values())
+            np.testing.assert_allclose(got["rowqp"], got["ref"], rtol=0, atol=REF_TOL)
+            np.testing.assert_allclose(got["rowqp"], got["daqp"], rtol=0, atol=1e-8)
+            if mpcs["rowqp"].iterations:
+                paths.add(mpcs["rowqp"].formulation.backend.last_path)
+                active += mpcs["ref"].max_slack > 1e-9
+            x = model.step(x, got["ref"])
+    assert {"ipm", "daqp"} <= paths and active  # cold and warm paths, a bound beyond
+
 
 def random_qp(seed, soft):
     """(P, q, A, l, u, lb, ub, w, rho) of a random QP with two-sided rows, soft or hard."""
@@ -233,7 +317,8 @@ def test_the_generic_path_is_daqps():
 
 @pytest.mark.parametrize("setting, value", [("warm_iterations", -1), ("ipm_tol", 1.0),
                                             ("ipm_iterations", 0), ("polish_iterations", 0),
-                                            ("ipm_tol", True)])
+                                            ("ipm_tol", True), ("ipm_first_tol", 0.5),
+                                            ("ipm_first_tol", 0.0)])
 def test_settings_out_of_their_domain_are_refused(setting, value):
     with pytest.raises(solvers.SettingError, match=f"rowqp: setting {setting}"):
         solvers.get("rowqp", **{setting: value})
