@@ -66,8 +66,9 @@ _DAQP_ACTIVE, _DAQP_LOWER = 1, 2  # DAQP's sense flags
 __all__ = ["RowQPBackend", "WARM_ITERATIONS", "IPM_TOL", "kkt_residual", "polish"]
 
 #: DAQP's iterations from its last working set (a warm solve) before the interior point
-#: takes over.
-WARM_ITERATIONS = 150
+#: takes over (a lower cap costs more than it saves: each interior-point answer makes the
+#: next warm solve start from a set DAQP did not build, which costs it a factorisation).
+WARM_ITERATIONS = 300
 #: The interior point's duality measure at which its active set goes to the polish.
 IPM_TOL = 1e-8
 #: The looser measure at which it tries the polish first: a set the polish verifies there
