@@ -83,6 +83,9 @@ _MU0_PER_WEIGHT = 1.0
 _DEFAULTS = {"warm_iterations": WARM_ITERATIONS, "ipm_tol": IPM_TOL,
              "ipm_first_tol": IPM_FIRST_TOL, "ipm_iterations": IPM_ITERATIONS,
              "polish_iterations": POLISH_ITERATIONS}
+#: The polish's floating-point licence: sums reassociated (vectorised), never an assumption
+#: that a value is finite (a hard row's weight is inf).
+_REASSOC = {"reassoc", "contract", "nsz", "arcp"}
 # status codes of the kernels
 _OK, _SINGULAR, _NOT_CONVERGED = 1, -2, -4
 
@@ -396,7 +399,7 @@ def _ipm(A, B, Q2, P2, R2, idx, w, rho, e0, d, vlo, vhi, slo, shi, pres, v, e, s
 
 
 # ---- the polish: the exact minimiser on an active set, verified ---------------------------
-@njit(cache=True)
+@njit(cache=True, fastmath=_REASSOC)
 def _polish(H, A, q, l, u, lb, ub, w, rho, bs, rs, v, lam, r, K, Z, S, I3, rhs, tmp, tol,
             dtol, max_iter):
     """The minimiser of 0.5 v'Hv + q'v + sum_i psi_i(A_i v) over lb <= v <= ub, psi_i the soft
