@@ -90,7 +90,8 @@ def add_study_options(p, *, participants, trials, seed):
         metavar="K",
         help="model selection per fit: each model the study fits takes --basis or the linear "
         "basis, whichever predicts its own data better 30 steps ahead in K-fold "
-        "cross-validation (for a nonlinear basis on too little data), K in [2, "
+        "cross-validation (for a nonlinear basis on too little data; with --form ltv, --basis "
+        "shrunk toward the linear model by the weight that predicts best), K in [2, "
         f"{MAX_CV_FOLDS}] (default %(default)s: --basis always)",
     )
     p.add_argument(

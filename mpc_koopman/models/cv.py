@@ -10,6 +10,12 @@ candidates, so that all are scored on the same windows), the same horizon the MP
 over. A model whose prediction leaves the float range, or that cannot be fitted on a fold,
 scores ``inf``. The candidate of least mean
 error is chosen; :func:`cross_validate` returns the whole table.
+
+A fold's score is that pooled RMS error (``aggregate="rms"``), which one window whose
+prediction diverges makes ``inf``, or the median of its windows' errors
+(:func:`window_errors`; ``aggregate="median"``), which a diverging window moves by one rank
+only: a model that predicts well on most windows of data it has and diverges on a few where
+it has little is not ruled out by those few.
 """
 
 from __future__ import annotations
@@ -28,9 +34,10 @@ from mpc_koopman.core.validation import check_scalar
 from mpc_koopman.models.delay import MAX_DELAYS, embed, embedded_size
 from mpc_koopman.models.edmd import check_episodes
 from mpc_koopman.models.fit import fit_model
+from mpc_koopman.models.shrink import fit_toward_linear
 
-__all__ = ["Candidate", "CVRow", "CVResult", "multi_step_error", "cross_validate",
-           "default_candidates", "RIDGES", "DELAYS", "RULES"]
+__all__ = ["Candidate", "CVRow", "CVResult", "multi_step_error", "window_errors",
+           "cross_validate", "default_candidates", "RIDGES", "DELAYS", "RULES", "AGGREGATES"]
 
 #: The ridges of :func:`default_candidates`.
 RIDGES = (0.0, 1e-6, 1e-3)
@@ -42,17 +49,21 @@ DELAYS = (1, 2)
 class Candidate:
     """One model to score: ``form`` (``"ltv"``: EDMD's nonlinear model, what the joint form
     linearises; ``"lifted"``), ``basis`` spec, ``ridge``, time ``delays``
-    (:mod:`~mpc_koopman.models.delay`)."""
+    (:mod:`~mpc_koopman.models.delay`), ``shrink``: the weight of the nonlinear features'
+    shrinkage toward the linear model (:func:`~mpc_koopman.models.shrink.fit_toward_linear`;
+    the ``ltv`` form without delays only; 0: none)."""
 
     basis: str
     ridge: float = 0.0
     form: str = "ltv"
     delays: int = 0
+    shrink: float = 0.0
 
     @property
     def label(self) -> str:
         lag = f" delays={self.delays}" if self.delays else ""
-        return f"{self.form} {self.basis}{lag} ridge={self.ridge:g}"
+        toward = f" shrink={self.shrink:g}" if self.shrink else ""
+        return f"{self.form} {self.basis}{lag} ridge={self.ridge:g}{toward}"
 
 
 @dataclass(frozen=True)
@@ -75,13 +86,15 @@ class CVRow:
 @dataclass(frozen=True)
 class CVResult:
     """``rows`` sorted by mean error (best first; of equal errors the first given), ``k``
-    folds, ``horizon`` steps, ``rule`` and the row it ``chosen`` (:func:`cross_validate`)."""
+    folds, ``horizon`` steps, ``rule`` and the row it ``chosen``, the folds' score
+    ``aggregate`` (:func:`cross_validate`)."""
 
     rows: tuple[CVRow, ...]
     k: int
     horizon: int
     rule: str = "min"
     chosen: int = 0
+    aggregate: str = "rms"
 
     @property
     def best(self) -> Candidate:
@@ -107,8 +120,10 @@ class CVResult:
     def table(self) -> str:
         """The table chosen from, as text (one row a candidate, the chosen one marked)."""
         rule = "" if self.rule == "min" else ", the smallest within one standard error"
+        score = ("relative RMS on held-out trajectories" if self.aggregate == "rms" else
+                 "median over the held-out windows of their relative RMS")
         lines = [f"{self.k}-fold cross-validation, {self.horizon}-step prediction error "
-                 f"(relative RMS on held-out trajectories){rule}",
+                 f"({score}){rule}",
                  f"  {'candidate':62s} {'mean':>9s} {'sd':>9s}"]
         for i, r in enumerate(self.rows):
             mark = "*" if i == self.chosen else " "
@@ -118,6 +133,8 @@ class CVResult:
 
 #: The rules of choice of :func:`cross_validate`.
 RULES = ("min", "1se")
+#: The scores of a fold of :func:`cross_validate` (module docstring).
+AGGREGATES = ("rms", "median")
 
 
 def multi_step_error(model: Any, episodes: Sequence[tuple[Any, Any]], horizon: int = 30,
@@ -158,6 +175,40 @@ def multi_step_error(model: Any, episodes: Sequence[tuple[Any, Any]], horizon: i
     return math.sqrt(total / max(count, 1))
 
 
+def window_errors(model: Any, episodes: Sequence[tuple[Any, Any]], horizon: int = 30,
+                  stride: int | None = None, start: int = 0) -> np.ndarray:
+    """The relative RMS error of each ``horizon``-step open-loop prediction window of
+    ``model`` on ``episodes``, (n_windows,): the windows, scaling and delays of
+    :func:`multi_step_error` (whose pooled error this splits by window), ``inf`` for a
+    window whose prediction leaves the float range or cannot be made."""
+    pairs, nx, _ = check_episodes(episodes)
+    stride = horizon if stride is None else stride
+    k = int(getattr(model, "delays", 0))
+    if start < k:
+        raise ArgumentError(f"a model with delays = {k} is scored from step {k} on, got "
+                            f"start = {start}")
+    spread = np.concatenate([X for X, _ in pairs]).std(axis=0)
+    spread = np.where(spread > 0, spread, 1.0)
+    out = []
+    for X, U in pairs:
+        for t0 in range(start, max(start + 1, len(U) - horizon + 1), stride):
+            steps = min(horizon, len(U) - t0)
+            if steps < 1:
+                continue
+            x0 = embed(X[t0 - k : t0 + 1], U[t0 - k : t0], k)[0] if k else X[t0]
+            with np.errstate(all="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                try:
+                    P = model.rollout(x0, U[t0 : t0 + steps])[:, :nx]
+                except (MPCKoopmanError, ArithmeticError):
+                    out.append(math.inf)
+                    continue
+                err = (P[1:] - X[t0 + 1 : t0 + 1 + steps]) / spread
+                mse = float(np.mean(err**2)) if np.isfinite(err).all() else math.inf
+            out.append(math.sqrt(mse))
+    return np.asarray(out, dtype=float)
+
+
 def default_candidates(nx: int, nu: int, form: str = "ltv",
                        extra: Sequence[str] = (), delays: Sequence[int] = DELAYS
                        ) -> list[Candidate]:
@@ -187,7 +238,7 @@ def default_candidates(nx: int, nu: int, form: str = "ltv",
 
 def cross_validate(episodes: Sequence[tuple[Any, Any]], candidates: Sequence[Candidate],
                    k: int = 5, horizon: int = 30, dt: float = 1.0, seed: int = 0,
-                   rule: str = "min") -> CVResult:
+                   rule: str = "min", aggregate: str = "rms") -> CVResult:
     """Score every candidate by k-fold cross-validation over whole episodes (module
     docstring).
 
@@ -210,16 +261,23 @@ def cross_validate(episodes: Sequence[tuple[Any, Any]], candidates: Sequence[Can
         one standard error (sd / sqrt(k)) of the least: of models that predict alike
         within the folds' scatter, the one with least to overfit (the true order of a
         system where richer models only fit noise).
+    aggregate : {"rms", "median"}
+        A fold's score (module docstring): the pooled RMS error of its windows
+        (:func:`multi_step_error`), or their median (:func:`window_errors`; finite unless
+        half or more of the fold's windows diverge).
 
     Raises
     ------
     ArgumentError
-        Fewer episodes than folds, no candidate, a bad ``k``, ``horizon`` or ``rule``; no
-        candidate whose predictions are finite in every fold.
+        Fewer episodes than folds, no candidate, a bad ``k``, ``horizon``, ``rule`` or
+        ``aggregate``, a ``shrink`` on a lifted or delayed candidate; no candidate whose
+        score is finite in every fold.
     """
     pairs, nx, nu = check_episodes(episodes)
     if rule not in RULES:
         raise ArgumentError(f"rule must be one of {RULES}, got {rule!r:.40}")
+    if aggregate not in AGGREGATES:
+        raise ArgumentError(f"aggregate must be one of {AGGREGATES}, got {aggregate!r:.40}")
     k = int(check_scalar(k, "k", low=2, integer=True))
     horizon = int(check_scalar(horizon, "horizon", low=1, integer=True))
     if len(pairs) < k:
@@ -227,6 +285,8 @@ def cross_validate(episodes: Sequence[tuple[Any, Any]], candidates: Sequence[Can
                             f"episodes, got {len(pairs)}")
     if not candidates:
         raise ArgumentError("cross-validation needs at least one candidate")
+    if any(c.shrink and (c.form != "ltv" or c.delays) for c in candidates):
+        raise ArgumentError("a candidate's shrink needs the ltv form without delays")
     start = max(c.delays for c in candidates)  # the same windows for every candidate
     order = np.random.default_rng(seed).permutation(len(pairs))
     folds = [order[i::k] for i in range(k)]
@@ -239,9 +299,14 @@ def cross_validate(episodes: Sequence[tuple[Any, Any]], candidates: Sequence[Can
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
-                    model = fit_model(train, cand.form, basis=cand.basis, ridge=cand.ridge,
-                                      dt=dt, delays=cand.delays)
-                errors.append(multi_step_error(model, test, horizon, start=start))
+                    model = (fit_toward_linear(train, cand.basis, cand.shrink,
+                                               ridge=cand.ridge, dt=dt) if cand.shrink else
+                             fit_model(train, cand.form, basis=cand.basis, ridge=cand.ridge,
+                                       dt=dt, delays=cand.delays))
+                errors.append(multi_step_error(model, test, horizon, start=start)
+                              if aggregate == "rms" else
+                              float(np.median(window_errors(model, test, horizon,
+                                                            start=start))))
             except (MPCKoopmanError, np.linalg.LinAlgError):
                 errors.append(math.inf)
         rows.append(CVRow(cand, tuple(errors)))
@@ -250,7 +315,7 @@ def cross_validate(episodes: Sequence[tuple[Any, Any]], candidates: Sequence[Can
         raise ArgumentError(f"no candidate predicts finitely over {horizon} steps in every "
                             f"one of the {k} folds: try other bases or more data")
     chosen = _choose(rows, range(len(rows)), rule, k, nx, nu)
-    return CVResult(tuple(rows), k, horizon, rule, chosen)
+    return CVResult(tuple(rows), k, horizon, rule, chosen, aggregate)
 
 
 def _choose(rows: Sequence[CVRow], among: Iterable[int], rule: str, k: int, nx: int,

@@ -156,7 +156,9 @@ class StudyConfig:
         Model selection per fit: with ``cv`` >= 2, each model the study fits (each
         Individual's, each group's) takes ``basis`` or the linear basis, whichever predicts
         its own data better 30 steps ahead in ``cv``-fold cross-validation over its
-        episodes (:func:`~mpc_koopman.models.cv.cross_validate`); 0: ``basis`` always. For
+        episodes (:func:`~mpc_koopman.study.runner.chosen_basis`; with the ``ltv`` form and
+        no delays, ``basis`` shrunk toward the linear model by the weight that predicts
+        best, :mod:`~mpc_koopman.models.shrink`); 0: ``basis`` always. For
         a nonlinear basis fitted on too little data, whose predictions diverge off it. Not
         with the linear basis (nothing to choose), the switched form or ``online``.
     """

@@ -10,6 +10,7 @@ results do not depend on the executor or the number of workers.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import pickle
@@ -31,6 +32,7 @@ from mpc_koopman.models.edmd import KoopmanModel
 from mpc_koopman.models.fit import fit_model
 from mpc_koopman.models.lifted import LiftedModel
 from mpc_koopman.models.linear import LinearModel
+from mpc_koopman.models.shrink import SHRINK_WEIGHTS, fit_toward_linear
 from mpc_koopman.models.stable import UnstableModelWarning
 from mpc_koopman.models.switched import SwitchedModel
 from mpc_koopman.pilots import make_population
@@ -349,16 +351,22 @@ def fit_group_model(trials: Iterable[TrialRecord | str | Path], task: Task,
     basis, ridge and delays: a LinearModel (``"joint"``, linearised at the task's goal), a
     LiftedModel (``"lifted"``) or a KoopmanModel (``"ltv"``). A lifted fit too poor to be
     stable is projected (``fit_model``) and its warning names ``owner``. With
-    ``config.cv`` the basis is the one :func:`chosen_basis` picks."""
+    ``config.cv`` the model is the one :func:`chosen_basis` picks."""
     episodes = []
     for rec in trials:
         rec = rec if isinstance(rec, TrialRecord) else TrialRecord.load(rec)
         episodes.append((rec.X, rec.U_applied))
-    basis = chosen_basis(episodes, task, config) if config.cv else config.basis
+    chosen = chosen_basis(episodes, task, config) if config.cv else None
+    basis = config.basis if chosen is None else chosen.basis
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", UnstableModelWarning)
-        model = fit_model(episodes, config.form, basis=basis, ridge=config.ridge,
-                          task=task, delays=config.delays)
+        model: LinearModel | LiftedModel | KoopmanModel | SwitchedModel
+        if chosen is not None and chosen.shrink:
+            model = fit_toward_linear(episodes, basis, chosen.shrink, ridge=config.ridge,
+                                      dt=task.dt)
+        else:
+            model = fit_model(episodes, config.form, basis=basis, ridge=config.ridge,
+                              task=task, delays=config.delays)
     for w in caught:  # (the others as they were)
         named = owner is not None and issubclass(w.category, UnstableModelWarning)
         warnings.warn(f"the model of {owner}: {w.message}" if named else w.message,
@@ -367,24 +375,37 @@ def fit_group_model(trials: Iterable[TrialRecord | str | Path], task: Task,
 
 
 def chosen_basis(episodes: list[tuple[np.ndarray, np.ndarray]], task: Task,
-                 config: StudyConfig) -> str:
-    """``config.basis`` or ``"linear"``, whichever has the lower mean 30-step prediction
-    error over ``episodes`` (X (T+1, nx), U (T, nu)) in ``config.cv``-fold cross-validation
-    (:func:`~mpc_koopman.models.cv.cross_validate`, with the config's ridge, form and
-    delays; folds dealt by ``config.seed``); ``config.basis`` with fewer than two episodes,
-    or when neither predicts finitely in every fold."""
+                 config: StudyConfig) -> Candidate:
+    """The model a study with ``config.cv`` fits on ``episodes`` (X (T+1, nx), U (T, nu)),
+    chosen by ``config.cv``-fold cross-validation on the 30-step prediction error
+    (:func:`~mpc_koopman.models.cv.cross_validate`, folds dealt by ``config.seed``; the
+    config's ridge, form and delays).
+
+    With the ``ltv`` form and no delays: the linear basis, or ``config.basis`` shrunk
+    toward it by each weight of :data:`~mpc_koopman.models.shrink.SHRINK_WEIGHTS` or not
+    at all (:func:`~mpc_koopman.models.shrink.fit_toward_linear`), whichever has the least
+    median error over its held-out windows: the weight says how much of the basis'
+    nonlinearity the data supports, and a model that diverges on a few windows where its
+    data is thin is not ruled out by those few. Otherwise ``config.basis`` or the linear
+    basis, whichever has the lower pooled error. ``config.basis`` unshrunk with fewer than
+    two episodes, or when no candidate's score is finite in every fold."""
     k = min(config.cv, len(episodes))
-    if k < 2:
-        return config.basis
     form = "lifted" if config.form == "lifted" else "ltv"  # (the joint form linearises ltv)
-    candidates = [Candidate(b, config.ridge, form, config.delays)
-                  for b in (config.basis, "linear")]
+    own = Candidate(config.basis, config.ridge, form, config.delays)
+    if k < 2:
+        return own
+    if config.form == "ltv" and not config.delays:
+        candidates = [own, *(dataclasses.replace(own, shrink=w) for w in SHRINK_WEIGHTS),
+                      dataclasses.replace(own, basis="linear")]
+        aggregate = "median"
+    else:
+        candidates, aggregate = [own, dataclasses.replace(own, basis="linear")], "rms"
     try:
         result = cross_validate(episodes, candidates, k=k, horizon=30, dt=task.dt,
-                                seed=config.seed)
-    except ArgumentError:  # (no candidate finite in every fold: the study's own basis)
-        return config.basis
-    return result.best.basis
+                                seed=config.seed, aggregate=aggregate)
+    except ArgumentError:  # (no candidate finite in every fold: the study's own)
+        return own
+    return result.best
 
 
 class _Inline(Executor):
