@@ -117,6 +117,10 @@ def paired_trials(folder_a: str | Path, folder_b: str | Path) -> dict[str, dict[
         two-sided binomial test of those), ``both`` (pairs where both succeeded),
         ``cost_ratio_median`` and ``cost_ratio_mean`` (b over a on those) and
         ``wilcoxon_p`` (signed-rank test of their log ratios; 1.0 without pairs that
+        differ); ``steps_ratio_mean`` (b over a, the flights' steps on those pairs) and
+        ``cost_steps_rho`` (Spearman's rank correlation of the two log ratios): the cost is
+        a sum over the flight's steps, so a controller whose flights last longer costs
+        more on them (NaN without a ``steps`` column or with fewer than 3 pairs that
         differ).
 
     Raises
@@ -145,6 +149,13 @@ def paired_trials(folder_a: str | Path, folder_b: str | Path) -> dict[str, dict[
         both = [k for k, x, y in zip(keys, sa, sb) if x and y]
         ratio = np.array([float(b[k]["cost"]) / float(a[k]["cost"]) for k in both])
         logs = np.log(ratio[ratio != 1.0]) if len(ratio) else np.zeros(0)
+        timed = all("steps" in r for r in (a[common[0]], b[common[0]]))
+        steps = (np.array([float(b[k]["steps"]) / float(a[k]["steps"]) for k in both])
+                 if timed and both else np.zeros(0))
+        differ = ratio != 1.0
+        rho = (float(scipy.stats.spearmanr(np.log(ratio[differ]),
+                                           np.log(steps[differ])).statistic)
+               if len(steps) and differ.sum() >= 3 else float("nan"))
         out[paradigm] = {
             "pairs": len(keys), "success_a": float(sa.mean()), "success_b": float(sb.mean()),
             "only_a": only_a, "only_b": only_b,
@@ -154,6 +165,8 @@ def paired_trials(folder_a: str | Path, folder_b: str | Path) -> dict[str, dict[
             "cost_ratio_median": float(np.median(ratio)) if len(ratio) else float("nan"),
             "cost_ratio_mean": float(np.mean(ratio)) if len(ratio) else float("nan"),
             "wilcoxon_p": float(scipy.stats.wilcoxon(logs).pvalue) if len(logs) else 1.0,
+            "steps_ratio_mean": float(np.mean(steps)) if len(steps) else float("nan"),
+            "cost_steps_rho": rho,
         }
     return out
 

@@ -3,6 +3,7 @@ comparison of the linear and the relinearised MPC), on small hand-written trials
 whose answer is known."""
 
 import csv
+import math
 
 import pytest
 
@@ -54,3 +55,23 @@ def test_studies_without_common_trials_are_refused(tmp_path):
         paired_trials(tmp_path / "a", tmp_path / "b")
     with pytest.raises(ArgumentError, match="no trials.csv"):
         paired_trials(tmp_path / "a", tmp_path / "nowhere")
+
+
+def test_the_cost_ratio_is_set_beside_the_flights_lengths(tmp_path):
+    """b's flights last longer by 1-6 steps in 100 and cost more in proportion."""
+    fields = [*FIELDS, "steps"]
+    for name, scale in (("a", 0), ("b", 1)):
+        (tmp_path / name).mkdir()
+        with (tmp_path / name / "trials.csv").open("w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=fields)
+            writer.writeheader()
+            for t in range(6):
+                steps = 100 + scale * (t + 1)
+                writer.writerow(dict(participant="P01", phase="paradigm", paradigm="expert",
+                                     trial=t, seed=100 + t, success=1, cost=40.0 * steps,
+                                     steps=steps))
+    row = paired_trials(tmp_path / "a", tmp_path / "b")["expert"]
+    assert row["steps_ratio_mean"] == pytest.approx(1.035)
+    assert row["cost_steps_rho"] == pytest.approx(1.0)
+    _study(tmp_path / "c", [("P01", "expert", t, 1, 1.0) for t in range(6)])  # (no steps)
+    assert math.isnan(paired_trials(tmp_path / "a", tmp_path / "c")["expert"]["cost_steps_rho"])
