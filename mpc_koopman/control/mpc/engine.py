@@ -221,6 +221,7 @@ class MPCEngine:
         self.formulation = formulation
         self.copies: list[Any] = []
         self._x_ref: np.ndarray | None = None
+        self._kept = False  # reset() installed the kept reference, no call since
         self._set_reference(np.zeros(self._x_shape[0]))
         self._reset_state()
 
@@ -233,11 +234,17 @@ class MPCEngine:
     def reset(self) -> None:
         """A new episode: no previous input, plan, counts or warm start, the :attr:`copies`
         reset: the answers are then bit for bit a fresh controller's (a resumed study's
-        trials)."""
+        trials). The reference is kept: a reference other than construction's (x_ref = 0)
+        is installed again in the reset back end, so that a trial's first call towards the
+        same goal pays for no reference change, as a fresh controller's pays for one; a
+        first call towards yet another goal takes the construction's state first."""
         self._reset_state()
-        self._x_ref = None
-        self._set_reference(np.zeros(self._x_shape[0]))  # the reference of construction
-        self.formulation.reset()
+        goal = self._x_ref
+        assert goal is not None  # (set at construction)
+        self._restart()
+        self._kept = any(goal.tolist())
+        if self._kept:
+            self._install_reference(goal)
         for other in self.copies:
             other.reset()
 
@@ -275,6 +282,7 @@ class MPCEngine:
         if not (type(x) is np.ndarray and x.dtype == np.float64 and x.shape == self._x_shape):
             x = as_array(x, "x", shape=self._x_shape, finite=False)  # finite: checked below
         self._set_reference(x_ref)
+        self._kept = False
         in_range = all(-STATE_LIMIT <= v <= STATE_LIMIT for v in x.tolist())  # False for NaN
         if not in_range and not np.isfinite(x).all():
             raise ArgumentError(f"x must be finite, got {x}")
@@ -343,6 +351,22 @@ class MPCEngine:
         if np.abs(x_ref).max() > STATE_LIMIT:
             raise ArgumentError(f"x_ref must have entries within +-{STATE_LIMIT:g} "
                                 f"(mpc_koopman.control.mpc.STATE_LIMIT), got {x_ref}")
+        if self._kept:  # reset kept another goal: first the state of construction
+            self._kept = False
+            self._restart()
+            if not any(x_ref.tolist()):
+                return
+        self._install_reference(x_ref)
+
+    def _restart(self) -> None:
+        """The formulation at the reference of construction (x_ref = 0), its back end reset:
+        a fresh controller's state (the vectors the formulation's own, not a spawned copy's
+        shared ones)."""
+        self._install_reference(np.zeros(self._x_shape[0]))
+        self.formulation.reset()
+
+    def _install_reference(self, x_ref: np.ndarray) -> None:
+        """Take the reference ``x_ref`` (nx,): its steady input, the formulation's vectors."""
         self._x_ref, self._ref_list = x_ref.copy(), x_ref.tolist()
         self._u_ss = self._steady_input(self._x_ref)
         self.formulation.set_reference(self._x_ref, self._u_ss)

@@ -92,6 +92,26 @@ class LiftedForm(Formulation):
         return LiftedForm(self.inner.spawn(), self.lift, self.nx, fresh)
 
 
+def rest_input(moved: Any, u0: np.ndarray, steps: int = 8) -> np.ndarray:
+    """The input u (nu,) that holds a delayed model at rest, in the least-squares sense:
+    ``moved(u)`` (m,) is how far one step under u moves the embedded (or lifted) state at
+    rest on the reference with u in its history. The history's input is u itself, so u
+    is found by Gauss-Newton from ``u0`` (a difference Jacobian; exact in one step for a
+    model affine in u), not by solving for u with the history's input held, whose shift
+    rows would pull u toward the input held."""
+    u = np.array(u0, dtype=float)
+    for _ in range(steps):
+        r = moved(u)
+        h = 1e-6 * np.maximum(1.0, np.abs(u))
+        J = np.column_stack([(moved(u + h[i] * e) - r) / h[i]
+                             for i, e in enumerate(np.eye(len(u)))])
+        du = np.linalg.lstsq(J, -r, rcond=None)[0]
+        u = u + du
+        if not np.isfinite(u).all() or np.abs(du).max() <= 1e-12 * (1.0 + np.abs(u).max()):
+            break
+    return u
+
+
 class Remembering(MPCEngine):
     """An MPC engine whose formulation is a :class:`LiftedForm` with a history (a model
     with delays): :meth:`control` feeds the history each finite state it is asked about
@@ -107,6 +127,7 @@ class Remembering(MPCEngine):
         history = self._history()
         if history is None:
             return super().control(x, x_ref)
+        self._set_reference(x_ref)  # first: a trial's first state fills the past at its rest
         state = np.asarray(x, dtype=float)
         seen = state.shape == self._x_shape and bool(np.isfinite(state).all())
         self._heard = False
@@ -202,12 +223,13 @@ class LiftedMPC(Remembering, MPC):
         assert isinstance(form, LiftedForm)  # (_finish)
         if history is None:
             return self.linear.steady_input(form.lifted_reference(x_ref))
-        # the input held in the history at rest is the steady input itself: a fixed point,
-        # found by a few substitutions (exact in one for a model linear in the history's u)
-        u = np.zeros(self.lifted.nu)
-        for _ in range(3):
-            u = self.linear.steady_input(form.lifted_reference(history.at_rest(x_ref, u)))
-        return u
+        linear = self.linear
+
+        def moved(u: np.ndarray) -> np.ndarray:  # how far one step moves the lifted rest
+            z = form.lifted_reference(history.at_rest(x_ref, u))
+            return linear.A @ z + linear.B @ u + linear.c - z
+
+        return rest_input(moved, np.zeros(self.lifted.nu))
 
     @property
     def mpc(self) -> LiftedMPC:

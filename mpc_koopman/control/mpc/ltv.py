@@ -83,7 +83,7 @@ from mpc_koopman.control.mpc.formulation import (
     check_size,
     formulation_class,
 )
-from mpc_koopman.control.mpc.lifted import LiftedForm, Remembering
+from mpc_koopman.control.mpc.lifted import LiftedForm, Remembering, rest_input
 from mpc_koopman.core.errors import ArgumentError, DimensionError, NumericalError
 from mpc_koopman.core.validation import as_array, check_scalar, check_symmetric_psd
 from mpc_koopman.models.delay import History
@@ -785,17 +785,24 @@ class RelinearizedMPC(Remembering):
 
     def _steady_input(self, x_ref: np.ndarray) -> np.ndarray:
         """The steady input of the model linearised at ``x_ref`` (and the data's mean
-        input), clipped to the box (kept for the last reference); with delays at the
-        embedded state of ``x_ref`` held under it, a fixed point found by a few
-        substitutions."""
+        input), clipped to the box (kept for the last reference); with delays the input
+        that holds the embedded state of ``x_ref`` at rest with itself in the history
+        (:func:`~mpc_koopman.control.mpc.lifted.rest_input`)."""
         form = self.formulation
         if self._steady is None or not np.array_equal(x_ref, self._steady[0]):
-            u_mean = self.model.z_mean[self.model.nx:]
-            history, u_ss = self._history(), np.clip(u_mean, self.u_min, self.u_max)
-            for _ in range(1 if history is None else 3):
-                xa = x_ref if history is None else history.at_rest(x_ref, u_ss)
-                lin = self.model.linearize(xa, u_mean)
-                u_ss = np.clip(lin.steady_input(xa), self.u_min, self.u_max)
+            u_mean, history = self.model.z_mean[self.model.nx:], self._history()
+            if history is None:
+                lin = self.model.linearize(x_ref, u_mean)
+                u_ss = np.clip(lin.steady_input(x_ref), self.u_min, self.u_max)
+            else:  # the history's input is the steady input itself
+                model = self.model
+
+                def moved(u: np.ndarray) -> np.ndarray:
+                    xa = history.at_rest(x_ref, u)
+                    return model.linearize(xa, u).step(xa, u) - xa
+
+                u_ss = np.clip(rest_input(moved, u_mean), self.u_min, self.u_max)
+                lin = self.model.linearize(history.at_rest(x_ref, u_ss), u_mean)
             self._steady = (x_ref.copy(), u_ss, self._riccati(lin))
         if self._steady[2] is not None:
             tv = form.inner if isinstance(form, LiftedForm) else form
