@@ -8,11 +8,8 @@ import pytest
 
 import solvers
 from mpc_koopman.control.mpc import MPC
-from mpc_koopman.control.mpc.lifted import LiftedMPC
-from mpc_koopman.control.mpc.ltv import RelinearizedMPC
-from mpc_koopman.models.fit import fit_model
 from tests.control.test_mpc import U_MAX, U_MIN, Q, R, _same_answers, lander_like, nx, states
-from tests.models.test_delay import _ar2
+from tests.models.test_delay import _controller
 from tests.tolerances import NAMES
 
 GOAL, OTHER = np.full(nx, 0.1), np.full(nx, -0.05)
@@ -65,16 +62,6 @@ def test_another_goal_after_a_reset_is_a_fresh_controllers(name, bounds, goal):
         same(used.control(x, goal), fresh.control(x, goal))
 
 
-def _delayed(form):
-    if form == "lifted":
-        model = fit_model(_ar2(0), "lifted", basis="linear", delays=1, stable="off")
-        return LiftedMPC(model, Q=[[10.0]], R=[[0.1]], horizon=15, u_min=-1.0, u_max=1.0,
-                         solver="daqp")
-    model = fit_model(_ar2(0), "ltv", basis="poly:degree=2", ridge=1e-6, delays=1)
-    return RelinearizedMPC(model, Q=[[10.0]], R=[[0.1]], horizon=15, u_min=-1.0, u_max=1.0,
-                           solver="daqp")
-
-
 @pytest.mark.parametrize("form", ["lifted", "ltv"])
 def test_a_delayed_model_starts_at_the_references_rest(form):
     """At rest on the reference, a trial's first answer is the reference's steady input
@@ -82,7 +69,7 @@ def test_a_delayed_model_starts_at_the_references_rest(form):
     that steady input, not the one of the reference of construction (about 0), and the
     steady input is the one that holds the history at rest too."""
     ref = np.array([0.5])
-    ctrl = _delayed(form)
+    ctrl = _controller(form)
     for _ in range(2):
         u = ctrl.control(ref, ref)
         u_ss = ctrl._u_ss
