@@ -16,6 +16,11 @@ prediction diverges makes ``inf``, or the median of its windows' errors
 (:func:`window_errors`; ``aggregate="median"``), which a diverging window moves by one rank
 only: a model that predicts well on most windows of data it has and diverges on a few where
 it has little is not ruled out by those few.
+
+The folds need not be random episodes: with ``groups`` (a label per episode, e.g. its
+pilot) whole groups are held out together, so that each candidate is scored on pilots it
+was not fitted on; with ``validation`` each candidate is fitted on all the episodes and
+scored on other data sets (e.g. the pilots who will fly the model), one fold each.
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import warnings
-from collections.abc import Iterable, Sequence
+from collections.abc import Hashable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -37,7 +42,8 @@ from mpc_koopman.models.fit import fit_model
 from mpc_koopman.models.shrink import fit_toward_linear
 
 __all__ = ["Candidate", "CVRow", "CVResult", "multi_step_error", "window_errors",
-           "cross_validate", "default_candidates", "RIDGES", "DELAYS", "RULES", "AGGREGATES"]
+           "cross_validate", "default_candidates", "RIDGES", "DELAYS", "RULES", "AGGREGATES",
+           "SPLITS"]
 
 #: The ridges of :func:`default_candidates`.
 RIDGES = (0.0, 1e-6, 1e-3)
@@ -87,7 +93,8 @@ class CVRow:
 class CVResult:
     """``rows`` sorted by mean error (best first; of equal errors the first given), ``k``
     folds, ``horizon`` steps, ``rule`` and the row it ``chosen``, the folds' score
-    ``aggregate`` (:func:`cross_validate`)."""
+    ``aggregate``, the folds' ``split`` (one of :data:`SPLITS`: random ``"episodes"``,
+    whole ``"groups"``, ``"validation"`` sets; :func:`cross_validate`)."""
 
     rows: tuple[CVRow, ...]
     k: int
@@ -95,6 +102,7 @@ class CVResult:
     rule: str = "min"
     chosen: int = 0
     aggregate: str = "rms"
+    split: str = "episodes"
 
     @property
     def best(self) -> Candidate:
@@ -122,7 +130,10 @@ class CVResult:
         rule = "" if self.rule == "min" else ", the smallest within one standard error"
         score = ("relative RMS on held-out trajectories" if self.aggregate == "rms" else
                  "median over the held-out windows of their relative RMS")
-        lines = [f"{self.k}-fold cross-validation, {self.horizon}-step prediction error "
+        folds = {"episodes": f"{self.k}-fold cross-validation",
+                 "groups": f"{self.k}-fold cross-validation over held-out groups",
+                 "validation": f"fitted on all, scored on {self.k} validation sets"}
+        lines = [f"{folds[self.split]}, {self.horizon}-step prediction error "
                  f"({score}){rule}",
                  f"  {'candidate':62s} {'mean':>9s} {'sd':>9s}"]
         for i, r in enumerate(self.rows):
@@ -135,6 +146,8 @@ class CVResult:
 RULES = ("min", "1se")
 #: The scores of a fold of :func:`cross_validate` (module docstring).
 AGGREGATES = ("rms", "median")
+#: The folds of :func:`cross_validate`: random episodes, whole groups, validation sets.
+SPLITS = ("episodes", "groups", "validation")
 
 
 def multi_step_error(model: Any, episodes: Sequence[tuple[Any, Any]], horizon: int = 30,
@@ -238,23 +251,25 @@ def default_candidates(nx: int, nu: int, form: str = "ltv",
 
 def cross_validate(episodes: Sequence[tuple[Any, Any]], candidates: Sequence[Candidate],
                    k: int = 5, horizon: int = 30, dt: float = 1.0, seed: int = 0,
-                   rule: str = "min", aggregate: str = "rms") -> CVResult:
-    """Score every candidate by k-fold cross-validation over whole episodes (module
-    docstring).
+                   rule: str = "min", aggregate: str = "rms",
+                   groups: Sequence[Hashable] | None = None,
+                   validation: Sequence[Sequence[tuple[Any, Any]]] | None = None) -> CVResult:
+    """Score every candidate by k-fold cross-validation over whole episodes, whole groups
+    of them, or on validation sets (module docstring).
 
     Parameters
     ----------
     episodes : list of (X (T+1, nx), U (T, nu))
-        At least ``k`` of them.
+        At least ``k`` of them (without ``groups`` or ``validation``).
     candidates : list of Candidate
     k : int
-        Folds, >= 2.
+        Folds, >= 2 (ignored with ``validation``: one fold a set).
     horizon : int
         Steps of the open-loop predictions scored, >= 1.
     dt : float
         Seconds per step of the models.
     seed : int
-        Of the shuffle that deals the episodes into folds.
+        Of the shuffle that deals the episodes (or the groups) into folds.
     rule : {"min", "1se"}
         The choice: ``"min"`` the least mean error; ``"1se"`` the smallest model (fewest
         features on the data's widths, then the largest ridge) whose mean error is within
@@ -265,44 +280,82 @@ def cross_validate(episodes: Sequence[tuple[Any, Any]], candidates: Sequence[Can
         A fold's score (module docstring): the pooled RMS error of its windows
         (:func:`multi_step_error`), or their median (:func:`window_errors`; finite unless
         half or more of the fold's windows diverge).
+    groups : sequence of hashable, optional
+        A label per episode (e.g. its pilot): the distinct labels, shuffled by ``seed``,
+        are dealt into ``k`` folds, and a fold holds out every episode of its labels
+        (at least ``k`` distinct labels).
+    validation : list of lists of (X (T+1, nx), U (T, nu)), optional
+        Data sets (e.g. one per pilot) of the episodes' widths: each candidate is fitted
+        once on all ``episodes`` and scored on each set, one fold a set. Not with
+        ``groups``.
 
     Raises
     ------
     ArgumentError
-        Fewer episodes than folds, no candidate, a bad ``k``, ``horizon``, ``rule`` or
-        ``aggregate``, a ``shrink`` on a lifted or delayed candidate; no candidate whose
-        score is finite in every fold.
+        Fewer episodes (or groups) than folds, no candidate, a bad ``k``, ``horizon``,
+        ``rule`` or ``aggregate``, ``groups`` of another length than the episodes, both
+        ``groups`` and ``validation``, an empty ``validation`` or one of other widths, a
+        ``shrink`` on a lifted or delayed candidate; no candidate whose score is finite in
+        every fold.
     """
     pairs, nx, nu = check_episodes(episodes)
     if rule not in RULES:
         raise ArgumentError(f"rule must be one of {RULES}, got {rule!r:.40}")
     if aggregate not in AGGREGATES:
         raise ArgumentError(f"aggregate must be one of {AGGREGATES}, got {aggregate!r:.40}")
-    k = int(check_scalar(k, "k", low=2, integer=True))
     horizon = int(check_scalar(horizon, "horizon", low=1, integer=True))
-    if len(pairs) < k:
-        raise ArgumentError(f"cross-validation with k = {k} folds needs at least {k} "
-                            f"episodes, got {len(pairs)}")
     if not candidates:
         raise ArgumentError("cross-validation needs at least one candidate")
     if any(c.shrink and (c.form != "ltv" or c.delays) for c in candidates):
         raise ArgumentError("a candidate's shrink needs the ltv form without delays")
+    if groups is not None and validation is not None:
+        raise ArgumentError("cross-validation takes groups or validation sets, not both")
     start = max(c.delays for c in candidates)  # the same windows for every candidate
-    order = np.random.default_rng(seed).permutation(len(pairs))
-    folds = [order[i::k] for i in range(k)]
+    # each fold: the indices of its training episodes (None: all of them), its test data
+    splits: list[tuple[list[int] | None, list[tuple[Any, Any]]]]
+    if validation is not None:
+        if not validation:
+            raise ArgumentError("cross-validation on validation sets needs at least one")
+        splits = []
+        for held in validation:
+            test, tx, tu = check_episodes(held)
+            if (tx, tu) != (nx, nu):
+                raise ArgumentError(f"a validation set has {tx} states and {tu} inputs, "
+                                    f"the episodes {nx} and {nu}")
+            splits.append((None, test))
+        k, split = len(splits), "validation"
+    else:
+        k = int(check_scalar(k, "k", low=2, integer=True))
+        if groups is None:
+            units, split = [[i] for i in range(len(pairs))], "episodes"
+        else:
+            labels = list(groups)
+            if len(labels) != len(pairs):
+                raise ArgumentError(f"groups must give a label per episode: {len(labels)} "
+                                    f"labels for {len(pairs)} episodes")
+            distinct = list(dict.fromkeys(labels))
+            units = [[i for i, g in enumerate(labels) if g == d] for d in distinct]
+            split = "groups"
+        if len(units) < k:
+            what = "episodes" if groups is None else "groups"
+            raise ArgumentError(f"cross-validation with k = {k} folds needs at least {k} "
+                                f"{what}, got {len(units)}")
+        order = np.random.default_rng(seed).permutation(len(units))
+        splits = []
+        for i in range(k):
+            out = {j for u in order[i::k] for j in units[u]}
+            splits.append(([j for u in order for j in units[u] if j not in out],
+                           [pairs[j] for u in order[i::k] for j in units[u]]))
     rows = []
     for cand in candidates:
-        errors = []
-        for held in folds:
-            train = [pairs[i] for i in order if i not in set(held)]
-            test = [pairs[i] for i in held]
+        errors, whole = [], None  # (whole: the fit on all the episodes, made once)
+        for train, test in splits:
             try:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    model = (fit_toward_linear(train, cand.basis, cand.shrink,
-                                               ridge=cand.ridge, dt=dt) if cand.shrink else
-                             fit_model(train, cand.form, basis=cand.basis, ridge=cand.ridge,
-                                       dt=dt, delays=cand.delays))
+                if train is None:
+                    whole = _fit(cand, pairs, dt) if whole is None else whole
+                    model = whole
+                else:
+                    model = _fit(cand, [pairs[j] for j in train], dt)
                 errors.append(multi_step_error(model, test, horizon, start=start)
                               if aggregate == "rms" else
                               float(np.median(window_errors(model, test, horizon,
@@ -315,7 +368,17 @@ def cross_validate(episodes: Sequence[tuple[Any, Any]], candidates: Sequence[Can
         raise ArgumentError(f"no candidate predicts finitely over {horizon} steps in every "
                             f"one of the {k} folds: try other bases or more data")
     chosen = _choose(rows, range(len(rows)), rule, k, nx, nu)
-    return CVResult(tuple(rows), k, horizon, rule, chosen, aggregate)
+    return CVResult(tuple(rows), k, horizon, rule, chosen, aggregate, split)
+
+
+def _fit(cand: Candidate, train: list[tuple[Any, Any]], dt: float) -> Any:
+    """Candidate ``cand``'s model fitted on the episodes ``train``."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        if cand.shrink:
+            return fit_toward_linear(train, cand.basis, cand.shrink, ridge=cand.ridge, dt=dt)
+        return fit_model(train, cand.form, basis=cand.basis, ridge=cand.ridge, dt=dt,
+                         delays=cand.delays)
 
 
 def _choose(rows: Sequence[CVRow], among: Iterable[int], rule: str, k: int, nx: int,

@@ -158,7 +158,9 @@ class StudyConfig:
         its own data better 30 steps ahead in ``cv``-fold cross-validation over its
         episodes (:func:`~mpc_koopman.study.runner.chosen_basis`; with the ``ltv`` form and
         no delays, ``basis`` shrunk toward the linear model by the weight that predicts
-        best, :mod:`~mpc_koopman.models.shrink`); 0: ``basis`` always. For
+        best, :mod:`~mpc_koopman.models.shrink`, on held-out pilots for the group models:
+        the General's by leave-pilots-out folds, the Expert's on the participants'
+        observed trials); 0: ``basis`` always. For
         a nonlinear basis fitted on too little data, whose predictions diverge off it. Not
         with the linear basis (nothing to choose), the switched form or ``online``.
     """
@@ -313,6 +315,8 @@ class StudyConfig:
             del options["delays"]
         if not self.cv:  # (every study's before model selection)
             del options["cv"]
+        elif self.form == "ltv" and not self.delays:  # (its folds: held-out pilots)
+            options["cv_rule"] = "shrink-heldout"
         family = pilot_family(self.pilot, self.population)
         if family != pilot_family("", self.population):  # (the population's or heuristic)
             options["pilot"] = family.spec

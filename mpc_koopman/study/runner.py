@@ -344,19 +344,31 @@ def _close(envs):
 
 
 def fit_group_model(trials: Iterable[TrialRecord | str | Path], task: Task,
-                    config: StudyConfig, owner: str | None = None
+                    config: StudyConfig, owner: str | None = None,
+                    validation: Iterable[Iterable[TrialRecord | str | Path]] | None = None
                     ) -> LinearModel | LiftedModel | KoopmanModel | SwitchedModel:
     """The model of ``config.form`` (:func:`~mpc_koopman.models.fit_model`) learned from
     ``trials`` (TrialRecords or their files: states and applied inputs) with the config's
     basis, ridge and delays: a LinearModel (``"joint"``, linearised at the task's goal), a
     LiftedModel (``"lifted"``) or a KoopmanModel (``"ltv"``). A lifted fit too poor to be
     stable is projected (``fit_model``) and its warning names ``owner``. With
-    ``config.cv`` the model is the one :func:`chosen_basis` picks."""
-    episodes = []
+    ``config.cv`` the model is the one :func:`chosen_basis` picks, told each trial's pilot
+    (its ``participant``) and, where the model is flown by other pilots than those whose
+    trials it is fitted on (the Expert's), ``validation``: those pilots' trials, one
+    iterable a pilot (read only where :func:`chosen_basis`' rule uses them)."""
+    episodes, pilots = [], []
     for rec in trials:
         rec = rec if isinstance(rec, TrialRecord) else TrialRecord.load(rec)
         episodes.append((rec.X, rec.U_applied))
-    chosen = chosen_basis(episodes, task, config) if config.cv else None
+        pilots.append(rec.participant)
+    chosen = None
+    if config.cv:
+        held = None
+        if validation is not None and _heldout_rule(config):
+            held = [[(r.X, r.U_applied) for r in
+                     (r if isinstance(r, TrialRecord) else TrialRecord.load(r) for r in one)]
+                    for one in validation]
+        chosen = chosen_basis(episodes, task, config, pilots, held)
     basis = config.basis if chosen is None else chosen.basis
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", UnstableModelWarning)
@@ -374,35 +386,70 @@ def fit_group_model(trials: Iterable[TrialRecord | str | Path], task: Task,
     return model
 
 
-def chosen_basis(episodes: list[tuple[np.ndarray, np.ndarray]], task: Task,
-                 config: StudyConfig) -> Candidate:
-    """The model a study with ``config.cv`` fits on ``episodes`` (X (T+1, nx), U (T, nu)),
-    chosen by ``config.cv``-fold cross-validation on the 30-step prediction error
-    (:func:`~mpc_koopman.models.cv.cross_validate`, folds dealt by ``config.seed``; the
-    config's ridge, form and delays).
+def _heldout_rule(config):
+    """Whether ``config.cv`` chooses by :func:`chosen_basis`' held-out-pilots rule (the
+    ``ltv`` form without delays: the shrink weights; ``StudyConfig.digest`` names it)."""
+    return bool(config.cv) and config.form == "ltv" and not config.delays
 
-    With the ``ltv`` form and no delays: the linear basis, or ``config.basis`` shrunk
-    toward it by each weight of :data:`~mpc_koopman.models.shrink.SHRINK_WEIGHTS` or not
-    at all (:func:`~mpc_koopman.models.shrink.fit_toward_linear`), whichever has the least
-    median error over its held-out windows: the weight says how much of the basis'
-    nonlinearity the data supports, and a model that diverges on a few windows where its
-    data is thin is not ruled out by those few. Otherwise ``config.basis`` or the linear
-    basis, whichever has the lower pooled error. ``config.basis`` unshrunk with fewer than
-    two episodes, or when no candidate's score is finite in every fold."""
-    k = min(config.cv, len(episodes))
+
+def chosen_basis(episodes: list[tuple[np.ndarray, np.ndarray]], task: Task,
+                 config: StudyConfig, pilots: list[str] | None = None,
+                 validation: list[list[tuple[np.ndarray, np.ndarray]]] | None = None
+                 ) -> Candidate:
+    """The model a study with ``config.cv`` fits on ``episodes`` (X (T+1, nx), U (T, nu)),
+    chosen on the 30-step prediction error (:func:`~mpc_koopman.models.cv.cross_validate`,
+    folds dealt by ``config.seed``; the config's ridge, form and delays); ``pilots``: the
+    pilot of each episode, ``validation``: the episodes of the pilots who will fly the
+    model, one list a pilot, where they are not those of ``episodes``.
+
+    With the ``ltv`` form and no delays (the rule ``"shrink-heldout"`` of the digest): the
+    candidates are the linear basis and ``config.basis`` shrunk toward it by each weight of
+    :data:`~mpc_koopman.models.shrink.SHRINK_WEIGHTS` or not at all
+    (:func:`~mpc_koopman.models.shrink.fit_toward_linear`); each is scored by the median
+    relative RMS error over its held-out windows (a model that diverges on a few windows
+    where its data is thin is not ruled out by those few), averaged over the folds, and
+    the least is chosen. The folds are held-out pilots, the states the model will face:
+
+    * ``validation`` given (the Expert's model, flown by the study's participants): each
+      candidate fitted on all ``episodes``, a fold per pilot of ``validation``;
+    * else, ``pilots`` naming two or more (the General model, pooled from several pilots
+      and flown by others): leave-pilots-out, the pilots dealt into ``min(cv, pilots)``
+      folds, each holding out every episode of its pilots;
+    * else (an Individual's model, flown by the pilot it is fitted on): ``config.cv``
+      folds of random episodes.
+
+    Otherwise (lifted, joint, delays): ``config.basis`` or the linear basis, whichever has
+    the lower pooled error in ``config.cv`` folds of random episodes. ``config.basis``
+    unshrunk with fewer than two episodes (or pilots, or no validation), or when no
+    candidate's score is finite in every fold."""
     form = "lifted" if config.form == "lifted" else "ltv"  # (the joint form linearises ltv)
     own = Candidate(config.basis, config.ridge, form, config.delays)
-    if k < 2:
-        return own
-    if config.form == "ltv" and not config.delays:
-        candidates = [own, *(dataclasses.replace(own, shrink=w) for w in SHRINK_WEIGHTS),
-                      dataclasses.replace(own, basis="linear")]
-        aggregate = "median"
+    if not _heldout_rule(config):
+        k = min(config.cv, len(episodes))
+        if k < 2:
+            return own
+        candidates = [own, dataclasses.replace(own, basis="linear")]
+        try:
+            result = cross_validate(episodes, candidates, k=k, horizon=30, dt=task.dt,
+                                    seed=config.seed, aggregate="rms")
+        except ArgumentError:  # (no candidate finite in every fold: the study's own)
+            return own
+        return result.best
+    candidates = [own, *(dataclasses.replace(own, shrink=w) for w in SHRINK_WEIGHTS),
+                  dataclasses.replace(own, basis="linear")]
+    n_pilots = len(set(pilots)) if pilots is not None else 0
+    split: dict[str, Any]
+    if validation:
+        split = {"validation": validation}
+    elif n_pilots >= 2:
+        split = {"groups": pilots, "k": min(config.cv, n_pilots)}
     else:
-        candidates, aggregate = [own, dataclasses.replace(own, basis="linear")], "rms"
+        split = {"k": min(config.cv, len(episodes))}
+        if split["k"] < 2:
+            return own
     try:
-        result = cross_validate(episodes, candidates, k=k, horizon=30, dt=task.dt,
-                                seed=config.seed, aggregate=aggregate)
+        result = cross_validate(episodes, candidates, horizon=30, dt=task.dt,
+                                seed=config.seed, aggregate="median", **split)
     except ArgumentError:  # (no candidate finite in every fold: the study's own)
         return own
     return result.best
@@ -616,8 +663,11 @@ def run_study(config: StudyConfig, task: Task, out: StrPath, executor: Executor 
                 models[group] = linearized(fitted[group].koopman, task)
             elif members is None:  # an individual's: learnt where their trials flew
                 models[group] = by_id[group]["model"]
-            else:
-                models[group] = fit_group_model(data, task, config, f"the {group} group")
+            else:  # (the Expert's flown by the participants: scored on their trials)
+                others = ([by_id[p.id]["observed"] for p in population.individuals]
+                          if group == "expert" else None)
+                models[group] = fit_group_model(data, task, config, f"the {group} group",
+                                                validation=others)
         for name, m in models.items():
             if isinstance(m, KoopmanModel):  # its file: the linearisation at the goal
                 m = linearized(m, task)
