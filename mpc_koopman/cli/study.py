@@ -91,7 +91,8 @@ def add_study_options(p, *, participants, trials, seed):
         help="model selection per fit: each model the study fits takes --basis or the linear "
         "basis, whichever predicts its own data better 30 steps ahead in K-fold "
         "cross-validation (for a nonlinear basis on too little data; with --form ltv, --basis "
-        "shrunk toward the linear model by the weight that predicts best), K in [2, "
+        "shrunk toward the linear model by the weight that predicts best, the Expert's and "
+        "the General model scored on pilots they were not fitted on), K in [2, "
         f"{MAX_CV_FOLDS}] (default %(default)s: --basis always)",
     )
     p.add_argument(

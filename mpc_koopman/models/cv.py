@@ -158,33 +158,13 @@ def multi_step_error(model: Any, episodes: Sequence[tuple[Any, Any]], horizon: i
     from step ``start`` on (a model with delays needs ``start`` >= its delays: its windows
     start from the embedded state of the episode's own history, and only the measured
     state is scored); ``inf`` where a prediction leaves the float range."""
-    pairs, nx, _ = check_episodes(episodes)
-    stride = horizon if stride is None else stride
-    k = int(getattr(model, "delays", 0))
-    if start < k:
-        raise ArgumentError(f"a model with delays = {k} is scored from step {k} on, got "
-                            f"start = {start}")
-    spread = np.concatenate([X for X, _ in pairs]).std(axis=0)
-    spread = np.where(spread > 0, spread, 1.0)
     total, count = 0.0, 0
-    for X, U in pairs:
-        for t0 in range(start, max(start + 1, len(U) - horizon + 1), stride):
-            steps = min(horizon, len(U) - t0)
-            if steps < 1:
-                continue
-            x0 = embed(X[t0 - k : t0 + 1], U[t0 - k : t0], k)[0] if k else X[t0]
-            with np.errstate(all="ignore"), warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                try:
-                    P = model.rollout(x0, U[t0 : t0 + steps])[:, :nx]
-                except (MPCKoopmanError, ArithmeticError):
-                    return math.inf
-            err = (P[1:] - X[t0 + 1 : t0 + 1 + steps]) / spread
-            if not np.isfinite(err).all():
-                return math.inf
-            with np.errstate(over="ignore"):  # (an error that overflows squared: inf)
-                total += float((err**2).sum())
-            count += err.size
+    for err in _scaled_errors(model, episodes, horizon, stride, start):
+        if err is None:
+            return math.inf
+        with np.errstate(over="ignore"):  # (an error that overflows squared: inf)
+            total += float((err**2).sum())
+        count += err.size
     return math.sqrt(total / max(count, 1))
 
 
@@ -194,6 +174,17 @@ def window_errors(model: Any, episodes: Sequence[tuple[Any, Any]], horizon: int 
     ``model`` on ``episodes``, (n_windows,): the windows, scaling and delays of
     :func:`multi_step_error` (whose pooled error this splits by window), ``inf`` for a
     window whose prediction leaves the float range or cannot be made."""
+    out = []
+    for err in _scaled_errors(model, episodes, horizon, stride, start):
+        with np.errstate(all="ignore"):
+            out.append(math.inf if err is None else math.sqrt(float(np.mean(err**2))))
+    return np.asarray(out, dtype=float)
+
+
+def _scaled_errors(model, episodes, horizon, stride, start):
+    """Per window of :func:`multi_step_error`, in order: its prediction errors (steps, nx)
+    divided by the episodes' spread per state, or None where the prediction cannot be made
+    or is not finite."""
     pairs, nx, _ = check_episodes(episodes)
     stride = horizon if stride is None else stride
     k = int(getattr(model, "delays", 0))
@@ -202,7 +193,6 @@ def window_errors(model: Any, episodes: Sequence[tuple[Any, Any]], horizon: int 
                             f"start = {start}")
     spread = np.concatenate([X for X, _ in pairs]).std(axis=0)
     spread = np.where(spread > 0, spread, 1.0)
-    out = []
     for X, U in pairs:
         for t0 in range(start, max(start + 1, len(U) - horizon + 1), stride):
             steps = min(horizon, len(U) - t0)
@@ -214,12 +204,10 @@ def window_errors(model: Any, episodes: Sequence[tuple[Any, Any]], horizon: int 
                 try:
                     P = model.rollout(x0, U[t0 : t0 + steps])[:, :nx]
                 except (MPCKoopmanError, ArithmeticError):
-                    out.append(math.inf)
+                    yield None
                     continue
                 err = (P[1:] - X[t0 + 1 : t0 + 1 + steps]) / spread
-                mse = float(np.mean(err**2)) if np.isfinite(err).all() else math.inf
-            out.append(math.sqrt(mse))
-    return np.asarray(out, dtype=float)
+            yield err if np.isfinite(err).all() else None
 
 
 def default_candidates(nx: int, nu: int, form: str = "ltv",
