@@ -313,6 +313,8 @@ class StudyConfig:
             del options["online"], options["forgetting"]
         if not self.delays:  # (every study's before time delays)
             del options["delays"]
+        else:  # (the history at the reference's rest and its steady input: since a2db29e)
+            options["delay_rest"] = "steady"
         if not self.cv:  # (every study's before model selection)
             del options["cv"]
         elif self.form == "ltv" and not self.delays:  # (its folds: held-out pilots)

@@ -109,7 +109,8 @@ def test_the_rule_is_in_the_digest_only_where_it_applies():
     # another study now, every other stays one
     assert StudyConfig(**ltv, cv=5).digest() != "8f2209ae17a26e53"
     assert StudyConfig(**ltv, cv=0).digest() == "0a8f16c53cfe946d"
-    assert StudyConfig(**ltv, cv=5, delays=1).digest() == "9c704741c25c2c7c"
+    # (a study with delays is another one since the steady input of its history: a2db29e)
+    assert StudyConfig(**ltv, cv=5, delays=1).digest() != "9c704741c25c2c7c"
     assert StudyConfig(**dict(ltv, form="joint", ridge=0.0), cv=5).digest() == \
         "bc469e67e0d65c32"
     assert StudyConfig(**dict(ltv, form="lifted", ridge=0.0), cv=5).digest() == \
