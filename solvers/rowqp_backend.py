@@ -908,9 +908,8 @@ class RowQPBackend(DAQPBackend):
         spent = 0
         if self._warm_wanted and cap:  # DAQP from its working set, capped
             self._sync()
-            handed = self._handover
-            if handed:  # (the interior point answered last: its active set)
-                self._hand_over()
+            # (the interior point answered last: its active set, where DAQP can take it)
+            handed = self._handover and self._hand_over()
             full = self._model.settings["iter_limit"]
             if cap < full:
                 self._model.settings = {"iter_limit": cap}
@@ -920,12 +919,13 @@ class RowQPBackend(DAQPBackend):
                 if cap < full:
                     self._model.settings = {"iter_limit": full}
             self._cold, spent = False, info["iterations"]
-            # DAQP from a working set it did not make: its answer checked by the polish
-            if handed and flag in (1, 2):
-                x, checked = self._checked(info["lam"])
+            # DAQP from a working set it did not make: its answer checked by the polish, and
+            # no verdict of it taken (the interior point answers instead)
+            if handed:
+                x, checked = self._checked(info["lam"]) if flag in (1, 2) else (None, 0)
                 spent += checked
                 flag = 1 if x is not None else -4
-            if flag != -4 or cap >= full:  # (an answer, or DAQP's verdict)
+            if flag != -4 or (cap >= full and not handed):  # (an answer, or DAQP's verdict)
                 self.last_path = "daqp"
                 return x, flag, spent
         its, x = self._interior()
@@ -938,17 +938,24 @@ class RowQPBackend(DAQPBackend):
         self.last_path = "daqp-fallback"
         return x, flag, spent + more
 
-    def _hand_over(self):
-        """DAQP's working set: the last polished active set."""
-        n = self.n
-        sense = self._sense.copy()
+    def _hand_over(self) -> bool:
+        """DAQP's working set: the last polished active set, beside the equality rows (which
+        DAQP holds active already), when the two together are at most n constraints (more
+        would be dependent, and DAQP's factorisation of them writes out of its memory);
+        whether it was handed."""
+        n, fixed = self.n, self._fixed
+        self._handover = False
         bs, rs = self._work_bs, self._work_rs
+        rows = (rs != 0) & ~fixed
+        if np.count_nonzero(bs) + np.count_nonzero(rows) + np.count_nonzero(fixed) > n:
+            return False
+        sense = self._sense.copy()
         sense[:n][bs != 0] |= _DAQP_ACTIVE
         sense[:n][bs < 0] |= _DAQP_LOWER
-        sense[n:][rs != 0] |= _DAQP_ACTIVE
-        sense[n:][rs < 0] |= _DAQP_LOWER
+        sense[n:][rows] |= _DAQP_ACTIVE
+        sense[n:][rows & (rs < 0)] |= _DAQP_LOWER
         self._model.update(sense=sense)
-        self._handover = False
+        return True
 
     def _checked(self, lam):
         """The polish, one pass, from the active set of DAQP's multipliers ``lam`` (n + m,):

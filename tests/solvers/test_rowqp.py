@@ -342,3 +342,26 @@ def test_spawned_and_reset_controllers_give_the_same_answers():
         mpc.formulation.backend._ipm_arrays["v"])
     np.testing.assert_array_equal(along(other, model, states, goal), first)
     np.testing.assert_array_equal(along(mpc, model, states, goal), first)
+
+
+@pytest.mark.parametrize("nx, N", [(2, 5), (3, 8)])
+def test_a_state_held_equal_hands_daqp_no_dependent_set(nx, N):
+    """A state bounded to one value (equality rows in DAQP's problem) from far away, where
+    every input saturates: the interior point's active set beside the equality rows is more
+    than n constraints, which DAQP must not be handed (it wrote out of its memory: a
+    segfault, or a false INFEASIBLE). Each answer and status is DAQP's alone."""
+    lo, hi = -np.ones(nx), np.ones(nx)
+    lo[-1] = hi[-1] = 0.3
+    A, B = 0.95 * np.eye(nx), 0.1 * np.ones((nx, 1))
+    mpcs = [MPC(LinearModel(A, B, c=np.zeros(nx), dt=0.1), Q=np.eye(nx), R=np.eye(1),
+                horizon=N, u_min=-1.0, u_max=1.0, x_min=lo, x_max=hi, solver=name)
+            for name in ("rowqp", "daqp")]
+    x = np.full(nx, 50.0)
+    for k in range(8):
+        if k >= 4:
+            for mpc in mpcs:
+                mpc.reset()
+        ours, theirs = (mpc.control(x, np.zeros(nx)) for mpc in mpcs)
+        assert mpcs[0].status is mpcs[1].status is Status.SOLVED
+        np.testing.assert_allclose(ours, theirs, atol=1e-6)
+        x = A @ x + B @ ours
