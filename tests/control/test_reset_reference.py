@@ -8,8 +8,10 @@ import pytest
 
 import solvers
 from mpc_koopman.control.mpc import MPC
+from mpc_koopman.control.mpc.lifted import LiftedMPC
+from mpc_koopman.models.fit import fit_model
 from tests.control.test_mpc import U_MAX, U_MIN, Q, R, _same_answers, lander_like, nx, states
-from tests.models.test_delay import _controller
+from tests.models.test_delay import _ar2, _controller
 from tests.tolerances import NAMES
 
 GOAL, OTHER = np.full(nx, 0.1), np.full(nx, -0.05)
@@ -77,3 +79,14 @@ def test_a_delayed_model_starts_at_the_references_rest(form):
         np.testing.assert_allclose(u, u_ss, atol=1e-6)
         ctrl.control(np.array([0.1]), ref)
         ctrl.reset()
+
+
+@pytest.mark.parametrize("basis", ["linear", "poly:degree=2"])
+def test_a_lifted_delayed_models_steady_input_holds_the_measured_state(basis):
+    """On a lifted basis, the steady input holds the measured state still (about 0.67 at
+    0.5), not the least-squares compromise over the features that the fit cannot hold."""
+    model = fit_model(_ar2(0), "lifted", basis=basis, delays=2, stable="off")
+    ctrl = LiftedMPC(model, Q=[[10.0]], R=[[0.1]], horizon=15, u_min=-1.0, u_max=1.0,
+                     solver="daqp")
+    ctrl.control(np.array([0.5]), np.array([0.5]))
+    assert abs(float(ctrl._u_ss[0]) - 0.2 * 0.5 / 0.15) < 0.05

@@ -24,6 +24,7 @@ import numpy as np
 from mpc_koopman.control.mpc.controller import MPC
 from mpc_koopman.control.mpc.engine import MPCEngine
 from mpc_koopman.control.mpc.formulation import Formulation
+from mpc_koopman.core.errors import NumericalError
 from mpc_koopman.core.validation import as_array
 from mpc_koopman.models.delay import History
 from mpc_koopman.models.lifted import LiftedModel
@@ -94,8 +95,8 @@ class LiftedForm(Formulation):
 
 def rest_input(moved: Any, u0: np.ndarray, steps: int = 8) -> np.ndarray:
     """The input u (nu,) that holds a delayed model at rest, in the least-squares sense:
-    ``moved(u)`` (m,) is how far one step under u moves the embedded (or lifted) state at
-    rest on the reference with u in its history. The history's input is u itself, so u
+    ``moved(u)`` (m,) is how far one step under u moves the measured state at rest on the
+    reference with u in its history. The history's input is u itself, so u
     is found by Gauss-Newton from ``u0`` (a difference Jacobian; exact in one step for a
     model affine in u), not by solving for u with the history's input held, whose shift
     rows would pull u toward the input held."""
@@ -105,6 +106,9 @@ def rest_input(moved: Any, u0: np.ndarray, steps: int = 8) -> np.ndarray:
         h = 1e-6 * np.maximum(1.0, np.abs(u))
         J = np.column_stack([(moved(u + h[i] * e) - r) / h[i]
                              for i, e in enumerate(np.eye(len(u)))])
+        if not (np.isfinite(r).all() and np.isfinite(J).all()):
+            raise NumericalError(f"the model's step at rest on the reference is not finite "
+                                 f"at u = {u}: no steady input")
         du = np.linalg.lstsq(J, -r, rcond=None)[0]
         u = u + du
         if not np.isfinite(u).all() or np.abs(du).max() <= 1e-12 * (1.0 + np.abs(u).max()):
@@ -223,11 +227,11 @@ class LiftedMPC(Remembering, MPC):
         assert isinstance(form, LiftedForm)  # (_finish)
         if history is None:
             return self.linear.steady_input(form.lifted_reference(x_ref))
-        linear = self.linear
+        linear, nx = self.linear, self._x_shape[0]
 
-        def moved(u: np.ndarray) -> np.ndarray:  # how far one step moves the lifted rest
-            z = form.lifted_reference(history.at_rest(x_ref, u))
-            return linear.A @ z + linear.B @ u + linear.c - z
+        def moved(u: np.ndarray) -> np.ndarray:  # how far one step moves the measured state
+            z = form.lifted_reference(history.at_rest(x_ref, u))  # (not the features: a
+            return (linear.A[:nx] @ z + linear.B[:nx] @ u + linear.c[:nx]) - z[:nx]  # fit's)
 
         return rest_input(moved, np.zeros(self.lifted.nu))
 
