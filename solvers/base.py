@@ -147,6 +147,10 @@ class QPBackend(ABC):
     takes_rows : bool
         The back end solves problems with rows of ``A``; False for one that solves the box
         alone (``boxqp``), whose :meth:`setup` refuses rows.
+    updates_exactly : bool
+        After :meth:`reset`, an :meth:`update` of some vectors and then of others leaves the
+        solver as the update of the others alone would, bit for bit (a solver that keeps
+        the vectors as given; not OSQP or PIQP, whose answers move in the last digit).
     prefers_dense_form : bool
         The back end is best given a small dense problem rather than a larger sparse one
         (the MPC's condensed form with state bounds): by default when it ``holds_dense``.
@@ -168,6 +172,7 @@ class QPBackend(ABC):
     takes_cvxpy_problems = False
     takes_soft_rows = False
     takes_rows = True
+    updates_exactly = False
 
     @property
     def prefers_dense_form(self) -> bool:

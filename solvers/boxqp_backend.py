@@ -419,6 +419,7 @@ class BoxQPBackend(QPBackend):
 
     name = "boxqp"
     takes_rows = False
+    updates_exactly = True
     STATUS_MAP = {_SOLVED: Status.SOLVED, _MAX_ITER: Status.MAX_ITER, _ERROR: Status.ERROR,
                   _NON_FINITE: Status.NON_FINITE, "time_limit": Status.TIME_LIMIT}
     generic_names = (("tol",), "max_iter", None)

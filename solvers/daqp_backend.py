@@ -52,6 +52,7 @@ class DAQPBackend(QPBackend):
 
     name = "daqp"
     takes_soft_rows = True
+    updates_exactly = True
     # exitflags (daqp docs): 1 optimal, 2 soft optimal, -1 infeasible, -2 cycling,
     # -3 unbounded, -4 iteration limit, -5 nonconvex, -6 initial active set infeasible,
     # -7 time limit

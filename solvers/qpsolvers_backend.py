@@ -112,6 +112,7 @@ class QpsolversBackend(QPBackend):
     STATUS_MAP = {True: Status.SOLVED, False: Status.ERROR, "time_limit": Status.TIME_LIMIT,
                   "inaccurate": Status.SOLVED_INACCURATE, "infeasible": Status.INFEASIBLE}
     takes_primal_warm_start = True
+    updates_exactly = True  # (the vectors are read at each solve)
 
     def __init__(self, solver: str, **settings: Any) -> None:
         self.solver = solver

@@ -234,17 +234,23 @@ class MPCEngine:
     def reset(self) -> None:
         """A new episode: no previous input, plan, counts or warm start, the :attr:`copies`
         reset: the answers are then bit for bit a fresh controller's (a resumed study's
-        trials). The reference is kept: a reference other than construction's (x_ref = 0)
-        is installed again in the reset back end, so that a trial's first call towards the
-        same goal pays for no reference change, as a fresh controller's pays for one; a
-        first call towards yet another goal takes the construction's state first."""
+        trials). The reference is kept, installed again in the reset back end, so that a
+        trial's first call towards the same goal pays for no reference change, as a fresh
+        controller's pays for one. On a back end whose updates are not exact (OSQP, PIQP:
+        ``QPBackend.updates_exactly``), a reference other than construction's (x_ref = 0)
+        is installed over the state of construction, and a first call towards yet another
+        goal takes that state again first."""
         self._reset_state()
         goal = self._x_ref
         assert goal is not None  # (set at construction)
-        self._restart()
-        self._kept = any(goal.tolist())
-        if self._kept:
+        if self.formulation.updates_exactly:
+            self.formulation.reset()
             self._install_reference(goal)
+        else:
+            self._restart()
+            self._kept = any(goal.tolist())
+            if self._kept:
+                self._install_reference(goal)
         for other in self.copies:
             other.reset()
 

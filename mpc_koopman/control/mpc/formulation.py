@@ -109,6 +109,12 @@ class Formulation(ABC):
     def reset(self) -> None:
         """As constructed (after the reference of construction is set again)."""
 
+    @property
+    def updates_exactly(self) -> bool:
+        """Whether its back end's updates are exact (``QPBackend.updates_exactly``): after
+        :meth:`reset`, a reference installed over another is as if installed alone."""
+        return bool(getattr(getattr(self, "backend", None), "updates_exactly", False))
+
     @abstractmethod
     def spawn(self) -> Formulation:
         """The problem with its own vectors and back end (set its reference, reset it)."""

@@ -87,6 +87,10 @@ class LiftedForm(Formulation):
         if self.history is not None:
             self.history.reset()
 
+    @property
+    def updates_exactly(self) -> bool:
+        return self.inner.updates_exactly
+
     def spawn(self) -> LiftedForm:
         history = self.history
         fresh = None if history is None else History(history.k, history.nx, history.nu)
