@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg
@@ -241,9 +242,13 @@ class LQRController:
         """
         return self._evaluate(x, x_ref, "x", 1)[0]
 
-    def control_batch(self, X: ArrayLike, x_ref: ArrayLike) -> np.ndarray:
+    #: ``control_batch`` takes ``rows`` (a law without memory: which systems does not matter).
+    batch_rows = True
+
+    def control_batch(self, X: ArrayLike, x_ref: ArrayLike, rows: Any = None) -> np.ndarray:
         """:meth:`control` for k states ``X`` (k, nx), one product: U (k, nu); ``status`` is
-        ``Status.CLIPPED`` when any row was clipped. Raises as :meth:`control`."""
+        ``Status.CLIPPED`` when any row was clipped. ``rows``: the systems the rows are
+        (without memory, the answer is the same). Raises as :meth:`control`."""
         return self._evaluate(X, x_ref, "X", 2)
 
     def _evaluate(self, X: ArrayLike, x_ref: ArrayLike, name: str, ndim: int) -> np.ndarray:

@@ -16,7 +16,9 @@ Every controller of the toolkit (:class:`~mpc_koopman.control.lqr.LQRController`
 Four capabilities are optional, each its own protocol so that a check is one ``isinstance``:
 
 * :class:`BatchController`: ``control_batch(X, x_ref) -> U`` (k, nu), row i as ``control``
-  of ``X[i]`` would answer for a system of its own;
+  of ``X[i]`` would answer for a system of its own; one whose class sets ``batch_rows``
+  also takes ``rows=`` (k,), the systems the rows are, so that a batch of some systems (a
+  mode's, the finite ones) keeps each system's memory (:func:`batch_control`);
 * :class:`AffineController`: ``affine_law(x_ref)``, an
   :class:`~mpc_koopman.control.lqr.AffineLaw` (u = clip(u0 - K x)) where the law is affine in
   the state; the rollout engine stacks the laws of many trials into one product;
@@ -52,6 +54,8 @@ __all__ = [
     "AffineController",
     "Informed",
     "BatchInformed",
+    "batch_control",
+    "batch_applied",
 ]
 
 
@@ -149,3 +153,24 @@ class BatchInformed(Protocol):
     def applied_batch(self, U: np.ndarray) -> None:
         """Take ``U`` (k, nu) as the inputs applied at the states of the last batch."""
         ...
+
+
+def batch_control(controller: Any, X: np.ndarray, x_ref: np.ndarray,
+                  rows: Any = None) -> np.ndarray:
+    """u* (k, nu) of ``controller`` for the k >= 1 states ``X`` (k, nx) of the systems
+    ``rows`` (k,; default 0..k-1): its ``control_batch`` (told ``rows`` where its class sets
+    ``batch_rows``), else its ``control`` on each row."""
+    if isinstance(controller, BatchController):
+        if rows is not None and getattr(controller, "batch_rows", False):
+            return controller.control_batch(X, x_ref, rows=rows)  # type: ignore[call-arg]
+        return controller.control_batch(X, x_ref)
+    return np.stack([np.asarray(controller.control(x, x_ref), dtype=float) for x in np.array(X)])
+
+
+def batch_applied(controller: Any, U: np.ndarray, rows: Any = None) -> None:
+    """Tell a :class:`BatchInformed` ``controller`` the inputs ``U`` (k, nu) the systems
+    ``rows`` (k,) of its last batch received (``rows`` where its class sets ``batch_rows``)."""
+    if rows is not None and getattr(controller, "batch_rows", False):
+        controller.applied_batch(U, rows=rows)
+    else:
+        controller.applied_batch(U)

@@ -26,6 +26,8 @@ from numpy.typing import ArrayLike
 
 from mpc_koopman.control.lqr import LQRController
 from mpc_koopman.control.mpc import MPC
+from mpc_koopman.control.mpc.engine import batch_systems
+from mpc_koopman.control.protocol import batch_control
 from mpc_koopman.core.errors import ArgumentError, DimensionError
 from mpc_koopman.core.validation import as_array
 from mpc_koopman.models.switched import SwitchedModel
@@ -156,11 +158,17 @@ class SwitchedController:
         self.status = ctl.status
         return u
 
-    def control_batch(self, X: ArrayLike, x_ref: ArrayLike) -> np.ndarray:
-        """:meth:`control` for k states ``X`` (k, nx): U (k, nu), each row by its mode's
-        controller (one batch per mode)."""
+    #: ``control_batch`` takes ``rows`` (the systems the rows are; handed to each mode's).
+    batch_rows = True
+
+    def control_batch(self, X: ArrayLike, x_ref: ArrayLike, rows: Any = None) -> np.ndarray:
+        """:meth:`control` for k states ``X`` (k, nx) of the systems ``rows`` (k,; default
+        0..k-1): U (k, nu), each row by its mode's controller (one batch per mode, told
+        which systems its rows are, so that a system keeps its own memory in each mode's
+        controller whichever systems share its mode)."""
         X = self._check(np.asarray(X, dtype=float), "X", 2)
         ref = self._check(np.asarray(x_ref, dtype=float), "x_ref", 1)
+        systems = np.asarray(batch_systems(rows, len(X)), dtype=int)
         modes = self.model.rule.modes(X)
         U = np.empty((len(X), self.model.nu))
         for m, ctl in enumerate(self.controllers):
@@ -172,8 +180,8 @@ class SwitchedController:
                 U[rows] = fixed
                 self.status = Status.SOLVED
                 continue
-            U[rows] = ctl.control_batch(X[np.ix_(rows, self._d)],
-                                        (ref + self.offsets[m])[self._d])
+            U[rows] = batch_control(ctl, X[np.ix_(rows, self._d)],
+                                    (ref + self.offsets[m])[self._d], systems[rows])
             self.status = ctl.status
         return U
 

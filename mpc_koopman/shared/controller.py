@@ -42,13 +42,14 @@ import numpy as np
 from mpc_koopman.control.lqr import law_status
 from mpc_koopman.control.protocol import (
     AffineController,
-    BatchController,
     BatchInformed,
     Boxed,
     Controls,
     HasModel,
     HasStatus,
     Informed,
+    batch_applied,
+    batch_control,
 )
 from mpc_koopman.core.errors import NUMERICAL_ERRORS, ArgumentError, DimensionError
 from mpc_koopman.core.validation import all_finite, as_array, as_vector
@@ -223,12 +224,15 @@ class SharedController:
         ``user_fault`` bool (k,). Raises as :meth:`step`, for matrices with as many rows.
         """
         X, U_user = self._inputs(X, U_user, ("X", "U_user"), 2)
-        control = partial(control_batch, self.controller, x_ref=self.x_ref)
+        # (the controller is asked about the finite rows only: it is told which systems)
+        finite = np.isfinite(X).all(axis=1)
+        rows = None if finite.all() else np.flatnonzero(finite)
+        control = partial(control_batch, self.controller, x_ref=self.x_ref, rows=rows)
         U_opt, ok, error = propose(control, X, self._nu)
         U, agree, used, fault = arbitrate(self.gate, U_user, U_opt, ok, self._zero, *self._box,
                                           X=X)
-        if self._batch_informed:  # (the rows control_batch was asked about: the finite)
-            self._controller.applied_batch(U[np.isfinite(X).all(axis=1)])
+        if self._batch_informed:
+            batch_applied(self._controller, U[finite], rows)
         self._decide = self._decision = None
         status = self._controller.status if self._reports else None
         if used is None:
@@ -286,13 +290,11 @@ def _failures(X, U_opt, used, error, status):
     ]
 
 
-def control_batch(controller: Controls, X: np.ndarray, x_ref: np.ndarray) -> np.ndarray:
-    """u* (k, nu) of ``controller`` for the k >= 1 states ``X`` (k, nx): its own
-    ``control_batch(X, x_ref)`` if it offers one (a
-    :class:`~mpc_koopman.control.protocol.BatchController`), else its ``control`` on each row."""
-    if isinstance(controller, BatchController):
-        return controller.control_batch(X, x_ref)
-    return np.stack([np.asarray(controller.control(x, x_ref), dtype=float) for x in np.array(X)])
+def control_batch(controller: Controls, X: np.ndarray, x_ref: np.ndarray,
+                  rows: Any = None) -> np.ndarray:
+    """u* (k, nu) of ``controller`` for the k >= 1 states ``X`` (k, nx) of the systems
+    ``rows`` (default 0..k-1): :func:`~mpc_koopman.control.protocol.batch_control`."""
+    return batch_control(controller, X, x_ref, rows)
 
 
 def propose(control: Callable[[np.ndarray], Any], X: np.ndarray, nu: Any, *,

@@ -123,6 +123,19 @@ def install(backend: solvers.base.QPBackend, P: Any, vectors: dict[str, Any], A:
         backend.update(**vectors)
 
 
+def batch_systems(rows: Any, k: int) -> list[int]:
+    """The systems (k,) of a batch's k rows: ``rows`` (k distinct ints >= 0), or 0..k-1.
+
+    Raises ArgumentError otherwise."""
+    if rows is None:
+        return list(range(k))
+    systems = np.asarray(rows)
+    if (systems.shape != (k,) or (k and systems.dtype.kind not in "iu")
+            or (k and systems.min() < 0) or len(set(systems.tolist())) != k):
+        raise ArgumentError(f"rows must be {k} distinct indices >= 0, got {rows!r:.60}")
+    return [int(i) for i in systems.tolist()]
+
+
 def check_time_budget(time_budget: object) -> float | None:
     """``time_budget`` as seconds (finite, > 0), or None; raises ArgumentError."""
     if time_budget is None:
@@ -316,23 +329,30 @@ class MPCEngine:
         self.solve_time = time.perf_counter() - t0
         return u
 
-    def control_batch(self, X: Any, x_ref: Any) -> np.ndarray:
-        """First inputs U (k, nu) for the finite states X (k, nx), k >= 0: row i from the
-        i-th of :attr:`copies` (spawned on first use; :meth:`reset` resets them), so row i
-        of successive calls is one system's closed loop, bit for bit, whatever the other
-        rows do; its status is ``copies[i].status``. This controller's own state is left.
+    #: ``control_batch`` and ``applied_batch`` take ``rows`` (the systems the rows are).
+    batch_rows = True
+
+    def control_batch(self, X: Any, x_ref: Any, rows: Any = None) -> np.ndarray:
+        """First inputs U (k, nu) for the finite states X (k, nx), k >= 0: row j from the
+        ``rows[j]``-th of :attr:`copies` (default: row j from the j-th; spawned on first
+        use; :meth:`reset` resets them), so system i of successive calls is one closed loop,
+        bit for bit, whatever the other rows do, also when only some systems are asked
+        about (a mode's, the finite ones); its status is ``copies[i].status``. This
+        controller's own state is left.
 
         Raises
         ------
         DimensionError, ArgumentError
-            As :meth:`control`, and ``X`` not (k, nx) or not finite (before any row).
+            As :meth:`control`, and ``X`` not (k, nx) or not finite (before any row),
+            ``rows`` not k distinct indices >= 0.
         """
         X = as_array(X, "X", shape=(None, self._x_shape[0]))
-        while len(self.copies) < len(X):
+        systems = batch_systems(rows, len(X))
+        while len(self.copies) <= (max(systems) if systems else -1):
             self.copies.append(self.spawn())
         U = np.empty((len(X), self._nu))
-        for i, x in enumerate(X):
-            U[i] = self.copies[i].control(x, x_ref)
+        for j, (i, x) in enumerate(zip(systems, X)):
+            U[j] = self.copies[i].control(x, x_ref)
         return U
 
     # ---- internals ---------------------------------------------------------------------

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from mpc_koopman.control.mpc.controller import MPC
-from mpc_koopman.control.mpc.engine import MPCEngine
+from mpc_koopman.control.mpc.engine import MPCEngine, batch_systems
 from mpc_koopman.control.mpc.formulation import Formulation
 from mpc_koopman.core.errors import NumericalError
 from mpc_koopman.core.validation import as_array
@@ -156,11 +156,12 @@ class Remembering(MPCEngine):
             history.amend(as_array(u, "u", shape=(self._nu,), finite=False))
         self._heard = False
 
-    def applied_batch(self, U: Any) -> None:
-        """Row i of ``U`` (k, nu) to :meth:`applied` of ``copies[i]``, the copy that answered
-        row i of the last :meth:`control_batch`."""
+    def applied_batch(self, U: Any, rows: Any = None) -> None:
+        """Row j of ``U`` (k, nu) to :meth:`applied` of ``copies[rows[j]]`` (default: of
+        ``copies[j]``), the copy that answered it in the last :meth:`control_batch`."""
         U = as_array(U, "U", shape=(None, self._nu), finite=False)
-        for copy, u in zip(self.copies, U):
+        for i, u in zip(batch_systems(rows, len(U)), U):
+            copy = self.copies[i] if i < len(self.copies) else None
             if isinstance(copy, Remembering):
                 copy.applied(u)
 
