@@ -61,7 +61,9 @@ from solvers.errors import SolverUsageError
 # (numba caches a kernel by its own file: an edit to boxqp's _chol, _fwd or _bwd leaves
 # rowqp's compiled callers stale in solvers/__pycache__ until that cache is cleared)
 
-_DAQP_ACTIVE, _DAQP_LOWER = 1, 2  # DAQP's sense flags
+# DAQP's sense flags (its constants.h); slack-fixed: a soft row held at its bound, its
+# slack 0 and its multiplier within [0, w] (clear: beyond the bound, the slack free)
+_DAQP_ACTIVE, _DAQP_LOWER, _DAQP_SLACK_FIXED = 1, 2, 32
 
 __all__ = ["RowQPBackend", "WARM_ITERATIONS", "IPM_TOL", "kkt_residual", "polish"]
 
@@ -409,8 +411,10 @@ def _polish(H, A, q, l, u, lb, ub, w, rho, bs, rs, v, lam, r, K, Z, S, I3, rhs, 
     KKT conditions; a set they contradict is corrected and solved again, up to
     ``max_iter`` passes; a held row dependent on the others is held with multiplier 0 and
     judged by its value. (status code, passes): _OK when the answer v (n,) (the rows'
-    multipliers in lam (m,), their values in r) meets every condition within tol / dtol,
-    _SINGULAR when the free inputs' reduced Hessian is not positive definite. ``I3`` (4, k)
+    multipliers in lam (m,), their values in r) meets every condition: each value within
+    tol of its bound, each multiplier's sign within tol times the largest term of the
+    gradient it balances (at most dtol), a held soft row's multiplier within dtol of its
+    weight; _SINGULAR when the free inputs' reduced Hessian is not positive definite. ``I3`` (4, k)
     int scratch, k >= max(n, m)."""
     n, m = H.shape[0], A.shape[0]
     F, O, E, dropped = I3[0], I3[1], I3[2], I3[3]
@@ -525,6 +529,18 @@ def _polish(H, A, q, l, u, lb, ub, w, rho, bs, rs, v, lam, r, K, Z, S, I3, rhs, 
                 lam[i] = w[i] + 2.0 * rho[i] * (r[i] - u[i])
             else:
                 lam[i] = -w[i] + 2.0 * rho[i] * (r[i] - l[i])
+        # a multiplier's sign within tol of the largest term of the gradient it balances
+        # (q, H v, the rows' multipliers), not of the weight: multipliers of 1e-4 beside a
+        # weight of 1e6 are not noise
+        vmax, scale = 0.0, 1.0
+        for j in range(n):
+            vmax = max(vmax, abs(v[j]))
+        for j in range(n):
+            scale = max(scale, abs(q[j]), abs(H[j, j]) * vmax)
+        for i in range(m):
+            if rs[i] != 0:
+                scale = max(scale, abs(lam[i]))
+        stol = min(dtol, tol * scale)
         changed = 0
         for j in range(n):  # the box: free inside, held with mu = -(Hv + q + A'lam)_j signed
             if bs[j] == 0:
@@ -542,7 +558,7 @@ def _polish(H, A, q, l, u, lb, ub, w, rho, bs, rs, v, lam, r, K, Z, S, I3, rhs, 
                 g += A[O[k], j] * lam[O[k]]
             for k in range(ne):
                 g += A[E[k], j] * lam[E[k]]
-            if lb[j] < ub[j] and ((bs[j] > 0 and g > dtol) or (bs[j] < 0 and g < -dtol)):
+            if lb[j] < ub[j] and ((bs[j] > 0 and g > stol) or (bs[j] < 0 and g < -stol)):
                 bs[j] = 3
                 changed += 1
         for j in range(n):
@@ -570,7 +586,7 @@ def _polish(H, A, q, l, u, lb, ub, w, rho, bs, rs, v, lam, r, K, Z, S, I3, rhs, 
                     new = 0
             elif st == 1 or st == -1:
                 li = lam[i] * st
-                if li < -dtol:
+                if li < -stol:
                     new = 0
                 elif li > w[i] + dtol:
                     new = 2 * st
@@ -940,20 +956,26 @@ class RowQPBackend(DAQPBackend):
 
     def _hand_over(self) -> bool:
         """DAQP's working set: the last polished active set, beside the equality rows (which
-        DAQP holds active already), when the two together are at most n constraints (more
-        would be dependent, and DAQP's factorisation of them writes out of its memory);
-        whether it was handed."""
+        DAQP holds active already), its soft rows held at their bound marked slack-fixed
+        and those beyond it slack-free (unmarked, DAQP took a held row for one beyond it and
+        needed about a hundred iterations to find the set it was given); handed when the
+        constraints of zero slack (the input bounds, the held and the equality rows) are at
+        most n (more would be dependent, and DAQP's factorisation of them writes out of its
+        memory; a slack-free row adds a regularised pivot of its own, within DAQP's room for
+        n plus the soft rows); whether it was handed."""
         n, fixed = self.n, self._fixed
         self._handover = False
         bs, rs = self._work_bs, self._work_rs
         rows = (rs != 0) & ~fixed
-        if np.count_nonzero(bs) + np.count_nonzero(rows) + np.count_nonzero(fixed) > n:
+        held = rows & (np.abs(rs) == 1)
+        if np.count_nonzero(bs) + np.count_nonzero(held) + np.count_nonzero(fixed) > n:
             return False
         sense = self._sense.copy()
         sense[:n][bs != 0] |= _DAQP_ACTIVE
         sense[:n][bs < 0] |= _DAQP_LOWER
         sense[n:][rows] |= _DAQP_ACTIVE
         sense[n:][rows & (rs < 0)] |= _DAQP_LOWER
+        sense[n:][held] |= _DAQP_SLACK_FIXED
         self._model.update(sense=sense)
         return True
 

@@ -365,3 +365,49 @@ def test_a_state_held_equal_hands_daqp_no_dependent_set(nx, N):
         assert mpcs[0].status is mpcs[1].status is Status.SOLVED
         np.testing.assert_allclose(ours, theirs, atol=1e-6)
         x = A @ x + B @ ours
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_daqp_handed_the_interior_points_set_verifies_it_at_once(seed):
+    """The same state twice after a reset: the first call is the interior point's, the
+    second starts DAQP from that call's polished active set, the optimum of the same
+    problem, so DAQP only verifies it. That holds only when the set's soft rows held at
+    their bound are handed as such (DAQP's slack-fixed flag); handed as beyond their bound,
+    DAQP took a median of 114 iterations on the lander here, reaching the cap at some."""
+    model, kw, states, goal = lander_states(6, seed)
+    mpc = MPC(model, **kw, solver="rowqp")
+    backend, handed = mpc.formulation.backend, 0
+    for x in states:
+        mpc.reset()
+        first = mpc.control(x, goal)
+        if backend.last_path != "ipm":
+            continue
+        held = np.count_nonzero(np.abs(backend._work_rs) == 1)
+        again = mpc.control(x, goal)
+        assert backend.last_path == "daqp" and mpc.status is Status.SOLVED
+        assert mpc.iterations <= 2, (mpc.iterations, held)  # (DAQP's one, the check's one)
+        np.testing.assert_allclose(again, first, rtol=0, atol=1e-9)
+        handed += held > 0
+    assert handed  # (sets with rows held at their bound were handed)
+
+
+@pytest.mark.parametrize("seed", [3, 7, 8, 11])
+@pytest.mark.parametrize("kind", ["saturated", "outside", "open-sides"])
+def test_the_polish_takes_no_set_of_wrong_multipliers_beside_a_large_weight(kind, seed):
+    """A slack weight of 1e6 beside costs of 1e-4 (the multipliers of the held rows about
+    1e-4): the polish's sign test is relative to the gradient's own terms, not to the
+    weight. With a tolerance of 1e-9 times the weight (1e-3), sets whose held rows had
+    multipliers of -1.5e-4 were taken as optimal: first inputs up to 0.66 from DAQP's, at a
+    cost 2.6 % higher. Every answer here is the interior point's (warm_iterations 0)."""
+    model, kw, states, goal = stage_problem(kind, seed)
+    kw = dict(kw, Q=1e-4 * kw["Q"], R=1e-4 * kw["R"], slack_weight=1e6, horizon=30)
+    ours = MPC(model, **kw, solver="rowqp", solver_options={"warm_iterations": 0})
+    theirs = MPC(model, **kw, solver="daqp")
+    for x in states:
+        ours.reset()
+        theirs.reset()
+        for _ in range(3):
+            u, v = ours.control(x, goal), theirs.control(x, goal)
+            assert ours.status is theirs.status is Status.SOLVED
+            np.testing.assert_allclose(u, v, rtol=0, atol=1e-5)
+            x = model.step(x, v)
