@@ -225,14 +225,19 @@ def bounded_along(task, rounds=3, quick=False, solvers_=BOUNDED_SOLVERS):
     controller reset at each trial's start) and ``cold`` (from every fifth state, the
     controller reset before it), each state's best of ``rounds`` passes; per back end
     ``{solver: {form, warm_median_us, warm_p95_us, warm_p99_us, cold_...,
-    max_du}}`` (``max_du``: the largest |u0 - u0 of the first back end|), and
-    ``states``, ``active_share`` (the calls on which the first back end was called)."""
+    max_du, second_median_us, second_max_us, warm_p99_later_us, tail_iterations}}``
+    (``max_du``: the largest |u0 - u0 of the first back end|; ``second_...``: each
+    trial's second call, the first warm one, after a cold first call; ``warm_p99_later_us``:
+    the warm p99 without those; ``tail_iterations``: the median solver iterations of the warm
+    calls above the warm p99), and ``states``, ``active_share`` (the calls on which the
+    first back end was called)."""
     trials, model = study_states(task, *((1, 1) if quick else (2, 2)))
     goal = np.asarray(task.x_goal, dtype=float)
     mpcs = [MPC(model, task.Q, task.R, 30, task.u_min, task.u_max, x_min=LANDER_BOX[0],
                 x_max=LANDER_BOX[1], solver=name) for name in solvers_]
     warm = [[np.full(len(X), np.inf) for X in trials] for _ in mpcs]
     cold = [[np.full(len(X[::5]), np.inf) for X in trials] for _ in mpcs]
+    its = [[np.zeros(len(X), dtype=int) for X in trials] for _ in mpcs]
     active, du = [], np.zeros(len(mpcs))
     clock = time.perf_counter
     for r in range(rounds):
@@ -247,6 +252,8 @@ def bounded_along(task, rounds=3, quick=False, solvers_=BOUNDED_SOLVERS):
                     warm[k][j][i] = min(warm[k][j][i], clock() - t0)
                     first = u if first is None else first
                     du[k] = max(du[k], float(np.abs(u - first).max()))
+                    if r == 0:
+                        its[k][j][i] = mpc.iterations
                 if r == 0:
                     active.append(mpcs[0].iterations > 0)
             for i, x in enumerate(X[::5]):
@@ -263,8 +270,25 @@ def bounded_along(task, rounds=3, quick=False, solvers_=BOUNDED_SOLVERS):
             row.update({f"{kind}_median_us": float(np.median(us)),
                         f"{kind}_p95_us": float(np.percentile(us, 95)),
                         f"{kind}_p99_us": float(np.percentile(us, 99))})
+        row.update(_warm_tail(warm[k], its[k]))
         out[name] = row
     return out
+
+
+def _warm_tail(times, iterations):
+    """Where the warm p99 of :func:`bounded_along` comes from, given each trial's
+    ``times`` (s) and solver ``iterations`` per call: each trial's second call (the first
+    warm one, after the cold first) apart from the others, and the iterations of the calls
+    above the p99."""
+    warm_us = np.concatenate([t[1:] for t in times]) * 1e6
+    warm_its = np.concatenate([i[1:] for i in iterations])
+    second = np.array([t[1] for t in times if len(t) > 1]) * 1e6
+    later = np.concatenate([t[2:] for t in times]) * 1e6
+    above = warm_us > np.percentile(warm_us, 99)
+    return {"second_median_us": float(np.median(second)) if len(second) else float("nan"),
+            "second_max_us": float(second.max()) if len(second) else float("nan"),
+            "warm_p99_later_us": float(np.percentile(later, 99)) if len(later) else float("nan"),
+            "tail_iterations": float(np.median(warm_its[above])) if above.any() else 0.0}
 
 
 def run_state_bounds(args):
@@ -287,6 +311,13 @@ def run_state_bounds(args):
         print(f"  {name:10s} {t['form']:9s} {t['warm_median_us']:12.0f} {t['warm_p95_us']:6.0f} "
               f"{t['warm_p99_us']:6.0f}   {t['cold_median_us']:12.0f} {t['cold_p95_us']:6.0f} "
               f"{t['cold_p99_us']:6.0f}   {t['max_du']:9.1e}")
+    print("  where the warm p99 comes from: each trial's second call (its first warm one, after "
+          "a cold first), and the rest:")
+    for name in BOUNDED_SOLVERS:
+        t = along[name]
+        print(f"  {name:10s} second calls median {t['second_median_us']:.0f}, max "
+              f"{t['second_max_us']:.0f}; warm p99 without them {t['warm_p99_later_us']:.0f}; "
+              f"the calls above the p99 take {t['tail_iterations']:.0f} iterations (median)")
     for name in BOUNDED_SOLVERS[1:]:
         t = along[name]
         print(f"  {name} / {BOUNDED_SOLVERS[0]}: warm median "

@@ -66,3 +66,20 @@ def test_quick_benchmark_writes_its_ratios(target, check, tmp_path):
     assert main(["bench", target, "--quick", "--out", str(tmp_path)]) == 0
     result = json.loads((tmp_path / f"bench-{target}.json").read_text())
     assert check(result), result
+
+
+def test_quick_state_bounds_benchmark_says_where_its_warm_tail_comes_from(tmp_path):
+    """``bench mpc --state-bounds``: per back end the warm and cold figures along the
+    trials, and the warm tail split into each trial's second call and the rest."""
+    assert main(["bench", "mpc", "--state-bounds", "--quick", "--out", str(tmp_path)]) == 0
+    along = json.loads((tmp_path / "bench-mpc.json").read_text())["along"]
+    assert 0 < along["active_share"] <= 1 and along["states"] > 0
+    for name in ("daqp", "rowqp"):
+        row = along[name]
+        assert all(_positive(row[key]) for key in (
+            "warm_median_us", "warm_p99_us", "cold_median_us", "second_median_us",
+            "second_max_us", "warm_p99_later_us")), row
+        assert row["second_median_us"] <= row["second_max_us"]
+        assert row["warm_median_us"] <= row["warm_p99_us"]
+        assert row["tail_iterations"] >= 1  # (the slowest calls are solves, not shortcuts)
+        assert row["max_du"] < 1e-6
