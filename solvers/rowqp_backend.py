@@ -577,6 +577,8 @@ def _polish(H, A, q, l, u, lb, ub, w, rho, bs, rs, v, lam, r, K, Z, S, I3, rhs, 
                 elif out_lo:
                     new = -1
             elif dropped[i]:  # (held, but dependent: by its value)
+                if not w[i] < INF and ((st > 0 and out_hi) or (st < 0 and out_lo)):
+                    return _NOT_CONVERGED, it  # (a hard row the set cannot hold: no verdict)
                 if out_hi:
                     new = 2 if w[i] < INF else 1
                 elif out_lo:
@@ -585,10 +587,13 @@ def _polish(H, A, q, l, u, lb, ub, w, rho, bs, rs, v, lam, r, K, Z, S, I3, rhs, 
                         st < 0 and ri > lo + tol * (1.0 + abs(lo))):
                     new = 0
             elif st == 1 or st == -1:
+                bi = hi if st > 0 else lo
+                if abs(ri - bi) > tol * (1.0 + abs(bi)):
+                    return _NOT_CONVERGED, it  # (the solve on the set was not exact)
                 li = lam[i] * st
                 if li < -stol:
                     new = 0
-                elif li > w[i] + dtol:
+                elif li > w[i] + min(dtol, tol * max(scale, w[i])):  # (its own weight's scale)
                     new = 2 * st
             elif st == 2:
                 if ri < hi - tol * (1.0 + abs(hi)):
@@ -636,8 +641,8 @@ def kkt_residual(P: np.ndarray, q: np.ndarray, A: np.ndarray, l: np.ndarray, u: 
     and outside the hard rows, and the smallest stationarity residual |P x + q + A' lam +
     mu| over the multipliers the active constraints allow (a soft row beyond its bound: its
     penalty's gradient; a row within ``at_tol`` of a bound: lam in [0, w] at u, [-w, 0] at
-    l; a bound of the box: mu >= 0 at ub, <= 0 at lb), found by bounded least squares; 0
-    exactly at the optimum. For tests."""
+    l, in [-w, w] where l = u; a bound of the box: mu >= 0 at ub, <= 0 at lb), found by
+    bounded least squares; 0 exactly at the optimum. For tests."""
     from scipy.optimize import lsq_linear
 
     r = A @ x
@@ -649,17 +654,18 @@ def kkt_residual(P: np.ndarray, q: np.ndarray, A: np.ndarray, l: np.ndarray, u: 
     lam[over] = (w + 2 * rho * above)[over]
     lam[under] = -(w + 2 * rho * below)[under]
     g = P @ x + q + A.T @ lam
-    at_u = (np.abs(above) <= at_tol * (1 + np.abs(u))) & ~over
-    at_l = (np.abs(below) <= at_tol * (1 + np.abs(l))) & ~under & ~at_u
+    at_u = np.isfinite(u) & (np.abs(above) <= at_tol * (1 + np.abs(u))) & ~over
+    at_l = np.isfinite(l) & (np.abs(below) <= at_tol * (1 + np.abs(l))) & ~under & ~at_u
     at_ub = x >= ub - at_tol * (1 + np.abs(ub))
     at_lb = (x <= lb + at_tol * (1 + np.abs(lb))) & ~at_ub
     cols, lo, hi = [], [], []
     cap = np.where(soft, w, np.inf)
+    equal = l == u  # (at both bounds: a multiplier of either sign)
     for mask, sign in ((at_u, 1.0), (at_l, -1.0)):
         for i in np.flatnonzero(mask):
             cols.append(A[i])
-            lo.append(0.0 if sign > 0 else -cap[i])
-            hi.append(cap[i] if sign > 0 else 0.0)
+            lo.append(-cap[i] if sign < 0 or equal[i] else 0.0)
+            hi.append(cap[i] if sign > 0 or equal[i] else 0.0)
     for mask, sign in ((at_ub, 1.0), (at_lb, -1.0)):
         for j in np.flatnonzero(mask):
             cols.append(np.eye(len(x))[j])
@@ -955,20 +961,22 @@ class RowQPBackend(DAQPBackend):
         return x, flag, spent + more
 
     def _hand_over(self) -> bool:
-        """DAQP's working set: the last polished active set, beside the equality rows (which
-        DAQP holds active already), its soft rows held at their bound marked slack-fixed
-        and those beyond it slack-free (unmarked, DAQP took a held row for one beyond it and
-        needed about a hundred iterations to find the set it was given); handed when the
-        constraints of zero slack (the input bounds, the held and the equality rows) are at
-        most n (more would be dependent, and DAQP's factorisation of them writes out of its
-        memory; a slack-free row adds a regularised pivot of its own, within DAQP's room for
-        n plus the soft rows); whether it was handed."""
-        n, fixed = self.n, self._fixed
+        """DAQP's working set: the last polished active set, its soft rows held at their
+        bound marked slack-fixed and those beyond it slack-free (unmarked, DAQP took a held
+        row for one beyond it and needed about a hundred iterations to find the set it was
+        given). Handed when the constraints of zero slack (the input bounds and the held
+        rows) are at most n (more would be dependent; a slack-free row adds a regularised
+        pivot of its own, within DAQP's room for n plus the soft rows), and never beside
+        equality rows: DAQP (0.11) activates those a second time after a handed constraint
+        that comes before them, and the doubled rows gave wrong answers or wrote out of its
+        memory. Whether it was handed."""
+        n = self.n
         self._handover = False
+        if self._fixed.any():
+            return False
         bs, rs = self._work_bs, self._work_rs
-        rows = (rs != 0) & ~fixed
-        held = rows & (np.abs(rs) == 1)
-        if np.count_nonzero(bs) + np.count_nonzero(held) + np.count_nonzero(fixed) > n:
+        rows, held = rs != 0, np.abs(rs) == 1
+        if np.count_nonzero(bs) + np.count_nonzero(held) > n:
             return False
         sense = self._sense.copy()
         sense[:n][bs != 0] |= _DAQP_ACTIVE

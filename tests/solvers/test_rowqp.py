@@ -411,3 +411,113 @@ def test_the_polish_takes_no_set_of_wrong_multipliers_beside_a_large_weight(kind
             assert ours.status is theirs.status is Status.SOLVED
             np.testing.assert_allclose(u, v, rtol=0, atol=1e-5)
             x = model.step(x, v)
+
+
+def equality_problem(seed):
+    """(model, MPC keyword arguments, rng) of a random state-bounded MPC with a state held to
+    one value (x_min = x_max: equality rows in DAQP's problem) and, by seed, a duplicated
+    state, an uncontrollable one, states bounded to +-1e-3 or open on one side, an input
+    fixed by its bounds."""
+    rng = np.random.default_rng(seed)
+    nx, nu = int(rng.choice([2, 3, 4, 6])), int(rng.choice([1, 2, 3]))
+    A = np.eye(nx) + 0.15 * rng.standard_normal((nx, nx))
+    A *= rng.choice([0.95, 1.05]) / max(1e-9, np.abs(np.linalg.eigvals(A)).max())
+    B = 0.3 * rng.standard_normal((nx, nu))
+    if nx >= 3 and rng.random() < 0.4:
+        A[1], B[1] = A[0], B[0]
+    if rng.random() < 0.3:
+        B[-1], A[-1, :-1] = 0.0, 0.0
+    lo, hi = -np.ones(nx), np.ones(nx)
+    for j in range(nx):
+        c = rng.random()
+        if c < 0.2 or j == 0:
+            lo[j] = hi[j] = rng.uniform(-0.5, 0.5)
+        elif c < 0.3:
+            lo[j] = -np.inf
+        elif c < 0.4:
+            hi[j] = np.inf
+        elif c < 0.5:
+            lo[j], hi[j] = -1e-3, 1e-3
+    u_min, u_max = -np.ones(nu), np.ones(nu)
+    if rng.random() < 0.2:
+        u_min[0] = u_max[0] = 0.1
+    kw = dict(Q=np.diag(rng.uniform(0.5, 2, nx)) * 10.0 ** rng.choice([-2, 0, 2]),
+              R=np.eye(nu) * 10.0 ** rng.choice([-2, 0, 2]), horizon=int(rng.choice([3, 5, 10])),
+              u_min=u_min, u_max=u_max, x_min=lo, x_max=hi,
+              slack_weight=10.0 ** rng.choice([0, 1.7, 3]))
+    return LinearModel(A, B, c=0.01 * rng.standard_normal(nx), dt=0.1), kw, rng
+
+
+@pytest.mark.parametrize("seed", [5, 6, 8, 22, 27, 32, 42, 50, 55, 198])
+def test_beside_equality_rows_daqp_is_handed_no_set(seed):
+    """DAQP (0.11) activates equality rows a second time after a handed constraint that
+    comes before them: with the interior point's set handed beside them, the later warm
+    answers were up to 6e-2 off with status SOLVED (seeds 5-55), or DAQP wrote out of its
+    memory and the process aborted (seed 198). Closed loops of five calls, the second at
+    the first's state again (where the set is handed): every status and answer DAQP's."""
+    model, kw, rng = equality_problem(seed)
+    ours, theirs = MPC(model, **kw, solver="rowqp"), MPC(model, **kw, solver="daqp")
+    nx = len(kw["x_min"])
+    for _ in range(3):
+        x = rng.standard_normal(nx) * 10.0 ** rng.uniform(-1, 2.5)
+        goal = 0.5 * rng.standard_normal(nx)
+        ours.reset()
+        theirs.reset()
+        for step in range(5):
+            v, u = theirs.control(x, goal), ours.control(x, goal)
+            assert ours.status is theirs.status
+            np.testing.assert_allclose(u, v, rtol=0, atol=1e-6 * max(1.0, np.abs(v).max()))
+            if step != 1:
+                x = model.step(x, v)
+
+
+def test_the_polish_refuses_a_hard_row_it_cannot_hold():
+    """Every input held at a bound leaves a held hard row no free input: it is dependent,
+    judged by its value, and held where it is violated (A x = 2, the row is = 0.5) it must
+    not be verified."""
+    P, q, A = np.eye(2), np.array([-5.0, -5.0]), np.array([[1.0, 1.0]])
+    l = u = np.array([0.5])
+    ok, x, _ = polish(P, q, A, l, u, -np.ones(2), np.ones(2), np.array([np.inf]), np.ones(1),
+                      np.array([1, 1]), np.array([1]), passes=30)
+    assert not ok or abs((A @ x)[0] - 0.5) <= 1e-9
+
+
+def test_the_polish_tests_a_held_rows_multiplier_against_its_own_weight():
+    """A row of weight 1e-3 held at its bound with multiplier 1.5e-3 (the optimum lies
+    beyond the bound, at x = 5e-4 / 3) is not verified, beside a row of weight 1e6 too."""
+    P, q, A = np.eye(1), np.array([-1.5e-3]), np.array([[1.0], [1.0]])
+    l, u = np.array([-5.0, -10.0]), np.array([0.0, 10.0])
+    for other in (1.0, 1e6):
+        ok, x, _ = polish(P, q, A, l, u, np.array([-100.0]), np.array([100.0]),
+                          np.array([1e-3, other]), np.ones(2), np.array([0]), np.array([1, 0]))
+        assert not ok or abs(x[0] - 5e-4 / 3) <= 1e-10, (other, x)
+    # (the checker: a row open above is never held at its upper bound)
+    assert kkt_residual(P, q, A, l, np.array([0.0, np.inf]), np.array([-100.0]),
+                        np.array([100.0]), np.array([1e-3, 1.0]), np.ones(2), np.zeros(1)) > 1e-4
+
+
+def test_the_polish_refuses_a_solve_that_leaves_a_held_row_off_its_bound():
+    """Weights of 1e6, rho from 1e-2 to 1e2 and a Hessian of 1e-4: the solve on the
+    optimum's own set leaves held rows up to 2e-4 from their bounds; a set is verified only
+    where its held rows are at their bounds within the tolerance."""
+    rng = np.random.default_rng(1)
+    n, m = int(rng.integers(2, 10)), int(rng.integers(1, 14))
+    X = rng.standard_normal((n, n))
+    P = (X @ X.T / n + 0.1 * np.eye(n)) * 10.0 ** rng.choice([-4, 0, 2])
+    q = 10.0 ** rng.choice([-4, 0, 2]) * rng.standard_normal(n)
+    A = rng.standard_normal((m, n)) * 10.0 ** rng.choice([-1, 0, 1])
+    l, u = -rng.uniform(0.0, 1.0, m), rng.uniform(0.0, 1.0, m)
+    eq = rng.random(m) < 0.15
+    l[eq] = u[eq]
+    lb, ub = -rng.uniform(0.1, 1.0, n), rng.uniform(0.1, 1.0, n)
+    w = 10.0 ** rng.choice([-3, 0, 2, 6], m).astype(float)
+    w[rng.random(m) < 0.3] = np.inf
+    if rng.random() < 0.3:
+        w[:] = w[0]
+    rho = 10.0 ** rng.choice([-2, 0, 2], m).astype(float)
+    rows = np.array([-1, 1, -2, 1, 0, 1, -1])
+    assert (m, np.unique(w).tolist()) == (7, [1e6])  # (the case of the comment above)
+    ok, x, _ = polish(P, q, A, l, u, lb, ub, w, rho, np.zeros(n, dtype=int), rows, passes=1)
+    r, held = A @ x, np.abs(rows) == 1
+    off = np.where(rows[held] > 0, r[held] - u[held], r[held] - l[held])
+    assert not ok or np.abs(off).max() <= 1e-6
