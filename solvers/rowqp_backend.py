@@ -90,6 +90,10 @@ _DEFAULTS = {"warm_iterations": WARM_ITERATIONS, "ipm_tol": IPM_TOL,
 _REASSOC = {"reassoc", "contract", "nsz", "arcp"}
 # status codes of the kernels
 _OK, _SINGULAR, _NOT_CONVERGED = 1, -2, -4
+#: How far a held row's value may be from its bound, in units of the primal tolerance: the
+#: solve on a set meets it to rounding (about 1e-9 relative on an ill-conditioned set), an
+#: inexact one misses it by far more (2e-4)
+_HELD_SLACK = 100.0
 
 
 # ---- the Riccati interior point ---------------------------------------------------------
@@ -411,11 +415,12 @@ def _polish(H, A, q, l, u, lb, ub, w, rho, bs, rs, v, lam, r, K, Z, S, I3, rhs, 
     KKT conditions; a set they contradict is corrected and solved again, up to
     ``max_iter`` passes; a held row dependent on the others is held with multiplier 0 and
     judged by its value. (status code, passes): _OK when the answer v (n,) (the rows'
-    multipliers in lam (m,), their values in r) meets every condition: each value within
-    tol of its bound, each multiplier's sign within tol times the largest term of the
-    gradient it balances (at most dtol), a held soft row's multiplier within dtol of its
-    weight; _SINGULAR when the free inputs' reduced Hessian is not positive definite. ``I3`` (4, k)
-    int scratch, k >= max(n, m)."""
+    multipliers in lam (m,), their values in r) meets every condition: each value on its
+    side within tol (a held row's at its bound within :data:`_HELD_SLACK` tol, else the
+    solve was inexact and there is no verdict), each multiplier's sign within tol times the
+    largest term of the gradient it balances (at most dtol), a held soft row's multiplier
+    within its own weight's scale of it; _SINGULAR when the free inputs' reduced Hessian is
+    not positive definite. ``I3`` (4, k) int scratch, k >= max(n, m)."""
     n, m = H.shape[0], A.shape[0]
     F, O, E, dropped = I3[0], I3[1], I3[2], I3[3]
     it = 0
@@ -588,7 +593,7 @@ def _polish(H, A, q, l, u, lb, ub, w, rho, bs, rs, v, lam, r, K, Z, S, I3, rhs, 
                     new = 0
             elif st == 1 or st == -1:
                 bi = hi if st > 0 else lo
-                if abs(ri - bi) > tol * (1.0 + abs(bi)):
+                if abs(ri - bi) > _HELD_SLACK * tol * (1.0 + abs(bi)):
                     return _NOT_CONVERGED, it  # (the solve on the set was not exact)
                 li = lam[i] * st
                 if li < -stol:

@@ -521,3 +521,43 @@ def test_the_polish_refuses_a_solve_that_leaves_a_held_row_off_its_bound():
     r, held = A @ x, np.abs(rows) == 1
     off = np.where(rows[held] > 0, r[held] - u[held], r[held] - l[held])
     assert not ok or np.abs(off).max() <= 1e-6
+
+
+def nearly_dependent_qp(seed):
+    """(P, q, A, l, u, lb, ub, w, rho, rows, x*) of a QP built around its optimum x*: rows
+    held there with multipliers inside (0, w) (q = -P x* - A' lam), the first two nearly
+    parallel (by eps, 1e-6 to 1e-2), the others inside their bounds or held; ``rows``: the
+    optimum's set."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(4, 40))
+    m = int(rng.integers(2, min(n, 12)))
+    X = rng.standard_normal((n, n))
+    P = (X @ X.T / n + 1e-2 * np.eye(n)) * 10.0 ** rng.choice([-3, -1, 0])
+    A = rng.standard_normal((m, n))
+    A[1] = A[0] + 10.0 ** rng.uniform(-6, -2) * rng.standard_normal(n)
+    xs = rng.uniform(-0.5, 0.5, n) * 10.0 ** rng.choice([0, 1])
+    held = rng.random(m) < 0.6
+    held[:2] = True
+    sign = np.where(rng.random(m) < 0.5, 1, -1)
+    r = A @ xs
+    w = np.full(m, float(rng.choice([1e3, 1e4, np.inf])))
+    lam = np.zeros(m)
+    lam[held] = sign[held] * rng.uniform(0.1, 0.9, held.sum()) * (
+        w[held] if np.isfinite(w[0]) else 10.0)
+    lam[held] *= 10.0 ** rng.choice([-3, -1, 0])
+    u = np.where(held & (sign > 0), r, r + rng.uniform(0.1, 1, m))
+    l = np.where(held & (sign < 0), r, r - rng.uniform(0.1, 1, m))
+    q = -P @ xs - A.T @ lam
+    return (P, q, A, l, u, -np.full(n, 100.0), np.full(n, 100.0), w, np.ones(m),
+            np.where(held, sign, 0), xs)
+
+
+@pytest.mark.parametrize("seed", [103, 280])
+def test_the_polish_verifies_an_optimum_whose_held_rows_are_off_by_rounding(seed):
+    """Held rows nearly parallel (eps about 7e-3), multipliers up to 8.6e3 beside a weight of
+    1e4: the solve on the optimum's own set leaves a held row 2e-9 (relative) from its bound,
+    rounding, not an inexact solve: verified, within 4e-7 of the optimum."""
+    *qp, rows, xs = nearly_dependent_qp(seed)
+    ok, x, _ = polish(*qp, np.zeros(len(xs), dtype=int), rows, passes=3)
+    assert ok
+    np.testing.assert_allclose(x, xs, rtol=0, atol=1e-6 * max(1.0, np.abs(xs).max()))
